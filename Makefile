@@ -1,0 +1,47 @@
+# Every target sets up what it needs: a venv in .venv with the pinned tools, then the package
+# (its C extension compiled from generated/) installed in development mode.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+DEPS_STAMP := $(VENV)/.deps-stamp
+INSTALL_STAMP := $(VENV)/.install-stamp
+NATIVE_SOURCES := generated/pendulum/model.c generated/pendulum/model.h \
+	pendulum/_csrc/simulate.c pendulum/_csrc/simulate.h pendulum/_build_native.py setup.py pyproject.toml
+
+.PHONY: derive check-derive test run bench lint clean
+
+$(DEPS_STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet "setuptools>=68" "cffi>=1.16" wheel
+	$(PY) -m pip install --quiet "sympy==1.14.0" "numpy>=1.26" "casadi>=3.6" "matplotlib>=3.8" \
+		"scipy>=1.11" "pytest>=8" "ruff>=0.6" "mypy>=1.10"
+	touch $@
+
+# Rebuilt whenever the generated C or the driver changes, so `make derive` takes effect.
+$(INSTALL_STAMP): $(DEPS_STAMP) $(NATIVE_SOURCES)
+	$(PY) -m pip install --quiet --no-build-isolation --no-deps -e .
+	touch $@
+
+derive: $(DEPS_STAMP)
+	$(PY) -m derive --out generated
+	$(MAKE) --no-print-directory $(INSTALL_STAMP)
+
+check-derive: $(DEPS_STAMP)
+	$(PY) -m derive --check --out generated
+
+test: check-derive $(INSTALL_STAMP)
+	$(PY) -m pytest -q
+
+run: $(INSTALL_STAMP)
+	$(VENV)/bin/pendulum reproduce --out out
+
+bench: $(INSTALL_STAMP)
+	$(PY) bench/run.py
+
+lint: $(INSTALL_STAMP)
+	$(VENV)/bin/ruff check derive pendulum tests bench
+	$(VENV)/bin/mypy
+
+clean:
+	rm -rf $(VENV) build *.egg-info pendulum/_native*.so out

@@ -1,0 +1,98 @@
+"""The Euler–Lagrange engine: any LagrangianModel to M(q), C(q, qd) qd, G(q), friction, f(x), g(x).
+
+Time derivatives are taken by the chain rule on plain symbols (q, qd, qdd), so the results are
+ordinary expressions that the emitters print directly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from derive.model import LagrangianModel
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """The equations of motion ``M qdd + C qd + G + F = B u`` and their state-space form."""
+
+    model: LagrangianModel
+    velocities: tuple[sp.Matrix, ...]  # of each body, eq. (2)
+    kinetic: sp.Expr  # eq. (3)
+    potential: sp.Expr  # eq. (4)
+    lagrangian: sp.Expr
+    mass_matrix: sp.Matrix  # M(q)
+    coriolis: sp.Matrix  # C(q, qd) qd
+    gravity: sp.Matrix  # G(q)
+    friction: sp.Matrix  # dR/dqd of the Rayleigh function
+    input_map: sp.Matrix  # B
+    state: sp.Matrix  # x = [q; qd]
+    inputs: sp.Matrix  # u
+    drift: sp.Matrix  # f(x), eq. (7)
+    input_field: sp.Matrix  # g(x), eq. (7)
+
+    @property
+    def generalised_forces(self) -> sp.Matrix:
+        """``M qdd + C qd + G + F``: the left-hand side of eq. (5), equal to B u."""
+        return self.mass_matrix * self.model.qdd + self.coriolis + self.gravity + self.friction
+
+    @property
+    def xdot(self) -> sp.Matrix:
+        """``f(x) + g(x) u``, eq. (6)."""
+        return self.drift + self.input_field * self.inputs
+
+
+def time_derivative(expr: sp.Expr | sp.Matrix, model: LagrangianModel) -> sp.Expr | sp.Matrix:
+    """d/dt of an expression in (q, qd) by the chain rule."""
+    q, qd, qdd = model.q, model.qd, model.qdd
+    return sum(
+        (sp.diff(expr, q[i]) * qd[i] + sp.diff(expr, qd[i]) * qdd[i] for i in range(len(q))),
+        sp.zeros(*expr.shape) if isinstance(expr, sp.MatrixBase) else sp.S.Zero,
+    )
+
+
+def euler_lagrange(model: LagrangianModel) -> Dynamics:
+    """Derive the equations of motion of ``model`` (eq. (5)) and its state-space form (eq. (6)-(7))."""
+    q, qd = model.q, model.qd
+    velocities = tuple(sp.simplify(time_derivative(body.position, model)) for body in model.bodies)
+    kinetic = sp.simplify(
+        sum(
+            (sp.Rational(1, 2) * body.mass * (vel.T * vel)[0] for body, vel in zip(model.bodies, velocities)),
+            sp.S.Zero,
+        )
+    )
+    potential = sp.simplify(
+        sum((-body.mass * (model.gravity.T * body.position)[0] for body in model.bodies), sp.S.Zero)
+        + model.potential_offset
+    )
+    lagrangian = kinetic - potential
+
+    momentum = sp.Matrix([sp.diff(lagrangian, qdi) for qdi in qd])
+    mass_matrix = sp.simplify(momentum.jacobian(qd))
+    # d/dt(dL/dqd) - dL/dq with the qdd terms (M qdd) and the potential (G) taken out.
+    coriolis = sp.simplify(momentum.jacobian(q) * qd - sp.Matrix([sp.diff(kinetic, qi) for qi in q]))
+    gravity = sp.simplify(sp.Matrix([sp.diff(potential, qi) for qi in q]))
+    friction = sp.simplify(sp.Matrix([sp.diff(model.dissipation, qdi) for qdi in qd]))
+
+    inputs = sp.Matrix(model.inputs)
+    m_inv = mass_matrix.inv()
+    n = len(q)
+    drift = sp.Matrix.vstack(qd, sp.simplify(-m_inv * (coriolis + gravity + friction)))
+    input_field = sp.Matrix.vstack(sp.zeros(n, len(inputs)), sp.simplify(m_inv * model.input_map))
+    return Dynamics(
+        model=model,
+        velocities=velocities,
+        kinetic=kinetic,
+        potential=potential,
+        lagrangian=lagrangian,
+        mass_matrix=mass_matrix,
+        coriolis=coriolis,
+        gravity=gravity,
+        friction=friction,
+        input_map=model.input_map,
+        state=sp.Matrix.vstack(q, qd),
+        inputs=inputs,
+        drift=drift,
+        input_field=input_field,
+    )

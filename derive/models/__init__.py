@@ -1,0 +1,1 @@
+"""The mechanisms the toolkit derives. Each module exposes ``MODEL``: a LagrangianModel."""

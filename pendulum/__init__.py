@@ -1,0 +1,45 @@
+"""LQ computed-torque control of an actuated pendulum with friction, on generated code.
+
+The functions here call C and CasADi code printed by ``make derive`` from the symbolic
+derivation in ``derive/``; see ``generated/pendulum/equations.md`` for every equation.
+"""
+
+from pendulum.analysis import (
+    Equilibrium,
+    PhasePortrait,
+    classify,
+    closed_loop_eigenvalues,
+    eigen_class,
+    equilibria,
+    phase_portrait,
+)
+from pendulum.batch import BatchResult, simulate_batch
+from pendulum.control import Controller, lq_gains
+from pendulum.model import Model, model
+from pendulum.params import PendulumParams
+from pendulum.reference import PAPER_REFERENCE, CallableReference, SampledReference, Sinusoid
+from pendulum.simulate import SimulationDiverged, SimulationResult, simulate
+
+__all__ = [
+    "PAPER_REFERENCE",
+    "BatchResult",
+    "CallableReference",
+    "Controller",
+    "Equilibrium",
+    "Model",
+    "PendulumParams",
+    "PhasePortrait",
+    "SampledReference",
+    "SimulationDiverged",
+    "SimulationResult",
+    "Sinusoid",
+    "classify",
+    "closed_loop_eigenvalues",
+    "eigen_class",
+    "equilibria",
+    "lq_gains",
+    "model",
+    "phase_portrait",
+    "simulate",
+    "simulate_batch",
+]

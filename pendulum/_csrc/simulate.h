@@ -1,0 +1,44 @@
+/* Closed-loop RK4 driver over the generated model (hand-written, not derived).
+ *
+ * It calls the generated functions of model.h only: pendulum_closed_loop for the continuous
+ * loop, pendulum_tracking_control and pendulum_xdot for the sampled-data loop, and
+ * pendulum_reference_sinusoid for analytic references. No allocation, no globals.
+ */
+#ifndef PENDULUM_SIMULATE_H
+#define PENDULUM_SIMULATE_H
+
+/* Columns of one recorded sample and of one trajectory summary. */
+enum { SIM_RECORD_SIZE = 6 };  /* theta, dtheta, tau, theta_d, dtheta_d, ddtheta_d */
+enum { SIM_SUMMARY_SIZE = 7 }; /* theta_f, dtheta_f, rms_error, max_abs_error_after,
+                                  max_abs_torque, diverged (0/1), diverged_time (NaN if not) */
+
+typedef struct {
+    double dt;              /* step [s] */
+    long n_steps;           /* t_final = n_steps * dt */
+    long hold_steps;        /* 0: torque evaluated at every RK stage; else held over this many steps */
+    long record_stride;     /* record every k-th step (and the last); 0: record nothing */
+    long metric_from_step;  /* max |e| counts steps k >= this */
+    double bound;           /* |theta| or |dtheta| above this, or non-finite, is divergence */
+} sim_config;
+
+/* Per-trajectory inputs as rows of arrays; a stride of 0 broadcasts one row to all. */
+typedef struct {
+    const double *x0;      long x0_stride;      /* [2] */
+    const double *p_plant; long p_plant_stride; /* [4] m, L, g, b */
+    const double *p_ctrl;  long p_ctrl_stride;  /* [4] the controller's model */
+    const double *K;       long K_stride;       /* [2] */
+    const double *ref;     long ref_stride;     /* [4] sinusoid, see pendulum_reference_sinusoid */
+    const double *table;   /* or NULL: (2 n_steps + 1) rows of theta_d, dtheta_d, ddtheta_d at
+                              t = j dt / 2, shared by all trajectories; used when ref is NULL */
+} sim_inputs;
+
+/* Number of recorded samples for a config. */
+long sim_record_count(const sim_config *cfg);
+
+/* Run trajectories first .. first + count - 1. records: count * sim_record_count rows of
+ * SIM_RECORD_SIZE (or NULL); summaries: count rows of SIM_SUMMARY_SIZE. Returns the number of
+ * trajectories that diverged. Safe to call concurrently on disjoint ranges. */
+long sim_run_batch(const sim_config *cfg, const sim_inputs *in, long first, long count,
+                   double *records, double *summaries);
+
+#endif /* PENDULUM_SIMULATE_H */

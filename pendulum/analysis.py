@@ -1,0 +1,119 @@
+"""Open- and closed-loop analysis on the generated functions (section II.B and eq. (19))."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pendulum.model import ParamsLike, gains_array, model, params_array
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """An equilibrium (k pi, 0) with the eigenvalues and class of its linearisation."""
+
+    k: int
+    theta: float
+    omega: float
+    trace: float
+    determinant: float
+    eigenvalues: tuple[complex, complex]
+    kind: str
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "k": self.k,
+            "theta": self.theta,
+            "omega": self.omega,
+            "trace": self.trace,
+            "determinant": self.determinant,
+            "eigenvalues": [[e.real, e.imag] for e in self.eigenvalues],
+            "class": self.kind,
+        }
+
+
+def classify(trace: float, determinant: float, rtol: float = 1e-12) -> str:
+    """Phase-portrait class from trace T and determinant D (the list under eq. (11)).
+
+    Saddle if D < 0; node if 0 < D < T^2/4; spiral if D > T^2/4; stable when T < 0. The boundary
+    cases the paper leaves out are named too: degenerate (D = 0), center (T = 0), degenerate node
+    (D = T^2/4), each within ``rtol`` of the scale of T^2 and D.
+    """
+    scale = max(abs(determinant), trace * trace, 1e-300)
+    disc = trace * trace / 4 - determinant
+    if abs(determinant) <= rtol * scale:
+        return "degenerate (non-isolated equilibria)"
+    if determinant < 0:
+        return "saddle"
+    if abs(trace) <= rtol * np.sqrt(scale):
+        return "center"
+    stability = "stable" if trace < 0 else "unstable"
+    if abs(disc) <= rtol * scale:
+        return f"{stability} degenerate node"
+    return f"{stability} node" if disc > 0 else f"{stability} spiral"
+
+
+def equilibria(params: ParamsLike = None, ks: ArrayLike = (-1, 0, 1, 2)) -> list[Equilibrium]:
+    """The equilibria (k pi, 0) (eq. (8)) for the integers ``ks``, linearised (eq. (10)-(11))."""
+    index = np.asarray(ks)
+    if index.ndim != 1 or not np.all(np.equal(np.mod(index, 1), 0)):
+        raise ValueError("ks must be a 1-D sequence of integers")
+    m, p = model(), params_array(params)
+    states = m.equilibrium(index.astype(np.float64))
+    td = m.trace_det(states, p)
+    eig = m.jacobian_eigenvalues(states, p)
+    return [
+        Equilibrium(
+            int(k),
+            float(x[0]),
+            float(x[1]),
+            float(t[0]),
+            float(t[1]),
+            (complex(e[0]), complex(e[1])),
+            classify(float(t[0]), float(t[1])),
+        )
+        for k, x, t, e in zip(index, states, td, eig)
+    ]
+
+
+def eigen_class(eigenvalues: ArrayLike, rtol: float = 1e-12) -> str:
+    """ "real distinct", "real repeated" or "complex" for a conjugate pair of eigenvalues."""
+    lam = np.asarray(eigenvalues, dtype=np.complex128)
+    scale = max(float(np.max(np.abs(lam))), 1e-300)
+    if np.max(np.abs(lam.imag)) > rtol * scale:
+        return "complex"
+    return "real repeated" if abs(lam[0] - lam[1]) <= rtol * scale else "real distinct"
+
+
+def closed_loop_eigenvalues(K: ArrayLike) -> NDArray[np.complex128]:
+    """-K2/2 ± sqrt(K2^2/4 - K1) (eq. (19))."""
+    return model().error_eigenvalues(gains_array(K))
+
+
+@dataclass(frozen=True)
+class PhasePortrait:
+    """The open-loop vector field f(x) (eq. (7)) on a grid, for Fig. 2."""
+
+    theta: NDArray[np.float64]  # (n_omega, n_theta)
+    omega: NDArray[np.float64]
+    dtheta: NDArray[np.float64]
+    domega: NDArray[np.float64]
+
+
+def phase_portrait(
+    params: ParamsLike = None,
+    theta_range: tuple[float, float] = (-2 * np.pi, 2 * np.pi),
+    omega_range: tuple[float, float] = (-15.0, 15.0),
+    n: int = 41,
+) -> PhasePortrait:
+    """f(x) with u = 0 on an n-by-n grid over the given ranges."""
+    if n < 2:
+        raise ValueError(f"n must be >= 2, got {n}")
+    for name, (lo, hi) in (("theta_range", theta_range), ("omega_range", omega_range)):
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ValueError(f"{name} must be finite with low < high, got {(lo, hi)}")
+    th, om = np.meshgrid(np.linspace(*theta_range, n), np.linspace(*omega_range, n))
+    field = model().f(np.stack([th, om], axis=-1), params_array(params))
+    return PhasePortrait(th, om, field[..., 0], field[..., 1])

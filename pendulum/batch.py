@@ -1,0 +1,144 @@
+"""Many closed-loop trajectories in one call: loops over trajectories and time run in C.
+
+Each trajectory is computed by the same C code as :func:`pendulum.simulate`, so its result is
+bitwise the same, whatever the number of threads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pendulum import _engine
+from pendulum._checks import finite_array, finite_scalar, positive_int
+from pendulum.model import ParamsLike, gains_array, params_array
+from pendulum.reference import PAPER_REFERENCE, Reference, Sinusoid, half_step_table
+
+Array = NDArray[np.float64]
+MAX_TRAJECTORIES = 10**8
+MAX_RECORD_BYTES = 8 * 2**30  # refuse to allocate more than 8 GiB of trajectories
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Summaries of N trajectories, and the trajectories themselves when recorded."""
+
+    final_state: Array  # (N, 2); NaN where diverged
+    rms_error: Array  # (N,)
+    max_abs_error_after: Array  # (N,)
+    max_abs_torque: Array  # (N,)
+    diverged: NDArray[np.bool_]  # (N,)
+    diverged_time: Array  # (N,), NaN where not diverged
+    t: Array  # (S,) recorded times, empty when summary only
+    trajectories: Array | None  # (N, S, 6): theta, dtheta, tau, theta_d, dtheta_d, ddtheta_d
+
+    def __len__(self) -> int:
+        return int(self.final_state.shape[0])
+
+
+def _rows(name: str, value: Array, width: int) -> Array:
+    """(N, width) or (1, width): one row is broadcast by the C driver with a stride of 0."""
+    array = value.reshape(1, width) if value.ndim == 1 else value
+    if array.ndim != 2 or array.shape[1] != width:
+        raise ValueError(f"{name} must have shape ({width},) or (N, {width}), got {value.shape}")
+    return array
+
+
+def _count(arrays: dict[str, Array]) -> int:
+    sizes = {name: a.shape[0] for name, a in arrays.items() if a.shape[0] != 1}
+    if len(set(sizes.values())) > 1:
+        raise ValueError(f"per-trajectory inputs disagree on N: {sizes}")
+    return next(iter(sizes.values()), 1)
+
+
+def simulate_batch(
+    x0: ArrayLike = (0.0, 0.0),
+    *,
+    K: ArrayLike,
+    plant: ParamsLike = None,
+    controller: ParamsLike = None,
+    reference: Reference | ArrayLike = PAPER_REFERENCE,
+    t_final: float = 10.0,
+    dt: float = 1e-3,
+    control_period: float | None = None,
+    record_every: int | None = None,
+    metric_after: float | None = None,
+    threads: int | None = None,
+    divergence_bound: float = 1e6,
+    n: int | None = None,
+) -> BatchResult:
+    """Simulate N closed loops; every per-trajectory input is one row (broadcast) or N rows.
+
+    Args:
+        x0: (2,) or (N, 2) initial states.
+        K: (2,) or (N, 2) gains [K1, K2], both > 0.
+        plant, controller: PendulumParams, or (4,)/(N, 4) rows of m, L, g, b; default the paper's.
+        reference: a Sinusoid, (4,)/(N, 4) rows of sinusoid parameters (amplitude, angular
+            frequency, phase, offset), both evaluated in C; or any Reference, shared by all.
+        record_every: None keeps summaries only (N = 10^6 fits in memory); k keeps every k-th step.
+        threads: worker threads over trajectories (default: all cores); results do not depend on it.
+        n: the number of trajectories when every input is a single row.
+        Other arguments as for :func:`pendulum.simulate`.
+
+    A diverging trajectory is flagged (``diverged``, ``diverged_time``) with NaN metrics; the
+    others are unaffected.
+    """
+    grid = _engine.time_grid(t_final, dt, control_period, record_every, metric_after)
+    rows = {
+        "x0": _rows("x0", finite_array("x0", x0, 2), 2),
+        "K": _rows("K", gains_array(K), 2),
+        "plant": _rows("plant", params_array(plant, "plant"), 4),
+        "controller": _rows("controller", params_array(controller, "controller"), 4),
+    }
+    table = None
+    if isinstance(reference, Sinusoid):
+        rows["reference"] = _rows("reference", reference.as_array(), 4)
+    elif isinstance(reference, Reference):
+        table = half_step_table(reference, grid.dt, grid.n_steps)
+    else:
+        rows["reference"] = _rows("reference", finite_array("reference", reference, 4), 4)
+    count = _count(rows)
+    if n is not None:
+        n = positive_int("n", n, MAX_TRAJECTORIES)
+        if count not in (1, n):
+            raise ValueError(f"n = {n} disagrees with the inputs' N = {count}")
+        count = n
+    if count > MAX_TRAJECTORIES:
+        raise ValueError(f"N must be <= {MAX_TRAJECTORIES}, got {count}")
+    threads = _engine.default_threads() if threads is None else positive_int("threads", threads, 256)
+    bound = finite_scalar("divergence_bound", divergence_bound)
+    if bound <= 0:
+        raise ValueError(f"divergence_bound must be > 0, got {bound:g}")
+
+    t = grid.record_times()
+    records = None
+    if grid.record_stride:
+        size = count * t.size * len(_engine.RECORD_COLUMNS) * 8
+        if size > MAX_RECORD_BYTES:
+            raise ValueError(
+                f"recording {count} trajectories of {t.size} samples needs {size / 2**30:.1f} GiB "
+                f"(limit {MAX_RECORD_BYTES / 2**30:.0f} GiB): raise record_every or use summaries only"
+            )
+        records = np.full((count, t.size, len(_engine.RECORD_COLUMNS)), np.nan)
+    spec = _engine.RunSpec(
+        x0=rows["x0"],
+        p_plant=rows["plant"],
+        p_ctrl=rows["controller"],
+        K=rows["K"],
+        ref=rows.get("reference"),
+        table=table,
+        count=count,
+    )
+    summary = _engine.run(spec, grid, bound, threads, records)
+    return BatchResult(
+        final_state=summary[:, 0:2],
+        rms_error=summary[:, 2],
+        max_abs_error_after=summary[:, 3],
+        max_abs_torque=summary[:, 4],
+        diverged=summary[:, 5] != 0,
+        diverged_time=summary[:, 6],
+        t=t,
+        trajectories=records,
+    )

@@ -1,0 +1,69 @@
+"""LQ computed-torque control: the gains of eq. (16) and a controller built on them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pendulum._checks import finite_scalar, scalar_with_rule
+from pendulum.model import gains_array, model
+from pendulum.params import PendulumParams
+
+
+def lq_gains(Q1: float, Q2: float, R: float) -> NDArray[np.float64]:
+    """Optimal gains K = [K1, K2] of the Brunovsky double integrator (eq. (16)).
+
+    K1 = sqrt(Q1 / R), K2 = sqrt(2 K1 + Q2 / R) minimise eq. (15). Q1 must be > 0 (with Q1 = 0,
+    K1 = 0 leaves a closed-loop pole at 0: not asymptotically stable, see eq. (19)), Q2 >= 0, R > 0.
+    """
+    weights = [
+        scalar_with_rule("Q1", Q1, "positive"),
+        scalar_with_rule("Q2", Q2, "nonnegative"),
+        scalar_with_rule("R", R, "positive"),
+    ]
+    return model().lq_gains(weights)
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Computed torque (eq. (12)) with the LQ tracking law (eq. (17)) on the controller's own model.
+
+    ``params`` is the model the controller believes in; the plant may differ (mismatch studies).
+    """
+
+    K: tuple[float, float]
+    params: PendulumParams = field(default_factory=PendulumParams)
+    weights: tuple[float, float, float] | None = None  # (Q1, Q2, R) when designed by LQ
+
+    def __post_init__(self) -> None:
+        gains = gains_array(self.K)
+        if gains.shape != (2,):
+            raise ValueError(f"K must be [K1, K2], got shape {gains.shape}")
+        object.__setattr__(self, "K", (float(gains[0]), float(gains[1])))
+        if not isinstance(self.params, PendulumParams):
+            raise ValueError("params must be a PendulumParams")
+
+    @classmethod
+    def lq(cls, Q1: float, Q2: float, R: float, params: PendulumParams | None = None) -> Controller:
+        """The controller whose gains minimise eq. (15) for Q = diag(Q1, Q2) and R."""
+        K = lq_gains(Q1, Q2, R)
+        weights = (finite_scalar("Q1", Q1), finite_scalar("Q2", Q2), finite_scalar("R", R))
+        return cls((float(K[0]), float(K[1])), params or PendulumParams(), weights)
+
+    @property
+    def gains(self) -> NDArray[np.float64]:
+        return np.array(self.K)
+
+    def torque(self, x: ArrayLike, x_ref: ArrayLike, a_ref: ArrayLike) -> NDArray[np.float64]:
+        """The torque [N m] this controller applies at state x for the reference (eq. (12), (17))."""
+        return model().tracking_control(x, x_ref, a_ref, self.gains, self.params)
+
+    def error_eigenvalues(self) -> NDArray[np.complex128]:
+        """Closed-loop error eigenvalues (eq. (19))."""
+        return model().error_eigenvalues(self.gains)
+
+    def describe(self) -> str:
+        weights = "" if self.weights is None else "Q1={:g}, Q2={:g}, R={:g}: ".format(*self.weights)
+        return f"{weights}K = [{self.K[0]:.4f}, {self.K[1]:.4f}]"

@@ -1,0 +1,180 @@
+"""The Python API over the generated functions, the same for both backends.
+
+Arrays broadcast over leading dimensions: ``x`` is (..., 2), parameters are a PendulumParams or
+(..., 4) in the order m, L, g, b. Every input is validated before it reaches compiled code.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pendulum._checks import finite_array
+from pendulum._generated.metadata import PARAMETERS
+from pendulum.backends import Backend, evaluate, get_backend
+from pendulum.params import PendulumParams
+
+Array = NDArray[np.float64]
+ParamsLike = PendulumParams | ArrayLike | None
+
+
+def params_array(value: ParamsLike, name: str = "params") -> Array:
+    """Parameters as (..., 4), each column checked against its rule (m, L, g > 0; b >= 0)."""
+    if value is None:
+        return PendulumParams().as_array()
+    if isinstance(value, PendulumParams):
+        return value.as_array()
+    array = finite_array(name, value, last=len(PARAMETERS))
+    for column, (pname, _, _, rule, _) in enumerate(PARAMETERS):
+        values = array[..., column]
+        if rule == "positive" and not np.all(values > 0):
+            raise ValueError(f"{name}: {pname} must be > 0")
+        if rule == "nonnegative" and not np.all(values >= 0):
+            raise ValueError(f"{name}: {pname} must be >= 0")
+    return array
+
+
+def gains_array(value: ArrayLike, name: str = "K") -> Array:
+    """Gains as (..., 2); K1 > 0 and K2 > 0 make the error dynamics (eq. (18)) asymptotically stable."""
+    array = finite_array(name, value, last=2)
+    if not np.all(array > 0):
+        raise ValueError(f"{name}: K1 and K2 must be > 0 (eq. (19): otherwise not asymptotically stable)")
+    return array
+
+
+def _complex_pairs(parts: Array) -> NDArray[np.complex128]:
+    """Rows [re, im] of the generated eigenvalue functions as complex numbers."""
+    return parts[..., 0] + 1j * parts[..., 1]
+
+
+class Model:
+    """Every generated function of the pendulum, on the "c" (default) or "casadi" backend."""
+
+    def __init__(self, backend: str = "c") -> None:
+        self.backend: Backend = get_backend(backend)
+
+    def _eval(self, function: str, *inputs: ArrayLike) -> list[Array]:
+        return evaluate(self.backend, function, *inputs)
+
+    def xdot(self, x: ArrayLike, u: ArrayLike, params: ParamsLike = None) -> Array:
+        """``f(x) + g(x) u`` (eq. (6)-(7)) [rad/s, rad/s^2]."""
+        return self._eval("xdot", finite_array("x", x, 2), finite_array("u", u), params_array(params))[0]
+
+    def f(self, x: ArrayLike, params: ParamsLike = None) -> Array:
+        """Drift f(x) (eq. (7))."""
+        return self._eval("f", finite_array("x", x, 2), params_array(params))[0]
+
+    def g(self, x: ArrayLike, params: ParamsLike = None) -> Array:
+        """Input vector field g(x) (eq. (7))."""
+        return self._eval("g", finite_array("x", x, 2), params_array(params))[0]
+
+    def jacobian_x(self, x: ArrayLike, u: ArrayLike, params: ParamsLike = None) -> Array:
+        """d xdot / d x, (..., 2, 2) (eq. (9))."""
+        return self._eval("jacobian_x", finite_array("x", x, 2), finite_array("u", u), params_array(params))[
+            0
+        ]
+
+    def jacobian_u(self, x: ArrayLike, u: ArrayLike, params: ParamsLike = None) -> Array:
+        """d xdot / d u, (..., 2) (eq. (7))."""
+        return self._eval("jacobian_u", finite_array("x", x, 2), finite_array("u", u), params_array(params))[
+            0
+        ]
+
+    def inverse_dynamics(self, x: ArrayLike, ddtheta: ArrayLike, params: ParamsLike = None) -> Array:
+        """The torque [N m] that gives acceleration ``ddtheta`` (eq. (5)), shape (...,)."""
+        out = self._eval(
+            "inverse_dynamics",
+            finite_array("x", x, 2),
+            finite_array("ddtheta", ddtheta),
+            params_array(params),
+        )
+        return out[0][..., 0]
+
+    def energy(self, x: ArrayLike, params: ParamsLike = None) -> Array:
+        """[kinetic, potential, total] [J] (eq. (3)-(4))."""
+        return self._eval("energy", finite_array("x", x, 2), params_array(params))[0]
+
+    def equilibrium(self, k: ArrayLike) -> Array:
+        """The equilibrium (k pi, 0) for integer k (eq. (8))."""
+        index = finite_array("k", k)
+        if not np.all(index == np.round(index)):
+            raise ValueError("k must be an integer")
+        return self._eval("equilibrium", index)[0]
+
+    def trace_det(self, x: ArrayLike, params: ParamsLike = None) -> Array:
+        """[T, D] of the Jacobian of f at x (eq. (10)-(11))."""
+        return self._eval("trace_det", finite_array("x", x, 2), params_array(params))[0]
+
+    def jacobian_eigenvalues(self, x: ArrayLike, params: ParamsLike = None) -> NDArray[np.complex128]:
+        """Eigenvalues T/2 ± sqrt(T^2/4 - D) of the Jacobian of f at x (eq. (11)), (..., 2)."""
+        return _complex_pairs(
+            self._eval("jacobian_eigenvalues", finite_array("x", x, 2), params_array(params))[0]
+        )
+
+    def computed_torque(self, x: ArrayLike, v: ArrayLike, params: ParamsLike = None) -> Array:
+        """``alpha(x) + beta(x) v`` [N m] (eq. (12)), shape (...,)."""
+        return self._eval(
+            "computed_torque", finite_array("x", x, 2), finite_array("v", v), params_array(params)
+        )[0][..., 0]
+
+    def tracking_control(
+        self, x: ArrayLike, x_ref: ArrayLike, a_ref: ArrayLike, K: ArrayLike, params: ParamsLike = None
+    ) -> Array:
+        """The LQ computed-torque law, eq. (12) with v from eq. (17) [N m], shape (...,)."""
+        out = self._eval(
+            "tracking_control",
+            finite_array("x", x, 2),
+            finite_array("x_ref", x_ref, 2),
+            finite_array("a_ref", a_ref),
+            gains_array(K),
+            params_array(params),
+        )
+        return out[0][..., 0]
+
+    def closed_loop(
+        self,
+        x: ArrayLike,
+        x_ref: ArrayLike,
+        a_ref: ArrayLike,
+        K: ArrayLike,
+        plant: ParamsLike = None,
+        controller: ParamsLike = None,
+    ) -> tuple[Array, Array]:
+        """(xdot, tau): the plant driven by the tracking law of the controller's model."""
+        xdot, u = self._eval(
+            "closed_loop",
+            finite_array("x", x, 2),
+            finite_array("x_ref", x_ref, 2),
+            finite_array("a_ref", a_ref),
+            gains_array(K),
+            params_array(plant, "plant"),
+            params_array(controller, "controller"),
+        )
+        return xdot, u[..., 0]
+
+    def lq_gains(self, weights: ArrayLike) -> Array:
+        """K = [K1, K2] (eq. (16)) for rows of validated weights [Q1, Q2, R]."""
+        return self._eval("lq_gains", finite_array("weights", weights, 3))[0]
+
+    def error_matrix(self, K: ArrayLike) -> Array:
+        """[[0, 1], [-K1, -K2]] (eq. (18))."""
+        return self._eval("error_matrix", finite_array("K", K, 2))[0]
+
+    def error_eigenvalues(self, K: ArrayLike) -> NDArray[np.complex128]:
+        """-K2/2 ± sqrt(K2^2/4 - K1) (eq. (19)), (..., 2)."""
+        return _complex_pairs(self._eval("error_eigenvalues", finite_array("K", K, 2))[0])
+
+    def reference_sinusoid(self, t: ArrayLike, ref: ArrayLike) -> tuple[Array, Array]:
+        """([theta_d, dtheta_d], ddtheta_d) of offset + amplitude cos(angular_frequency t + phase)."""
+        x_ref, a_ref = self._eval("reference_sinusoid", finite_array("t", t), finite_array("ref", ref, 4))
+        return x_ref, a_ref[..., 0]
+
+
+_models: dict[str, Model] = {}
+
+
+def model(backend: str = "c") -> Model:
+    """The shared Model for ``backend`` ("c" or "casadi")."""
+    if backend not in _models:
+        _models[backend] = Model(backend)
+    return _models[backend]

@@ -1,0 +1,117 @@
+"""Desired trajectories theta_d(t) with their first two derivatives (section IV).
+
+A :class:`Sinusoid` is evaluated in C by the generated ``reference_sinusoid``, exactly; any
+other reference is sampled in Python on the half-step grid the RK4 stages need.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pendulum._checks import finite_array, finite_scalar
+from pendulum.model import model
+
+Array = NDArray[np.float64]
+
+
+@runtime_checkable
+class Reference(Protocol):
+    def sample(self, t: Array) -> tuple[Array, Array, Array]:
+        """(theta_d, dtheta_d, ddtheta_d) at the times ``t``."""
+        ...
+
+
+@dataclass(frozen=True)
+class Sinusoid:
+    """``offset + amplitude cos(angular_frequency t + phase)`` [rad], angular frequency in rad/s."""
+
+    amplitude: float
+    angular_frequency: float
+    phase: float = 0.0
+    offset: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("amplitude", "angular_frequency", "phase", "offset"):
+            object.__setattr__(self, name, finite_scalar(name, getattr(self, name)))
+
+    def as_array(self) -> Array:
+        """The ``ref`` vector of the generated ``reference_sinusoid``."""
+        return np.array([self.amplitude, self.angular_frequency, self.phase, self.offset])
+
+    def sample(self, t: Array) -> tuple[Array, Array, Array]:
+        x_ref, a_ref = model().reference_sinusoid(t, self.as_array())
+        return x_ref[..., 0], x_ref[..., 1], a_ref
+
+
+#: The paper's reference (section IV): theta_d = cos(pi t / 2) / 10.
+PAPER_REFERENCE = Sinusoid(amplitude=0.1, angular_frequency=math.pi / 2)
+
+
+@dataclass(frozen=True)
+class CallableReference:
+    """A user function ``t -> (theta_d, dtheta_d, ddtheta_d)``, called once per sample time."""
+
+    function: Callable[[float], tuple[float, float, float]]
+
+    def sample(self, t: Array) -> tuple[Array, Array, Array]:
+        rows = np.empty((t.size, 3))
+        for i, ti in enumerate(t.ravel()):
+            try:
+                value = np.asarray(self.function(float(ti)), dtype=np.float64)
+            except (TypeError, ValueError) as error:
+                raise ValueError(f"reference at t = {ti:g}: {error}") from None
+            if value.shape != (3,):
+                raise ValueError(f"reference at t = {ti:g} must return 3 numbers, got shape {value.shape}")
+            rows[i] = value
+        if not np.all(np.isfinite(rows)):
+            bad = t.ravel()[~np.all(np.isfinite(rows), axis=1)][0]
+            raise ValueError(f"reference at t = {bad:g} is not finite")
+        return rows[:, 0], rows[:, 1], rows[:, 2]
+
+
+@dataclass(frozen=True)
+class SampledReference:
+    """A reference given as samples; linearly interpolated, held constant outside the samples.
+
+    Without ``dtheta``/``ddtheta`` the derivatives are finite differences of the samples.
+    """
+
+    t: ArrayLike
+    theta: ArrayLike
+    dtheta: ArrayLike | None = None
+    ddtheta: ArrayLike | None = None
+
+    def _columns(self) -> tuple[Array, Array, Array, Array]:
+        t = finite_array("reference t", self.t)
+        if t.ndim != 1 or t.size < 2 or not np.all(np.diff(t) > 0):
+            raise ValueError("reference t must be 1-D, at least 2 samples, strictly increasing")
+        theta = finite_array("reference theta", self.theta)
+        dtheta = (
+            np.gradient(theta, t) if self.dtheta is None else finite_array("reference dtheta", self.dtheta)
+        )
+        ddtheta = (
+            np.gradient(dtheta, t)
+            if self.ddtheta is None
+            else finite_array("reference ddtheta", self.ddtheta)
+        )
+        for name, column in (("theta", theta), ("dtheta", dtheta), ("ddtheta", ddtheta)):
+            if column.shape != t.shape:
+                raise ValueError(f"reference {name} must have the shape of t {t.shape}, got {column.shape}")
+        return t, theta, dtheta, ddtheta
+
+    def sample(self, t: Array) -> tuple[Array, Array, Array]:
+        ts, theta, dtheta, ddtheta = self._columns()
+        return np.interp(t, ts, theta), np.interp(t, ts, dtheta), np.interp(t, ts, ddtheta)
+
+
+def half_step_table(reference: Reference, dt: float, n_steps: int) -> Array:
+    """The reference at t = j dt / 2, j = 0 .. 2 n_steps: the rows the C driver reads."""
+    t = 0.5 * dt * np.arange(2 * n_steps + 1, dtype=np.float64)
+    columns = reference.sample(t)
+    return np.ascontiguousarray(np.stack(columns, axis=-1))

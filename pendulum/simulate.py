@@ -1,0 +1,188 @@
+"""Closed-loop simulation of one trajectory: fixed-step RK4 on the generated C."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pendulum import _engine
+from pendulum._checks import finite_array, finite_scalar
+from pendulum.control import Controller
+from pendulum.params import PendulumParams
+from pendulum.reference import PAPER_REFERENCE, Reference, Sinusoid, half_step_table
+
+Array = NDArray[np.float64]
+
+
+class SimulationDiverged(RuntimeError):
+    """The state became non-finite or left the divergence bound; ``time`` says when."""
+
+    def __init__(self, time: float, bound: float) -> None:
+        super().__init__(
+            f"simulation diverged at t = {time:.6g} s: "
+            f"|theta| or |dtheta| exceeded {bound:g} or became non-finite"
+        )
+        self.time = time
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A simulated trajectory, sampled every ``record_every`` steps, with its metrics."""
+
+    t: Array
+    theta: Array
+    omega: Array
+    tau: Array
+    theta_d: Array
+    omega_d: Array
+    alpha_d: Array
+    rms_error: float  # over every step, not only the recorded ones
+    max_abs_error_after: float  # over t >= metric_after
+    max_abs_torque: float
+    metric_after: float
+    info: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def error(self) -> Array:
+        """e = theta_d - theta [rad] (section III)."""
+        return self.theta_d - self.theta
+
+    @property
+    def error_rate(self) -> Array:
+        """de/dt = dtheta_d - dtheta [rad/s]."""
+        return self.omega_d - self.omega
+
+    def overshoot(self) -> float:
+        """Largest excursion of e past zero, opposite to e(0), in percent of |e(0)|; 0 if e(0) = 0.
+
+        Zero when e never crosses zero.
+        """
+        e = self.error
+        if e[0] == 0:
+            return 0.0
+        past = -np.sign(e[0]) * e
+        return float(max(0.0, past.max()) / abs(e[0]) * 100.0)
+
+    def columns(self) -> dict[str, Array]:
+        return {
+            "t": self.t,
+            "theta": self.theta,
+            "omega": self.omega,
+            "tau": self.tau,
+            "theta_d": self.theta_d,
+            "omega_d": self.omega_d,
+            "alpha_d": self.alpha_d,
+            "error": self.error,
+            "error_rate": self.error_rate,
+        }
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            **{name: values.tolist() for name, values in self.columns().items()},
+            "rms_error": self.rms_error,
+            "max_abs_error_after": self.max_abs_error_after,
+            "max_abs_torque": self.max_abs_torque,
+            "metric_after": self.metric_after,
+            "info": self.info,
+        }
+
+    def to_csv(self, path: str | Path) -> None:
+        columns = self.columns()
+        with open(path, "w", newline="", encoding="utf-8") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(columns)
+            writer.writerows(zip(*(c.tolist() for c in columns.values())))
+
+
+def reference_inputs(reference: Reference, grid: _engine.TimeGrid) -> tuple[Array | None, Array | None]:
+    """(sinusoid row, None) for a Sinusoid evaluated in C; (None, half-step table) otherwise."""
+    if isinstance(reference, Sinusoid):
+        return reference.as_array()[np.newaxis], None
+    if not isinstance(reference, Reference):
+        raise ValueError("reference must be a Sinusoid, CallableReference or SampledReference")
+    return None, half_step_table(reference, grid.dt, grid.n_steps)
+
+
+def simulate(
+    controller: Controller | None = None,
+    reference: Reference = PAPER_REFERENCE,
+    *,
+    plant: PendulumParams | None = None,
+    x0: ArrayLike = (0.0, 0.0),
+    t_final: float = 10.0,
+    dt: float = 1e-3,
+    control_period: float | None = None,
+    record_every: int = 1,
+    metric_after: float | None = None,
+    divergence_bound: float = 1e6,
+) -> SimulationResult:
+    """Simulate the LQ computed-torque loop with fixed-step RK4.
+
+    Args:
+        controller: gains and the controller's model; default ``Controller.lq(20, 20, 1)``.
+        reference: the desired trajectory; default the paper's (section IV).
+        plant: the plant's parameters (default the paper's); may differ from the controller's.
+        x0: initial state [theta, dtheta] (the paper does not state one; default rest).
+        t_final, dt: duration and step [s]; t_final must be a whole number of steps.
+        control_period: None evaluates the controller at every RK4 stage (the paper's continuous
+            loop); a multiple of dt holds the torque over each period, as a digital controller.
+        record_every: keep every k-th step (the last step always).
+        metric_after: the time from which ``max_abs_error_after`` counts [s]; default 5 s, or
+            t_final when shorter.
+        divergence_bound: |theta| or |dtheta| above it stops the run with SimulationDiverged.
+    """
+    controller = controller or Controller.lq(20.0, 20.0, 1.0)
+    plant = plant or PendulumParams()
+    if not isinstance(controller, Controller):
+        raise ValueError("controller must be a pendulum.Controller")
+    if not isinstance(plant, PendulumParams):
+        raise ValueError("plant must be a PendulumParams")
+    start = finite_array("x0", x0)
+    if start.shape != (2,):
+        raise ValueError(f"x0 must be [theta, dtheta], got shape {start.shape}")
+    bound = finite_scalar("divergence_bound", divergence_bound)
+    if bound <= 0:
+        raise ValueError(f"divergence_bound must be > 0, got {bound:g}")
+    grid = _engine.time_grid(t_final, dt, control_period, record_every, metric_after)
+    ref, table = reference_inputs(reference, grid)
+    spec = _engine.RunSpec(
+        x0=start[np.newaxis],
+        p_plant=plant.as_array()[np.newaxis],
+        p_ctrl=controller.params.as_array()[np.newaxis],
+        K=controller.gains[np.newaxis],
+        ref=ref,
+        table=table,
+        count=1,
+    )
+    t = grid.record_times()
+    records = np.full((1, t.size, len(_engine.RECORD_COLUMNS)), np.nan)
+    summary = _engine.run(spec, grid, bound, threads=1, records=records)[0]
+    if summary[5]:
+        raise SimulationDiverged(float(summary[6]), bound)
+    rec = records[0]
+    return SimulationResult(
+        t=t,
+        theta=rec[:, 0],
+        omega=rec[:, 1],
+        tau=rec[:, 2],
+        theta_d=rec[:, 3],
+        omega_d=rec[:, 4],
+        alpha_d=rec[:, 5],
+        rms_error=float(summary[2]),
+        max_abs_error_after=float(summary[3]),
+        max_abs_torque=float(summary[4]),
+        metric_after=grid.metric_from_step * grid.dt,
+        info={
+            "K": list(controller.K),
+            "controller_params": controller.params.as_dict(),
+            "plant_params": plant.as_dict(),
+            "x0": start.tolist(),
+            "dt": grid.dt,
+            "t_final": grid.t_final,
+            "control_period": None if grid.hold_steps == 0 else grid.hold_steps * grid.dt,
+        },
+    )
