@@ -6,7 +6,7 @@ compute the same operations in the same order. Nothing here knows physics.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import sympy as sp
 
@@ -28,6 +28,7 @@ class Argument:
     description: str
     slots: tuple[Slot, ...]
     shape: tuple[int, int]
+    export_size: bool = False  # the C header names its size, for callers that allocate it
 
     @property
     def size(self) -> int:
@@ -95,3 +96,79 @@ def lower(function: Function) -> Lowered:
     unused = tuple(arg.name for arg in function.inputs if not any(s.value in used for s in arg.slots))
     count = sum(sp.count_ops(e) for _, e in temporaries) + sum(sp.count_ops(e) for *_, e in results)
     return Lowered(function, unpacked, tuple(temporaries), tuple(results), unused, int(count))
+
+
+def _hoist(expr: sp.Basic, invariant: set[sp.Symbol], table: dict[sp.Basic, sp.Symbol]) -> sp.Basic:
+    """Replace the largest invariant-only subexpressions of ``expr`` by constant symbols.
+
+    In a sum or product the invariant-only terms are grouped into one constant, so that
+    ``-b*dtheta/(L**2*m)`` becomes ``c0*dtheta``. Traversal follows SymPy's canonical argument
+    order, so the numbering is deterministic.
+    """
+    if expr.is_Number:
+        return expr
+    if expr.is_Atom and not expr.free_symbols <= invariant:
+        return expr
+    if expr.free_symbols <= invariant:
+        if expr not in table:
+            table[expr] = sp.Symbol(f"c{len(table)}", real=True)
+        return table[expr]
+    if isinstance(expr, (sp.Add, sp.Mul)):
+        fixed = [a for a in expr.args if a.free_symbols <= invariant]
+        varying = [_hoist(a, invariant, table) for a in expr.args if not a.free_symbols <= invariant]
+        if fixed:
+            varying.append(_hoist(expr.func(*fixed), invariant, table))
+        return expr.func(*varying)
+    return expr.func(*(_hoist(a, invariant, table) for a in expr.args))
+
+
+def hoisted(function: Function, invariant: tuple[str, ...]) -> tuple[Function, Function]:
+    """Split ``function`` into ``<name>_prepare`` (invariant inputs to constants) and
+    ``<name>_prepared`` (the other inputs and the constants to the outputs).
+
+    A caller that evaluates the function many times with the same invariant inputs (the gains
+    and parameters of a simulation) computes the constants once: divisions and products of
+    parameters leave the inner loop.
+    """
+    unknown = set(invariant) - {a.name for a in function.inputs}
+    if unknown:
+        raise ValueError(f"{function.name}: no inputs named {sorted(unknown)}")
+    fixed_args = tuple(a for a in function.inputs if a.name in invariant)
+    free_args = tuple(a for a in function.inputs if a.name not in invariant)
+    symbols = {slot.value for a in fixed_args for slot in a.slots}
+    table: dict[sp.Basic, sp.Symbol] = {}
+    outputs = tuple(
+        Argument(
+            out.name,
+            out.description,
+            tuple(Slot(s.name, _hoist(s.value, symbols, table), s.unit) for s in out.slots),
+            out.shape,
+        )
+        for out in function.outputs
+    )
+    constants = replace(
+        vector_argument(
+            "consts",
+            f"constants of {function.name} from {', '.join(invariant)}",
+            [(str(sym), expr, "") for expr, sym in table.items()],
+        ),
+        export_size=True,
+    )
+    prepare = Function(
+        f"{function.name}_prepare",
+        f"the constants of {function.name}: the parts that depend on {', '.join(invariant)} only",
+        function.equations,
+        fixed_args,
+        (constants,),
+    )
+    consts_in = vector_argument(
+        "consts", constants.description, [(str(sym), sym, "") for sym in table.values()]
+    )
+    prepared = Function(
+        f"{function.name}_prepared",
+        f"{function.summary}, from the constants of {function.name}_prepare",
+        function.equations,
+        (*free_args, consts_in),
+        outputs,
+    )
+    return prepare, prepared

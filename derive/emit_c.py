@@ -41,6 +41,11 @@ def emit_header(prefix: str, functions: list[Lowered], header: str) -> str:
         out.append(f" * {lowered.operation_count} operations after common-subexpression elimination.")
         out.append(" */")
         out.append(_prototype(prefix, lowered) + ";")
+        out += [
+            f"enum {{ {_c_name(prefix, fn.name).upper()}_{arg.name.upper()}_SIZE = {arg.size} }};"
+            for arg in fn.outputs
+            if arg.export_size
+        ]
         out.append("")
     out.append(f"#endif /* {guard} */")
     return "\n".join(out) + "\n"

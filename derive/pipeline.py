@@ -9,7 +9,7 @@ import sympy as sp
 
 from derive import analysis, control
 from derive.analysis import DerivationError
-from derive.codegen import Function, matrix_argument, vector_argument
+from derive.codegen import Function, hoisted, matrix_argument, vector_argument
 from derive.euler_lagrange import Dynamics, euler_lagrange
 from derive.model import LagrangianModel
 from derive.reference import SinusoidReference, sinusoid_reference
@@ -224,7 +224,7 @@ def build_functions(d: Derivation) -> list[Function]:
     R = d.lq.input_weight
     energy_unit = "J"
     k_arg = vector_argument("index", "equilibrium index k (an integer)", [("k", d.family.index, "1")])
-    return [
+    functions = [
         Function(
             "xdot",
             "state derivative f(x) + g(x) u",
@@ -368,3 +368,19 @@ def build_functions(d: Derivation) -> list[Function]:
             ),
         ),
     ]
+    return functions + _inner_loop_variants(functions)
+
+
+# What the simulation loop evaluates at every RK4 stage, and which inputs stay fixed over a run.
+INNER_LOOP = {
+    "closed_loop": ("K", "p_plant", "p_ctrl"),
+    "tracking_control": ("K", "p"),
+    "xdot": ("p",),
+    "reference_sinusoid": ("ref",),
+}
+
+
+def _inner_loop_variants(functions: list[Function]) -> list[Function]:
+    """``_prepare``/``_prepared`` pairs of the functions a simulation evaluates every stage."""
+    by_name = {fn.name: fn for fn in functions}
+    return [part for name, fixed in INNER_LOOP.items() for part in hoisted(by_name[name], fixed)]

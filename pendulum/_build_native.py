@@ -29,7 +29,9 @@ ffibuilder.set_source(
     "pendulum._native",
     '#include "model.c"\n#include "simulate.c"\n',
     include_dirs=[str(GENERATED), str(CSRC)],
-    extra_compile_args=["-O2", "-std=c99"],
+    # -fno-semantic-interposition: let the compiler inline the generated model into the RK4 loop
+    # (in a shared object, exported functions are otherwise assumed replaceable at load time).
+    extra_compile_args=["-O3", "-std=c99", "-fno-semantic-interposition"],
     libraries=["m"],
 )
 

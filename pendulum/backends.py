@@ -83,18 +83,13 @@ def get_backend(name: str) -> Backend:
 
 
 def evaluate(backend: Backend, function: str, *inputs: Any) -> list[Array]:
-    """Broadcast the inputs over leading dimensions, evaluate, and shape the outputs back.
-
-    An input of size s may be given as (..., s), or as a scalar or (...) when s is 1.
-    """
+    """Broadcast the inputs, each (..., size), over leading dimensions; shape the outputs back."""
     sig = SIGNATURES[function]
     arrays, leading = [], []
     for value, (name, (rows, cols)) in zip(inputs, sig["inputs"]):
         size = rows * cols
         array = np.asarray(value, dtype=np.float64)
-        if size == 1 and (array.ndim == 0 or array.shape[-1] != 1):
-            array = array[..., np.newaxis]
-        if array.shape[-1] != size:
+        if array.ndim == 0 or array.shape[-1] != size:
             raise ValueError(f"{name} must have last dimension {size}, got shape {array.shape}")
         arrays.append(array)
         leading.append(array.shape[:-1])

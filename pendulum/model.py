@@ -42,6 +42,11 @@ def gains_array(value: ArrayLike, name: str = "K") -> Array:
     return array
 
 
+def _scalar(name: str, value: ArrayLike) -> Array:
+    """A scalar-valued input given as (...): the generated functions take it as (..., 1)."""
+    return finite_array(name, value)[..., np.newaxis]
+
+
 def _complex_pairs(parts: Array) -> NDArray[np.complex128]:
     """Rows [re, im] of the generated eigenvalue functions as complex numbers."""
     return parts[..., 0] + 1j * parts[..., 1]
@@ -58,7 +63,7 @@ class Model:
 
     def xdot(self, x: ArrayLike, u: ArrayLike, params: ParamsLike = None) -> Array:
         """``f(x) + g(x) u`` (eq. (6)-(7)) [rad/s, rad/s^2]."""
-        return self._eval("xdot", finite_array("x", x, 2), finite_array("u", u), params_array(params))[0]
+        return self._eval("xdot", finite_array("x", x, 2), _scalar("u", u), params_array(params))[0]
 
     def f(self, x: ArrayLike, params: ParamsLike = None) -> Array:
         """Drift f(x) (eq. (7))."""
@@ -70,22 +75,18 @@ class Model:
 
     def jacobian_x(self, x: ArrayLike, u: ArrayLike, params: ParamsLike = None) -> Array:
         """d xdot / d x, (..., 2, 2) (eq. (9))."""
-        return self._eval("jacobian_x", finite_array("x", x, 2), finite_array("u", u), params_array(params))[
-            0
-        ]
+        return self._eval("jacobian_x", finite_array("x", x, 2), _scalar("u", u), params_array(params))[0]
 
     def jacobian_u(self, x: ArrayLike, u: ArrayLike, params: ParamsLike = None) -> Array:
         """d xdot / d u, (..., 2) (eq. (7))."""
-        return self._eval("jacobian_u", finite_array("x", x, 2), finite_array("u", u), params_array(params))[
-            0
-        ]
+        return self._eval("jacobian_u", finite_array("x", x, 2), _scalar("u", u), params_array(params))[0]
 
     def inverse_dynamics(self, x: ArrayLike, ddtheta: ArrayLike, params: ParamsLike = None) -> Array:
         """The torque [N m] that gives acceleration ``ddtheta`` (eq. (5)), shape (...,)."""
         out = self._eval(
             "inverse_dynamics",
             finite_array("x", x, 2),
-            finite_array("ddtheta", ddtheta),
+            _scalar("ddtheta", ddtheta),
             params_array(params),
         )
         return out[0][..., 0]
@@ -99,7 +100,7 @@ class Model:
         index = finite_array("k", k)
         if not np.all(index == np.round(index)):
             raise ValueError("k must be an integer")
-        return self._eval("equilibrium", index)[0]
+        return self._eval("equilibrium", index[..., np.newaxis])[0]
 
     def trace_det(self, x: ArrayLike, params: ParamsLike = None) -> Array:
         """[T, D] of the Jacobian of f at x (eq. (10)-(11))."""
@@ -113,9 +114,9 @@ class Model:
 
     def computed_torque(self, x: ArrayLike, v: ArrayLike, params: ParamsLike = None) -> Array:
         """``alpha(x) + beta(x) v`` [N m] (eq. (12)), shape (...,)."""
-        return self._eval(
-            "computed_torque", finite_array("x", x, 2), finite_array("v", v), params_array(params)
-        )[0][..., 0]
+        return self._eval("computed_torque", finite_array("x", x, 2), _scalar("v", v), params_array(params))[
+            0
+        ][..., 0]
 
     def tracking_control(
         self, x: ArrayLike, x_ref: ArrayLike, a_ref: ArrayLike, K: ArrayLike, params: ParamsLike = None
@@ -125,7 +126,7 @@ class Model:
             "tracking_control",
             finite_array("x", x, 2),
             finite_array("x_ref", x_ref, 2),
-            finite_array("a_ref", a_ref),
+            _scalar("a_ref", a_ref),
             gains_array(K),
             params_array(params),
         )
@@ -145,7 +146,7 @@ class Model:
             "closed_loop",
             finite_array("x", x, 2),
             finite_array("x_ref", x_ref, 2),
-            finite_array("a_ref", a_ref),
+            _scalar("a_ref", a_ref),
             gains_array(K),
             params_array(plant, "plant"),
             params_array(controller, "controller"),
@@ -166,7 +167,7 @@ class Model:
 
     def reference_sinusoid(self, t: ArrayLike, ref: ArrayLike) -> tuple[Array, Array]:
         """([theta_d, dtheta_d], ddtheta_d) of offset + amplitude cos(angular_frequency t + phase)."""
-        x_ref, a_ref = self._eval("reference_sinusoid", finite_array("t", t), finite_array("ref", ref, 4))
+        x_ref, a_ref = self._eval("reference_sinusoid", _scalar("t", t), finite_array("ref", ref, 4))
         return x_ref, a_ref[..., 0]
 
 

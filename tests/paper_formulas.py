@@ -59,6 +59,6 @@ def error_eigenvalues_eq19(K1, K2):
 
 
 def paper_reference(t):
-    """Section IV: theta_d = cos(pi t/2)/10, its rate -(pi/20) sin(pi t/2), its acceleration -(pi^2/4) theta_d."""
+    """Section IV: theta_d = cos(pi t/2)/10, then -(pi/20) sin(pi t/2) and -(pi^2/4) theta_d."""
     theta_d = 0.1 * np.cos(np.pi / 2 * t)
     return theta_d, -np.pi / 20 * np.sin(np.pi / 2 * t), -(np.pi**2) / 4 * theta_d

@@ -186,3 +186,8 @@ def test_claims_cover_the_papers_equations():
         "19",
     }
     assert all(isinstance(c, Claim) for c in MODEL.claims)
+
+
+def test_a_single_equilibrium_is_a_list_of_one():
+    (rest,) = pendulum.equilibria(ks=[0])
+    assert rest.kind == "stable spiral" and rest.theta == 0.0

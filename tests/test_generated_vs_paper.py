@@ -226,3 +226,33 @@ def test_backends_agree_on_every_generated_function():
             assert worst <= 1e-12, (
                 f"{name}.{out_name}: C and CasADi differ by {worst:.3g} of the largest value"
             )
+
+
+@pytest.mark.parametrize(
+    ("name", "fixed"),
+    [
+        ("closed_loop", ("K", "p_plant", "p_ctrl")),
+        ("tracking_control", ("K", "p")),
+        ("xdot", ("p",)),
+        ("reference_sinusoid", ("ref",)),
+    ],
+)
+def test_prepared_form_equals_the_function(name, fixed):
+    """``<f>_prepared(free, <f>_prepare(fixed))`` is ``<f>(free, fixed)``, to rounding."""
+    import pendulum
+    from pendulum._generated.metadata import SIGNATURES
+    from pendulum.backends import evaluate
+
+    c = pendulum.model("c").backend
+    rng = np.random.default_rng(len(name))
+    n = 1000
+    inputs = {}
+    for arg, (rows, cols) in SIGNATURES[name]["inputs"]:
+        low, high = (0.2, 5.0) if arg in fixed else (-3.0, 3.0)
+        inputs[arg] = rng.uniform(low, high, (n, rows * cols))
+    direct = evaluate(c, name, *inputs.values())
+    (consts,) = evaluate(c, f"{name}_prepare", *(inputs[a] for a in fixed))
+    free = [v for a, v in inputs.items() if a not in fixed]
+    prepared = evaluate(c, f"{name}_prepared", *free, consts)
+    for a, b in zip(direct, prepared):
+        assert np.abs(a - b).max() <= 1e-13 * max(np.abs(a).max(), 1.0)

@@ -76,7 +76,8 @@ def test_recorded_columns_and_metrics_are_consistent():
     x = np.stack([result.theta, result.omega], axis=-1)
     x_ref = np.stack([result.theta_d, result.omega_d], axis=-1)
     expected = pendulum.model().tracking_control(x, x_ref, result.alpha_d, K)
-    assert np.array_equal(result.tau, expected)
+    # the driver evaluates the same law from constants prepared once: equal to rounding
+    assert np.abs(result.tau - expected).max() <= 1e-15
 
 
 def test_record_every_keeps_the_last_sample():

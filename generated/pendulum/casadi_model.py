@@ -258,6 +258,142 @@ def _build_reference_sinusoid() -> ca.Function:
     return ca.Function("reference_sinusoid", [time, ref], [x_ref_out, a_ref_out], ["time", "ref"], ["x_ref", "a_ref"])
 
 
+def _build_closed_loop_prepare() -> ca.Function:
+    """the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17)."""
+    K = ca.SX.sym("K", 2)
+    p_plant = ca.SX.sym("p_plant", 4)
+    p_ctrl = ca.SX.sym("p_ctrl", 4)
+    K1 = K[0]
+    K2 = K[1]
+    m = p_plant[0]
+    L = p_plant[1]
+    g = p_plant[2]
+    b = p_plant[3]
+    m_c = p_ctrl[0]
+    L_c = p_ctrl[1]
+    g_c = p_ctrl[2]
+    b_c = p_ctrl[3]
+    t0 = 1/(L**2*m)
+    consts_out = ca.vertcat(b_c, K1, K2, L_c**2*m_c, L_c*g_c*m_c, t0, -g/L, -b*t0)
+    return ca.Function("closed_loop_prepare", [K, p_plant, p_ctrl], [consts_out], ["K", "p_plant", "p_ctrl"], ["consts"])
+
+
+def _build_closed_loop_prepared() -> ca.Function:
+    """plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, eq. (6), (12), (17)."""
+    x = ca.SX.sym("x", 2)
+    x_ref = ca.SX.sym("x_ref", 2)
+    a_ref = ca.SX.sym("a_ref", 1)
+    consts = ca.SX.sym("consts", 8)
+    theta = x[0]
+    dtheta = x[1]
+    theta_d = x_ref[0]
+    dtheta_d = x_ref[1]
+    ddtheta_d = a_ref[0]
+    c0 = consts[0]
+    c1 = consts[1]
+    c2 = consts[2]
+    c3 = consts[3]
+    c4 = consts[4]
+    c5 = consts[5]
+    c6 = consts[6]
+    c7 = consts[7]
+    t0 = ca.sin(theta)
+    t1 = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*t0
+    xdot_out = ca.vertcat(dtheta, c5*t1 + c6*t0 + c7*dtheta)
+    u_out = ca.vertcat(t1)
+    return ca.Function("closed_loop_prepared", [x, x_ref, a_ref, consts], [xdot_out, u_out], ["x", "x_ref", "a_ref", "consts"], ["xdot", "u"])
+
+
+def _build_tracking_control_prepare() -> ca.Function:
+    """the constants of tracking_control: the parts that depend on K, p only, eq. (12), (17)."""
+    K = ca.SX.sym("K", 2)
+    p = ca.SX.sym("p", 4)
+    K1 = K[0]
+    K2 = K[1]
+    m = p[0]
+    L = p[1]
+    g = p[2]
+    b = p[3]
+    consts_out = ca.vertcat(b, K1, K2, L**2*m, L*g*m)
+    return ca.Function("tracking_control_prepare", [K, p], [consts_out], ["K", "p"], ["consts"])
+
+
+def _build_tracking_control_prepared() -> ca.Function:
+    """LQ computed-torque tracking law, from the constants of tracking_control_prepare, eq. (12), (17)."""
+    x = ca.SX.sym("x", 2)
+    x_ref = ca.SX.sym("x_ref", 2)
+    a_ref = ca.SX.sym("a_ref", 1)
+    consts = ca.SX.sym("consts", 5)
+    theta = x[0]
+    dtheta = x[1]
+    theta_d = x_ref[0]
+    dtheta_d = x_ref[1]
+    ddtheta_d = a_ref[0]
+    c0 = consts[0]
+    c1 = consts[1]
+    c2 = consts[2]
+    c3 = consts[3]
+    c4 = consts[4]
+    u_out = ca.vertcat(c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*ca.sin(theta))
+    return ca.Function("tracking_control_prepared", [x, x_ref, a_ref, consts], [u_out], ["x", "x_ref", "a_ref", "consts"], ["u"])
+
+
+def _build_xdot_prepare() -> ca.Function:
+    """the constants of xdot: the parts that depend on p only, eq. (6)-(7)."""
+    p = ca.SX.sym("p", 4)
+    m = p[0]
+    L = p[1]
+    g = p[2]
+    b = p[3]
+    t0 = 1/(L**2*m)
+    consts_out = ca.vertcat(t0, -g/L, -b*t0)
+    return ca.Function("xdot_prepare", [p], [consts_out], ["p"], ["consts"])
+
+
+def _build_xdot_prepared() -> ca.Function:
+    """state derivative f(x) + g(x) u, from the constants of xdot_prepare, eq. (6)-(7)."""
+    x = ca.SX.sym("x", 2)
+    u = ca.SX.sym("u", 1)
+    consts = ca.SX.sym("consts", 3)
+    theta = x[0]
+    dtheta = x[1]
+    tau = u[0]
+    c0 = consts[0]
+    c1 = consts[1]
+    c2 = consts[2]
+    xdot_out = ca.vertcat(dtheta, c0*tau + c1*ca.sin(theta) + c2*dtheta)
+    return ca.Function("xdot_prepared", [x, u, consts], [xdot_out], ["x", "u", "consts"], ["xdot"])
+
+
+def _build_reference_sinusoid_prepare() -> ca.Function:
+    """the constants of reference_sinusoid: the parts that depend on ref only, section IV."""
+    ref = ca.SX.sym("ref", 4)
+    amplitude = ref[0]
+    angular_frequency = ref[1]
+    phase = ref[2]
+    offset = ref[3]
+    consts_out = ca.vertcat(angular_frequency, phase, amplitude, offset, -amplitude*angular_frequency, -amplitude*angular_frequency**2)
+    return ca.Function("reference_sinusoid_prepare", [ref], [consts_out], ["ref"], ["consts"])
+
+
+def _build_reference_sinusoid_prepared() -> ca.Function:
+    """sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV."""
+    time = ca.SX.sym("time", 1)
+    consts = ca.SX.sym("consts", 6)
+    t = time[0]
+    c0 = consts[0]
+    c1 = consts[1]
+    c2 = consts[2]
+    c3 = consts[3]
+    c4 = consts[4]
+    c5 = consts[5]
+    t0 = c0*t + c1
+    t1 = ca.cos(t0)
+    x_ref_out = ca.vertcat(c2*t1 + c3, c4*ca.sin(t0))
+    a_ref_out = ca.vertcat(c5*t1)
+    return ca.Function("reference_sinusoid_prepared", [time, consts], [x_ref_out, a_ref_out], ["time", "consts"], ["x_ref", "a_ref"])
+
+
 FUNCTIONS = {
     "xdot": _build_xdot(),
     "f": _build_f(),
@@ -276,4 +412,12 @@ FUNCTIONS = {
     "error_matrix": _build_error_matrix(),
     "error_eigenvalues": _build_error_eigenvalues(),
     "reference_sinusoid": _build_reference_sinusoid(),
+    "closed_loop_prepare": _build_closed_loop_prepare(),
+    "closed_loop_prepared": _build_closed_loop_prepared(),
+    "tracking_control_prepare": _build_tracking_control_prepare(),
+    "tracking_control_prepared": _build_tracking_control_prepared(),
+    "xdot_prepare": _build_xdot_prepare(),
+    "xdot_prepared": _build_xdot_prepared(),
+    "reference_sinusoid_prepare": _build_reference_sinusoid_prepare(),
+    "reference_sinusoid_prepared": _build_reference_sinusoid_prepared(),
 }

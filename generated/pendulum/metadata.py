@@ -81,4 +81,36 @@ SIGNATURES = {
         "inputs": (("time", (1, 1)), ("ref", (4, 1)),),
         "outputs": (("x_ref", (2, 1)), ("a_ref", (1, 1)),),
     },
+    "closed_loop_prepare": {
+        "inputs": (("K", (2, 1)), ("p_plant", (4, 1)), ("p_ctrl", (4, 1)),),
+        "outputs": (("consts", (8, 1)),),
+    },
+    "closed_loop_prepared": {
+        "inputs": (("x", (2, 1)), ("x_ref", (2, 1)), ("a_ref", (1, 1)), ("consts", (8, 1)),),
+        "outputs": (("xdot", (2, 1)), ("u", (1, 1)),),
+    },
+    "tracking_control_prepare": {
+        "inputs": (("K", (2, 1)), ("p", (4, 1)),),
+        "outputs": (("consts", (5, 1)),),
+    },
+    "tracking_control_prepared": {
+        "inputs": (("x", (2, 1)), ("x_ref", (2, 1)), ("a_ref", (1, 1)), ("consts", (5, 1)),),
+        "outputs": (("u", (1, 1)),),
+    },
+    "xdot_prepare": {
+        "inputs": (("p", (4, 1)),),
+        "outputs": (("consts", (3, 1)),),
+    },
+    "xdot_prepared": {
+        "inputs": (("x", (2, 1)), ("u", (1, 1)), ("consts", (3, 1)),),
+        "outputs": (("xdot", (2, 1)),),
+    },
+    "reference_sinusoid_prepare": {
+        "inputs": (("ref", (4, 1)),),
+        "outputs": (("consts", (6, 1)),),
+    },
+    "reference_sinusoid_prepared": {
+        "inputs": (("time", (1, 1)), ("consts", (6, 1)),),
+        "outputs": (("x_ref", (2, 1)), ("a_ref", (1, 1)),),
+    },
 }

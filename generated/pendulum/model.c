@@ -225,3 +225,132 @@ void pendulum_reference_sinusoid(const double *time, const double *ref, double *
     x_ref[1] = -amplitude*angular_frequency*sin(t0);
     a_ref[0] = -(angular_frequency*angular_frequency)*t1;
 }
+
+/* eq. (6), (12), (17): the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only */
+void pendulum_closed_loop_prepare(const double *K, const double *p_plant, const double *p_ctrl, double *consts) {
+    const double K1 = K[0];
+    const double K2 = K[1];
+    const double m = p_plant[0];
+    const double L = p_plant[1];
+    const double g = p_plant[2];
+    const double b = p_plant[3];
+    const double m_c = p_ctrl[0];
+    const double L_c = p_ctrl[1];
+    const double g_c = p_ctrl[2];
+    const double b_c = p_ctrl[3];
+    const double t0 = 1/((L*L)*m);
+    consts[0] = b_c;
+    consts[1] = K1;
+    consts[2] = K2;
+    consts[3] = (L_c*L_c)*m_c;
+    consts[4] = L_c*g_c*m_c;
+    consts[5] = t0;
+    consts[6] = -g/L;
+    consts[7] = -b*t0;
+}
+
+/* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare */
+void pendulum_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u) {
+    const double theta = x[0];
+    const double dtheta = x[1];
+    const double theta_d = x_ref[0];
+    const double dtheta_d = x_ref[1];
+    const double ddtheta_d = a_ref[0];
+    const double c0 = consts[0];
+    const double c1 = consts[1];
+    const double c2 = consts[2];
+    const double c3 = consts[3];
+    const double c4 = consts[4];
+    const double c5 = consts[5];
+    const double c6 = consts[6];
+    const double c7 = consts[7];
+    const double t0 = sin(theta);
+    const double t1 = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*t0;
+    xdot[0] = dtheta;
+    xdot[1] = c5*t1 + c6*t0 + c7*dtheta;
+    u[0] = t1;
+}
+
+/* eq. (12), (17): the constants of tracking_control: the parts that depend on K, p only */
+void pendulum_tracking_control_prepare(const double *K, const double *p, double *consts) {
+    const double K1 = K[0];
+    const double K2 = K[1];
+    const double m = p[0];
+    const double L = p[1];
+    const double g = p[2];
+    const double b = p[3];
+    consts[0] = b;
+    consts[1] = K1;
+    consts[2] = K2;
+    consts[3] = (L*L)*m;
+    consts[4] = L*g*m;
+}
+
+/* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare */
+void pendulum_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u) {
+    const double theta = x[0];
+    const double dtheta = x[1];
+    const double theta_d = x_ref[0];
+    const double dtheta_d = x_ref[1];
+    const double ddtheta_d = a_ref[0];
+    const double c0 = consts[0];
+    const double c1 = consts[1];
+    const double c2 = consts[2];
+    const double c3 = consts[3];
+    const double c4 = consts[4];
+    u[0] = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*sin(theta);
+}
+
+/* eq. (6)-(7): the constants of xdot: the parts that depend on p only */
+void pendulum_xdot_prepare(const double *p, double *consts) {
+    const double m = p[0];
+    const double L = p[1];
+    const double g = p[2];
+    const double b = p[3];
+    const double t0 = 1/((L*L)*m);
+    consts[0] = t0;
+    consts[1] = -g/L;
+    consts[2] = -b*t0;
+}
+
+/* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare */
+void pendulum_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot) {
+    const double theta = x[0];
+    const double dtheta = x[1];
+    const double tau = u[0];
+    const double c0 = consts[0];
+    const double c1 = consts[1];
+    const double c2 = consts[2];
+    xdot[0] = dtheta;
+    xdot[1] = c0*tau + c1*sin(theta) + c2*dtheta;
+}
+
+/* section IV: the constants of reference_sinusoid: the parts that depend on ref only */
+void pendulum_reference_sinusoid_prepare(const double *ref, double *consts) {
+    const double amplitude = ref[0];
+    const double angular_frequency = ref[1];
+    const double phase = ref[2];
+    const double offset = ref[3];
+    consts[0] = angular_frequency;
+    consts[1] = phase;
+    consts[2] = amplitude;
+    consts[3] = offset;
+    consts[4] = -amplitude*angular_frequency;
+    consts[5] = -amplitude*(angular_frequency*angular_frequency);
+}
+
+/* section IV: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare */
+void pendulum_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref) {
+    const double t = time[0];
+    const double c0 = consts[0];
+    const double c1 = consts[1];
+    const double c2 = consts[2];
+    const double c3 = consts[3];
+    const double c4 = consts[4];
+    const double c5 = consts[5];
+    const double t0 = c0*t + c1;
+    const double t1 = cos(t0);
+    x_ref[0] = c2*t1 + c3;
+    x_ref[1] = c4*sin(t0);
+    a_ref[0] = c5*t1;
+}

@@ -294,4 +294,169 @@ void pendulum_error_eigenvalues(const double *K, double *eig);
  */
 void pendulum_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref);
 
+/* pendulum_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
+ * in  K[2]: feedback gains [K1, K2]
+ *     [0] K1 [1/s^2]
+ *     [1] K2 [1/s]
+ * in  p_plant[4]: plant parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * in  p_ctrl[4]: controller's model parameters
+ *     [0] m_c [kg]
+ *     [1] L_c [m]
+ *     [2] g_c [m/s^2]
+ *     [3] b_c [N*m*s/rad]
+ * out consts[8]: constants of closed_loop from K, p_plant, p_ctrl
+ *     [0] c0 []
+ *     [1] c1 []
+ *     [2] c2 []
+ *     [3] c3 []
+ *     [4] c4 []
+ *     [5] c5 []
+ *     [6] c6 []
+ *     [7] c7 []
+ * 11 operations after common-subexpression elimination.
+ */
+void pendulum_closed_loop_prepare(const double *K, const double *p_plant, const double *p_ctrl, double *consts);
+enum { PENDULUM_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 8 };
+
+/* pendulum_closed_loop_prepared: plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, eq. (6), (12), (17).
+ * in  x[2]: state [q, dq/dt]
+ *     [0] theta [rad]
+ *     [1] dtheta [rad/s]
+ * in  x_ref[2]: reference state
+ *     [0] theta_d [rad]
+ *     [1] dtheta_d [rad/s]
+ * in  a_ref[1]: reference acceleration
+ *     [0] ddtheta_d [rad/s^2]
+ * in  consts[8]: constants of closed_loop from K, p_plant, p_ctrl
+ *     [0] c0 []
+ *     [1] c1 []
+ *     [2] c2 []
+ *     [3] c3 []
+ *     [4] c4 []
+ *     [5] c5 []
+ *     [6] c6 []
+ *     [7] c7 []
+ * out xdot[2]: dx/dt
+ *     [0] xdot[0] [rad/s]
+ *     [1] xdot[1] [rad/s^2]
+ * out u[1]: input torque
+ *     [0] tau [N*m]
+ * 17 operations after common-subexpression elimination.
+ */
+void pendulum_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
+
+/* pendulum_tracking_control_prepare: the constants of tracking_control: the parts that depend on K, p only, eq. (12), (17).
+ * in  K[2]: feedback gains [K1, K2]
+ *     [0] K1 [1/s^2]
+ *     [1] K2 [1/s]
+ * in  p[4]: model parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * out consts[5]: constants of tracking_control from K, p
+ *     [0] c0 []
+ *     [1] c1 []
+ *     [2] c2 []
+ *     [3] c3 []
+ *     [4] c4 []
+ * 4 operations after common-subexpression elimination.
+ */
+void pendulum_tracking_control_prepare(const double *K, const double *p, double *consts);
+enum { PENDULUM_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 5 };
+
+/* pendulum_tracking_control_prepared: LQ computed-torque tracking law, from the constants of tracking_control_prepare, eq. (12), (17).
+ * in  x[2]: state [q, dq/dt]
+ *     [0] theta [rad]
+ *     [1] dtheta [rad/s]
+ * in  x_ref[2]: reference state
+ *     [0] theta_d [rad]
+ *     [1] dtheta_d [rad/s]
+ * in  a_ref[1]: reference acceleration
+ *     [0] ddtheta_d [rad/s^2]
+ * in  consts[5]: constants of tracking_control from K, p
+ *     [0] c0 []
+ *     [1] c1 []
+ *     [2] c2 []
+ *     [3] c3 []
+ *     [4] c4 []
+ * out u[1]: input torque
+ *     [0] tau [N*m]
+ * 12 operations after common-subexpression elimination.
+ */
+void pendulum_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
+
+/* pendulum_xdot_prepare: the constants of xdot: the parts that depend on p only, eq. (6)-(7).
+ * in  p[4]: model parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * out consts[3]: constants of xdot from p
+ *     [0] c0 []
+ *     [1] c1 []
+ *     [2] c2 []
+ * 7 operations after common-subexpression elimination.
+ */
+void pendulum_xdot_prepare(const double *p, double *consts);
+enum { PENDULUM_XDOT_PREPARE_CONSTS_SIZE = 3 };
+
+/* pendulum_xdot_prepared: state derivative f(x) + g(x) u, from the constants of xdot_prepare, eq. (6)-(7).
+ * in  x[2]: state [q, dq/dt]
+ *     [0] theta [rad]
+ *     [1] dtheta [rad/s]
+ * in  u[1]: input
+ *     [0] tau [N*m]
+ * in  consts[3]: constants of xdot from p
+ *     [0] c0 []
+ *     [1] c1 []
+ *     [2] c2 []
+ * out xdot[2]: dx/dt
+ *     [0] xdot[0] [rad/s]
+ *     [1] xdot[1] [rad/s^2]
+ * 6 operations after common-subexpression elimination.
+ */
+void pendulum_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot);
+
+/* pendulum_reference_sinusoid_prepare: the constants of reference_sinusoid: the parts that depend on ref only, section IV.
+ * in  ref[4]: sinusoid: offset + amplitude cos(angular_frequency t + phase)
+ *     [0] amplitude [rad]
+ *     [1] angular_frequency [rad/s]
+ *     [2] phase [rad]
+ *     [3] offset [rad]
+ * out consts[6]: constants of reference_sinusoid from ref
+ *     [0] c0 []
+ *     [1] c1 []
+ *     [2] c2 []
+ *     [3] c3 []
+ *     [4] c4 []
+ *     [5] c5 []
+ * 5 operations after common-subexpression elimination.
+ */
+void pendulum_reference_sinusoid_prepare(const double *ref, double *consts);
+enum { PENDULUM_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 6 };
+
+/* pendulum_reference_sinusoid_prepared: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV.
+ * in  time[1]: time
+ *     [0] t [s]
+ * in  consts[6]: constants of reference_sinusoid from ref
+ *     [0] c0 []
+ *     [1] c1 []
+ *     [2] c2 []
+ *     [3] c3 []
+ *     [4] c4 []
+ *     [5] c5 []
+ * out x_ref[2]: [q_d, dq_d/dt]
+ *     [0] x_ref[0] [rad]
+ *     [1] x_ref[1] [rad/s]
+ * out a_ref[1]: [d2q_d/dt2]
+ *     [0] a_ref[0] [rad/s^2]
+ * 8 operations after common-subexpression elimination.
+ */
+void pendulum_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref);
+
 #endif /* PENDULUM_MODEL_H */

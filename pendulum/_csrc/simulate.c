@@ -10,11 +10,12 @@ typedef struct {
     double a[1];
 } ref_sample;
 
-static void reference_at(const sim_inputs *in, const double *ref, long half_index, double dt,
+/* The reference at t = half_index * dt / 2: the sinusoid from its constants, or a table row. */
+static void reference_at(const sim_inputs *in, const double *ref_consts, long half_index, double dt,
                          ref_sample *out) {
-    if (ref != NULL) {
+    if (ref_consts != NULL) {
         const double t = 0.5 * (double)half_index * dt;
-        pendulum_reference_sinusoid(&t, ref, out->x, out->a);
+        pendulum_reference_sinusoid_prepared(&t, ref_consts, out->x, out->a);
     } else {
         const double *row = in->table + 3 * half_index;
         out->x[0] = row[0];
@@ -43,10 +44,16 @@ static int diverged(const double *x, double bound) {
     return !(fabs(x[0]) <= bound && fabs(x[1]) <= bound);
 }
 
-/* One trajectory; returns 1 when it diverged. */
+/* One trajectory; returns 1 when it diverged. Everything that depends only on the gains and
+ * parameters is computed once here (the generated _prepare functions), not at every stage. */
 static int run_one(const sim_config *cfg, const sim_inputs *in, const double *x0,
                    const double *pp, const double *pc, const double *K, const double *ref,
                    double *rec, double *summary) {
+    double loop_c[PENDULUM_CLOSED_LOOP_PREPARE_CONSTS_SIZE];
+    double control_c[PENDULUM_TRACKING_CONTROL_PREPARE_CONSTS_SIZE];
+    double plant_c[PENDULUM_XDOT_PREPARE_CONSTS_SIZE];
+    double ref_c[PENDULUM_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE];
+    const double *ref_consts = NULL;
     const double h = cfg->dt;
     const long n = cfg->n_steps;
     const long stride = cfg->record_stride;
@@ -57,14 +64,22 @@ static int run_one(const sim_config *cfg, const sim_inputs *in, const double *x0
     ref_sample r0, rh, r1;
     long k, recorded = 0;
 
-    reference_at(in, ref, 0, h, &r0);
+    pendulum_closed_loop_prepare(K, pp, pc, loop_c);
+    pendulum_tracking_control_prepare(K, pc, control_c);
+    pendulum_xdot_prepare(pp, plant_c);
+    if (ref != NULL) {
+        pendulum_reference_sinusoid_prepare(ref, ref_c);
+        ref_consts = ref_c;
+    }
+
+    reference_at(in, ref_consts, 0, h, &r0);
     for (k = 0; k <= n; ++k) {
         const double e = r0.x[0] - x[0];
         if (k == n || continuous) {
-            pendulum_closed_loop(x, r0.x, r0.a, K, pp, pc, k1, &tau);
+            pendulum_closed_loop_prepared(x, r0.x, r0.a, loop_c, k1, &tau);
         }
         if (!continuous && k < n) {
-            if (k % cfg->hold_steps == 0) pendulum_tracking_control(x, r0.x, r0.a, K, pc, &held);
+            if (k % cfg->hold_steps == 0) pendulum_tracking_control_prepared(x, r0.x, r0.a, control_c, &held);
             tau = held;
         }
         sum_e2 += e * e;
@@ -73,23 +88,23 @@ static int run_one(const sim_config *cfg, const sim_inputs *in, const double *x0
         if (rec != NULL && (k % stride == 0 || k == n)) record(rec + SIM_RECORD_SIZE * recorded++, x, tau, &r0);
         if (k == n) break;
 
-        reference_at(in, ref, 2 * k + 2, h, &r1);
+        reference_at(in, ref_consts, 2 * k + 2, h, &r1);
         if (continuous) {
-            reference_at(in, ref, 2 * k + 1, h, &rh);
+            reference_at(in, ref_consts, 2 * k + 1, h, &rh);
             xs[0] = x[0] + 0.5 * h * k1[0]; xs[1] = x[1] + 0.5 * h * k1[1];
-            pendulum_closed_loop(xs, rh.x, rh.a, K, pp, pc, k2, &unused);
+            pendulum_closed_loop_prepared(xs, rh.x, rh.a, loop_c, k2, &unused);
             xs[0] = x[0] + 0.5 * h * k2[0]; xs[1] = x[1] + 0.5 * h * k2[1];
-            pendulum_closed_loop(xs, rh.x, rh.a, K, pp, pc, k3, &unused);
+            pendulum_closed_loop_prepared(xs, rh.x, rh.a, loop_c, k3, &unused);
             xs[0] = x[0] + h * k3[0]; xs[1] = x[1] + h * k3[1];
-            pendulum_closed_loop(xs, r1.x, r1.a, K, pp, pc, k4, &unused);
+            pendulum_closed_loop_prepared(xs, r1.x, r1.a, loop_c, k4, &unused);
         } else {
-            pendulum_xdot(x, &held, pp, k1);
+            pendulum_xdot_prepared(x, &held, plant_c, k1);
             xs[0] = x[0] + 0.5 * h * k1[0]; xs[1] = x[1] + 0.5 * h * k1[1];
-            pendulum_xdot(xs, &held, pp, k2);
+            pendulum_xdot_prepared(xs, &held, plant_c, k2);
             xs[0] = x[0] + 0.5 * h * k2[0]; xs[1] = x[1] + 0.5 * h * k2[1];
-            pendulum_xdot(xs, &held, pp, k3);
+            pendulum_xdot_prepared(xs, &held, plant_c, k3);
             xs[0] = x[0] + h * k3[0]; xs[1] = x[1] + h * k3[1];
-            pendulum_xdot(xs, &held, pp, k4);
+            pendulum_xdot_prepared(xs, &held, plant_c, k4);
         }
         x[0] += h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]);
         x[1] += h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]);

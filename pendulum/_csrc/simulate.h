@@ -1,8 +1,9 @@
 /* Closed-loop RK4 driver over the generated model (hand-written, not derived).
  *
- * It calls the generated functions of model.h only: pendulum_closed_loop for the continuous
- * loop, pendulum_tracking_control and pendulum_xdot for the sampled-data loop, and
- * pendulum_reference_sinusoid for analytic references. No allocation, no globals.
+ * It calls the generated functions of model.h only, in their _prepare/_prepared form (constants
+ * once per trajectory, the rest per stage): closed_loop for the continuous loop, tracking_control
+ * and xdot for the sampled-data loop, reference_sinusoid for analytic references. No allocation,
+ * no globals.
  */
 #ifndef PENDULUM_SIMULATE_H
 #define PENDULUM_SIMULATE_H

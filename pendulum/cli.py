@@ -1,0 +1,445 @@
+"""The ``pendulum`` command: reproduce the paper, simulate, analyse, draw the phase portrait.
+
+Bad input (a rule broken, a bad number, an unknown extension, a diverging run, an unwritable
+path) prints one line ``pendulum: error: ...`` on stderr and exits with 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any, TextIO
+
+from pendulum import figures, paper
+from pendulum._generated.metadata import PARAMETERS
+from pendulum.analysis import eigen_class, equilibria
+from pendulum.control import Controller
+from pendulum.params import PendulumParams
+from pendulum.reference import Sinusoid
+from pendulum.report import METRIC_AFTER, reproduce
+from pendulum.simulate import SimulationDiverged, SimulationResult, simulate
+
+PROG = "pendulum"
+EXIT_USAGE = 2
+MAX_EQUILIBRIA = 10_000
+DEFAULT_WEIGHTS = (20.0, 20.0, 1.0)  # section IV's first gain set
+_PARAM_HELP = {name: (unit, default, meaning) for name, unit, default, _, meaning in PARAMETERS}
+
+Command = Callable[[argparse.Namespace], int]
+
+
+def _add_params(parser: argparse.ArgumentParser, prefix: str = "", whose: str = "plant") -> None:
+    """--m --L --g --b (or --ctrl-m ...): each defaults to the paper's value, not to another option."""
+    group = parser.add_argument_group(f"{whose} parameters (default: the paper's, section II.B)")
+    for name, (unit, default, meaning) in _PARAM_HELP.items():
+        group.add_argument(
+            f"--{prefix}{name}",
+            dest=f"{prefix.replace('-', '_')}{name}",
+            type=float,
+            default=default,
+            metavar="X",
+            help=f"{whose} {meaning} [{unit}] (default {default:g})",
+        )
+
+
+def _params(args: argparse.Namespace, prefix: str, whose: str) -> PendulumParams:
+    values = {name: getattr(args, f"{prefix}{name}") for name in _PARAM_HELP}
+    try:
+        return PendulumParams(**values)
+    except ValueError as error:
+        raise ValueError(f"{whose}: {error}") from None
+
+
+def _add_gains(parser: argparse.ArgumentParser, optional: bool) -> None:
+    defaults = "Q1={:g}, Q2={:g}, R={:g}".format(*DEFAULT_WEIGHTS)
+    group = parser.add_argument_group(
+        "gains",
+        "LQ weights of eq. (15) giving K by eq. (16), or K itself (not both); a missing weight "
+        f"defaults to section IV's first set, {defaults}"
+        + ("; without any gain option no closed loop is analysed" if optional else ""),
+    )
+    group.add_argument("--Q1", type=float, metavar="X", help="weight of theta^2 in eq. (15), > 0")
+    group.add_argument("--Q2", type=float, metavar="X", help="weight of dtheta^2 in eq. (15), >= 0")
+    group.add_argument("--R", type=float, metavar="X", help="weight of v^2 in eq. (15), > 0")
+    group.add_argument("--K", type=float, nargs=2, metavar=("K1", "K2"), help="gains of eq. (17), both > 0")
+
+
+def _controller(args: argparse.Namespace, params: PendulumParams) -> Controller | None:
+    """The controller the gain options ask for; None when no gain option is given."""
+    weights = (args.Q1, args.Q2, args.R)
+    if args.K is not None:
+        if any(w is not None for w in weights):
+            args.parser.error("argument --K: not allowed with --Q1/--Q2/--R")
+        return Controller((args.K[0], args.K[1]), params)
+    if all(w is None for w in weights):
+        return None
+    q1, q2, r = (default if w is None else w for w, default in zip(weights, DEFAULT_WEIGHTS))
+    return Controller.lq(q1, q2, r, params)
+
+
+def _open_output(path: str) -> TextIO:
+    return sys.stdout if path == "-" else open(path, "w", encoding="utf-8")  # noqa: SIM115
+
+
+def _write_text(path: str, text: str) -> None:
+    handle = _open_output(path)
+    try:
+        handle.write(text)
+    finally:
+        if handle is not sys.stdout:
+            handle.close()
+
+
+def _weights(controller: Controller) -> dict[str, float] | None:
+    return None if controller.weights is None else dict(zip(("Q1", "Q2", "R"), controller.weights))
+
+
+def _eig_text(values: Sequence[complex]) -> str:
+    parts = []
+    for raw in values:
+        value = complex(raw.real + 0.0, raw.imag + 0.0)
+        if value.imag == 0:
+            parts.append(f"{value.real:.4f}")
+        else:
+            parts.append(f"{value.real:.4f} {'+' if value.imag > 0 else '-'} {abs(value.imag):.4f}j")
+    return ", ".join(parts)
+
+
+# ----------------------------------------------------------------------------- reproduce
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    reproduce(args.out, x0=tuple(args.x0), t_final=args.t_final, dt=args.dt, formats=args.formats)
+    return 0
+
+
+# ----------------------------------------------------------------------------- simulate
+
+
+def _simulation_json(result: SimulationResult, controller: Controller) -> dict[str, Any]:
+    eigenvalues = controller.error_eigenvalues()
+    return {
+        "K": list(controller.K),
+        "weights": _weights(controller),
+        "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in eigenvalues],
+        "eigen_class": eigen_class(eigenvalues),
+        "overshoot": result.overshoot(),
+        **result.to_dict(),
+    }
+
+
+def _summary(result: SimulationResult, controller: Controller) -> str:
+    eigenvalues = controller.error_eigenvalues()
+    return (
+        f"{controller.describe()}; closed-loop eigenvalues (eq. (19)) {_eig_text(list(eigenvalues))} "
+        f"({eigen_class(eigenvalues)}). Over t = 0 .. {result.t[-1]:g} s: "
+        f"rms error {result.rms_error:.4g} rad, "
+        f"max |e| after {result.metric_after:g} s {result.max_abs_error_after:.4g} rad, "
+        f"max |tau| {result.max_abs_torque:.4g} N*m, overshoot {result.overshoot():.4g} % of |e(0)|, "
+        f"final state theta = {result.theta[-1]:.6g} rad, dtheta = {result.omega[-1]:.6g} rad/s."
+    )
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    if args.csv == "-" and args.json == "-":
+        args.parser.error("argument --json: only one of --csv and --json can be '-' (stdout)")
+    plant = _params(args, "", "plant")
+    model = _params(args, "ctrl_", "controller model")
+    controller = _controller(args, model) or Controller.lq(*DEFAULT_WEIGHTS, model)
+    reference = Sinusoid(args.ref_amplitude, args.ref_frequency, args.ref_phase, args.ref_offset)
+    if args.plot is not None:
+        figures.figure_format(args.plot)  # before the run, not after it
+    metric_after = min(METRIC_AFTER, args.t_final) if args.metric_after is None else args.metric_after
+    result = simulate(
+        controller,
+        reference,
+        plant=plant,
+        x0=tuple(args.x0),
+        t_final=args.t_final,
+        dt=args.dt,
+        control_period=args.control_period,
+        record_every=args.record_every,
+        metric_after=metric_after,
+    )
+    written = []
+    if args.csv is not None:
+        if args.csv == "-":
+            _write_csv_stdout(result)
+        else:
+            result.to_csv(args.csv)
+            written.append(args.csv)
+    if args.json is not None:
+        _write_text(args.json, json.dumps(_simulation_json(result, controller), allow_nan=False) + "\n")
+        if args.json != "-":
+            written.append(args.json)
+    if args.plot is not None:
+        figures.save(figures.simulation_figure(result, _plot_title(controller, plant)), args.plot)
+        written.append(args.plot)
+    if "-" not in (args.csv, args.json):
+        print(_summary(result, controller))
+        if written:
+            print(f"wrote {', '.join(written)}")
+    return 0
+
+
+def _plot_title(controller: Controller, plant: PendulumParams) -> str:
+    title = controller.describe()
+    if controller.params != plant:
+
+        def show(p: PendulumParams) -> str:
+            return ", ".join(f"{k}={v:g}" for k, v in p.as_dict().items())
+
+        title += f"\nplant: {show(plant)}\ncontroller model: {show(controller.params)}"
+    return title
+
+
+def _write_csv_stdout(result: SimulationResult) -> None:
+    columns = result.columns()
+    writer = csv.writer(sys.stdout, lineterminator="\n")
+    writer.writerow(columns)
+    writer.writerows(zip(*(c.tolist() for c in columns.values())))
+
+
+# ----------------------------------------------------------------------------- analyze
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    params = _params(args, "", "params")
+    if args.k_max < args.k_min:
+        raise ValueError(f"--k-max must be >= --k-min, got k-min = {args.k_min}, k-max = {args.k_max}")
+    if args.k_max - args.k_min + 1 > MAX_EQUILIBRIA:
+        raise ValueError(f"--k-min .. --k-max must span at most {MAX_EQUILIBRIA} equilibria")
+    ks = list(range(args.k_min, args.k_max + 1))
+    eqs = equilibria(params, ks)
+    controller = _controller(args, params)
+    data: dict[str, Any] = {"params": params.as_dict(), "equilibria": [e.to_dict() for e in eqs]}
+    if controller is not None:
+        eigenvalues = controller.error_eigenvalues()
+        data["closed_loop"] = {
+            "weights": _weights(controller),
+            "K": list(controller.K),
+            "eigenvalues": [[float(e.real), float(e.imag)] for e in eigenvalues],
+            "eigen_class": eigen_class(eigenvalues),
+        }
+    if args.json is not None:
+        _write_text(args.json, json.dumps(data, indent=2, allow_nan=False) + "\n")
+        if args.json == "-":
+            return 0
+    print(", ".join(f"{name} = {value:g}" for name, value in params.as_dict().items()))
+    print(f"{'k':>4}  {'theta [rad]':>12}  {'trace T':>10}  {'det D':>10}  eigenvalues (eq. (11)) -> class")
+    for e in eqs:
+        # + 0.0 turns the -0.0 of b = 0 into 0.0
+        print(
+            f"{e.k:>4}  {e.theta:>12.6f}  {e.trace + 0.0:>10.4f}  {e.determinant:>10.4f}  "
+            f"{_eig_text(list(e.eigenvalues))} -> {e.kind}"
+        )
+    if controller is not None:
+        closed = data["closed_loop"]
+        print(
+            f"closed loop: {controller.describe()}; eigenvalues (eq. (19)) "
+            f"{_eig_text(list(controller.error_eigenvalues()))} ({closed['eigen_class']})"
+        )
+    return 0
+
+
+# ----------------------------------------------------------------------------- phase-portrait
+
+
+def _cmd_phase_portrait(args: argparse.Namespace) -> int:
+    figures.figure_format(args.out)
+    params = _params(args, "", "params")
+    fig = figures.phase_portrait_figure(params, tuple(args.theta_range), tuple(args.omega_range))
+    figures.save(fig, args.out)
+    print(f"wrote {args.out}")
+    return 0
+
+
+# ----------------------------------------------------------------------------- parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``pendulum`` argument parser with its four subcommands."""
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="LQ computed-torque control of an actuated pendulum with friction: reproduce the "
+        "paper's section IV, simulate the closed loop, analyse equilibria, draw the phase portrait.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    rep = commands.add_parser(
+        "reproduce",
+        help="simulate section IV, write its figures, report.md and report.json",
+        description="Simulate the paper's two gain sets (Q1=Q2=20, R=1 and Q1=Q2=5, R=10) on the paper's "
+        "parameters and reference, write Fig. 2, 4, 5, torque and error figures, report.md and report.json.",
+    )
+    rep.add_argument(
+        "--out", default="out", metavar="DIR", help="output folder, created if missing (default out)"
+    )
+    rep.add_argument(
+        "--x0",
+        type=float,
+        nargs=2,
+        default=paper.X0,
+        metavar=("THETA", "DTHETA"),
+        help="initial state [rad, rad/s]; the paper states none (default 0 0)",
+    )
+    rep.add_argument(
+        "--t-final", type=float, default=paper.T_FINAL, metavar="S", help="duration [s] (default 10)"
+    )
+    rep.add_argument("--dt", type=float, default=1e-3, metavar="S", help="RK4 step [s] (default 0.001)")
+    rep.add_argument(
+        "--formats",
+        nargs="+",
+        choices=sorted(figures.FORMATS.values()),
+        default=["png", "svg"],
+        help="figure formats (default png svg)",
+    )
+    rep.set_defaults(run=_cmd_reproduce, parser=rep)  # parser: usage errors name the subcommand
+
+    sim = commands.add_parser(
+        "simulate",
+        help="simulate one closed loop",
+        description="Simulate the LQ computed-torque loop (eq. (12), (17)) with fixed-step RK4 and print a "
+        "summary. The plant and the controller's model have separate parameters (mismatch studies); both "
+        "default to the paper's values.",
+    )
+    _add_params(sim, "", "plant")
+    _add_params(sim, "ctrl-", "controller model")
+    _add_gains(sim, optional=False)
+    timing = sim.add_argument_group("run")
+    timing.add_argument(
+        "--x0",
+        type=float,
+        nargs=2,
+        default=(0.0, 0.0),
+        metavar=("THETA", "DTHETA"),
+        help="initial state [rad, rad/s] (default 0 0)",
+    )
+    timing.add_argument("--t-final", type=float, default=10.0, metavar="S", help="duration [s] (default 10)")
+    timing.add_argument("--dt", type=float, default=1e-3, metavar="S", help="RK4 step [s] (default 0.001)")
+    timing.add_argument(
+        "--control-period",
+        type=float,
+        metavar="S",
+        help="hold the torque for this period [s], a multiple of --dt (default: continuous)",
+    )
+    timing.add_argument(
+        "--record-every",
+        type=int,
+        default=1,
+        metavar="N",
+        help="keep every N-th step in --csv/--json/--plot (default 1)",
+    )
+    timing.add_argument(
+        "--metric-after",
+        type=float,
+        metavar="S",
+        help="max |e| counts from this time [s] (default min(5, --t-final))",
+    )
+    ref = sim.add_argument_group(
+        "reference theta_d = offset + amplitude cos(frequency t + phase)",
+        "default: the paper's cos(pi t / 2) / 10",
+    )
+    ref.add_argument(
+        "--ref-amplitude",
+        type=float,
+        default=paper.REFERENCE.amplitude,
+        metavar="RAD",
+        help="amplitude [rad] (default 0.1)",
+    )
+    ref.add_argument(
+        "--ref-frequency",
+        type=float,
+        default=paper.REFERENCE.angular_frequency,
+        metavar="RAD_S",
+        help="ANGULAR frequency [rad/s], not Hz (default pi/2 = 1.5708)",
+    )
+    ref.add_argument("--ref-phase", type=float, default=0.0, metavar="RAD", help="phase [rad] (default 0)")
+    ref.add_argument("--ref-offset", type=float, default=0.0, metavar="RAD", help="offset [rad] (default 0)")
+    out = sim.add_argument_group("output")
+    out.add_argument("--csv", metavar="FILE", help="write the trajectory as CSV ('-': stdout)")
+    out.add_argument("--json", metavar="FILE", help="write the trajectory and metrics as JSON ('-': stdout)")
+    out.add_argument("--plot", metavar="FILE", help="plot the run (.png or .svg)")
+    sim.set_defaults(run=_cmd_simulate, parser=sim)  # parser: usage errors name the subcommand
+
+    ana = commands.add_parser(
+        "analyze",
+        help="equilibria, eigenvalues, classes; closed-loop eigenvalues",
+        description="Equilibria (k pi, 0) (eq. (8)), the eigenvalues of their linearisation (eq. (10)-(11)) "
+        "and their class; with gains, the closed-loop error eigenvalues (eq. (19)).",
+    )
+    _add_params(ana, "", "plant")
+    ana.add_argument("--k-min", type=int, default=-1, metavar="K", help="first k (default -1)")
+    ana.add_argument("--k-max", type=int, default=2, metavar="K", help="last k (default 2)")
+    _add_gains(ana, optional=True)
+    ana.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="FILE",
+        help="write JSON to FILE, or to stdout when FILE is omitted or '-'",
+    )
+    ana.set_defaults(run=_cmd_analyze, parser=ana)  # parser: usage errors name the subcommand
+
+    pp = commands.add_parser(
+        "phase-portrait",
+        help="draw Fig. 2, the open-loop phase portrait",
+        description="Streamlines of the open-loop drift f(x) (eq. (7), u = 0) with the equilibria by class.",
+    )
+    pp.add_argument("--out", required=True, metavar="FILE", help="output file, .png or .svg")
+    _add_params(pp, "", "plant")
+    pp.add_argument(
+        "--theta-range",
+        type=float,
+        nargs=2,
+        default=(-2.25 * math.pi, 2.25 * math.pi),
+        metavar=("LO", "HI"),
+        help="theta axis [rad] (default -2.25 pi .. 2.25 pi)",
+    )
+    pp.add_argument(
+        "--omega-range",
+        type=float,
+        nargs=2,
+        default=(-20.0, 20.0),
+        metavar=("LO", "HI"),
+        help="dtheta axis [rad/s] (default -20 .. 20)",
+    )
+    pp.set_defaults(run=_cmd_phase_portrait, parser=pp)  # parser: usage errors name the subcommand
+    return parser
+
+
+def _exit_code(code: object) -> int:
+    if code is None:
+        return 0
+    if isinstance(code, int):
+        return code
+    print(code, file=sys.stderr)
+    return 1
+
+
+def _message(error: BaseException) -> str:
+    if isinstance(error, OSError) and error.filename is not None:
+        return f"cannot write {str(error.filename)!r}: {error.strerror or error}"
+    return str(error)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``pendulum`` command; returns the exit code (0 ok, 2 bad input)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        command: Command = args.run
+        return command(args)
+    except SystemExit as exit_:  # argparse: --help (0) and usage errors (2)
+        return _exit_code(exit_.code)
+    except (ValueError, SimulationDiverged, OSError) as error:
+        print(f"{PROG}: error: {_message(error)}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,275 @@
+"""The paper's figures (Fig. 2, 4, 5) and two more (torque, tracking error), as PNG or SVG.
+
+Built on matplotlib's object-oriented API (``Figure`` + the Agg canvas), never ``pyplot``: no
+global figure state, no GUI backend, safe to call from threads and from a headless CLI.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, MultipleLocator
+
+from pendulum.analysis import equilibria, phase_portrait
+from pendulum.model import ParamsLike
+from pendulum.simulate import SimulationResult
+
+#: The extensions :func:`save` writes, mapped to matplotlib's format names.
+FORMATS: dict[str, str] = {".png": "png", ".svg": "svg"}
+DPI = 150
+
+#: A simulated run with the legend label that names its gains, e.g. "Q1=Q2=20, R=1, K=[4.472, 5.380]".
+LabelledRun = tuple[str, SimulationResult]
+
+_RUN_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown")
+# One marker and colour per phase-portrait class; "stable"/"unstable" share the shape of the class.
+_CLASS_STYLE: dict[str, tuple[str, str]] = {
+    "stable spiral": ("o", "tab:green"),
+    "unstable spiral": ("o", "tab:red"),
+    "stable node": ("s", "tab:green"),
+    "unstable node": ("s", "tab:red"),
+    "saddle": ("X", "tab:red"),
+    "center": ("D", "tab:blue"),
+}
+
+
+def figure_format(path: str | Path) -> str:
+    """The matplotlib format for ``path`` ("png" or "svg"); ValueError for any other extension."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in FORMATS:
+        shown = suffix or "(none)"
+        raise ValueError(f"unknown figure extension {shown!r} in {str(path)!r}: use .png or .svg")
+    return FORMATS[suffix]
+
+
+def save(fig: Figure, path: str | Path) -> Path:
+    """Write ``fig`` to ``path`` as PNG or SVG, chosen by the extension.
+
+    The files carry no date, tool version or random ids, so the same data gives the same bytes.
+    """
+    fmt = figure_format(path)
+    target = Path(path)
+    metadata: dict[str, str | None] = {"Software": None} if fmt == "png" else {"Date": None, "Creator": None}
+    # svg.hashsalt replaces the uuid matplotlib otherwise puts in SVG element ids
+    with matplotlib.rc_context({"svg.hashsalt": "pendulum"}):
+        fig.savefig(target, format=fmt, dpi=DPI, metadata=metadata)
+    return target
+
+
+def _new_figure(width: float, height: float, rows: int = 1) -> tuple[Figure, list[Axes]]:
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+    return fig, list(axes)
+
+
+def _pi_label(value: float, _position: float) -> str:
+    """Tick labels in multiples of pi/2: "−π", "π/2", "2π"."""
+    halves = round(value / (math.pi / 2))
+    if halves == 0:
+        return "0"
+    sign = "−" if halves < 0 else ""
+    halves = abs(halves)
+    if halves % 2:
+        return f"{sign}{'' if halves == 1 else halves}π/2"
+    whole = halves // 2
+    return f"{sign}{'' if whole == 1 else whole}π"
+
+
+def phase_portrait_figure(
+    params: ParamsLike = None,
+    theta_range: tuple[float, float] = (-2.25 * math.pi, 2.25 * math.pi),
+    omega_range: tuple[float, float] = (-20.0, 20.0),
+    n: int = 81,
+) -> Figure:
+    """Fig. 2: streamlines of the open-loop drift f(x) (eq. (7), u = 0), equilibria (eq. (8)) by class.
+
+    Every equilibrium (k pi, 0) inside ``theta_range`` is marked with the class of its
+    linearisation (eq. (10)-(11)).
+    """
+    field = phase_portrait(params, theta_range, omega_range, n)
+    fig, (ax,) = _new_figure(7.5, 4.8)
+    ax.streamplot(
+        field.theta[0],
+        field.omega[:, 0],
+        field.dtheta,
+        field.domega,
+        density=1.6,
+        linewidth=0.7,
+        arrowsize=0.8,
+        color="tab:blue",
+    )
+    ks = np.arange(math.ceil(theta_range[0] / math.pi), math.floor(theta_range[1] / math.pi) + 1)
+    seen: set[str] = set()
+    for eq in equilibria(params, ks):
+        marker, colour = _CLASS_STYLE.get(eq.kind, ("P", "black"))
+        label = None if eq.kind in seen else eq.kind
+        seen.add(eq.kind)
+        ax.plot(
+            eq.theta,
+            eq.omega,
+            marker,
+            color=colour,
+            markersize=9,
+            markeredgecolor="black",
+            label=label,
+            zorder=3,
+            linestyle="none",
+        )
+    ax.set_xlim(theta_range)
+    ax.set_ylim(omega_range)
+    ax.xaxis.set_major_locator(MultipleLocator(math.pi / 2))
+    ax.xaxis.set_major_formatter(FuncFormatter(_pi_label))
+    ax.set_xlabel(r"$\theta$ [rad]")
+    ax.set_ylabel(r"$\dot{\theta}$ [rad/s]")
+    ax.set_title(r"Fig. 2: phase portrait of the open loop $\dot{x} = f(x)$, $u = 0$")
+    # outside the axes: inside, any corner hides streamlines
+    fig.legend(
+        title=r"equilibria $(k\pi, 0)$ by class", loc="outside lower center", ncols=len(seen), frameon=False
+    )
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def _tracking(
+    runs: Sequence[LabelledRun], desired: str, actual: str, symbol: str, unit: str, title: str
+) -> Figure:
+    fig, (ax,) = _new_figure(7.5, 4.8)
+    _, first = runs[0]
+    ax.plot(first.t, getattr(first, desired), "k--", linewidth=1.4, label=f"reference ${symbol}_d$")
+    for (label, run), colour in zip(runs, _RUN_COLOURS):
+        ax.plot(run.t, getattr(run, actual), color=colour, linewidth=1.3, label=f"${symbol}$: {label}")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"${symbol}$ [{unit}]")
+    ax.set_title(title)
+    ax.set_xlim(first.t[0], first.t[-1])
+    ax.grid(alpha=0.3)
+    _legend_below(fig)
+    return fig
+
+
+def _legend_below(fig: Figure, ncols: int = 1) -> None:
+    # every corner of these axes holds a curve at some time: the legend goes under them
+    fig.legend(loc="outside lower center", ncols=ncols, fontsize="small", frameon=False)
+
+
+def position_tracking_figure(runs: Sequence[LabelledRun]) -> Figure:
+    """Fig. 4: theta_d(t) (section IV) and theta(t) of each run."""
+    return _tracking(runs, "theta_d", "theta", r"\theta", "rad", "Fig. 4: position tracking")
+
+
+def velocity_tracking_figure(runs: Sequence[LabelledRun]) -> Figure:
+    """Fig. 5: dtheta_d(t) (section IV) and dtheta(t) of each run."""
+    return _tracking(runs, "omega_d", "omega", r"\dot{\theta}", "rad/s", "Fig. 5: velocity tracking")
+
+
+def torque_figure(runs: Sequence[LabelledRun]) -> Figure:
+    """The applied torque tau(t) of eq. (12) with v from eq. (17), for each run."""
+    fig, (ax,) = _new_figure(7.5, 4.6)
+    for (label, run), colour in zip(runs, _RUN_COLOURS):
+        ax.plot(
+            run.t,
+            run.tau,
+            color=colour,
+            linewidth=1.3,
+            label=f"{label}, max $|\\tau|$ = {run.max_abs_torque:.4f} N·m",
+        )
+    ax.axhline(0.0, color="grey", linewidth=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(r"$\tau$ [N·m]")
+    ax.set_title(r"Applied torque $\tau(t)$: eq. (12) with $v$ from eq. (17)")
+    ax.set_xlim(runs[0][1].t[0], runs[0][1].t[-1])
+    ax.grid(alpha=0.3)
+    _legend_below(fig)
+    return fig
+
+
+def error_figure(runs: Sequence[LabelledRun]) -> Figure:
+    """Position error e = theta_d - theta (section III): linear, and |e| on a log scale."""
+    fig, (top, bottom) = _new_figure(7.5, 5.6, rows=2)
+    for (label, run), colour in zip(runs, _RUN_COLOURS):
+        top.plot(
+            run.t,
+            run.error,
+            color=colour,
+            linewidth=1.3,
+            label=f"{label}, overshoot {run.overshoot():.3g} % of $|e(0)|$",
+        )
+        magnitude = np.abs(run.error)
+        # log axes cannot show 0; an exact zero crossing is left as a gap
+        bottom.semilogy(run.t, np.where(magnitude > 0, magnitude, np.nan), color=colour, linewidth=1.3)
+    top.axhline(0.0, color="grey", linewidth=0.8)
+    top.set_ylabel(r"$e$ [rad]")
+    top.set_title(r"Tracking error $e = \theta_d - \theta$ (linear, and $|e|$ on a log scale)")
+    top.legend(loc="upper right", fontsize="small", framealpha=0.95)
+    bottom.set_ylabel(r"$|e|$ [rad]")
+    bottom.set_xlabel("t [s]")
+    low, high = bottom.get_ylim()
+    # near a zero crossing |e| dips without bound; 1e-8 rad is far below anything that matters
+    bottom.set_ylim(max(low, 1e-8), high)
+    bottom.set_xlim(runs[0][1].t[0], runs[0][1].t[-1])
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3, which="both")
+    return fig
+
+
+def simulation_figure(result: SimulationResult, label: str) -> Figure:
+    """One run on four panels: theta and theta_d, dtheta and dtheta_d, tau, e (for ``pendulum simulate``)."""
+    fig, axes = _new_figure(7.5, 8.0, rows=4)
+    panels = (
+        ("theta_d", "theta", r"$\theta$ [rad]"),
+        ("omega_d", "omega", r"$\dot{\theta}$ [rad/s]"),
+        (None, "tau", r"$\tau$ [N·m]"),
+        (None, "error", r"$e = \theta_d - \theta$ [rad]"),
+    )
+    for ax, (desired, actual, ylabel) in zip(axes, panels):
+        if desired is not None:
+            ax.plot(result.t, getattr(result, desired), "k--", linewidth=1.2, label="reference")
+        ax.plot(result.t, getattr(result, actual), color=_RUN_COLOURS[0], linewidth=1.3, label="simulated")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    fig.suptitle(label, fontsize="medium")
+    # upper panels are full of curves wherever the run goes: the legend goes under the last one
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize="small", frameon=False)
+    axes[-1].set_xlabel("t [s]")
+    axes[-1].set_xlim(result.t[0], result.t[-1])
+    return fig
+
+
+def write_figures(
+    runs: Sequence[LabelledRun],
+    out_dir: str | Path,
+    params: ParamsLike = None,
+    formats: Sequence[str] = ("png", "svg"),
+) -> dict[str, list[Path]]:
+    """Write Fig. 2, 4, 5, the torque and the error figure into ``out_dir``, once per format.
+
+    Returns the written paths by figure name (``fig2_phase_portrait``, ``fig4_position_tracking``,
+    ``fig5_velocity_tracking``, ``torque``, ``tracking_error``).
+    """
+    if not runs:
+        raise ValueError("runs must hold at least one (label, SimulationResult)")
+    suffixes = [f".{fmt.lower().lstrip('.')}" for fmt in formats]
+    for suffix in suffixes:
+        figure_format(f"figure{suffix}")
+    builders = {
+        "fig2_phase_portrait": lambda: phase_portrait_figure(params),
+        "fig4_position_tracking": lambda: position_tracking_figure(runs),
+        "fig5_velocity_tracking": lambda: velocity_tracking_figure(runs),
+        "torque": lambda: torque_figure(runs),
+        "tracking_error": lambda: error_figure(runs),
+    }
+    directory = Path(out_dir)
+    written: dict[str, list[Path]] = {}
+    for name, build in builders.items():
+        fig = build()
+        written[name] = [save(fig, directory / f"{name}{suffix}") for suffix in suffixes]
+    return written

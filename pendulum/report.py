@@ -1,0 +1,360 @@
+"""The paper's reproduction: section IV simulated, its figures drawn, ``report.md`` and ``report.json``.
+
+``report.json`` has this schema (extra keys allowed)::
+
+    {"params": {"m", "L", "g", "b"}, "x0": [theta, dtheta], "t_final", "dt",
+     "equilibria": [{"theta", "omega", "eigenvalues": [[re, im], ..], "class"}, ..],
+     "gain_sets": [{"Q1", "Q2", "R", "K", "paper_K", "closed_loop_eigenvalues", "eigen_class",
+                    "rms_error", "max_abs_error_after_5s", "overshoot", "max_abs_torque",
+                    "theta_final"}, ..],
+     "discrepancies": [str, ..]}
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from pendulum import figures, paper
+from pendulum._checks import finite_array, finite_scalar
+from pendulum._engine import time_grid
+from pendulum._generated.metadata import PARAMETERS
+from pendulum.analysis import Equilibrium, eigen_class, equilibria
+from pendulum.simulate import SimulationResult, simulate
+
+METRIC_AFTER = 5.0  # s; section IV's "steady-state" error is read from here on
+
+Log = Callable[[str], None]
+
+
+def _stderr(line: str) -> None:
+    # sys.stderr is looked up per call so that a redirected or captured stream is honoured
+    print(line, file=sys.stderr, flush=True)
+
+
+def _pairs(values: Sequence[complex] | np.ndarray) -> list[list[float]]:
+    return [[float(complex(v).real), float(complex(v).imag)] for v in values]
+
+
+def gain_set_entry(
+    gain_set: paper.GainSet, result: SimulationResult, x0: ArrayLike
+) -> tuple[dict[str, Any], list[paper.Check]]:
+    """One ``gain_sets`` row of report.json and the paper's claims checked for it."""
+    K = gain_set.gains()
+    eigenvalues = gain_set.controller().error_eigenvalues()
+    overshoot = result.overshoot()
+    checks = paper.claim_checks(gain_set, eigenvalues, overshoot, x0)
+    entry = {
+        "Q1": gain_set.Q1,
+        "Q2": gain_set.Q2,
+        "R": gain_set.R,
+        "K": [float(k) for k in K],
+        "paper_K": list(gain_set.printed_K),
+        "K_agrees_with_paper": [c.agrees for c in paper.gain_checks(gain_set)],
+        "closed_loop_eigenvalues": _pairs(eigenvalues),
+        "eigen_class": eigen_class(eigenvalues),
+        "paper_eigen_class": gain_set.printed_eigen_class,
+        "paper_overshoot": gain_set.printed_overshoot,
+        "rms_error": result.rms_error,
+        "max_abs_error_after_5s": result.max_abs_error_after,
+        "metric_after": result.metric_after,
+        "overshoot": overshoot,
+        "max_abs_torque": result.max_abs_torque,
+        "theta_final": float(result.theta[-1]),
+        "omega_final": float(result.omega[-1]),
+        "error_final": float(result.error[-1]),
+        "label": gain_set.label(),
+    }
+    return entry, checks
+
+
+def _equilibrium_entry(eq: Equilibrium) -> dict[str, Any]:
+    entry = eq.to_dict()
+    entry["omega"] = eq.omega + 0.0  # -0.0 would print as "-0" in the tables
+    return entry
+
+
+def build_report(
+    runs: Sequence[tuple[paper.GainSet, SimulationResult]],
+    x0: ArrayLike,
+    t_final: float,
+    dt: float,
+) -> tuple[dict[str, Any], list[paper.Check]]:
+    """The report.json content for simulated gain sets, and every check of the paper made."""
+    checks = paper.equation_checks(paper.PARAMS)
+    rows = []
+    for gain_set, result in runs:
+        entry, claim_checks = gain_set_entry(gain_set, result, x0)
+        rows.append(entry)
+        checks.extend(claim_checks)
+    start = np.asarray(x0, dtype=np.float64)
+    report: dict[str, Any] = {
+        "params": paper.PARAMS.as_dict(),
+        "x0": [float(start[0]), float(start[1])],
+        "t_final": t_final,
+        "dt": dt,
+        "reference": {
+            "theta_d": "offset + amplitude cos(angular_frequency t + phase) [rad]",
+            **dict(
+                zip(
+                    ("amplitude", "angular_frequency", "phase", "offset"), paper.REFERENCE.as_array().tolist()
+                )
+            ),
+        },
+        "equilibria": [_equilibrium_entry(eq) for eq in equilibria(paper.PARAMS, paper.EQUILIBRIUM_KS)],
+        "gain_sets": rows,
+        "discrepancies": [c.discrepancy for c in checks if not c.agrees],
+        "checks": [
+            {"subject": c.subject, "paper": c.printed, "computed": c.computed, "agrees": c.agrees}
+            for c in checks
+        ],
+        "notes": [paper.x0_note(start), _duration_note(t_final, dt)],
+    }
+    return report, checks
+
+
+def _duration_note(t_final: float, dt: float) -> str:
+    return (
+        "The paper's text states neither the duration nor the solver of its simulations ('dedicated "
+        f"simulation software'); this reproduction runs t_final = {t_final:g} s with fixed-step RK4, "
+        f"dt = {dt:g} s, the controller evaluated at every stage (continuous control)."
+    )
+
+
+def reproduce(
+    out_dir: str | Path,
+    *,
+    x0: ArrayLike = paper.X0,
+    t_final: float = paper.T_FINAL,
+    dt: float = 1e-3,
+    formats: Sequence[str] = ("png", "svg"),
+    log: Log | None = _stderr,
+) -> dict[str, Any]:
+    """Simulate section IV's two gain sets, write the figures, ``report.md`` and ``report.json``.
+
+    Args:
+        out_dir: the folder to write into (created if missing).
+        x0: initial state [theta, dtheta] (the paper states none; rest by default).
+        t_final, dt: duration and RK4 step [s].
+        formats: the figure formats, "png" and/or "svg".
+        log: called with each progress line; default prints to stderr; None is silent.
+
+    Returns:
+        The report.json content, with ``files``: the written paths relative to ``out_dir``.
+
+    Raises:
+        ValueError: bad x0, t_final, dt or formats. SimulationDiverged: a run diverged.
+        OSError: ``out_dir`` cannot be created or written.
+    """
+    say = log or (lambda _line: None)
+    start = finite_array("x0", x0)
+    if start.shape != (2,):
+        raise ValueError(f"x0 must be [theta, dtheta], got shape {start.shape}")
+    # every argument is checked before the first progress line or file
+    t_final, dt = finite_scalar("t_final", t_final), finite_scalar("dt", dt)
+    time_grid(t_final, dt, None, 1, min(METRIC_AFTER, t_final))
+    for fmt in formats:
+        figures.figure_format(f"figure.{fmt}")
+    directory = Path(out_dir)
+
+    runs = []
+    for number, gain_set in enumerate(paper.GAIN_SETS, 1):
+        say(f"simulating set {number}: {gain_set.weights_label()} ...")
+        result = simulate(
+            gain_set.controller(paper.PARAMS),
+            paper.REFERENCE,
+            plant=paper.PARAMS,
+            x0=start,
+            t_final=t_final,
+            dt=dt,
+            metric_after=min(METRIC_AFTER, t_final),
+        )
+        runs.append((gain_set, result))
+    report, checks = build_report(runs, start, t_final, dt)
+
+    directory.mkdir(parents=True, exist_ok=True)
+    say(f"writing figures ({', '.join(formats)}) ...")
+    written = figures.write_figures([(g.label(), r) for g, r in runs], directory, paper.PARAMS, formats)
+    report["files"] = {
+        "figures": {name: [p.name for p in paths] for name, paths in written.items()},
+        "report_md": "report.md",
+        "report_json": "report.json",
+    }
+    say("writing report.md and report.json ...")
+    (directory / "report.md").write_text(render_markdown(report, checks), encoding="utf-8")
+    (directory / "report.json").write_text(
+        json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8"
+    )
+    say(f"figures: {', '.join(str(directory / p.name) for paths in written.values() for p in paths)}")
+    say(f"report: {directory / 'report.md'} and {directory / 'report.json'}")
+    return report
+
+
+# ----------------------------------------------------------------------------- report.md
+
+
+def _fmt(value: float, digits: int = 4) -> str:
+    """Fixed decimals for values of order one (eigenvalues, T, D), else significant digits."""
+    if value == 0:
+        return "0"
+    if 1e-2 <= abs(value) < 1e5:
+        return f"{value:.{digits}f}"
+    return f"{value:.{digits}g}"
+
+
+def _sig(value: float) -> str:
+    return "0" if value == 0 else f"{value:.4g}"
+
+
+def _eig_text(pair: Sequence[float]) -> str:
+    re, im = pair
+    if im == 0:
+        return _fmt(re)
+    return f"{_fmt(re)} {'+' if im > 0 else '-'} {_fmt(abs(im))}j"
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    def line(cells: Sequence[str]) -> str:
+        # a bare "|" inside a cell (|e|, |tau|) would end the cell
+        return "| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |"
+
+    lines = [line(header), "|" + "|".join("---" for _ in header) + "|", *(line(row) for row in rows)]
+    return lines + [""]
+
+
+def _pi_multiple(theta: float) -> str:
+    k = theta / math.pi
+    if abs(k - round(k)) < 1e-12:
+        k_int = round(k)
+        return "0" if k_int == 0 else f"{'-' if k_int < 0 else ''}{'' if abs(k_int) == 1 else abs(k_int)}π"
+    return _fmt(theta)
+
+
+def render_markdown(report: dict[str, Any], checks: Sequence[paper.Check]) -> str:
+    """report.md: the tables a person reads, from the report.json content and the checks."""
+    lines = [
+        "# Reproduction of section IV: LQ computed-torque control of an actuated pendulum with friction",
+        "",
+        "Generated by `pendulum reproduce`. Equation numbers are the paper's.",
+        "",
+        "## Parameters (section II.B and IV)",
+        "",
+    ]
+    params = report["params"]
+    lines += _table(
+        ("name", "value", "unit", "meaning"),
+        [(name, f"{params[name]:g}", unit, meaning) for name, unit, _, _, meaning in PARAMETERS],
+    )
+    ref = report["reference"]
+    lines += [
+        f"Reference (section IV): θd(t) = {ref['amplitude']:g} cos({ref['angular_frequency']:.6g} t) rad "
+        "(= cos(πt/2)/10).",
+        f"Simulation: x0 = ({report['x0'][0]:g} rad, {report['x0'][1]:g} rad/s), t_final = "
+        f"{report['t_final']:g} s, fixed-step RK4 with dt = {report['dt']:g} s.",
+        "",
+        "## Open-loop equilibria (eq. (8)-(11))",
+        "",
+    ]
+    lines += _table(
+        ("k", "θ [rad]", "dθ/dt [rad/s]", "trace T", "determinant D", "eigenvalues", "class"),
+        [
+            (
+                str(e["k"]),
+                _pi_multiple(e["theta"]),
+                f"{e['omega']:g}",
+                _fmt(e["trace"]),
+                _fmt(e["determinant"]),
+                ", ".join(_eig_text(p) for p in e["eigenvalues"]),
+                e["class"],
+            )
+            for e in report["equilibria"]
+        ],
+    )
+    sets = report["gain_sets"]
+    lines += ["## Gain sets (eq. (16)) and closed-loop error dynamics (eq. (19))", ""]
+    lines += _table(
+        (
+            "Q1",
+            "Q2",
+            "R",
+            "K (eq. (16))",
+            "K printed",
+            "printed K agrees",
+            "eigenvalues (eq. (19))",
+            "class",
+            "paper's class",
+        ),
+        [
+            (
+                f"{s['Q1']:g}",
+                f"{s['Q2']:g}",
+                f"{s['R']:g}",
+                f"[{s['K'][0]:.4f}, {s['K'][1]:.4f}]",
+                f"[{s['paper_K'][0]:g}, {s['paper_K'][1]:g}]",
+                ", ".join("yes" if a else "**no**" for a in s["K_agrees_with_paper"]),
+                ", ".join(_eig_text(p) for p in s["closed_loop_eigenvalues"]),
+                s["eigen_class"],
+                s["paper_eigen_class"],
+            )
+            for s in sets
+        ],
+    )
+    lines += ["## Tracking metrics (simulated)", ""]
+    after = sets[0]["metric_after"] if sets else METRIC_AFTER
+    lines += _table(
+        (
+            "gain set",
+            "rms e [rad]",
+            f"max |e|, t ≥ {after:g} s [rad]",
+            "overshoot [% of |e(0)|]",
+            "max |τ| [N·m]",
+            "θ(t_final) [rad]",
+            "e(t_final) [rad]",
+        ),
+        [
+            (
+                s["label"],
+                _sig(s["rms_error"]),
+                _sig(s["max_abs_error_after_5s"]),
+                _sig(s["overshoot"]),
+                _sig(s["max_abs_torque"]),
+                _sig(s["theta_final"]),
+                _sig(s["error_final"]),
+            )
+            for s in sets
+        ],
+    )
+    lines += [
+        "Overshoot: the largest excursion of e = θd − θ past zero, opposite in sign to e(0), in percent "
+        "of |e(0)|; 0 when e never crosses zero. rms e is over every step of the run.",
+        "",
+        "## The paper's printed values against its equations",
+        "",
+    ]
+    lines += _table(
+        ("statement", "paper", "computed", "agrees"),
+        [(c.subject, c.printed, c.computed, "yes" if c.agrees else "**no**") for c in checks],
+    )
+    lines += ["## Discrepancies", ""]
+    lines += [f"- {d}" for d in report["discrepancies"]] or ["- none"]
+    lines += ["", "## Notes", ""]
+    lines += [f"- {n}" for n in report["notes"]]
+    lines += ["", "## Figures", ""]
+    titles = {
+        "fig2_phase_portrait": "Fig. 2: phase portrait of the open loop",
+        "fig4_position_tracking": "Fig. 4: position tracking",
+        "fig5_velocity_tracking": "Fig. 5: velocity tracking",
+        "torque": "Applied torque (not in the paper)",
+        "tracking_error": "Tracking error (not in the paper)",
+    }
+    for name, files in report.get("files", {}).get("figures", {}).items():
+        png = next((f for f in files if f.endswith(".png")), files[0])
+        lines += [f"### {titles.get(name, name)}", "", f"![{titles.get(name, name)}]({png})", ""]
+    return "\n".join(lines).rstrip() + "\n"

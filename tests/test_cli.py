@@ -1,0 +1,328 @@
+"""The ``pendulum`` command: exit codes, output and one-line errors, in process and once as installed."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import shutil
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pendulum.cli import main
+
+Captured = pytest.CaptureFixture[str]
+
+
+def run(capsys: Captured, *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_user_error(capsys: Captured, argv: list[str], message: str) -> str:
+    """Exit 2 with exactly one stderr line 'pendulum: error: ...' containing ``message``."""
+    code, out, err = run(capsys, *argv)
+    assert code == 2
+    assert err.startswith("pendulum: error: ") and err.endswith("\n") and err.count("\n") == 1, err
+    assert message in err
+    assert "Traceback" not in err and out == ""
+    return err
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", data[16:24])
+
+
+# ----------------------------------------------------------------------------- help and usage
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        ([], ["reproduce", "simulate", "analyze", "phase-portrait"]),
+        (["reproduce"], ["--out DIR", "--x0 THETA DTHETA", "--t-final", "--dt"]),
+        (["simulate"], ["--ctrl-m", "--K K1 K2", "--Q1", "ANGULAR frequency [rad/s], not Hz", "--plot FILE"]),
+        (["analyze"], ["--k-min", "--k-max", "--Q1", "--json"]),
+        (["phase-portrait"], ["--out FILE", "--theta-range"]),
+    ],
+)
+def test_help(capsys: Captured, argv: list[str], expected: list[str]) -> None:
+    code, out, err = run(capsys, *argv, "--help")
+    assert code == 0 and err == ""
+    for text in expected:
+        assert text in out
+
+
+def test_no_command_is_a_usage_error(capsys: Captured) -> None:
+    code, out, err = run(capsys)
+    assert code == 2 and "required: COMMAND" in err and "Traceback" not in err
+
+
+def test_unknown_command(capsys: Captured) -> None:
+    code, _, err = run(capsys, "fly")
+    assert code == 2 and "invalid choice: 'fly'" in err
+
+
+# ----------------------------------------------------------------------------- simulate
+
+
+def test_simulate_default_prints_the_summary(capsys: Captured) -> None:
+    code, out, err = run(capsys, "simulate")
+    assert code == 0 and err == ""
+    assert out.count("\n") == 1
+    for text in (
+        "Q1=20, Q2=20, R=1: K = [4.4721, 5.3800]",
+        "-1.0275, -4.3525 (real distinct)",
+        "rms error 0.02636 rad",
+        "max |e| after 5 s 0.0007688 rad",
+        "max |tau| 0.01675 N*m",
+    ):
+        assert text in out
+
+
+def test_simulate_json_file(capsys: Captured, tmp_path: Path) -> None:
+    target = tmp_path / "run.json"
+    code, out, _ = run(capsys, "simulate", "--Q1", "5", "--Q2", "5", "--R", "10", "--json", str(target))
+    assert code == 0 and f"wrote {target}" in out and "K = [0.7071, 1.3836]" in out
+    data = json.loads(target.read_text(encoding="utf-8"))
+    assert data["K"] == pytest.approx([math.sqrt(0.5), math.sqrt(2 * math.sqrt(0.5) + 0.5)], rel=1e-14)
+    assert data["weights"] == {"Q1": 5, "Q2": 5, "R": 10}
+    assert data["eigen_class"] == "complex"
+    assert data["overshoot"] == pytest.approx(1.061, abs=5e-4)
+    assert len(data["t"]) == len(data["theta"]) == 10001 and data["t"][-1] == pytest.approx(10.0)
+
+
+def test_simulate_csv_to_stdout_has_no_summary(capsys: Captured) -> None:
+    code, out, err = run(capsys, "simulate", "--K", "2", "3", "--t-final", "1", "--dt", "0.01", "--csv", "-")
+    assert code == 0 and err == ""
+    rows = list(csv.reader(io.StringIO(out)))
+    assert rows[0] == ["t", "theta", "omega", "tau", "theta_d", "omega_d", "alpha_d", "error", "error_rate"]
+    assert len(rows) == 1 + 101
+    assert float(rows[-1][0]) == pytest.approx(1.0) and float(rows[1][4]) == pytest.approx(0.1)
+
+
+def test_simulate_json_to_stdout_with_a_custom_reference(capsys: Captured) -> None:
+    code, out, _ = run(
+        capsys,
+        "simulate",
+        "--t-final",
+        "2",
+        "--dt",
+        "0.01",
+        "--ref-amplitude",
+        "0.2",
+        "--ref-frequency",
+        "3",
+        "--ref-phase",
+        "0.5",
+        "--ref-offset",
+        "0.05",
+        "--json",
+        "-",
+    )
+    assert code == 0
+    data = json.loads(out)  # nothing but the JSON on stdout
+    t = data["t"][37]
+    assert data["theta_d"][37] == pytest.approx(0.05 + 0.2 * math.cos(3 * t + 0.5), rel=1e-12)
+    assert data["omega_d"][37] == pytest.approx(-0.6 * math.sin(3 * t + 0.5), rel=1e-12)
+    assert data["metric_after"] == 2.0  # min(5 s, t_final)
+
+
+def test_simulate_plant_mismatch_and_plot(capsys: Captured, tmp_path: Path) -> None:
+    plot = tmp_path / "run.png"
+    code, out, _ = run(
+        capsys, "simulate", "--ctrl-m", "0.11", "--control-period", "0.01", "--plot", str(plot)
+    )
+    assert code == 0 and f"wrote {plot}" in out
+    assert png_size(plot)[0] > 1000
+    # a 10 % heavier model over-compensates gravity: tracking is worse than with the exact model
+    code, exact, _ = run(capsys, "simulate", "--control-period", "0.01")
+    rms = [float(text.split("rms error ")[1].split()[0]) for text in (out, exact)]
+    assert rms[0] > rms[1]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--R", "0"], "pendulum: error: R must be > 0, got 0.0\n"),
+        (["--Q1", "-1"], "Q1 must be > 0, got -1.0"),
+        (["--K", "1", "-2"], "K1 and K2 must be > 0"),
+        (["--m", "0"], "plant: m must be > 0, got 0.0"),
+        (["--ctrl-b", "-1"], "controller model: b must be >= 0, got -1.0"),
+        (["--dt", "nan"], "dt must be finite"),
+        (["--dt", "0.003"], "t_final must be a whole multiple of dt"),
+        (["--ref-amplitude", "inf"], "amplitude must be finite"),
+        (["--x0", "0", "inf"], "x0 must be finite"),
+        (["--plot", "run.jpg"], "unknown figure extension '.jpg'"),
+        (["--csv", "/nonexistent-dir/run.csv"], "cannot write '/nonexistent-dir/run.csv': No such file"),
+        (["--ctrl-b", "100"], "simulation diverged at t ="),
+        (["--metric-after", "11"], "metric_after must be in [0, t_final]"),
+    ],
+)
+def test_simulate_bad_input(capsys: Captured, argv: list[str], message: str) -> None:
+    err = assert_user_error(capsys, ["simulate", *argv], message.removeprefix("pendulum: error: ").strip())
+    if message.startswith("pendulum: error: "):
+        assert err == message
+
+
+def test_simulate_bad_plot_extension_is_refused_before_writing(capsys: Captured, tmp_path: Path) -> None:
+    csv_path = tmp_path / "run.csv"
+    assert_user_error(capsys, ["simulate", "--csv", str(csv_path), "--plot", "run.pdf"], "'.pdf'")
+    assert not csv_path.exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--K", "1", "2", "--Q1", "3"], "argument --K: not allowed with --Q1/--Q2/--R"),
+        (["--csv", "-", "--json", "-"], "argument --json: only one of --csv and --json can be '-'"),
+        (["--m", "abc"], "argument --m: invalid float value: 'abc'"),
+        (["--x0", "1"], "argument --x0: expected 2 arguments"),
+    ],
+)
+def test_simulate_usage_errors(capsys: Captured, argv: list[str], message: str) -> None:
+    code, out, err = run(capsys, "simulate", *argv)
+    assert code == 2 and out == "" and "Traceback" not in err
+    assert f"pendulum simulate: error: {message}" in err
+
+
+# ----------------------------------------------------------------------------- analyze
+
+
+def test_analyze_text(capsys: Captured) -> None:
+    code, out, err = run(capsys, "analyze")
+    assert code == 0 and err == ""
+    lines = out.splitlines()
+    assert lines[0] == "m = 0.1, L = 0.15, g = 9.81, b = 0.005"
+    assert len(lines) == 2 + 4
+    assert lines[3].split()[0] == "0"
+    assert lines[3].endswith("-1.1111 + 8.0103j, -1.1111 - 8.0103j -> stable spiral")
+    assert lines[2].endswith("7.0519, -9.2741 -> saddle")
+
+
+def test_analyze_json_with_closed_loop(capsys: Captured) -> None:
+    code, out, _ = run(
+        capsys, "analyze", "--k-min", "0", "--k-max", "1", "--Q1", "20", "--Q2", "20", "--R", "1", "--json"
+    )
+    assert code == 0
+    data = json.loads(out)
+    assert [e["class"] for e in data["equilibria"]] == ["stable spiral", "saddle"]
+    assert data["closed_loop"]["K"] == pytest.approx([math.sqrt(20), math.sqrt(2 * math.sqrt(20) + 20)])
+    assert data["closed_loop"]["eigen_class"] == "real distinct"
+
+
+def test_analyze_single_equilibrium_and_other_params(capsys: Captured, tmp_path: Path) -> None:
+    target = tmp_path / "eq.json"
+    code, out, _ = run(capsys, "analyze", "--k-min", "0", "--k-max", "0", "--b", "0", "--json", str(target))
+    assert code == 0 and "center" in out
+    (eq,) = json.loads(target.read_text(encoding="utf-8"))["equilibria"]
+    assert eq["class"] == "center"
+    assert [abs(v) for v in eq["eigenvalues"][0]] == pytest.approx([0, math.sqrt(9.81 / 0.15)], abs=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--k-min", "3", "--k-max", "1"], "--k-max must be >= --k-min"),
+        (["--m", "0"], "params: m must be > 0, got 0.0"),
+        (["--R", "0"], "R must be > 0, got 0.0"),
+        (["--k-min", "0", "--k-max", "100000"], "at most 10000 equilibria"),
+    ],
+)
+def test_analyze_bad_input(capsys: Captured, argv: list[str], message: str) -> None:
+    assert_user_error(capsys, ["analyze", *argv], message)
+
+
+def test_analyze_usage_error(capsys: Captured) -> None:
+    code, _, err = run(capsys, "analyze", "--k-min", "0.5")
+    assert code == 2 and "argument --k-min: invalid int value: '0.5'" in err
+
+
+# ----------------------------------------------------------------------------- phase-portrait
+
+
+@pytest.mark.parametrize("suffix", [".png", ".svg"])
+def test_phase_portrait(capsys: Captured, tmp_path: Path, suffix: str) -> None:
+    target = tmp_path / f"fig2{suffix}"
+    code, out, _ = run(capsys, "phase-portrait", "--out", str(target), "--theta-range", "-4", "4")
+    assert code == 0 and out == f"wrote {target}\n"
+    if suffix == ".png":
+        assert png_size(target) == (1125, 720)  # 7.5 x 4.8 in at 150 dpi
+    else:
+        assert "<svg" in target.read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--out", "fig.pdf"], "unknown figure extension '.pdf'"),
+        (["--out", "fig"], "unknown figure extension '(none)'"),
+        (["--out", "fig.png", "--theta-range", "1", "1"], "theta_range must be finite with low < high"),
+        (["--out", "fig.png", "--L", "-1"], "params: L must be > 0, got -1.0"),
+        (["--out", "/nonexistent-dir/fig.png"], "cannot write '/nonexistent-dir/fig.png'"),
+    ],
+)
+def test_phase_portrait_bad_input(capsys: Captured, argv: list[str], message: str) -> None:
+    assert_user_error(capsys, ["phase-portrait", *argv], message)
+
+
+def test_phase_portrait_needs_out(capsys: Captured) -> None:
+    code, _, err = run(capsys, "phase-portrait")
+    assert code == 2 and "the following arguments are required: --out" in err
+
+
+# ----------------------------------------------------------------------------- reproduce
+
+
+def test_reproduce(capsys: Captured, tmp_path: Path) -> None:
+    out_dir = tmp_path / "out"
+    code, out, err = run(capsys, "reproduce", "--out", str(out_dir), "--t-final", "6", "--formats", "png")
+    assert code == 0 and out == ""
+    assert "simulating set 1" in err and f"report: {out_dir / 'report.md'}" in err
+    report = json.loads((out_dir / "report.json").read_text(encoding="utf-8"))
+    assert report["t_final"] == 6
+    assert sorted(p.suffix for p in out_dir.iterdir()) == [".json", ".md"] + [".png"] * 5
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--dt", "0"], "dt must be > 0, got 0"),
+        (["--x0", "nan", "0"], "x0 must be finite"),
+    ],
+)
+def test_reproduce_bad_input(capsys: Captured, tmp_path: Path, argv: list[str], message: str) -> None:
+    assert_user_error(capsys, ["reproduce", "--out", str(tmp_path / "out"), *argv], message)
+
+
+def test_reproduce_unwritable_out(capsys: Captured, tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder", encoding="utf-8")
+    code, _, err = run(capsys, "reproduce", "--out", str(blocker / "out"))
+    assert code == 2 and "Traceback" not in err
+    assert err.splitlines()[-1].startswith(f"pendulum: error: cannot write '{blocker}")
+
+
+# ----------------------------------------------------------------------------- the installed script
+
+
+def test_installed_console_script() -> None:
+    script = Path(sys.executable).with_name("pendulum")
+    if not script.exists():
+        found = shutil.which("pendulum")
+        if found is None:
+            pytest.skip("the pendulum console script is not installed")
+        script = Path(found)
+    shown = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=60)
+    assert shown.returncode == 0 and "reproduce" in shown.stdout
+    bad = subprocess.run([str(script), "simulate", "--R", "0"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stdout == ""
+    assert bad.stderr == "pendulum: error: R must be > 0, got 0.0\n"
