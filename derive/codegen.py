@@ -44,6 +44,7 @@ class Function:
     equations: str  # where the paper has it, e.g. "eq. (12), (17)" or "section IV"
     inputs: tuple[Argument, ...]
     outputs: tuple[Argument, ...]
+    lanes: bool = False  # C also gets <name>_lanes: the same code over many points at once
 
 
 @dataclass(frozen=True)
@@ -170,5 +171,6 @@ def hoisted(function: Function, invariant: tuple[str, ...]) -> tuple[Function, F
         function.equations,
         (*free_args, consts_in),
         outputs,
+        lanes=True,
     )
     return prepare, prepared

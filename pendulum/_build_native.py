@@ -3,11 +3,20 @@
 Run by ``pip install`` through ``cffi_modules`` in setup.py; never imported at run time. Both C
 files are included into one translation unit so the compiler can inline the generated model
 into the integrator loop.
+
+Where the toolchain has glibc's vector math (libmvec), the extension is built for this machine's
+instruction set with SIMD sin/cos, and the driver's lanes of trajectories run in vector
+registers. Elsewhere, or with PENDULUM_NO_VECTOR_MATH=1, the same code is built scalar.
 """
 
 from __future__ import annotations
 
+import os
 import re
+import shlex
+import subprocess
+import sysconfig
+import tempfile
 from pathlib import Path
 
 from cffi import FFI
@@ -16,6 +25,43 @@ ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated" / "pendulum"
 CSRC = ROOT / "pendulum" / "_csrc"
 
+# -fno-semantic-interposition: in a shared object, exported functions are otherwise assumed
+# replaceable at load time, which stops the generated model from inlining into the loop.
+BASE_FLAGS = ["-O3", "-std=c99", "-fno-semantic-interposition"]
+VECTOR_FLAGS = ["-fopenmp-simd", "-fno-builtin-cos", "-march=native"]
+
+_PROBE = r"""
+#include <math.h>
+#include <stdio.h>
+#define PENDULUM_VECTOR_MATH
+#include "vector_math.h"
+int main(void) {
+    double x[8], y[8];
+    int i;
+    for (i = 0; i < 8; ++i) x[i] = 0.25 * i;
+    for (i = 0; i < 8; ++i) y[i] = sin(x[i]) + cos(x[i]);
+    printf("%.17g\n", y[7]);
+    return 0;
+}
+"""
+
+
+def _vector_math_available() -> bool:
+    """Whether this compiler builds and runs SIMD sin/cos from libmvec for this machine."""
+    if os.environ.get("PENDULUM_NO_VECTOR_MATH"):
+        return False
+    compiler = shlex.split(sysconfig.get_config_var("CC") or "cc")
+    with tempfile.TemporaryDirectory() as tmp:
+        source, exe = Path(tmp) / "probe.c", Path(tmp) / "probe"
+        source.write_text(_PROBE)
+        command = [*compiler, *BASE_FLAGS, *VECTOR_FLAGS, f"-I{CSRC}", str(source), "-o", str(exe)]
+        try:
+            subprocess.run([*command, "-lmvec", "-lm"], check=True, capture_output=True, timeout=60)
+            out = subprocess.run([str(exe)], check=True, capture_output=True, text=True, timeout=10).stdout
+        except (OSError, subprocess.SubprocessError):
+            return False
+    return abs(float(out) - 0.8057398912244449) < 1e-14  # sin(1.75) + cos(1.75)
+
 
 def _declarations(header: Path) -> str:
     """The header without preprocessor lines, which cffi's cdef does not take."""
@@ -23,16 +69,18 @@ def _declarations(header: Path) -> str:
     return "\n".join(line for line in text.splitlines() if not re.match(r"\s*#", line))
 
 
+VECTOR_MATH = _vector_math_available()
+print(f"pendulum._native: vector math {'on (libmvec)' if VECTOR_MATH else 'off (scalar build)'}")
+
 ffibuilder = FFI()
 ffibuilder.cdef(_declarations(GENERATED / "model.h") + "\n" + _declarations(CSRC / "simulate.h"))
 ffibuilder.set_source(
     "pendulum._native",
-    '#include "model.c"\n#include "simulate.c"\n',
+    '#include "vector_math.h"\n#include "model.c"\n#include "simulate.c"\n',
     include_dirs=[str(GENERATED), str(CSRC)],
-    # -fno-semantic-interposition: let the compiler inline the generated model into the RK4 loop
-    # (in a shared object, exported functions are otherwise assumed replaceable at load time).
-    extra_compile_args=["-O3", "-std=c99", "-fno-semantic-interposition"],
-    libraries=["m"],
+    define_macros=[("PENDULUM_VECTOR_MATH", "1")] if VECTOR_MATH else [],
+    extra_compile_args=BASE_FLAGS + (VECTOR_FLAGS if VECTOR_MATH else []),
+    libraries=["mvec", "m"] if VECTOR_MATH else ["m"],
 )
 
 if __name__ == "__main__":

@@ -271,6 +271,30 @@ void pendulum_closed_loop_prepared(const double *x, const double *x_ref, const d
     u[0] = t1;
 }
 
+void pendulum_closed_loop_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict xdot, double *restrict u) {
+    int lane;
+    for (lane = 0; lane < lanes; ++lane) {
+        const double theta = x[lane];
+        const double dtheta = x[1*lanes + lane];
+        const double theta_d = x_ref[lane];
+        const double dtheta_d = x_ref[1*lanes + lane];
+        const double ddtheta_d = a_ref[lane];
+        const double c0 = consts[lane];
+        const double c1 = consts[1*lanes + lane];
+        const double c2 = consts[2*lanes + lane];
+        const double c3 = consts[3*lanes + lane];
+        const double c4 = consts[4*lanes + lane];
+        const double c5 = consts[5*lanes + lane];
+        const double c6 = consts[6*lanes + lane];
+        const double c7 = consts[7*lanes + lane];
+        const double t0 = sin(theta);
+        const double t1 = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*t0;
+        xdot[lane] = dtheta;
+        xdot[1*lanes + lane] = c5*t1 + c6*t0 + c7*dtheta;
+        u[lane] = t1;
+    }
+}
+
 /* eq. (12), (17): the constants of tracking_control: the parts that depend on K, p only */
 void pendulum_tracking_control_prepare(const double *K, const double *p, double *consts) {
     const double K1 = K[0];
@@ -301,6 +325,23 @@ void pendulum_tracking_control_prepared(const double *x, const double *x_ref, co
     u[0] = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*sin(theta);
 }
 
+void pendulum_tracking_control_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict u) {
+    int lane;
+    for (lane = 0; lane < lanes; ++lane) {
+        const double theta = x[lane];
+        const double dtheta = x[1*lanes + lane];
+        const double theta_d = x_ref[lane];
+        const double dtheta_d = x_ref[1*lanes + lane];
+        const double ddtheta_d = a_ref[lane];
+        const double c0 = consts[lane];
+        const double c1 = consts[1*lanes + lane];
+        const double c2 = consts[2*lanes + lane];
+        const double c3 = consts[3*lanes + lane];
+        const double c4 = consts[4*lanes + lane];
+        u[lane] = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*sin(theta);
+    }
+}
+
 /* eq. (6)-(7): the constants of xdot: the parts that depend on p only */
 void pendulum_xdot_prepare(const double *p, double *consts) {
     const double m = p[0];
@@ -323,6 +364,20 @@ void pendulum_xdot_prepared(const double *x, const double *u, const double *cons
     const double c2 = consts[2];
     xdot[0] = dtheta;
     xdot[1] = c0*tau + c1*sin(theta) + c2*dtheta;
+}
+
+void pendulum_xdot_prepared_lanes(int lanes, const double *restrict x, const double *restrict u, const double *restrict consts, double *restrict xdot) {
+    int lane;
+    for (lane = 0; lane < lanes; ++lane) {
+        const double theta = x[lane];
+        const double dtheta = x[1*lanes + lane];
+        const double tau = u[lane];
+        const double c0 = consts[lane];
+        const double c1 = consts[1*lanes + lane];
+        const double c2 = consts[2*lanes + lane];
+        xdot[lane] = dtheta;
+        xdot[1*lanes + lane] = c0*tau + c1*sin(theta) + c2*dtheta;
+    }
 }
 
 /* section IV: the constants of reference_sinusoid: the parts that depend on ref only */
@@ -353,4 +408,22 @@ void pendulum_reference_sinusoid_prepared(const double *time, const double *cons
     x_ref[0] = c2*t1 + c3;
     x_ref[1] = c4*sin(t0);
     a_ref[0] = c5*t1;
+}
+
+void pendulum_reference_sinusoid_prepared_lanes(int lanes, const double *restrict time, const double *restrict consts, double *restrict x_ref, double *restrict a_ref) {
+    int lane;
+    for (lane = 0; lane < lanes; ++lane) {
+        const double t = time[lane];
+        const double c0 = consts[lane];
+        const double c1 = consts[1*lanes + lane];
+        const double c2 = consts[2*lanes + lane];
+        const double c3 = consts[3*lanes + lane];
+        const double c4 = consts[4*lanes + lane];
+        const double c5 = consts[5*lanes + lane];
+        const double t0 = c0*t + c1;
+        const double t1 = cos(t0);
+        x_ref[lane] = c2*t1 + c3;
+        x_ref[1*lanes + lane] = c4*sin(t0);
+        a_ref[lane] = c5*t1;
+    }
 }

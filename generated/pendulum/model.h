@@ -348,6 +348,8 @@ enum { PENDULUM_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 8 };
  * 17 operations after common-subexpression elimination.
  */
 void pendulum_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
+/* pendulum_closed_loop_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
+void pendulum_closed_loop_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict xdot, double *restrict u);
 
 /* pendulum_tracking_control_prepare: the constants of tracking_control: the parts that depend on K, p only, eq. (12), (17).
  * in  K[2]: feedback gains [K1, K2]
@@ -389,6 +391,8 @@ enum { PENDULUM_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 5 };
  * 12 operations after common-subexpression elimination.
  */
 void pendulum_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
+/* pendulum_tracking_control_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
+void pendulum_tracking_control_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict u);
 
 /* pendulum_xdot_prepare: the constants of xdot: the parts that depend on p only, eq. (6)-(7).
  * in  p[4]: model parameters
@@ -421,6 +425,8 @@ enum { PENDULUM_XDOT_PREPARE_CONSTS_SIZE = 3 };
  * 6 operations after common-subexpression elimination.
  */
 void pendulum_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot);
+/* pendulum_xdot_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
+void pendulum_xdot_prepared_lanes(int lanes, const double *restrict x, const double *restrict u, const double *restrict consts, double *restrict xdot);
 
 /* pendulum_reference_sinusoid_prepare: the constants of reference_sinusoid: the parts that depend on ref only, section IV.
  * in  ref[4]: sinusoid: offset + amplitude cos(angular_frequency t + phase)
@@ -458,5 +464,7 @@ enum { PENDULUM_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 6 };
  * 8 operations after common-subexpression elimination.
  */
 void pendulum_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref);
+/* pendulum_reference_sinusoid_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
+void pendulum_reference_sinusoid_prepared_lanes(int lanes, const double *restrict time, const double *restrict consts, double *restrict x_ref, double *restrict a_ref);
 
 #endif /* PENDULUM_MODEL_H */

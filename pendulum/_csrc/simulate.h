@@ -1,13 +1,18 @@
 /* Closed-loop RK4 driver over the generated model (hand-written, not derived).
  *
- * It calls the generated functions of model.h only, in their _prepare/_prepared form (constants
- * once per trajectory, the rest per stage): closed_loop for the continuous loop, tracking_control
- * and xdot for the sampled-data loop, reference_sinusoid for analytic references. No allocation,
- * no globals.
+ * It calls the generated functions of model.h only, in their _prepare / _prepared_lanes form:
+ * constants once per trajectory, then every RK4 stage for SIM_LANES trajectories at once
+ * (closed_loop for the continuous loop, tracking_control and xdot for the sampled-data loop,
+ * reference_sinusoid for analytic references). No allocation, no globals.
+ *
+ * Every trajectory runs in a block of SIM_LANES lanes (a short block is padded by repeating its
+ * last trajectory), and lanes never interact, so a trajectory's result does not depend on which
+ * block or thread computed it.
  */
 #ifndef PENDULUM_SIMULATE_H
 #define PENDULUM_SIMULATE_H
 
+enum { SIM_LANES = 8 };
 /* Columns of one recorded sample and of one trajectory summary. */
 enum { SIM_RECORD_SIZE = 6 };  /* theta, dtheta, tau, theta_d, dtheta_d, ddtheta_d */
 enum { SIM_SUMMARY_SIZE = 7 }; /* theta_f, dtheta_f, rms_error, max_abs_error_after,
