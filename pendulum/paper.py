@@ -101,8 +101,9 @@ def gain_checks(gain_set: GainSet) -> list[Check]:
             if agrees
             else (
                 f"Section IV prints {name} = {printed:g} for {gain_set.weights_label()}, but eq. (16) "
-                f"{_GAIN_FORMULA[index]} gives {name} = {computed:.4f} (they differ by {difference:.4f}, more "
-                f"than the {PRINTED_PRECISION:g} of 2 printed decimals); the reproduction uses {computed:.4f}."
+                f"{_GAIN_FORMULA[index]} gives {name} = {computed:.4f} (they differ by {difference:.4f}, "
+                f"more than the {PRINTED_PRECISION:g} of 2 printed decimals); the reproduction uses "
+                f"{computed:.4f}."
             )
         )
         checks.append(
