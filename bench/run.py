@@ -30,7 +30,6 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import baselines as bl  # noqa: E402
-
 import pendulum  # noqa: E402
 
 K_SET1 = pendulum.lq_gains(20.0, 20.0, 1.0)

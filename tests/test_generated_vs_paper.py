@@ -7,8 +7,12 @@ Tolerance: relative error <= 1e-12, relative to the magnitude of the formula's l
 from __future__ import annotations
 
 import numpy as np
-import paper_formulas as paper
 import pytest
+
+import paper_formulas as paper
+import pendulum
+from pendulum._generated.metadata import SIGNATURES
+from pendulum.backends import evaluate
 
 RTOL = 1e-12
 
@@ -197,10 +201,6 @@ def test_backends_agree_on_every_generated_function():
     Inputs are moderate (no catastrophic cancellation), so 1e-12 of each output's largest
     magnitude bounds the rounding differences of the two evaluation orders.
     """
-    from pendulum._generated.metadata import SIGNATURES
-
-    import pendulum
-    from pendulum.backends import evaluate
 
     c, ca = pendulum.model("c").backend, pendulum.model("casadi").backend
     rng = np.random.default_rng(11)
@@ -239,9 +239,6 @@ def test_backends_agree_on_every_generated_function():
 )
 def test_prepared_form_equals_the_function(name, fixed):
     """``<f>_prepared(free, <f>_prepare(fixed))`` is ``<f>(free, fixed)``, to rounding."""
-    import pendulum
-    from pendulum._generated.metadata import SIGNATURES
-    from pendulum.backends import evaluate
 
     c = pendulum.model("c").backend
     rng = np.random.default_rng(len(name))

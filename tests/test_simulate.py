@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import paper_formulas as paper
 import pytest
 from scipy.integrate import solve_ivp
 
+import paper_formulas as paper
 import pendulum
 from pendulum import Controller, PendulumParams
 
