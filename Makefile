@@ -6,7 +6,8 @@ PY := $(VENV)/bin/python
 DEPS_STAMP := $(VENV)/.deps-stamp
 INSTALL_STAMP := $(VENV)/.install-stamp
 NATIVE_SOURCES := generated/pendulum/model.c generated/pendulum/model.h \
-	pendulum/_csrc/simulate.c pendulum/_csrc/simulate.h pendulum/_build_native.py setup.py pyproject.toml
+	pendulum/_csrc/simulate.c pendulum/_csrc/simulate.h pendulum/_csrc/vector_math.h \
+	pendulum/_build_native.py setup.py pyproject.toml
 
 .PHONY: derive check-derive test run bench lint clean
 

@@ -48,16 +48,16 @@ class CasadiPrinter(PythonCodePrinter):
             return "ca." + fqn.removeprefix("math.")
         raise ValueError(f"no CasADi equivalent for {fqn}")
 
-    def _print_Max(self, expr: sp.Max) -> str:
+    def _fold(self, function: str, expr: sp.Basic) -> str:
+        """``f(f(a, b), c)``: CasADi's fmax and fmin take two arguments."""
         args = [self._print(a) for a in expr.args]
         text = args[0]
         for arg in args[1:]:
-            text = f"ca.fmax({text}, {arg})"
+            text = f"{function}({text}, {arg})"
         return text
 
+    def _print_Max(self, expr: sp.Max) -> str:
+        return self._fold("ca.fmax", expr)
+
     def _print_Min(self, expr: sp.Min) -> str:
-        args = [self._print(a) for a in expr.args]
-        text = args[0]
-        for arg in args[1:]:
-            text = f"ca.fmin({text}, {arg})"
-        return text
+        return self._fold("ca.fmin", expr)
