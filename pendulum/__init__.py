@@ -10,6 +10,7 @@ from pendulum.analysis import (
     classify,
     closed_loop_eigenvalues,
     eigen_class,
+    eigenvalues_text,
     equilibria,
     phase_portrait,
 )
@@ -36,6 +37,7 @@ __all__ = [
     "classify",
     "closed_loop_eigenvalues",
     "eigen_class",
+    "eigenvalues_text",
     "equilibria",
     "lq_gains",
     "model",

@@ -87,6 +87,18 @@ def eigen_class(eigenvalues: ArrayLike, rtol: float = 1e-12) -> str:
     return "real repeated" if abs(lam[0] - lam[1]) <= rtol * scale else "real distinct"
 
 
+def eigenvalues_text(values: ArrayLike) -> str:
+    """ "-1.1111 + 8.0103j, -1.1111 - 8.0103j": complex numbers, or rows [re, im], for people."""
+    lam = np.asarray(values)
+    if lam.dtype.kind != "c":
+        lam = lam[..., 0] + 1j * lam[..., 1]
+    parts = []
+    for value in np.ravel(lam):
+        re, im = value.real + 0.0, value.imag + 0.0  # + 0.0 prints -0.0 as 0.0
+        parts.append(f"{re:.4f}" if im == 0 else f"{re:.4f} {'+' if im > 0 else '-'} {abs(im):.4f}j")
+    return ", ".join(parts)
+
+
 def closed_loop_eigenvalues(K: ArrayLike) -> NDArray[np.complex128]:
     """-K2/2 ± sqrt(K2^2/4 - K1) (eq. (19))."""
     return model().error_eigenvalues(gains_array(K))

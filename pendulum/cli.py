@@ -16,7 +16,7 @@ from typing import Any, TextIO
 
 from pendulum import figures, paper
 from pendulum._generated.metadata import PARAMETERS
-from pendulum.analysis import eigen_class, equilibria
+from pendulum.analysis import eigen_class, eigenvalues_text, equilibria
 from pendulum.control import Controller
 from pendulum.params import PendulumParams
 from pendulum.reference import Sinusoid
@@ -98,17 +98,6 @@ def _weights(controller: Controller) -> dict[str, float] | None:
     return None if controller.weights is None else dict(zip(("Q1", "Q2", "R"), controller.weights))
 
 
-def _eig_text(values: Sequence[complex]) -> str:
-    parts = []
-    for raw in values:
-        value = complex(raw.real + 0.0, raw.imag + 0.0)
-        if value.imag == 0:
-            parts.append(f"{value.real:.4f}")
-        else:
-            parts.append(f"{value.real:.4f} {'+' if value.imag > 0 else '-'} {abs(value.imag):.4f}j")
-    return ", ".join(parts)
-
-
 # ----------------------------------------------------------------------------- reproduce
 
 
@@ -135,7 +124,7 @@ def _simulation_json(result: SimulationResult, controller: Controller) -> dict[s
 def _summary(result: SimulationResult, controller: Controller) -> str:
     eigenvalues = controller.error_eigenvalues()
     return (
-        f"{controller.describe()}; closed-loop eigenvalues (eq. (19)) {_eig_text(list(eigenvalues))} "
+        f"{controller.describe()}; closed-loop eigenvalues (eq. (19)) {eigenvalues_text(eigenvalues)} "
         f"({eigen_class(eigenvalues)}). Over t = 0 .. {result.t[-1]:g} s: "
         f"rms error {result.rms_error:.4g} rad, "
         f"max |e| after {result.metric_after:g} s {result.max_abs_error_after:.4g} rad, "
@@ -235,13 +224,13 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         # + 0.0 turns the -0.0 of b = 0 into 0.0
         print(
             f"{e.k:>4}  {e.theta:>12.6f}  {e.trace + 0.0:>10.4f}  {e.determinant:>10.4f}  "
-            f"{_eig_text(list(e.eigenvalues))} -> {e.kind}"
+            f"{eigenvalues_text(e.eigenvalues)} -> {e.kind}"
         )
     if controller is not None:
         closed = data["closed_loop"]
         print(
             f"closed loop: {controller.describe()}; eigenvalues (eq. (19)) "
-            f"{_eig_text(list(controller.error_eigenvalues()))} ({closed['eigen_class']})"
+            f"{eigenvalues_text(controller.error_eigenvalues())} ({closed['eigen_class']})"
         )
     return 0
 

@@ -13,7 +13,7 @@ from typing import Final
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum.analysis import eigen_class
+from pendulum.analysis import eigen_class, eigenvalues_text
 from pendulum.control import Controller, lq_gains
 from pendulum.model import model
 from pendulum.params import PendulumParams
@@ -186,7 +186,7 @@ def claim_checks(
     lam = np.asarray(eigenvalues, dtype=np.complex128)
     kind = eigen_class(lam)
     negative = bool(np.all(lam.real < 0))
-    shown = ", ".join(_complex_text(e) for e in lam)
+    shown = eigenvalues_text(lam)
     name = gain_set.weights_label()
     printed_kind = f"{gain_set.printed_eigen_class}, negative real parts"
     kind_agrees = kind == gain_set.printed_eigen_class and negative
@@ -237,10 +237,3 @@ def x0_note(x0: ArrayLike = X0) -> str:
         f"x0 = (theta, dtheta) = ({start[0]:g} rad, {start[1]:g} rad/s), so e(0) = theta_d(0) - theta(0) = "
         f"{e0:g} rad. The overshoot depends on this choice."
     )
-
-
-def _complex_text(value: complex) -> str:
-    if value.imag == 0:
-        return f"{value.real:.4f}"
-    sign = "+" if value.imag > 0 else "-"
-    return f"{value.real:.4f} {sign} {abs(value.imag):.4f}j"

@@ -26,7 +26,7 @@ from pendulum import figures, paper
 from pendulum._checks import finite_array, finite_scalar
 from pendulum._engine import time_grid
 from pendulum._generated.metadata import PARAMETERS
-from pendulum.analysis import Equilibrium, eigen_class, equilibria
+from pendulum.analysis import Equilibrium, eigen_class, eigenvalues_text, equilibria
 from pendulum.simulate import SimulationResult, simulate
 
 METRIC_AFTER = 5.0  # s; section IV's "steady-state" error is read from here on
@@ -213,13 +213,6 @@ def _sig(value: float) -> str:
     return "0" if value == 0 else f"{value:.4g}"
 
 
-def _eig_text(pair: Sequence[float]) -> str:
-    re, im = pair
-    if im == 0:
-        return _fmt(re)
-    return f"{_fmt(re)} {'+' if im > 0 else '-'} {_fmt(abs(im))}j"
-
-
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     def line(cells: Sequence[str]) -> str:
         # a bare "|" inside a cell (|e|, |tau|) would end the cell
@@ -271,7 +264,7 @@ def render_markdown(report: dict[str, Any], checks: Sequence[paper.Check]) -> st
                 f"{e['omega']:g}",
                 _fmt(e["trace"]),
                 _fmt(e["determinant"]),
-                ", ".join(_eig_text(p) for p in e["eigenvalues"]),
+                eigenvalues_text(e["eigenvalues"]),
                 e["class"],
             )
             for e in report["equilibria"]
@@ -299,7 +292,7 @@ def render_markdown(report: dict[str, Any], checks: Sequence[paper.Check]) -> st
                 f"[{s['K'][0]:.4f}, {s['K'][1]:.4f}]",
                 f"[{s['paper_K'][0]:g}, {s['paper_K'][1]:g}]",
                 ", ".join("yes" if a else "**no**" for a in s["K_agrees_with_paper"]),
-                ", ".join(_eig_text(p) for p in s["closed_loop_eigenvalues"]),
+                eigenvalues_text(s["closed_loop_eigenvalues"]),
                 s["eigen_class"],
                 s["paper_eigen_class"],
             )

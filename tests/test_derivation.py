@@ -191,3 +191,8 @@ def test_claims_cover_the_papers_equations():
 def test_a_single_equilibrium_is_a_list_of_one():
     (rest,) = pendulum.equilibria(ks=[0])
     assert rest.kind == "stable spiral" and rest.theta == 0.0
+
+
+def test_eigenvalues_text_takes_complex_numbers_or_rows():
+    assert pendulum.eigenvalues_text([-1 + 2j, -1 - 2j]) == "-1.0000 + 2.0000j, -1.0000 - 2.0000j"
+    assert pendulum.eigenvalues_text([[7.05189, 0.0], [-9.27411, -0.0]]) == "7.0519, -9.2741"
