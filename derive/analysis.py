@@ -20,7 +20,7 @@ class DerivationError(RuntimeError):
 
 @dataclass(frozen=True)
 class EquilibriumFamily:
-    """Equilibria ``x(k) = offset + k * step`` for integer ``k`` (one coordinate, velocity zero)."""
+    """Equilibria ``state`` as a function of the integer ``index`` k (for the pendulum (k pi, 0))."""
 
     index: sp.Symbol  # k, integer
     state: sp.Matrix  # x(k)

@@ -79,8 +79,9 @@ def lower(function: Function) -> Lowered:
     """Eliminate common subexpressions across all outputs of ``function``, deterministically."""
     arg_names = [a.name for a in (*function.inputs, *function.outputs)]
     symbol_names = {str(slot.value) for a in function.inputs for slot in a.slots}
-    if clash := (set(arg_names) & symbol_names) or len(set(arg_names)) != len(arg_names):
-        raise NameClash(f"{function.name}: argument names {sorted(clash or arg_names)} clash")
+    clash = (set(arg_names) & symbol_names) | {n for n in arg_names if arg_names.count(n) > 1}
+    if clash:
+        raise NameClash(f"{function.name}: argument names {sorted(clash)} clash with symbols or each other")
     exprs = [slot.value for out in function.outputs for slot in out.slots]
     temporaries, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), order="canonical")
     results, it = [], iter(reduced)

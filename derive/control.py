@@ -121,8 +121,18 @@ def lq_design(ct: ComputedTorque, state_weights: tuple[sp.Symbol, ...], input_we
     """LQ gains of the Brunovsky form (eq. (16)): ``K = R^-1 B^T P``."""
     Q, R = sp.diag(*state_weights), sp.Matrix([[input_weight]])
     P = riccati(ct.A, ct.B, Q, R)
-    gains = (R.inv() * ct.B.T * P).applyfunc(sp.simplify)
+    gains = (R.inv() * ct.B.T * P).applyfunc(_root_of_square)
     return LQDesign(state_weights, input_weight, P, gains)
+
+
+def _root_of_square(gain: sp.Expr) -> sp.Expr:
+    """A positive gain as sqrt(expand(gain^2)): the Riccati solution gives K2 as
+    sqrt(Q2 R + 2 R^(3/2) sqrt(Q1)) / R, whose intermediate R^(3/2) overflows in floating point
+    long before K2 does; the same value written sqrt(2 sqrt(Q1/R) + Q2/R) is eq. (16)'s form."""
+    gain = sp.simplify(gain)
+    if not gain.is_positive:
+        return gain
+    return sp.sqrt(sp.expand(gain**2))
 
 
 def tracking(

@@ -4,9 +4,11 @@ Run by ``pip install`` through ``cffi_modules`` in setup.py; never imported at r
 files are included into one translation unit so the compiler can inline the generated model
 into the integrator loop.
 
-Where the toolchain has glibc's vector math (libmvec), the extension is built for this machine's
-instruction set with SIMD sin/cos, and the driver's lanes of trajectories run in vector
-registers. Elsewhere, or with PENDULUM_NO_VECTOR_MATH=1, the same code is built scalar.
+Where the toolchain has glibc's vector math (libmvec), the driver's lanes of trajectories run in
+vector registers with SIMD sin/cos. The default build uses the baseline instruction set, so the
+extension runs on any machine of its architecture; PENDULUM_NATIVE=1 builds for this machine's
+(AVX2/AVX-512: about twice as fast, and the wheel then runs only on such CPUs).
+PENDULUM_NO_VECTOR_MATH=1 builds the same code scalar.
 """
 
 from __future__ import annotations
@@ -28,7 +30,9 @@ CSRC = ROOT / "pendulum" / "_csrc"
 # -fno-semantic-interposition: in a shared object, exported functions are otherwise assumed
 # replaceable at load time, which stops the generated model from inlining into the loop.
 BASE_FLAGS = ["-O3", "-std=c99", "-fno-semantic-interposition"]
-VECTOR_FLAGS = ["-fopenmp-simd", "-fno-builtin-cos", "-march=native"]
+VECTOR_FLAGS = ["-fopenmp-simd", "-fno-builtin-cos"]
+NATIVE = bool(os.environ.get("PENDULUM_NATIVE"))
+ISA_FLAGS = ["-march=native"] if NATIVE else []
 
 _PROBE = r"""
 #include <math.h>
@@ -54,7 +58,16 @@ def _vector_math_available() -> bool:
     with tempfile.TemporaryDirectory() as tmp:
         source, exe = Path(tmp) / "probe.c", Path(tmp) / "probe"
         source.write_text(_PROBE)
-        command = [*compiler, *BASE_FLAGS, *VECTOR_FLAGS, f"-I{CSRC}", str(source), "-o", str(exe)]
+        command = [
+            *compiler,
+            *BASE_FLAGS,
+            *VECTOR_FLAGS,
+            *ISA_FLAGS,
+            f"-I{CSRC}",
+            str(source),
+            "-o",
+            str(exe),
+        ]
         try:
             subprocess.run([*command, "-lmvec", "-lm"], check=True, capture_output=True, timeout=60)
             out = subprocess.run([str(exe)], check=True, capture_output=True, text=True, timeout=10).stdout
@@ -70,7 +83,10 @@ def _declarations(header: Path) -> str:
 
 
 VECTOR_MATH = _vector_math_available()
-print(f"pendulum._native: vector math {'on (libmvec)' if VECTOR_MATH else 'off (scalar build)'}")
+print(
+    f"pendulum._native: vector math {'on (libmvec)' if VECTOR_MATH else 'off (scalar build)'}, "
+    f"{'native' if NATIVE else 'baseline'} instruction set"
+)
 
 ffibuilder = FFI()
 ffibuilder.cdef(_declarations(GENERATED / "model.h") + "\n" + _declarations(CSRC / "simulate.h"))
@@ -78,8 +94,9 @@ ffibuilder.set_source(
     "pendulum._native",
     '#include "vector_math.h"\n#include "model.c"\n#include "simulate.c"\n',
     include_dirs=[str(GENERATED), str(CSRC)],
-    define_macros=[("PENDULUM_VECTOR_MATH", "1")] if VECTOR_MATH else [],
-    extra_compile_args=BASE_FLAGS + (VECTOR_FLAGS if VECTOR_MATH else []),
+    define_macros=([("PENDULUM_VECTOR_MATH", "1")] if VECTOR_MATH else [])
+    + ([("PENDULUM_NATIVE_ISA", "1")] if NATIVE else []),
+    extra_compile_args=BASE_FLAGS + (VECTOR_FLAGS if VECTOR_MATH else []) + ISA_FLAGS,
     libraries=["mvec", "m"] if VECTOR_MATH else ["m"],
 )
 

@@ -29,6 +29,7 @@ SUMMARY_COLUMNS = (
     "diverged_time",
 )
 MAX_STEPS = 10**9
+MAX_OUTPUT_BYTES = 8 * 2**30  # refuse to allocate more than 8 GiB of results
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,8 @@ def time_grid(
         period = finite_scalar("control_period", control_period)
         if period <= 0:
             raise ValueError(f"control_period must be > 0, got {period:g}")
+        if period > t_final:
+            raise ValueError(f"control_period must be <= t_final = {t_final:g}, got {period:g}")
         hold = _whole_multiple("control_period", period, "dt", dt)
     stride = 0 if record_every is None else positive_int("record_every", record_every)
     # the paper judges tracking after the transient: from 5 s, or the whole run when shorter
@@ -106,6 +109,26 @@ class RunSpec:
     ref: Array | None  # (n or 1, 4) sinusoid rows, or None with table
     table: Array | None  # (2 n_steps + 1, 3)
     count: int
+
+
+def divergence_bound(value: float) -> float:
+    bound = finite_scalar("divergence_bound", value)
+    if bound <= 0:
+        raise ValueError(f"divergence_bound must be > 0, got {bound:g}")
+    return bound
+
+
+def allocate_outputs(count: int, grid: TimeGrid) -> Array | None:
+    """The NaN-filled (count, samples, 6) records, or None for summaries only; sizes bounded."""
+    samples = grid.record_times().size
+    size = count * (samples * len(RECORD_COLUMNS) + len(SUMMARY_COLUMNS)) * 8
+    if size > MAX_OUTPUT_BYTES:
+        raise ValueError(
+            f"{count} trajectories of {samples} recorded samples need {size / 2**30:.1f} GiB "
+            f"(limit {MAX_OUTPUT_BYTES / 2**30:.0f} GiB): record fewer samples, fewer trajectories, "
+            "or summaries only"
+        )
+    return np.full((count, samples, len(RECORD_COLUMNS)), np.nan) if samples else None
 
 
 def default_threads() -> int:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pendulum._checks import finite_scalar
 from pendulum.model import ParamsLike, gains_array, model, params_array
 
 
@@ -41,6 +42,7 @@ def classify(trace: float, determinant: float, rtol: float = 1e-12) -> str:
     cases the paper leaves out are named too: degenerate (D = 0), center (T = 0), degenerate node
     (D = T^2/4), each within ``rtol`` of the scale of T^2 and D.
     """
+    trace, determinant = finite_scalar("trace", trace), finite_scalar("determinant", determinant)
     scale = max(abs(determinant), trace * trace, 1e-300)
     disc = trace * trace / 4 - determinant
     if abs(determinant) <= rtol * scale:
@@ -81,6 +83,8 @@ def equilibria(params: ParamsLike = None, ks: ArrayLike = (-1, 0, 1, 2)) -> list
 def eigen_class(eigenvalues: ArrayLike, rtol: float = 1e-12) -> str:
     """ "real distinct", "real repeated" or "complex" for a conjugate pair of eigenvalues."""
     lam = np.asarray(eigenvalues, dtype=np.complex128)
+    if lam.shape != (2,) or not np.all(np.isfinite(lam)):
+        raise ValueError(f"eigenvalues must be a finite pair, got {lam!r}")
     scale = max(float(np.max(np.abs(lam))), 1e-300)
     if np.max(np.abs(lam.imag)) > rtol * scale:
         return "complex"

@@ -12,13 +12,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine
-from pendulum._checks import finite_array, finite_scalar, positive_int
+from pendulum._checks import finite_array, positive_int
 from pendulum.model import ParamsLike, gains_array, params_array
-from pendulum.reference import PAPER_REFERENCE, Reference, Sinusoid, half_step_table
+from pendulum.reference import PAPER_REFERENCE, Reference, driver_inputs
 
 Array = NDArray[np.float64]
 MAX_TRAJECTORIES = 10**8
-MAX_RECORD_BYTES = 8 * 2**30  # refuse to allocate more than 8 GiB of trajectories
 
 
 @dataclass(frozen=True)
@@ -43,6 +42,8 @@ def _rows(name: str, value: Array, width: int) -> Array:
     array = value.reshape(1, width) if value.ndim == 1 else value
     if array.ndim != 2 or array.shape[1] != width:
         raise ValueError(f"{name} must have shape ({width},) or (N, {width}), got {value.shape}")
+    if array.shape[0] == 0:
+        raise ValueError(f"{name} must have at least one row, got shape {value.shape}")
     return array
 
 
@@ -92,13 +93,9 @@ def simulate_batch(
         "plant": _rows("plant", params_array(plant, "plant"), 4),
         "controller": _rows("controller", params_array(controller, "controller"), 4),
     }
-    table = None
-    if isinstance(reference, Sinusoid):
-        rows["reference"] = _rows("reference", reference.as_array(), 4)
-    elif isinstance(reference, Reference):
-        table = half_step_table(reference, grid.dt, grid.n_steps)
-    else:
-        rows["reference"] = _rows("reference", finite_array("reference", reference, 4), 4)
+    sinusoids, table = driver_inputs(reference, grid.dt, grid.n_steps)
+    if sinusoids is not None:
+        rows["reference"] = _rows("reference", sinusoids, 4)
     count = _count(rows)
     if n is not None:
         n = positive_int("n", n, MAX_TRAJECTORIES)
@@ -108,20 +105,9 @@ def simulate_batch(
     if count > MAX_TRAJECTORIES:
         raise ValueError(f"N must be <= {MAX_TRAJECTORIES}, got {count}")
     threads = _engine.default_threads() if threads is None else positive_int("threads", threads, 256)
-    bound = finite_scalar("divergence_bound", divergence_bound)
-    if bound <= 0:
-        raise ValueError(f"divergence_bound must be > 0, got {bound:g}")
-
+    bound = _engine.divergence_bound(divergence_bound)
     t = grid.record_times()
-    records = None
-    if grid.record_stride:
-        size = count * t.size * len(_engine.RECORD_COLUMNS) * 8
-        if size > MAX_RECORD_BYTES:
-            raise ValueError(
-                f"recording {count} trajectories of {t.size} samples needs {size / 2**30:.1f} GiB "
-                f"(limit {MAX_RECORD_BYTES / 2**30:.0f} GiB): raise record_every or use summaries only"
-            )
-        records = np.full((count, t.size, len(_engine.RECORD_COLUMNS)), np.nan)
+    records = _engine.allocate_outputs(count, grid)
     spec = _engine.RunSpec(
         x0=rows["x0"],
         p_plant=rows["plant"],

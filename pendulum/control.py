@@ -7,9 +7,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum._checks import finite_scalar, scalar_with_rule
-from pendulum.model import gains_array, model
+from pendulum._checks import scalar_with_rule
+from pendulum.model import WEIGHT_RULES, gains_array, model
 from pendulum.params import PendulumParams
+
+#: Section IV's first gain set (Q1, Q2, R): the default controller.
+DEFAULT_WEIGHTS = (20.0, 20.0, 1.0)
 
 
 def lq_gains(Q1: float, Q2: float, R: float) -> NDArray[np.float64]:
@@ -19,9 +22,7 @@ def lq_gains(Q1: float, Q2: float, R: float) -> NDArray[np.float64]:
     K1 = 0 leaves a closed-loop pole at 0: not asymptotically stable, see eq. (19)), Q2 >= 0, R > 0.
     """
     weights = [
-        scalar_with_rule("Q1", Q1, "positive"),
-        scalar_with_rule("Q2", Q2, "nonnegative"),
-        scalar_with_rule("R", R, "positive"),
+        scalar_with_rule(name, value, rule) for (name, rule), value in zip(WEIGHT_RULES.items(), (Q1, Q2, R))
     ]
     return model().lq_gains(weights)
 
@@ -49,8 +50,7 @@ class Controller:
     def lq(cls, Q1: float, Q2: float, R: float, params: PendulumParams | None = None) -> Controller:
         """The controller whose gains minimise eq. (15) for Q = diag(Q1, Q2) and R."""
         K = lq_gains(Q1, Q2, R)
-        weights = (finite_scalar("Q1", Q1), finite_scalar("Q2", Q2), finite_scalar("R", R))
-        return cls((float(K[0]), float(K[1])), params or PendulumParams(), weights)
+        return cls((float(K[0]), float(K[1])), params or PendulumParams(), (float(Q1), float(Q2), float(R)))
 
     @property
     def gains(self) -> NDArray[np.float64]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum._checks import finite_array
+from pendulum._checks import check_rule, finite_array
 from pendulum._generated.metadata import PARAMETERS
 from pendulum.backends import Backend, evaluate, get_backend
 from pendulum.params import PendulumParams
@@ -26,12 +26,19 @@ def params_array(value: ParamsLike, name: str = "params") -> Array:
         return value.as_array()
     array = finite_array(name, value, last=len(PARAMETERS))
     for column, (pname, _, _, rule, _) in enumerate(PARAMETERS):
-        values = array[..., column]
-        if rule == "positive" and not np.all(values > 0):
-            raise ValueError(f"{name}: {pname} must be > 0")
-        if rule == "nonnegative" and not np.all(values >= 0):
-            raise ValueError(f"{name}: {pname} must be >= 0")
+        check_rule(f"{name}: {pname}", array[..., column], rule)
     return array
+
+
+def weights_array(value: ArrayLike, name: str = "weights") -> Array:
+    """LQ weights [Q1, Q2, R] as (..., 3): Q1 > 0 (eq. (19) needs K1 > 0), Q2 >= 0, R > 0."""
+    array = finite_array(name, value, last=3)
+    for column, (wname, rule) in enumerate(WEIGHT_RULES.items()):
+        check_rule(f"{name}: {wname}", array[..., column], rule)
+    return array
+
+
+WEIGHT_RULES = {"Q1": "positive", "Q2": "nonnegative", "R": "positive"}
 
 
 def gains_array(value: ArrayLike, name: str = "K") -> Array:
@@ -59,7 +66,11 @@ class Model:
         self.backend: Backend = get_backend(backend)
 
     def _eval(self, function: str, *inputs: ArrayLike) -> list[Array]:
-        return evaluate(self.backend, function, *inputs)
+        outputs = evaluate(self.backend, function, *inputs)
+        if not all(np.all(np.isfinite(out)) for out in outputs):
+            # valid inputs can still overflow (m L^2 near the float range, say): never return NaN
+            raise ValueError(f"{function}: the result is not finite for these inputs (overflow)")
+        return outputs
 
     def xdot(self, x: ArrayLike, u: ArrayLike, params: ParamsLike = None) -> Array:
         """``f(x) + g(x) u`` (eq. (6)-(7)) [rad/s, rad/s^2]."""
@@ -154,8 +165,8 @@ class Model:
         return xdot, u[..., 0]
 
     def lq_gains(self, weights: ArrayLike) -> Array:
-        """K = [K1, K2] (eq. (16)) for rows of validated weights [Q1, Q2, R]."""
-        return self._eval("lq_gains", finite_array("weights", weights, 3))[0]
+        """K = [K1, K2] (eq. (16)) for rows of weights [Q1, Q2, R]."""
+        return self._eval("lq_gains", weights_array(weights))[0]
 
     def error_matrix(self, K: ArrayLike) -> Array:
         """[[0, 1], [-K1, -K2]] (eq. (18))."""

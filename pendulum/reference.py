@@ -115,3 +115,19 @@ def half_step_table(reference: Reference, dt: float, n_steps: int) -> Array:
     t = 0.5 * dt * np.arange(2 * n_steps + 1, dtype=np.float64)
     columns = reference.sample(t)
     return np.ascontiguousarray(np.stack(columns, axis=-1))
+
+
+def driver_inputs(reference: object, dt: float, n_steps: int) -> tuple[Array | None, Array | None]:
+    """What the C driver reads: (sinusoid rows, None) or (None, half-step table).
+
+    A Sinusoid, or rows (4,) / (N, 4) of sinusoid parameters, is evaluated in C exactly; any other
+    Reference is sampled here on the half-step grid.
+    """
+    if isinstance(reference, Sinusoid):
+        return reference.as_array()[np.newaxis], None
+    if isinstance(reference, Reference):
+        return None, half_step_table(reference, dt, n_steps)
+    if isinstance(reference, (str, bytes)) or np.ndim(reference) == 0:  # type: ignore[arg-type]
+        raise ValueError("reference must be a Sinusoid, CallableReference, SampledReference or sinusoid rows")
+    rows = finite_array("reference", reference, 4)  # type: ignore[arg-type]
+    return (rows[np.newaxis] if rows.ndim == 1 else rows), None

@@ -10,10 +10,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine
-from pendulum._checks import finite_array, finite_scalar
-from pendulum.control import Controller
+from pendulum._checks import finite_array, positive_int
+from pendulum.control import DEFAULT_WEIGHTS, Controller
 from pendulum.params import PendulumParams
-from pendulum.reference import PAPER_REFERENCE, Reference, Sinusoid, half_step_table
+from pendulum.reference import PAPER_REFERENCE, Reference, Sinusoid, driver_inputs
 
 Array = NDArray[np.float64]
 
@@ -98,15 +98,6 @@ class SimulationResult:
             writer.writerows(zip(*(c.tolist() for c in columns.values())))
 
 
-def reference_inputs(reference: Reference, grid: _engine.TimeGrid) -> tuple[Array | None, Array | None]:
-    """(sinusoid row, None) for a Sinusoid evaluated in C; (None, half-step table) otherwise."""
-    if isinstance(reference, Sinusoid):
-        return reference.as_array()[np.newaxis], None
-    if not isinstance(reference, Reference):
-        raise ValueError("reference must be a Sinusoid, CallableReference or SampledReference")
-    return None, half_step_table(reference, grid.dt, grid.n_steps)
-
-
 def simulate(
     controller: Controller | None = None,
     reference: Reference = PAPER_REFERENCE,
@@ -135,8 +126,8 @@ def simulate(
             t_final when shorter.
         divergence_bound: |theta| or |dtheta| above it stops the run with SimulationDiverged.
     """
-    controller = controller or Controller.lq(20.0, 20.0, 1.0)
-    plant = plant or PendulumParams()
+    controller = Controller.lq(*DEFAULT_WEIGHTS) if controller is None else controller
+    plant = PendulumParams() if plant is None else plant
     if not isinstance(controller, Controller):
         raise ValueError("controller must be a pendulum.Controller")
     if not isinstance(plant, PendulumParams):
@@ -144,11 +135,13 @@ def simulate(
     start = finite_array("x0", x0)
     if start.shape != (2,):
         raise ValueError(f"x0 must be [theta, dtheta], got shape {start.shape}")
-    bound = finite_scalar("divergence_bound", divergence_bound)
-    if bound <= 0:
-        raise ValueError(f"divergence_bound must be > 0, got {bound:g}")
-    grid = _engine.time_grid(t_final, dt, control_period, record_every, metric_after)
-    ref, table = reference_inputs(reference, grid)
+    bound = _engine.divergence_bound(divergence_bound)
+    stride = positive_int("record_every", record_every)  # simulate always keeps its trajectory
+    grid = _engine.time_grid(t_final, dt, control_period, stride, metric_after)
+    if isinstance(reference, (Sinusoid, Reference)):
+        ref, table = driver_inputs(reference, grid.dt, grid.n_steps)
+    else:
+        raise ValueError("reference must be a Sinusoid, CallableReference or SampledReference")
     spec = _engine.RunSpec(
         x0=start[np.newaxis],
         p_plant=plant.as_array()[np.newaxis],
@@ -159,10 +152,11 @@ def simulate(
         count=1,
     )
     t = grid.record_times()
-    records = np.full((1, t.size, len(_engine.RECORD_COLUMNS)), np.nan)
+    records = _engine.allocate_outputs(1, grid)
     summary = _engine.run(spec, grid, bound, threads=1, records=records)[0]
     if summary[5]:
         raise SimulationDiverged(float(summary[6]), bound)
+    assert records is not None  # record_every >= 1
     rec = records[0]
     return SimulationResult(
         t=t,

@@ -109,8 +109,9 @@ def test_a_diverging_trajectory_is_flagged_and_spares_the_others():
         ({"n": 0}, "n must be >= 1"),
         ({"x0": np.zeros((3, 2)), "n": 5}, "n = 5 disagrees with the inputs' N = 3"),
         ({"n": 10**9}, "n must be <="),
-        ({"n": 10**6, "record_every": 1}, "needs .* GiB"),
+        ({"n": 10**6, "record_every": 1}, "need .* GiB"),
         ({"x0": np.array([[0.0, np.inf]])}, "x0 must be finite"),
+        ({"x0": np.empty((0, 2))}, "x0 must have at least one row"),
     ],
 )
 def test_simulate_batch_validates_shapes_and_sizes(kwargs, message):

@@ -104,6 +104,15 @@ def test_sampled_torque_is_held_over_each_period():
     tau = result.tau[:-1].reshape(100, 10)
     assert np.all(tau == tau[:, :1])
     assert np.all(np.diff(tau[:, 0]) != 0)
+    # t_final = 1 s is a sampling instant: the controller samples there too
+    assert result.tau[-1] != tau[-1, 0]
+
+
+def test_the_last_sample_holds_when_t_final_is_between_samples():
+    result = pendulum.simulate(t_final=1.0, dt=0.1, control_period=0.3)
+    # samples at steps 0, 3, 6, 9; step 10 (t_final) still holds the sample of step 9
+    assert result.tau[-1] == result.tau[-2] != result.tau[-3]
+    assert result.max_abs_torque == np.abs(result.tau).max()
 
 
 def test_callable_and_sampled_references_agree_with_the_sinusoid():
@@ -154,6 +163,9 @@ def test_divergence_names_the_time():
         ({"divergence_bound": 0.0}, "divergence_bound must be > 0"),
         ({"plant": (0.1, 0.15, 9.81, 0.005)}, "plant must be a PendulumParams"),
         ({"reference": 3.0}, "reference must be a Sinusoid"),
+        ({"record_every": None}, "record_every must be an integer"),
+        ({"control_period": 20.0}, r"control_period must be <= t_final"),
+        ({"controller": np.array([4.0, 5.0])}, "controller must be a pendulum.Controller"),
     ],
 )
 def test_simulate_validates_its_inputs(kwargs, message):

@@ -94,3 +94,43 @@ def test_controller_rules():
 def test_unknown_backend():
     with pytest.raises(ValueError, match="backend must be 'c' or 'casadi'"):
         pendulum.Model("fortran")
+
+
+def test_model_lq_gains_applies_the_weight_rules():
+    m = pendulum.model("c")
+    with pytest.raises(ValueError, match="weights: Q1 must be > 0, got -1.0"):
+        m.lq_gains([-1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="weights: R must be > 0, got 0.0"):
+        m.lq_gains([[1.0, 1.0, 1.0], [1.0, 1.0, 0.0]])
+
+
+def test_lq_gains_keeps_the_range_of_eq16():
+    """K2 = sqrt(2 K1 + Q2/R) stays finite where the Riccati form sqrt(Q2 R + 2 R^1.5 sqrt(Q1))/R
+    would overflow."""
+    assert pendulum.lq_gains(1.0, 1e160, 1e160).tolist() == pytest.approx([1e-80, 1.0], rel=1e-15)
+    assert pendulum.lq_gains(20.0, 20.0, 1e250)[1] == pytest.approx(np.sqrt(2 * np.sqrt(20e-250) + 20e-250))
+
+
+def test_an_overflowing_result_is_an_error_not_nan():
+    with pytest.raises(ValueError, match="trace_det: the result is not finite"):
+        pendulum.model().trace_det([0.0, 0.0], [1e-200, 1e-200, 9.81, 1e200])
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        (("4", "5"), "K must be an array of real numbers, got <U1 entries"),
+        ((4 + 1j, 5), "K must be an array of real numbers, got complex128 entries"),
+        ((True, False), "K must be an array of real numbers, got bool entries"),
+    ],
+)
+def test_gains_must_be_real_numbers(value, message):
+    with pytest.raises(ValueError, match=message):
+        pendulum.Controller(value)
+
+
+def test_classify_and_eigen_class_refuse_what_they_cannot_classify():
+    with pytest.raises(ValueError, match="trace must be finite"):
+        pendulum.classify(math.nan, 1.0)
+    with pytest.raises(ValueError, match="eigenvalues must be a finite pair"):
+        pendulum.eigen_class([])

@@ -215,8 +215,8 @@ def _build_lq_gains() -> ca.Function:
     Q1 = weights[0]
     Q2 = weights[1]
     R = weights[2]
-    t0 = ca.sqrt(Q1)
-    K_out = ca.vertcat(t0/ca.sqrt(R), ca.sqrt(Q2*R + 2*R**(3/2)*t0)/R)
+    t0 = ca.sqrt(Q1)/ca.sqrt(R)
+    K_out = ca.vertcat(t0, ca.sqrt(Q2/R + 2*t0))
     return ca.Function("lq_gains", [weights], [K_out], ["weights"], ["K"])
 
 

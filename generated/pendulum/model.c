@@ -183,9 +183,9 @@ void pendulum_lq_gains(const double *weights, double *K) {
     const double Q1 = weights[0];
     const double Q2 = weights[1];
     const double R = weights[2];
-    const double t0 = sqrt(Q1);
-    K[0] = t0/sqrt(R);
-    K[1] = sqrt(Q2*R + 2*pow(R, 3.0/2.0)*t0)/R;
+    const double t0 = sqrt(Q1)/sqrt(R);
+    K[0] = t0;
+    K[1] = sqrt(Q2/R + 2*t0);
 }
 
 /* eq. (18): closed-loop error dynamics matrix */

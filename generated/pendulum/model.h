@@ -247,7 +247,7 @@ void pendulum_closed_loop(const double *x, const double *x_ref, const double *a_
  * out K[2]: [K1, K2]
  *     [0] K[0] [1/s^2]
  *     [1] K[1] [1/s]
- * 14 operations after common-subexpression elimination.
+ * 10 operations after common-subexpression elimination.
  */
 void pendulum_lq_gains(const double *weights, double *K);
 

@@ -115,10 +115,10 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
 
     reference_at(in, &c, 0, h, &r0);
     for (k = 0; k <= n; ++k) {
-        if (continuous || k == n) {
+        if (continuous) {
             pendulum_closed_loop_prepared_lanes(LANES, x, r0.x, r0.a, c.loop, k1, tau);
-        }
-        if (!continuous && k < n) {
+        } else {
+            /* a digital controller samples every hold_steps steps, t_final included */
             if (k % cfg->hold_steps == 0) {
                 pendulum_tracking_control_prepared_lanes(LANES, x, r0.x, r0.a, c.control, held);
             }
@@ -131,7 +131,7 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
             if (k >= cfg->metric_from_step && fabs(e) > max_e[j]) max_e[j] = fabs(e);
             if (fabs(tau[j]) > max_tau[j]) max_tau[j] = fabs(tau[j]);
         }
-        if (records != NULL && (k % stride == 0 || k == n)) {
+        if (records != NULL && stride > 0 && (k % stride == 0 || k == n)) {
             for (j = 0; j < count; ++j) {
                 double *row = records + ((long)j * samples + recorded) * SIM_RECORD_SIZE;
                 if (!alive[j]) continue;
@@ -198,6 +198,17 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
         }
     }
     return n_diverged;
+}
+
+int sim_build_features(void) {
+    int features = 0;
+#ifdef PENDULUM_VECTOR_MATH
+    features |= SIM_FEATURE_VECTOR_MATH;
+#endif
+#ifdef PENDULUM_NATIVE_ISA
+    features |= SIM_FEATURE_NATIVE_ISA;
+#endif
+    return features;
 }
 
 long sim_run_batch(const sim_config *cfg, const sim_inputs *in, long first, long count,

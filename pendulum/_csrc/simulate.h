@@ -38,6 +38,10 @@ typedef struct {
                               t = j dt / 2, shared by all trajectories; used when ref is NULL */
 } sim_inputs;
 
+/* How this extension was built: SIMD sin/cos from libmvec, instructions of the build machine. */
+enum { SIM_FEATURE_VECTOR_MATH = 1, SIM_FEATURE_NATIVE_ISA = 2 };
+int sim_build_features(void);
+
 /* Number of recorded samples for a config. */
 long sim_record_count(const sim_config *cfg);
 
