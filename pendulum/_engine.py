@@ -125,8 +125,8 @@ def allocate_outputs(count: int, grid: TimeGrid) -> Array | None:
     if size > MAX_OUTPUT_BYTES:
         raise ValueError(
             f"{count} trajectories of {samples} recorded samples need {size / 2**30:.1f} GiB "
-            f"(limit {MAX_OUTPUT_BYTES / 2**30:.0f} GiB): record fewer samples, fewer trajectories, "
-            "or summaries only"
+            f"(limit {MAX_OUTPUT_BYTES / 2**30:.0f} GiB): record fewer samples (record_every), fewer "
+            "trajectories, or summaries only"
         )
     return np.full((count, samples, len(RECORD_COLUMNS)), np.nan) if samples else None
 

@@ -83,6 +83,9 @@ def _pi_label(value: float, _position: float) -> str:
     return f"{sign}{'' if whole == 1 else whole}π"
 
 
+MAX_PORTRAIT_SPAN = 40 * math.pi
+
+
 def phase_portrait_figure(
     params: ParamsLike = None,
     theta_range: tuple[float, float] = (-2.25 * math.pi, 2.25 * math.pi),
@@ -95,6 +98,9 @@ def phase_portrait_figure(
     linearisation (eq. (10)-(11)).
     """
     field = phase_portrait(params, theta_range, omega_range, n)
+    if theta_range[1] - theta_range[0] > MAX_PORTRAIT_SPAN:
+        # one marker per equilibrium and a tick every pi/2: wider is unreadable, and slow
+        raise ValueError(f"theta_range may span at most {MAX_PORTRAIT_SPAN / math.pi:g} pi rad")
     fig, (ax,) = _new_figure(7.5, 4.8)
     ax.streamplot(
         field.theta[0],

@@ -235,6 +235,7 @@ def test_analyze_single_equilibrium_and_other_params(capsys: Captured, tmp_path:
         (["--m", "0"], "params: m must be > 0, got 0.0"),
         (["--R", "0"], "R must be > 0, got 0.0"),
         (["--k-min", "0", "--k-max", "100000"], "at most 10000 equilibria"),
+        (["--b", "1e308"], "trace_det: the result is not finite"),
     ],
 )
 def test_analyze_bad_input(capsys: Captured, argv: list[str], message: str) -> None:
@@ -267,6 +268,7 @@ def test_phase_portrait(capsys: Captured, tmp_path: Path, suffix: str) -> None:
         (["--out", "fig"], "unknown figure extension '(none)'"),
         (["--out", "fig.png", "--theta-range", "1", "1"], "theta_range must be finite with low < high"),
         (["--out", "fig.png", "--L", "-1"], "params: L must be > 0, got -1.0"),
+        (["--out", "fig.png", "--theta-range", "0", "1e308"], "theta_range may span at most 40 pi"),
         (["--out", "/nonexistent-dir/fig.png"], "cannot write '/nonexistent-dir/fig.png'"),
     ],
 )
