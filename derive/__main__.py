@@ -9,6 +9,9 @@ import tempfile
 import time
 from pathlib import Path
 
+import sympy
+
+from derive import SYMPY_VERSION
 from derive.analysis import DerivationError
 from derive.generate import render
 
@@ -49,18 +52,35 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--check", action="store_true", help="compare with --out instead of writing it")
     args = parser.parse_args(argv)
 
+    if sympy.__version__ != SYMPY_VERSION:
+        print(
+            f"derive: needs sympy=={SYMPY_VERSION} (pinned so that generated/ is byte-identical "
+            f"everywhere), found {sympy.__version__}",
+            file=sys.stderr,
+        )
+        return 1
     files: dict[str, str] = {}
+    failures: list[str] = []
     for name in MODELS:
         start = time.perf_counter()
         print(f"derive: {name} ...", file=sys.stderr, flush=True)
         try:
-            files.update(render(name))
+            rendered = render(name)
         except DerivationError as error:
             print(f"derive: {name}: {error}", file=sys.stderr)
             return 1
+        files.update(rendered.files)
+        failures += [f"derive: {name}: {failure}" for failure in rendered.claim_failures]
         print(f"derive: {name} done in {time.perf_counter() - start:.1f} s", file=sys.stderr)
 
     if not args.check:
+        if failures:
+            print("\n".join(failures), file=sys.stderr)
+            print(
+                f"derive: the derivation disagrees with the paper; {args.out}/ left as it was",
+                file=sys.stderr,
+            )
+            return 1
         write_tree(files, args.out)
         print(f"derive: wrote {len(files)} files under {args.out}/", file=sys.stderr)
         return 0
@@ -69,7 +89,17 @@ def main(argv: list[str] | None = None) -> int:
         diff = stale_diff(Path(tmp), args.out)
     if diff:
         sys.stdout.write(diff)
+    if failures:
+        print("\n".join(failures), file=sys.stderr)
+    if diff and failures:
+        print(
+            f"check-derive: {args.out}/ is stale, and the derivation disagrees with the paper (above): "
+            "fix derive/ or the model's claims, then run make derive",
+            file=sys.stderr,
+        )
+    elif diff:
         print(f"check-derive: {args.out}/ is stale: run make derive", file=sys.stderr)
+    if diff or failures:
         return 1
     print(f"check-derive: {args.out}/ is up to date ({len(files)} files)", file=sys.stderr)
     return 0

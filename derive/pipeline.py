@@ -17,7 +17,7 @@ from derive.reference import SinusoidReference, sinusoid_reference
 
 @dataclass(frozen=True)
 class Derivation:
-    """Every symbolic result for one model, each already checked."""
+    """Every symbolic result for one model; the paper's claims are checked by claim_failures."""
 
     model: LagrangianModel
     dynamics: Dynamics
@@ -29,6 +29,33 @@ class Derivation:
     tracking: control.Tracking
     reference: SinusoidReference
     controller_parameters: tuple[sp.Symbol, ...]  # the controller's own copy of the model parameters
+
+    def results(self) -> dict[str, sp.Basic]:
+        """The results a model's claims can name, by the paper's equation label."""
+        dyn, lin = self.dynamics, self.linear
+        at_rest = dict(zip(dyn.state, self.family.state))
+        return {
+            "1": self.model.bodies[0].position,
+            "2": dyn.velocities[0],
+            "3": dyn.kinetic,
+            "4": dyn.potential,
+            "5": (dyn.input_map.inv() * dyn.generalised_forces)[0],
+            "7.f": dyn.drift,
+            "7.g": dyn.input_field,
+            "8": self.family.state,
+            "9": lin.jacobian,
+            "10": lin.at_equilibrium,
+            "10.T": sp.simplify(lin.trace.subs(at_rest)),
+            "10.D": sp.simplify(lin.determinant.subs(at_rest)),
+            "11": lin.eigenvalues.subs(at_rest),
+            "12": self.computed_torque.law[0],
+            "13.A": self.computed_torque.A,
+            "13.B": self.computed_torque.B,
+            "14": self.controllability,
+            "16": self.lq.gains,
+            "18": self.tracking.error_matrix,
+            "19": self.tracking.error_eigenvalues,
+        }
 
 
 def _unify_by_name(expected: sp.Basic, derived: sp.Basic) -> sp.Basic:
@@ -51,17 +78,24 @@ def _equal(a: sp.Expr, b: sp.Expr) -> bool:
     return bool(same_sign) and sp.simplify(a**2 - b**2) == 0
 
 
-def check_claim(model: LagrangianModel, equation: str, derived: sp.Basic) -> None:
-    """Fail, naming the equation, when the derived result differs from what the paper prints."""
-    expected = model.claim(equation)
-    if expected is None:
-        return
-    expected = _unify_by_name(sp.sympify(expected), derived)
-    pairs = zip(expected, derived) if isinstance(derived, sp.MatrixBase) else [(expected, derived)]
-    if getattr(expected, "shape", None) != getattr(derived, "shape", None) or not all(
-        _equal(a, b) for a, b in pairs
-    ):
-        raise DerivationError(f"eq. ({equation}): derived {derived}, but the paper has {expected}")
+def claim_failures(derivation: Derivation) -> list[str]:
+    """Every claim of the model that the derivation does not reproduce, one line each naming
+    the equation; empty when the algebra agrees with the paper."""
+    results = derivation.results()
+    failures = []
+    for claim in derivation.model.claims:
+        derived = results.get(claim.equation)
+        if derived is None:
+            failures.append(f"eq. ({claim.equation}): {claim.what}: nothing derived carries this label")
+            continue
+        expected = _unify_by_name(sp.sympify(claim.expected), derived)
+        pairs = zip(expected, derived) if isinstance(derived, sp.MatrixBase) else [(expected, derived)]
+        same_shape = getattr(expected, "shape", None) == getattr(derived, "shape", None)
+        if not same_shape or not all(_equal(a, b) for a, b in pairs):
+            failures.append(
+                f"eq. ({claim.equation}): {claim.what}: derived {derived}, but the paper has {expected}"
+            )
+    return failures
 
 
 def eigenvalue_parts(center: sp.Expr, discriminant: sp.Expr) -> sp.Matrix:
@@ -84,43 +118,24 @@ def _check_parts(label: str, parts: sp.Matrix, eigenvalues: sp.Matrix, symbols: 
 
 
 def derive_all(model: LagrangianModel) -> Derivation:
-    """Run every stage on ``model``, asserting each identity the paper states."""
+    """Run every stage on ``model``; a step whose algebra fails raises DerivationError."""
     dyn = euler_lagrange(model)
-    check_claim(model, "1", model.bodies[0].position)
-    check_claim(model, "2", dyn.velocities[0])
-    check_claim(model, "3", dyn.kinetic)
-    check_claim(model, "4", dyn.potential)
-    check_claim(model, "5", (dyn.input_map.inv() * dyn.generalised_forces)[0])
-    check_claim(model, "7.f", dyn.drift)
-    check_claim(model, "7.g", dyn.input_field)
 
     k = sp.Symbol("k", integer=True)
     family = analysis.equilibria(dyn, k)
     if not _is_zero(dyn.drift.subs(dict(zip(dyn.state, family.state)))):
         raise DerivationError("eq. (8): f does not vanish on the equilibrium family")
-    check_claim(model, "8", family.state)
     linear = analysis.linearise(dyn, family)
-    at_rest = dict(zip(dyn.state, family.state))
-    check_claim(model, "9", linear.jacobian)
-    check_claim(model, "10", linear.at_equilibrium)
-    check_claim(model, "10.T", sp.simplify(linear.trace.subs(at_rest)))
-    check_claim(model, "10.D", sp.simplify(linear.determinant.subs(at_rest)))
-    check_claim(model, "11", linear.eigenvalues.subs(at_rest))
 
     v = sp.Matrix([sp.Symbol("v", real=True)])
     ct = control.computed_torque(dyn, v)
-    check_claim(model, "12", ct.law[0])
-    check_claim(model, "13.A", ct.A)
-    check_claim(model, "13.B", ct.B)
     ctrb = control.controllability_matrix(ct.A, ct.B)
     if ctrb.rank() != ct.A.shape[0]:
         raise DerivationError(f"eq. (14): controllability matrix {ctrb} is rank deficient")
-    check_claim(model, "14", ctrb)
 
     Q1, R = sp.symbols("Q1 R", positive=True)
     Q2 = sp.Symbol("Q2", nonnegative=True)
     lq = control.lq_design(ct, (Q1, Q2), R)
-    check_claim(model, "16", lq.gains)
 
     reference = sinusoid_reference()
     names = [c.q.name for c in model.coordinates]
@@ -128,8 +143,6 @@ def derive_all(model: LagrangianModel) -> Derivation:
     a_ref = sp.Matrix([sp.Symbol(f"dd{names[0]}_d", real=True)])
     gains = sp.Matrix(sp.symbols("K1 K2", positive=True))
     track = control.tracking(dyn, ct, x_ref, a_ref, gains)
-    check_claim(model, "18", track.error_matrix)
-    check_claim(model, "19", track.error_eigenvalues)
 
     controller_parameters = tuple(sp.Symbol(f"{p.name}_c", **p.symbol.assumptions0) for p in model.parameters)
     return Derivation(model, dyn, family, linear, ct, ctrb, lq, track, reference, controller_parameters)

@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,10 +24,11 @@ from sympy.physics.mechanics import (
 )
 
 import pendulum
-from derive.analysis import DerivationError, classify
+from derive import SYMPY_VERSION
+from derive.analysis import classify
 from derive.model import Claim
 from derive.models.pendulum import MODEL
-from derive.pipeline import derive_all
+from derive.pipeline import claim_failures, derive_all
 
 
 @pytest.fixture(scope="module")
@@ -146,24 +148,42 @@ def _with_claim(equation: str, expected: sp.Basic):
 def test_a_wrong_claim_fails_naming_the_equation(equation, wrong):
     m, L, g, b = (p.symbol for p in MODEL.parameters)
     c = MODEL.coordinates[0]
-    with pytest.raises(DerivationError, match=rf"eq\. \({equation}\)"):
-        derive_all(_with_claim(equation, wrong(m, L, g, b, c.q, c.qd, c.qdd)))
+    failures = claim_failures(derive_all(_with_claim(equation, wrong(m, L, g, b, c.q, c.qd, c.qdd))))
+    assert len(failures) == 1 and failures[0].startswith(f"eq. ({equation}):")
+
+
+def test_the_papers_claims_all_hold(derivation):
+    assert claim_failures(derivation) == []
 
 
 def test_a_changed_model_fails_against_the_paper():
-    """Friction 2b instead of b in the model: eq. (5) no longer holds, and derive says so."""
+    """Friction 2b instead of b in the model: eq. (5) and what follows no longer hold."""
     c = MODEL.coordinates[0]
     b = MODEL.parameters[3].symbol
     changed = dataclasses.replace(MODEL, dissipation=b * c.qd**2)
-    with pytest.raises(DerivationError, match=r"eq\. \(5\)"):
-        derive_all(changed)
+    failures = claim_failures(derive_all(changed))
+    labels = [f.split(":")[0] for f in failures]
+    assert labels[:3] == ["eq. (5)", "eq. (7.f)", "eq. (9)"] and "eq. (16)" not in labels
 
 
 def test_wrong_gain_claim_fails_eq16():
     Q1, R = sp.symbols("Q1 R", positive=True)
     Q2 = sp.Symbol("Q2")
-    with pytest.raises(DerivationError, match=r"eq\. \(16\)"):
-        derive_all(_with_claim("16", sp.Matrix([[sp.sqrt(Q1 / R), sp.sqrt(sp.sqrt(Q1 / R) + Q2 / R)]])))
+    wrong = sp.Matrix([[sp.sqrt(Q1 / R), sp.sqrt(sp.sqrt(Q1 / R) + Q2 / R)]])
+    assert [f.split(":")[0] for f in claim_failures(derive_all(_with_claim("16", wrong)))] == ["eq. (16)"]
+
+
+def test_a_claim_with_no_derived_result_is_reported():
+    extra = dataclasses.replace(MODEL, claims=(*MODEL.claims, Claim("99", "nothing", sp.S.Zero)))
+    assert claim_failures(derive_all(extra)) == ["eq. (99): nothing: nothing derived carries this label"]
+
+
+def test_sympy_is_the_pinned_release():
+    import tomllib
+
+    pyproject = tomllib.loads((Path(__file__).resolve().parent.parent / "pyproject.toml").read_text())
+    assert f"sympy=={SYMPY_VERSION}" in pyproject["project"]["optional-dependencies"]["derive"]
+    assert sp.__version__ == SYMPY_VERSION
 
 
 def test_claims_cover_the_papers_equations():
