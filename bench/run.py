@@ -31,6 +31,7 @@ sys.path.insert(0, str(HERE))
 
 import baselines as bl  # noqa: E402
 import pendulum  # noqa: E402
+from pendulum._engine import build_info  # noqa: E402
 
 K_SET1 = pendulum.lq_gains(20.0, 20.0, 1.0)
 T_FINAL = 10.0
@@ -237,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     n_small, n_large = 1000, 10_000 if args.quick else 100_000
     refs = {t: float(bl.reference_solution(np.zeros(2), t)[0, 0]) for t in (T_FINAL, LONG_N_T_FINAL)}
     closed_form = float(bl.analytic_final_state(np.zeros(2), T_FINAL)[0, 0])
+    build = build_info()
+    print(f"pendulum extension: {build} (PENDULUM_NATIVE=1 at install builds for this CPU)")
     print(f"DOP853 reference (rtol 1e-12, atol 1e-14): theta(10 s) = {refs[T_FINAL]!r}")
     print(
         f"  against the closed form of the error dynamics, eq. (18): {abs(refs[T_FINAL] - closed_form):.1e}"
@@ -268,6 +271,7 @@ def main(argv: list[str] | None = None) -> int:
             "python": platform.python_version(),
             "machine": platform.machine(),
             "numpy": np.__version__,
+            "pendulum_build": build,
         },
     }
     args.out.write_text(json.dumps(results, indent=2) + "\n")

@@ -10,6 +10,8 @@ behind ``restrict`` pointers, so that a compiler can evaluate several points per
 
 from __future__ import annotations
 
+from sympy import sstr
+
 from derive.codegen import Argument, Lowered
 from derive.printers import CPrinter
 
@@ -25,7 +27,13 @@ def _describe(direction: str, arg: Argument) -> list[str]:
     rows, cols = arg.shape
     shape = f"[{arg.size}]" if cols == 1 else f"[{rows}*{cols}] row-major"
     lines = [f" * {direction} {arg.name}{shape}: {arg.description}"]
-    lines += [f" *     [{i}] {slot.name} [{slot.unit}]" for i, slot in enumerate(arg.slots)]
+    for i, slot in enumerate(arg.slots):
+        if slot.unit:
+            lines.append(f" *     [{i}] {slot.name} [{slot.unit}]")
+        elif direction == "out":  # a derived constant: say what it is
+            lines.append(f" *     [{i}] {slot.name} = {sstr(slot.value)}")
+        else:
+            lines.append(f" *     [{i}] {slot.name} (see the _prepare function)")
     return lines
 
 
@@ -39,9 +47,11 @@ def _prototype(prefix: str, lowered: Lowered, lanes: bool = False) -> str:
     return f"void {_c_name(prefix, fn.name)}({', '.join(params)})"
 
 
-def emit_header(prefix: str, functions: list[Lowered], header: str) -> str:
+def emit_header(prefix: str, functions: list[Lowered], header: str, model_id: int) -> str:
     guard = f"{prefix.upper()}_MODEL_H"
     out = [f"/* {header} */", f"#ifndef {guard}", f"#define {guard}", ""]
+    out.append("/* Identifies this generated code; the runtime checks it against its metadata. */")
+    out += [f"enum {{ {prefix.upper()}_MODEL_ID = {model_id} }};", ""]
     for lowered in functions:
         fn = lowered.function
         out.append(f"/* {_c_name(prefix, fn.name)}: {fn.summary}, {fn.equations}.")

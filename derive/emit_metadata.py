@@ -14,8 +14,15 @@ def _arguments(args: tuple[Argument, ...]) -> str:
     return "(" + "".join(f'("{a.name}", ({a.shape[0]}, {a.shape[1]})), ' for a in args).rstrip(", ") + ",)"
 
 
-def emit_metadata(model: LagrangianModel, functions: list[Lowered], prefix: str, header: str) -> str:
-    out = [f'"""{header}"""', "", f'MODEL = "{model.name}"', f'C_PREFIX = "{prefix}"', ""]
+def emit_metadata(
+    model: LagrangianModel, functions: list[Lowered], prefix: str, header: str, model_id: int
+) -> str:
+    out = [f'"""{header}"""', "", f'MODEL = "{model.name}"', f'C_PREFIX = "{prefix}"']
+    out += [
+        "# equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive",
+        f"MODEL_ID = {model_id}",
+        "",
+    ]
     out.append("# name, unit, default, rule, description; the order of the parameter vector p")
     out.append("PARAMETERS = (")
     out += [

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 from dataclasses import dataclass
 
@@ -33,13 +34,16 @@ def render(module: str) -> Rendered:
     lowered = [lower(fn) for fn in build_functions(derivation)]
     header = header_for(module)
     prefix = model.name
+    source = emit_source(prefix, lowered, header)
+    # 28 bits of a hash of the C: small enough for a C enum, and it changes with any function
+    model_id = int(hashlib.sha256(source.encode("utf-8")).hexdigest()[:7], 16)
     files = {
         f"{model.name}/equations.md": emit_markdown(
             model.title, header, sections(derivation), latex_names(derivation)
         ),
         f"{model.name}/casadi_model.py": emit_casadi(lowered, header),
-        f"{model.name}/metadata.py": emit_metadata(model, lowered, prefix, header),
-        f"{model.name}/model.h": emit_header(prefix, lowered, header),
-        f"{model.name}/model.c": emit_source(prefix, lowered, header),
+        f"{model.name}/metadata.py": emit_metadata(model, lowered, prefix, header, model_id),
+        f"{model.name}/model.h": emit_header(prefix, lowered, header, model_id),
+        f"{model.name}/model.c": source,
     }
     return Rendered(files, claim_failures(derivation))

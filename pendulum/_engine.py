@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pendulum._checks import finite_scalar, positive_int
+from pendulum.backends import native
 
 Array = NDArray[np.float64]
 
@@ -131,13 +132,23 @@ def allocate_outputs(count: int, grid: TimeGrid) -> Array | None:
     return np.full((count, samples, len(RECORD_COLUMNS)), np.nan) if samples else None
 
 
+def build_info() -> dict[str, bool]:
+    """How the extension was compiled: SIMD sin/cos (libmvec), the build machine's instruction set."""
+    _, lib = native()
+    features = lib.sim_build_features()
+    return {
+        "vector_math": bool(features & lib.SIM_FEATURE_VECTOR_MATH),
+        "native_isa": bool(features & lib.SIM_FEATURE_NATIVE_ISA),
+    }
+
+
 def default_threads() -> int:
     return max(1, min(os.cpu_count() or 1, 64))
 
 
 def run(spec: RunSpec, grid: TimeGrid, bound: float, threads: int, records: Array | None) -> Array:
     """Run every trajectory of ``spec``; returns summaries (count, 7); fills ``records`` if given."""
-    from pendulum._native import ffi, lib
+    ffi, lib = native()
 
     if (spec.ref is None) == (spec.table is None):
         raise ValueError("give exactly one of a sinusoid reference or a reference table")

@@ -13,7 +13,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from pendulum._generated.metadata import C_PREFIX, SIGNATURES
+from pendulum._generated.metadata import C_PREFIX, MODEL_ID, SIGNATURES
 
 Array = NDArray[np.float64]
 
@@ -32,9 +32,7 @@ class CBackend:
     name = "c"
 
     def __init__(self) -> None:
-        from pendulum._native import ffi, lib
-
-        self._ffi, self._lib = ffi, lib
+        self._ffi, self._lib = native()
 
     def call(self, function: str, inputs: list[Array], count: int) -> list[Array]:
         ffi = self._ffi
@@ -70,6 +68,20 @@ class CasadiBackend:
             array = np.asarray(value, dtype=np.float64).reshape(rows, count, cols).transpose(1, 0, 2)
             outputs.append(np.ascontiguousarray(array.reshape(count, rows * cols)))
         return outputs
+
+
+@cache
+def native() -> tuple[Any, Any]:
+    """The compiled extension's (ffi, lib), checked to come from the same derive as the metadata."""
+    from pendulum._native import ffi, lib
+
+    compiled = getattr(lib, f"{C_PREFIX.upper()}_MODEL_ID")
+    if compiled != MODEL_ID:
+        raise ImportError(
+            f"the compiled extension (model {compiled}) is older or newer than generated/ (model "
+            f"{MODEL_ID}): rebuild it with `make` in the checkout, or `pip install .`"
+        )
+    return ffi, lib
 
 
 @cache

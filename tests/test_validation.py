@@ -134,3 +134,25 @@ def test_classify_and_eigen_class_refuse_what_they_cannot_classify():
         pendulum.classify(math.nan, 1.0)
     with pytest.raises(ValueError, match="eigenvalues must be a finite pair"):
         pendulum.eigen_class([])
+
+
+def test_a_stale_extension_is_refused(monkeypatch):
+    """Metadata from one derive and C compiled from another must not be mixed."""
+    from pendulum import backends
+
+    monkeypatch.setattr(backends, "MODEL_ID", -1)
+    backends.native.cache_clear()
+    try:
+        with pytest.raises(ImportError, match="rebuild it with `make`"):
+            backends.native()
+    finally:
+        monkeypatch.undo()
+        backends.native.cache_clear()
+    assert backends.native()[1] is not None
+
+
+def test_build_info_reports_the_compiled_features():
+    from pendulum._engine import build_info
+
+    info = build_info()
+    assert set(info) == {"vector_math", "native_isa"} and all(isinstance(v, bool) for v in info.values())

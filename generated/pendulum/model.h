@@ -2,6 +2,9 @@
 #ifndef PENDULUM_MODEL_H
 #define PENDULUM_MODEL_H
 
+/* Identifies this generated code; the runtime checks it against its metadata. */
+enum { PENDULUM_MODEL_ID = 175573797 };
+
 /* pendulum_xdot: state derivative f(x) + g(x) u, eq. (6)-(7).
  * in  x[2]: state [q, dq/dt]
  *     [0] theta [rad]
@@ -309,14 +312,14 @@ void pendulum_reference_sinusoid(const double *time, const double *ref, double *
  *     [2] g_c [m/s^2]
  *     [3] b_c [N*m*s/rad]
  * out consts[8]: constants of closed_loop from K, p_plant, p_ctrl
- *     [0] c0 []
- *     [1] c1 []
- *     [2] c2 []
- *     [3] c3 []
- *     [4] c4 []
- *     [5] c5 []
- *     [6] c6 []
- *     [7] c7 []
+ *     [0] c0 = b_c
+ *     [1] c1 = K1
+ *     [2] c2 = K2
+ *     [3] c3 = L_c**2*m_c
+ *     [4] c4 = L_c*g_c*m_c
+ *     [5] c5 = 1/(L**2*m)
+ *     [6] c6 = -g/L
+ *     [7] c7 = -b/(L**2*m)
  * 11 operations after common-subexpression elimination.
  */
 void pendulum_closed_loop_prepare(const double *K, const double *p_plant, const double *p_ctrl, double *consts);
@@ -332,14 +335,14 @@ enum { PENDULUM_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 8 };
  * in  a_ref[1]: reference acceleration
  *     [0] ddtheta_d [rad/s^2]
  * in  consts[8]: constants of closed_loop from K, p_plant, p_ctrl
- *     [0] c0 []
- *     [1] c1 []
- *     [2] c2 []
- *     [3] c3 []
- *     [4] c4 []
- *     [5] c5 []
- *     [6] c6 []
- *     [7] c7 []
+ *     [0] c0 (see the _prepare function)
+ *     [1] c1 (see the _prepare function)
+ *     [2] c2 (see the _prepare function)
+ *     [3] c3 (see the _prepare function)
+ *     [4] c4 (see the _prepare function)
+ *     [5] c5 (see the _prepare function)
+ *     [6] c6 (see the _prepare function)
+ *     [7] c7 (see the _prepare function)
  * out xdot[2]: dx/dt
  *     [0] xdot[0] [rad/s]
  *     [1] xdot[1] [rad/s^2]
@@ -361,11 +364,11 @@ void pendulum_closed_loop_prepared_lanes(int lanes, const double *restrict x, co
  *     [2] g [m/s^2]
  *     [3] b [N*m*s/rad]
  * out consts[5]: constants of tracking_control from K, p
- *     [0] c0 []
- *     [1] c1 []
- *     [2] c2 []
- *     [3] c3 []
- *     [4] c4 []
+ *     [0] c0 = b
+ *     [1] c1 = K1
+ *     [2] c2 = K2
+ *     [3] c3 = L**2*m
+ *     [4] c4 = L*g*m
  * 4 operations after common-subexpression elimination.
  */
 void pendulum_tracking_control_prepare(const double *K, const double *p, double *consts);
@@ -381,11 +384,11 @@ enum { PENDULUM_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 5 };
  * in  a_ref[1]: reference acceleration
  *     [0] ddtheta_d [rad/s^2]
  * in  consts[5]: constants of tracking_control from K, p
- *     [0] c0 []
- *     [1] c1 []
- *     [2] c2 []
- *     [3] c3 []
- *     [4] c4 []
+ *     [0] c0 (see the _prepare function)
+ *     [1] c1 (see the _prepare function)
+ *     [2] c2 (see the _prepare function)
+ *     [3] c3 (see the _prepare function)
+ *     [4] c4 (see the _prepare function)
  * out u[1]: input torque
  *     [0] tau [N*m]
  * 12 operations after common-subexpression elimination.
@@ -401,9 +404,9 @@ void pendulum_tracking_control_prepared_lanes(int lanes, const double *restrict 
  *     [2] g [m/s^2]
  *     [3] b [N*m*s/rad]
  * out consts[3]: constants of xdot from p
- *     [0] c0 []
- *     [1] c1 []
- *     [2] c2 []
+ *     [0] c0 = 1/(L**2*m)
+ *     [1] c1 = -g/L
+ *     [2] c2 = -b/(L**2*m)
  * 7 operations after common-subexpression elimination.
  */
 void pendulum_xdot_prepare(const double *p, double *consts);
@@ -416,9 +419,9 @@ enum { PENDULUM_XDOT_PREPARE_CONSTS_SIZE = 3 };
  * in  u[1]: input
  *     [0] tau [N*m]
  * in  consts[3]: constants of xdot from p
- *     [0] c0 []
- *     [1] c1 []
- *     [2] c2 []
+ *     [0] c0 (see the _prepare function)
+ *     [1] c1 (see the _prepare function)
+ *     [2] c2 (see the _prepare function)
  * out xdot[2]: dx/dt
  *     [0] xdot[0] [rad/s]
  *     [1] xdot[1] [rad/s^2]
@@ -435,12 +438,12 @@ void pendulum_xdot_prepared_lanes(int lanes, const double *restrict x, const dou
  *     [2] phase [rad]
  *     [3] offset [rad]
  * out consts[6]: constants of reference_sinusoid from ref
- *     [0] c0 []
- *     [1] c1 []
- *     [2] c2 []
- *     [3] c3 []
- *     [4] c4 []
- *     [5] c5 []
+ *     [0] c0 = angular_frequency
+ *     [1] c1 = phase
+ *     [2] c2 = amplitude
+ *     [3] c3 = offset
+ *     [4] c4 = -amplitude*angular_frequency
+ *     [5] c5 = -amplitude*angular_frequency**2
  * 5 operations after common-subexpression elimination.
  */
 void pendulum_reference_sinusoid_prepare(const double *ref, double *consts);
@@ -450,12 +453,12 @@ enum { PENDULUM_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 6 };
  * in  time[1]: time
  *     [0] t [s]
  * in  consts[6]: constants of reference_sinusoid from ref
- *     [0] c0 []
- *     [1] c1 []
- *     [2] c2 []
- *     [3] c3 []
- *     [4] c4 []
- *     [5] c5 []
+ *     [0] c0 (see the _prepare function)
+ *     [1] c1 (see the _prepare function)
+ *     [2] c2 (see the _prepare function)
+ *     [3] c3 (see the _prepare function)
+ *     [4] c4 (see the _prepare function)
+ *     [5] c5 (see the _prepare function)
  * out x_ref[2]: [q_d, dq_d/dt]
  *     [0] x_ref[0] [rad]
  *     [1] x_ref[1] [rad/s]
