@@ -11,24 +11,24 @@ NATIVE_SOURCES := generated/pendulum/model.c generated/pendulum/model.h \
 
 .PHONY: derive check-derive test run bench lint clean
 
-$(DEPS_STAMP): pyproject.toml
+# The build tools; every other requirement and pin is in pyproject.toml ([dev] extra).
+$(DEPS_STAMP):
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet "setuptools>=68" "cffi>=1.16" wheel
-	$(PY) -m pip install --quiet "sympy==1.14.0" "numpy>=1.26" "casadi>=3.6" "matplotlib>=3.8" \
-		"scipy>=1.11" "pytest>=8" "ruff>=0.6" "mypy>=1.10"
 	touch $@
 
-# Rebuilt whenever the generated C or the driver changes, so `make derive` takes effect.
+# Rebuilt whenever the generated C, the driver or the requirements change, so that
+# `make derive` takes effect.
 $(INSTALL_STAMP): $(DEPS_STAMP) $(NATIVE_SOURCES)
-	$(PY) -m pip install --quiet --no-build-isolation --no-deps -e .
+	$(PY) -m pip install --quiet --no-build-isolation -e ".[dev]"
 	touch $@
 
-derive: $(DEPS_STAMP)
+derive: $(INSTALL_STAMP)
 	$(PY) -m derive --out generated
 	$(MAKE) --no-print-directory $(INSTALL_STAMP)
 
-check-derive: $(DEPS_STAMP)
+check-derive: $(INSTALL_STAMP)
 	$(PY) -m derive --check --out generated
 
 test: check-derive $(INSTALL_STAMP)

@@ -7,13 +7,13 @@ import io
 import json
 import math
 import shutil
-import struct
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from images import png_size
 from pendulum.cli import main
 
 Captured = pytest.CaptureFixture[str]
@@ -33,12 +33,6 @@ def assert_user_error(capsys: Captured, argv: list[str], message: str) -> str:
     assert message in err
     assert "Traceback" not in err and out == ""
     return err
-
-
-def png_size(path: Path) -> tuple[int, int]:
-    data = path.read_bytes()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    return struct.unpack(">II", data[16:24])
 
 
 # ----------------------------------------------------------------------------- help and usage

@@ -11,6 +11,7 @@ import pytest
 
 import paper_formulas as paper
 import pendulum
+from derive.pipeline import INNER_LOOP
 from pendulum._generated.metadata import SIGNATURES
 from pendulum.backends import evaluate
 
@@ -195,11 +196,18 @@ def test_equilibria_eq8(backend, k):
     assert np.abs(backend.f(x)).max() < 1e-12 * 9.81 / 0.15 * (abs(k) + 1)
 
 
+def _worst_per_point(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest |a - b| relative to the largest magnitude of the same point's outputs."""
+    flat_a, flat_b = a.reshape(a.shape[0], -1), b.reshape(b.shape[0], -1)
+    scale = np.maximum(np.maximum(np.abs(flat_a), np.abs(flat_b)).max(axis=1), 1e-300)
+    return float((np.abs(flat_a - flat_b).max(axis=1) / scale).max())
+
+
 def test_backends_agree_on_every_generated_function():
     """C and CasADi evaluate the same lowered code: every function agrees to rounding.
 
-    Inputs are moderate (no catastrophic cancellation), so 1e-12 of each output's largest
-    magnitude bounds the rounding differences of the two evaluation orders.
+    Inputs are moderate (no catastrophic cancellation), so 1e-12 of each point's largest output
+    bounds the rounding differences of the two evaluation orders.
     """
 
     c, ca = pendulum.model("c").backend, pendulum.model("casadi").backend
@@ -221,22 +229,13 @@ def test_backends_agree_on_every_generated_function():
         for out_c, out_ca, (out_name, _) in zip(
             evaluate(c, name, *inputs), evaluate(ca, name, *inputs), sig["outputs"]
         ):
-            scale = max(np.abs(out_ca).max(), 1e-300)
-            worst = np.abs(out_c - out_ca).max() / scale
+            worst = _worst_per_point(out_c, out_ca)
             assert worst <= 1e-12, (
-                f"{name}.{out_name}: C and CasADi differ by {worst:.3g} of the largest value"
+                f"{name}.{out_name}: C and CasADi differ by {worst:.3g} of a point's largest value"
             )
 
 
-@pytest.mark.parametrize(
-    ("name", "fixed"),
-    [
-        ("closed_loop", ("K", "p_plant", "p_ctrl")),
-        ("tracking_control", ("K", "p")),
-        ("xdot", ("p",)),
-        ("reference_sinusoid", ("ref",)),
-    ],
-)
+@pytest.mark.parametrize(("name", "fixed"), list(INNER_LOOP.items()))
 def test_prepared_form_equals_the_function(name, fixed):
     """``<f>_prepared(free, <f>_prepare(fixed))`` is ``<f>(free, fixed)``, to rounding."""
 
@@ -252,4 +251,4 @@ def test_prepared_form_equals_the_function(name, fixed):
     free = [v for a, v in inputs.items() if a not in fixed]
     prepared = evaluate(c, f"{name}_prepared", *free, consts)
     for a, b in zip(direct, prepared):
-        assert np.abs(a - b).max() <= 1e-13 * max(np.abs(a).max(), 1.0)
+        assert _worst_per_point(a, b) <= 1e-13

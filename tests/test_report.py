@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import json
 import math
-import struct
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from images import png_size
 from pendulum import paper
 from pendulum.analysis import closed_loop_eigenvalues
 from pendulum.report import build_report, reproduce
@@ -136,12 +136,16 @@ def test_overshoot_set1_none_set2_closed_form(report: dict[str, Any]) -> None:
 
 @pytest.mark.parametrize("index", [0, 1])
 def test_metrics_match_the_error_dynamics_closed_form(report: dict[str, Any], index: int) -> None:
-    """RK4 at dt = 1e-3 on a linear error system: the metrics agree with the closed form to ~1e-12."""
+    """RK4 at dt = 1e-3 on a linear error system: the metrics agree with the closed form.
+
+    RK4's global error here is ~1e-14 rad, about 2e-11 of the smallest metric: rel=1e-10."""
     row = report["gain_sets"][index]
     t = np.arange(0, 10001) * 1e-3
     e, de, dde = error_closed_form(row["K"], t)
-    assert row["max_abs_error_after_5s"] == pytest.approx(np.abs(e[5000:]).max(), rel=1e-9)
-    assert row["rms_error"] == pytest.approx(float(np.sqrt(np.mean(e**2))), rel=1e-9)  # every step, t = 0 too
+    assert row["max_abs_error_after_5s"] == pytest.approx(np.abs(e[5000:]).max(), rel=1e-10)
+    assert row["rms_error"] == pytest.approx(
+        float(np.sqrt(np.mean(e**2))), rel=1e-10
+    )  # every step, t = 0 too
     w = math.pi / 2
     theta = 0.1 * np.cos(w * t) - e
     assert row["theta_final"] == pytest.approx(theta[-1], abs=1e-12)
@@ -150,7 +154,7 @@ def test_metrics_match_the_error_dynamics_closed_form(report: dict[str, Any], in
     omega = -0.1 * w * np.sin(w * t) - de
     alpha = -0.1 * w**2 * np.cos(w * t) - dde
     tau = p["m"] * p["L"] ** 2 * alpha + p["b"] * omega + p["m"] * p["g"] * p["L"] * np.sin(theta)
-    assert row["max_abs_torque"] == pytest.approx(float(np.abs(tau).max()), rel=1e-9)
+    assert row["max_abs_torque"] == pytest.approx(float(np.abs(tau).max()), rel=1e-10)
 
 
 def test_discrepancies_found_by_computation(report: dict[str, Any]) -> None:
@@ -211,12 +215,6 @@ def test_progress_lines(reproduced: tuple[Path, dict[str, Any], list[str]]) -> N
     assert any(line.startswith("writing figures") for line in lines)
     assert lines[-2].startswith("figures: ") and str(out / "fig4_position_tracking.png") in lines[-2]
     assert lines[-1] == f"report: {out / 'report.md'} and {out / 'report.json'}"
-
-
-def png_size(path: Path) -> tuple[int, int]:
-    data = path.read_bytes()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR"
-    return struct.unpack(">II", data[16:24])
 
 
 @pytest.mark.parametrize("name", FIGURES)

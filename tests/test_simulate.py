@@ -132,7 +132,7 @@ def test_general_sinusoid_reference():
     result = pendulum.simulate(reference=ref, x0=start, t_final=10.0, dt=1e-3)
     assert result.theta_d[0] == pytest.approx(start[0], rel=1e-15)
     # started on the reference with an exact model, the error dynamics (eq. 18) keep e = 0
-    assert np.abs(result.error).max() < 1e-9
+    assert np.abs(result.error).max() < 1e-12  # measured 1.4e-13: rounding, not truncation
 
 
 def test_divergence_names_the_time():
