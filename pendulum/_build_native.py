@@ -83,9 +83,13 @@ def _declarations(header: Path) -> str:
 
 
 VECTOR_MATH = _vector_math_available()
+# Trajectories per block: a few vector registers' worth (4 = two SSE2 registers in the baseline
+# build, 8 = one AVX-512 or two AVX2 registers natively); measured fastest per trajectory, and a
+# trajectory simulated alone pays for the padding of one block only.
+LANES = (8 if NATIVE else 4) if VECTOR_MATH else 1
 print(
     f"pendulum._native: vector math {'on (libmvec)' if VECTOR_MATH else 'off (scalar build)'}, "
-    f"{'native' if NATIVE else 'baseline'} instruction set"
+    f"{'native' if NATIVE else 'baseline'} instruction set, {LANES} lanes"
 )
 
 ffibuilder = FFI()
@@ -95,7 +99,8 @@ ffibuilder.set_source(
     '#include "vector_math.h"\n#include "model.c"\n#include "simulate.c"\n',
     include_dirs=[str(GENERATED), str(CSRC)],
     define_macros=([("PENDULUM_VECTOR_MATH", "1")] if VECTOR_MATH else [])
-    + ([("PENDULUM_NATIVE_ISA", "1")] if NATIVE else []),
+    + ([("PENDULUM_NATIVE_ISA", "1")] if NATIVE else [])
+    + [("SIM_LANES", str(LANES))],
     extra_compile_args=BASE_FLAGS + (VECTOR_FLAGS if VECTOR_MATH else []) + ISA_FLAGS,
     libraries=["mvec", "m"] if VECTOR_MATH else ["m"],
 )

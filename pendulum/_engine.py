@@ -132,13 +132,14 @@ def allocate_outputs(count: int, grid: TimeGrid) -> Array | None:
     return np.full((count, samples, len(RECORD_COLUMNS)), np.nan) if samples else None
 
 
-def build_info() -> dict[str, bool]:
+def build_info() -> dict[str, int]:
     """How the extension was compiled: SIMD sin/cos (libmvec), the build machine's instruction set."""
     _, lib = native()
     features = lib.sim_build_features()
     return {
         "vector_math": bool(features & lib.SIM_FEATURE_VECTOR_MATH),
         "native_isa": bool(features & lib.SIM_FEATURE_NATIVE_ISA),
+        "lanes": int(lib.sim_lanes()),
     }
 
 

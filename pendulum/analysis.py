@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum._checks import finite_scalar
+from pendulum._checks import finite_array, finite_scalar, positive_int
 from pendulum.model import ParamsLike, gains_array, model, params_array
 
 
@@ -59,9 +59,9 @@ def classify(trace: float, determinant: float, rtol: float = 1e-12) -> str:
 
 def equilibria(params: ParamsLike = None, ks: ArrayLike = (-1, 0, 1, 2)) -> list[Equilibrium]:
     """The equilibria (k pi, 0) (eq. (8)) for the integers ``ks``, linearised (eq. (10)-(11))."""
-    index = np.asarray(ks)
-    if index.ndim != 1 or not np.all(np.equal(np.mod(index, 1), 0)):
-        raise ValueError("ks must be a 1-D sequence of integers")
+    index = finite_array("ks", ks)
+    if index.ndim != 1 or index.size == 0 or not np.all(index == np.round(index)):
+        raise ValueError("ks must be a non-empty 1-D sequence of integers")
     m, p = model(), params_array(params)
     states = m.equilibrium(index.astype(np.float64))
     td = m.trace_det(states, p)
@@ -125,11 +125,12 @@ def phase_portrait(
     n: int = 41,
 ) -> PhasePortrait:
     """f(x) with u = 0 on an n-by-n grid over the given ranges."""
-    if n < 2:
+    if positive_int("n", n, maximum=2000) < 2:
         raise ValueError(f"n must be >= 2, got {n}")
-    for name, (lo, hi) in (("theta_range", theta_range), ("omega_range", omega_range)):
-        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-            raise ValueError(f"{name} must be finite with low < high, got {(lo, hi)}")
+    for name, bounds in (("theta_range", theta_range), ("omega_range", omega_range)):
+        lo, hi = finite_array(name, bounds, 2)
+        if not lo < hi:
+            raise ValueError(f"{name} must be (low, high) with low < high, got ({lo:g}, {hi:g})")
     th, om = np.meshgrid(np.linspace(*theta_range, n), np.linspace(*omega_range, n))
     field = model().f(np.stack([th, om], axis=-1), params_array(params))
     return PhasePortrait(th, om, field[..., 0], field[..., 1])

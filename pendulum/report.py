@@ -160,6 +160,8 @@ def reproduce(
     # every argument is checked before the first progress line or file
     t_final, dt = finite_scalar("t_final", t_final), finite_scalar("dt", dt)
     time_grid(t_final, dt, None, 1, min(METRIC_AFTER, t_final))
+    if not formats:
+        raise ValueError("formats must name at least one of png, svg")
     for fmt in formats:
         figures.figure_format(f"figure.{fmt}")
     directory = Path(out_dir)

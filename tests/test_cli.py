@@ -260,7 +260,10 @@ def test_phase_portrait(capsys: Captured, tmp_path: Path, suffix: str) -> None:
     [
         (["--out", "fig.pdf"], "unknown figure extension '.pdf'"),
         (["--out", "fig"], "unknown figure extension '(none)'"),
-        (["--out", "fig.png", "--theta-range", "1", "1"], "theta_range must be finite with low < high"),
+        (
+            ["--out", "fig.png", "--theta-range", "1", "1"],
+            "theta_range must be (low, high) with low < high",
+        ),
         (["--out", "fig.png", "--L", "-1"], "params: L must be > 0, got -1.0"),
         (["--out", "fig.png", "--theta-range", "0", "1e308"], "theta_range may span at most 40 pi"),
         (["--out", "/nonexistent-dir/fig.png"], "cannot write '/nonexistent-dir/fig.png'"),

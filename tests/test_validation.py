@@ -155,4 +155,23 @@ def test_build_info_reports_the_compiled_features():
     from pendulum._engine import build_info
 
     info = build_info()
-    assert set(info) == {"vector_math", "native_isa"} and all(isinstance(v, bool) for v in info.values())
+    assert set(info) == {"vector_math", "native_isa", "lanes"} and info["lanes"] in (1, 2, 4, 8)
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda: pendulum.equilibria(ks=["a"]), "ks must be an array of real numbers"),
+        (lambda: pendulum.equilibria(ks=[0.5]), "ks must be a non-empty 1-D sequence of integers"),
+        (lambda: pendulum.equilibria(ks=[]), "ks must be a non-empty 1-D sequence of integers"),
+        (lambda: pendulum.phase_portrait(n=2.5), "n must be an integer"),
+        (
+            lambda: pendulum.phase_portrait(theta_range=("a", "b")),
+            "theta_range must be an array of real numbers",
+        ),
+        (lambda: pendulum.phase_portrait(omega_range=(1.0, -1.0)), r"omega_range must be \(low, high\)"),
+    ],
+)
+def test_analysis_inputs_are_validated(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()

@@ -9,6 +9,10 @@
 #include "model.h"
 #include "simulate.h"
 
+/* Trajectories per block: the vector width of the build (set by pendulum/_build_native.py). */
+#ifndef SIM_LANES
+#define SIM_LANES 1
+#endif
 #define LANES SIM_LANES
 #define LOOP_CONSTS PENDULUM_CLOSED_LOOP_PREPARE_CONSTS_SIZE
 #define CONTROL_CONSTS PENDULUM_TRACKING_CONTROL_PREPARE_CONSTS_SIZE
@@ -210,6 +214,8 @@ int sim_build_features(void) {
 #endif
     return features;
 }
+
+int sim_lanes(void) { return LANES; }
 
 long sim_run_batch(const sim_config *cfg, const sim_inputs *in, long first, long count,
                    double *records, double *summaries) {

@@ -5,14 +5,13 @@
  * (closed_loop for the continuous loop, tracking_control and xdot for the sampled-data loop,
  * reference_sinusoid for analytic references). No allocation, no globals.
  *
- * Every trajectory runs in a block of SIM_LANES lanes (a short block is padded by repeating its
- * last trajectory), and lanes never interact, so a trajectory's result does not depend on which
- * block or thread computed it.
+ * Every trajectory runs in a block of SIM_LANES lanes, the build's vector width (a short block
+ * is padded by repeating its last trajectory), and lanes never interact, so a trajectory's result
+ * does not depend on which block or thread computed it.
  */
 #ifndef PENDULUM_SIMULATE_H
 #define PENDULUM_SIMULATE_H
 
-enum { SIM_LANES = 8 };
 /* Columns of one recorded sample and of one trajectory summary. */
 enum { SIM_RECORD_SIZE = 6 };  /* theta, dtheta, tau, theta_d, dtheta_d, ddtheta_d */
 enum { SIM_SUMMARY_SIZE = 7 }; /* theta_f, dtheta_f, rms_error, max_abs_error_after,
@@ -41,6 +40,8 @@ typedef struct {
 /* How this extension was built: SIMD sin/cos from libmvec, instructions of the build machine. */
 enum { SIM_FEATURE_VECTOR_MATH = 1, SIM_FEATURE_NATIVE_ISA = 2 };
 int sim_build_features(void);
+/* Trajectories per block in this build. */
+int sim_lanes(void);
 
 /* Number of recorded samples for a config. */
 long sim_record_count(const sim_config *cfg);
