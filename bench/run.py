@@ -20,6 +20,7 @@ import platform
 import subprocess
 import sys
 import textwrap
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -74,78 +75,91 @@ def baseline_runner(name: str) -> Runner:
     return run
 
 
-def measure(
-    engine: str,
-    run: Runner,
-    threads: int,
-    n: int,
-    dt: float,
-    t_final: float,
-    repeats: int,
-    per: str,
-    ref: float,
-) -> Row:
-    """Time ``run`` and make a row; ``per`` is "step" (fixed-step cost) or "trajectory"."""
-    x0 = np.zeros((n, 2))
-    final: list[np.ndarray] = []
-    timing = bl.time_call(lambda: final.append(run(x0, dt, t_final)), repeats=repeats)
+@dataclass(frozen=True)
+class Cell:
+    engine: str
+    run: Runner
+    threads: int
+    n: int
+
+
+def measure_together(
+    cells: list[Cell], dt: float, t_final: float, repeats: int, per: str, ref: float
+) -> list[Row]:
+    """Time the cells round-robin (one run of each per round, after a warm-up of each), so that
+    the machine's drift touches all of them alike and their ratios stay fair.
+
+    ``per`` is "step" (the fixed-step cost) or "trajectory".
+    """
+    inputs = [np.zeros((cell.n, 2)) for cell in cells]
+    finals = [cell.run(x0, dt, t_final) for cell, x0 in zip(cells, inputs)]  # warm-up, builds
+    seconds: list[list[float]] = [[] for _ in cells]
+    for _ in range(repeats):
+        for cell, x0, times in zip(cells, inputs, seconds):
+            start = time.perf_counter()
+            cell.run(x0, dt, t_final)
+            times.append(time.perf_counter() - start)
     steps = bl.n_steps_for(t_final, dt)
-    row = Row(
-        engine=engine,
-        threads=threads,
-        N=n,
-        ns_per_step=bl.ns_per_step(timing.median, n, steps) if per == "step" else None,
-        us_per_trajectory=bl.us_per_trajectory(timing.median, n) if per == "trajectory" else None,
-        dt=dt if engine != "solve_ivp" else None,
-        t_final=t_final,
-        final_theta_error=float(np.abs(final[-1][:, 0] - ref).max()),
-        median_s=timing.median,
-        repeats=repeats,
-    )
-    figure = f"{row.ns_per_step:9.1f} ns/step" if per == "step" else f"{row.us_per_trajectory:9.1f} us/traj"
-    print(
-        f"  {engine:<24} threads={threads} N={n:<7} dt={dt:g} t={t_final:g}: {figure}   "
-        f"|theta error| {row.final_theta_error:.1e}",
-        flush=True,
-    )
-    return row
+    rows = []
+    for cell, final, times in zip(cells, finals, seconds):
+        median = float(np.median(times))
+        row = Row(
+            engine=cell.engine,
+            threads=cell.threads,
+            N=cell.n,
+            ns_per_step=bl.ns_per_step(median, cell.n, steps) if per == "step" else None,
+            us_per_trajectory=bl.us_per_trajectory(median, cell.n) if per == "trajectory" else None,
+            dt=dt if cell.engine != "solve_ivp" else None,
+            t_final=t_final,
+            final_theta_error=float(np.abs(final[:, 0] - ref).max()),
+            median_s=median,
+            repeats=repeats,
+        )
+        figure = (
+            f"{row.ns_per_step:9.1f} ns/step" if per == "step" else f"{row.us_per_trajectory:9.1f} us/traj"
+        )
+        print(
+            f"  {cell.engine:<16} threads={cell.threads} N={cell.n:<7} dt={dt:g} t={t_final:g}: {figure}   "
+            f"|theta error| {row.final_theta_error:.1e}",
+            flush=True,
+        )
+        rows.append(row)
+    return rows
 
 
 def per_step_rows(n_values: tuple[int, ...], repeats: int, refs: dict[float, float]) -> list[Row]:
-    """ns per RK4 step at dt = 1e-3: the cost of the loop itself."""
-    plan: list[tuple[str, Runner, int, tuple[int, ...]]] = [
-        ("simulate_batch", batch_runner(1), 1, n_values),
-        ("simulate_batch", batch_runner(2), 2, n_values),
-        ("simulate", simulate_runner, 1, (1,)),
-        ("hand_c", baseline_runner("hand_c"), 1, n_values),
-        ("casadi_codegen", baseline_runner("casadi_codegen"), 1, n_values),
-        ("casadi_vm", baseline_runner("casadi_vm"), 1, tuple(n for n in n_values if n <= 1000)),
-        ("numpy_rk4", baseline_runner("numpy_rk4"), 1, n_values),
-    ]
+    """ns per RK4 step at dt = 1e-3: the cost of the loop itself, each N timed together."""
     rows = []
-    for engine, run, threads, ns in plan:
-        for n in ns:
-            t_final = T_FINAL if n <= 1000 else LONG_N_T_FINAL
-            rows.append(measure(engine, run, threads, n, 1e-3, t_final, repeats, "step", refs[t_final]))
+    for n in n_values:
+        cells = [
+            Cell("simulate_batch", batch_runner(1), 1, n),
+            Cell("simulate_batch", batch_runner(2), 2, n),
+            Cell("hand_c", baseline_runner("hand_c"), 1, n),
+            Cell("casadi_codegen", baseline_runner("casadi_codegen"), 1, n),
+            Cell("numpy_rk4", baseline_runner("numpy_rk4"), 1, n),
+        ]
+        if n == 1:
+            cells.append(Cell("simulate", simulate_runner, 1, 1))
+        if n <= 1000:  # the VM costs ~0.4 us per step: 10^5 trajectories would take minutes a run
+            cells.append(Cell("casadi_vm", baseline_runner("casadi_vm"), 1, n))
+        t_final = T_FINAL if n <= 1000 else LONG_N_T_FINAL
+        print(f" N = {n}:")
+        rows += measure_together(cells, 1e-3, t_final, repeats, "step", refs[t_final])
     return rows
 
 
 def equal_accuracy_rows(n: int, repeats: int, ref: float) -> list[Row]:
     """us per trajectory at about equal accuracy: fixed steps of 0.01 s against RK45 (1e-8/1e-10)."""
-    rows = [
-        measure(name, run, 1, size, 1e-2, T_FINAL, repeats, "trajectory", ref)
-        for name, run, size in (
-            ("simulate_batch", batch_runner(1), n),
-            ("simulate_batch", batch_runner(1), 1),
-            ("simulate", simulate_runner, 1),
-            ("hand_c", baseline_runner("hand_c"), n),
-            ("casadi_codegen", baseline_runner("casadi_codegen"), n),
-            ("numpy_rk4", baseline_runner("numpy_rk4"), n),
-        )
+    cells = [
+        Cell("simulate_batch", batch_runner(1), 1, n),
+        Cell("simulate_batch", batch_runner(1), 1, 1),
+        Cell("simulate", simulate_runner, 1, 1),
+        Cell("hand_c", baseline_runner("hand_c"), 1, n),
+        Cell("casadi_codegen", baseline_runner("casadi_codegen"), 1, n),
+        Cell("numpy_rk4", baseline_runner("numpy_rk4"), 1, n),
+        Cell("solve_ivp", baseline_runner("solve_ivp"), 1, 1),
     ]
-    solve_ivp = baseline_runner("solve_ivp")
-    rows.append(measure("solve_ivp", solve_ivp, 1, 1, 1e-2, T_FINAL, repeats, "trajectory", ref))
-    return rows
+    return measure_together(cells, 1e-2, T_FINAL, repeats, "trajectory", ref)
 
 
 _MEMORY_CHILD = textwrap.dedent(
