@@ -30,6 +30,7 @@ SUMMARY_COLUMNS = (
     "diverged_time",
 )
 MAX_STEPS = 10**9
+METRIC_AFTER = 5.0  # s: the default start of max |e| (section IV reads the error after the transient)
 MAX_OUTPUT_BYTES = 8 * 2**30  # refuse to allocate more than 8 GiB of results
 
 
@@ -93,7 +94,9 @@ def time_grid(
         hold = _whole_multiple("control_period", period, "dt", dt)
     stride = 0 if record_every is None else positive_int("record_every", record_every)
     # the paper judges tracking after the transient: from 5 s, or the whole run when shorter
-    after = min(5.0, t_final) if metric_after is None else finite_scalar("metric_after", metric_after)
+    after = (
+        min(METRIC_AFTER, t_final) if metric_after is None else finite_scalar("metric_after", metric_after)
+    )
     if not 0 <= after <= t_final:
         raise ValueError(f"metric_after must be in [0, t_final], got {after:g}")
     return TimeGrid(dt, n_steps, hold, stride, math.ceil(after / dt - 1e-9))

@@ -7,7 +7,6 @@ path) prints one line ``pendulum: error: ...`` on stderr and exits with 2, witho
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys
@@ -20,7 +19,7 @@ from pendulum.analysis import eigen_class, eigenvalues_text, equilibria
 from pendulum.control import Controller
 from pendulum.params import PendulumParams
 from pendulum.reference import Sinusoid
-from pendulum.report import METRIC_AFTER, reproduce
+from pendulum.report import reproduce
 from pendulum.simulate import SimulationDiverged, SimulationResult, simulate
 
 PROG = "pendulum"
@@ -142,7 +141,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     reference = Sinusoid(args.ref_amplitude, args.ref_frequency, args.ref_phase, args.ref_offset)
     if args.plot is not None:
         figures.figure_format(args.plot)  # before the run, not after it
-    metric_after = min(METRIC_AFTER, args.t_final) if args.metric_after is None else args.metric_after
     result = simulate(
         controller,
         reference,
@@ -152,12 +150,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         dt=args.dt,
         control_period=args.control_period,
         record_every=args.record_every,
-        metric_after=metric_after,
+        metric_after=args.metric_after,
     )
     written = []
     if args.csv is not None:
         if args.csv == "-":
-            _write_csv_stdout(result)
+            result.to_csv(sys.stdout)
         else:
             result.to_csv(args.csv)
             written.append(args.csv)
@@ -184,13 +182,6 @@ def _plot_title(controller: Controller, plant: PendulumParams) -> str:
 
         title += f"\nplant: {show(plant)}\ncontroller model: {show(controller.params)}"
     return title
-
-
-def _write_csv_stdout(result: SimulationResult) -> None:
-    columns = result.columns()
-    writer = csv.writer(sys.stdout, lineterminator="\n")
-    writer.writerow(columns)
-    writer.writerows(zip(*(c.tolist() for c in columns.values())))
 
 
 # ----------------------------------------------------------------------------- analyze

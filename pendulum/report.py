@@ -24,12 +24,10 @@ from numpy.typing import ArrayLike
 
 from pendulum import figures, paper
 from pendulum._checks import finite_array, finite_scalar
-from pendulum._engine import time_grid
+from pendulum._engine import METRIC_AFTER, time_grid
 from pendulum._generated.metadata import PARAMETERS
 from pendulum.analysis import Equilibrium, eigen_class, eigenvalues_text, equilibria
 from pendulum.simulate import SimulationResult, simulate
-
-METRIC_AFTER = 5.0  # s; section IV's "steady-state" error is read from here on
 
 Log = Callable[[str], None]
 
@@ -159,7 +157,7 @@ def reproduce(
         raise ValueError(f"x0 must be [theta, dtheta], got shape {start.shape}")
     # every argument is checked before the first progress line or file
     t_final, dt = finite_scalar("t_final", t_final), finite_scalar("dt", dt)
-    time_grid(t_final, dt, None, 1, min(METRIC_AFTER, t_final))
+    time_grid(t_final, dt, None, 1, None)
     if not formats:
         raise ValueError("formats must name at least one of png, svg")
     for fmt in formats:
@@ -176,7 +174,6 @@ def reproduce(
             x0=start,
             t_final=t_final,
             dt=dt,
-            metric_after=min(METRIC_AFTER, t_final),
         )
         runs.append((gain_set, result))
     report, checks = build_report(runs, start, t_final, dt)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -90,12 +91,19 @@ class SimulationResult:
             "info": self.info,
         }
 
-    def to_csv(self, path: str | Path) -> None:
+    def to_csv(self, target: str | Path | TextIO) -> None:
+        """Write the columns as CSV to a path, or to an open text stream (sys.stdout, say)."""
+        if not isinstance(target, (str, Path)):
+            self._write_csv(target)
+            return
+        with open(target, "w", newline="", encoding="utf-8") as handle:
+            self._write_csv(handle)
+
+    def _write_csv(self, handle: TextIO) -> None:
         columns = self.columns()
-        with open(path, "w", newline="", encoding="utf-8") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(columns)
-            writer.writerows(zip(*(c.tolist() for c in columns.values())))
+        writer = csv.writer(handle, lineterminator="\n")
+        writer.writerow(columns)
+        writer.writerows(zip(*(c.tolist() for c in columns.values())))
 
 
 def simulate(
