@@ -16,6 +16,8 @@ from pendulum.params import PendulumParams
 
 Array = NDArray[np.float64]
 ParamsLike = PendulumParams | ArrayLike | None
+#: The rules of eq. (15)'s weights.
+WEIGHT_RULES = {"Q1": "positive", "Q2": "nonnegative", "R": "positive"}
 
 
 def params_array(value: ParamsLike, name: str = "params") -> Array:
@@ -36,9 +38,6 @@ def weights_array(value: ArrayLike, name: str = "weights") -> Array:
     for column, (wname, rule) in enumerate(WEIGHT_RULES.items()):
         check_rule(f"{name}: {wname}", array[..., column], rule)
     return array
-
-
-WEIGHT_RULES = {"Q1": "positive", "Q2": "nonnegative", "R": "positive"}
 
 
 def gains_array(value: ArrayLike, name: str = "K") -> Array:
