@@ -425,6 +425,13 @@ def _z0(x: np.ndarray) -> np.ndarray:
     return np.vstack([x.T, np.zeros((1, x.shape[0]))])
 
 
+def _final_states(build, x0: np.ndarray, dt: float, t_final: float, problem: Problem) -> np.ndarray:
+    """Run a batch Function from ``build(problem, dt, n_steps, n_traj)``: (N, 2) final states."""
+    x = _as_batch(x0)
+    fn = build(problem, dt, n_steps_for(t_final, dt), x.shape[0])
+    return np.asarray(fn(_z0(x)))[:2].T.copy()
+
+
 def casadi_codegen(
     x0: np.ndarray,
     dt: float = DEFAULT_DT,
@@ -432,9 +439,7 @@ def casadi_codegen(
     problem: Problem = DEFAULT_PROBLEM,
 ) -> np.ndarray:
     """CasADi-generated C, compiled -O2, called through casadi.external."""
-    x = _as_batch(x0)
-    fn = _casadi_compiled(problem, dt, n_steps_for(t_final, dt), x.shape[0])
-    return np.asarray(fn(_z0(x)))[:2].T.copy()
+    return _final_states(_casadi_compiled, x0, dt, t_final, problem)
 
 
 def casadi_vm(
@@ -444,9 +449,7 @@ def casadi_vm(
     problem: Problem = DEFAULT_PROBLEM,
 ) -> np.ndarray:
     """The same batch Function evaluated by CasADi's virtual machine."""
-    x = _as_batch(x0)
-    fn = casadi_batch_function(problem, dt, n_steps_for(t_final, dt), x.shape[0])
-    return np.asarray(fn(_z0(x)))[:2].T.copy()
+    return _final_states(casadi_batch_function, x0, dt, t_final, problem)
 
 
 # --------------------------------------------------------------------------
