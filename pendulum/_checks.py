@@ -1,26 +1,67 @@
 """Input validation: every value is checked here before it can reach the compiled code.
 
-Each failure is a ValueError that names the argument and the rule it broke.
+Each failure is a ValueError that names the argument and the rule it broke; no input, however
+large or odd, escapes as an OverflowError or as another library's message.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
+from decimal import Decimal
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 RULES = {"positive": "> 0", "nonnegative": ">= 0"}
+#: What ``finite_scalar`` accepts, as the messages say it.
+REAL_TYPES = "int, float, Decimal or Fraction"
+#: Counts go to C as int64: a larger one is refused even when no smaller maximum is given.
+MAX_INT = 2**63 - 1
+_SHOWN_LENGTH = 40
+
+
+def shown(value: Any) -> str:
+    """``repr(value)`` short enough for a one-line message, for any value.
+
+    A 400-digit integer is shown by its size: its repr is unreadable, and Python refuses to print
+    an int of more than 4300 digits at all.
+    """
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool) and abs(int(value)) > MAX_INT:
+        sign = "-" if value < 0 else ""
+        return f"an integer of about {sign}10^{round(math.log10(abs(int(value))))}"
+    try:
+        text = repr(value)
+    except ValueError:  # e.g. a Fraction of two huge ints
+        return f"a {type(value).__name__}"
+    return text if len(text) <= _SHOWN_LENGTH else text[: _SHOWN_LENGTH - 3] + "..."
+
+
+def _is_real(value: Any) -> bool:
+    # numbers.Real covers int, float, Fraction and numpy's integers and floats; Decimal is a
+    # real number too, only not registered as one
+    return isinstance(value, (numbers.Real, Decimal)) and not isinstance(value, (bool, np.bool_))
+
+
+def _to_float(name: str, value: Any) -> float:
+    """A real ``value`` as a float, rounded; ValueError (never OverflowError) when it does not fit."""
+    try:
+        return float(value)
+    except OverflowError:  # a huge int or Fraction; a huge Decimal gives inf instead
+        raise ValueError(f"{name} must be finite (|{name}| <= 1.8e308), got {shown(value)}") from None
+    except ValueError:  # Decimal('sNaN')
+        raise ValueError(f"{name} must be finite, got {shown(value)}") from None
 
 
 def finite_scalar(name: str, value: Any) -> float:
-    """``value`` as a float; it must be a real, finite number."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    result = float(value)
+    """``value`` as a float; it must be a real, finite number (int, float, Decimal, Fraction, numpy)."""
+    if not _is_real(value):
+        raise ValueError(f"{name} must be a real number ({REAL_TYPES}), got {shown(value)}")
+    result = _to_float(name, value)
     if not math.isfinite(result):
-        raise ValueError(f"{name} must be finite, got {result}")
+        # a float shows as nan or inf; a Decimal('1e400') that became inf shows as itself
+        raise ValueError(f"{name} must be finite, got {result if isinstance(value, float) else shown(value)}")
     return result
 
 
@@ -39,31 +80,61 @@ def scalar_with_rule(name: str, value: Any, rule: str) -> float:
     return result
 
 
+def _object_entries(name: str, raw: NDArray[Any]) -> NDArray[np.float64]:
+    """An object array (huge ints, Decimal, Fraction, mixed types) converted entry by entry."""
+    values = []
+    for entry in raw.flat:
+        if not _is_real(entry):
+            raise ValueError(
+                f"{name} must be an array of real numbers ({REAL_TYPES}), got the entry {shown(entry)}"
+            )
+        values.append(_to_float(name, entry))
+    return np.array(values, dtype=np.float64).reshape(raw.shape)
+
+
+def _holds_a_bool(value: ArrayLike) -> bool:
+    """Whether a (nested) sequence holds a bool that numpy would silently turn into 0 or 1."""
+    entries = np.asarray(value, dtype=object)
+    return any(isinstance(entry, (bool, np.bool_)) for entry in entries.flat)
+
+
 def finite_array(name: str, value: ArrayLike, last: int | None = None) -> NDArray[np.float64]:
     """``value`` as a C-contiguous float64 array of finite reals, last axis of length ``last``.
 
-    Integers are converted; strings, booleans, complex numbers and objects are refused rather
-    than coerced.
+    Integers, Decimals and Fractions are converted; strings, booleans (also inside a list of
+    numbers), complex numbers and other objects are refused rather than coerced.
     """
     try:
         raw = np.asarray(value)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"{name} must be an array of real numbers: {error}") from None
-    if raw.dtype.kind not in "iuf":
+    except ValueError:  # numpy's message for ragged rows is long and names numpy's internals
+        raise ValueError(
+            f"{name} must be an array of real numbers, rows of equal length, got {shown(value)}"
+        ) from None
+    except (TypeError, OverflowError):
+        raise ValueError(f"{name} must be an array of real numbers, got {shown(value)}") from None
+    if raw.dtype == object:
+        array = _object_entries(name, raw)
+    elif raw.dtype.kind not in "iuf":
         raise ValueError(f"{name} must be an array of real numbers, got {raw.dtype} entries")
-    array = np.array(raw, dtype=np.float64, order="C")
+    elif not isinstance(value, (np.ndarray, np.generic)) and raw.size and _holds_a_bool(value):
+        raise ValueError(f"{name} must be an array of real numbers, got a bool entry")
+    else:
+        array = np.array(raw, dtype=np.float64, order="C")
     if last is not None and (array.ndim == 0 or array.shape[-1] != last):
         raise ValueError(f"{name} must have last dimension {last}, got shape {array.shape}")
     if not np.all(np.isfinite(array)):
         raise ValueError(f"{name} must be finite, got non-finite entries")
-    return array
+    return np.ascontiguousarray(array)
 
 
 def positive_int(name: str, value: Any, maximum: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
-    if value < 1:
-        raise ValueError(f"{name} must be >= 1, got {value}")
-    if maximum is not None and value > maximum:
-        raise ValueError(f"{name} must be <= {maximum}, got {value}")
-    return int(value)
+    """``value`` as an int in 1 .. ``maximum`` (at most 2**63 - 1: counts go to C as int64)."""
+    if not isinstance(value, numbers.Integral) or isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be an integer, got {shown(value)}")
+    number = int(value)
+    if number < 1:
+        raise ValueError(f"{name} must be >= 1, got {shown(number)}")
+    limit = MAX_INT if maximum is None else min(maximum, MAX_INT)
+    if number > limit:
+        raise ValueError(f"{name} must be <= {limit}, got {shown(number)}")
+    return number

@@ -7,8 +7,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum._checks import finite_array, finite_scalar, positive_int
+from pendulum._checks import finite_array, finite_scalar, positive_int, shown
 from pendulum.model import ParamsLike, gains_array, model, params_array
+
+
+#: The largest |k| of an equilibrium (k pi, 0). The double theta = k * pi misses k pi by up to
+#: |k| |pi - fl(pi)| + ulp(k pi) / 2, 3.6e-10 rad at |k| = 10^6, so f(theta, 0) = -(g/L) sin(theta) is
+#: zero to 4e-10 g/L there; at |k| = 10^15 it misses by 0.4 rad and the linearisation at the point
+#: is not that of an equilibrium (a saddle called a spiral). Refused, rather than answered wrongly.
+MAX_EQUILIBRIUM_INDEX = 10**6
 
 
 @dataclass(frozen=True)
@@ -58,10 +65,19 @@ def classify(trace: float, determinant: float, rtol: float = 1e-12) -> str:
 
 
 def equilibria(params: ParamsLike = None, ks: ArrayLike = (-1, 0, 1, 2)) -> list[Equilibrium]:
-    """The equilibria (k pi, 0) (eq. (8)) for the integers ``ks``, linearised (eq. (10)-(11))."""
+    """The equilibria (k pi, 0) (eq. (8)) for the integers ``ks``, linearised (eq. (10)-(11)).
+
+    |k| must be <= MAX_EQUILIBRIUM_INDEX, where the double theta = k * pi is still an equilibrium
+    to |f(x)| <= 4e-10 g/L.
+    """
     index = finite_array("ks", ks)
     if index.ndim != 1 or index.size == 0 or not np.all(index == np.round(index)):
         raise ValueError("ks must be a non-empty 1-D sequence of integers")
+    if np.max(np.abs(index)) > MAX_EQUILIBRIUM_INDEX:
+        raise ValueError(
+            f"ks must be integers with |k| <= {MAX_EQUILIBRIUM_INDEX}, got |k| = {np.max(np.abs(index)):.17g}: "
+            "beyond, the double theta = k pi is too far from k pi to be an equilibrium (f(theta, 0) != 0)"
+        )
     m, p = model(), params_array(params)
     states = m.equilibrium(index.astype(np.float64))
     td = m.trace_det(states, p)
@@ -82,9 +98,14 @@ def equilibria(params: ParamsLike = None, ks: ArrayLike = (-1, 0, 1, 2)) -> list
 
 def eigen_class(eigenvalues: ArrayLike, rtol: float = 1e-12) -> str:
     """ "real distinct", "real repeated" or "complex" for a conjugate pair of eigenvalues."""
-    lam = np.asarray(eigenvalues, dtype=np.complex128)
-    if lam.shape != (2,) or not np.all(np.isfinite(lam)):
-        raise ValueError(f"eigenvalues must be a finite pair, got {lam!r}")
+    try:
+        raw = np.asarray(eigenvalues)
+    except (TypeError, ValueError):  # ragged
+        raw = np.asarray(None)
+    # kind "iufc": numbers only; np.asarray(..., complex) would parse the string "1+2j"
+    if raw.dtype.kind not in "iufc" or raw.shape != (2,) or not np.all(np.isfinite(raw)):
+        raise ValueError(f"eigenvalues must be a finite pair of (complex) numbers, got {shown(eigenvalues)}")
+    lam = raw.astype(np.complex128)
     scale = max(float(np.max(np.abs(lam))), 1e-300)
     if np.max(np.abs(lam.imag)) > rtol * scale:
         return "complex"
@@ -118,6 +139,19 @@ class PhasePortrait:
     domega: NDArray[np.float64]
 
 
+def _axis_range(name: str, bounds: ArrayLike) -> tuple[float, float]:
+    """(low, high), low < high, with a width that is a finite float (the grid spacing must be)."""
+    values = finite_array(name, bounds)
+    if values.shape != (2,):
+        raise ValueError(f"{name} must be (low, high), got shape {values.shape}")
+    lo, hi = float(values[0]), float(values[1])
+    if not lo < hi:
+        raise ValueError(f"{name} must be (low, high) with low < high, got ({lo:g}, {hi:g})")
+    if not np.isfinite(hi - lo):
+        raise ValueError(f"{name} must have a finite width high - low, got ({lo:g}, {hi:g})")
+    return lo, hi
+
+
 def phase_portrait(
     params: ParamsLike = None,
     theta_range: tuple[float, float] = (-2 * np.pi, 2 * np.pi),
@@ -127,10 +161,10 @@ def phase_portrait(
     """f(x) with u = 0 on an n-by-n grid over the given ranges."""
     if positive_int("n", n, maximum=2000) < 2:
         raise ValueError(f"n must be >= 2, got {n}")
-    for name, bounds in (("theta_range", theta_range), ("omega_range", omega_range)):
-        lo, hi = finite_array(name, bounds, 2)
-        if not lo < hi:
-            raise ValueError(f"{name} must be (low, high) with low < high, got ({lo:g}, {hi:g})")
-    th, om = np.meshgrid(np.linspace(*theta_range, n), np.linspace(*omega_range, n))
+    axes = [
+        _axis_range(name, bounds)
+        for name, bounds in (("theta_range", theta_range), ("omega_range", omega_range))
+    ]
+    th, om = np.meshgrid(*(np.linspace(lo, hi, n) for lo, hi in axes))
     field = model().f(np.stack([th, om], axis=-1), params_array(params))
     return PhasePortrait(th, om, field[..., 0], field[..., 1])

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum._checks import scalar_with_rule
+from pendulum._checks import scalar_with_rule, shown
 from pendulum.model import WEIGHT_RULES, gains_array, model
 from pendulum.params import PendulumParams
 
@@ -21,10 +21,15 @@ def lq_gains(Q1: float, Q2: float, R: float) -> NDArray[np.float64]:
     K1 = sqrt(Q1 / R), K2 = sqrt(2 K1 + Q2 / R) minimise eq. (15). Q1 must be > 0 (with Q1 = 0,
     K1 = 0 leaves a closed-loop pole at 0: not asymptotically stable, see eq. (19)), Q2 >= 0, R > 0.
     """
-    weights = [
+    return model().lq_gains(_weights(Q1, Q2, R))
+
+
+def _weights(Q1: float, Q2: float, R: float) -> tuple[float, float, float]:
+    """(Q1, Q2, R) as floats, each checked against its rule of eq. (15)."""
+    q1, q2, r = (
         scalar_with_rule(name, value, rule) for (name, rule), value in zip(WEIGHT_RULES.items(), (Q1, Q2, R))
-    ]
-    return model().lq_gains(weights)
+    )
+    return q1, q2, r
 
 
 @dataclass(frozen=True)
@@ -44,13 +49,22 @@ class Controller:
             raise ValueError(f"K must be [K1, K2], got shape {gains.shape}")
         object.__setattr__(self, "K", (float(gains[0]), float(gains[1])))
         if not isinstance(self.params, PendulumParams):
-            raise ValueError("params must be a PendulumParams")
+            raise ValueError(f"params must be a PendulumParams, got {shown(self.params)}")
+        if self.weights is not None:
+            if not isinstance(self.weights, tuple) or len(self.weights) != 3:
+                raise ValueError(f"weights must be None or (Q1, Q2, R), got {shown(self.weights)}")
+            object.__setattr__(self, "weights", _weights(*self.weights))
 
     @classmethod
     def lq(cls, Q1: float, Q2: float, R: float, params: PendulumParams | None = None) -> Controller:
-        """The controller whose gains minimise eq. (15) for Q = diag(Q1, Q2) and R."""
-        K = lq_gains(Q1, Q2, R)
-        return cls((float(K[0]), float(K[1])), params or PendulumParams(), (float(Q1), float(Q2), float(R)))
+        """The controller whose gains minimise eq. (15) for Q = diag(Q1, Q2) and R.
+
+        ``params`` None means the paper's; anything else must be a PendulumParams (0 or [] is
+        refused, not taken for the default).
+        """
+        weights = _weights(Q1, Q2, R)
+        K = model().lq_gains(weights)
+        return cls((float(K[0]), float(K[1])), PendulumParams() if params is None else params, weights)
 
     @property
     def gains(self) -> NDArray[np.float64]:
