@@ -98,11 +98,24 @@ def claim_failures(derivation: Derivation) -> list[str]:
     return failures
 
 
-def eigenvalue_parts(center: sp.Expr, discriminant: sp.Expr) -> sp.Matrix:
-    """Rows ``[re, im]`` of ``center ± sqrt(discriminant)`` for real center and discriminant."""
+def eigenvalue_parts(center: sp.Expr, discriminant: sp.Expr, product: sp.Expr) -> sp.Matrix:
+    """Rows ``[re, im]`` of the roots ``center ± sqrt(discriminant)``, whose product is ``product``,
+    for real center and discriminant, in a form without cancellation.
+
+    ``center + sqrt(discriminant)`` loses every digit of the small root when the two roots differ
+    in scale (``K = [0.317, 1.04e5]`` in eq. (19): relative error 6e-7). The root of larger
+    magnitude, ``center + copysign(sqrt(discriminant), center)``, is an addition of like signs;
+    the other is ``product / larger`` (Vieta). Complex roots have real part ``center`` exactly.
+    Row 0 holds the larger real part, as ``center + sqrt(discriminant)`` does.
+    """
     real_root = sp.sqrt(sp.Max(discriminant, 0))
     imag_root = sp.sqrt(sp.Max(-discriminant, 0))
-    return sp.Matrix([[center + real_root, imag_root], [center - real_root, -imag_root]])
+    complex_pair, negative = discriminant < 0, center < 0
+    larger = sp.Piecewise((center - real_root, negative), (center + real_root, True))
+    smaller = sp.Piecewise((product / larger, sp.Ne(larger, 0)), (0, True))
+    upper = sp.Piecewise((center, complex_pair), (smaller, negative), (larger, True))
+    lower = sp.Piecewise((center, complex_pair), (larger, negative), (smaller, True))
+    return sp.Matrix([[upper, imag_root], [lower, -imag_root]])
 
 
 def _check_parts(label: str, parts: sp.Matrix, eigenvalues: sp.Matrix, symbols: list[sp.Symbol]) -> None:
@@ -210,9 +223,11 @@ def build_functions(d: Derivation) -> list[Function]:
         )
 
     tau_out = lambda expr: vector_argument("u", "input torque", [("tau", expr, input_unit)])  # noqa: E731
-    eig_parts_x = eigenvalue_parts(d.linear.trace / 2, d.linear.trace**2 / 4 - d.linear.determinant)
+    eig_parts_x = eigenvalue_parts(
+        d.linear.trace / 2, d.linear.trace**2 / 4 - d.linear.determinant, d.linear.determinant
+    )
     k1, k2 = track.gains
-    eig_parts_e = eigenvalue_parts(-k2 / 2, k2**2 / 4 - k1)
+    eig_parts_e = eigenvalue_parts(-k2 / 2, k2**2 / 4 - k1, k1)
     _check_parts(
         "11",
         eig_parts_x,
@@ -339,6 +354,13 @@ def build_functions(d: Derivation) -> list[Function]:
             "eq. (6), (12), (17)",
             (x, x_ref, a_ref, K, p_plant, p_ctrl),
             (out_vector("xdot", "dx/dt", closed_xdot, xdot_units), tau_out(law_ctrl)),
+        ),
+        Function(
+            "closed_loop_jacobian",
+            "Jacobian in x of the plant driven by the tracking law of the controller's model",
+            "eq. (6), (12), (17)",
+            (x, x_ref, a_ref, K, p_plant, p_ctrl),
+            (matrix_argument("A", "d xdot / d x", closed_xdot.jacobian(dyn.state), "1/s, 1/s^2"),),
         ),
         Function(
             "lq_gains",

@@ -39,6 +39,16 @@ class CPrinter(C99CodePrinter):
             return f"(1.0/sqrt({self._print(expr.base)}))"
         return super()._print_Pow(expr)
 
+    def _print_Piecewise(self, expr: sp.Piecewise) -> str:
+        """Nested ``?:`` on one line (SymPy's breaks each branch over three lines)."""
+        *branches, (last, last_condition) = expr.args
+        if last_condition != sp.true:
+            raise ValueError(f"a Piecewise needs a final True branch to print: {expr}")
+        text = self._print(last)
+        for value, condition in reversed(branches):
+            text = f"(({self._print(condition)}) ? ({self._print(value)}) : ({text}))"
+        return text
+
 
 class CasadiPrinter(PythonCodePrinter):
     """Python printer whose math functions are CasADi's, so the code builds SX graphs."""
@@ -61,3 +71,13 @@ class CasadiPrinter(PythonCodePrinter):
 
     def _print_Min(self, expr: sp.Min) -> str:
         return self._fold("ca.fmin", expr)
+
+    def _print_Piecewise(self, expr: sp.Piecewise) -> str:
+        """Nested ``ca.if_else``: a Python conditional cannot branch on a symbolic condition."""
+        *branches, (last, last_condition) = expr.args
+        if last_condition != sp.true:
+            raise ValueError(f"a Piecewise needs a final True branch to print: {expr}")
+        text = self._print(last)
+        for value, condition in reversed(branches):
+            text = f"ca.if_else({self._print(condition)}, {self._print(value)}, {text})"
+        return text

@@ -163,6 +163,27 @@ class Model:
         )
         return xdot, u[..., 0]
 
+    def closed_loop_jacobian(
+        self,
+        x: ArrayLike,
+        x_ref: ArrayLike,
+        a_ref: ArrayLike,
+        K: ArrayLike,
+        plant: ParamsLike = None,
+        controller: ParamsLike = None,
+    ) -> Array:
+        """d xdot / d x of :meth:`closed_loop`, (..., 2, 2); at rest with zero reference it is the
+        linearisation of the (possibly mismatched) loop."""
+        return self._eval(
+            "closed_loop_jacobian",
+            finite_array("x", x, 2),
+            finite_array("x_ref", x_ref, 2),
+            _scalar("a_ref", a_ref),
+            gains_array(K),
+            params_array(plant, "plant"),
+            params_array(controller, "controller"),
+        )[0]
+
     def lq_gains(self, weights: ArrayLike) -> Array:
         """K = [K1, K2] (eq. (16)) for rows of weights [Q1, Q2, R]."""
         return self._eval("lq_gains", weights_array(weights))[0]

@@ -131,11 +131,20 @@ def _build_jacobian_eigenvalues() -> ca.Function:
     L = p[1]
     g = p[2]
     b = p[3]
-    t0 = (1/2)*b/(L**2*m)
-    t1 = g*ca.cos(theta)/L - 1/4*b**2/(L**4*m**2)
-    t2 = ca.sqrt(ca.fmax(0, -t1))
-    t3 = ca.sqrt(ca.fmax(0, t1))
-    eig_out = ca.blockcat([[-t0 + t2, t3], [-t0 - t2, -t3]])
+    t0 = b/(L**2*m)
+    t1 = (1/2)*t0
+    t2 = -t1
+    t3 = g*ca.cos(theta)/L
+    t4 = t3 - 1/4*b**2/(L**4*m**2)
+    t5 = (t4 > 0)
+    t6 = ca.sqrt(ca.fmax(0, -t4))
+    t7 = t1 + t6
+    t8 = -t7
+    t9 = (t0 > 0)
+    t10 = t2 + t6
+    t11 = ca.if_else(ca.if_else(t9, (t7 != 0), (t10 != 0)), t3*ca.if_else(t9, 1/t8, 1/t10), 0)
+    t12 = ca.sqrt(ca.fmax(0, t4))
+    eig_out = ca.blockcat([[ca.if_else(t5, t2, ca.if_else(t9, t11, ca.if_else(t9, t8, t10))), t12], [ca.if_else(t5, t2, ca.if_else(t9, t8, t11)), -t12]])
     return ca.Function("jacobian_eigenvalues", [x, p], [eig_out], ["x", "p"], ["eig"])
 
 
@@ -209,6 +218,33 @@ def _build_closed_loop() -> ca.Function:
     return ca.Function("closed_loop", [x, x_ref, a_ref, K, p_plant, p_ctrl], [xdot_out, u_out], ["x", "x_ref", "a_ref", "K", "p_plant", "p_ctrl"], ["xdot", "u"])
 
 
+def _build_closed_loop_jacobian() -> ca.Function:
+    """Jacobian in x of the plant driven by the tracking law of the controller's model, eq. (6), (12), (17)."""
+    x = ca.SX.sym("x", 2)
+    x_ref = ca.SX.sym("x_ref", 2)
+    a_ref = ca.SX.sym("a_ref", 1)
+    K = ca.SX.sym("K", 2)
+    p_plant = ca.SX.sym("p_plant", 4)
+    p_ctrl = ca.SX.sym("p_ctrl", 4)
+    theta = x[0]
+    K1 = K[0]
+    K2 = K[1]
+    m = p_plant[0]
+    L = p_plant[1]
+    g = p_plant[2]
+    b = p_plant[3]
+    m_c = p_ctrl[0]
+    L_c = p_ctrl[1]
+    g_c = p_ctrl[2]
+    b_c = p_ctrl[3]
+    t0 = ca.cos(theta)
+    t1 = L**(-2)
+    t2 = 1/m
+    t3 = L_c**2*m_c
+    A_out = ca.blockcat([[0, 1], [t1*t2*(-K1*t3 + L_c*g_c*m_c*t0) - g*t0/L, -b*t1*t2 + t1*t2*(-K2*t3 + b_c)]])
+    return ca.Function("closed_loop_jacobian", [x, x_ref, a_ref, K, p_plant, p_ctrl], [A_out], ["x", "x_ref", "a_ref", "K", "p_plant", "p_ctrl"], ["A"])
+
+
 def _build_lq_gains() -> ca.Function:
     """LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R, eq. (16)."""
     weights = ca.SX.sym("weights", 3)
@@ -235,10 +271,12 @@ def _build_error_eigenvalues() -> ca.Function:
     K1 = K[0]
     K2 = K[1]
     t0 = (1/2)*K2
-    t1 = K1 - 1/4*K2**2
-    t2 = ca.sqrt(ca.fmax(0, -t1))
-    t3 = ca.sqrt(ca.fmax(0, t1))
-    eig_out = ca.blockcat([[-t0 + t2, t3], [-t0 - t2, -t3]])
+    t1 = -t0
+    t2 = K1 - 1/4*K2**2
+    t3 = (t2 > 0)
+    t4 = -t0 - ca.sqrt(ca.fmax(0, -t2))
+    t5 = ca.sqrt(ca.fmax(0, t2))
+    eig_out = ca.blockcat([[ca.if_else(t3, t1, K1/t4), t5], [ca.if_else(t3, t1, t4), -t5]])
     return ca.Function("error_eigenvalues", [K], [eig_out], ["K"], ["eig"])
 
 
@@ -408,6 +446,7 @@ FUNCTIONS = {
     "computed_torque": _build_computed_torque(),
     "tracking_control": _build_tracking_control(),
     "closed_loop": _build_closed_loop(),
+    "closed_loop_jacobian": _build_closed_loop_jacobian(),
     "lq_gains": _build_lq_gains(),
     "error_matrix": _build_error_matrix(),
     "error_eigenvalues": _build_error_eigenvalues(),

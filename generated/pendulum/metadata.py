@@ -3,7 +3,7 @@
 MODEL = "pendulum"
 C_PREFIX = "pendulum"
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 175573797
+MODEL_ID = 30927504
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (
@@ -66,6 +66,10 @@ SIGNATURES = {
     "closed_loop": {
         "inputs": (("x", (2, 1)), ("x_ref", (2, 1)), ("a_ref", (1, 1)), ("K", (2, 1)), ("p_plant", (4, 1)), ("p_ctrl", (4, 1)),),
         "outputs": (("xdot", (2, 1)), ("u", (1, 1)),),
+    },
+    "closed_loop_jacobian": {
+        "inputs": (("x", (2, 1)), ("x_ref", (2, 1)), ("a_ref", (1, 1)), ("K", (2, 1)), ("p_plant", (4, 1)), ("p_ctrl", (4, 1)),),
+        "outputs": (("A", (2, 2)),),
     },
     "lq_gains": {
         "inputs": (("weights", (3, 1)),),

@@ -114,14 +114,23 @@ void pendulum_jacobian_eigenvalues(const double *x, const double *p, double *eig
     const double L = p[1];
     const double g = p[2];
     const double b = p[3];
-    const double t0 = (1.0/2.0)*b/((L*L)*m);
-    const double t1 = g*cos(theta)/L - 1.0/4.0*(b*b)/((L*L*L*L)*(m*m));
-    const double t2 = sqrt(fmax(0, -t1));
-    const double t3 = sqrt(fmax(0, t1));
-    eig[0] = -t0 + t2;
-    eig[1] = t3;
-    eig[2] = -t0 - t2;
-    eig[3] = -t3;
+    const double t0 = b/((L*L)*m);
+    const double t1 = (1.0/2.0)*t0;
+    const double t2 = -t1;
+    const double t3 = g*cos(theta)/L;
+    const double t4 = t3 - 1.0/4.0*(b*b)/((L*L*L*L)*(m*m));
+    const double t5 = t4 > 0;
+    const double t6 = sqrt(fmax(0, -t4));
+    const double t7 = t1 + t6;
+    const double t8 = -t7;
+    const double t9 = t0 > 0;
+    const double t10 = t2 + t6;
+    const double t11 = ((((t9) ? (t7 != 0) : (t10 != 0))) ? (t3*((t9) ? ((1.0/t8)) : ((1.0/t10)))) : (0));
+    const double t12 = sqrt(fmax(0, t4));
+    eig[0] = ((t5) ? (t2) : (((t9) ? (t11) : (((t9) ? (t8) : (t10))))));
+    eig[1] = t12;
+    eig[2] = ((t5) ? (t2) : (((t9) ? (t8) : (t11))));
+    eig[3] = -t12;
 }
 
 /* eq. (12): computed torque alpha(x) + beta(x) v */
@@ -178,6 +187,31 @@ void pendulum_closed_loop(const double *x, const double *x_ref, const double *a_
     u[0] = t3;
 }
 
+/* eq. (6), (12), (17): Jacobian in x of the plant driven by the tracking law of the controller's model */
+void pendulum_closed_loop_jacobian(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *A) {
+    (void)x_ref;
+    (void)a_ref;
+    const double theta = x[0];
+    const double K1 = K[0];
+    const double K2 = K[1];
+    const double m = p_plant[0];
+    const double L = p_plant[1];
+    const double g = p_plant[2];
+    const double b = p_plant[3];
+    const double m_c = p_ctrl[0];
+    const double L_c = p_ctrl[1];
+    const double g_c = p_ctrl[2];
+    const double b_c = p_ctrl[3];
+    const double t0 = cos(theta);
+    const double t1 = (1.0/(L*L));
+    const double t2 = (1.0/m);
+    const double t3 = (L_c*L_c)*m_c;
+    A[0] = 0;
+    A[1] = 1;
+    A[2] = t1*t2*(-K1*t3 + L_c*g_c*m_c*t0) - g*t0/L;
+    A[3] = -b*t1*t2 + t1*t2*(-K2*t3 + b_c);
+}
+
 /* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R */
 void pendulum_lq_gains(const double *weights, double *K) {
     const double Q1 = weights[0];
@@ -203,13 +237,15 @@ void pendulum_error_eigenvalues(const double *K, double *eig) {
     const double K1 = K[0];
     const double K2 = K[1];
     const double t0 = (1.0/2.0)*K2;
-    const double t1 = K1 - 1.0/4.0*(K2*K2);
-    const double t2 = sqrt(fmax(0, -t1));
-    const double t3 = sqrt(fmax(0, t1));
-    eig[0] = -t0 + t2;
-    eig[1] = t3;
-    eig[2] = -t0 - t2;
-    eig[3] = -t3;
+    const double t1 = -t0;
+    const double t2 = K1 - 1.0/4.0*(K2*K2);
+    const double t3 = t2 > 0;
+    const double t4 = -t0 - sqrt(fmax(0, -t2));
+    const double t5 = sqrt(fmax(0, t2));
+    eig[0] = ((t3) ? (t1) : (K1/t4));
+    eig[1] = t5;
+    eig[2] = ((t3) ? (t1) : (t4));
+    eig[3] = -t5;
 }
 
 /* section IV: sinusoidal reference and its exact derivatives */

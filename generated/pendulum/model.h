@@ -3,7 +3,7 @@
 #define PENDULUM_MODEL_H
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { PENDULUM_MODEL_ID = 175573797 };
+enum { PENDULUM_MODEL_ID = 30927504 };
 
 /* pendulum_xdot: state derivative f(x) + g(x) u, eq. (6)-(7).
  * in  x[2]: state [q, dq/dt]
@@ -167,7 +167,7 @@ void pendulum_trace_det(const double *x, const double *p, double *TD);
  *     [1] eig[0][1] [1/s]
  *     [2] eig[1][0] [1/s]
  *     [3] eig[1][1] [1/s]
- * 25 operations after common-subexpression elimination.
+ * 37 operations after common-subexpression elimination.
  */
 void pendulum_jacobian_eigenvalues(const double *x, const double *p, double *eig);
 
@@ -242,6 +242,37 @@ void pendulum_tracking_control(const double *x, const double *x_ref, const doubl
  */
 void pendulum_closed_loop(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *xdot, double *u);
 
+/* pendulum_closed_loop_jacobian: Jacobian in x of the plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
+ * in  x[2]: state [q, dq/dt]
+ *     [0] theta [rad]
+ *     [1] dtheta [rad/s]
+ * in  x_ref[2]: reference state
+ *     [0] theta_d [rad]
+ *     [1] dtheta_d [rad/s]
+ * in  a_ref[1]: reference acceleration
+ *     [0] ddtheta_d [rad/s^2]
+ * in  K[2]: feedback gains [K1, K2]
+ *     [0] K1 [1/s^2]
+ *     [1] K2 [1/s]
+ * in  p_plant[4]: plant parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * in  p_ctrl[4]: controller's model parameters
+ *     [0] m_c [kg]
+ *     [1] L_c [m]
+ *     [2] g_c [m/s^2]
+ *     [3] b_c [N*m*s/rad]
+ * out A[2*2] row-major: d xdot / d x
+ *     [0] A[0][0] [1/s, 1/s^2]
+ *     [1] A[0][1] [1/s, 1/s^2]
+ *     [2] A[1][0] [1/s, 1/s^2]
+ *     [3] A[1][1] [1/s, 1/s^2]
+ * 23 operations after common-subexpression elimination.
+ */
+void pendulum_closed_loop_jacobian(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *A);
+
 /* pendulum_lq_gains: LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R, eq. (16).
  * in  weights[3]: LQ weights [Q1, Q2, R] of eq. (15)
  *     [0] Q1 [1]
@@ -276,7 +307,7 @@ void pendulum_error_matrix(const double *K, double *A_e);
  *     [1] eig[0][1] [1/s]
  *     [2] eig[1][0] [1/s]
  *     [3] eig[1][1] [1/s]
- * 15 operations after common-subexpression elimination.
+ * 19 operations after common-subexpression elimination.
  */
 void pendulum_error_eigenvalues(const double *K, double *eig);
 
