@@ -124,7 +124,7 @@ def finite_array(name: str, value: ArrayLike, last: int | None = None) -> NDArra
         raise ValueError(f"{name} must have last dimension {last}, got shape {array.shape}")
     if not np.all(np.isfinite(array)):
         raise ValueError(f"{name} must be finite, got non-finite entries")
-    return np.ascontiguousarray(array)
+    return array
 
 
 def positive_int(name: str, value: Any, maximum: int | None = None) -> int:

@@ -10,7 +10,6 @@ from numpy.typing import ArrayLike, NDArray
 from pendulum._checks import finite_array, finite_scalar, positive_int, shown
 from pendulum.model import ParamsLike, gains_array, model, params_array
 
-
 #: The largest |k| of an equilibrium (k pi, 0). The double theta = k * pi misses k pi by up to
 #: |k| |pi - fl(pi)| + ulp(k pi) / 2, 3.6e-10 rad at |k| = 10^6, so f(theta, 0) = -(g/L) sin(theta) is
 #: zero to 4e-10 g/L there; at |k| = 10^15 it misses by 0.4 rad and the linearisation at the point
@@ -73,9 +72,10 @@ def equilibria(params: ParamsLike = None, ks: ArrayLike = (-1, 0, 1, 2)) -> list
     index = finite_array("ks", ks)
     if index.ndim != 1 or index.size == 0 or not np.all(index == np.round(index)):
         raise ValueError("ks must be a non-empty 1-D sequence of integers")
-    if np.max(np.abs(index)) > MAX_EQUILIBRIUM_INDEX:
+    largest = float(np.max(np.abs(index)))
+    if largest > MAX_EQUILIBRIUM_INDEX:
         raise ValueError(
-            f"ks must be integers with |k| <= {MAX_EQUILIBRIUM_INDEX}, got |k| = {np.max(np.abs(index)):.17g}: "
+            f"ks must be integers with |k| <= {MAX_EQUILIBRIUM_INDEX}, got |k| = {largest:.17g}: "
             "beyond, the double theta = k pi is too far from k pi to be an equilibrium (f(theta, 0) != 0)"
         )
     m, p = model(), params_array(params)
@@ -125,8 +125,57 @@ def eigenvalues_text(values: ArrayLike) -> str:
 
 
 def closed_loop_eigenvalues(K: ArrayLike) -> NDArray[np.complex128]:
-    """-K2/2 ± sqrt(K2^2/4 - K1) (eq. (19))."""
+    """-K2/2 ± sqrt(K2^2/4 - K1) (eq. (19)), computed without cancellation."""
     return model().error_eigenvalues(gains_array(K))
+
+
+@dataclass(frozen=True)
+class LinearisedLoop:
+    """A closed loop linearised at rest with zero reference: x' = A x near x = 0."""
+
+    jacobian: NDArray[np.float64]  # A, (2, 2)
+    trace: float
+    determinant: float
+    eigenvalues: tuple[complex, complex]
+    kind: str  # as classify() names it
+    stable: bool  # asymptotically: both eigenvalues in the open left half-plane
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "jacobian": self.jacobian.tolist(),
+            "eigenvalues": [[e.real, e.imag] for e in self.eigenvalues],
+            "class": self.kind,
+            "stable": self.stable,
+        }
+
+
+def mismatched_loop(K: ArrayLike, plant: ParamsLike = None, controller: ParamsLike = None) -> LinearisedLoop:
+    """The loop of eq. (12), (17) whose controller believes ``controller`` while the plant is
+    ``plant``, linearised at x = 0 with x_ref = 0, a_ref = 0.
+
+    Unlike eq. (19), which holds only for an exact model, this is the loop that runs: with
+    a1 = (m^ L^^2 K2 + b - b^) / (m L^2) and a0 = (m^ L^^2 K1 + m g L - m^ g^ L^) / (m L^2) its
+    characteristic polynomial is s^2 + a1 s + a0 (^: the controller's parameters). It is unstable
+    as soon as the controller over-compensates gravity by more than m^ L^^2 K1.
+    """
+    A = model().closed_loop_jacobian(np.zeros(2), np.zeros(2), 0.0, K, plant, controller)
+    if A.shape != (2, 2):
+        raise ValueError(
+            f"K, plant and controller must each be a single set, not a batch (got {A.shape[:-2]})"
+        )
+    trace = float(A[0, 0] + A[1, 1])
+    determinant = float(A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])
+    # the roots of s^2 - T s + D are the generated, cancellation-free ones of eq. (19) with
+    # K1 = D, K2 = -T: one piece of code for the roots of a monic quadratic
+    roots = model().error_eigenvalues([determinant, -trace])
+    return LinearisedLoop(
+        A,
+        trace,
+        determinant,
+        (complex(roots[0]), complex(roots[1])),
+        classify(trace, determinant),
+        trace < 0 < determinant,
+    )
 
 
 @dataclass(frozen=True)

@@ -9,13 +9,22 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any, TextIO
+from typing import Any, NoReturn, TextIO
+
+import numpy as np
 
 from pendulum import figures, paper
 from pendulum._generated.metadata import PARAMETERS
-from pendulum.analysis import eigen_class, eigenvalues_text, equilibria
+from pendulum.analysis import (
+    MAX_EQUILIBRIUM_INDEX,
+    eigen_class,
+    eigenvalues_text,
+    equilibria,
+    mismatched_loop,
+)
 from pendulum.control import Controller
 from pendulum.params import PendulumParams
 from pendulum.reference import Sinusoid
@@ -24,11 +33,39 @@ from pendulum.simulate import SimulationDiverged, SimulationResult, simulate
 
 PROG = "pendulum"
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for Ctrl-C
 MAX_EQUILIBRIA = 10_000
+#: The usual 5 % settling band: an overshoot is quoted only for a run whose |e| stayed within
+#: this fraction of |e(0)| after --metric-after; otherwise the run did not track.
+SETTLED_FRACTION = 0.05
+#: Show progress for runs of more steps than this (~2 s at the ~200 ns per step of bench/results.json).
+PROGRESS_MIN_STEPS = 10**7
 DEFAULT_WEIGHTS = (20.0, 20.0, 1.0)  # section IV's first gain set
 _PARAM_HELP = {name: (unit, default, meaning) for name, unit, default, _, meaning in PARAMETERS}
 
 Command = Callable[[argparse.Namespace], int]
+
+# Any number with a leading minus, "-1e-3", "-.5", "-inf" included: argparse's own pattern
+# (r"^-\d+$|^-\d*\.\d+$") misses exponents, so "--x0 -1e-3 0" was read as an unknown option.
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
+class UsageError(Exception):
+    """A command line argparse refuses; main prints it as one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with negative numbers as option values and usage errors as one line (the usage
+    block is for --help); the subcommand parsers are of this class too."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse reads an argument matching this as a value, as long as no option of the
+        # parser looks like a negative number (none does)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{message} (see '{self.prog} --help')")
 
 
 def _add_params(parser: argparse.ArgumentParser, prefix: str = "", whose: str = "plant") -> None:
@@ -108,28 +145,101 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------- simulate
 
 
-def _simulation_json(result: SimulationResult, controller: Controller) -> dict[str, Any]:
+def _settled(result: SimulationResult) -> bool:
+    """|e| stayed within the settling band of |e(0)| from --metric-after on: the run tracked."""
+    return result.max_abs_error_after <= SETTLED_FRACTION * abs(float(result.error[0]))
+
+
+def _simulation_json(
+    result: SimulationResult, controller: Controller, plant: PendulumParams
+) -> dict[str, Any]:
     eigenvalues = controller.error_eigenvalues()
-    return {
+    data: dict[str, Any] = {
         "K": list(controller.K),
         "weights": _weights(controller),
         "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in eigenvalues],
         "eigen_class": eigen_class(eigenvalues),
-        "overshoot": result.overshoot(),
-        **result.to_dict(),
+        "model_mismatch": controller.params != plant,
     }
+    if controller.params != plant:
+        # eq. (19) is the exact-model loop; these describe the loop that ran
+        loop = mismatched_loop(controller.K, plant, controller.params)
+        data["mismatched_loop_eigenvalues"] = [[e.real, e.imag] for e in loop.eigenvalues]
+        data["mismatched_loop_class"] = loop.kind
+        data["mismatched_loop_stable"] = loop.stable
+    settled = _settled(result)
+    data["final_error"] = float(result.error[-1])
+    data["settled"] = settled
+    data["overshoot"] = result.overshoot() if settled else None  # not a figure of a run that did not track
+    return {**data, **result.to_dict()}
 
 
-def _summary(result: SimulationResult, controller: Controller) -> str:
-    eigenvalues = controller.error_eigenvalues()
+def _loop_text(controller: Controller, plant: PendulumParams) -> str:
+    """The closed loop that runs: eq. (19) for an exact model, else the mismatched loop at rest."""
+    if controller.params == plant:
+        eigenvalues = controller.error_eigenvalues()
+        return (
+            f"closed-loop eigenvalues (eq. (19)) {eigenvalues_text(eigenvalues)} ({eigen_class(eigenvalues)})"
+        )
+    loop = mismatched_loop(controller.K, plant, controller.params)
+    differ = ", ".join(
+        f"{name} {value:g} vs {plant.as_dict()[name]:g}"
+        for name, value in controller.params.as_dict().items()
+        if value != plant.as_dict()[name]
+    )
+    verdict = "stable" if loop.stable else "UNSTABLE: the controller cannot hold the plant at rest"
     return (
-        f"{controller.describe()}; closed-loop eigenvalues (eq. (19)) {eigenvalues_text(eigenvalues)} "
-        f"({eigen_class(eigenvalues)}). Over t = 0 .. {result.t[-1]:g} s: "
+        f"the controller's model differs from the plant ({differ}), so eq. (19) does not hold; "
+        f"linearised at rest the loop has eigenvalues {eigenvalues_text(np.array(loop.eigenvalues))} "
+        f"({loop.kind}): {verdict}"
+    )
+
+
+def _overshoot_text(result: SimulationResult) -> str:
+    e0 = abs(float(result.error[0]))
+    if e0 == 0:
+        return "no overshoot figure (e(0) = 0)"
+    if not _settled(result):
+        return (
+            f"did not track: max |e| after {result.metric_after:g} s is more than "
+            f"{SETTLED_FRACTION:.0%} of |e(0)| = {e0:.4g} rad, so no overshoot figure"
+        )
+    return f"overshoot {result.overshoot():.4g} % of |e(0)|"
+
+
+def _summary(result: SimulationResult, controller: Controller, plant: PendulumParams) -> str:
+    return (
+        f"{controller.describe()}; {_loop_text(controller, plant)}. Over t = 0 .. {result.t[-1]:g} s: "
         f"rms error {result.rms_error:.4g} rad, "
         f"max |e| after {result.metric_after:g} s {result.max_abs_error_after:.4g} rad, "
-        f"max |tau| {result.max_abs_torque:.4g} N*m, overshoot {result.overshoot():.4g} % of |e(0)|, "
+        f"final error {float(result.error[-1]):.4g} rad, "
+        f"max |tau| {result.max_abs_torque:.4g} N*m, {_overshoot_text(result)}, "
         f"final state theta = {result.theta[-1]:.6g} rad, dtheta = {result.omega[-1]:.6g} rad/s."
     )
+
+
+class Progress:
+    """``progress(done, total)`` for long runs: one line on stderr, rewritten in place with a
+    carriage return, and cleared at the end; nothing when stderr is not a terminal (a log or a
+    pipe) or when the work is too short to need it."""
+
+    def __init__(self, stream: TextIO, label: str, min_total: int = PROGRESS_MIN_STEPS) -> None:
+        self._stream, self._label, self._min_total = stream, label, min_total
+        self._enabled = stream.isatty()
+        self._width = 0
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self._enabled or total < self._min_total:
+            return
+        if done >= total:
+            if self._width:
+                self._stream.write("\r" + " " * self._width + "\r")
+                self._stream.flush()
+            return
+        text = f"{self._label}: {100 * done / total:3.0f} % of {total:,} steps"
+        self._stream.write("\r" + text.ljust(self._width))
+        self._stream.flush()
+        self._width = max(self._width, len(text))
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -151,6 +261,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         control_period=args.control_period,
         record_every=args.record_every,
         metric_after=args.metric_after,
+        # TODO(progress): once simulate() has the engine's `progress` keyword (engine branch), pass
+        # progress=Progress(sys.stderr, "simulating"), and un-skip test_simulate_reports_progress.
     )
     written = []
     if args.csv is not None:
@@ -160,14 +272,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             result.to_csv(args.csv)
             written.append(args.csv)
     if args.json is not None:
-        _write_text(args.json, json.dumps(_simulation_json(result, controller), allow_nan=False) + "\n")
+        _write_text(
+            args.json, json.dumps(_simulation_json(result, controller, plant), allow_nan=False) + "\n"
+        )
         if args.json != "-":
             written.append(args.json)
     if args.plot is not None:
         figures.save(figures.simulation_figure(result, _plot_title(controller, plant)), args.plot)
         written.append(args.plot)
     if "-" not in (args.csv, args.json):
-        print(_summary(result, controller))
+        print(_summary(result, controller, plant))
         if written:
             print(f"wrote {', '.join(written)}")
     return 0
@@ -191,6 +305,11 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     params = _params(args, "", "params")
     if args.k_max < args.k_min:
         raise ValueError(f"--k-max must be >= --k-min, got k-min = {args.k_min}, k-max = {args.k_max}")
+    if max(abs(args.k_min), abs(args.k_max)) > MAX_EQUILIBRIUM_INDEX:
+        raise ValueError(
+            f"--k-min and --k-max must be within +-{MAX_EQUILIBRIUM_INDEX} "
+            "(beyond, k pi as a double is not an equilibrium)"
+        )
     if args.k_max - args.k_min + 1 > MAX_EQUILIBRIA:
         raise ValueError(f"--k-min .. --k-max must span at most {MAX_EQUILIBRIA} equilibria")
     ks = list(range(args.k_min, args.k_max + 1))
@@ -243,7 +362,7 @@ def _cmd_phase_portrait(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``pendulum`` argument parser with its four subcommands."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog=PROG,
         description="LQ computed-torque control of an actuated pendulum with friction: reproduce the "
         "paper's section IV, simulate the closed loop, analyse equilibria, draw the phase portrait.",
@@ -404,21 +523,24 @@ def _exit_code(code: object) -> int:
 def _message(error: BaseException) -> str:
     if isinstance(error, OSError) and error.filename is not None:
         return f"cannot write {str(error.filename)!r}: {error.strerror or error}"
-    return str(error)
+    return " ".join(str(error).split())  # one line, whatever the message holds
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``pendulum`` command; returns the exit code (0 ok, 2 bad input)."""
+    """Run the ``pendulum`` command; returns the exit code (0 ok, 2 bad input, 130 interrupted)."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
         command: Command = args.run
         return command(args)
-    except SystemExit as exit_:  # argparse: --help (0) and usage errors (2)
+    except SystemExit as exit_:  # argparse: --help
         return _exit_code(exit_.code)
-    except (ValueError, SimulationDiverged, OSError) as error:
+    except (UsageError, ValueError, SimulationDiverged, OSError) as error:
         print(f"{PROG}: error: {_message(error)}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

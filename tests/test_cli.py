@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from images import png_size
+from pendulum import cli
 from pendulum.cli import main
 
 Captured = pytest.CaptureFixture[str]
@@ -56,13 +57,12 @@ def test_help(capsys: Captured, argv: list[str], expected: list[str]) -> None:
 
 
 def test_no_command_is_a_usage_error(capsys: Captured) -> None:
-    code, out, err = run(capsys)
-    assert code == 2 and "required: COMMAND" in err and "Traceback" not in err
+    err = assert_user_error(capsys, [], "the following arguments are required: COMMAND")
+    assert err.endswith("(see 'pendulum --help')\n")
 
 
 def test_unknown_command(capsys: Captured) -> None:
-    code, _, err = run(capsys, "fly")
-    assert code == 2 and "invalid choice: 'fly'" in err
+    assert_user_error(capsys, ["fly"], "invalid choice: 'fly'")
 
 
 # ----------------------------------------------------------------------------- simulate
@@ -177,15 +177,209 @@ def test_simulate_bad_plot_extension_is_refused_before_writing(capsys: Captured,
     ("argv", "message"),
     [
         (["--K", "1", "2", "--Q1", "3"], "argument --K: not allowed with --Q1/--Q2/--R"),
-        (["--csv", "-", "--json", "-"], "argument --json: only one of --csv and --json can be '-'"),
+        (["--csv", "-", "--json", "-"], "argument --json: only one of --csv and --json can be '-' (stdout)"),
         (["--m", "abc"], "argument --m: invalid float value: 'abc'"),
         (["--x0", "1"], "argument --x0: expected 2 arguments"),
     ],
 )
 def test_simulate_usage_errors(capsys: Captured, argv: list[str], message: str) -> None:
-    code, out, err = run(capsys, "simulate", *argv)
-    assert code == 2 and out == "" and "Traceback" not in err
-    assert f"pendulum simulate: error: {message}" in err
+    """One line, as the README promises, not argparse's usage block; the hint names the subcommand."""
+    err = assert_user_error(capsys, ["simulate", *argv], message)
+    assert err == f"pendulum: error: {message} (see 'pendulum simulate --help')\n"
+
+
+# ----------------------------------------------------------------------------- issue 7: negative numbers
+
+
+def test_negative_numbers_are_values(capsys: Captured) -> None:
+    """argparse read '-1e-3' as an option ('expected 2 arguments'): exponents, '-.5' and '-inf' too."""
+    code, out, _ = run(
+        capsys,
+        "simulate",
+        "--x0",
+        "-1e-3",
+        "-.5",
+        "--ref-offset",
+        "-2E-2",
+        "--t-final",
+        "0.1",
+        "--dt",
+        "0.01",
+        "--json",
+        "-",
+    )
+    assert code == 0
+    data = json.loads(out)
+    assert data["info"]["x0"] == [-1e-3, -0.5] and data["theta_d"][0] == pytest.approx(0.1 - 2e-2, rel=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["simulate", "--b", "-1e-3"], "pendulum: error: plant: b must be >= 0, got -0.001\n"),
+        (
+            ["simulate", "--ctrl-L", "-1.5e+2"],
+            "pendulum: error: controller model: L must be > 0, got -150.0\n",
+        ),
+        (
+            ["simulate", "--K", "-1", "2"],
+            "pendulum: error: K: K1 and K2 must be > 0 (eq. (19): otherwise not asymptotically stable)\n",
+        ),
+        (["simulate", "--x0", "-inf", "0"], "pendulum: error: x0 must be finite, got non-finite entries\n"),
+        (
+            ["simulate", "--x0", "-1e-3"],
+            "pendulum: error: argument --x0: expected 2 arguments (see 'pendulum simulate --help')\n",
+        ),
+        # '=' attaches one value: argparse cannot take two that way
+        (
+            ["simulate", "--x0=-1e-3", "0"],
+            "pendulum: error: argument --x0: expected 2 arguments (see 'pendulum simulate --help')\n",
+        ),
+        (
+            ["simulate", "--x0", "-1e-3", "-x"],
+            "pendulum: error: argument --x0: expected 2 arguments (see 'pendulum simulate --help')\n",
+        ),
+    ],
+)
+def test_negative_numbers_meet_the_rule(capsys: Captured, argv: list[str], message: str) -> None:
+    assert assert_user_error(capsys, argv, message.removeprefix("pendulum: error: ").strip()) == message
+
+
+def test_negative_ranges_of_the_phase_portrait(capsys: Captured, tmp_path: Path) -> None:
+    target = tmp_path / "fig2.svg"
+    code, out, _ = run(
+        capsys,
+        "phase-portrait",
+        "--out",
+        str(target),
+        "--theta-range",
+        "-3",
+        "3e0",
+        "--omega-range",
+        "-2e1",
+        "20",
+    )
+    assert code == 0 and out == f"wrote {target}\n"
+    assert_user_error(
+        capsys,
+        ["phase-portrait", "--out", str(target), "--omega-range", "-1e-3", "-2e-3"],
+        "omega_range must be (low, high) with low < high, got (-0.001, -0.002)",
+    )
+
+
+# ----------------------------------------------------------------------------- issue 7: a mismatched model
+
+
+def _hand_roots(K: tuple[float, float], plant: tuple[float, ...], ctrl: tuple[float, ...]) -> list[complex]:
+    """s^2 + a1 s + a0 of the loop at rest, by hand (tests/test_analysis.py derives it)."""
+    (m, L, g, b), (mh, Lh, gh, bh) = plant, ctrl
+    a1 = (mh * Lh**2 * K[1] + b - bh) / (m * L**2)
+    a0 = (mh * Lh**2 * K[0] + m * g * L - mh * gh * Lh) / (m * L**2)
+    root = complex(a1**2 / 4 - a0) ** 0.5
+    return sorted([-a1 / 2 + root, -a1 / 2 - root], key=lambda z: (z.real, z.imag))
+
+
+def test_simulate_mismatch_summary_says_what_ran(capsys: Captured) -> None:
+    """Issue 7.10: the run ends 2 rad off, yet the summary gave the nominal eigenvalues and
+    'overshoot 0 %'; the loop that ran is a saddle."""
+    code, out, _ = run(capsys, "simulate", "--K", "4.47", "5.38", "--ctrl-m", "0.12")
+    assert code == 0
+    low, high = _hand_roots((4.47, 5.38), (0.1, 0.15, 9.81, 5e-3), (0.12, 0.15, 9.81, 5e-3))
+    assert low.real < 0 < high.real  # a saddle
+    assert (
+        "the controller's model differs from the plant (m 0.12 vs 0.1), so eq. (19) does not hold; "
+        f"linearised at rest the loop has eigenvalues {high.real:.4f}, {low.real:.4f} (saddle): UNSTABLE"
+        in out
+    )
+    assert "eq. (19)) -1.0268" not in out and "overshoot 0 %" not in out
+    assert "final error 2.065 rad" in out and "max |e| after 5 s 2.152 rad" in out
+    assert (
+        "did not track: max |e| after 5 s is more than 5% of |e(0)| = 0.1 rad, so no overshoot figure" in out
+    )
+
+
+def test_simulate_mismatch_json(capsys: Captured) -> None:
+    code, out, _ = run(
+        capsys, "simulate", "--ctrl-m", "0.09", "--ctrl-b", "0", "--t-final", "2", "--json", "-"
+    )
+    assert code == 0
+    data = json.loads(out)
+    expected = _hand_roots(tuple(data["K"]), (0.1, 0.15, 9.81, 5e-3), (0.09, 0.15, 9.81, 0.0))
+    got = sorted(
+        (complex(*pair) for pair in data["mismatched_loop_eigenvalues"]), key=lambda z: (z.real, z.imag)
+    )
+    assert got == pytest.approx(expected, rel=1e-12)
+    assert data["model_mismatch"] is True and data["mismatched_loop_stable"] is True
+    assert data["mismatched_loop_class"] == "stable node"
+    assert data["settled"] is False and data["overshoot"] is None
+    assert data["final_error"] == pytest.approx(data["error"][-1], rel=1e-15)
+
+
+def test_simulate_exact_model_json_has_no_mismatched_loop(capsys: Captured) -> None:
+    code, out, _ = run(capsys, "simulate", "--t-final", "6", "--json", "-")
+    data = json.loads(out)
+    assert data["model_mismatch"] is False and "mismatched_loop_eigenvalues" not in data
+    assert data["settled"] is True and data["overshoot"] == 0.0
+
+
+def test_simulate_on_the_reference_has_no_overshoot_figure(capsys: Captured) -> None:
+    code, out, _ = run(capsys, "simulate", "--x0", "0.1", "0", "--t-final", "1")
+    assert code == 0 and "no overshoot figure (e(0) = 0)" in out
+
+
+# ----------------------------------------------------------------------------- issue 7: Ctrl-C and progress
+
+
+def test_ctrl_c_is_one_line_and_exit_130(capsys: Captured, monkeypatch: pytest.MonkeyPatch) -> None:
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "simulate", interrupted)
+    code, out, err = run(capsys, "simulate")
+    assert (code, out, err) == (130, "", "pendulum: interrupted\n")
+
+
+class FakeStream(io.StringIO):
+    def __init__(self, tty: bool) -> None:
+        super().__init__()
+        self.tty = tty
+
+    def isatty(self) -> bool:
+        return self.tty
+
+
+def test_progress_rewrites_one_line_on_a_terminal() -> None:
+    stream = FakeStream(tty=True)
+    progress = cli.Progress(stream, "simulating", min_total=1000)
+    for done in (0, 250, 1000):
+        progress(done, 1000)
+    line = "simulating:   0 % of 1,000 steps"
+    assert stream.getvalue() == f"\r{line}\r{line.replace('  0 %', ' 25 %')}\r{' ' * len(line)}\r"
+
+
+@pytest.mark.parametrize(("tty", "total"), [(False, 10**9), (True, 999)])
+def test_progress_is_silent_in_a_log_and_for_short_work(tty: bool, total: int) -> None:
+    stream = FakeStream(tty)
+    progress = cli.Progress(stream, "simulating", min_total=1000)
+    progress(0, total)
+    progress(total, total)
+    assert stream.getvalue() == ""
+
+
+@pytest.mark.skip(
+    reason="wired on merge, when simulate() has the engine branch's progress keyword: TODO(progress) in cli"
+)
+def test_simulate_reports_progress(capsys: Captured, monkeypatch: pytest.MonkeyPatch) -> None:
+    seen: dict[str, object] = {}
+    real = cli.simulate
+
+    def spy(*args: object, **kwargs: object) -> object:
+        seen.update(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cli, "simulate", spy)
+    assert run(capsys, "simulate", "--t-final", "1")[0] == 0
+    assert isinstance(seen["progress"], cli.Progress)
 
 
 # ----------------------------------------------------------------------------- analyze
@@ -237,8 +431,7 @@ def test_analyze_bad_input(capsys: Captured, argv: list[str], message: str) -> N
 
 
 def test_analyze_usage_error(capsys: Captured) -> None:
-    code, _, err = run(capsys, "analyze", "--k-min", "0.5")
-    assert code == 2 and "argument --k-min: invalid int value: '0.5'" in err
+    assert_user_error(capsys, ["analyze", "--k-min", "0.5"], "argument --k-min: invalid int value: '0.5'")
 
 
 # ----------------------------------------------------------------------------- phase-portrait
@@ -274,8 +467,7 @@ def test_phase_portrait_bad_input(capsys: Captured, argv: list[str], message: st
 
 
 def test_phase_portrait_needs_out(capsys: Captured) -> None:
-    code, _, err = run(capsys, "phase-portrait")
-    assert code == 2 and "the following arguments are required: --out" in err
+    assert_user_error(capsys, ["phase-portrait"], "the following arguments are required: --out")
 
 
 # ----------------------------------------------------------------------------- reproduce

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from decimal import Decimal
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -175,3 +177,116 @@ def test_build_info_reports_the_compiled_features():
 def test_analysis_inputs_are_validated(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+# ----------------------------------------------------------------------------- issue 7: hardening
+
+
+@pytest.mark.parametrize(
+    ("value", "shown"),
+    [
+        (10**400, "an integer of about 10^400"),
+        (-(10**5000), "an integer of about -10^5000"),  # str() of it would itself raise
+        (Fraction(10**400, 3), "Fraction("),
+        (Decimal("1e400"), "Decimal('1E+400')"),
+    ],
+    ids=["int", "int-5000-digits", "fraction", "decimal"],
+)
+def test_huge_numbers_are_a_value_error_naming_the_argument(value, shown):
+    """Issue 7.5: PendulumParams(m=10**400) raised OverflowError from float()."""
+    with pytest.raises(ValueError, match=r"^m must be finite") as error:
+        PendulumParams(m=value)
+    assert shown in str(error.value)
+
+
+def test_huge_numbers_in_arrays_and_counts():
+    with pytest.raises(
+        ValueError, match=r"^x0 must be finite \(\|x0\| <= 1.8e308\), got an integer of about 10\^400"
+    ):
+        pendulum.simulate(x0=[10**400, 0])
+    with pytest.raises(
+        ValueError, match=r"^record_every must be <= 9223372036854775807, got an integer of about"
+    ):
+        pendulum.simulate(t_final=0.01, record_every=10**30)
+    with pytest.raises(ValueError, match=r"^n must be <= 100000000, got an integer of about 10\^5000"):
+        pendulum.simulate_batch(K=[1.0, 1.0], n=10**5000)
+
+
+def test_decimal_and_fraction_are_real_numbers():
+    """Issue 7.12: they are reals, converted exactly as float() rounds them."""
+    assert (
+        PendulumParams(m=Decimal("0.1"), L=Fraction(3, 20), g=Decimal("9.81"), b=Fraction(1, 200))
+        == PendulumParams()
+    )
+    assert (
+        pendulum.lq_gains(Fraction(20), Decimal(20), 1).tolist()
+        == pendulum.lq_gains(20.0, 20.0, 1.0).tolist()
+    )
+    assert pendulum.Controller([Decimal("4"), Fraction(5, 2)]).K == (4.0, 2.5)
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ("9.81", r"g must be a real number \(int, float, Decimal or Fraction\), got '9.81'"),
+        (1 + 2j, r"g must be a real number \(int, float, Decimal or Fraction\), got \(1\+2j\)"),
+        (Decimal("sNaN"), r"g must be finite, got Decimal\('sNaN'\)"),
+        (Decimal("-Infinity"), r"g must be finite, got Decimal\('-Infinity'\)"),
+    ],
+)
+def test_scalar_messages_name_the_accepted_types(value, message):
+    with pytest.raises(ValueError, match=message):
+        PendulumParams(g=value)
+
+
+@pytest.mark.parametrize("K", [(True, 1), [1.0, np.True_], [[2.0, 3.0], [False, 1.0]]])
+def test_a_bool_among_numbers_is_not_read_as_0_or_1(K):
+    """numpy turns [True, 1.5] into [1.0, 1.5]; a bool is refused wherever it hides."""
+    with pytest.raises(ValueError, match="^K must be an array of real numbers, got a bool entry"):
+        pendulum.model().error_eigenvalues(K)
+
+
+def test_controller_refuses_a_bool_gain():
+    """Issue 7.8: Controller((True, 1)) was accepted as K = (1, 1)."""
+    with pytest.raises(ValueError, match="^K must be an array of real numbers, got a bool entry"):
+        pendulum.Controller((True, 1))
+
+
+@pytest.mark.parametrize("params", [0, [], False, (), ""])
+def test_lq_params_only_none_means_default(params):
+    """Issue 7.8: Controller.lq(..., params=0) used the defaults."""
+    with pytest.raises(ValueError, match="^params must be a PendulumParams, got "):
+        pendulum.Controller.lq(20, 20, 1, params=params)
+    assert pendulum.Controller.lq(20, 20, 1, params=None).params == PendulumParams()
+
+
+def test_controller_weights_are_checked():
+    with pytest.raises(ValueError, match=r"^weights must be None or \(Q1, Q2, R\)"):
+        pendulum.Controller((1.0, 2.0), weights=(1.0, 2.0))
+    with pytest.raises(ValueError, match="^R must be > 0"):
+        pendulum.Controller((1.0, 2.0), weights=(1.0, 2.0, 0.0))
+
+
+@pytest.mark.parametrize("value", ["ab", ["1", "2"], [True, False], [1.0], [[1, 2], [3]], [10**400, 0]])
+def test_eigen_class_names_its_argument(value):
+    """Issue 7.12: eigen_class('ab') leaked complex()'s 'malformed string'."""
+    with pytest.raises(ValueError, match=r"^eigenvalues must be a finite pair of \(complex\) numbers, got "):
+        pendulum.eigen_class(value)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"theta_range": (-1e308, 1e308)}, r"^theta_range must have a finite width high - low"),
+        ({"omega_range": (-1e308, 1e308)}, r"^omega_range must have a finite width high - low"),
+        (
+            {"theta_range": [[0.0, 1.0], [2.0, 3.0]]},
+            r"^theta_range must be \(low, high\), got shape \(2, 2\)",
+        ),
+        ({"theta_range": (Decimal(1), 10**400)}, r"^theta_range must be finite"),
+    ],
+)
+def test_phase_portrait_names_the_users_argument(kwargs, message):
+    """Issue 7.12: the grid overflowed and the error named the internal ``x``."""
+    with pytest.raises(ValueError, match=message):
+        pendulum.phase_portrait(**kwargs)
