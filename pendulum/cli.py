@@ -1,7 +1,8 @@
 """The ``pendulum`` command: reproduce the paper, simulate, analyse, draw the phase portrait.
 
 Bad input (a rule broken, a bad number, an unknown extension, a diverging run, an unwritable
-path) prints one line ``pendulum: error: ...`` on stderr and exits with 2, without a traceback.
+path, a command line argparse refuses) prints one line ``pendulum: error: ...`` on stderr and
+exits with 2, without a traceback; Ctrl-C prints ``pendulum: interrupted`` and exits with 130.
 """
 
 from __future__ import annotations

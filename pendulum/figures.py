@@ -17,7 +17,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, MultipleLocator
 
-from pendulum.analysis import equilibria, phase_portrait
+from pendulum.analysis import MAX_EQUILIBRIUM_INDEX, equilibria, phase_portrait
 from pendulum.model import ParamsLike
 from pendulum.simulate import SimulationResult
 
@@ -101,6 +101,9 @@ def phase_portrait_figure(
     if theta_range[1] - theta_range[0] > MAX_PORTRAIT_SPAN:
         # one marker per equilibrium and a tick every pi/2: wider is unreadable, and slow
         raise ValueError(f"theta_range may span at most {MAX_PORTRAIT_SPAN / math.pi:g} pi rad")
+    if max(abs(field.theta[0, 0]), abs(field.theta[0, -1])) > MAX_EQUILIBRIUM_INDEX * math.pi:
+        # the equilibria drawn must be equilibria (see MAX_EQUILIBRIUM_INDEX)
+        raise ValueError(f"theta_range must lie within +-{MAX_EQUILIBRIUM_INDEX:g} pi rad")
     fig, (ax,) = _new_figure(7.5, 4.8)
     ax.streamplot(
         field.theta[0],

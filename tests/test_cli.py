@@ -459,6 +459,7 @@ def test_phase_portrait(capsys: Captured, tmp_path: Path, suffix: str) -> None:
         ),
         (["--out", "fig.png", "--L", "-1"], "params: L must be > 0, got -1.0"),
         (["--out", "fig.png", "--theta-range", "0", "1e308"], "theta_range may span at most 40 pi"),
+        (["--out", "fig.png", "--theta-range", "-1e7", "-9999999"], "theta_range must lie within +-1e+06 pi"),
         (["--out", "/nonexistent-dir/fig.png"], "cannot write '/nonexistent-dir/fig.png'"),
     ],
 )
