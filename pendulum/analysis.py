@@ -140,14 +140,6 @@ class LinearisedLoop:
     kind: str  # as classify() names it
     stable: bool  # asymptotically: both eigenvalues in the open left half-plane
 
-    def to_dict(self) -> dict[str, object]:
-        return {
-            "jacobian": self.jacobian.tolist(),
-            "eigenvalues": [[e.real, e.imag] for e in self.eigenvalues],
-            "class": self.kind,
-            "stable": self.stable,
-        }
-
 
 def mismatched_loop(K: ArrayLike, plant: ParamsLike = None, controller: ParamsLike = None) -> LinearisedLoop:
     """The loop of eq. (12), (17) whose controller believes ``controller`` while the plant is
@@ -156,7 +148,7 @@ def mismatched_loop(K: ArrayLike, plant: ParamsLike = None, controller: ParamsLi
     Unlike eq. (19), which holds only for an exact model, this is the loop that runs: with
     a1 = (m^ L^^2 K2 + b - b^) / (m L^2) and a0 = (m^ L^^2 K1 + m g L - m^ g^ L^) / (m L^2) its
     characteristic polynomial is s^2 + a1 s + a0 (^: the controller's parameters). It is unstable
-    as soon as the controller over-compensates gravity by more than m^ L^^2 K1.
+    when a0 < 0, the controller over-compensating gravity (m^ g^ L^ - m g L > m^ L^^2 K1), or a1 < 0.
     """
     A = model().closed_loop_jacobian(np.zeros(2), np.zeros(2), 0.0, K, plant, controller)
     if A.shape != (2, 2):

@@ -15,8 +15,6 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn, TextIO
 
-import numpy as np
-
 from pendulum import figures, paper
 from pendulum._generated.metadata import PARAMETERS
 from pendulum.analysis import (
@@ -191,7 +189,7 @@ def _loop_text(controller: Controller, plant: PendulumParams) -> str:
     verdict = "stable" if loop.stable else "UNSTABLE: the controller cannot hold the plant at rest"
     return (
         f"the controller's model differs from the plant ({differ}), so eq. (19) does not hold; "
-        f"linearised at rest the loop has eigenvalues {eigenvalues_text(np.array(loop.eigenvalues))} "
+        f"linearised at rest the loop has eigenvalues {eigenvalues_text(loop.eigenvalues)} "
         f"({loop.kind}): {verdict}"
     )
 
@@ -524,7 +522,7 @@ def _exit_code(code: object) -> int:
 def _message(error: BaseException) -> str:
     if isinstance(error, OSError) and error.filename is not None:
         return f"cannot write {str(error.filename)!r}: {error.strerror or error}"
-    return " ".join(str(error).split())  # one line, whatever the message holds
+    return " ".join(str(error).splitlines())  # one line, whatever the message holds
 
 
 def main(argv: Sequence[str] | None = None) -> int:

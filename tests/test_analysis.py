@@ -135,7 +135,6 @@ def test_mismatched_loop_of_the_issue():
     a0 = (0.12 * 0.15**2 * 4.47 + 0.1 * 9.81 * 0.15 - 0.12 * 9.81 * 0.15) / (0.1 * 0.15**2)
     assert loop.determinant == pytest.approx(a0, rel=1e-12) and a0 < 0
     assert not loop.stable and loop.kind == "saddle"
-    assert loop.to_dict()["stable"] is False
 
 
 def test_mismatched_loop_inputs_are_validated():
