@@ -14,28 +14,39 @@ import sympy
 from derive import SYMPY_VERSION
 from derive.analysis import DerivationError
 from derive.generate import render
+from derive.models import registry
 
-MODELS = ("pendulum",)
+
+def _tracked_files(root: Path, models: list[str] | None = None) -> set[Path]:
+    """The files under ``root`` that derive owns (bytecode caches are Python's), all of them or
+    only those of ``models``."""
+    if not root.is_dir():
+        return set()
+    files = {p.relative_to(root) for p in root.rglob("*") if p.is_file() and "__pycache__" not in p.parts}
+    return files if models is None else {f for f in files if f.parts[0] in models}
 
 
-def write_tree(files: dict[str, str], root: Path) -> None:
+def write_tree(files: dict[str, str], root: Path, models: list[str] | None = None) -> list[Path]:
+    """Write ``files`` under ``root`` and delete the files there that no model produces (a
+    removed model or function must not leave stale code behind); with ``models``, only within
+    their folders. Returns what was deleted."""
     for relative, text in sorted(files.items()):
         path = root / relative
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(text.encode("utf-8"))
+    stale = sorted(_tracked_files(root, models) - {Path(name) for name in files})
+    for relative in stale:
+        (root / relative).unlink()
+    for folder in sorted((p for p in root.rglob("*") if p.is_dir()), reverse=True):
+        if not any(folder.iterdir()):
+            folder.rmdir()
+    return stale
 
 
-def stale_diff(fresh: Path, committed: Path) -> str:
-    """Unified diff from ``committed`` to ``fresh``, over every file either side has."""
-    names = sorted(
-        {p.relative_to(fresh) for p in fresh.rglob("*") if p.is_file()}
-        | {
-            p.relative_to(committed)
-            for p in committed.rglob("*")
-            if p.is_file() and "__pycache__" not in p.parts
-        }
-    )
-    chunks = []
+def stale_diff(fresh: Path, committed: Path, models: list[str] | None = None) -> str:
+    """Unified diff from ``committed`` to ``fresh``, over every file either side has (of ``models``)."""
+    names = sorted(_tracked_files(fresh, models) | _tracked_files(committed, models))
+    chunks: list[str] = []
     for name in names:
         old, new = committed / name, fresh / name
         old_lines = old.read_text(encoding="utf-8").splitlines(keepends=True) if old.exists() else []
@@ -50,6 +61,15 @@ def main(argv: list[str] | None = None) -> int:
         "--out", type=Path, default=Path("generated"), help="folder to write (default: generated)"
     )
     parser.add_argument("--check", action="store_true", help="compare with --out instead of writing it")
+    parser.add_argument(
+        "--model",
+        action="append",
+        metavar="NAME",
+        help="derive only this model (repeatable; default: every model in derive/models)",
+    )
+    parser.add_argument(
+        "--counts", action="store_true", help="print the operation count of every generated function"
+    )
     args = parser.parse_args(argv)
 
     if sympy.__version__ != SYMPY_VERSION:
@@ -61,17 +81,32 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     files: dict[str, str] = {}
     failures: list[str] = []
-    for name in MODELS:
+    models = registry()
+    unknown = sorted(set(args.model or ()) - set(models))
+    if unknown:
+        print(f"derive: no model named {', '.join(unknown)}; models: {', '.join(models)}", file=sys.stderr)
+        return 2
+    chosen = list(models) if not args.model else [name for name in models if name in args.model]
+    only = None if not args.model else chosen
+    for name in chosen:
+        module, model = models[name]
         start = time.perf_counter()
         print(f"derive: {name} ...", file=sys.stderr, flush=True)
         try:
-            rendered = render(name)
+            rendered = render(module, model)
         except DerivationError as error:
             print(f"derive: {name}: {error}", file=sys.stderr)
             return 1
         files.update(rendered.files)
         failures += [f"derive: {name}: {failure}" for failure in rendered.claim_failures]
-        print(f"derive: {name} done in {time.perf_counter() - start:.1f} s", file=sys.stderr)
+        total = sum(rendered.operation_counts.values())
+        print(
+            f"derive: {name} done in {time.perf_counter() - start:.1f} s ({total} operations after CSE)",
+            file=sys.stderr,
+        )
+        if args.counts:
+            for function, count in rendered.operation_counts.items():
+                print(f"derive:   {name}.{function}: {count}", file=sys.stderr)
 
     if not args.check:
         if failures:
@@ -81,12 +116,14 @@ def main(argv: list[str] | None = None) -> int:
                 file=sys.stderr,
             )
             return 1
-        write_tree(files, args.out)
+        stale = write_tree(files, args.out, only)
+        for relative in stale:
+            print(f"derive: deleted {args.out / relative} (no model produces it)", file=sys.stderr)
         print(f"derive: wrote {len(files)} files under {args.out}/", file=sys.stderr)
         return 0
     with tempfile.TemporaryDirectory() as tmp:
         write_tree(files, Path(tmp))
-        diff = stale_diff(Path(tmp), args.out)
+        diff = stale_diff(Path(tmp), args.out, only)
     if diff:
         sys.stdout.write(diff)
     if failures:

@@ -7,8 +7,10 @@ the eigenvalues (eq. (11)) and the phase-portrait class.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
+import mpmath
 import sympy as sp
 
 from derive.euler_lagrange import Dynamics
@@ -22,7 +24,7 @@ class DerivationError(RuntimeError):
 class EquilibriumFamily:
     """Equilibria ``state`` as a function of the integer ``index`` k (for the pendulum (k pi, 0))."""
 
-    index: sp.Symbol  # k, integer
+    index: sp.Basic  # k, integer (a column of them for several coordinates)
     state: sp.Matrix  # x(k)
 
 
@@ -112,3 +114,77 @@ def classify(trace: sp.Expr, determinant: sp.Expr) -> str:
         if disc.is_negative:
             return f"{stability} spiral"
     raise DerivationError(f"eq. (11): cannot decide the class for T = {T}, D = {D}")
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """An equilibrium configuration q̄ (u = 0, qd = 0) and the matrices of its linearisation,
+    ``M(q̄) dq'' + F dq' + S dq = 0``, i.e. ``A = [[0, I], [-M^-1 S, -M^-1 F]]`` (eq. (10))."""
+
+    angles: tuple[sp.Expr, ...]
+    mass_matrix: sp.Matrix  # M(q̄)
+    stiffness: sp.Matrix  # dG/dq at q̄
+    damping: sp.Matrix  # dF/dqd
+
+    def state_matrix(self) -> sp.Matrix:
+        n = len(self.angles)
+        m_inv = self.mass_matrix.inv()
+        return sp.Matrix.vstack(
+            sp.Matrix.hstack(sp.zeros(n), sp.eye(n)),
+            sp.Matrix.hstack(-m_inv * self.stiffness, -m_inv * self.damping),
+        )
+
+
+def lattice_equilibria(
+    dyn: Dynamics, index: list[sp.Symbol]
+) -> tuple[EquilibriumFamily, list[Configuration]]:
+    """Equilibria ``q = pi k``, k in Z^n, of a chain of revolute joints (eq. (8) for n coordinates).
+
+    Checked, not assumed: the velocity terms vanish at rest, G vanishes at each of the 2^n
+    configurations in {0, pi}^n and is 2 pi-periodic in every coordinate, so every q = pi k is an
+    equilibrium. (That there are no others follows from the model's geometry; for the planar arm
+    its docstring gives the argument.)
+    """
+    model = dyn.model
+    rest = {v: 0 for v in model.qd}
+    if (dyn.bias.subs(rest) - dyn.gravity).applyfunc(sp.simplify) != sp.zeros(dyn.dof, 1):
+        raise DerivationError("eq. (8): the velocity terms do not vanish at rest")
+    for qi in model.q:
+        shifted = dyn.gravity.subs(qi, qi + 2 * sp.pi)
+        if (shifted - dyn.gravity).applyfunc(sp.simplify) != sp.zeros(dyn.dof, 1):
+            raise DerivationError(f"eq. (8): G is not 2 pi-periodic in {qi}")
+    stiffness = dyn.gravity.jacobian(model.q)
+    damping = dyn.friction.jacobian(model.qd).subs(rest)
+    configurations = []
+    for angles in itertools.product((sp.S.Zero, sp.pi), repeat=dyn.dof):
+        at = dict(zip(model.q, angles))
+        if dyn.gravity.subs(at).applyfunc(sp.simplify) != sp.zeros(dyn.dof, 1):
+            raise DerivationError(f"eq. (8): q = {angles} is not an equilibrium")
+        configurations.append(
+            Configuration(
+                angles,
+                dyn.mass_matrix.subs(at).applyfunc(sp.simplify),
+                stiffness.subs(at).applyfunc(sp.simplify),
+                damping,
+            )
+        )
+    state = sp.Matrix([*(sp.pi * k for k in index), *([0] * dyn.dof)])
+    return EquilibriumFamily(sp.Matrix(index), state), configurations
+
+
+def numeric_eigenvalues(matrix: sp.Matrix, at: dict[sp.Symbol, float]) -> list[complex]:
+    """Eigenvalues of ``matrix`` at numeric parameters, to double precision (30-digit arithmetic)."""
+    with mpmath.workdps(30):
+        values = mpmath.eig(mpmath.matrix(matrix.subs(at).evalf(30).tolist()), left=False, right=False)
+    return sorted((complex(v) for v in values), key=lambda z: (-z.real, -z.imag))
+
+
+def stability_class(eigenvalues: list[complex], tol: float = 1e-12) -> str:
+    """'stable' when every eigenvalue has a negative real part, else 'unstable (k unstable
+    directions)'; a zero real part (within ``tol`` of the largest magnitude) is 'marginal'."""
+    scale = max((abs(z) for z in eigenvalues), default=1.0) or 1.0
+    unstable = sum(z.real > tol * scale for z in eigenvalues)
+    marginal = sum(abs(z.real) <= tol * scale for z in eigenvalues)
+    if unstable:
+        return f"unstable ({unstable} unstable direction{'s' if unstable > 1 else ''})"
+    return "marginal" if marginal else "stable"

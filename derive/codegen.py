@@ -45,6 +45,10 @@ class Function:
     inputs: tuple[Argument, ...]
     outputs: tuple[Argument, ...]
     lanes: bool = False  # C also gets <name>_lanes: the same code over many points at once
+    # Named intermediate values, in order: each may use the inputs and the names before it, and the
+    # outputs may use all of them. A linear solve is printed this way (an unrolled factorisation)
+    # instead of as a symbolic inverse.
+    definitions: tuple[tuple[sp.Symbol, sp.Expr], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -75,15 +79,52 @@ class NameClash(ValueError):
     """An argument shares its name with a symbol: printed code would shadow one with the other."""
 
 
+class UnknownSymbol(ValueError):
+    """An output uses a symbol that is neither an input nor a definition: the code would not compile."""
+
+
+def _levels(definitions: tuple[tuple[sp.Symbol, sp.Expr], ...]) -> list[list[tuple[sp.Symbol, sp.Expr]]]:
+    """Definitions grouped by dependency depth: a group uses only inputs and earlier groups."""
+    depth: dict[sp.Symbol, int] = {}
+    groups: list[list[tuple[sp.Symbol, sp.Expr]]] = []
+    for symbol, expr in definitions:
+        level = 1 + max((depth[s] for s in expr.free_symbols if s in depth), default=-1)
+        depth[symbol] = level
+        while len(groups) <= level:
+            groups.append([])
+        groups[level].append((symbol, expr))
+    return groups
+
+
 def lower(function: Function) -> Lowered:
-    """Eliminate common subexpressions across all outputs of ``function``, deterministically."""
+    """Eliminate common subexpressions across all outputs of ``function``, deterministically.
+
+    Definitions are lowered group by group (see :func:`_levels`), each group's temporaries before
+    its assignments, so a value is always computed before its first use.
+    """
     arg_names = [a.name for a in (*function.inputs, *function.outputs)]
-    symbol_names = {str(slot.value) for a in function.inputs for slot in a.slots}
+    input_symbols = {slot.value for a in function.inputs for slot in a.slots}
+    defined = [symbol for symbol, _ in function.definitions]
+    symbol_names = {str(s) for s in input_symbols} | {str(s) for s in defined}
     clash = (set(arg_names) & symbol_names) | {n for n in arg_names if arg_names.count(n) > 1}
-    if clash:
+    if clash or len(set(map(str, defined))) != len(defined) or input_symbols & set(defined):
         raise NameClash(f"{function.name}: argument names {sorted(clash)} clash with symbols or each other")
     exprs = [slot.value for out in function.outputs for slot in out.slots]
-    temporaries, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), order="canonical")
+    known = input_symbols | set(defined)
+    for expr in [*exprs, *(e for _, e in function.definitions)]:
+        unknown = sp.sympify(expr).free_symbols - known
+        if unknown:
+            raise UnknownSymbol(
+                f"{function.name}: {sorted(map(str, unknown))} are not among its inputs or definitions"
+            )
+    names = sp.numbered_symbols("t")
+    temporaries: list[tuple[sp.Symbol, sp.Expr]] = []
+    for group in _levels(function.definitions):
+        shared, reduced_group = sp.cse([e for _, e in group], symbols=names, order="canonical")
+        temporaries += shared
+        temporaries += [(symbol, value) for (symbol, _), value in zip(group, reduced_group)]
+    shared, reduced = sp.cse(exprs, symbols=names, order="canonical")
+    temporaries += shared
     results, it = [], iter(reduced)
     for out in function.outputs:
         for index in range(out.size):
@@ -148,6 +189,7 @@ def hoisted(function: Function, invariant: tuple[str, ...]) -> tuple[Function, F
         )
         for out in function.outputs
     )
+    definitions = tuple((symbol, _hoist(expr, symbols, table)) for symbol, expr in function.definitions)
     constants = replace(
         vector_argument(
             "consts",
@@ -173,5 +215,6 @@ def hoisted(function: Function, invariant: tuple[str, ...]) -> tuple[Function, F
         (*free_args, consts_in),
         outputs,
         lanes=True,
+        definitions=definitions,
     )
     return prepare, prepared

@@ -32,10 +32,10 @@ class ComputedTorque:
 class LQDesign:
     """Riccati solution of the Brunovsky form for Q = diag(weights), R (eq. (15)-(16))."""
 
-    state_weights: tuple[sp.Symbol, ...]
-    input_weight: sp.Symbol
+    state_weights: tuple[sp.Symbol, ...]  # Q1_1 .. Q1_n, Q2_1 .. Q2_n
+    input_weights: tuple[sp.Symbol, ...]  # R_1 .. R_n
     riccati: sp.Matrix  # P, positive definite
-    gains: sp.Matrix  # K = R^-1 B^T P, a row
+    gains: sp.Matrix  # a row [K1_i, K2_i] per joint: v_i = -K1_i q_i - K2_i qd_i
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,7 @@ class Tracking:
 
     reference: sp.Matrix  # [q_d; qd_d]
     reference_acceleration: sp.Matrix  # qdd_d
-    gains: sp.Matrix  # K, a row [K1, K2] per coordinate
+    gains: sp.Matrix  # K, a row [K1_i, K2_i] per joint
     outer_law: sp.Matrix  # v
     law: sp.Matrix  # u = alpha + beta v
     error: sp.Matrix  # [e; e_dot], e = q_d - q
@@ -52,18 +52,42 @@ class Tracking:
     error_eigenvalues: sp.Matrix  # eq. (19)
 
 
+def joint_symbols(base: str, n: int, **assumptions: bool) -> list[sp.Symbol]:
+    """``base`` for one joint (the paper's names), else ``base_1 .. base_n``."""
+    if n == 1:
+        return [sp.Symbol(base, **assumptions)]
+    return [sp.Symbol(f"{base}_{i}", **assumptions) for i in range(1, n + 1)]
+
+
+def brunovsky(n: int) -> tuple[sp.Matrix, sp.Matrix]:
+    """``A = [[0, I], [0, 0]]``, ``B = [[0], [I]]``: n double integrators (eq. (13))."""
+    A = sp.Matrix.vstack(sp.Matrix.hstack(sp.zeros(n), sp.eye(n)), sp.zeros(n, 2 * n))
+    return A, sp.Matrix.vstack(sp.zeros(n), sp.eye(n))
+
+
 def computed_torque(dyn: Dynamics, v: sp.Matrix) -> ComputedTorque:
-    """Invert the dynamics: the torque that makes ``qdd = v``, and check eq. (13) symbolically."""
+    """Invert the dynamics: the torque that makes ``qdd = v`` (eq. (12)), checked symbolically.
+
+    With ``u = B^-1 (M v + h)``, ``M qdd + h - B u = M (qdd - v)``, and M is positive definite, so
+    the loop is n double integrators (eq. (13)). That needs B invertible: a model with fewer
+    independent inputs than coordinates (underactuated) is refused, naming the rank of B.
+    """
+    n = dyn.dof
+    rank = dyn.input_map.rank()
+    if dyn.input_map.shape != (n, n) or rank != n:
+        raise DerivationError(
+            f"eq. (12): computed torque needs one independent input per coordinate, but the input map B "
+            f"is {dyn.input_map.shape[0]}x{dyn.input_map.shape[1]} of rank {rank} for {n} coordinates "
+            "(underactuated: qdd = v cannot be imposed)"
+        )
     B_inv = dyn.input_map.inv()
-    alpha = sp.simplify(B_inv * (dyn.coriolis + dyn.gravity + dyn.friction))
+    alpha = sp.simplify(B_inv * dyn.bias)
     beta = sp.simplify(B_inv * dyn.mass_matrix)
     law = alpha + beta * v
-    closed = sp.simplify(dyn.xdot.subs(dict(zip(dyn.inputs, law))))
-    A, B = closed.jacobian(dyn.state), closed.jacobian(v)
-    if (closed - A * dyn.state - B * v).applyfunc(sp.simplify) != sp.zeros(*closed.shape) or (
-        A.free_symbols | B.free_symbols
-    ):
-        raise DerivationError("eq. (13): computed torque does not leave a constant linear system")
+    gap = dyn.generalised_forces - dyn.input_map * law - dyn.mass_matrix * (dyn.model.qdd - v)
+    if gap.applyfunc(sp.simplify) != sp.zeros(n, 1):
+        raise DerivationError("eq. (13): computed torque does not leave M (qdd - v) = 0")
+    A, B = brunovsky(n)
     return ComputedTorque(v, alpha, beta, law, A, B)
 
 
@@ -117,12 +141,45 @@ def riccati(A: sp.Matrix, B: sp.Matrix, Q: sp.Matrix, R: sp.Matrix, seed: int = 
     return solution
 
 
-def lq_design(ct: ComputedTorque, state_weights: tuple[sp.Symbol, ...], input_weight: sp.Symbol) -> LQDesign:
-    """LQ gains of the Brunovsky form (eq. (16)): ``K = R^-1 B^T P``."""
-    Q, R = sp.diag(*state_weights), sp.Matrix([[input_weight]])
-    P = riccati(ct.A, ct.B, Q, R)
-    gains = (R.inv() * ct.B.T * P).applyfunc(_root_of_square)
-    return LQDesign(state_weights, input_weight, P, gains)
+def lq_design(
+    ct: ComputedTorque,
+    position_weights: list[sp.Symbol],
+    rate_weights: list[sp.Symbol],
+    input_weights: list[sp.Symbol],
+) -> LQDesign:
+    """LQ gains of the Brunovsky form (eq. (16)) for Q = diag(Q1_i, Q2_i), R = diag(R_i).
+
+    Diagonal weights decouple the n double integrators: the Riccati equation of one joint is
+    solved symbolically, and the block-diagonal P built from it is shown to solve the whole
+    2n-state equation (the stabilising solution is unique, so it is the one). Off-diagonal
+    weights would couple the joints and leave no closed form per joint: they are not offered.
+    """
+    n = len(input_weights)
+    q1, q2, r = (
+        sp.Symbol("Q1", positive=True),
+        sp.Symbol("Q2", nonnegative=True),
+        sp.Symbol("R", positive=True),
+    )
+    A1, B1 = brunovsky(1)
+    P1 = riccati(A1, B1, sp.diag(q1, q2), sp.Matrix([[r]]))
+    P = sp.zeros(2 * n, 2 * n)
+    for i in range(n):
+        joint = P1.subs(
+            {q1: position_weights[i], q2: rate_weights[i], r: input_weights[i]}, simultaneous=True
+        )
+        for a, row in enumerate((i, n + i)):
+            for b, col in enumerate((i, n + i)):
+                P[row, col] = joint[a, b]
+    Q, R = sp.diag(*position_weights, *rate_weights), sp.diag(*input_weights)
+    residual = (ct.A.T * P + P * ct.A - P * ct.B * R.inv() * ct.B.T * P + Q).applyfunc(sp.simplify)
+    if residual != sp.zeros(2 * n, 2 * n):
+        raise DerivationError("eq. (16): the per-joint Riccati solutions do not solve the coupled equation")
+    full = (R.inv() * ct.B.T * P).applyfunc(_root_of_square)
+    gains = sp.Matrix([[full[i, i], full[i, n + i]] for i in range(n)])
+    others = [full[i, j] for i in range(n) for j in range(2 * n) if j not in (i, n + i)]
+    if any(sp.simplify(x) != 0 for x in others):
+        raise DerivationError("eq. (16): the LQ gains couple the joints")
+    return LQDesign((*position_weights, *rate_weights), tuple(input_weights), P, gains)
 
 
 def _root_of_square(gain: sp.Expr) -> sp.Expr:
@@ -142,37 +199,46 @@ def tracking(
     reference_acceleration: sp.Matrix,
     gains: sp.Matrix,
 ) -> Tracking:
-    """``v = qdd_d + K1 e + K2 e_dot`` (eq. (17)) and the error dynamics it gives (eq. (18)-(19)).
+    """``v_i = qdd_d,i + K1_i e_i + K2_i e_dot_i`` (eq. (17)) and the error dynamics (eq. (18)-(19)).
 
-    The error dynamics are derived, not assumed: the law is substituted into the plant with the
-    state written as reference minus error, and ``e_ddot = qdd_d - qdd`` must be linear in the error.
+    The error dynamics are derived, not assumed: with the law, the plant is M (qdd - v) = 0
+    (checked in :func:`computed_torque`), so qdd = v; the state is written as reference minus
+    error, and ``e_ddot = qdd_d - qdd`` must be linear in the error with gain coefficients only.
+    For one coordinate the law is also substituted into the closed-form f(x) + g(x) u.
     """
-    n = len(dyn.model.coordinates)
-    if n != 1:
-        raise DerivationError("eq. (17): the tracking law handles one coordinate so far")
+    n = dyn.dof
     e = reference - dyn.state
-    outer_law = reference_acceleration + sp.Matrix([gains[0] * e[0] + gains[1] * e[1]])
+    outer_law = sp.Matrix(
+        [reference_acceleration[i] + gains[i, 0] * e[i] + gains[i, 1] * e[n + i] for i in range(n)]
+    )
     law = ct.law.subs(dict(zip(ct.outer_input, outer_law)))
 
-    err = sp.Matrix(sp.symbols("e e_dot", real=True))
+    err = sp.Matrix([*joint_symbols("e", n, real=True), *joint_symbols("e_dot", n, real=True)])
     state_of_error = dict(zip(dyn.state, reference - err))
-    xdot = dyn.xdot.subs(dict(zip(dyn.inputs, law)))
-    e_ddot = sp.simplify((reference_acceleration[0] - xdot[1]).subs(state_of_error))
-    error_rates = sp.Matrix([err[1], e_ddot])
+    qdd = dyn.xdot.subs(dict(zip(dyn.inputs, law)))[n:, :] if dyn.drift is not None else outer_law
+    e_ddot = (reference_acceleration - qdd).subs(state_of_error).applyfunc(sp.simplify)
+    error_rates = sp.Matrix.vstack(err[n:, :], e_ddot)
     error_matrix = error_rates.jacobian(err)
-    if sp.simplify(error_rates - error_matrix * err) != sp.zeros(2, 1) or error_matrix.free_symbols - set(
-        gains
+    if (error_rates - error_matrix * err).applyfunc(sp.simplify) != sp.zeros(2 * n, 1) or (
+        error_matrix.free_symbols - set(gains)
     ):
         raise DerivationError(
             "eq. (18): the error dynamics are not linear in the error with gain coefficients"
         )
 
     lam = sp.Dummy("lambda")
-    roots = sp.roots((lam * sp.eye(2) - error_matrix).det(), lam, multiple=True)
-    k1, k2 = gains
-    ordered = [-k2 / 2 + sp.sqrt(k2**2 / 4 - k1), -k2 / 2 - sp.sqrt(k2**2 / 4 - k1)]
-    if len(roots) != 2 or not all(any(sp.simplify(r - o) == 0 for r in roots) for o in ordered):
-        raise DerivationError("eq. (19): the closed-loop eigenvalues differ from the roots of eq. (18)")
+    roots = []
+    for i in range(n):
+        block = error_matrix.extract([i, n + i], [i, n + i])
+        k1, k2 = gains[i, 0], gains[i, 1]
+        found = sp.roots((lam * sp.eye(2) - block).det(), lam, multiple=True)
+        pair = [-k2 / 2 + sp.sqrt(k2**2 / 4 - k1), -k2 / 2 - sp.sqrt(k2**2 / 4 - k1)]
+        if len(found) != 2 or not all(any(sp.simplify(r - o) == 0 for r in found) for o in pair):
+            raise DerivationError("eq. (19): the closed-loop eigenvalues differ from the roots of eq. (18)")
+        roots.append(pair)
+    coupling = [error_matrix[a, b] for a in range(2 * n) for b in range(2 * n) if a % n != b % n]
+    if any(c != 0 for c in coupling):
+        raise DerivationError("eq. (18): the error dynamics couple the joints")
     return Tracking(
         reference=reference,
         reference_acceleration=reference_acceleration,
@@ -181,5 +247,5 @@ def tracking(
         law=law,
         error=err,
         error_matrix=error_matrix,
-        error_eigenvalues=sp.Matrix(ordered),
+        error_eigenvalues=sp.Matrix(roots[0]) if n == 1 else sp.Matrix(roots),
     )

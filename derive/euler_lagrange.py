@@ -29,17 +29,30 @@ class Dynamics:
     input_map: sp.Matrix  # B
     state: sp.Matrix  # x = [q; qd]
     inputs: sp.Matrix  # u
-    drift: sp.Matrix  # f(x), eq. (7)
-    input_field: sp.Matrix  # g(x), eq. (7)
+    # f(x) and g(x) of eq. (7) in closed form, for one coordinate only (M^-1 is 1/M there); with
+    # more, generated code solves M qdd = B u - h (derive.linear_solve) and these are None.
+    drift: sp.Matrix | None
+    input_field: sp.Matrix | None
+
+    @property
+    def dof(self) -> int:
+        return len(self.model.coordinates)
+
+    @property
+    def bias(self) -> sp.Matrix:
+        """``h = C qd + G + F``: every generalised force but inertia, so that M qdd + h = B u."""
+        return self.coriolis + self.gravity + self.friction
 
     @property
     def generalised_forces(self) -> sp.Matrix:
         """``M qdd + C qd + G + F``: the left-hand side of eq. (5), equal to B u."""
-        return self.mass_matrix * self.model.qdd + self.coriolis + self.gravity + self.friction
+        return self.mass_matrix * self.model.qdd + self.bias
 
     @property
     def xdot(self) -> sp.Matrix:
-        """``f(x) + g(x) u``, eq. (6)."""
+        """``f(x) + g(x) u``, eq. (6); in closed form for one coordinate only."""
+        if self.drift is None or self.input_field is None:
+            raise ValueError("xdot is in closed form for one coordinate only: solve M qdd = B u - h")
         return self.drift + self.input_field * self.inputs
 
 
@@ -76,10 +89,12 @@ def euler_lagrange(model: LagrangianModel) -> Dynamics:
     friction = sp.simplify(sp.Matrix([sp.diff(model.dissipation, qdi) for qdi in qd]))
 
     inputs = sp.Matrix(model.inputs)
-    m_inv = mass_matrix.inv()
     n = len(q)
-    drift = sp.Matrix.vstack(qd, sp.simplify(-m_inv * (coriolis + gravity + friction)))
-    input_field = sp.Matrix.vstack(sp.zeros(n, len(inputs)), sp.simplify(m_inv * model.input_map))
+    drift = input_field = None
+    if n == 1:
+        m_inv = mass_matrix.inv()
+        drift = sp.Matrix.vstack(qd, sp.simplify(-m_inv * (coriolis + gravity + friction)))
+        input_field = sp.Matrix.vstack(sp.zeros(n, len(inputs)), sp.simplify(m_inv * model.input_map))
     return Dynamics(
         model=model,
         velocities=velocities,

@@ -1,9 +1,8 @@
-"""Render all files of ``generated/<model>/`` for a model module, as {relative path: text}."""
+"""Render all files of ``generated/<model>/`` for a model, as {relative path: text}."""
 
 from __future__ import annotations
 
 import hashlib
-import importlib
 from dataclasses import dataclass
 
 from derive.codegen import lower
@@ -11,8 +10,9 @@ from derive.document import emit_markdown
 from derive.emit_c import emit_header, emit_source
 from derive.emit_casadi import emit_casadi
 from derive.emit_metadata import emit_metadata
-from derive.paper_document import latex_names, sections
-from derive.pipeline import build_functions, claim_failures, derive_all
+from derive.model import LagrangianModel
+from derive.pipeline import build_functions, derive_all
+from derive.sections import claim_failures, latex_names, sections
 
 
 def header_for(module: str) -> str:
@@ -25,11 +25,11 @@ class Rendered:
 
     files: dict[str, str]
     claim_failures: list[str]
+    operation_counts: dict[str, int]
 
 
-def render(module: str) -> Rendered:
-    """Derive ``derive.models.<module>`` and print every generated file."""
-    model = importlib.import_module(f"derive.models.{module}").MODEL
+def render(module: str, model: LagrangianModel) -> Rendered:
+    """Derive ``model`` (defined in ``derive/models/<module>.py``) and print every generated file."""
     derivation = derive_all(model)
     lowered = [lower(fn) for fn in build_functions(derivation)]
     header = header_for(module)
@@ -37,13 +37,13 @@ def render(module: str) -> Rendered:
     source = emit_source(prefix, lowered, header)
     # 28 bits of a hash of the C: small enough for a C enum, and it changes with any function
     model_id = int(hashlib.sha256(source.encode("utf-8")).hexdigest()[:7], 16)
+    table = sections(derivation)
     files = {
-        f"{model.name}/equations.md": emit_markdown(
-            model.title, header, sections(derivation), latex_names(derivation)
-        ),
+        f"{model.name}/equations.md": emit_markdown(model.title, header, table, latex_names(derivation)),
         f"{model.name}/casadi_model.py": emit_casadi(lowered, header),
         f"{model.name}/metadata.py": emit_metadata(model, lowered, prefix, header, model_id),
         f"{model.name}/model.h": emit_header(prefix, lowered, header, model_id),
         f"{model.name}/model.c": source,
     }
-    return Rendered(files, claim_failures(derivation))
+    counts = {item.function.name: item.operation_count for item in lowered}
+    return Rendered(files, claim_failures(derivation, table), counts)

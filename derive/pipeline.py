@@ -1,4 +1,10 @@
-"""Run every stage on a model, assert the paper's claims, and render the files of ``generated/``."""
+"""Run every stage on a model and build the functions that ``generated/`` prints.
+
+One pipeline for every fully actuated model. With one coordinate the paper's closed forms exist
+(f(x), g(x), the trace and determinant of eq. (10)-(11)) and are printed as they are; with more,
+the generated code solves ``M qdd = B u - h`` by an unrolled LDL^T (:mod:`derive.linear_solve`)
+and the runtime finds eigenvalues numerically from the generated Jacobians.
+"""
 
 from __future__ import annotations
 
@@ -9,93 +15,39 @@ import sympy as sp
 
 from derive import analysis, control
 from derive.analysis import DerivationError
-from derive.codegen import Function, hoisted, matrix_argument, vector_argument
+from derive.codegen import Argument, Function, hoisted, matrix_argument, vector_argument
+from derive.control import joint_symbols
 from derive.euler_lagrange import Dynamics, euler_lagrange
+from derive.linear_solve import Definitions, factorise
 from derive.model import LagrangianModel
 from derive.reference import SinusoidReference, sinusoid_reference
 
 
 @dataclass(frozen=True)
 class Derivation:
-    """Every symbolic result for one model; the paper's claims are checked by claim_failures."""
+    """Every symbolic result for one model; its labelled table is :func:`derive.sections.sections`."""
 
     model: LagrangianModel
     dynamics: Dynamics
     family: analysis.EquilibriumFamily
-    linear: analysis.Linearisation
+    linear: analysis.Linearisation | None  # closed form, one coordinate only
+    configurations: tuple[analysis.Configuration, ...]  # the 2^n rest configurations, several coordinates
     computed_torque: control.ComputedTorque
     controllability: sp.Matrix
     lq: control.LQDesign
     tracking: control.Tracking
-    reference: SinusoidReference
+    references: tuple[SinusoidReference, ...]  # one per joint
     controller_parameters: tuple[sp.Symbol, ...]  # the controller's own copy of the model parameters
 
-    def results(self) -> dict[str, sp.Basic]:
-        """The results a model's claims can name, by the paper's equation label."""
-        dyn, lin = self.dynamics, self.linear
-        at_rest = dict(zip(dyn.state, self.family.state))
-        return {
-            "1": self.model.bodies[0].position,
-            "2": dyn.velocities[0],
-            "3": dyn.kinetic,
-            "4": dyn.potential,
-            "5": (dyn.input_map.inv() * dyn.generalised_forces)[0],
-            "7.f": dyn.drift,
-            "7.g": dyn.input_field,
-            "8": self.family.state,
-            "9": lin.jacobian,
-            "10": lin.at_equilibrium,
-            "10.T": sp.simplify(lin.trace.subs(at_rest)),
-            "10.D": sp.simplify(lin.determinant.subs(at_rest)),
-            "11": lin.eigenvalues.subs(at_rest),
-            "12": self.computed_torque.law[0],
-            "13.A": self.computed_torque.A,
-            "13.B": self.computed_torque.B,
-            "14": self.controllability,
-            "16": self.lq.gains,
-            "18": self.tracking.error_matrix,
-            "19": self.tracking.error_eigenvalues,
-        }
-
-
-def _unify_by_name(expected: sp.Basic, derived: sp.Basic) -> sp.Basic:
-    """Rename the symbols of a hand-typed expression to the derived ones of the same name."""
-    by_name = {s.name: s for s in derived.free_symbols if isinstance(s, sp.Symbol)}
-    return expected.xreplace({s: by_name[s.name] for s in expected.free_symbols if s.name in by_name})
+    @property
+    def dof(self) -> int:
+        return self.dynamics.dof
 
 
 def _is_zero(expr: sp.Basic) -> bool:
     if isinstance(expr, sp.MatrixBase):
         return all(_is_zero(e) for e in expr)
     return sp.simplify(expr) == 0
-
-
-def _equal(a: sp.Expr, b: sp.Expr) -> bool:
-    """a == b, also for nested radicals simplify cannot denest: equal squares and the same sign."""
-    if sp.simplify(a - b) == 0:
-        return True
-    same_sign = (a.is_nonnegative and b.is_nonnegative) or (a.is_nonpositive and b.is_nonpositive)
-    return bool(same_sign) and sp.simplify(a**2 - b**2) == 0
-
-
-def claim_failures(derivation: Derivation) -> list[str]:
-    """Every claim of the model that the derivation does not reproduce, one line each naming
-    the equation; empty when the algebra agrees with the paper."""
-    results = derivation.results()
-    failures = []
-    for claim in derivation.model.claims:
-        derived = results.get(claim.equation)
-        if derived is None:
-            failures.append(f"eq. ({claim.equation}): {claim.what}: nothing derived carries this label")
-            continue
-        expected = _unify_by_name(sp.sympify(claim.expected), derived)
-        pairs = zip(expected, derived) if isinstance(derived, sp.MatrixBase) else [(expected, derived)]
-        same_shape = getattr(expected, "shape", None) == getattr(derived, "shape", None)
-        if not same_shape or not all(_equal(a, b) for a, b in pairs):
-            failures.append(
-                f"eq. ({claim.equation}): {claim.what}: derived {derived}, but the paper has {expected}"
-            )
-    return failures
 
 
 def eigenvalue_parts(center: sp.Expr, discriminant: sp.Expr, product: sp.Expr) -> sp.Matrix:
@@ -133,32 +85,45 @@ def _check_parts(label: str, parts: sp.Matrix, eigenvalues: sp.Matrix, symbols: 
 def derive_all(model: LagrangianModel) -> Derivation:
     """Run every stage on ``model``; a step whose algebra fails raises DerivationError."""
     dyn = euler_lagrange(model)
+    n = dyn.dof
 
-    k = sp.Symbol("k", integer=True)
-    family = analysis.equilibria(dyn, k)
-    if not _is_zero(dyn.drift.subs(dict(zip(dyn.state, family.state)))):
-        raise DerivationError("eq. (8): f does not vanish on the equilibrium family")
-    linear = analysis.linearise(dyn, family)
+    linear, configurations = None, ()
+    if dyn.drift is not None:
+        family = analysis.equilibria(dyn, sp.Symbol("k", integer=True))
+        if not _is_zero(dyn.drift.subs(dict(zip(dyn.state, family.state)))):
+            raise DerivationError("eq. (8): f does not vanish on the equilibrium family")
+        linear = analysis.linearise(dyn, family)
+    else:
+        family, found = analysis.lattice_equilibria(dyn, joint_symbols("k", n, integer=True))
+        configurations = tuple(found)
 
-    v = sp.Matrix([sp.Symbol("v", real=True)])
+    v = sp.Matrix(joint_symbols("v", n, real=True))
     ct = control.computed_torque(dyn, v)
     ctrb = control.controllability_matrix(ct.A, ct.B)
     if ctrb.rank() != ct.A.shape[0]:
         raise DerivationError(f"eq. (14): controllability matrix {ctrb} is rank deficient")
 
-    Q1, R = sp.symbols("Q1 R", positive=True)
-    Q2 = sp.Symbol("Q2", nonnegative=True)
-    lq = control.lq_design(ct, (Q1, Q2), R)
+    lq = control.lq_design(
+        ct,
+        joint_symbols("Q1", n, positive=True),
+        joint_symbols("Q2", n, nonnegative=True),
+        joint_symbols("R", n, positive=True),
+    )
 
-    reference = sinusoid_reference()
+    references = tuple(sinusoid_reference("" if n == 1 else f"_{i + 1}") for i in range(n))
     names = [c.q.name for c in model.coordinates]
-    x_ref = sp.Matrix(sp.symbols(f"{names[0]}_d d{names[0]}_d", real=True))
-    a_ref = sp.Matrix([sp.Symbol(f"dd{names[0]}_d", real=True)])
-    gains = sp.Matrix(sp.symbols("K1 K2", positive=True))
+    x_ref = sp.Matrix(
+        [sp.Symbol(f"{q}_d", real=True) for q in names] + [sp.Symbol(f"d{q}_d", real=True) for q in names]
+    )
+    a_ref = sp.Matrix([sp.Symbol(f"dd{q}_d", real=True) for q in names])
+    k1, k2 = joint_symbols("K1", n, positive=True), joint_symbols("K2", n, positive=True)
+    gains = sp.Matrix([[k1[i], k2[i]] for i in range(n)])
     track = control.tracking(dyn, ct, x_ref, a_ref, gains)
 
     controller_parameters = tuple(sp.Symbol(f"{p.name}_c", **p.symbol.assumptions0) for p in model.parameters)
-    return Derivation(model, dyn, family, linear, ct, ctrb, lq, track, reference, controller_parameters)
+    return Derivation(
+        model, dyn, family, linear, configurations, ct, ctrb, lq, track, references, controller_parameters
+    )
 
 
 def _paper_reference_check(ref: SinusoidReference) -> None:
@@ -172,18 +137,63 @@ def _paper_reference_check(ref: SinusoidReference) -> None:
         raise DerivationError("section IV: the derivatives of the paper's reference do not match")
 
 
+@dataclass(frozen=True)
+class _Solved:
+    """Accelerations from ``M qdd = B u - h``: closed form, or definitions of an LDL^T solve."""
+
+    definitions: Definitions
+    qdd: sp.Matrix
+
+
+def _forward(dyn: Dynamics, forces: sp.Matrix, to: dict[sp.Symbol, sp.Symbol] | None = None) -> _Solved:
+    """qdd for the generalised inputs ``forces`` (B u); ``to`` renames the model's parameters."""
+    to = to or {}
+    if dyn.drift is not None and dyn.input_field is not None:
+        n = dyn.dof
+        drift, field = dyn.drift.xreplace(to), dyn.input_field.xreplace(to)
+        inputs = dyn.input_map.inv() * forces  # eq. (7) is written in u
+        return _Solved([], (drift + field * inputs)[n:, :])
+    fact = factorise(dyn.mass_matrix.xreplace(to), "ldl_")
+    qdd = fact.solve(forces - dyn.bias.xreplace(to), "qdd")
+    return _Solved(fact.definitions, qdd)
+
+
+def _forward_jacobian(dyn: Dynamics, forces: sp.Matrix) -> tuple[Definitions, sp.Matrix]:
+    """d qdd / d x for ``M qdd = forces(x) - h(x)``: ``M dqdd/dx_k = d(forces - h)/dx_k - (dM/dx_k) qdd``,
+    each column solved with the same factors."""
+    fact = factorise(dyn.mass_matrix, "ldl_")
+    rhs = forces - dyn.bias
+    qdd = fact.solve(rhs, "qdd")
+    columns = [
+        fact.solve(rhs.diff(xk) - dyn.mass_matrix.diff(xk) * qdd, f"d{k}_") for k, xk in enumerate(dyn.state)
+    ]
+    return fact.definitions, sp.Matrix.hstack(*columns)
+
+
+def _state_matrix(dyn: Dynamics, acceleration_jacobian: sp.Matrix) -> sp.Matrix:
+    n = dyn.dof
+    return sp.Matrix.vstack(sp.Matrix.hstack(sp.zeros(n), sp.eye(n)), acceleration_jacobian)
+
+
 def build_functions(d: Derivation) -> list[Function]:
     """The generated functions, each with named vector arguments and units."""
-    model, dyn = d.model, d.dynamics
-    coord = model.coordinates[0]
+    model, dyn, track, ct = d.model, d.dynamics, d.tracking, d.computed_torque
+    n = d.dof
+    coords = model.coordinates
+    state_units = [c.unit for c in coords] + [c.rate_unit for c in coords]
+    accel_units = [f"{c.unit}/s^2" for c in coords]
+    xdot_units = [c.rate_unit for c in coords] + accel_units
+    closed_form = dyn.drift is not None
+
     x = vector_argument(
         "x",
         "state [q, dq/dt]",
-        [(coord.q.name, coord.q, coord.unit), (coord.qd.name, coord.qd, coord.rate_unit)],
+        [(c.q.name, c.q, c.unit) for c in coords] + [(c.qd.name, c.qd, c.rate_unit) for c in coords],
     )
+    q_arg = vector_argument("q", "coordinates", [(c.q.name, c.q, c.unit) for c in coords])
     u = vector_argument("u", "input", [(s.name, s, unit) for s, unit in zip(model.inputs, model.input_units)])
 
-    def params(name: str, description: str, symbols: list[sp.Symbol]):
+    def params(name: str, description: str, symbols: list[sp.Symbol]) -> Argument:
         return vector_argument(
             name, description, [(s.name, s, p.unit) for s, p in zip(symbols, model.parameters)]
         )
@@ -191,109 +201,174 @@ def build_functions(d: Derivation) -> list[Function]:
     p = params("p", "model parameters", model.parameter_symbols)
     p_plant = params("p_plant", "plant parameters", model.parameter_symbols)
     p_ctrl = params("p_ctrl", "controller's model parameters", list(d.controller_parameters))
-    input_unit = model.input_units[0]
-    accel_unit = f"{coord.unit}/s^2"
     v = vector_argument(
         "v_cmd",
         "outer-loop input v (commanded acceleration)",
-        [("v", d.computed_torque.outer_input[0], accel_unit)],
+        [(s.name, s, unit) for s, unit in zip(ct.outer_input, accel_units)],
     )
-    track = d.tracking
     x_ref = vector_argument(
-        "x_ref",
-        "reference state",
-        [
-            (track.reference[0].name, track.reference[0], coord.unit),
-            (track.reference[1].name, track.reference[1], coord.rate_unit),
-        ],
+        "x_ref", "reference state", [(s.name, s, unit) for s, unit in zip(track.reference, state_units)]
     )
     a_ref = vector_argument(
         "a_ref",
         "reference acceleration",
-        [(track.reference_acceleration[0].name, track.reference_acceleration[0], accel_unit)],
+        [(s.name, s, unit) for s, unit in zip(track.reference_acceleration, accel_units)],
     )
-    K = vector_argument(
-        "K", "feedback gains [K1, K2]", [("K1", track.gains[0], "1/s^2"), ("K2", track.gains[1], "1/s")]
-    )
-    xdot_units = [coord.rate_unit, accel_unit]
+    gain_slots = [(g.name, g, unit) for row in track.gains.tolist() for g, unit in zip(row, ("1/s^2", "1/s"))]
+    K = vector_argument("K", "feedback gains [K1, K2] of each joint", gain_slots)
 
-    def out_vector(name: str, description: str, exprs: sp.Matrix, units: list[str]):
+    def out_vector(name: str, description: str, exprs: sp.Matrix, units: list[str]) -> Argument:
         return vector_argument(
             name, description, [(f"{name}[{i}]", e, units[i]) for i, e in enumerate(exprs)]
         )
 
-    tau_out = lambda expr: vector_argument("u", "input torque", [("tau", expr, input_unit)])  # noqa: E731
-    eig_parts_x = eigenvalue_parts(
-        d.linear.trace / 2, d.linear.trace**2 / 4 - d.linear.determinant, d.linear.determinant
-    )
-    k1, k2 = track.gains
-    eig_parts_e = eigenvalue_parts(-k2 / 2, k2**2 / 4 - k1, k1)
-    _check_parts(
-        "11",
-        eig_parts_x,
-        d.linear.eigenvalues,
-        sorted(dyn.state.free_symbols | set(model.parameter_symbols), key=str),
-    )
-    _check_parts("19", eig_parts_e, track.error_eigenvalues, list(track.gains))
+    def torque_out(exprs: sp.Matrix) -> Argument:
+        return vector_argument(
+            "u",
+            "input torque",
+            [(s.name, e, unit) for s, e, unit in zip(model.inputs, exprs, model.input_units)],
+        )
+
+    joint_eigenvalues = []
+    for i in range(n):
+        k1, k2 = track.gains[i, 0], track.gains[i, 1]
+        parts = eigenvalue_parts(-k2 / 2, k2**2 / 4 - k1, k1)
+        exact = track.error_eigenvalues if n == 1 else track.error_eigenvalues[i, :].T
+        _check_parts("19", parts, exact, [k1, k2])
+        joint_eigenvalues.append(parts)
+    error_parts = sp.Matrix.vstack(*joint_eigenvalues)
 
     to_ctrl = dict(zip(model.parameter_symbols, d.controller_parameters))
-    law_ctrl = track.law[0].xreplace(to_ctrl)
-    closed_xdot = dyn.xdot.subs(dict(zip(dyn.inputs, [law_ctrl])))
+    law_ctrl = track.law.xreplace(to_ctrl)
+    forces = dyn.input_map * sp.Matrix(model.inputs)
+    if closed_form:
+        closed = _forward(dyn, dyn.input_map * law_ctrl)
+        closed_definitions: Definitions = []
+        closed_tau = law_ctrl
+    else:
+        # the controller's torque once, by name, then the plant's solve
+        commanded = [sp.Symbol(f"{s.name}_cmd", real=True) for s in model.inputs]
+        closed_definitions = list(zip(commanded, law_ctrl))
+        closed = _forward(dyn, dyn.input_map * sp.Matrix(commanded))
+        closed_tau = sp.Matrix(commanded)
+    open_loop = _forward(dyn, forces)
+    closed_xdot = sp.Matrix.vstack(dyn.model.qd, closed.qdd)
+    if closed_form:
+        jacobian_x: tuple[Definitions, sp.Matrix] = ([], dyn.xdot.jacobian(dyn.state))
+        jacobian_closed: tuple[Definitions, sp.Matrix] = ([], closed_xdot.jacobian(dyn.state))
+        jacobian_u: tuple[Definitions, sp.Matrix] = ([], dyn.xdot.jacobian(dyn.inputs))
+    else:
+        defs, acc = _forward_jacobian(dyn, forces)
+        jacobian_x = (defs, _state_matrix(dyn, acc))
+        defs, acc = _forward_jacobian(dyn, dyn.input_map * law_ctrl)
+        jacobian_closed = (defs, _state_matrix(dyn, acc))
+        fact = factorise(dyn.mass_matrix, "ldl_")
+        columns = [fact.solve(dyn.input_map[:, j], f"b{j}_") for j in range(dyn.input_map.shape[1])]
+        jacobian_u = (
+            fact.definitions,
+            sp.Matrix.vstack(sp.zeros(n, len(model.inputs)), sp.Matrix.hstack(*columns)),
+        )
 
-    ref = d.reference
-    _paper_reference_check(ref)
+    for ref in d.references:
+        _paper_reference_check(ref)
     ref_args = vector_argument(
         "ref",
-        "sinusoid: offset + amplitude cos(angular_frequency t + phase)",
-        [(s.name, s, unit) for s, unit in zip(ref.parameters, [coord.unit, "rad/s", "rad", coord.unit])],
+        "sinusoid of each joint: offset + amplitude cos(angular_frequency t + phase)",
+        [
+            (s.name, s, unit)
+            for ref, c in zip(d.references, coords)
+            for s, unit in zip(ref.parameters, [c.unit, "rad/s", "rad", c.unit])
+        ],
     )
-    t_arg = vector_argument("time", "time", [("t", ref.time, "s")])
-    Q1, Q2 = d.lq.state_weights
-    R = d.lq.input_weight
-    energy_unit = "J"
-    k_arg = vector_argument("index", "equilibrium index k (an integer)", [("k", d.family.index, "1")])
+    t_arg = vector_argument("time", "time", [("t", d.references[0].time, "s")])
+    weights = vector_argument(
+        "weights",
+        "LQ weights of eq. (15): Q1 of each joint, then Q2 of each joint, then R of each joint",
+        [(s.name, s, "1") for s in (*d.lq.state_weights, *d.lq.input_weights)],
+    )
+    indices = list(d.family.index) if isinstance(d.family.index, sp.MatrixBase) else [d.family.index]
+    k_arg = vector_argument(
+        "index", "equilibrium index k of each coordinate (integers)", [(k.name, k, "1") for k in indices]
+    )
+    inverse = dyn.input_map.inv() * dyn.generalised_forces
+    qdd_arg = vector_argument(
+        "qdd", "acceleration", [(c.qdd.name, c.qdd, unit) for c, unit in zip(coords, accel_units)]
+    )
+    gain_units = ["1/s^2", "1/s"] * n
     functions = [
         Function(
             "xdot",
             "state derivative f(x) + g(x) u",
             "eq. (6)-(7)",
             (x, u, p),
-            (out_vector("xdot", "dx/dt", dyn.xdot, xdot_units),),
+            (out_vector("xdot", "dx/dt", sp.Matrix.vstack(dyn.model.qd, open_loop.qdd), xdot_units),),
+            definitions=tuple(open_loop.definitions),
         ),
-        Function(
-            "f",
-            "drift vector field f(x)",
-            "eq. (7)",
-            (x, p),
-            (out_vector("f_x", "f(x)", dyn.drift, xdot_units),),
-        ),
-        Function(
-            "g",
-            "input vector field g(x)",
-            "eq. (7)",
-            (x, p),
-            (out_vector("g_x", "g(x)", dyn.input_field, ["rad/s/(N*m)"] * 2),),
-        ),
+    ]
+    if closed_form:
+        assert dyn.drift is not None and dyn.input_field is not None
+        input_units = [f"{c.rate_unit}/({model.input_units[0]})" for c in coords] * 2
+        functions += [
+            Function(
+                "f",
+                "drift vector field f(x)",
+                "eq. (7)",
+                (x, p),
+                (out_vector("f_x", "f(x)", dyn.drift, xdot_units),),
+            ),
+            Function(
+                "g",
+                "input vector field g(x)",
+                "eq. (7)",
+                (x, p),
+                (out_vector("g_x", "g(x)", dyn.input_field, input_units),),
+            ),
+        ]
+    functions += [
         Function(
             "jacobian_x",
             "Jacobian of f(x) + g(x) u in x",
             "eq. (9)",
             (x, u, p),
-            (matrix_argument("A", "d xdot / d x", dyn.xdot.jacobian(dyn.state), "1/s, 1/s^2"),),
+            (matrix_argument("A", "d xdot / d x", jacobian_x[1], "1/s, 1/s^2"),),
+            definitions=tuple(jacobian_x[0]),
         ),
         Function(
             "jacobian_u",
             "Jacobian of f(x) + g(x) u in u",
             "eq. (7)",
             (x, u, p),
-            (matrix_argument("B", "d xdot / d u", dyn.xdot.jacobian(dyn.inputs), "rad/s^2/(N*m)"),),
+            (matrix_argument("B", "d xdot / d u", jacobian_u[1], "rad/s^2/(N*m)"),),
+            definitions=tuple(jacobian_u[0]),
         ),
         Function(
             "inverse_dynamics",
             "torque for a given acceleration, M qdd + C qd + G + F",
             "eq. (5)",
-            (x, vector_argument("qdd", "acceleration", [(coord.qdd.name, coord.qdd, accel_unit)]), p),
-            (tau_out((dyn.input_map.inv() * dyn.generalised_forces)[0]),),
+            (x, qdd_arg, p),
+            (torque_out(inverse),),
+        ),
+        Function(
+            "forward_dynamics",
+            "acceleration for a given torque: the solution of M qdd = B u - h",
+            "eq. (5)",
+            (x, u, p),
+            (out_vector("qdd", "d2q/dt2", open_loop.qdd, accel_units),),
+            definitions=tuple(open_loop.definitions),
+        ),
+        Function(
+            "mass_matrix",
+            "mass matrix M(q)",
+            "eq. (5)",
+            (q_arg, p),
+            (matrix_argument("M", "M(q), symmetric positive definite", dyn.mass_matrix, "kg*m^2"),),
+        ),
+        Function(
+            "bias_forces",
+            "Coriolis, centrifugal, gravity and friction forces h = C qd + G + F",
+            "eq. (5)",
+            (x, p),
+            (out_vector("h", "h(q, qd)", dyn.bias, list(model.input_units)),),
         ),
         Function(
             "energy",
@@ -305,7 +380,7 @@ def build_functions(d: Derivation) -> list[Function]:
                     "energy",
                     "[K, P, K + P]",
                     sp.Matrix([dyn.kinetic, dyn.potential, dyn.kinetic + dyn.potential]),
-                    [energy_unit] * 3,
+                    ["J"] * 3,
                 ),
             ),
         ),
@@ -314,64 +389,75 @@ def build_functions(d: Derivation) -> list[Function]:
             "the equilibrium x(k) of the family",
             "eq. (8)",
             (k_arg,),
-            (out_vector("x", "equilibrium state", d.family.state, [coord.unit, coord.rate_unit]),),
+            (out_vector("x", "equilibrium state", d.family.state, state_units),),
         ),
-        Function(
-            "trace_det",
-            "trace T and determinant D of the Jacobian of f",
-            "eq. (10)-(11)",
-            (x, p),
-            (
-                out_vector(
-                    "TD", "[T, D]", sp.Matrix([d.linear.trace, d.linear.determinant]), ["1/s", "1/s^2"]
-                ),
+    ]
+    if d.linear is not None:
+        lin = d.linear
+        eig_parts_x = eigenvalue_parts(lin.trace / 2, lin.trace**2 / 4 - lin.determinant, lin.determinant)
+        _check_parts(
+            "11",
+            eig_parts_x,
+            lin.eigenvalues,
+            sorted(dyn.state.free_symbols | set(model.parameter_symbols), key=str),
+        )
+        functions += [
+            Function(
+                "trace_det",
+                "trace T and determinant D of the Jacobian of f",
+                "eq. (10)-(11)",
+                (x, p),
+                (out_vector("TD", "[T, D]", sp.Matrix([lin.trace, lin.determinant]), ["1/s", "1/s^2"]),),
             ),
-        ),
-        Function(
-            "jacobian_eigenvalues",
-            "eigenvalues of the Jacobian of f, rows [re, im]",
-            "eq. (11)",
-            (x, p),
-            (matrix_argument("eig", "eigenvalues", eig_parts_x, "1/s"),),
-        ),
+            Function(
+                "jacobian_eigenvalues",
+                "eigenvalues of the Jacobian of f, rows [re, im]",
+                "eq. (11)",
+                (x, p),
+                (matrix_argument("eig", "eigenvalues", eig_parts_x, "1/s"),),
+            ),
+        ]
+    functions += [
         Function(
             "computed_torque",
             "computed torque alpha(x) + beta(x) v",
             "eq. (12)",
             (x, v, p),
-            (tau_out(d.computed_torque.law[0]),),
+            (torque_out(ct.law),),
         ),
         Function(
             "tracking_control",
             "LQ computed-torque tracking law",
             "eq. (12), (17)",
             (x, x_ref, a_ref, K, p),
-            (tau_out(track.law[0]),),
+            (torque_out(track.law),),
         ),
         Function(
             "closed_loop",
             "plant driven by the tracking law of the controller's model",
             "eq. (6), (12), (17)",
             (x, x_ref, a_ref, K, p_plant, p_ctrl),
-            (out_vector("xdot", "dx/dt", closed_xdot, xdot_units), tau_out(law_ctrl)),
+            (out_vector("xdot", "dx/dt", closed_xdot, xdot_units), torque_out(closed_tau)),
+            definitions=tuple(closed_definitions + closed.definitions),
         ),
         Function(
             "closed_loop_jacobian",
             "Jacobian in x of the plant driven by the tracking law of the controller's model",
             "eq. (6), (12), (17)",
             (x, x_ref, a_ref, K, p_plant, p_ctrl),
-            (matrix_argument("A", "d xdot / d x", closed_xdot.jacobian(dyn.state), "1/s, 1/s^2"),),
+            (matrix_argument("A", "d xdot / d x", jacobian_closed[1], "1/s, 1/s^2"),),
+            definitions=tuple(jacobian_closed[0]),
         ),
         Function(
             "lq_gains",
-            "LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R",
+            "LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint",
             "eq. (16)",
+            (weights,),
             (
-                vector_argument(
-                    "weights", "LQ weights [Q1, Q2, R] of eq. (15)", [(s.name, s, "1") for s in (Q1, Q2, R)]
+                out_vector(
+                    "K", "[K1, K2] of each joint", sp.Matrix(d.lq.gains.reshape(1, 2 * n)).T, gain_units
                 ),
             ),
-            (out_vector("K", "[K1, K2]", d.lq.gains.T, ["1/s^2", "1/s"]),),
         ),
         Function(
             "error_matrix",
@@ -382,24 +468,26 @@ def build_functions(d: Derivation) -> list[Function]:
         ),
         Function(
             "error_eigenvalues",
-            "closed-loop error eigenvalues, rows [re, im]",
+            "closed-loop error eigenvalues, rows [re, im], two per joint",
             "eq. (19)",
             (K,),
-            (matrix_argument("eig", "eigenvalues", eig_parts_e, "1/s"),),
+            (matrix_argument("eig", "eigenvalues", error_parts, "1/s"),),
         ),
         Function(
             "reference_sinusoid",
-            "sinusoidal reference and its exact derivatives",
+            "sinusoidal reference of each joint and its exact derivatives",
             "section IV",
             (t_arg, ref_args),
             (
                 out_vector(
                     "x_ref",
                     "[q_d, dq_d/dt]",
-                    sp.Matrix([ref.position, ref.velocity]),
-                    [coord.unit, coord.rate_unit],
+                    sp.Matrix([r.position for r in d.references] + [r.velocity for r in d.references]),
+                    state_units,
                 ),
-                out_vector("a_ref", "[d2q_d/dt2]", sp.Matrix([ref.acceleration]), [accel_unit]),
+                out_vector(
+                    "a_ref", "[d2q_d/dt2]", sp.Matrix([r.acceleration for r in d.references]), accel_units
+                ),
             ),
         ),
     ]

@@ -18,10 +18,11 @@ class SinusoidReference:
     acceleration: sp.Expr
 
 
-def sinusoid_reference() -> SinusoidReference:
+def sinusoid_reference(suffix: str = "") -> SinusoidReference:
+    """The sinusoid family; ``suffix`` names one joint's parameters (``amplitude_2``, ...)."""
     t = sp.Symbol("t", real=True)
-    amplitude, phase, offset = sp.symbols("amplitude phase offset", real=True)
-    angular_frequency = sp.Symbol("angular_frequency", real=True)
+    amplitude, phase, offset = sp.symbols(f"amplitude{suffix} phase{suffix} offset{suffix}", real=True)
+    angular_frequency = sp.Symbol(f"angular_frequency{suffix}", real=True)
     position = offset + amplitude * sp.cos(angular_frequency * t + phase)
     velocity = sp.diff(position, t)
     return SinusoidReference(

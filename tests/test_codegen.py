@@ -11,6 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from derive.models import registry
+
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
 
@@ -32,11 +34,24 @@ def _tree(root: Path) -> dict[str, bytes]:
 
 
 def test_derive_is_byte_deterministic_across_hash_seeds(tmp_path):
-    for seed in ("1", "4242"):
-        result = _derive("--out", str(tmp_path / seed), seed=seed)
-        assert result.returncode == 0, result.stderr
+    """Every model, derived under two hash seeds at once (one per core), gives the same bytes."""
+    runs = {
+        seed: subprocess.Popen(
+            [sys.executable, "-m", "derive", "--out", str(tmp_path / seed)],
+            cwd=ROOT,
+            env={**os.environ, "PYTHONHASHSEED": seed},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for seed in ("1", "4242")
+    }
+    for run in runs.values():
+        _, err = run.communicate(timeout=300)
+        assert run.returncode == 0, err
     first, second = _tree(tmp_path / "1"), _tree(tmp_path / "4242")
-    assert first == second and len(first) == 5
+    assert first == second
+    assert len(first) == 5 * len(registry())
 
 
 def test_check_derive_fails_with_a_diff_naming_the_equation(tmp_path):
@@ -46,7 +61,7 @@ def test_check_derive_fails_with_a_diff_naming_the_equation(tmp_path):
     doc.write_text(doc.read_text().replace("(5) tau = L**2*ddtheta*m", "(5) tau = 2*L**2*ddtheta*m"))
     source = stale / "pendulum" / "model.c"
     source.write_text(source.read_text().replace("+ b*dtheta;", "+ 2*b*dtheta;", 1))
-    result = _derive("--check", "--out", str(stale))
+    result = _derive("--check", "--model", "pendulum", "--out", str(stale))
     assert result.returncode == 1
     assert "run make derive" in result.stderr
     assert "-(5) tau = 2*L**2*ddtheta*m" in result.stdout and "+(5) tau = L**2*ddtheta*m" in result.stdout
@@ -54,14 +69,14 @@ def test_check_derive_fails_with_a_diff_naming_the_equation(tmp_path):
     # a fresh copy passes
     shutil.rmtree(stale)
     shutil.copytree(GENERATED, stale, ignore=shutil.ignore_patterns("__pycache__"))
-    assert _derive("--check", "--out", str(stale)).returncode == 0
+    assert _derive("--check", "--model", "pendulum", "--out", str(stale)).returncode == 0
 
 
 def test_check_derive_flags_a_file_that_should_not_be_there(tmp_path):
     stale = tmp_path / "generated"
     shutil.copytree(GENERATED, stale, ignore=shutil.ignore_patterns("__pycache__"))
     (stale / "pendulum" / "old_model.c").write_text("int x;\n")
-    result = _derive("--check", "--out", str(stale))
+    result = _derive("--check", "--model", "pendulum", "--out", str(stale))
     assert result.returncode == 1 and "old_model.c" in result.stdout
 
 
@@ -127,14 +142,22 @@ def test_a_changed_coefficient_in_derive_fails_check_derive_with_the_equation(tm
     )
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     result = subprocess.run(
-        [sys.executable, "-m", "derive", "--check"], cwd=tmp_path, env=env, capture_output=True, text=True
+        [sys.executable, "-m", "derive", "--check", "--model", "pendulum"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
     )
     assert result.returncode == 1
     assert "+(5) tau = L**2*ddtheta*m + L*g*m*sin(theta) + 2*b*dtheta" in result.stdout
     assert "eq. (5): equation of motion" in result.stderr and "run make derive" in result.stderr
     # and make derive refuses to write it
     written = subprocess.run(
-        [sys.executable, "-m", "derive"], cwd=tmp_path, env=env, capture_output=True, text=True
+        [sys.executable, "-m", "derive", "--model", "pendulum"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
     )
     assert written.returncode == 1 and "left as it was" in written.stderr
     assert (tmp_path / "generated" / "pendulum" / "model.c").read_bytes() == (

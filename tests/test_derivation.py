@@ -28,7 +28,8 @@ from derive import SYMPY_VERSION
 from derive.analysis import classify
 from derive.model import Claim
 from derive.models.pendulum import MODEL
-from derive.pipeline import claim_failures, derive_all
+from derive.pipeline import derive_all
+from derive.sections import claim_failures
 
 
 @pytest.fixture(scope="module")

@@ -28,7 +28,7 @@ MODEL = LagrangianModel(
     name="pendulum",
     title="Actuated pendulum with viscous friction",
     coordinates=(Coordinate(theta, dtheta, ddtheta, "rad", "rad/s", "angle from the downward vertical"),),
-    bodies=(PointMass("bob", m, sp.Matrix([L * sp.sin(theta), -L * sp.cos(theta)])),),
+    bodies=(PointMass("the point mass", m, sp.Matrix([L * sp.sin(theta), -L * sp.cos(theta)])),),
     gravity=sp.Matrix([0, -g]),
     potential_offset=m * g * L,  # P = 0 at the hanging rest position, as eq. (4)
     dissipation=sp.Rational(1, 2) * b * dtheta**2,
@@ -86,3 +86,5 @@ MODEL = LagrangianModel(
         "K1 = sqrt(20) = 4.4721 (K2 = 5.3800 agrees); 4.72 is 4.472 with a digit dropped.",
     ),
 )
+
+MODELS = (MODEL,)

@@ -86,6 +86,48 @@ def _build_inverse_dynamics() -> ca.Function:
     return ca.Function("inverse_dynamics", [x, qdd, p], [u_out], ["x", "qdd", "p"], ["u"])
 
 
+def _build_forward_dynamics() -> ca.Function:
+    """acceleration for a given torque: the solution of M qdd = B u - h, eq. (5)."""
+    x = ca.SX.sym("x", 2)
+    u = ca.SX.sym("u", 1)
+    p = ca.SX.sym("p", 4)
+    theta = x[0]
+    dtheta = x[1]
+    tau = u[0]
+    m = p[0]
+    L = p[1]
+    g = p[2]
+    b = p[3]
+    t0 = L**(-2)
+    t1 = 1/m
+    qdd_out = ca.vertcat(-b*dtheta*t0*t1 + t0*t1*tau - g*ca.sin(theta)/L)
+    return ca.Function("forward_dynamics", [x, u, p], [qdd_out], ["x", "u", "p"], ["qdd"])
+
+
+def _build_mass_matrix() -> ca.Function:
+    """mass matrix M(q), eq. (5)."""
+    q = ca.SX.sym("q", 1)
+    p = ca.SX.sym("p", 4)
+    m = p[0]
+    L = p[1]
+    M_out = ca.vertcat(L**2*m)
+    return ca.Function("mass_matrix", [q, p], [M_out], ["q", "p"], ["M"])
+
+
+def _build_bias_forces() -> ca.Function:
+    """Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, eq. (5)."""
+    x = ca.SX.sym("x", 2)
+    p = ca.SX.sym("p", 4)
+    theta = x[0]
+    dtheta = x[1]
+    m = p[0]
+    L = p[1]
+    g = p[2]
+    b = p[3]
+    h_out = ca.vertcat(L*g*m*ca.sin(theta) + b*dtheta)
+    return ca.Function("bias_forces", [x, p], [h_out], ["x", "p"], ["h"])
+
+
 def _build_energy() -> ca.Function:
     """kinetic, potential and total energy, eq. (3)-(4)."""
     x = ca.SX.sym("x", 2)
@@ -246,7 +288,7 @@ def _build_closed_loop_jacobian() -> ca.Function:
 
 
 def _build_lq_gains() -> ca.Function:
-    """LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R, eq. (16)."""
+    """LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (16)."""
     weights = ca.SX.sym("weights", 3)
     Q1 = weights[0]
     Q2 = weights[1]
@@ -266,7 +308,7 @@ def _build_error_matrix() -> ca.Function:
 
 
 def _build_error_eigenvalues() -> ca.Function:
-    """closed-loop error eigenvalues, rows [re, im], eq. (19)."""
+    """closed-loop error eigenvalues, rows [re, im], two per joint, eq. (19)."""
     K = ca.SX.sym("K", 2)
     K1 = K[0]
     K2 = K[1]
@@ -281,7 +323,7 @@ def _build_error_eigenvalues() -> ca.Function:
 
 
 def _build_reference_sinusoid() -> ca.Function:
-    """sinusoidal reference and its exact derivatives, section IV."""
+    """sinusoidal reference of each joint and its exact derivatives, section IV."""
     time = ca.SX.sym("time", 1)
     ref = ca.SX.sym("ref", 4)
     t = time[0]
@@ -415,7 +457,7 @@ def _build_reference_sinusoid_prepare() -> ca.Function:
 
 
 def _build_reference_sinusoid_prepared() -> ca.Function:
-    """sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV."""
+    """sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV."""
     time = ca.SX.sym("time", 1)
     consts = ca.SX.sym("consts", 6)
     t = time[0]
@@ -439,6 +481,9 @@ FUNCTIONS = {
     "jacobian_x": _build_jacobian_x(),
     "jacobian_u": _build_jacobian_u(),
     "inverse_dynamics": _build_inverse_dynamics(),
+    "forward_dynamics": _build_forward_dynamics(),
+    "mass_matrix": _build_mass_matrix(),
+    "bias_forces": _build_bias_forces(),
     "energy": _build_energy(),
     "equilibrium": _build_equilibrium(),
     "trace_det": _build_trace_det(),

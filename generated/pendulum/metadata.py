@@ -3,7 +3,7 @@
 MODEL = "pendulum"
 C_PREFIX = "pendulum"
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 30927504
+MODEL_ID = 248376576
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (
@@ -38,6 +38,18 @@ SIGNATURES = {
     "inverse_dynamics": {
         "inputs": (("x", (2, 1)), ("qdd", (1, 1)), ("p", (4, 1)),),
         "outputs": (("u", (1, 1)),),
+    },
+    "forward_dynamics": {
+        "inputs": (("x", (2, 1)), ("u", (1, 1)), ("p", (4, 1)),),
+        "outputs": (("qdd", (1, 1)),),
+    },
+    "mass_matrix": {
+        "inputs": (("q", (1, 1)), ("p", (4, 1)),),
+        "outputs": (("M", (1, 1)),),
+    },
+    "bias_forces": {
+        "inputs": (("x", (2, 1)), ("p", (4, 1)),),
+        "outputs": (("h", (1, 1)),),
     },
     "energy": {
         "inputs": (("x", (2, 1)), ("p", (4, 1)),),

@@ -75,6 +75,39 @@ void pendulum_inverse_dynamics(const double *x, const double *qdd, const double 
     u[0] = (L*L)*ddtheta*m + L*g*m*sin(theta) + b*dtheta;
 }
 
+/* eq. (5): acceleration for a given torque: the solution of M qdd = B u - h */
+void pendulum_forward_dynamics(const double *x, const double *u, const double *p, double *qdd) {
+    const double theta = x[0];
+    const double dtheta = x[1];
+    const double tau = u[0];
+    const double m = p[0];
+    const double L = p[1];
+    const double g = p[2];
+    const double b = p[3];
+    const double t0 = (1.0/(L*L));
+    const double t1 = (1.0/m);
+    qdd[0] = -b*dtheta*t0*t1 + t0*t1*tau - g*sin(theta)/L;
+}
+
+/* eq. (5): mass matrix M(q) */
+void pendulum_mass_matrix(const double *q, const double *p, double *M) {
+    (void)q;
+    const double m = p[0];
+    const double L = p[1];
+    M[0] = (L*L)*m;
+}
+
+/* eq. (5): Coriolis, centrifugal, gravity and friction forces h = C qd + G + F */
+void pendulum_bias_forces(const double *x, const double *p, double *h) {
+    const double theta = x[0];
+    const double dtheta = x[1];
+    const double m = p[0];
+    const double L = p[1];
+    const double g = p[2];
+    const double b = p[3];
+    h[0] = L*g*m*sin(theta) + b*dtheta;
+}
+
 /* eq. (3)-(4): kinetic, potential and total energy */
 void pendulum_energy(const double *x, const double *p, double *energy) {
     const double theta = x[0];
@@ -212,7 +245,7 @@ void pendulum_closed_loop_jacobian(const double *x, const double *x_ref, const d
     A[3] = -b*t1*t2 + t1*t2*(-K2*t3 + b_c);
 }
 
-/* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R */
+/* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint */
 void pendulum_lq_gains(const double *weights, double *K) {
     const double Q1 = weights[0];
     const double Q2 = weights[1];
@@ -232,7 +265,7 @@ void pendulum_error_matrix(const double *K, double *A_e) {
     A_e[3] = -K2;
 }
 
-/* eq. (19): closed-loop error eigenvalues, rows [re, im] */
+/* eq. (19): closed-loop error eigenvalues, rows [re, im], two per joint */
 void pendulum_error_eigenvalues(const double *K, double *eig) {
     const double K1 = K[0];
     const double K2 = K[1];
@@ -248,7 +281,7 @@ void pendulum_error_eigenvalues(const double *K, double *eig) {
     eig[3] = -t5;
 }
 
-/* section IV: sinusoidal reference and its exact derivatives */
+/* section IV: sinusoidal reference of each joint and its exact derivatives */
 void pendulum_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref) {
     const double t = time[0];
     const double amplitude = ref[0];
@@ -430,7 +463,7 @@ void pendulum_reference_sinusoid_prepare(const double *ref, double *consts) {
     consts[5] = -amplitude*(angular_frequency*angular_frequency);
 }
 
-/* section IV: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare */
+/* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare */
 void pendulum_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref) {
     const double t = time[0];
     const double c0 = consts[0];

@@ -3,7 +3,7 @@
 #define PENDULUM_MODEL_H
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { PENDULUM_MODEL_ID = 30927504 };
+enum { PENDULUM_MODEL_ID = 248376576 };
 
 /* pendulum_xdot: state derivative f(x) + g(x) u, eq. (6)-(7).
  * in  x[2]: state [q, dq/dt]
@@ -110,6 +110,52 @@ void pendulum_jacobian_u(const double *x, const double *u, const double *p, doub
  */
 void pendulum_inverse_dynamics(const double *x, const double *qdd, const double *p, double *u);
 
+/* pendulum_forward_dynamics: acceleration for a given torque: the solution of M qdd = B u - h, eq. (5).
+ * in  x[2]: state [q, dq/dt]
+ *     [0] theta [rad]
+ *     [1] dtheta [rad/s]
+ * in  u[1]: input
+ *     [0] tau [N*m]
+ * in  p[4]: model parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * out qdd[1]: d2q/dt2
+ *     [0] qdd[0] [rad/s^2]
+ * 13 operations after common-subexpression elimination.
+ */
+void pendulum_forward_dynamics(const double *x, const double *u, const double *p, double *qdd);
+
+/* pendulum_mass_matrix: mass matrix M(q), eq. (5).
+ * in  q[1]: coordinates
+ *     [0] theta [rad]
+ * in  p[4]: model parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * out M[1]: M(q), symmetric positive definite
+ *     [0] M[0][0] [kg*m^2]
+ * 2 operations after common-subexpression elimination.
+ */
+void pendulum_mass_matrix(const double *q, const double *p, double *M);
+
+/* pendulum_bias_forces: Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, eq. (5).
+ * in  x[2]: state [q, dq/dt]
+ *     [0] theta [rad]
+ *     [1] dtheta [rad/s]
+ * in  p[4]: model parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * out h[1]: h(q, qd)
+ *     [0] h[0] [N*m]
+ * 6 operations after common-subexpression elimination.
+ */
+void pendulum_bias_forces(const double *x, const double *p, double *h);
+
 /* pendulum_energy: kinetic, potential and total energy, eq. (3)-(4).
  * in  x[2]: state [q, dq/dt]
  *     [0] theta [rad]
@@ -128,7 +174,7 @@ void pendulum_inverse_dynamics(const double *x, const double *qdd, const double 
 void pendulum_energy(const double *x, const double *p, double *energy);
 
 /* pendulum_equilibrium: the equilibrium x(k) of the family, eq. (8).
- * in  index[1]: equilibrium index k (an integer)
+ * in  index[1]: equilibrium index k of each coordinate (integers)
  *     [0] k [1]
  * out x[2]: equilibrium state
  *     [0] x[0] [rad]
@@ -197,7 +243,7 @@ void pendulum_computed_torque(const double *x, const double *v_cmd, const double
  *     [1] dtheta_d [rad/s]
  * in  a_ref[1]: reference acceleration
  *     [0] ddtheta_d [rad/s^2]
- * in  K[2]: feedback gains [K1, K2]
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * in  p[4]: model parameters
@@ -220,7 +266,7 @@ void pendulum_tracking_control(const double *x, const double *x_ref, const doubl
  *     [1] dtheta_d [rad/s]
  * in  a_ref[1]: reference acceleration
  *     [0] ddtheta_d [rad/s^2]
- * in  K[2]: feedback gains [K1, K2]
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * in  p_plant[4]: plant parameters
@@ -251,7 +297,7 @@ void pendulum_closed_loop(const double *x, const double *x_ref, const double *a_
  *     [1] dtheta_d [rad/s]
  * in  a_ref[1]: reference acceleration
  *     [0] ddtheta_d [rad/s^2]
- * in  K[2]: feedback gains [K1, K2]
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * in  p_plant[4]: plant parameters
@@ -273,12 +319,12 @@ void pendulum_closed_loop(const double *x, const double *x_ref, const double *a_
  */
 void pendulum_closed_loop_jacobian(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *A);
 
-/* pendulum_lq_gains: LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R, eq. (16).
- * in  weights[3]: LQ weights [Q1, Q2, R] of eq. (15)
+/* pendulum_lq_gains: LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (16).
+ * in  weights[3]: LQ weights of eq. (15): Q1 of each joint, then Q2 of each joint, then R of each joint
  *     [0] Q1 [1]
  *     [1] Q2 [1]
  *     [2] R [1]
- * out K[2]: [K1, K2]
+ * out K[2]: [K1, K2] of each joint
  *     [0] K[0] [1/s^2]
  *     [1] K[1] [1/s]
  * 10 operations after common-subexpression elimination.
@@ -286,7 +332,7 @@ void pendulum_closed_loop_jacobian(const double *x, const double *x_ref, const d
 void pendulum_lq_gains(const double *weights, double *K);
 
 /* pendulum_error_matrix: closed-loop error dynamics matrix, eq. (18).
- * in  K[2]: feedback gains [K1, K2]
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * out A_e[2*2] row-major: d[e, de]/dt = A_e [e, de]
@@ -298,8 +344,8 @@ void pendulum_lq_gains(const double *weights, double *K);
  */
 void pendulum_error_matrix(const double *K, double *A_e);
 
-/* pendulum_error_eigenvalues: closed-loop error eigenvalues, rows [re, im], eq. (19).
- * in  K[2]: feedback gains [K1, K2]
+/* pendulum_error_eigenvalues: closed-loop error eigenvalues, rows [re, im], two per joint, eq. (19).
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * out eig[2*2] row-major: eigenvalues
@@ -311,10 +357,10 @@ void pendulum_error_matrix(const double *K, double *A_e);
  */
 void pendulum_error_eigenvalues(const double *K, double *eig);
 
-/* pendulum_reference_sinusoid: sinusoidal reference and its exact derivatives, section IV.
+/* pendulum_reference_sinusoid: sinusoidal reference of each joint and its exact derivatives, section IV.
  * in  time[1]: time
  *     [0] t [s]
- * in  ref[4]: sinusoid: offset + amplitude cos(angular_frequency t + phase)
+ * in  ref[4]: sinusoid of each joint: offset + amplitude cos(angular_frequency t + phase)
  *     [0] amplitude [rad]
  *     [1] angular_frequency [rad/s]
  *     [2] phase [rad]
@@ -329,7 +375,7 @@ void pendulum_error_eigenvalues(const double *K, double *eig);
 void pendulum_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref);
 
 /* pendulum_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
- * in  K[2]: feedback gains [K1, K2]
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * in  p_plant[4]: plant parameters
@@ -386,7 +432,7 @@ void pendulum_closed_loop_prepared(const double *x, const double *x_ref, const d
 void pendulum_closed_loop_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict xdot, double *restrict u);
 
 /* pendulum_tracking_control_prepare: the constants of tracking_control: the parts that depend on K, p only, eq. (12), (17).
- * in  K[2]: feedback gains [K1, K2]
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * in  p[4]: model parameters
@@ -463,7 +509,7 @@ void pendulum_xdot_prepared(const double *x, const double *u, const double *cons
 void pendulum_xdot_prepared_lanes(int lanes, const double *restrict x, const double *restrict u, const double *restrict consts, double *restrict xdot);
 
 /* pendulum_reference_sinusoid_prepare: the constants of reference_sinusoid: the parts that depend on ref only, section IV.
- * in  ref[4]: sinusoid: offset + amplitude cos(angular_frequency t + phase)
+ * in  ref[4]: sinusoid of each joint: offset + amplitude cos(angular_frequency t + phase)
  *     [0] amplitude [rad]
  *     [1] angular_frequency [rad/s]
  *     [2] phase [rad]
@@ -480,7 +526,7 @@ void pendulum_xdot_prepared_lanes(int lanes, const double *restrict x, const dou
 void pendulum_reference_sinusoid_prepare(const double *ref, double *consts);
 enum { PENDULUM_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 6 };
 
-/* pendulum_reference_sinusoid_prepared: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV.
+/* pendulum_reference_sinusoid_prepared: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV.
  * in  time[1]: time
  *     [0] t [s]
  * in  consts[6]: constants of reference_sinusoid from ref
