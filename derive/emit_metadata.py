@@ -17,7 +17,8 @@ def _arguments(args: tuple[Argument, ...]) -> str:
 def emit_metadata(
     model: LagrangianModel, functions: list[Lowered], prefix: str, header: str, model_id: int
 ) -> str:
-    out = [f'"""{header}"""', "", f'MODEL = "{model.name}"', f'C_PREFIX = "{prefix}"']
+    out = [f'"""{header}"""', "", f'MODEL = "{model.name}"', f'TITLE = "{model.title}"', f'C_PREFIX = "{prefix}"']
+    out.append(f"DOF = {len(model.coordinates)}  # coordinates; the state is [q, dq/dt], 2 * DOF values")
     out += [
         "# equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive",
         f"MODEL_ID = {model_id}",
@@ -29,8 +30,20 @@ def emit_metadata(
         f'    ("{p.name}", "{p.unit}", {p.default!r}, "{p.rule}", "{p.description}"),'
         for p in model.parameters
     ]
+    out += [")", ""]
+    out.append("# the element names of every input argument, in order: column layouts for the runtime")
+    out.append("SLOTS = {")
+    seen: dict[str, tuple[str, ...]] = {}
+    for lowered in functions:
+        for arg in lowered.function.inputs:
+            names = tuple(slot.name for slot in arg.slots)
+            if arg.name in seen or arg.name == "consts":
+                continue
+            seen[arg.name] = names
+    for name, names in sorted(seen.items()):
+        out.append(f'    "{name}": ({"".join(f"{n!r}, " for n in names).rstrip(" ")}),')
     out += [
-        ")",
+        "}",
         "",
         "# function name -> argument names and (rows, cols); matrices are row-major",
         "SIGNATURES = {",
