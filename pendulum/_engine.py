@@ -1,23 +1,35 @@
 """The one path from Python into the C driver (``pendulum/_csrc/simulate.c``).
 
-``simulate`` and ``simulate_batch`` both build a :class:`RunSpec` and call :func:`run`, so a
-trajectory is computed by the same code, bit for bit, whichever of them asked for it.
+``simulate`` and ``simulate_batch`` both build a :class:`RunSpec` and call :func:`execute`, so a
+trajectory is computed by the same code, bit for bit, whichever of them asked for it. Before
+anything is allocated a run is sized (:func:`check_size`) and its step checked against RK4's
+stability region (:func:`check_steps`); then the C workers run in threads that the calling thread
+watches: it reports progress, and on Ctrl-C stops them and waits for them before raising.
 """
 
 from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ThreadPoolExecutor
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache, lru_cache
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pendulum._checks import finite_scalar, positive_int
 from pendulum.backends import native
+from pendulum.model import model
+from pendulum.reference import Reference, half_step_table
 
 Array = NDArray[np.float64]
+Progress = Callable[[int, int], None]
 
 RECORD_COLUMNS = ("theta", "dtheta", "tau", "theta_d", "dtheta_d", "ddtheta_d")
 SUMMARY_COLUMNS = (
@@ -29,9 +41,32 @@ SUMMARY_COLUMNS = (
     "diverged",
     "diverged_time",
 )
-MAX_STEPS = 10**9
+MAX_STEPS = 10**9  # per trajectory; also bounds record_every, which reaches C as a long
 METRIC_AFTER = 5.0  # s: the default start of max |e| (section IV reads the error after the transient)
-MAX_OUTPUT_BYTES = 8 * 2**30  # refuse to allocate more than 8 GiB of results
+MAX_BYTES = 8 * 2**30  # refuse runs that would allocate more than 8 GiB (records, times, tables)
+#: trajectories x steps. At the bench's 36 ns per trajectory-step on one core (19 ns on two) this is
+#: an hour (half an hour on 2 cores): 10x the largest documented use (10^6 trajectories of 10 s at
+#: dt = 1e-3), and 10^12, a t_final typed in ms, is refused instead of running for five hours.
+MAX_TRAJECTORY_STEPS = 10**11
+POLL_SECONDS = 0.05  # how often the calling thread looks at the workers
+#: Runs of at most this many block-steps (a block is the build's lanes of trajectories, ~170 ns a
+#: step in the baseline build, ~20 ms in all) are run in the calling thread: they end before a
+#: Ctrl-C would be noticed anyway, and handing them to a thread costs 10-30% of a 10 s simulate().
+INLINE_BLOCK_STEPS = 1 << 17
+PROGRESS_SECONDS = 0.25  # at most four progress reports a second
+#: A decaying mode lambda needs |R(dt lambda)| <= 1; dt is kept to 90% of the step where |R| = 1
+#: along lambda's ray. The linearisation is at rest with zero reference, and with a mismatched
+#: controller model the Jacobian changes along the run (its gravity terms go with cos(theta)); at
+#: 90% a mode on the real axis is still damped by |R(-2.51)| = 0.65 a step, while at the edge
+#: itself an error would never decay and a small change of the Jacobian makes it grow.
+RK4_STABLE_FRACTION = 0.9
+#: A growing mode (the inverted pendulum's saddle) has no stability to keep: |dt lambda| <= 1 keeps
+#: RK4's growth factor R(z) within 0.83% of the exact e^z (max of |R(z) e^-z - 1| over Re z >= 0,
+#: |z| <= 1; 0.37% on the real axis), so the mode grows at the rate of the continuous system.
+RK4_GROWTH_LIMIT = 1.0
+
+
+# ----------------------------------------------------------------------------- timing
 
 
 @dataclass(frozen=True)
@@ -48,13 +83,19 @@ class TimeGrid:
     def t_final(self) -> float:
         return self.n_steps * self.dt
 
-    def record_times(self) -> Array:
+    @property
+    def samples(self) -> int:
+        """Recorded samples per trajectory: every stride-th step and the last (sim_record_count)."""
         if self.record_stride == 0:
-            return np.empty(0)
-        steps = np.arange(0, self.n_steps + 1, self.record_stride)
-        if steps[-1] != self.n_steps:
-            steps = np.append(steps, self.n_steps)
-        return steps.astype(np.float64) * self.dt
+            return 0
+        return self.n_steps // self.record_stride + 1 + (self.n_steps % self.record_stride != 0)
+
+    def record_times(self) -> Array:
+        steps = np.arange(self.samples, dtype=np.float64)
+        steps *= self.record_stride
+        np.minimum(steps, self.n_steps, out=steps)  # the last sample is the last step
+        steps *= self.dt
+        return steps
 
 
 def _whole_multiple(name: str, value: float, of: str, dt: float) -> int:
@@ -77,13 +118,19 @@ def time_grid(
     t_final = finite_scalar("t_final", t_final)
     if dt <= 0:
         raise ValueError(f"dt must be > 0, got {dt:g}")
+    if dt < sys.float_info.min:
+        # a subnormal step has lost its precision (and t_final / dt overflows)
+        raise ValueError(f"dt must be >= {sys.float_info.min:.2g} (the smallest normal float), got {dt:g}")
     if t_final <= 0:
         raise ValueError(f"t_final must be > 0, got {t_final:g}")
     if dt > t_final:
         raise ValueError(f"dt must be <= t_final, got dt = {dt:g} > t_final = {t_final:g}")
+    ratio = t_final / dt  # may be inf: compared before it is rounded
+    if not ratio <= MAX_STEPS + 0.5:
+        raise ValueError(
+            f"t_final / dt must be <= {MAX_STEPS}, got {ratio:.6g} steps: a larger dt or a shorter t_final"
+        )
     n_steps = _whole_multiple("t_final", t_final, "dt", dt)
-    if n_steps > MAX_STEPS:
-        raise ValueError(f"t_final / dt must be <= {MAX_STEPS}, got {n_steps}")
     hold = 0
     if control_period is not None:
         period = finite_scalar("control_period", control_period)
@@ -92,7 +139,7 @@ def time_grid(
         if period > t_final:
             raise ValueError(f"control_period must be <= t_final = {t_final:g}, got {period:g}")
         hold = _whole_multiple("control_period", period, "dt", dt)
-    stride = 0 if record_every is None else positive_int("record_every", record_every)
+    stride = 0 if record_every is None else positive_int("record_every", record_every, MAX_STEPS)
     # the paper judges tracking after the transient: from 5 s, or the whole run when shorter
     after = (
         min(METRIC_AFTER, t_final) if metric_after is None else finite_scalar("metric_after", metric_after)
@@ -102,19 +149,6 @@ def time_grid(
     return TimeGrid(dt, n_steps, hold, stride, math.ceil(after / dt - 1e-9))
 
 
-@dataclass(frozen=True)
-class RunSpec:
-    """Per-trajectory input rows (one row broadcasts to all) and the shared reference."""
-
-    x0: Array  # (n or 1, 2)
-    p_plant: Array  # (n or 1, 4)
-    p_ctrl: Array  # (n or 1, 4)
-    K: Array  # (n or 1, 2)
-    ref: Array | None  # (n or 1, 4) sinusoid rows, or None with table
-    table: Array | None  # (2 n_steps + 1, 3)
-    count: int
-
-
 def divergence_bound(value: float) -> float:
     bound = finite_scalar("divergence_bound", value)
     if bound <= 0:
@@ -122,17 +156,258 @@ def divergence_bound(value: float) -> float:
     return bound
 
 
-def allocate_outputs(count: int, grid: TimeGrid) -> Array | None:
-    """The NaN-filled (count, samples, 6) records, or None for summaries only; sizes bounded."""
-    samples = grid.record_times().size
-    size = count * (samples * len(RECORD_COLUMNS) + len(SUMMARY_COLUMNS)) * 8
-    if size > MAX_OUTPUT_BYTES:
+def progress_callback(value: object) -> Progress | None:
+    if value is not None and not callable(value):
+        raise ValueError(f"progress must be callable as progress(done, total) or None, got {value!r}")
+    return value  # type: ignore[return-value]
+
+
+# ----------------------------------------------------------------------------- sizes
+
+
+def _trajectories(count: int) -> str:
+    return f"{count} trajector{'y' if count == 1 else 'ies'}"
+
+
+def _gib(size: int) -> str:
+    return f"{size / 2**30:.1f} GiB"
+
+
+def check_size(count: int, grid: TimeGrid, tabulated: bool) -> None:
+    """Refuse a run whose work or memory is out of bounds, before anything is allocated.
+
+    Work is trajectories x steps (<= MAX_TRAJECTORY_STEPS); memory is everything the run allocates
+    in proportion to its size (<= MAX_BYTES): the records and their times, the summaries and flags,
+    and the half-step table of a reference that is not a sinusoid (``tabulated``).
+    """
+    work = count * grid.n_steps
+    if work > MAX_TRAJECTORY_STEPS:
         raise ValueError(
-            f"{count} trajectories of {samples} recorded samples need {size / 2**30:.1f} GiB "
-            f"(limit {MAX_OUTPUT_BYTES / 2**30:.0f} GiB): record fewer samples (record_every), fewer "
-            "trajectories, or summaries only"
+            f"{_trajectories(count)} x {grid.n_steps} steps = {work:.3g} trajectory-steps, more than "
+            f"{MAX_TRAJECTORY_STEPS:.0e} (an hour at ~36 ns per trajectory-step): fewer trajectories "
+            "(n), a shorter t_final or a larger dt"
         )
-    return np.full((count, samples, len(RECORD_COLUMNS)), np.nan) if samples else None
+    per_sample = 8 * (1 + count * len(RECORD_COLUMNS))  # a time and a record row per trajectory
+    parts = {
+        "records": 8 * count * grid.samples * len(RECORD_COLUMNS),
+        "time": 8 * grid.samples,
+        "summaries": 8 * count * (len(SUMMARY_COLUMNS) + 1),  # + the flags a result derives
+        "half-step reference table": 24 * (2 * grid.n_steps + 1) if tabulated else 0,
+    }
+    total = sum(parts.values())
+    if total <= MAX_BYTES:
+        return
+    hints = []
+    fixed = total - per_sample * grid.samples
+    if grid.samples and fixed + 2 * per_sample < MAX_BYTES:
+        # the smallest stride whose samples (n / stride + 2 at most) fit beside the rest
+        fits = (MAX_BYTES - fixed) // per_sample - 2
+        hints.append(f"record_every >= {max(grid.record_stride + 1, math.ceil(grid.n_steps / fits))}")
+    if grid.samples:
+        hints.append("summaries only (simulate_batch with record_every=None)")
+    if tabulated:
+        hints.append("a Sinusoid reference (evaluated in C, no table)")
+    hints.append("fewer trajectories, a shorter t_final or a larger dt")
+    sizes = ", ".join(f"{name} {_gib(size)}" for name, size in parts.items() if size)
+    raise ValueError(
+        f"{_trajectories(count)} of {grid.n_steps} steps need {_gib(total)} ({sizes}; limit "
+        f"{MAX_BYTES / 2**30:.0f} GiB): {'; or '.join(hints)}"
+    )
+
+
+# ----------------------------------------------------------------------------- RK4 step
+
+
+def _rk4_amplification(z: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    """RK4's stability function: one step multiplies the mode of eigenvalue lambda by R(dt lambda)."""
+    return 1 + z * (1 + z * (1 / 2 + z * (1 / 6 + z / 24)))
+
+
+def rk4_step_limit(eigenvalues: object) -> Array:
+    """The largest dt RK4 may take for each eigenvalue (see RK4_STABLE_FRACTION, RK4_GROWTH_LIMIT).
+
+    Decaying modes (Re lambda <= 0): the edge of RK4's region along lambda's ray, found by bisection
+    (the region is star-shaped on rays of the left half-plane and lies within |z| < 2.97, so
+    |R(u lambda / |lambda|)| <= 1 holds exactly for u up to the edge); inf for lambda = 0.
+    """
+    lam = np.asarray(eigenvalues, dtype=np.complex128)
+    size = np.abs(lam)
+    ray = lam / np.where(size > 0, size, 1.0)
+    inside, outside = np.zeros(lam.shape), np.full(lam.shape, 3.0)
+    for _ in range(42):  # 3 / 2^42 < 1e-12: the edge to 1e-12
+        middle = 0.5 * (inside + outside)
+        # the tolerance keeps the undamped rays: |R(iy)| is 1 - y^6/72 + ... , 1 + rounding near 0
+        ok = np.abs(_rk4_amplification(middle * ray)) <= 1 + 1e-12
+        inside, outside = np.where(ok, middle, inside), np.where(ok, outside, middle)
+    with np.errstate(divide="ignore"):
+        stable = RK4_STABLE_FRACTION * inside / size
+        growing = RK4_GROWTH_LIMIT / size
+    return np.where(size == 0, np.inf, np.where(lam.real > 0, growing, stable))
+
+
+@cache
+def _closed_loop_jacobian_at_rest() -> Any:
+    """d xdot / d x of the generated closed_loop at x = 0, x_ref = 0, a_ref = 0, as f(K, p_plant, p_ctrl).
+
+    Exact, by CasADi from the generated SX function. TODO: use Model.closed_loop_jacobian once the
+    generated closed_loop_jacobian is on main (the same matrix).
+    """
+    import casadi as ca
+
+    from pendulum._generated.casadi_model import FUNCTIONS
+
+    closed_loop = FUNCTIONS["closed_loop"]
+    x, x_ref, a_ref, K, p_plant, p_ctrl = closed_loop.sx_in()
+    xdot = closed_loop(x, x_ref, a_ref, K, p_plant, p_ctrl)[0]
+    at_rest = ca.substitute(ca.jacobian(xdot, x), ca.vertcat(x, x_ref, a_ref), ca.DM.zeros(5))
+    return ca.Function("closed_loop_jacobian_at_rest", [K, p_plant, p_ctrl], [ca.densify(at_rest)])
+
+
+def _closed_loop_eigenvalues(K: Array, p_plant: Array, p_ctrl: Array) -> NDArray[np.complex128]:
+    """(R, 1, 2): the eigenvalues of each row's closed loop linearised at rest."""
+    count = max(len(K), len(p_plant), len(p_ctrl))
+    jacobian = _closed_loop_jacobian_at_rest().map(count)
+    # map repeats an input given once; the output is the count 2x2 matrices side by side
+    out = np.asarray(jacobian(K.T, p_plant.T, p_ctrl.T).full()).reshape(2, count, 2).transpose(1, 0, 2)
+    return np.linalg.eigvals(out)[:, np.newaxis, :]
+
+
+def _plant_eigenvalues(p_plant: Array) -> NDArray[np.complex128]:
+    """(R, 2, 2): the open-loop plant's eigenvalues at the equilibria k = 0 (hanging), 1 (inverted)."""
+    casadi = model("casadi")
+    equilibria = casadi.equilibrium(np.array([0.0, 1.0]))
+    return casadi.jacobian_eigenvalues(equilibria[:, np.newaxis, :], p_plant).transpose(1, 0, 2)
+
+
+@dataclass(frozen=True)
+class StepCheck:
+    """Which parameter rows dt is too large for, and the row with the smallest limit."""
+
+    unstable: NDArray[np.bool_]  # (R,): R = 1 when all trajectories share K, plant and controller
+    row: int
+    dt_max: float
+    eigenvalue: complex
+    where: str
+
+    def message(self, dt: float, system: str) -> str:
+        lam = self.eigenvalue
+        text = f"{lam.real:.5g}" if lam.imag == 0 else f"{lam.real:.5g}{lam.imag:+.5g}i"
+        which = f" (trajectory {self.row})" if len(self.unstable) > 1 else ""
+        if lam.real > 0:
+            problem = f"too large for RK4 on the {system}{which}"
+            where = f"{self.where}; a growing mode: the {system.split(' (')[0]} itself is unstable there"
+            rule = f"|dt lambda| <= {RK4_GROWTH_LIMIT:g} to follow its growth"
+        else:
+            problem = f"outside RK4's stability region for the {system}{which}"
+            where, rule = self.where, f"{RK4_STABLE_FRACTION:.0%} of RK4's stability limit along lambda"
+        return (
+            f"dt = {dt:g} s is {problem}: its eigenvalue {text} ({where}) needs dt <= "
+            f"{self.dt_max:.4g} s ({rule}); take a smaller dt"
+        )
+
+
+CHECK_ROWS = 1 << 16  # rows per evaluation of the linearisation: bounded temporaries
+
+
+def _step_limits(
+    continuous: bool, K: Array, p_plant: Array, p_ctrl: Array
+) -> tuple[Array, NDArray[np.complex128], NDArray[np.intp]]:
+    """Per row: the smallest step limit of its eigenvalues, that eigenvalue, its place's index."""
+    lam = _closed_loop_eigenvalues(K, p_plant, p_ctrl) if continuous else _plant_eigenvalues(p_plant)
+    lam = lam.reshape(len(lam), -1)
+    limits = rk4_step_limit(lam)
+    which = limits.argmin(axis=1)
+    rows = np.arange(len(which))
+    return limits[rows, which], lam[rows, which], which // 2
+
+
+@lru_cache(maxsize=1024)
+def _one_row_limit(
+    continuous: bool, K: tuple[float, ...], p_plant: tuple[float, ...], p_ctrl: tuple[float, ...]
+) -> tuple[float, complex, int]:
+    """_step_limits of one parameter set, remembered: simulate() is often called with the same one."""
+    limit, lam, place = _step_limits(continuous, np.array([K]), np.array([p_plant]), np.array([p_ctrl]))
+    return float(limit[0]), complex(lam[0]), int(place[0])
+
+
+def check_steps(grid: TimeGrid, K: Array, p_plant: Array, p_ctrl: Array) -> tuple[StepCheck, str]:
+    """dt against RK4's stability region for the system RK4 integrates, row by row.
+
+    Continuous control: the closed loop of the plant and controller models run, linearised at
+    rest with zero reference. Sampled-data control: within a hold RK4 integrates the plant alone,
+    so the open-loop plant at both equilibria (theta = 0 and pi).
+    """
+    continuous = grid.hold_steps == 0
+    system = "closed loop" if continuous else "open-loop plant (the torque held between samples)"
+    places = ("linearised at rest",) if continuous else ("at theta = 0", "at theta = pi")
+    rows = max(len(K), len(p_plant), len(p_ctrl)) if continuous else len(p_plant)
+    if rows == 1:
+        limit, eigenvalue, at = _one_row_limit(continuous, *(tuple(a[0]) for a in (K, p_plant, p_ctrl)))
+        return StepCheck(np.array([grid.dt > limit]), 0, limit, eigenvalue, places[at]), system
+    unstable = np.empty(rows, dtype=bool)
+    best = (math.inf, 0, 0j, places[0])
+    for start in range(0, rows, CHECK_ROWS):
+        piece = slice(start, min(start + CHECK_ROWS, rows))
+        smallest, lam, place = _step_limits(
+            continuous, *(a if len(a) == 1 else a[piece] for a in (K, p_plant, p_ctrl))
+        )
+        unstable[piece] = grid.dt > smallest
+        i = int(smallest.argmin())
+        if smallest[i] < best[0]:
+            best = (float(smallest[i]), start + i, complex(lam[i]), places[place[i]])
+    return StepCheck(unstable, best[1], best[0], best[2], best[3]), system
+
+
+# ----------------------------------------------------------------------------- running
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Per-trajectory input rows (one row broadcasts to all) and the reference."""
+
+    x0: Array  # (n or 1, 2)
+    p_plant: Array  # (n or 1, 4)
+    p_ctrl: Array  # (n or 1, 4)
+    K: Array  # (n or 1, 2)
+    sinusoids: Array | None  # (n or 1, 4) sinusoid rows evaluated in C, or None with reference
+    reference: Reference | None  # tabulated on the half-step grid when sinusoids is None
+    count: int
+
+
+@dataclass(frozen=True)
+class RunOutput:
+    summaries: Array  # (count, 7), columns SUMMARY_COLUMNS
+    records: Array | None  # (count, samples, 6), columns RECORD_COLUMNS
+    t: Array  # (samples,)
+    unstable_step: NDArray[np.bool_]  # (count,): refused for its step; reported as diverged
+
+
+def execute(
+    spec: RunSpec, grid: TimeGrid, bound: float, threads: int, progress: Progress | None
+) -> RunOutput:
+    """Size, check, allocate and run; trajectories whose step RK4 cannot take are reported diverged.
+
+    Raises ValueError when the run is too large or when dt is outside RK4's stability region for
+    every trajectory; KeyboardInterrupt (once every worker has stopped) on Ctrl-C.
+    """
+    if (spec.sinusoids is None) == (spec.reference is None):
+        raise ValueError("give exactly one of a sinusoid reference or a tabulated reference")
+    check_size(spec.count, grid, tabulated=spec.reference is not None)
+    steps, system = check_steps(grid, spec.K, spec.p_plant, spec.p_ctrl)
+    if steps.unstable.all():
+        raise ValueError(steps.message(grid.dt, system))
+    table = None if spec.reference is None else half_step_table(spec.reference, grid.dt, grid.n_steps)
+    samples = grid.samples
+    records = np.full((spec.count, samples, len(RECORD_COLUMNS)), np.nan) if samples else None
+    summaries = _run(spec, table, grid, bound, threads, records, progress)
+    unstable = np.broadcast_to(steps.unstable, (spec.count,)).copy()
+    if unstable.any():
+        # never a result: NaN metrics and trajectory; diverged_time says if it also left the bound
+        summaries[unstable, : SUMMARY_COLUMNS.index("diverged")] = np.nan
+        summaries[unstable, SUMMARY_COLUMNS.index("diverged")] = 1.0
+        if records is not None:
+            records[unstable] = np.nan
+    return RunOutput(summaries, records, grid.record_times(), unstable)
 
 
 def build_info() -> dict[str, int]:
@@ -150,12 +425,17 @@ def default_threads() -> int:
     return max(1, min(os.cpu_count() or 1, 64))
 
 
-def run(spec: RunSpec, grid: TimeGrid, bound: float, threads: int, records: Array | None) -> Array:
-    """Run every trajectory of ``spec``; returns summaries (count, 7); fills ``records`` if given."""
+def _run(
+    spec: RunSpec,
+    table: Array | None,
+    grid: TimeGrid,
+    bound: float,
+    threads: int,
+    records: Array | None,
+    progress: Progress | None,
+) -> Array:
+    """Run every trajectory in C worker threads; returns summaries (count, 7), fills ``records``."""
     ffi, lib = native()
-
-    if (spec.ref is None) == (spec.table is None):
-        raise ValueError("give exactly one of a sinusoid reference or a reference table")
     cfg = ffi.new(
         "sim_config *",
         {
@@ -167,13 +447,17 @@ def run(spec: RunSpec, grid: TimeGrid, bound: float, threads: int, records: Arra
             "bound": bound,
         },
     )
-    keep = []  # the buffers must outlive the C calls
+    if lib.sim_record_count(cfg) != (0 if records is None else records.shape[1]):
+        raise RuntimeError("records are not sized as the C driver writes them")
+    # Everything the workers read or write. cffi pointers do not keep their buffers alive, so the
+    # arrays themselves are held here, by every worker, until all of them have returned.
+    buffers: list[object] = [cfg]
 
     def column(array: Array | None, width: int) -> tuple[object, int]:
         if array is None:
             return ffi.NULL, 0
         contiguous = np.ascontiguousarray(array, dtype=np.float64)
-        keep.append(contiguous)
+        buffers.append(contiguous)
         stride = 0 if contiguous.shape[0] == 1 else width
         return ffi.cast("double *", ffi.from_buffer(contiguous)), stride
 
@@ -182,27 +466,106 @@ def run(spec: RunSpec, grid: TimeGrid, bound: float, threads: int, records: Arra
     inputs.p_plant, inputs.p_plant_stride = column(spec.p_plant, 4)
     inputs.p_ctrl, inputs.p_ctrl_stride = column(spec.p_ctrl, 4)
     inputs.K, inputs.K_stride = column(spec.K, 2)
-    inputs.ref, inputs.ref_stride = column(spec.ref, 4)
-    inputs.table = column(spec.table, 3)[0]
-
+    inputs.ref, inputs.ref_stride = column(spec.sinusoids, 4)
+    inputs.table = column(table, 3)[0]
     summaries = np.empty((spec.count, len(SUMMARY_COLUMNS)))
-    samples = lib.sim_record_count(cfg)
-    width = samples * len(RECORD_COLUMNS)
     summary_ptr = ffi.cast("double *", ffi.from_buffer(summaries))
     record_ptr = ffi.NULL if records is None else ffi.cast("double *", ffi.from_buffer(records))
-
-    def chunk(bounds: tuple[int, int]) -> None:
-        first, stop = bounds
-        rec = ffi.NULL if records is None else record_ptr + first * width
-        # cffi releases the GIL for the call: the chunks run in parallel
-        lib.sim_run_batch(cfg, inputs, first, stop - first, rec, summary_ptr + first * len(SUMMARY_COLUMNS))
+    width = grid.samples * len(RECORD_COLUMNS)
 
     threads = max(1, min(threads, spec.count))
     edges = np.linspace(0, spec.count, threads + 1).round().astype(int)
     ranges = [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
-    if len(ranges) == 1:
-        chunk(ranges[0])
+    cancel = ffi.new("int *")
+    done = ffi.new("long long[]", len(ranges))
+    calls = []
+    for i, (first, stop) in enumerate(ranges):
+        control = ffi.new("sim_control *", {"cancel": cancel, "done": done + i})
+        rec = ffi.NULL if records is None else record_ptr + first * width
+        summ = summary_ptr + first * len(SUMMARY_COLUMNS)
+        calls.append((cfg, inputs, first, stop - first, rec, summ, control))
+    buffers += [inputs, summaries, records, cancel, done, calls]
+
+    errors: list[BaseException] = []
+
+    def work(args: tuple[object, ...], held: list[object]) -> None:
+        # held: this thread's own reference to every buffer, for as long as it runs
+        if hasattr(signal, "pthread_sigmask"):
+            # Ctrl-C goes to the waiting thread, whose wait it ends at once, not to a worker
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            lib.sim_run_batch(*args)  # cffi releases the GIL: the workers run in parallel
+        except BaseException as error:
+            errors.append(error)  # raised in the calling thread
+
+    total = spec.count * grid.n_steps
+    lanes = int(lib.sim_lanes())
+    if sum(-(-(stop - first) // lanes) for first, stop in ranges) * grid.n_steps <= INLINE_BLOCK_STEPS:
+        for call in calls:  # short: Python raises a KeyboardInterrupt as soon as the call returns
+            lib.sim_run_batch(*call)
     else:
-        with ThreadPoolExecutor(max_workers=len(ranges)) as pool:
-            list(pool.map(chunk, ranges))
+        workers = [threading.Thread(target=work, args=(c, buffers), name="pendulum-simulate") for c in calls]
+        _supervise(workers, cancel, lambda: sum(done[i] for i in range(len(ranges))), total, progress)
+    if errors:
+        raise errors[0]
+    if progress is not None:
+        progress(total, total)
     return summaries
+
+
+def _supervise(
+    workers: list[threading.Thread],
+    cancel: Any,
+    done: Callable[[], int],
+    total: int,
+    progress: Progress | None,
+) -> None:
+    """Start the workers and wait for all of them, reporting progress; stop them on Ctrl-C.
+
+    Whatever ends the wait (Ctrl-C, an exception from ``progress``), the workers are told to stop
+    and joined before it propagates: nothing they write may be freed while they run. In the main
+    thread with Python's default SIGINT handler, Ctrl-C only sets the cancel flag (a second one
+    cannot interrupt the joining) and KeyboardInterrupt is raised once all workers have stopped.
+    """
+    interrupted = False
+
+    def on_sigint(signum: int, frame: object) -> None:
+        nonlocal interrupted
+        interrupted = True
+        cancel[0] = 1
+
+    own_sigint = (
+        threading.current_thread() is threading.main_thread()
+        and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    )
+    previous = signal.signal(signal.SIGINT, on_sigint) if own_sigint else None
+    try:
+        try:
+            for worker in workers:
+                worker.start()
+            reported = time.monotonic()
+            while any(worker.is_alive() for worker in workers):
+                next(worker for worker in workers if worker.is_alive()).join(POLL_SECONDS)
+                if progress is not None and not cancel[0] and time.monotonic() - reported >= PROGRESS_SECONDS:
+                    progress(int(done()), total)
+                    reported = time.monotonic()
+        except BaseException:
+            cancel[0] = 1
+            raise
+        finally:
+            _join_all(workers)
+    finally:
+        if own_sigint:
+            signal.signal(signal.SIGINT, previous)
+    if interrupted:
+        raise KeyboardInterrupt
+
+
+def _join_all(workers: list[threading.Thread]) -> None:
+    """Join every started worker; a KeyboardInterrupt meanwhile (a custom SIGINT handler's) waits too."""
+    for worker in workers:
+        while worker.ident is not None and worker.is_alive():
+            try:
+                worker.join(POLL_SECONDS)
+            except KeyboardInterrupt:
+                continue

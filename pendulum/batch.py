@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from pendulum import _engine
 from pendulum._checks import finite_array, positive_int
 from pendulum.model import ParamsLike, gains_array, params_array
-from pendulum.reference import PAPER_REFERENCE, Reference, driver_inputs
+from pendulum.reference import PAPER_REFERENCE, Reference, sinusoid_rows
 
 Array = NDArray[np.float64]
 MAX_TRAJECTORIES = 10**8
@@ -25,13 +25,14 @@ class BatchResult:
     """Summaries of N trajectories, and the trajectories themselves when recorded."""
 
     final_state: Array  # (N, 2); NaN where diverged
-    rms_error: Array  # (N,)
+    rms_error: Array  # (N,) sqrt((1/T) int e^2 dt), trapezoid rule on the step grid
     max_abs_error_after: Array  # (N,)
     max_abs_torque: Array  # (N,)
-    diverged: NDArray[np.bool_]  # (N,)
-    diverged_time: Array  # (N,), NaN where not diverged
+    diverged: NDArray[np.bool_]  # (N,) left the bound, a metric overflowed, or unstable_step
+    diverged_time: Array  # (N,) when the state left the bound or a metric overflowed; else NaN
     t: Array  # (S,) recorded times, empty when summary only
     trajectories: Array | None  # (N, S, 6): theta, dtheta, tau, theta_d, dtheta_d, ddtheta_d
+    unstable_step: NDArray[np.bool_]  # (N,) dt outside RK4's stability region for this trajectory
 
     def __len__(self) -> int:
         return int(self.final_state.shape[0])
@@ -69,6 +70,7 @@ def simulate_batch(
     threads: int | None = None,
     divergence_bound: float = 1e6,
     n: int | None = None,
+    progress: _engine.Progress | None = None,
 ) -> BatchResult:
     """Simulate N closed loops; every per-trajectory input is one row (broadcast) or N rows.
 
@@ -81,10 +83,18 @@ def simulate_batch(
         record_every: None keeps summaries only (N = 10^6 fits in memory); k keeps every k-th step.
         threads: worker threads over trajectories (default: all cores); results do not depend on it.
         n: the number of trajectories when every input is a single row.
+        progress: called as ``progress(done, total)`` in trajectory-steps from the calling thread,
+            at most four times a second and once at the end with done == total.
         Other arguments as for :func:`pendulum.simulate`.
 
     A diverging trajectory is flagged (``diverged``, ``diverged_time``) with NaN metrics; the
-    others are unaffected.
+    others are unaffected. So is a trajectory whose dt is outside RK4's stability region for its
+    own plant and controller (``unstable_step``): it is never returned as a result. When that is
+    every trajectory, the batch is refused with a ValueError instead, naming the largest dt.
+
+    Work is bounded: trajectories x steps <= 10^11, and everything allocated <= 8 GiB; both are
+    checked before anything is allocated. Ctrl-C stops the C workers within a fraction of a
+    second and raises KeyboardInterrupt once all of them have stopped.
     """
     grid = _engine.time_grid(t_final, dt, control_period, record_every, metric_after)
     rows = {
@@ -93,7 +103,7 @@ def simulate_batch(
         "plant": _rows("plant", params_array(plant, "plant"), 4),
         "controller": _rows("controller", params_array(controller, "controller"), 4),
     }
-    sinusoids, table = driver_inputs(reference, grid.dt, grid.n_steps)
+    sinusoids = sinusoid_rows(reference)
     if sinusoids is not None:
         rows["reference"] = _rows("reference", sinusoids, 4)
     count = _count(rows)
@@ -106,18 +116,18 @@ def simulate_batch(
         raise ValueError(f"N must be <= {MAX_TRAJECTORIES}, got {count}")
     threads = _engine.default_threads() if threads is None else positive_int("threads", threads, 256)
     bound = _engine.divergence_bound(divergence_bound)
-    t = grid.record_times()
-    records = _engine.allocate_outputs(count, grid)
+    report = _engine.progress_callback(progress)
     spec = _engine.RunSpec(
         x0=rows["x0"],
         p_plant=rows["plant"],
         p_ctrl=rows["controller"],
         K=rows["K"],
-        ref=rows.get("reference"),
-        table=table,
+        sinusoids=rows.get("reference"),
+        reference=reference if sinusoids is None else None,  # type: ignore[arg-type]
         count=count,
     )
-    summary = _engine.run(spec, grid, bound, threads, records)
+    run = _engine.execute(spec, grid, bound, threads, report)
+    summary = run.summaries
     return BatchResult(
         final_state=summary[:, 0:2],
         rms_error=summary[:, 2],
@@ -125,6 +135,7 @@ def simulate_batch(
         max_abs_torque=summary[:, 4],
         diverged=summary[:, 5] != 0,
         diverged_time=summary[:, 6],
-        t=t,
-        trajectories=records,
+        t=run.t,
+        trajectories=run.records,
+        unstable_step=run.unstable_step,
     )

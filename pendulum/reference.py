@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -79,55 +79,74 @@ class CallableReference:
 class SampledReference:
     """A reference given as samples; linearly interpolated, held constant outside the samples.
 
-    Without ``dtheta``/``ddtheta`` the derivatives are finite differences of the samples.
+    Without ``dtheta``/``ddtheta`` the derivatives are finite differences of the samples. The
+    samples are checked when the reference is made: t 1-D, at least 2 samples, strictly
+    increasing; every column finite and of the shape of t.
     """
 
     t: ArrayLike
     theta: ArrayLike
     dtheta: ArrayLike | None = None
     ddtheta: ArrayLike | None = None
+    _columns: tuple[Array, Array, Array, Array] = field(init=False, repr=False, compare=False)
 
-    def _columns(self) -> tuple[Array, Array, Array, Array]:
-        t = finite_array("reference t", self.t)
-        if t.ndim != 1 or t.size < 2 or not np.all(np.diff(t) > 0):
-            raise ValueError("reference t must be 1-D, at least 2 samples, strictly increasing")
-        theta = finite_array("reference theta", self.theta)
-        dtheta = (
-            np.gradient(theta, t) if self.dtheta is None else finite_array("reference dtheta", self.dtheta)
-        )
-        ddtheta = (
-            np.gradient(dtheta, t)
-            if self.ddtheta is None
-            else finite_array("reference ddtheta", self.ddtheta)
-        )
-        for name, column in (("theta", theta), ("dtheta", dtheta), ("ddtheta", ddtheta)):
+    def __post_init__(self) -> None:
+        t = finite_array("SampledReference: t", self.t)
+        if t.ndim != 1 or t.size < 2:
+            raise ValueError(f"SampledReference: t must be 1-D with at least 2 samples, got shape {t.shape}")
+        if not np.all(np.diff(t) > 0):
+            raise ValueError("SampledReference: t must be strictly increasing")
+        columns = [t]
+        for name in ("theta", "dtheta", "ddtheta"):
+            value = getattr(self, name)
+            # a missing derivative is the finite difference of the column before it
+            column = (
+                np.gradient(columns[-1], t)
+                if value is None
+                else finite_array(f"SampledReference: {name}", value)
+            )
             if column.shape != t.shape:
-                raise ValueError(f"reference {name} must have the shape of t {t.shape}, got {column.shape}")
-        return t, theta, dtheta, ddtheta
+                raise ValueError(
+                    f"SampledReference: {name} must have the shape of t {t.shape}, got {column.shape}"
+                )
+            columns.append(column)
+        object.__setattr__(self, "_columns", tuple(columns))
 
     def sample(self, t: Array) -> tuple[Array, Array, Array]:
-        ts, theta, dtheta, ddtheta = self._columns()
+        ts, theta, dtheta, ddtheta = self._columns
         return np.interp(t, ts, theta), np.interp(t, ts, dtheta), np.interp(t, ts, ddtheta)
 
 
+TABLE_CHUNK = 1 << 16  # rows sampled at a time: the table's peak memory is the table itself
+
+
 def half_step_table(reference: Reference, dt: float, n_steps: int) -> Array:
-    """The reference at t = j dt / 2, j = 0 .. 2 n_steps: the rows the C driver reads."""
-    t = 0.5 * dt * np.arange(2 * n_steps + 1, dtype=np.float64)
-    columns = reference.sample(t)
-    return np.ascontiguousarray(np.stack(columns, axis=-1))
+    """The reference at t = j dt / 2, j = 0 .. 2 n_steps: the rows the C driver reads.
+
+    Sampled a chunk of times at a time (each sample depends on its own time only), so that a long
+    table costs its own size, not seven arrays of its length. Size it first (_engine.check_size).
+    """
+    rows = 2 * n_steps + 1
+    table = np.empty((rows, 3))
+    for start in range(0, rows, TABLE_CHUNK):
+        stop = min(start + TABLE_CHUNK, rows)
+        t = 0.5 * dt * np.arange(start, stop, dtype=np.float64)
+        for column, values in enumerate(reference.sample(t)):
+            table[start:stop, column] = values
+    return table
 
 
-def driver_inputs(reference: object, dt: float, n_steps: int) -> tuple[Array | None, Array | None]:
-    """What the C driver reads: (sinusoid rows, None) or (None, half-step table).
+def sinusoid_rows(reference: object) -> Array | None:
+    """What the C driver evaluates itself: sinusoid rows (1, 4) or (N, 4); None for a Reference.
 
     A Sinusoid, or rows (4,) / (N, 4) of sinusoid parameters, is evaluated in C exactly; any other
-    Reference is sampled here on the half-step grid.
+    Reference is tabulated on the half-step grid (half_step_table) once the run is sized.
     """
     if isinstance(reference, Sinusoid):
-        return reference.as_array()[np.newaxis], None
+        return reference.as_array()[np.newaxis]
     if isinstance(reference, Reference):
-        return None, half_step_table(reference, dt, n_steps)
+        return None
     if isinstance(reference, (str, bytes)) or np.ndim(reference) == 0:  # type: ignore[arg-type]
         raise ValueError("reference must be a Sinusoid, CallableReference, SampledReference or sinusoid rows")
     rows = finite_array("reference", reference, 4)  # type: ignore[arg-type]
-    return (rows[np.newaxis] if rows.ndim == 1 else rows), None
+    return rows[np.newaxis] if rows.ndim == 1 else rows

@@ -14,7 +14,7 @@ from pendulum import _engine
 from pendulum._checks import finite_array, positive_int
 from pendulum.control import DEFAULT_WEIGHTS, Controller
 from pendulum.params import PendulumParams
-from pendulum.reference import PAPER_REFERENCE, Reference, Sinusoid, driver_inputs
+from pendulum.reference import PAPER_REFERENCE, Reference, Sinusoid, sinusoid_rows
 
 Array = NDArray[np.float64]
 
@@ -41,7 +41,7 @@ class SimulationResult:
     theta_d: Array
     omega_d: Array
     alpha_d: Array
-    rms_error: float  # over every step, not only the recorded ones
+    rms_error: float  # sqrt((1/T) int e^2 dt), trapezoid rule over every step, not only the recorded
     max_abs_error_after: float  # over t >= metric_after
     max_abs_torque: float
     metric_after: float
@@ -118,6 +118,7 @@ def simulate(
     record_every: int = 1,
     metric_after: float | None = None,
     divergence_bound: float = 1e6,
+    progress: _engine.Progress | None = None,
 ) -> SimulationResult:
     """Simulate the LQ computed-torque loop with fixed-step RK4.
 
@@ -126,13 +127,29 @@ def simulate(
         reference: the desired trajectory; default the paper's (section IV).
         plant: the plant's parameters (default the paper's); may differ from the controller's.
         x0: initial state [theta, dtheta] (the paper does not state one; default rest).
-        t_final, dt: duration and step [s]; t_final must be a whole number of steps.
+        t_final, dt: duration and step [s]; t_final must be a whole number of steps, at most
+            10^9 of them. dt must be inside RK4's stability region for the loop integrated (see
+            Raises).
         control_period: None evaluates the controller at every RK4 stage (the paper's continuous
             loop); a multiple of dt holds the torque over each period, as a digital controller.
         record_every: keep every k-th step (the last step always).
         metric_after: the time from which ``max_abs_error_after`` counts [s]; default 5 s, or
             t_final when shorter.
         divergence_bound: |theta| or |dtheta| above it stops the run with SimulationDiverged.
+        progress: called as ``progress(done, total)`` in trajectory-steps from this thread, at most
+            four times a second and once at the end with done == total.
+
+    The metrics are over every step: ``rms_error`` is the time-integral RMS
+    sqrt((1/T) int_0^T e^2 dt) by the trapezoid rule on the step grid (both ends weighted 1/2),
+    ``max_abs_error_after`` the largest |e| from ``metric_after``, ``max_abs_torque`` the largest |tau|.
+
+    Raises:
+        ValueError: an invalid argument; a run larger than the engine's bounds (steps, memory);
+            a dt outside RK4's stability region for the closed loop (continuous control) or for
+            the open-loop plant at theta = 0 and pi (sampled-data control), with the largest dt
+            allowed.
+        SimulationDiverged: the state left ``divergence_bound`` or a metric overflowed.
+        KeyboardInterrupt: Ctrl-C, within a fraction of a second, once the C worker has stopped.
     """
     controller = Controller.lq(*DEFAULT_WEIGHTS) if controller is None else controller
     plant = PendulumParams() if plant is None else plant
@@ -144,28 +161,29 @@ def simulate(
     if start.shape != (2,):
         raise ValueError(f"x0 must be [theta, dtheta], got shape {start.shape}")
     bound = _engine.divergence_bound(divergence_bound)
-    stride = positive_int("record_every", record_every)  # simulate always keeps its trajectory
+    report = _engine.progress_callback(progress)
+    # simulate always keeps its trajectory: record_every >= 1
+    stride = positive_int("record_every", record_every, _engine.MAX_STEPS)
     grid = _engine.time_grid(t_final, dt, control_period, stride, metric_after)
-    if isinstance(reference, (Sinusoid, Reference)):
-        ref, table = driver_inputs(reference, grid.dt, grid.n_steps)
-    else:
+    if not isinstance(reference, (Sinusoid, Reference)):
         raise ValueError("reference must be a Sinusoid, CallableReference or SampledReference")
+    sinusoids = sinusoid_rows(reference)
     spec = _engine.RunSpec(
         x0=start[np.newaxis],
         p_plant=plant.as_array()[np.newaxis],
         p_ctrl=controller.params.as_array()[np.newaxis],
         K=controller.gains[np.newaxis],
-        ref=ref,
-        table=table,
+        sinusoids=sinusoids,
+        reference=reference if sinusoids is None else None,
         count=1,
     )
-    t = grid.record_times()
-    records = _engine.allocate_outputs(1, grid)
-    summary = _engine.run(spec, grid, bound, threads=1, records=records)[0]
+    # one trajectory: an unstable step is refused (ValueError), never flagged
+    run = _engine.execute(spec, grid, bound, threads=1, progress=report)
+    summary = run.summaries[0]
     if summary[5]:
         raise SimulationDiverged(float(summary[6]), bound)
-    assert records is not None  # record_every >= 1
-    rec = records[0]
+    assert run.records is not None  # record_every >= 1
+    t, rec = run.t, run.records[0]
     return SimulationResult(
         t=t,
         theta=rec[:, 0],

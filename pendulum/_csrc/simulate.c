@@ -3,6 +3,7 @@
  * State and stage values are stored lane-minor (element i of lane j at [i * SIM_LANES + j]),
  * the layout of the generated _lanes functions.
  */
+#include <float.h>
 #include <math.h>
 #include <stddef.h>
 
@@ -73,9 +74,17 @@ static int diverged(double theta, double dtheta, double bound) {
     return !(fabs(theta) <= bound && fabs(dtheta) <= bound);
 }
 
-/* Trajectories first .. first + count - 1, count <= LANES; returns how many diverged. */
+static int cancelled(const sim_control *ctl) { return ctl != NULL && ctl->cancel != NULL && *ctl->cancel; }
+
+static void report(const sim_control *ctl, long long done) {
+    if (ctl != NULL && ctl->done != NULL) *ctl->done = done;
+}
+
+/* Trajectories first .. first + count - 1, 1 <= count <= LANES, after done_before trajectory-steps
+ * of this call; returns how many diverged, or -1 when cancelled. */
 static long run_block(const sim_config *cfg, const sim_inputs *in, long first, int count,
-                      double *records, double *summaries) {
+                      double *records, double *summaries, const sim_control *ctl,
+                      long long done_before) {
     const double h = cfg->dt;
     const long n = cfg->n_steps;
     const long stride = cfg->record_stride;
@@ -90,6 +99,8 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
     long k, recorded = 0, n_diverged = 0;
     int j, live = count;
 
+    /* also tells the compiler that count - 1, the padding lanes' source, is a lane */
+    if (count < 1 || count > LANES) return 0;
     c.sinusoid = in->ref != NULL;
     for (j = 0; j < LANES; ++j) {
         /* padding lanes repeat the block's last trajectory; their results are dropped */
@@ -119,6 +130,12 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
 
     reference_at(in, &c, 0, h, &r0);
     for (k = 0; k <= n; ++k) {
+        /* trapezoid weights: the integral of e^2 counts both ends half */
+        const double weight = k == 0 || k == n ? 0.5 : 1.0;
+        if (k % SIM_POLL_STEPS == 0 && k > 0) {
+            if (cancelled(ctl)) return -1;
+            report(ctl, done_before + (long long)count * k);
+        }
         if (continuous) {
             pendulum_closed_loop_prepared_lanes(LANES, x, r0.x, r0.a, c.loop, k1, tau);
         } else {
@@ -131,9 +148,16 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
         for (j = 0; j < count; ++j) {
             const double e = r0.x[j] - x[j];
             if (!alive[j]) continue;
-            sum_e2[j] += e * e;
+            sum_e2[j] += weight * (e * e);
             if (k >= cfg->metric_from_step && fabs(e) > max_e[j]) max_e[j] = fabs(e);
             if (fabs(tau[j]) > max_tau[j]) max_tau[j] = fabs(tau[j]);
+            /* a state within the bound can still overflow e^2 or tau: no metric may be inf or NaN.
+               A finite sum keeps every summary finite: sqrt(sum / n) <= max |e| */
+            if (!(sum_e2[j] <= DBL_MAX && fabs(tau[j]) <= DBL_MAX)) {
+                alive[j] = 0;
+                died_at[j] = (double)k * h;
+                --live;
+            }
         }
         if (records != NULL && stride > 0 && (k % stride == 0 || k == n)) {
             for (j = 0; j < count; ++j) {
@@ -189,7 +213,7 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
         if (alive[j]) {
             s[0] = x[j];
             s[1] = x[LANES + j];
-            s[2] = sqrt(sum_e2[j] / (double)(n + 1));
+            s[2] = sqrt(sum_e2[j] / (double)n); /* (1/T) h sum = sum / n */
             s[3] = max_e[j];
             s[4] = max_tau[j];
             s[5] = 0.0;
@@ -218,13 +242,22 @@ int sim_build_features(void) {
 int sim_lanes(void) { return LANES; }
 
 long sim_run_batch(const sim_config *cfg, const sim_inputs *in, long first, long count,
-                   double *records, double *summaries) {
+                   double *records, double *summaries, const sim_control *ctl) {
     const long samples = sim_record_count(cfg);
     long b, n_diverged = 0;
+    long long done = 0;
     for (b = 0; b < count; b += LANES) {
         const int lanes = count - b < LANES ? (int)(count - b) : LANES;
         double *rec = records != NULL ? records + b * samples * SIM_RECORD_SIZE : NULL;
-        n_diverged += run_block(cfg, in, first + b, lanes, rec, summaries + b * SIM_SUMMARY_SIZE);
+        long block_diverged;
+        if (cancelled(ctl)) return -1;
+        block_diverged =
+            run_block(cfg, in, first + b, lanes, rec, summaries + b * SIM_SUMMARY_SIZE, ctl, done);
+        if (block_diverged < 0) return -1;
+        n_diverged += block_diverged;
+        /* a block whose lanes all diverged stops early: its remaining steps count as done */
+        done += (long long)lanes * cfg->n_steps;
+        report(ctl, done);
     }
     return n_diverged;
 }

@@ -8,6 +8,9 @@
  * Every trajectory runs in a block of SIM_LANES lanes, the build's vector width (a short block
  * is padded by repeating its last trajectory), and lanes never interact, so a trajectory's result
  * does not depend on which block or thread computed it.
+ *
+ * Long runs are watched from another thread through a sim_control: the driver reads a cancel flag
+ * and publishes its progress every SIM_POLL_STEPS steps of a block and between blocks.
  */
 #ifndef PENDULUM_SIMULATE_H
 #define PENDULUM_SIMULATE_H
@@ -16,6 +19,8 @@
 enum { SIM_RECORD_SIZE = 6 };  /* theta, dtheta, tau, theta_d, dtheta_d, ddtheta_d */
 enum { SIM_SUMMARY_SIZE = 7 }; /* theta_f, dtheta_f, rms_error, max_abs_error_after,
                                   max_abs_torque, diverged (0/1), diverged_time (NaN if not) */
+/* Steps of a block between two looks at the cancel flag: 512 steps of 4 lanes take ~70 us. */
+enum { SIM_POLL_STEPS = 512 };
 
 typedef struct {
     double dt;              /* step [s] */
@@ -37,6 +42,14 @@ typedef struct {
                               t = j dt / 2, shared by all trajectories; used when ref is NULL */
 } sim_inputs;
 
+/* How a caller in another thread watches and stops a run. C99 has no atomics: the flag is an
+ * int and the counter a long long, both aligned, which 64-bit targets load and store whole; the
+ * reader only needs a recent value, not an ordered one. */
+typedef struct {
+    const volatile int *cancel; /* nonzero: return as soon as possible; NULL: never */
+    volatile long long *done;   /* trajectory-steps finished by this call so far, or NULL */
+} sim_control;
+
 /* How this extension was built: SIMD sin/cos from libmvec, instructions of the build machine. */
 enum { SIM_FEATURE_VECTOR_MATH = 1, SIM_FEATURE_NATIVE_ISA = 2 };
 int sim_build_features(void);
@@ -47,9 +60,14 @@ int sim_lanes(void);
 long sim_record_count(const sim_config *cfg);
 
 /* Run trajectories first .. first + count - 1. records: count * sim_record_count rows of
- * SIM_RECORD_SIZE (or NULL); summaries: count rows of SIM_SUMMARY_SIZE. Returns the number of
- * trajectories that diverged. Safe to call concurrently on disjoint ranges. */
+ * SIM_RECORD_SIZE (or NULL); summaries: count rows of SIM_SUMMARY_SIZE; ctl: NULL or how to be
+ * watched and stopped. Returns the number of trajectories that diverged, or -1 when cancelled
+ * (the outputs are then incomplete). Safe to call concurrently on disjoint ranges.
+ *
+ * A trajectory diverges when |theta| or |dtheta| leaves cfg->bound or becomes non-finite, or when
+ * one of its metrics becomes non-finite (e^2 or tau overflowing within the bound). rms_error is
+ * sqrt((1/T) int_0^T e^2 dt) by the trapezoid rule on the step grid. */
 long sim_run_batch(const sim_config *cfg, const sim_inputs *in, long first, long count,
-                   double *records, double *summaries);
+                   double *records, double *summaries, const sim_control *ctl);
 
 #endif /* PENDULUM_SIMULATE_H */
