@@ -260,8 +260,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         control_period=args.control_period,
         record_every=args.record_every,
         metric_after=args.metric_after,
-        # TODO(progress): once simulate() has the engine's `progress` keyword (engine branch), pass
-        # progress=Progress(sys.stderr, "simulating"), and un-skip test_simulate_reports_progress.
+        progress=Progress(sys.stderr, "simulating"),
     )
     written = []
     if args.csv is not None:

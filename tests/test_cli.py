@@ -75,7 +75,7 @@ def test_simulate_default_prints_the_summary(capsys: Captured) -> None:
     for text in (
         "Q1=20, Q2=20, R=1: K = [4.4721, 5.3800]",
         "-1.0275, -4.3525 (real distinct)",
-        "rms error 0.02636 rad",
+        "rms error 0.02635 rad",
         "max |e| after 5 s 0.0007688 rad",
         "max |tau| 0.01675 N*m",
     ):
@@ -157,7 +157,7 @@ def test_simulate_plant_mismatch_and_plot(capsys: Captured, tmp_path: Path) -> N
         (["--x0", "0", "inf"], "x0 must be finite"),
         (["--plot", "run.jpg"], "unknown figure extension '.jpg'"),
         (["--csv", "/nonexistent-dir/run.csv"], "cannot write '/nonexistent-dir/run.csv': No such file"),
-        (["--ctrl-b", "100"], "simulation diverged at t ="),
+        (["--ctrl-b", "100"], "is too large for RK4 on the closed loop"),
         (["--metric-after", "11"], "metric_after must be in [0, t_final]"),
     ],
 )
@@ -366,9 +366,6 @@ def test_progress_is_silent_in_a_log_and_for_short_work(tty: bool, total: int) -
     assert stream.getvalue() == ""
 
 
-@pytest.mark.skip(
-    reason="wired on merge, when simulate() has the engine branch's progress keyword: TODO(progress) in cli"
-)
 def test_simulate_reports_progress(capsys: Captured, monkeypatch: pytest.MonkeyPatch) -> None:
     seen: dict[str, object] = {}
     real = cli.simulate

@@ -103,12 +103,6 @@ def _cheap(t_final: Any, dt: Any) -> bool:
     return not MAX_DRAWN_STEPS < ratio <= 10**9 or not float(dt) > 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=OverflowError,
-    reason="engine side, fixed on the engine branch: _engine.time_grid rounds t_final / dt = inf "
-    "(dt = 5e-324, t_final = 1e308) with round(); remove this mark when it is merged",
-)
 @SETTINGS
 @given(t_final=times, dt=times)
 def test_simulate_step_count(t_final: Any, dt: Any) -> None:

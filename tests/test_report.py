@@ -143,9 +143,8 @@ def test_metrics_match_the_error_dynamics_closed_form(report: dict[str, Any], in
     t = np.arange(0, 10001) * 1e-3
     e, de, dde = error_closed_form(row["K"], t)
     assert row["max_abs_error_after_5s"] == pytest.approx(np.abs(e[5000:]).max(), rel=1e-10)
-    assert row["rms_error"] == pytest.approx(
-        float(np.sqrt(np.mean(e**2))), rel=1e-10
-    )  # every step, t = 0 too
+    # the time-integral rms, trapezoid rule on the step grid
+    assert row["rms_error"] == pytest.approx(float(np.sqrt(np.trapezoid(e**2, t) / 10.0)), rel=1e-10)
     w = math.pi / 2
     theta = 0.1 * np.cos(w * t) - e
     assert row["theta_final"] == pytest.approx(theta[-1], abs=1e-12)

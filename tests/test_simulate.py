@@ -68,7 +68,8 @@ def test_recorded_columns_and_metrics_are_consistent():
     assert np.allclose(result.alpha_d, ddtheta_d, rtol=0, atol=1e-14)
     e = result.error
     assert e[0] == pytest.approx(0.1)
-    assert result.rms_error == pytest.approx(np.sqrt(np.mean(e**2)), rel=1e-12)
+    # the time-integral rms by the trapezoid rule on the step grid
+    assert result.rms_error == pytest.approx(np.sqrt(np.trapezoid(e**2, result.t) / 10.0), rel=1e-12)
     assert result.max_abs_error_after == pytest.approx(np.abs(e[result.t >= 5.0]).max(), rel=1e-15)
     assert result.max_abs_torque == pytest.approx(np.abs(result.tau).max(), rel=1e-15)
     # the recorded torque is the tracking law at the recorded state (eq. 12, 17)
@@ -136,12 +137,12 @@ def test_general_sinusoid_reference():
 
 
 def test_divergence_names_the_time():
-    # a controller that believes the bob 1000x heavier acts with 1000x the gains: the loop is
-    # then too stiff for RK4 at this step, and the state blows up
-    heavy = Controller.lq(20, 20, 1, PendulumParams(m=100.0))
+    # a controller that believes the bob 20 % heavier leaves the loop unstable at rest (issue 7):
+    # the state grows as exp(1.03 t) and leaves |theta| <= 1 rad after about 3 s
+    heavy = Controller((4.47, 5.38), PendulumParams(m=0.12))
     with pytest.raises(pendulum.SimulationDiverged, match=r"diverged at t = [0-9.]+ s") as info:
-        pendulum.simulate(heavy, t_final=10.0, dt=1e-3)
-    assert 0 < info.value.time < 10.0
+        pendulum.simulate(heavy, t_final=10.0, dt=1e-3, divergence_bound=1.0)
+    assert 2.0 < info.value.time < 5.0
 
 
 @pytest.mark.parametrize(

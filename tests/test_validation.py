@@ -205,7 +205,7 @@ def test_huge_numbers_in_arrays_and_counts():
     ):
         pendulum.simulate(x0=[10**400, 0])
     with pytest.raises(
-        ValueError, match=r"^record_every must be <= 9223372036854775807, got an integer of about"
+        ValueError, match=r"^record_every must be <= \d+, got an integer of about"
     ):
         pendulum.simulate(t_final=0.01, record_every=10**30)
     with pytest.raises(ValueError, match=r"^n must be <= 100000000, got an integer of about 10\^5000"):
