@@ -17,7 +17,13 @@ def _arguments(args: tuple[Argument, ...]) -> str:
 def emit_metadata(
     model: LagrangianModel, functions: list[Lowered], prefix: str, header: str, model_id: int
 ) -> str:
-    out = [f'"""{header}"""', "", f'MODEL = "{model.name}"', f'TITLE = "{model.title}"', f'C_PREFIX = "{prefix}"']
+    out = [
+        f'"""{header}"""',
+        "",
+        f'MODEL = "{model.name}"',
+        f'TITLE = "{model.title}"',
+        f'C_PREFIX = "{prefix}"',
+    ]
     out.append(f"DOF = {len(model.coordinates)}  # coordinates; the state is [q, dq/dt], 2 * DOF values")
     out += [
         "# equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive",

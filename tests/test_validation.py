@@ -204,9 +204,7 @@ def test_huge_numbers_in_arrays_and_counts():
         ValueError, match=r"^x0 must be finite \(\|x0\| <= 1.8e308\), got an integer of about 10\^400"
     ):
         pendulum.simulate(x0=[10**400, 0])
-    with pytest.raises(
-        ValueError, match=r"^record_every must be <= \d+, got an integer of about"
-    ):
+    with pytest.raises(ValueError, match=r"^record_every must be <= \d+, got an integer of about"):
         pendulum.simulate(t_final=0.01, record_every=10**30)
     with pytest.raises(ValueError, match=r"^n must be <= 100000000, got an integer of about 10\^5000"):
         pendulum.simulate_batch(K=[1.0, 1.0], n=10**5000)
