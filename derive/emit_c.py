@@ -1,14 +1,23 @@
 """Print lowered functions as C99: ``model.h`` declares, ``model.c`` defines.
 
 Rules (DESIGN.md): only <math.h>, no malloc, no globals, no static state; ``const double*`` in,
-``double*`` out; a comment on each declaration states its inputs, outputs and units.
+``double*`` out; a comment on each declaration states its inputs, outputs and units. The header
+is also valid C++ (``extern "C"``, no ``restrict``): ``restrict`` on a parameter is not part of a
+function's type (C99 6.7.5.3p15), so only the definitions in model.c carry it.
+
+Every function ``<name>`` also gets ``<name>_points``: the same statements in a loop over
+``points`` points, so that a caller evaluates many points in one call. Input ``a`` of point j is
+the row at ``a + j*a_stride`` (stride 0: one row shared by every point, stride = its size: one
+row per point); outputs are written row after row, (points, size).
 
 A function marked ``lanes`` also gets ``<name>_lanes``: the same statements in a loop over
-independent points, each argument stored lane-minor (element i of lane j at ``arg[i*lanes + j]``)
-behind ``restrict`` pointers, so that a compiler can evaluate several points per instruction.
+independent points, each argument stored lane-minor (element i of lane j at ``arg[i*lanes + j]``),
+so that a compiler can evaluate several points per instruction.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 from sympy import sstr
 
@@ -17,6 +26,12 @@ from derive.printers import CPrinter
 
 LANES = "lanes"  # the lane count parameter of a _lanes function
 LANE = "lane"  # its loop index
+POINTS = "points"  # the point count parameter of a _points function
+POINT = "point"  # its loop index
+STRIDE = "_stride"  # suffix of the row stride parameter of each input of a _points function
+
+# ``index(argument name, element)``: the subscript of that element in the printed code
+Index = Callable[[str, int], str]
 
 
 def _c_name(prefix: str, name: str) -> str:
@@ -37,19 +52,35 @@ def _describe(direction: str, arg: Argument) -> list[str]:
     return lines
 
 
-def _prototype(prefix: str, lowered: Lowered, lanes: bool = False) -> str:
+def _prototype(prefix: str, lowered: Lowered, variant: str = "", restrict: bool = False) -> str:
+    """The declaration of ``<name>``, ``<name>_lanes`` or ``<name>_points`` (``variant``)."""
     fn = lowered.function
-    qualifier = "*restrict " if lanes else "*"
-    params = [f"const double {qualifier}{a.name}" for a in fn.inputs]
-    params += [f"double {qualifier}{a.name}" for a in fn.outputs]
-    if lanes:
-        return f"void {_c_name(prefix, fn.name)}_lanes(int {LANES}, {', '.join(params)})"
-    return f"void {_c_name(prefix, fn.name)}({', '.join(params)})"
+    pointer = "*restrict " if restrict else "*"
+    params = []
+    for a in fn.inputs:
+        params.append(f"const double {pointer}{a.name}")
+        if variant == "points":
+            params.append(f"long {a.name}{STRIDE}")
+    params += [f"double {pointer}{a.name}" for a in fn.outputs]
+    count = {"": [], "lanes": [f"int {LANES}"], "points": [f"long {POINTS}"]}[variant]
+    name = _c_name(prefix, fn.name) + (f"_{variant}" if variant else "")
+    return f"void {name}({', '.join(count + params)})"
+
+
+def _points_comment(prefix: str, lowered: Lowered) -> str:
+    fn = lowered.function
+    first = fn.inputs[0].name if fn.inputs else "a"
+    return (
+        f"/* {_c_name(prefix, fn.name)} at {POINTS} points: input row j at {first} + j*{first}{STRIDE} "
+        f"(stride 0: one row for every point), outputs (points, size) row after row, not overlapping "
+        f"the inputs. */"
+    )
 
 
 def emit_header(prefix: str, functions: list[Lowered], header: str, model_id: int) -> str:
     guard = f"{prefix.upper()}_MODEL_H"
     out = [f"/* {header} */", f"#ifndef {guard}", f"#define {guard}", ""]
+    out += ["#ifdef __cplusplus", 'extern "C" {', "#endif", ""]
     out.append("/* Identifies this generated code; the runtime checks it against its metadata. */")
     out += [f"enum {{ {prefix.upper()}_MODEL_ID = {model_id} }};", ""]
     for lowered in functions:
@@ -67,40 +98,74 @@ def emit_header(prefix: str, functions: list[Lowered], header: str, model_id: in
             for arg in fn.outputs
             if arg.export_size
         ]
+        out.append(_points_comment(prefix, lowered))
+        out.append(_prototype(prefix, lowered, "points") + ";")
         if fn.lanes:
             out.append(
                 f"/* {_c_name(prefix, fn.name)} at {LANES} points at once: element i of lane j of each "
-                f"argument at arg[i*{LANES} + j]. */"
+                f"argument at arg[i*{LANES} + j], no argument overlapping another. */"
             )
-            out.append(_prototype(prefix, lowered, lanes=True) + ";")
+            out.append(_prototype(prefix, lowered, "lanes") + ";")
         out.append("")
-    out.append(f"#endif /* {guard} */")
+    out += ["#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {guard} */"]
     return "\n".join(out) + "\n"
 
 
-def _body(lowered: Lowered, printer: CPrinter, index: str, indent: str) -> list[str]:
-    """Unpacking, temporaries and results; ``index(arg, i)`` is the subscript of element i."""
-    out = [f"{indent}const double {sym} = {arg}[{index(i)}];" for sym, arg, i in lowered.unpacked]
+def _body(lowered: Lowered, printer: CPrinter, index: Index, indent: str) -> list[str]:
+    """Unpacking, temporaries and results."""
+    out = [f"{indent}const double {sym} = {arg}[{index(arg, i)}];" for sym, arg, i in lowered.unpacked]
     out += [f"{indent}const double {sym} = {printer.doprint(expr)};" for sym, expr in lowered.temporaries]
-    out += [f"{indent}{arg}[{index(i)}] = {printer.doprint(expr)};" for arg, i, expr in lowered.results]
+    out += [f"{indent}{arg}[{index(arg, i)}] = {printer.doprint(expr)};" for arg, i, expr in lowered.results]
     return out
 
 
-def _lane_subscript(i: int) -> str:
-    return LANE if i == 0 else f"{i}*{LANES} + {LANE}"
+def _check_free(lowered: Lowered, names: set[str]) -> None:
+    """The loop's own names must not shadow a symbol, a temporary or an argument."""
+    fn = lowered.function
+    taken = {str(s) for s, _, _ in lowered.unpacked} | {str(s) for s, _ in lowered.temporaries}
+    taken |= {a.name for a in (*fn.inputs, *fn.outputs)}
+    clash = sorted(names & taken)
+    if clash:
+        raise ValueError(f"{fn.name}: a symbol or argument is named {', '.join(map(repr, clash))}")
+
+
+def _loop(prefix: str, lowered: Lowered, printer: CPrinter, variant: str, index: Index) -> list[str]:
+    """``<name>_<variant>``: the body in a loop over ``lanes`` or ``points``."""
+    count, counter, kind = (LANES, LANE, "int") if variant == "lanes" else (POINTS, POINT, "long")
+    unused = list(lowered.unused_inputs)
+    if variant == "points":
+        unused += [f"{name}{STRIDE}" for name in lowered.unused_inputs]
+    fn = lowered.function
+    out = [f"/* {fn.equations}: {fn.summary}, at each of {count} points */"]
+    out.append(_prototype(prefix, lowered, variant, restrict=True) + " {")
+    out += [f"    (void){name};" for name in unused]
+    out.append(f"    {kind} {counter};")
+    out.append(f"    for ({counter} = 0; {counter} < {count}; ++{counter}) {{")
+    out += _body(lowered, printer, index, "        ")
+    out += ["    }", "}", ""]
+    return out
 
 
 def _lanes_definition(prefix: str, lowered: Lowered, printer: CPrinter) -> list[str]:
-    names = {str(s) for s, _, _ in lowered.unpacked} | {str(s) for s, _ in lowered.temporaries}
-    if names & {LANES, LANE}:
-        raise ValueError(f"{lowered.function.name}: a symbol is named {LANES!r} or {LANE!r}")
-    out = [_prototype(prefix, lowered, lanes=True) + " {"]
-    out += [f"    (void){name};" for name in lowered.unused_inputs]
-    out.append(f"    int {LANE};")
-    out.append(f"    for ({LANE} = 0; {LANE} < {LANES}; ++{LANE}) {{")
-    out += _body(lowered, printer, _lane_subscript, "        ")
-    out += ["    }", "}", ""]
-    return out
+    _check_free(lowered, {LANES, LANE})
+
+    def index(arg: str, i: int) -> str:
+        return LANE if i == 0 else f"{i}*{LANES} + {LANE}"
+
+    return _loop(prefix, lowered, printer, "lanes", index)
+
+
+def _points_definition(prefix: str, lowered: Lowered, printer: CPrinter) -> list[str]:
+    fn = lowered.function
+    _check_free(lowered, {POINTS, POINT} | {f"{a.name}{STRIDE}" for a in fn.inputs})
+    # inputs step by their stride, outputs by their size
+    step = {a.name: f"{a.name}{STRIDE}" for a in fn.inputs} | {a.name: str(a.size) for a in fn.outputs}
+
+    def index(arg: str, i: int) -> str:
+        row = f"{POINT}*{step[arg]}"
+        return f"{row} + {i}" if i else row
+
+    return _loop(prefix, lowered, printer, "points", index)
 
 
 def emit_source(prefix: str, functions: list[Lowered], header: str) -> str:
@@ -111,9 +176,10 @@ def emit_source(prefix: str, functions: list[Lowered], header: str) -> str:
         out.append(f"/* {fn.equations}: {fn.summary} */")
         out.append(_prototype(prefix, lowered) + " {")
         out += [f"    (void){name};" for name in lowered.unused_inputs]
-        out += _body(lowered, printer, str, "    ")
+        out += _body(lowered, printer, lambda arg, i: str(i), "    ")
         out.append("}")
         out.append("")
+        out += _points_definition(prefix, lowered, printer)
         if fn.lanes:
             out += _lanes_definition(prefix, lowered, printer)
     return "\n".join(out)

@@ -77,9 +77,17 @@ def _vector_math_available() -> bool:
 
 
 def _declarations(header: Path) -> str:
-    """The header without preprocessor lines, which cffi's cdef does not take."""
-    text = header.read_text(encoding="utf-8")
-    return "\n".join(line for line in text.splitlines() if not re.match(r"\s*#", line))
+    """The header as cffi's cdef takes it: no preprocessor lines, nor the C++-only lines between
+    ``#ifdef __cplusplus`` and its ``#endif`` (the ``extern "C"`` guards)."""
+    lines, cplusplus = [], False
+    for line in header.read_text(encoding="utf-8").splitlines():
+        if re.match(r"\s*#\s*ifdef\s+__cplusplus\b", line):
+            cplusplus = True
+        elif cplusplus and re.match(r"\s*#\s*endif\b", line):
+            cplusplus = False
+        elif not cplusplus and not re.match(r"\s*#", line):
+            lines.append(line)
+    return "\n".join(lines)
 
 
 VECTOR_MATH = _vector_math_available()

@@ -2,11 +2,14 @@
 
 Both take and return numpy arrays with the shapes in ``metadata.SIGNATURES``, vectorised over
 leading dimensions, so every generated function has one signature whichever backend runs it.
-Inputs must already be validated (see ``pendulum.model``).
+Values must already be validated (see ``pendulum.model``); :func:`evaluate` checks shapes and
+sizes the work before anything is allocated.
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from functools import cache
 from typing import Any, Protocol
 
@@ -16,39 +19,93 @@ from numpy.typing import NDArray
 from pendulum._generated.metadata import C_PREFIX, MODEL_ID, SIGNATURES
 
 Array = NDArray[np.float64]
+BACKENDS = ("c", "casadi")
+#: The most one evaluate may allocate, outputs and broadcast copies of inputs together.
+MAX_EVALUATE_BYTES = 2**30
+
+
+@dataclass(frozen=True)
+class FunctionInfo:
+    """A generated function's arguments, read once from the metadata: the per-call path reads
+    tuples, not the metadata's nested dicts."""
+
+    name: str
+    input_names: tuple[str, ...]
+    input_sizes: tuple[int, ...]
+    output_sizes: tuple[int, ...]
+    output_tails: tuple[tuple[int, ...], ...]  # each output's trailing shape, (rows,) or (rows, cols)
+
+
+@cache
+def function_info(function: str) -> FunctionInfo:
+    if function not in SIGNATURES:
+        raise ValueError(
+            f"function must be one of the generated functions {sorted(SIGNATURES)}, got {function!r}"
+        )
+    sig = SIGNATURES[function]
+    return FunctionInfo(
+        name=function,
+        input_names=tuple(name for name, _ in sig["inputs"]),
+        input_sizes=tuple(rows * cols for _, (rows, cols) in sig["inputs"]),
+        output_sizes=tuple(rows * cols for _, (rows, cols) in sig["outputs"]),
+        output_tails=tuple((rows,) if cols == 1 else (rows, cols) for _, (rows, cols) in sig["outputs"]),
+    )
+
+
+@dataclass(frozen=True)
+class Plan:
+    """How to evaluate a function at arguments of given shapes, worked out once per shapes."""
+
+    function: FunctionInfo
+    count: int  # the number of points
+    strides: tuple[int, ...]  # per input: 0 (one row for every point) or its size (a row per point)
+    copied: tuple[bool, ...]  # per input: broadcast otherwise, so copied out to a row per point
+    points: tuple[int, ...]  # the broadcast leading shape
+    output_shapes: tuple[tuple[int, ...], ...]  # (*points, rows) or (*points, rows, cols)
 
 
 class Backend(Protocol):
     name: str
 
-    def call(self, function: str, inputs: list[Array], count: int) -> list[Array]:
-        """Evaluate ``function`` at ``count`` points; inputs and outputs are (count, size)."""
+    def call(self, plan: Plan, inputs: list[Array]) -> list[Array]:
+        """Evaluate ``plan.function`` at ``plan.count`` >= 1 points.
+
+        Each input is a C-contiguous array of one row for every point (stride 0) or of one row
+        per point (stride = its size); the outputs have ``plan.output_shapes``.
+        """
         ...
 
 
 class CBackend:
-    """The generated C, compiled into ``pendulum._native`` when the package was installed."""
+    """The generated C, compiled into ``pendulum._native`` when the package was installed: one
+    call of ``<prefix>_<function>_points`` per evaluation, whatever the number of points."""
 
     name = "c"
 
     def __init__(self) -> None:
         self._ffi, self._lib = native()
+        self._entries: dict[str, Any] = {}
 
-    def call(self, function: str, inputs: list[Array], count: int) -> list[Array]:
-        ffi = self._ffi
-        sig = SIGNATURES[function]
-        fn = getattr(self._lib, f"{C_PREFIX}_{function}")
-        outputs = [np.empty((count, r * c)) for _, (r, c) in sig["outputs"]]
-        arrays = [*inputs, *outputs]
-        pointers = [ffi.cast("double *", ffi.from_buffer(a, require_writable=False)) for a in arrays]
-        sizes = [a.shape[1] for a in arrays]
-        for i in range(count):
-            fn(*[p + i * s for p, s in zip(pointers, sizes)])
+    def _entry(self, function: str) -> Any:
+        entry = self._entries.get(function)
+        if entry is None:
+            entry = self._entries[function] = getattr(self._lib, f"{C_PREFIX}_{function}_points")
+        return entry
+
+    def call(self, plan: Plan, inputs: list[Array]) -> list[Array]:
+        from_buffer = self._ffi.from_buffer
+        args: list[Any] = [plan.count]
+        for array, stride in zip(inputs, plan.strides):
+            args += (from_buffer("double[]", array, require_writable=False), stride)
+        outputs = [np.empty(shape) for shape in plan.output_shapes]
+        args += [from_buffer("double[]", out) for out in outputs]
+        self._entry(plan.function.name)(*args)
         return outputs
 
 
 class CasadiBackend:
-    """The generated CasADi functions, evaluated with ``Function.map`` over the points."""
+    """The generated CasADi functions, evaluated with ``Function.map`` over the points (a single
+    row is broadcast by ``map`` itself)."""
 
     name = "casadi"
 
@@ -57,16 +114,17 @@ class CasadiBackend:
 
         self._functions = FUNCTIONS
 
-    def call(self, function: str, inputs: list[Array], count: int) -> list[Array]:
-        sig = SIGNATURES[function]
-        mapped = self._functions[function].map(count)
-        results = mapped(*[a.T for a in inputs])
+    def call(self, plan: Plan, inputs: list[Array]) -> list[Array]:
+        function, count = plan.function, plan.count
+        mapped = self._functions[function.name].map(count)
+        results: Any = mapped(*[a.reshape(-1, size).T for a, size in zip(inputs, function.input_sizes)])
         results = results if isinstance(results, tuple) else (results,)
         outputs = []
-        for value, (_, (rows, cols)) in zip(results, sig["outputs"]):
+        for value, tail, shape in zip(results, function.output_tails, plan.output_shapes):
+            rows, cols = tail if len(tail) == 2 else (tail[0], 1)
             # map places the points side by side: (rows, count * cols)
             array = np.asarray(value, dtype=np.float64).reshape(rows, count, cols).transpose(1, 0, 2)
-            outputs.append(np.ascontiguousarray(array.reshape(count, rows * cols)))
+            outputs.append(np.ascontiguousarray(array).reshape(shape))
         return outputs
 
 
@@ -84,40 +142,113 @@ def native() -> tuple[Any, Any]:
     return ffi, lib
 
 
-@cache
-def get_backend(name: str) -> Backend:
+def check_backend(name: object) -> str:
+    """``name`` if it names a backend, else a ValueError listing them."""
+    if not isinstance(name, str) or name not in BACKENDS:
+        raise ValueError(f"backend must be {' or '.join(map(repr, BACKENDS))}, got {name!r}")
+    return name
+
+
+def get_backend(name: object) -> Backend:
     """The backend called ``name``: "c" or "casadi"."""
-    if name == "c":
-        return CBackend()
-    if name == "casadi":
-        return CasadiBackend()
-    raise ValueError(f"backend must be 'c' or 'casadi', got {name!r}")
+    return _backend(check_backend(name))
 
 
-def evaluate(backend: Backend, function: str, *inputs: Any) -> list[Array]:
-    """Broadcast the inputs, each (..., size), over leading dimensions; shape the outputs back."""
-    sig = SIGNATURES[function]
-    arrays, leading = [], []
-    for value, (name, (rows, cols)) in zip(inputs, sig["inputs"]):
-        size = rows * cols
-        array = np.asarray(value, dtype=np.float64)
-        if array.ndim == 0 or array.shape[-1] != size:
+@cache
+def _backend(name: str) -> Backend:
+    return CBackend() if name == "c" else CasadiBackend()
+
+
+def _shown(shape: tuple[int, ...], size: int) -> str:
+    """An argument's shape as its caller wrote it: a single value per point has no last axis."""
+    return str(shape[:-1] if size == 1 else shape)
+
+
+def _arguments(names: tuple[str, ...], arrays: list[Array], sizes: tuple[int, ...]) -> str:
+    return ", ".join(f"{name} {_shown(a.shape, size)}" for name, a, size in zip(names, arrays, sizes))
+
+
+def _points_shape(
+    info: FunctionInfo, names: tuple[str, ...], arrays: list[Array], leading: list[tuple[int, ...]]
+) -> tuple[int, ...]:
+    """The broadcast of the arguments' leading shapes: the points to evaluate."""
+    distinct = set(leading)
+    distinct.discard(())  # a single row broadcasts to any shape
+    if len(distinct) <= 1:
+        return distinct.pop() if distinct else ()
+    try:
+        return np.broadcast_shapes(*distinct)
+    except ValueError:
+        raise ValueError(
+            f"{info.name}: the arguments do not broadcast together: "
+            f"{_arguments(names, arrays, info.input_sizes)}; their shapes without the last axis of "
+            "values must broadcast (numpy rules: equal, or 1, or missing)"
+        ) from None
+
+
+def plan(info: FunctionInfo, names: tuple[str, ...], arrays: list[Array]) -> Plan:
+    """Check the arguments' shapes and size the work, before anything is allocated."""
+    sizes = info.input_sizes
+    for array, name, size in zip(arrays, names, sizes):
+        if array.shape[-1:] != (size,):
             raise ValueError(f"{name} must have last dimension {size}, got shape {array.shape}")
-        arrays.append(array)
-        leading.append(array.shape[:-1])
-    shape = np.broadcast_shapes(*leading)
-    count = int(np.prod(shape, dtype=np.int64))
-    flat = [
-        np.ascontiguousarray(np.broadcast_to(a, (*shape, a.shape[-1])).reshape(count, a.shape[-1]))
-        for a in arrays
-    ]
-    outputs = (
-        backend.call(function, flat, count)
-        if count
-        else [np.empty((0, r * c)) for _, (r, c) in sig["outputs"]]
+    points = _points_shape(info, names, arrays, [a.shape[:-1] for a in arrays])
+    count = math.prod(points)
+    rows = [a.size // size for a, size in zip(arrays, sizes)]
+    copied = tuple(r != 1 and r != count for r in rows)
+    need = 8 * count * (sum(info.output_sizes) + sum(size for size, c in zip(sizes, copied) if c))
+    if need > MAX_EVALUATE_BYTES:
+        raise ValueError(
+            f"{info.name}: {_arguments(names, arrays, sizes)} broadcast to {count} points "
+            f"(shape {points}), which need {need / 2**30:.1f} GiB, over the limit of "
+            f"{MAX_EVALUATE_BYTES / 2**30:g} GiB per call: evaluate fewer points per call (split "
+            "the arrays), or check that the shapes broadcast as intended"
+        )
+    return Plan(
+        function=info,
+        count=count,
+        strides=tuple(0 if r == 1 else size for r, size in zip(rows, sizes)),
+        copied=copied,
+        points=points,
+        output_shapes=tuple(points + tail for tail in info.output_tails),
     )
-    shaped = []
-    for out, (_, (rows, cols)) in zip(outputs, sig["outputs"]):
-        tail = (rows,) if cols == 1 else (rows, cols)
-        shaped.append(out.reshape(*shape, *tail))
-    return shaped
+
+
+# Plans by function and argument shapes: repeated calls with the same shapes (single points in a
+# loop, batches of one size) skip the checks that only depend on shapes.
+_plans: dict[tuple[str, tuple[tuple[int, ...], ...]], Plan] = {}
+_MAX_PLANS = 1024
+
+
+def evaluate(
+    backend: Backend, function: str, *inputs: Any, names: tuple[str, ...] | None = None
+) -> list[Array]:
+    """``function`` at every point of the inputs, each (..., size), broadcast over the leading
+    dimensions; the outputs are (*points, rows) or (*points, rows, cols).
+
+    ``names`` are the arguments' names in messages (default: the generated ones). The work is
+    sized before anything is allocated: more than ``MAX_EVALUATE_BYTES`` is a ValueError.
+    """
+    arrays = [np.asarray(value, dtype=np.float64) for value in inputs]
+    key = (function, tuple(a.shape for a in arrays))
+    work = _plans.get(key)
+    if work is None:
+        info = function_info(function)
+        names = names or info.input_names
+        if len(arrays) != len(info.input_sizes):
+            raise ValueError(
+                f"{function} takes {len(info.input_sizes)} arguments ({', '.join(names)}), got {len(arrays)}"
+            )
+        work = plan(info, names, arrays)
+        if len(_plans) >= _MAX_PLANS:
+            _plans.clear()
+        _plans[key] = work
+    if work.count == 0:
+        return [np.empty(shape) for shape in work.output_shapes]
+    if any(work.copied):
+        sizes = work.function.input_sizes
+        arrays = [
+            np.broadcast_to(a, work.points + (size,)).copy() if c else a
+            for a, size, c in zip(arrays, sizes, work.copied)
+        ]
+    return backend.call(work, [np.ascontiguousarray(a) for a in arrays])

@@ -3,7 +3,7 @@
 MODEL = "pendulum"
 C_PREFIX = "pendulum"
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 175573797
+MODEL_ID = 20207303
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (

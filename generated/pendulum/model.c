@@ -18,6 +18,24 @@ void pendulum_xdot(const double *x, const double *u, const double *p, double *xd
     xdot[1] = -b*dtheta*t0*t1 + t0*t1*tau - g*sin(theta)/L;
 }
 
+/* eq. (6)-(7): state derivative f(x) + g(x) u, at each of points points */
+void pendulum_xdot_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict xdot) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double dtheta = x[point*x_stride + 1];
+        const double tau = u[point*u_stride];
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double b = p[point*p_stride + 3];
+        const double t0 = (1.0/(L*L));
+        const double t1 = (1.0/m);
+        xdot[point*2] = dtheta;
+        xdot[point*2 + 1] = -b*dtheta*t0*t1 + t0*t1*tau - g*sin(theta)/L;
+    }
+}
+
 /* eq. (7): drift vector field f(x) */
 void pendulum_f(const double *x, const double *p, double *f_x) {
     const double theta = x[0];
@@ -30,6 +48,21 @@ void pendulum_f(const double *x, const double *p, double *f_x) {
     f_x[1] = -g*sin(theta)/L - b*dtheta/((L*L)*m);
 }
 
+/* eq. (7): drift vector field f(x), at each of points points */
+void pendulum_f_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict f_x) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double dtheta = x[point*x_stride + 1];
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double b = p[point*p_stride + 3];
+        f_x[point*2] = dtheta;
+        f_x[point*2 + 1] = -g*sin(theta)/L - b*dtheta/((L*L)*m);
+    }
+}
+
 /* eq. (7): input vector field g(x) */
 void pendulum_g(const double *x, const double *p, double *g_x) {
     (void)x;
@@ -37,6 +70,19 @@ void pendulum_g(const double *x, const double *p, double *g_x) {
     const double L = p[1];
     g_x[0] = 0;
     g_x[1] = 1/((L*L)*m);
+}
+
+/* eq. (7): input vector field g(x), at each of points points */
+void pendulum_g_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict g_x) {
+    (void)x;
+    (void)x_stride;
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        g_x[point*2] = 0;
+        g_x[point*2 + 1] = 1/((L*L)*m);
+    }
 }
 
 /* eq. (9): Jacobian of f(x) + g(x) u in x */
@@ -53,6 +99,24 @@ void pendulum_jacobian_x(const double *x, const double *u, const double *p, doub
     A[3] = -b/((L*L)*m);
 }
 
+/* eq. (9): Jacobian of f(x) + g(x) u in x, at each of points points */
+void pendulum_jacobian_x_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict A) {
+    (void)u;
+    (void)u_stride;
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double b = p[point*p_stride + 3];
+        A[point*4] = 0;
+        A[point*4 + 1] = 1;
+        A[point*4 + 2] = -g*cos(theta)/L;
+        A[point*4 + 3] = -b/((L*L)*m);
+    }
+}
+
 /* eq. (7): Jacobian of f(x) + g(x) u in u */
 void pendulum_jacobian_u(const double *x, const double *u, const double *p, double *B) {
     (void)x;
@@ -61,6 +125,21 @@ void pendulum_jacobian_u(const double *x, const double *u, const double *p, doub
     const double L = p[1];
     B[0] = 0;
     B[1] = 1/((L*L)*m);
+}
+
+/* eq. (7): Jacobian of f(x) + g(x) u in u, at each of points points */
+void pendulum_jacobian_u_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict B) {
+    (void)x;
+    (void)u;
+    (void)x_stride;
+    (void)u_stride;
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        B[point*2] = 0;
+        B[point*2 + 1] = 1/((L*L)*m);
+    }
 }
 
 /* eq. (5): torque for a given acceleration, M qdd + C qd + G + F */
@@ -73,6 +152,21 @@ void pendulum_inverse_dynamics(const double *x, const double *qdd, const double 
     const double g = p[2];
     const double b = p[3];
     u[0] = (L*L)*ddtheta*m + L*g*m*sin(theta) + b*dtheta;
+}
+
+/* eq. (5): torque for a given acceleration, M qdd + C qd + G + F, at each of points points */
+void pendulum_inverse_dynamics_points(long points, const double *restrict x, long x_stride, const double *restrict qdd, long qdd_stride, const double *restrict p, long p_stride, double *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double dtheta = x[point*x_stride + 1];
+        const double ddtheta = qdd[point*qdd_stride];
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double b = p[point*p_stride + 3];
+        u[point*1] = (L*L)*ddtheta*m + L*g*m*sin(theta) + b*dtheta;
+    }
 }
 
 /* eq. (3)-(4): kinetic, potential and total energy */
@@ -89,11 +183,38 @@ void pendulum_energy(const double *x, const double *p, double *energy) {
     energy[2] = t0 + t1;
 }
 
+/* eq. (3)-(4): kinetic, potential and total energy, at each of points points */
+void pendulum_energy_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict energy) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double dtheta = x[point*x_stride + 1];
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double t0 = (1.0/2.0)*(L*L)*(dtheta*dtheta)*m;
+        const double t1 = L*g*m*(1 - cos(theta));
+        energy[point*3] = t0;
+        energy[point*3 + 1] = t1;
+        energy[point*3 + 2] = t0 + t1;
+    }
+}
+
 /* eq. (8): the equilibrium x(k) of the family */
 void pendulum_equilibrium(const double *index, double *x) {
     const double k = index[0];
     x[0] = 3.14159265358979323846*k;
     x[1] = 0;
+}
+
+/* eq. (8): the equilibrium x(k) of the family, at each of points points */
+void pendulum_equilibrium_points(long points, const double *restrict index, long index_stride, double *restrict x) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double k = index[point*index_stride];
+        x[point*2] = 3.14159265358979323846*k;
+        x[point*2 + 1] = 0;
+    }
 }
 
 /* eq. (10)-(11): trace T and determinant D of the Jacobian of f */
@@ -105,6 +226,20 @@ void pendulum_trace_det(const double *x, const double *p, double *TD) {
     const double b = p[3];
     TD[0] = -b/((L*L)*m);
     TD[1] = g*cos(theta)/L;
+}
+
+/* eq. (10)-(11): trace T and determinant D of the Jacobian of f, at each of points points */
+void pendulum_trace_det_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict TD) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double b = p[point*p_stride + 3];
+        TD[point*2] = -b/((L*L)*m);
+        TD[point*2 + 1] = g*cos(theta)/L;
+    }
 }
 
 /* eq. (11): eigenvalues of the Jacobian of f, rows [re, im] */
@@ -124,6 +259,26 @@ void pendulum_jacobian_eigenvalues(const double *x, const double *p, double *eig
     eig[3] = -t3;
 }
 
+/* eq. (11): eigenvalues of the Jacobian of f, rows [re, im], at each of points points */
+void pendulum_jacobian_eigenvalues_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict eig) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double b = p[point*p_stride + 3];
+        const double t0 = (1.0/2.0)*b/((L*L)*m);
+        const double t1 = g*cos(theta)/L - 1.0/4.0*(b*b)/((L*L*L*L)*(m*m));
+        const double t2 = sqrt(fmax(0, -t1));
+        const double t3 = sqrt(fmax(0, t1));
+        eig[point*4] = -t0 + t2;
+        eig[point*4 + 1] = t3;
+        eig[point*4 + 2] = -t0 - t2;
+        eig[point*4 + 3] = -t3;
+    }
+}
+
 /* eq. (12): computed torque alpha(x) + beta(x) v */
 void pendulum_computed_torque(const double *x, const double *v_cmd, const double *p, double *u) {
     const double theta = x[0];
@@ -134,6 +289,21 @@ void pendulum_computed_torque(const double *x, const double *v_cmd, const double
     const double g = p[2];
     const double b = p[3];
     u[0] = (L*L)*m*v + L*g*m*sin(theta) + b*dtheta;
+}
+
+/* eq. (12): computed torque alpha(x) + beta(x) v, at each of points points */
+void pendulum_computed_torque_points(long points, const double *restrict x, long x_stride, const double *restrict v_cmd, long v_cmd_stride, const double *restrict p, long p_stride, double *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double dtheta = x[point*x_stride + 1];
+        const double v = v_cmd[point*v_cmd_stride];
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double b = p[point*p_stride + 3];
+        u[point*1] = (L*L)*m*v + L*g*m*sin(theta) + b*dtheta;
+    }
 }
 
 /* eq. (12), (17): LQ computed-torque tracking law */
@@ -150,6 +320,25 @@ void pendulum_tracking_control(const double *x, const double *x_ref, const doubl
     const double g = p[2];
     const double b = p[3];
     u[0] = (L*L)*m*(K1*(-theta + theta_d) + K2*(-dtheta + dtheta_d) + ddtheta_d) + L*g*m*sin(theta) + b*dtheta;
+}
+
+/* eq. (12), (17): LQ computed-torque tracking law, at each of points points */
+void pendulum_tracking_control_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict K, long K_stride, const double *restrict p, long p_stride, double *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double dtheta = x[point*x_stride + 1];
+        const double theta_d = x_ref[point*x_ref_stride];
+        const double dtheta_d = x_ref[point*x_ref_stride + 1];
+        const double ddtheta_d = a_ref[point*a_ref_stride];
+        const double K1 = K[point*K_stride];
+        const double K2 = K[point*K_stride + 1];
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double b = p[point*p_stride + 3];
+        u[point*1] = (L*L)*m*(K1*(-theta + theta_d) + K2*(-dtheta + dtheta_d) + ddtheta_d) + L*g*m*sin(theta) + b*dtheta;
+    }
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model */
@@ -178,6 +367,35 @@ void pendulum_closed_loop(const double *x, const double *x_ref, const double *a_
     u[0] = t3;
 }
 
+/* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, at each of points points */
+void pendulum_closed_loop_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict K, long K_stride, const double *restrict p_plant, long p_plant_stride, const double *restrict p_ctrl, long p_ctrl_stride, double *restrict xdot, double *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double dtheta = x[point*x_stride + 1];
+        const double theta_d = x_ref[point*x_ref_stride];
+        const double dtheta_d = x_ref[point*x_ref_stride + 1];
+        const double ddtheta_d = a_ref[point*a_ref_stride];
+        const double K1 = K[point*K_stride];
+        const double K2 = K[point*K_stride + 1];
+        const double m = p_plant[point*p_plant_stride];
+        const double L = p_plant[point*p_plant_stride + 1];
+        const double g = p_plant[point*p_plant_stride + 2];
+        const double b = p_plant[point*p_plant_stride + 3];
+        const double m_c = p_ctrl[point*p_ctrl_stride];
+        const double L_c = p_ctrl[point*p_ctrl_stride + 1];
+        const double g_c = p_ctrl[point*p_ctrl_stride + 2];
+        const double b_c = p_ctrl[point*p_ctrl_stride + 3];
+        const double t0 = sin(theta);
+        const double t1 = (1.0/(L*L));
+        const double t2 = (1.0/m);
+        const double t3 = (L_c*L_c)*m_c*(K1*(-theta + theta_d) + K2*(-dtheta + dtheta_d) + ddtheta_d) + L_c*g_c*m_c*t0 + b_c*dtheta;
+        xdot[point*2] = dtheta;
+        xdot[point*2 + 1] = -b*dtheta*t1*t2 + t1*t2*t3 - g*t0/L;
+        u[point*1] = t3;
+    }
+}
+
 /* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R */
 void pendulum_lq_gains(const double *weights, double *K) {
     const double Q1 = weights[0];
@@ -188,6 +406,19 @@ void pendulum_lq_gains(const double *weights, double *K) {
     K[1] = sqrt(Q2/R + 2*t0);
 }
 
+/* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R, at each of points points */
+void pendulum_lq_gains_points(long points, const double *restrict weights, long weights_stride, double *restrict K) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double Q1 = weights[point*weights_stride];
+        const double Q2 = weights[point*weights_stride + 1];
+        const double R = weights[point*weights_stride + 2];
+        const double t0 = sqrt(Q1)/sqrt(R);
+        K[point*2] = t0;
+        K[point*2 + 1] = sqrt(Q2/R + 2*t0);
+    }
+}
+
 /* eq. (18): closed-loop error dynamics matrix */
 void pendulum_error_matrix(const double *K, double *A_e) {
     const double K1 = K[0];
@@ -196,6 +427,19 @@ void pendulum_error_matrix(const double *K, double *A_e) {
     A_e[1] = 1;
     A_e[2] = -K1;
     A_e[3] = -K2;
+}
+
+/* eq. (18): closed-loop error dynamics matrix, at each of points points */
+void pendulum_error_matrix_points(long points, const double *restrict K, long K_stride, double *restrict A_e) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double K1 = K[point*K_stride];
+        const double K2 = K[point*K_stride + 1];
+        A_e[point*4] = 0;
+        A_e[point*4 + 1] = 1;
+        A_e[point*4 + 2] = -K1;
+        A_e[point*4 + 3] = -K2;
+    }
 }
 
 /* eq. (19): closed-loop error eigenvalues, rows [re, im] */
@@ -212,6 +456,23 @@ void pendulum_error_eigenvalues(const double *K, double *eig) {
     eig[3] = -t3;
 }
 
+/* eq. (19): closed-loop error eigenvalues, rows [re, im], at each of points points */
+void pendulum_error_eigenvalues_points(long points, const double *restrict K, long K_stride, double *restrict eig) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double K1 = K[point*K_stride];
+        const double K2 = K[point*K_stride + 1];
+        const double t0 = (1.0/2.0)*K2;
+        const double t1 = K1 - 1.0/4.0*(K2*K2);
+        const double t2 = sqrt(fmax(0, -t1));
+        const double t3 = sqrt(fmax(0, t1));
+        eig[point*4] = -t0 + t2;
+        eig[point*4 + 1] = t3;
+        eig[point*4 + 2] = -t0 - t2;
+        eig[point*4 + 3] = -t3;
+    }
+}
+
 /* section IV: sinusoidal reference and its exact derivatives */
 void pendulum_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref) {
     const double t = time[0];
@@ -224,6 +485,23 @@ void pendulum_reference_sinusoid(const double *time, const double *ref, double *
     x_ref[0] = offset + t1;
     x_ref[1] = -amplitude*angular_frequency*sin(t0);
     a_ref[0] = -(angular_frequency*angular_frequency)*t1;
+}
+
+/* section IV: sinusoidal reference and its exact derivatives, at each of points points */
+void pendulum_reference_sinusoid_points(long points, const double *restrict time, long time_stride, const double *restrict ref, long ref_stride, double *restrict x_ref, double *restrict a_ref) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double t = time[point*time_stride];
+        const double amplitude = ref[point*ref_stride];
+        const double angular_frequency = ref[point*ref_stride + 1];
+        const double phase = ref[point*ref_stride + 2];
+        const double offset = ref[point*ref_stride + 3];
+        const double t0 = angular_frequency*t + phase;
+        const double t1 = amplitude*cos(t0);
+        x_ref[point*2] = offset + t1;
+        x_ref[point*2 + 1] = -amplitude*angular_frequency*sin(t0);
+        a_ref[point*1] = -(angular_frequency*angular_frequency)*t1;
+    }
 }
 
 /* eq. (6), (12), (17): the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only */
@@ -249,6 +527,32 @@ void pendulum_closed_loop_prepare(const double *K, const double *p_plant, const 
     consts[7] = -b*t0;
 }
 
+/* eq. (6), (12), (17): the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, at each of points points */
+void pendulum_closed_loop_prepare_points(long points, const double *restrict K, long K_stride, const double *restrict p_plant, long p_plant_stride, const double *restrict p_ctrl, long p_ctrl_stride, double *restrict consts) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double K1 = K[point*K_stride];
+        const double K2 = K[point*K_stride + 1];
+        const double m = p_plant[point*p_plant_stride];
+        const double L = p_plant[point*p_plant_stride + 1];
+        const double g = p_plant[point*p_plant_stride + 2];
+        const double b = p_plant[point*p_plant_stride + 3];
+        const double m_c = p_ctrl[point*p_ctrl_stride];
+        const double L_c = p_ctrl[point*p_ctrl_stride + 1];
+        const double g_c = p_ctrl[point*p_ctrl_stride + 2];
+        const double b_c = p_ctrl[point*p_ctrl_stride + 3];
+        const double t0 = 1/((L*L)*m);
+        consts[point*8] = b_c;
+        consts[point*8 + 1] = K1;
+        consts[point*8 + 2] = K2;
+        consts[point*8 + 3] = (L_c*L_c)*m_c;
+        consts[point*8 + 4] = L_c*g_c*m_c;
+        consts[point*8 + 5] = t0;
+        consts[point*8 + 6] = -g/L;
+        consts[point*8 + 7] = -b*t0;
+    }
+}
+
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare */
 void pendulum_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u) {
     const double theta = x[0];
@@ -271,6 +575,32 @@ void pendulum_closed_loop_prepared(const double *x, const double *x_ref, const d
     u[0] = t1;
 }
 
+/* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, at each of points points */
+void pendulum_closed_loop_prepared_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict consts, long consts_stride, double *restrict xdot, double *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double dtheta = x[point*x_stride + 1];
+        const double theta_d = x_ref[point*x_ref_stride];
+        const double dtheta_d = x_ref[point*x_ref_stride + 1];
+        const double ddtheta_d = a_ref[point*a_ref_stride];
+        const double c0 = consts[point*consts_stride];
+        const double c1 = consts[point*consts_stride + 1];
+        const double c2 = consts[point*consts_stride + 2];
+        const double c3 = consts[point*consts_stride + 3];
+        const double c4 = consts[point*consts_stride + 4];
+        const double c5 = consts[point*consts_stride + 5];
+        const double c6 = consts[point*consts_stride + 6];
+        const double c7 = consts[point*consts_stride + 7];
+        const double t0 = sin(theta);
+        const double t1 = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*t0;
+        xdot[point*2] = dtheta;
+        xdot[point*2 + 1] = c5*t1 + c6*t0 + c7*dtheta;
+        u[point*1] = t1;
+    }
+}
+
+/* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, at each of lanes points */
 void pendulum_closed_loop_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict xdot, double *restrict u) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
@@ -310,6 +640,24 @@ void pendulum_tracking_control_prepare(const double *K, const double *p, double 
     consts[4] = L*g*m;
 }
 
+/* eq. (12), (17): the constants of tracking_control: the parts that depend on K, p only, at each of points points */
+void pendulum_tracking_control_prepare_points(long points, const double *restrict K, long K_stride, const double *restrict p, long p_stride, double *restrict consts) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double K1 = K[point*K_stride];
+        const double K2 = K[point*K_stride + 1];
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double b = p[point*p_stride + 3];
+        consts[point*5] = b;
+        consts[point*5 + 1] = K1;
+        consts[point*5 + 2] = K2;
+        consts[point*5 + 3] = (L*L)*m;
+        consts[point*5 + 4] = L*g*m;
+    }
+}
+
 /* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare */
 void pendulum_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u) {
     const double theta = x[0];
@@ -325,6 +673,25 @@ void pendulum_tracking_control_prepared(const double *x, const double *x_ref, co
     u[0] = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*sin(theta);
 }
 
+/* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare, at each of points points */
+void pendulum_tracking_control_prepared_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict consts, long consts_stride, double *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double dtheta = x[point*x_stride + 1];
+        const double theta_d = x_ref[point*x_ref_stride];
+        const double dtheta_d = x_ref[point*x_ref_stride + 1];
+        const double ddtheta_d = a_ref[point*a_ref_stride];
+        const double c0 = consts[point*consts_stride];
+        const double c1 = consts[point*consts_stride + 1];
+        const double c2 = consts[point*consts_stride + 2];
+        const double c3 = consts[point*consts_stride + 3];
+        const double c4 = consts[point*consts_stride + 4];
+        u[point*1] = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*sin(theta);
+    }
+}
+
+/* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare, at each of lanes points */
 void pendulum_tracking_control_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict u) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
@@ -354,6 +721,21 @@ void pendulum_xdot_prepare(const double *p, double *consts) {
     consts[2] = -b*t0;
 }
 
+/* eq. (6)-(7): the constants of xdot: the parts that depend on p only, at each of points points */
+void pendulum_xdot_prepare_points(long points, const double *restrict p, long p_stride, double *restrict consts) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double b = p[point*p_stride + 3];
+        const double t0 = 1/((L*L)*m);
+        consts[point*3] = t0;
+        consts[point*3 + 1] = -g/L;
+        consts[point*3 + 2] = -b*t0;
+    }
+}
+
 /* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare */
 void pendulum_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot) {
     const double theta = x[0];
@@ -366,6 +748,22 @@ void pendulum_xdot_prepared(const double *x, const double *u, const double *cons
     xdot[1] = c0*tau + c1*sin(theta) + c2*dtheta;
 }
 
+/* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare, at each of points points */
+void pendulum_xdot_prepared_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict consts, long consts_stride, double *restrict xdot) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double dtheta = x[point*x_stride + 1];
+        const double tau = u[point*u_stride];
+        const double c0 = consts[point*consts_stride];
+        const double c1 = consts[point*consts_stride + 1];
+        const double c2 = consts[point*consts_stride + 2];
+        xdot[point*2] = dtheta;
+        xdot[point*2 + 1] = c0*tau + c1*sin(theta) + c2*dtheta;
+    }
+}
+
+/* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare, at each of lanes points */
 void pendulum_xdot_prepared_lanes(int lanes, const double *restrict x, const double *restrict u, const double *restrict consts, double *restrict xdot) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
@@ -394,6 +792,23 @@ void pendulum_reference_sinusoid_prepare(const double *ref, double *consts) {
     consts[5] = -amplitude*(angular_frequency*angular_frequency);
 }
 
+/* section IV: the constants of reference_sinusoid: the parts that depend on ref only, at each of points points */
+void pendulum_reference_sinusoid_prepare_points(long points, const double *restrict ref, long ref_stride, double *restrict consts) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double amplitude = ref[point*ref_stride];
+        const double angular_frequency = ref[point*ref_stride + 1];
+        const double phase = ref[point*ref_stride + 2];
+        const double offset = ref[point*ref_stride + 3];
+        consts[point*6] = angular_frequency;
+        consts[point*6 + 1] = phase;
+        consts[point*6 + 2] = amplitude;
+        consts[point*6 + 3] = offset;
+        consts[point*6 + 4] = -amplitude*angular_frequency;
+        consts[point*6 + 5] = -amplitude*(angular_frequency*angular_frequency);
+    }
+}
+
 /* section IV: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare */
 void pendulum_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref) {
     const double t = time[0];
@@ -410,6 +825,26 @@ void pendulum_reference_sinusoid_prepared(const double *time, const double *cons
     a_ref[0] = c5*t1;
 }
 
+/* section IV: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare, at each of points points */
+void pendulum_reference_sinusoid_prepared_points(long points, const double *restrict time, long time_stride, const double *restrict consts, long consts_stride, double *restrict x_ref, double *restrict a_ref) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double t = time[point*time_stride];
+        const double c0 = consts[point*consts_stride];
+        const double c1 = consts[point*consts_stride + 1];
+        const double c2 = consts[point*consts_stride + 2];
+        const double c3 = consts[point*consts_stride + 3];
+        const double c4 = consts[point*consts_stride + 4];
+        const double c5 = consts[point*consts_stride + 5];
+        const double t0 = c0*t + c1;
+        const double t1 = cos(t0);
+        x_ref[point*2] = c2*t1 + c3;
+        x_ref[point*2 + 1] = c4*sin(t0);
+        a_ref[point*1] = c5*t1;
+    }
+}
+
+/* section IV: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare, at each of lanes points */
 void pendulum_reference_sinusoid_prepared_lanes(int lanes, const double *restrict time, const double *restrict consts, double *restrict x_ref, double *restrict a_ref) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {

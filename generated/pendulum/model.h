@@ -2,8 +2,12 @@
 #ifndef PENDULUM_MODEL_H
 #define PENDULUM_MODEL_H
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { PENDULUM_MODEL_ID = 175573797 };
+enum { PENDULUM_MODEL_ID = 20207303 };
 
 /* pendulum_xdot: state derivative f(x) + g(x) u, eq. (6)-(7).
  * in  x[2]: state [q, dq/dt]
@@ -22,6 +26,8 @@ enum { PENDULUM_MODEL_ID = 175573797 };
  * 13 operations after common-subexpression elimination.
  */
 void pendulum_xdot(const double *x, const double *u, const double *p, double *xdot);
+/* pendulum_xdot at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_xdot_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *xdot);
 
 /* pendulum_f: drift vector field f(x), eq. (7).
  * in  x[2]: state [q, dq/dt]
@@ -38,6 +44,8 @@ void pendulum_xdot(const double *x, const double *u, const double *p, double *xd
  * 9 operations after common-subexpression elimination.
  */
 void pendulum_f(const double *x, const double *p, double *f_x);
+/* pendulum_f at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_f_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *f_x);
 
 /* pendulum_g: input vector field g(x), eq. (7).
  * in  x[2]: state [q, dq/dt]
@@ -54,6 +62,8 @@ void pendulum_f(const double *x, const double *p, double *f_x);
  * 3 operations after common-subexpression elimination.
  */
 void pendulum_g(const double *x, const double *p, double *g_x);
+/* pendulum_g at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_g_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *g_x);
 
 /* pendulum_jacobian_x: Jacobian of f(x) + g(x) u in x, eq. (9).
  * in  x[2]: state [q, dq/dt]
@@ -74,6 +84,8 @@ void pendulum_g(const double *x, const double *p, double *g_x);
  * 8 operations after common-subexpression elimination.
  */
 void pendulum_jacobian_x(const double *x, const double *u, const double *p, double *A);
+/* pendulum_jacobian_x at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_jacobian_x_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *A);
 
 /* pendulum_jacobian_u: Jacobian of f(x) + g(x) u in u, eq. (7).
  * in  x[2]: state [q, dq/dt]
@@ -92,6 +104,8 @@ void pendulum_jacobian_x(const double *x, const double *u, const double *p, doub
  * 3 operations after common-subexpression elimination.
  */
 void pendulum_jacobian_u(const double *x, const double *u, const double *p, double *B);
+/* pendulum_jacobian_u at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_jacobian_u_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *B);
 
 /* pendulum_inverse_dynamics: torque for a given acceleration, M qdd + C qd + G + F, eq. (5).
  * in  x[2]: state [q, dq/dt]
@@ -109,6 +123,8 @@ void pendulum_jacobian_u(const double *x, const double *u, const double *p, doub
  * 10 operations after common-subexpression elimination.
  */
 void pendulum_inverse_dynamics(const double *x, const double *qdd, const double *p, double *u);
+/* pendulum_inverse_dynamics at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_inverse_dynamics_points(long points, const double *x, long x_stride, const double *qdd, long qdd_stride, const double *p, long p_stride, double *u);
 
 /* pendulum_energy: kinetic, potential and total energy, eq. (3)-(4).
  * in  x[2]: state [q, dq/dt]
@@ -126,6 +142,8 @@ void pendulum_inverse_dynamics(const double *x, const double *qdd, const double 
  * 11 operations after common-subexpression elimination.
  */
 void pendulum_energy(const double *x, const double *p, double *energy);
+/* pendulum_energy at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_energy_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *energy);
 
 /* pendulum_equilibrium: the equilibrium x(k) of the family, eq. (8).
  * in  index[1]: equilibrium index k (an integer)
@@ -136,6 +154,8 @@ void pendulum_energy(const double *x, const double *p, double *energy);
  * 1 operations after common-subexpression elimination.
  */
 void pendulum_equilibrium(const double *index, double *x);
+/* pendulum_equilibrium at points points: input row j at index + j*index_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_equilibrium_points(long points, const double *index, long index_stride, double *x);
 
 /* pendulum_trace_det: trace T and determinant D of the Jacobian of f, eq. (10)-(11).
  * in  x[2]: state [q, dq/dt]
@@ -152,6 +172,8 @@ void pendulum_equilibrium(const double *index, double *x);
  * 7 operations after common-subexpression elimination.
  */
 void pendulum_trace_det(const double *x, const double *p, double *TD);
+/* pendulum_trace_det at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_trace_det_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *TD);
 
 /* pendulum_jacobian_eigenvalues: eigenvalues of the Jacobian of f, rows [re, im], eq. (11).
  * in  x[2]: state [q, dq/dt]
@@ -170,6 +192,8 @@ void pendulum_trace_det(const double *x, const double *p, double *TD);
  * 25 operations after common-subexpression elimination.
  */
 void pendulum_jacobian_eigenvalues(const double *x, const double *p, double *eig);
+/* pendulum_jacobian_eigenvalues at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_jacobian_eigenvalues_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *eig);
 
 /* pendulum_computed_torque: computed torque alpha(x) + beta(x) v, eq. (12).
  * in  x[2]: state [q, dq/dt]
@@ -187,6 +211,8 @@ void pendulum_jacobian_eigenvalues(const double *x, const double *p, double *eig
  * 10 operations after common-subexpression elimination.
  */
 void pendulum_computed_torque(const double *x, const double *v_cmd, const double *p, double *u);
+/* pendulum_computed_torque at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_computed_torque_points(long points, const double *x, long x_stride, const double *v_cmd, long v_cmd_stride, const double *p, long p_stride, double *u);
 
 /* pendulum_tracking_control: LQ computed-torque tracking law, eq. (12), (17).
  * in  x[2]: state [q, dq/dt]
@@ -210,6 +236,8 @@ void pendulum_computed_torque(const double *x, const double *v_cmd, const double
  * 16 operations after common-subexpression elimination.
  */
 void pendulum_tracking_control(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p, double *u);
+/* pendulum_tracking_control at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_tracking_control_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p, long p_stride, double *u);
 
 /* pendulum_closed_loop: plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
  * in  x[2]: state [q, dq/dt]
@@ -241,6 +269,8 @@ void pendulum_tracking_control(const double *x, const double *x_ref, const doubl
  * 28 operations after common-subexpression elimination.
  */
 void pendulum_closed_loop(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *xdot, double *u);
+/* pendulum_closed_loop at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_closed_loop_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *xdot, double *u);
 
 /* pendulum_lq_gains: LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R, eq. (16).
  * in  weights[3]: LQ weights [Q1, Q2, R] of eq. (15)
@@ -253,6 +283,8 @@ void pendulum_closed_loop(const double *x, const double *x_ref, const double *a_
  * 10 operations after common-subexpression elimination.
  */
 void pendulum_lq_gains(const double *weights, double *K);
+/* pendulum_lq_gains at points points: input row j at weights + j*weights_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_lq_gains_points(long points, const double *weights, long weights_stride, double *K);
 
 /* pendulum_error_matrix: closed-loop error dynamics matrix, eq. (18).
  * in  K[2]: feedback gains [K1, K2]
@@ -266,6 +298,8 @@ void pendulum_lq_gains(const double *weights, double *K);
  * 2 operations after common-subexpression elimination.
  */
 void pendulum_error_matrix(const double *K, double *A_e);
+/* pendulum_error_matrix at points points: input row j at K + j*K_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_error_matrix_points(long points, const double *K, long K_stride, double *A_e);
 
 /* pendulum_error_eigenvalues: closed-loop error eigenvalues, rows [re, im], eq. (19).
  * in  K[2]: feedback gains [K1, K2]
@@ -279,6 +313,8 @@ void pendulum_error_matrix(const double *K, double *A_e);
  * 15 operations after common-subexpression elimination.
  */
 void pendulum_error_eigenvalues(const double *K, double *eig);
+/* pendulum_error_eigenvalues at points points: input row j at K + j*K_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_error_eigenvalues_points(long points, const double *K, long K_stride, double *eig);
 
 /* pendulum_reference_sinusoid: sinusoidal reference and its exact derivatives, section IV.
  * in  time[1]: time
@@ -296,6 +332,8 @@ void pendulum_error_eigenvalues(const double *K, double *eig);
  * 12 operations after common-subexpression elimination.
  */
 void pendulum_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref);
+/* pendulum_reference_sinusoid at points points: input row j at time + j*time_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_reference_sinusoid_points(long points, const double *time, long time_stride, const double *ref, long ref_stride, double *x_ref, double *a_ref);
 
 /* pendulum_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
  * in  K[2]: feedback gains [K1, K2]
@@ -324,6 +362,8 @@ void pendulum_reference_sinusoid(const double *time, const double *ref, double *
  */
 void pendulum_closed_loop_prepare(const double *K, const double *p_plant, const double *p_ctrl, double *consts);
 enum { PENDULUM_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 8 };
+/* pendulum_closed_loop_prepare at points points: input row j at K + j*K_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_closed_loop_prepare_points(long points, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *consts);
 
 /* pendulum_closed_loop_prepared: plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, eq. (6), (12), (17).
  * in  x[2]: state [q, dq/dt]
@@ -351,8 +391,10 @@ enum { PENDULUM_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 8 };
  * 17 operations after common-subexpression elimination.
  */
 void pendulum_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
-/* pendulum_closed_loop_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
-void pendulum_closed_loop_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict xdot, double *restrict u);
+/* pendulum_closed_loop_prepared at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_closed_loop_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *xdot, double *u);
+/* pendulum_closed_loop_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+void pendulum_closed_loop_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
 
 /* pendulum_tracking_control_prepare: the constants of tracking_control: the parts that depend on K, p only, eq. (12), (17).
  * in  K[2]: feedback gains [K1, K2]
@@ -373,6 +415,8 @@ void pendulum_closed_loop_prepared_lanes(int lanes, const double *restrict x, co
  */
 void pendulum_tracking_control_prepare(const double *K, const double *p, double *consts);
 enum { PENDULUM_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 5 };
+/* pendulum_tracking_control_prepare at points points: input row j at K + j*K_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_tracking_control_prepare_points(long points, const double *K, long K_stride, const double *p, long p_stride, double *consts);
 
 /* pendulum_tracking_control_prepared: LQ computed-torque tracking law, from the constants of tracking_control_prepare, eq. (12), (17).
  * in  x[2]: state [q, dq/dt]
@@ -394,8 +438,10 @@ enum { PENDULUM_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 5 };
  * 12 operations after common-subexpression elimination.
  */
 void pendulum_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
-/* pendulum_tracking_control_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
-void pendulum_tracking_control_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict u);
+/* pendulum_tracking_control_prepared at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_tracking_control_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *u);
+/* pendulum_tracking_control_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+void pendulum_tracking_control_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
 
 /* pendulum_xdot_prepare: the constants of xdot: the parts that depend on p only, eq. (6)-(7).
  * in  p[4]: model parameters
@@ -411,6 +457,8 @@ void pendulum_tracking_control_prepared_lanes(int lanes, const double *restrict 
  */
 void pendulum_xdot_prepare(const double *p, double *consts);
 enum { PENDULUM_XDOT_PREPARE_CONSTS_SIZE = 3 };
+/* pendulum_xdot_prepare at points points: input row j at p + j*p_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_xdot_prepare_points(long points, const double *p, long p_stride, double *consts);
 
 /* pendulum_xdot_prepared: state derivative f(x) + g(x) u, from the constants of xdot_prepare, eq. (6)-(7).
  * in  x[2]: state [q, dq/dt]
@@ -428,8 +476,10 @@ enum { PENDULUM_XDOT_PREPARE_CONSTS_SIZE = 3 };
  * 6 operations after common-subexpression elimination.
  */
 void pendulum_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot);
-/* pendulum_xdot_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
-void pendulum_xdot_prepared_lanes(int lanes, const double *restrict x, const double *restrict u, const double *restrict consts, double *restrict xdot);
+/* pendulum_xdot_prepared at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_xdot_prepared_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *consts, long consts_stride, double *xdot);
+/* pendulum_xdot_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+void pendulum_xdot_prepared_lanes(int lanes, const double *x, const double *u, const double *consts, double *xdot);
 
 /* pendulum_reference_sinusoid_prepare: the constants of reference_sinusoid: the parts that depend on ref only, section IV.
  * in  ref[4]: sinusoid: offset + amplitude cos(angular_frequency t + phase)
@@ -448,6 +498,8 @@ void pendulum_xdot_prepared_lanes(int lanes, const double *restrict x, const dou
  */
 void pendulum_reference_sinusoid_prepare(const double *ref, double *consts);
 enum { PENDULUM_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 6 };
+/* pendulum_reference_sinusoid_prepare at points points: input row j at ref + j*ref_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_reference_sinusoid_prepare_points(long points, const double *ref, long ref_stride, double *consts);
 
 /* pendulum_reference_sinusoid_prepared: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV.
  * in  time[1]: time
@@ -467,7 +519,13 @@ enum { PENDULUM_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 6 };
  * 8 operations after common-subexpression elimination.
  */
 void pendulum_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref);
-/* pendulum_reference_sinusoid_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
-void pendulum_reference_sinusoid_prepared_lanes(int lanes, const double *restrict time, const double *restrict consts, double *restrict x_ref, double *restrict a_ref);
+/* pendulum_reference_sinusoid_prepared at points points: input row j at time + j*time_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+void pendulum_reference_sinusoid_prepared_points(long points, const double *time, long time_stride, const double *consts, long consts_stride, double *x_ref, double *a_ref);
+/* pendulum_reference_sinusoid_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+void pendulum_reference_sinusoid_prepared_lanes(int lanes, const double *time, const double *consts, double *x_ref, double *a_ref);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* PENDULUM_MODEL_H */
