@@ -15,7 +15,7 @@ NATIVE_SOURCES := generated/pendulum/model.c generated/pendulum/model.h \
 $(DEPS_STAMP):
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet "setuptools>=68" "cffi>=1.16" wheel
+	$(PY) -m pip install --quiet "setuptools>=77" "cffi>=1.16" wheel
 	touch $@
 
 # Rebuilt whenever the generated C, the driver or the requirements change, so that
@@ -40,8 +40,13 @@ run: $(INSTALL_STAMP)
 bench: $(INSTALL_STAMP)
 	$(PY) bench/run.py
 
+# mypy reads the generated modules at the path a wheel has them (pyproject.toml: mypy_path)
+TYPING := $(VENV)/typing/pendulum/_generated
+
 lint: $(INSTALL_STAMP)
 	$(VENV)/bin/ruff check derive pendulum tests bench
+	$(VENV)/bin/ruff format --check derive pendulum tests bench
+	rm -rf $(TYPING) && mkdir -p $(TYPING) && cp generated/pendulum/*.py $(TYPING)/
 	$(VENV)/bin/mypy
 
 clean:

@@ -35,7 +35,7 @@ def stale_diff(fresh: Path, committed: Path) -> str:
             if p.is_file() and "__pycache__" not in p.parts
         }
     )
-    chunks = []
+    chunks: list[str] = []
     for name in names:
         old, new = committed / name, fresh / name
         old_lines = old.read_text(encoding="utf-8").splitlines(keepends=True) if old.exists() else []

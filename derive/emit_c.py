@@ -68,12 +68,11 @@ def _prototype(prefix: str, lowered: Lowered, variant: str = "", restrict: bool 
 
 
 def _points_comment(prefix: str, lowered: Lowered) -> str:
-    fn = lowered.function
-    first = fn.inputs[0].name if fn.inputs else "a"
+    name = _c_name(prefix, lowered.function.name)
     return (
-        f"/* {_c_name(prefix, fn.name)} at {POINTS} points: input row j at {first} + j*{first}{STRIDE} "
-        f"(stride 0: one row for every point), outputs (points, size) row after row, not overlapping "
-        f"the inputs. */"
+        f"/* {name}_points: {name} at points j = 0 .. {POINTS}-1, reading each input a at row "
+        f"a + j*a{STRIDE} (stride 0: one row for all points); outputs (points, size), row after "
+        "row, not overlapping the inputs. */"
     )
 
 
@@ -101,8 +100,9 @@ def emit_header(prefix: str, functions: list[Lowered], header: str, model_id: in
         out.append(_points_comment(prefix, lowered))
         out.append(_prototype(prefix, lowered, "points") + ";")
         if fn.lanes:
+            name = _c_name(prefix, fn.name)
             out.append(
-                f"/* {_c_name(prefix, fn.name)} at {LANES} points at once: element i of lane j of each "
+                f"/* {name}_lanes: {name} at {LANES} points at once: element i of lane j of each "
                 f"argument at arg[i*{LANES} + j], no argument overlapping another. */"
             )
             out.append(_prototype(prefix, lowered, "lanes") + ";")

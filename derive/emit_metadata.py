@@ -33,7 +33,7 @@ def emit_metadata(
         ")",
         "",
         "# function name -> argument names and (rows, cols); matrices are row-major",
-        "SIGNATURES = {",
+        "SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {",
     ]
     for lowered in functions:
         fn = lowered.function

@@ -196,13 +196,18 @@ def plan(info: FunctionInfo, names: tuple[str, ...], arrays: list[Array]) -> Pla
     count = math.prod(points)
     rows = [a.size // size for a, size in zip(arrays, sizes)]
     copied = tuple(r != 1 and r != count for r in rows)
-    need = 8 * count * (sum(info.output_sizes) + sum(size for size, c in zip(sizes, copied) if c))
-    if need > MAX_EVALUATE_BYTES:
+    outputs = 8 * count * sum(info.output_sizes)
+    copies = 8 * count * sum(size for size, c in zip(sizes, copied) if c)
+    if outputs + copies > MAX_EVALUATE_BYTES:
+        parts = f"{outputs / 2**30:.1f} GiB of outputs"
+        if copies:
+            copy_names = ", ".join(name for name, c in zip(names, copied) if c)
+            parts += f", {copies / 2**30:.1f} GiB of copies of {copy_names}"
         raise ValueError(
             f"{info.name}: {_arguments(names, arrays, sizes)} broadcast to {count} points "
-            f"(shape {points}), which need {need / 2**30:.1f} GiB, over the limit of "
-            f"{MAX_EVALUATE_BYTES / 2**30:g} GiB per call: evaluate fewer points per call (split "
-            "the arrays), or check that the shapes broadcast as intended"
+            f"(shape {points}), which need {(outputs + copies) / 2**30:.1f} GiB ({parts}), over the "
+            f"limit of {MAX_EVALUATE_BYTES / 2**30:g} GiB per call: evaluate fewer points per call "
+            "(split the arrays), or check that the shapes broadcast as intended"
         )
     return Plan(
         function=info,

@@ -65,31 +65,70 @@ def test_check_derive_flags_a_file_that_should_not_be_there(tmp_path):
     assert result.returncode == 1 and "old_model.c" in result.stdout
 
 
-@pytest.mark.skipif(shutil.which("cc") is None, reason="needs a C compiler")
-def test_generated_c_compiles_strictly_and_runs(tmp_path):
-    """-std=c99 -Wall -Wextra -Werror -pedantic, linked against a small driver that calls it."""
-    main = tmp_path / "main.c"
-    main.write_text(
-        '#include <stdio.h>\n#include "model.h"\n'
-        "int main(void) {\n"
-        "    const double w[3] = {20.0, 20.0, 1.0};\n"
-        "    double K[2];\n"
-        "    pendulum_lq_gains(w, K);\n"
-        '    printf("%.17g %.17g\\n", K[0], K[1]);\n'
-        "    return 0;\n}\n"
-    )
-    source = GENERATED / "pendulum" / "model.c"
-    exe = tmp_path / "lq"
-    flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+STRICT_C = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+# calls one plain function and its _points variant (rows per point, and a row shared at stride 0)
+DRIVER = r"""
+#include <stdio.h>
+#include "model.h"
+int main(void) {
+    const double w[3] = {20.0, 20.0, 1.0};
+    const double ws[6] = {20.0, 20.0, 1.0, 2.0, 0.0, 1.0};
+    const double x[4] = {0.5, -1.0, 0.5, -1.0}, u[1] = {0.25}, p[4] = {0.1, 0.15, 9.81, 0.005};
+    double K[2], Ks[4], xdot[2], xdots[4];
+    pendulum_lq_gains(w, K);
+    pendulum_lq_gains_points(2, ws, 3, Ks);
+    pendulum_xdot(x, u, p, xdot);
+    pendulum_xdot_points(2, x, 2, u, 0, p, 0, xdots);
+    printf("%.17g %.17g %.17g %.17g\n", K[0], K[1], Ks[2], Ks[3]);
+    return !(Ks[0] == K[0] && Ks[1] == K[1] && xdots[2] == xdot[0] && xdots[3] == xdot[1]);
+}
+"""
+
+
+def _compile_and_run(tmp_path: Path, driver: str, compiler: list[str], objects: list[Path]) -> list[float]:
+    exe = tmp_path / "driver"
+    include = GENERATED / "pendulum"
     subprocess.run(
-        ["cc", *flags, f"-I{source.parent}", str(source), str(main), "-lm", "-o", str(exe)],
+        [*compiler, f"-I{include}", driver, *map(str, objects), "-lm", "-o", str(exe)],
         check=True,
         capture_output=True,
         text=True,
     )
-    k1, k2 = map(float, subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split())
+    result = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert result.returncode == 0, "a _points function disagrees with its plain function"
+    return [float(v) for v in result.stdout.split()]
+
+
+def _check_gains(values: list[float]) -> None:
+    k1, k2, k1_second, k2_second = values
     assert k1 == pytest.approx(20**0.5, rel=1e-15)
     assert k2 == pytest.approx((2 * 20**0.5 + 20) ** 0.5, rel=1e-15)
+    # Q1 = 2, Q2 = 0, R = 1: K1 = sqrt(2), K2 = sqrt(2 sqrt(2))
+    assert k1_second == pytest.approx(2**0.5, rel=1e-15)
+    assert k2_second == pytest.approx((2 * 2**0.5) ** 0.5, rel=1e-15)
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="needs a C compiler")
+def test_generated_c_compiles_strictly_and_runs(tmp_path):
+    """-std=c99 -Wall -Wextra -Werror -pedantic, linked against a small driver that calls it."""
+    main = tmp_path / "main.c"
+    main.write_text(DRIVER)
+    source = GENERATED / "pendulum" / "model.c"
+    _check_gains(_compile_and_run(tmp_path, str(main), ["cc", *STRICT_C], [source]))
+
+
+@pytest.mark.skipif(shutil.which("g++") is None or shutil.which("cc") is None, reason="needs g++ and cc")
+def test_header_is_valid_cpp(tmp_path):
+    """model.h from C++ (extern "C", no restrict), linked against model.c compiled as C."""
+    obj = tmp_path / "model.o"
+    source = GENERATED / "pendulum" / "model.c"
+    subprocess.run(
+        ["cc", *STRICT_C, "-c", str(source), "-o", str(obj)], check=True, capture_output=True, text=True
+    )
+    main = tmp_path / "main.cpp"
+    main.write_text(DRIVER.replace("#include <stdio.h>", "#include <cstdio>\nusing std::printf;"))
+    flags = ["g++", "-std=c++11", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+    _check_gains(_compile_and_run(tmp_path, str(main), flags, [obj]))
 
 
 def test_c_follows_the_rules():
@@ -104,6 +143,12 @@ def test_c_follows_the_rules():
     assert defined == declared and len(defined) >= 15
     for block in re.findall(r"/\* (\w+): .*?\*/\nvoid (\w+)", header, re.S):
         assert block[0] == block[1]
+    # every function has its _points variant, declared after its own comment
+    plain = [name for name in declared if not name.endswith(("_points", "_lanes"))]
+    assert [n for n in declared if n.endswith("_points")] == [f"{n}_points" for n in plain]
+    assert header.count("(stride 0: one row for all points)") == len(plain)
+    # C++ can include the header: no restrict (only the definitions have it), extern "C"
+    assert "restrict" not in header and 'extern "C" {' in header and "restrict" in source
     assert header.count(" * in  ") >= len(declared) and "[rad]" in header and "[N*m]" in header
 
 

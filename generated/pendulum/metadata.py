@@ -14,7 +14,7 @@ PARAMETERS = (
 )
 
 # function name -> argument names and (rows, cols); matrices are row-major
-SIGNATURES = {
+SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "xdot": {
         "inputs": (("x", (2, 1)), ("u", (1, 1)), ("p", (4, 1)),),
         "outputs": (("xdot", (2, 1)),),

@@ -26,7 +26,7 @@ enum { PENDULUM_MODEL_ID = 20207303 };
  * 13 operations after common-subexpression elimination.
  */
 void pendulum_xdot(const double *x, const double *u, const double *p, double *xdot);
-/* pendulum_xdot at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_xdot_points: pendulum_xdot at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_xdot_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *xdot);
 
 /* pendulum_f: drift vector field f(x), eq. (7).
@@ -44,7 +44,7 @@ void pendulum_xdot_points(long points, const double *x, long x_stride, const dou
  * 9 operations after common-subexpression elimination.
  */
 void pendulum_f(const double *x, const double *p, double *f_x);
-/* pendulum_f at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_f_points: pendulum_f at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_f_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *f_x);
 
 /* pendulum_g: input vector field g(x), eq. (7).
@@ -62,7 +62,7 @@ void pendulum_f_points(long points, const double *x, long x_stride, const double
  * 3 operations after common-subexpression elimination.
  */
 void pendulum_g(const double *x, const double *p, double *g_x);
-/* pendulum_g at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_g_points: pendulum_g at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_g_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *g_x);
 
 /* pendulum_jacobian_x: Jacobian of f(x) + g(x) u in x, eq. (9).
@@ -84,7 +84,7 @@ void pendulum_g_points(long points, const double *x, long x_stride, const double
  * 8 operations after common-subexpression elimination.
  */
 void pendulum_jacobian_x(const double *x, const double *u, const double *p, double *A);
-/* pendulum_jacobian_x at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_jacobian_x_points: pendulum_jacobian_x at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_jacobian_x_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *A);
 
 /* pendulum_jacobian_u: Jacobian of f(x) + g(x) u in u, eq. (7).
@@ -104,7 +104,7 @@ void pendulum_jacobian_x_points(long points, const double *x, long x_stride, con
  * 3 operations after common-subexpression elimination.
  */
 void pendulum_jacobian_u(const double *x, const double *u, const double *p, double *B);
-/* pendulum_jacobian_u at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_jacobian_u_points: pendulum_jacobian_u at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_jacobian_u_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *B);
 
 /* pendulum_inverse_dynamics: torque for a given acceleration, M qdd + C qd + G + F, eq. (5).
@@ -123,7 +123,7 @@ void pendulum_jacobian_u_points(long points, const double *x, long x_stride, con
  * 10 operations after common-subexpression elimination.
  */
 void pendulum_inverse_dynamics(const double *x, const double *qdd, const double *p, double *u);
-/* pendulum_inverse_dynamics at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_inverse_dynamics_points: pendulum_inverse_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_inverse_dynamics_points(long points, const double *x, long x_stride, const double *qdd, long qdd_stride, const double *p, long p_stride, double *u);
 
 /* pendulum_energy: kinetic, potential and total energy, eq. (3)-(4).
@@ -142,7 +142,7 @@ void pendulum_inverse_dynamics_points(long points, const double *x, long x_strid
  * 11 operations after common-subexpression elimination.
  */
 void pendulum_energy(const double *x, const double *p, double *energy);
-/* pendulum_energy at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_energy_points: pendulum_energy at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_energy_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *energy);
 
 /* pendulum_equilibrium: the equilibrium x(k) of the family, eq. (8).
@@ -154,7 +154,7 @@ void pendulum_energy_points(long points, const double *x, long x_stride, const d
  * 1 operations after common-subexpression elimination.
  */
 void pendulum_equilibrium(const double *index, double *x);
-/* pendulum_equilibrium at points points: input row j at index + j*index_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_equilibrium_points: pendulum_equilibrium at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_equilibrium_points(long points, const double *index, long index_stride, double *x);
 
 /* pendulum_trace_det: trace T and determinant D of the Jacobian of f, eq. (10)-(11).
@@ -172,7 +172,7 @@ void pendulum_equilibrium_points(long points, const double *index, long index_st
  * 7 operations after common-subexpression elimination.
  */
 void pendulum_trace_det(const double *x, const double *p, double *TD);
-/* pendulum_trace_det at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_trace_det_points: pendulum_trace_det at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_trace_det_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *TD);
 
 /* pendulum_jacobian_eigenvalues: eigenvalues of the Jacobian of f, rows [re, im], eq. (11).
@@ -192,7 +192,7 @@ void pendulum_trace_det_points(long points, const double *x, long x_stride, cons
  * 25 operations after common-subexpression elimination.
  */
 void pendulum_jacobian_eigenvalues(const double *x, const double *p, double *eig);
-/* pendulum_jacobian_eigenvalues at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_jacobian_eigenvalues_points: pendulum_jacobian_eigenvalues at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_jacobian_eigenvalues_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *eig);
 
 /* pendulum_computed_torque: computed torque alpha(x) + beta(x) v, eq. (12).
@@ -211,7 +211,7 @@ void pendulum_jacobian_eigenvalues_points(long points, const double *x, long x_s
  * 10 operations after common-subexpression elimination.
  */
 void pendulum_computed_torque(const double *x, const double *v_cmd, const double *p, double *u);
-/* pendulum_computed_torque at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_computed_torque_points: pendulum_computed_torque at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_computed_torque_points(long points, const double *x, long x_stride, const double *v_cmd, long v_cmd_stride, const double *p, long p_stride, double *u);
 
 /* pendulum_tracking_control: LQ computed-torque tracking law, eq. (12), (17).
@@ -236,7 +236,7 @@ void pendulum_computed_torque_points(long points, const double *x, long x_stride
  * 16 operations after common-subexpression elimination.
  */
 void pendulum_tracking_control(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p, double *u);
-/* pendulum_tracking_control at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_tracking_control_points: pendulum_tracking_control at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_tracking_control_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p, long p_stride, double *u);
 
 /* pendulum_closed_loop: plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
@@ -269,7 +269,7 @@ void pendulum_tracking_control_points(long points, const double *x, long x_strid
  * 28 operations after common-subexpression elimination.
  */
 void pendulum_closed_loop(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *xdot, double *u);
-/* pendulum_closed_loop at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_closed_loop_points: pendulum_closed_loop at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_closed_loop_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *xdot, double *u);
 
 /* pendulum_lq_gains: LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R, eq. (16).
@@ -283,7 +283,7 @@ void pendulum_closed_loop_points(long points, const double *x, long x_stride, co
  * 10 operations after common-subexpression elimination.
  */
 void pendulum_lq_gains(const double *weights, double *K);
-/* pendulum_lq_gains at points points: input row j at weights + j*weights_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_lq_gains_points: pendulum_lq_gains at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_lq_gains_points(long points, const double *weights, long weights_stride, double *K);
 
 /* pendulum_error_matrix: closed-loop error dynamics matrix, eq. (18).
@@ -298,7 +298,7 @@ void pendulum_lq_gains_points(long points, const double *weights, long weights_s
  * 2 operations after common-subexpression elimination.
  */
 void pendulum_error_matrix(const double *K, double *A_e);
-/* pendulum_error_matrix at points points: input row j at K + j*K_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_error_matrix_points: pendulum_error_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_error_matrix_points(long points, const double *K, long K_stride, double *A_e);
 
 /* pendulum_error_eigenvalues: closed-loop error eigenvalues, rows [re, im], eq. (19).
@@ -313,7 +313,7 @@ void pendulum_error_matrix_points(long points, const double *K, long K_stride, d
  * 15 operations after common-subexpression elimination.
  */
 void pendulum_error_eigenvalues(const double *K, double *eig);
-/* pendulum_error_eigenvalues at points points: input row j at K + j*K_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_error_eigenvalues_points: pendulum_error_eigenvalues at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_error_eigenvalues_points(long points, const double *K, long K_stride, double *eig);
 
 /* pendulum_reference_sinusoid: sinusoidal reference and its exact derivatives, section IV.
@@ -332,7 +332,7 @@ void pendulum_error_eigenvalues_points(long points, const double *K, long K_stri
  * 12 operations after common-subexpression elimination.
  */
 void pendulum_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref);
-/* pendulum_reference_sinusoid at points points: input row j at time + j*time_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_reference_sinusoid_points: pendulum_reference_sinusoid at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_reference_sinusoid_points(long points, const double *time, long time_stride, const double *ref, long ref_stride, double *x_ref, double *a_ref);
 
 /* pendulum_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
@@ -362,7 +362,7 @@ void pendulum_reference_sinusoid_points(long points, const double *time, long ti
  */
 void pendulum_closed_loop_prepare(const double *K, const double *p_plant, const double *p_ctrl, double *consts);
 enum { PENDULUM_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 8 };
-/* pendulum_closed_loop_prepare at points points: input row j at K + j*K_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_closed_loop_prepare_points: pendulum_closed_loop_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_closed_loop_prepare_points(long points, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *consts);
 
 /* pendulum_closed_loop_prepared: plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, eq. (6), (12), (17).
@@ -391,9 +391,9 @@ void pendulum_closed_loop_prepare_points(long points, const double *K, long K_st
  * 17 operations after common-subexpression elimination.
  */
 void pendulum_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
-/* pendulum_closed_loop_prepared at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_closed_loop_prepared_points: pendulum_closed_loop_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_closed_loop_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *xdot, double *u);
-/* pendulum_closed_loop_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+/* pendulum_closed_loop_prepared_lanes: pendulum_closed_loop_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
 void pendulum_closed_loop_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
 
 /* pendulum_tracking_control_prepare: the constants of tracking_control: the parts that depend on K, p only, eq. (12), (17).
@@ -415,7 +415,7 @@ void pendulum_closed_loop_prepared_lanes(int lanes, const double *x, const doubl
  */
 void pendulum_tracking_control_prepare(const double *K, const double *p, double *consts);
 enum { PENDULUM_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 5 };
-/* pendulum_tracking_control_prepare at points points: input row j at K + j*K_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_tracking_control_prepare_points: pendulum_tracking_control_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_tracking_control_prepare_points(long points, const double *K, long K_stride, const double *p, long p_stride, double *consts);
 
 /* pendulum_tracking_control_prepared: LQ computed-torque tracking law, from the constants of tracking_control_prepare, eq. (12), (17).
@@ -438,9 +438,9 @@ void pendulum_tracking_control_prepare_points(long points, const double *K, long
  * 12 operations after common-subexpression elimination.
  */
 void pendulum_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
-/* pendulum_tracking_control_prepared at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_tracking_control_prepared_points: pendulum_tracking_control_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_tracking_control_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *u);
-/* pendulum_tracking_control_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+/* pendulum_tracking_control_prepared_lanes: pendulum_tracking_control_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
 void pendulum_tracking_control_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
 
 /* pendulum_xdot_prepare: the constants of xdot: the parts that depend on p only, eq. (6)-(7).
@@ -457,7 +457,7 @@ void pendulum_tracking_control_prepared_lanes(int lanes, const double *x, const 
  */
 void pendulum_xdot_prepare(const double *p, double *consts);
 enum { PENDULUM_XDOT_PREPARE_CONSTS_SIZE = 3 };
-/* pendulum_xdot_prepare at points points: input row j at p + j*p_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_xdot_prepare_points: pendulum_xdot_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_xdot_prepare_points(long points, const double *p, long p_stride, double *consts);
 
 /* pendulum_xdot_prepared: state derivative f(x) + g(x) u, from the constants of xdot_prepare, eq. (6)-(7).
@@ -476,9 +476,9 @@ void pendulum_xdot_prepare_points(long points, const double *p, long p_stride, d
  * 6 operations after common-subexpression elimination.
  */
 void pendulum_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot);
-/* pendulum_xdot_prepared at points points: input row j at x + j*x_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_xdot_prepared_points: pendulum_xdot_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_xdot_prepared_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *consts, long consts_stride, double *xdot);
-/* pendulum_xdot_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+/* pendulum_xdot_prepared_lanes: pendulum_xdot_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
 void pendulum_xdot_prepared_lanes(int lanes, const double *x, const double *u, const double *consts, double *xdot);
 
 /* pendulum_reference_sinusoid_prepare: the constants of reference_sinusoid: the parts that depend on ref only, section IV.
@@ -498,7 +498,7 @@ void pendulum_xdot_prepared_lanes(int lanes, const double *x, const double *u, c
  */
 void pendulum_reference_sinusoid_prepare(const double *ref, double *consts);
 enum { PENDULUM_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 6 };
-/* pendulum_reference_sinusoid_prepare at points points: input row j at ref + j*ref_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_reference_sinusoid_prepare_points: pendulum_reference_sinusoid_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_reference_sinusoid_prepare_points(long points, const double *ref, long ref_stride, double *consts);
 
 /* pendulum_reference_sinusoid_prepared: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV.
@@ -519,9 +519,9 @@ void pendulum_reference_sinusoid_prepare_points(long points, const double *ref, 
  * 8 operations after common-subexpression elimination.
  */
 void pendulum_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref);
-/* pendulum_reference_sinusoid_prepared at points points: input row j at time + j*time_stride (stride 0: one row for every point), outputs (points, size) row after row, not overlapping the inputs. */
+/* pendulum_reference_sinusoid_prepared_points: pendulum_reference_sinusoid_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_reference_sinusoid_prepared_points(long points, const double *time, long time_stride, const double *consts, long consts_stride, double *x_ref, double *a_ref);
-/* pendulum_reference_sinusoid_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+/* pendulum_reference_sinusoid_prepared_lanes: pendulum_reference_sinusoid_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
 void pendulum_reference_sinusoid_prepared_lanes(int lanes, const double *time, const double *consts, double *x_ref, double *a_ref);
 
 #ifdef __cplusplus
