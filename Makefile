@@ -37,8 +37,10 @@ test: check-derive $(INSTALL_STAMP)
 run: $(INSTALL_STAMP)
 	$(VENV)/bin/pendulum reproduce --out out
 
+# make bench BENCH_ARGS="--only points": the point API alone; --quick: smaller N
+BENCH_ARGS ?=
 bench: $(INSTALL_STAMP)
-	$(PY) bench/run.py
+	$(PY) bench/run.py $(BENCH_ARGS)
 
 # mypy reads the generated modules at the path a wheel has them (pyproject.toml: mypy_path)
 TYPING := $(VENV)/typing/pendulum/_generated

@@ -1,7 +1,8 @@
 """`make bench`: the project's engines against the engines a user would otherwise pick.
 
-    python bench/run.py              # about 4 minutes on 2 cores
-    python bench/run.py --quick      # smaller N and fewer repeats, to try the script
+    python bench/run.py                 # about 5 minutes on 2 cores
+    python bench/run.py --quick         # smaller N and fewer repeats, to try the script
+    python bench/run.py --only points   # the point API alone (bench/points.py), ~10 s
 
 Everything runs in this one process (the memory figure in a child, so that it is the child's
 own peak). Each figure is the median of --repeats (>= 5) runs after one untimed warm-up, and
@@ -29,6 +30,8 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+
+import points  # noqa: E402
 
 import baselines as bl  # noqa: E402
 import pendulum  # noqa: E402
@@ -239,16 +242,37 @@ def print_table(rows: list[Row]) -> None:
         print(f"{r.engine:<16}{r.threads:>4}{r.N:>8}{dt}{r.t_final:>5g}{ns}{us}{r.final_theta_error:10.1e}")
 
 
+def run_points(rounds: int) -> dict[str, object]:
+    print(f"\npoint API, pendulum.model(backend), {rounds} rounds:", flush=True)
+    rows = points.measure(rounds)
+    checks = points.targets(rows)
+    print("\npoint-API targets and ratios (within this run):")
+    points.print_targets(checks)
+    return {"rows": [asdict(r) for r in rows], "targets": checks}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--quick", action="store_true", help="N up to 1e4 and 5 repeats")
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per figure (>= 5)")
-    parser.add_argument("--out", type=Path, default=HERE / "results.json")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        help="results file (default: bench/results.json for the full run, none for --only)",
+    )
+    parser.add_argument("--only", choices=["points"], help="run one group: points = the point API")
     args = parser.parse_args(argv)
     if args.repeats < 5:
         parser.error("--repeats must be >= 5: the figures are medians")
+    point_rounds = max(args.repeats, 15)  # a round of the point API takes a fraction of a second
+    if args.only == "points":
+        point_results = run_points(point_rounds)
+        if args.out:
+            args.out.write_text(json.dumps({"points": point_results}, indent=2) + "\n")
+            print(f"\nwrote {args.out}")
+        return 0
     n_small, n_large = 1000, 10_000 if args.quick else 100_000
     refs = {t: float(bl.reference_solution(np.zeros(2), t)[0, 0]) for t in (T_FINAL, LONG_N_T_FINAL)}
     closed_form = float(bl.analytic_final_state(np.zeros(2), T_FINAL)[0, 0])
@@ -269,6 +293,8 @@ def main(argv: list[str] | None = None) -> int:
     imported = memory["import_only_mib"]
     print(f"  peak {memory['peak_mib']:.1f} MiB (numpy and pendulum imported: {imported:.1f} MiB)")
 
+    point_results = run_points(point_rounds)
+
     print_table(rows)
     checks = targets(rows, memory, n_small, n_large)
     print("\ntargets (ratios within this run):")
@@ -279,6 +305,7 @@ def main(argv: list[str] | None = None) -> int:
         "rows": [{k: v for k, v in asdict(r).items()} for r in rows],
         "targets": checks,
         "memory": memory,
+        "points": point_results,
         "meta": {
             "workload": "paper closed loop, Q1 = Q2 = 20, R = 1, x0 = 0",
             "reference_theta": refs,
@@ -288,8 +315,9 @@ def main(argv: list[str] | None = None) -> int:
             "pendulum_build": build,
         },
     }
-    args.out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"\nwrote {args.out}")
+    out = args.out or HERE / "results.json"
+    out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"\nwrote {out}")
     return 0  # a benchmark reports; a missed target is read from the table, not from an exit code
 
 

@@ -22,6 +22,7 @@ Array = NDArray[np.float64]
 BACKENDS = ("c", "casadi")
 #: The most one evaluate may allocate, outputs and broadcast copies of inputs together.
 MAX_EVALUATE_BYTES = 2**30
+_MAX_MAPS = 64  # CasADi maps kept, by function and number of points
 
 
 @dataclass(frozen=True)
@@ -113,10 +114,20 @@ class CasadiBackend:
         from pendulum._generated.casadi_model import FUNCTIONS
 
         self._functions = FUNCTIONS
+        self._maps: dict[tuple[str, int], Any] = {}
+
+    def _mapped(self, function: str, count: int) -> Any:
+        """``map(count)`` of the function, kept: building a map costs up to milliseconds."""
+        mapped = self._maps.get((function, count))
+        if mapped is None:
+            if len(self._maps) >= _MAX_MAPS:
+                self._maps.clear()
+            mapped = self._maps[function, count] = self._functions[function].map(count)
+        return mapped
 
     def call(self, plan: Plan, inputs: list[Array]) -> list[Array]:
         function, count = plan.function, plan.count
-        mapped = self._functions[function.name].map(count)
+        mapped = self._mapped(function.name, count)
         results: Any = mapped(*[a.reshape(-1, size).T for a, size in zip(inputs, function.input_sizes)])
         results = results if isinstance(results, tuple) else (results,)
         outputs = []
