@@ -186,6 +186,27 @@ class Model:
         )
         return xdot, u[..., 0]
 
+    def closed_loop_jacobian(
+        self,
+        x: ArrayLike,
+        x_ref: ArrayLike,
+        a_ref: ArrayLike,
+        K: ArrayLike,
+        plant: ParamsLike = None,
+        controller: ParamsLike = None,
+    ) -> Array:
+        """d xdot / d x of :meth:`closed_loop`, (..., 2, 2); at rest with zero reference it is the
+        linearisation of the (possibly mismatched) loop."""
+        return self._eval(
+            "closed_loop_jacobian",
+            x=_state("x", x),
+            x_ref=_state("x_ref", x_ref),
+            a_ref=_scalar("a_ref", a_ref),
+            K=gains_array(K),
+            plant=params_array(plant, "plant"),
+            controller=params_array(controller, "controller"),
+        )[0]
+
     def lq_gains(self, weights: ArrayLike) -> Array:
         """K = [K1, K2] (eq. (16)) for rows of weights [Q1, Q2, R]."""
         return self._eval("lq_gains", weights=weights_array(weights))[0]

@@ -86,6 +86,48 @@ def _build_inverse_dynamics() -> ca.Function:
     return ca.Function("inverse_dynamics", [x, qdd, p], [u_out], ["x", "qdd", "p"], ["u"])
 
 
+def _build_forward_dynamics() -> ca.Function:
+    """acceleration for a given torque: the solution of M qdd = B u - h, eq. (5)."""
+    x = ca.SX.sym("x", 2)
+    u = ca.SX.sym("u", 1)
+    p = ca.SX.sym("p", 4)
+    theta = x[0]
+    dtheta = x[1]
+    tau = u[0]
+    m = p[0]
+    L = p[1]
+    g = p[2]
+    b = p[3]
+    t0 = L**(-2)
+    t1 = 1/m
+    qdd_out = ca.vertcat(-b*dtheta*t0*t1 + t0*t1*tau - g*ca.sin(theta)/L)
+    return ca.Function("forward_dynamics", [x, u, p], [qdd_out], ["x", "u", "p"], ["qdd"])
+
+
+def _build_mass_matrix() -> ca.Function:
+    """mass matrix M(q), eq. (5)."""
+    q = ca.SX.sym("q", 1)
+    p = ca.SX.sym("p", 4)
+    m = p[0]
+    L = p[1]
+    M_out = ca.vertcat(L**2*m)
+    return ca.Function("mass_matrix", [q, p], [M_out], ["q", "p"], ["M"])
+
+
+def _build_bias_forces() -> ca.Function:
+    """Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, eq. (5)."""
+    x = ca.SX.sym("x", 2)
+    p = ca.SX.sym("p", 4)
+    theta = x[0]
+    dtheta = x[1]
+    m = p[0]
+    L = p[1]
+    g = p[2]
+    b = p[3]
+    h_out = ca.vertcat(L*g*m*ca.sin(theta) + b*dtheta)
+    return ca.Function("bias_forces", [x, p], [h_out], ["x", "p"], ["h"])
+
+
 def _build_energy() -> ca.Function:
     """kinetic, potential and total energy, eq. (3)-(4)."""
     x = ca.SX.sym("x", 2)
@@ -131,11 +173,20 @@ def _build_jacobian_eigenvalues() -> ca.Function:
     L = p[1]
     g = p[2]
     b = p[3]
-    t0 = (1/2)*b/(L**2*m)
-    t1 = g*ca.cos(theta)/L - 1/4*b**2/(L**4*m**2)
-    t2 = ca.sqrt(ca.fmax(0, -t1))
-    t3 = ca.sqrt(ca.fmax(0, t1))
-    eig_out = ca.blockcat([[-t0 + t2, t3], [-t0 - t2, -t3]])
+    t0 = b/(L**2*m)
+    t1 = (1/2)*t0
+    t2 = -t1
+    t3 = g*ca.cos(theta)/L
+    t4 = t3 - 1/4*b**2/(L**4*m**2)
+    t5 = (t4 > 0)
+    t6 = ca.sqrt(ca.fmax(0, -t4))
+    t7 = t1 + t6
+    t8 = -t7
+    t9 = (t0 > 0)
+    t10 = t2 + t6
+    t11 = ca.if_else(ca.if_else(t9, (t7 != 0), (t10 != 0)), t3*ca.if_else(t9, 1/t8, 1/t10), 0)
+    t12 = ca.sqrt(ca.fmax(0, t4))
+    eig_out = ca.blockcat([[ca.if_else(t5, t2, ca.if_else(t9, t11, ca.if_else(t9, t8, t10))), t12], [ca.if_else(t5, t2, ca.if_else(t9, t8, t11)), -t12]])
     return ca.Function("jacobian_eigenvalues", [x, p], [eig_out], ["x", "p"], ["eig"])
 
 
@@ -209,8 +260,35 @@ def _build_closed_loop() -> ca.Function:
     return ca.Function("closed_loop", [x, x_ref, a_ref, K, p_plant, p_ctrl], [xdot_out, u_out], ["x", "x_ref", "a_ref", "K", "p_plant", "p_ctrl"], ["xdot", "u"])
 
 
+def _build_closed_loop_jacobian() -> ca.Function:
+    """Jacobian in x of the plant driven by the tracking law of the controller's model, eq. (6), (12), (17)."""
+    x = ca.SX.sym("x", 2)
+    x_ref = ca.SX.sym("x_ref", 2)
+    a_ref = ca.SX.sym("a_ref", 1)
+    K = ca.SX.sym("K", 2)
+    p_plant = ca.SX.sym("p_plant", 4)
+    p_ctrl = ca.SX.sym("p_ctrl", 4)
+    theta = x[0]
+    K1 = K[0]
+    K2 = K[1]
+    m = p_plant[0]
+    L = p_plant[1]
+    g = p_plant[2]
+    b = p_plant[3]
+    m_c = p_ctrl[0]
+    L_c = p_ctrl[1]
+    g_c = p_ctrl[2]
+    b_c = p_ctrl[3]
+    t0 = ca.cos(theta)
+    t1 = L**(-2)
+    t2 = 1/m
+    t3 = L_c**2*m_c
+    A_out = ca.blockcat([[0, 1], [t1*t2*(-K1*t3 + L_c*g_c*m_c*t0) - g*t0/L, -b*t1*t2 + t1*t2*(-K2*t3 + b_c)]])
+    return ca.Function("closed_loop_jacobian", [x, x_ref, a_ref, K, p_plant, p_ctrl], [A_out], ["x", "x_ref", "a_ref", "K", "p_plant", "p_ctrl"], ["A"])
+
+
 def _build_lq_gains() -> ca.Function:
-    """LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R, eq. (16)."""
+    """LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (16)."""
     weights = ca.SX.sym("weights", 3)
     Q1 = weights[0]
     Q2 = weights[1]
@@ -230,20 +308,22 @@ def _build_error_matrix() -> ca.Function:
 
 
 def _build_error_eigenvalues() -> ca.Function:
-    """closed-loop error eigenvalues, rows [re, im], eq. (19)."""
+    """closed-loop error eigenvalues, rows [re, im], two per joint, eq. (19)."""
     K = ca.SX.sym("K", 2)
     K1 = K[0]
     K2 = K[1]
     t0 = (1/2)*K2
-    t1 = K1 - 1/4*K2**2
-    t2 = ca.sqrt(ca.fmax(0, -t1))
-    t3 = ca.sqrt(ca.fmax(0, t1))
-    eig_out = ca.blockcat([[-t0 + t2, t3], [-t0 - t2, -t3]])
+    t1 = -t0
+    t2 = K1 - 1/4*K2**2
+    t3 = (t2 > 0)
+    t4 = -t0 - ca.sqrt(ca.fmax(0, -t2))
+    t5 = ca.sqrt(ca.fmax(0, t2))
+    eig_out = ca.blockcat([[ca.if_else(t3, t1, K1/t4), t5], [ca.if_else(t3, t1, t4), -t5]])
     return ca.Function("error_eigenvalues", [K], [eig_out], ["K"], ["eig"])
 
 
 def _build_reference_sinusoid() -> ca.Function:
-    """sinusoidal reference and its exact derivatives, section IV."""
+    """sinusoidal reference of each joint and its exact derivatives, section IV."""
     time = ca.SX.sym("time", 1)
     ref = ca.SX.sym("ref", 4)
     t = time[0]
@@ -377,7 +457,7 @@ def _build_reference_sinusoid_prepare() -> ca.Function:
 
 
 def _build_reference_sinusoid_prepared() -> ca.Function:
-    """sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV."""
+    """sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV."""
     time = ca.SX.sym("time", 1)
     consts = ca.SX.sym("consts", 6)
     t = time[0]
@@ -401,6 +481,9 @@ FUNCTIONS = {
     "jacobian_x": _build_jacobian_x(),
     "jacobian_u": _build_jacobian_u(),
     "inverse_dynamics": _build_inverse_dynamics(),
+    "forward_dynamics": _build_forward_dynamics(),
+    "mass_matrix": _build_mass_matrix(),
+    "bias_forces": _build_bias_forces(),
     "energy": _build_energy(),
     "equilibrium": _build_equilibrium(),
     "trace_det": _build_trace_det(),
@@ -408,6 +491,7 @@ FUNCTIONS = {
     "computed_torque": _build_computed_torque(),
     "tracking_control": _build_tracking_control(),
     "closed_loop": _build_closed_loop(),
+    "closed_loop_jacobian": _build_closed_loop_jacobian(),
     "lq_gains": _build_lq_gains(),
     "error_matrix": _build_error_matrix(),
     "error_eigenvalues": _build_error_eigenvalues(),

@@ -169,6 +169,82 @@ void pendulum_inverse_dynamics_points(long points, const double *restrict x, lon
     }
 }
 
+/* eq. (5): acceleration for a given torque: the solution of M qdd = B u - h */
+void pendulum_forward_dynamics(const double *x, const double *u, const double *p, double *qdd) {
+    const double theta = x[0];
+    const double dtheta = x[1];
+    const double tau = u[0];
+    const double m = p[0];
+    const double L = p[1];
+    const double g = p[2];
+    const double b = p[3];
+    const double t0 = (1.0/(L*L));
+    const double t1 = (1.0/m);
+    qdd[0] = -b*dtheta*t0*t1 + t0*t1*tau - g*sin(theta)/L;
+}
+
+/* eq. (5): acceleration for a given torque: the solution of M qdd = B u - h, at each of points points */
+void pendulum_forward_dynamics_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict qdd) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double dtheta = x[point*x_stride + 1];
+        const double tau = u[point*u_stride];
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double b = p[point*p_stride + 3];
+        const double t0 = (1.0/(L*L));
+        const double t1 = (1.0/m);
+        qdd[point*1] = -b*dtheta*t0*t1 + t0*t1*tau - g*sin(theta)/L;
+    }
+}
+
+/* eq. (5): mass matrix M(q) */
+void pendulum_mass_matrix(const double *q, const double *p, double *M) {
+    (void)q;
+    const double m = p[0];
+    const double L = p[1];
+    M[0] = (L*L)*m;
+}
+
+/* eq. (5): mass matrix M(q), at each of points points */
+void pendulum_mass_matrix_points(long points, const double *restrict q, long q_stride, const double *restrict p, long p_stride, double *restrict M) {
+    (void)q;
+    (void)q_stride;
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        M[point*1] = (L*L)*m;
+    }
+}
+
+/* eq. (5): Coriolis, centrifugal, gravity and friction forces h = C qd + G + F */
+void pendulum_bias_forces(const double *x, const double *p, double *h) {
+    const double theta = x[0];
+    const double dtheta = x[1];
+    const double m = p[0];
+    const double L = p[1];
+    const double g = p[2];
+    const double b = p[3];
+    h[0] = L*g*m*sin(theta) + b*dtheta;
+}
+
+/* eq. (5): Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, at each of points points */
+void pendulum_bias_forces_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict h) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double dtheta = x[point*x_stride + 1];
+        const double m = p[point*p_stride];
+        const double L = p[point*p_stride + 1];
+        const double g = p[point*p_stride + 2];
+        const double b = p[point*p_stride + 3];
+        h[point*1] = L*g*m*sin(theta) + b*dtheta;
+    }
+}
+
 /* eq. (3)-(4): kinetic, potential and total energy */
 void pendulum_energy(const double *x, const double *p, double *energy) {
     const double theta = x[0];
@@ -249,14 +325,23 @@ void pendulum_jacobian_eigenvalues(const double *x, const double *p, double *eig
     const double L = p[1];
     const double g = p[2];
     const double b = p[3];
-    const double t0 = (1.0/2.0)*b/((L*L)*m);
-    const double t1 = g*cos(theta)/L - 1.0/4.0*(b*b)/((L*L*L*L)*(m*m));
-    const double t2 = sqrt(fmax(0, -t1));
-    const double t3 = sqrt(fmax(0, t1));
-    eig[0] = -t0 + t2;
-    eig[1] = t3;
-    eig[2] = -t0 - t2;
-    eig[3] = -t3;
+    const double t0 = b/((L*L)*m);
+    const double t1 = (1.0/2.0)*t0;
+    const double t2 = -t1;
+    const double t3 = g*cos(theta)/L;
+    const double t4 = t3 - 1.0/4.0*(b*b)/((L*L*L*L)*(m*m));
+    const double t5 = t4 > 0;
+    const double t6 = sqrt(fmax(0, -t4));
+    const double t7 = t1 + t6;
+    const double t8 = -t7;
+    const double t9 = t0 > 0;
+    const double t10 = t2 + t6;
+    const double t11 = ((((t9) ? (t7 != 0) : (t10 != 0))) ? (t3*((t9) ? ((1.0/t8)) : ((1.0/t10)))) : (0));
+    const double t12 = sqrt(fmax(0, t4));
+    eig[0] = ((t5) ? (t2) : (((t9) ? (t11) : (((t9) ? (t8) : (t10))))));
+    eig[1] = t12;
+    eig[2] = ((t5) ? (t2) : (((t9) ? (t8) : (t11))));
+    eig[3] = -t12;
 }
 
 /* eq. (11): eigenvalues of the Jacobian of f, rows [re, im], at each of points points */
@@ -268,14 +353,23 @@ void pendulum_jacobian_eigenvalues_points(long points, const double *restrict x,
         const double L = p[point*p_stride + 1];
         const double g = p[point*p_stride + 2];
         const double b = p[point*p_stride + 3];
-        const double t0 = (1.0/2.0)*b/((L*L)*m);
-        const double t1 = g*cos(theta)/L - 1.0/4.0*(b*b)/((L*L*L*L)*(m*m));
-        const double t2 = sqrt(fmax(0, -t1));
-        const double t3 = sqrt(fmax(0, t1));
-        eig[point*4] = -t0 + t2;
-        eig[point*4 + 1] = t3;
-        eig[point*4 + 2] = -t0 - t2;
-        eig[point*4 + 3] = -t3;
+        const double t0 = b/((L*L)*m);
+        const double t1 = (1.0/2.0)*t0;
+        const double t2 = -t1;
+        const double t3 = g*cos(theta)/L;
+        const double t4 = t3 - 1.0/4.0*(b*b)/((L*L*L*L)*(m*m));
+        const double t5 = t4 > 0;
+        const double t6 = sqrt(fmax(0, -t4));
+        const double t7 = t1 + t6;
+        const double t8 = -t7;
+        const double t9 = t0 > 0;
+        const double t10 = t2 + t6;
+        const double t11 = ((((t9) ? (t7 != 0) : (t10 != 0))) ? (t3*((t9) ? ((1.0/t8)) : ((1.0/t10)))) : (0));
+        const double t12 = sqrt(fmax(0, t4));
+        eig[point*4] = ((t5) ? (t2) : (((t9) ? (t11) : (((t9) ? (t8) : (t10))))));
+        eig[point*4 + 1] = t12;
+        eig[point*4 + 2] = ((t5) ? (t2) : (((t9) ? (t8) : (t11))));
+        eig[point*4 + 3] = -t12;
     }
 }
 
@@ -396,7 +490,62 @@ void pendulum_closed_loop_points(long points, const double *restrict x, long x_s
     }
 }
 
-/* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R */
+/* eq. (6), (12), (17): Jacobian in x of the plant driven by the tracking law of the controller's model */
+void pendulum_closed_loop_jacobian(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *A) {
+    (void)x_ref;
+    (void)a_ref;
+    const double theta = x[0];
+    const double K1 = K[0];
+    const double K2 = K[1];
+    const double m = p_plant[0];
+    const double L = p_plant[1];
+    const double g = p_plant[2];
+    const double b = p_plant[3];
+    const double m_c = p_ctrl[0];
+    const double L_c = p_ctrl[1];
+    const double g_c = p_ctrl[2];
+    const double b_c = p_ctrl[3];
+    const double t0 = cos(theta);
+    const double t1 = (1.0/(L*L));
+    const double t2 = (1.0/m);
+    const double t3 = (L_c*L_c)*m_c;
+    A[0] = 0;
+    A[1] = 1;
+    A[2] = t1*t2*(-K1*t3 + L_c*g_c*m_c*t0) - g*t0/L;
+    A[3] = -b*t1*t2 + t1*t2*(-K2*t3 + b_c);
+}
+
+/* eq. (6), (12), (17): Jacobian in x of the plant driven by the tracking law of the controller's model, at each of points points */
+void pendulum_closed_loop_jacobian_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict K, long K_stride, const double *restrict p_plant, long p_plant_stride, const double *restrict p_ctrl, long p_ctrl_stride, double *restrict A) {
+    (void)x_ref;
+    (void)a_ref;
+    (void)x_ref_stride;
+    (void)a_ref_stride;
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double theta = x[point*x_stride];
+        const double K1 = K[point*K_stride];
+        const double K2 = K[point*K_stride + 1];
+        const double m = p_plant[point*p_plant_stride];
+        const double L = p_plant[point*p_plant_stride + 1];
+        const double g = p_plant[point*p_plant_stride + 2];
+        const double b = p_plant[point*p_plant_stride + 3];
+        const double m_c = p_ctrl[point*p_ctrl_stride];
+        const double L_c = p_ctrl[point*p_ctrl_stride + 1];
+        const double g_c = p_ctrl[point*p_ctrl_stride + 2];
+        const double b_c = p_ctrl[point*p_ctrl_stride + 3];
+        const double t0 = cos(theta);
+        const double t1 = (1.0/(L*L));
+        const double t2 = (1.0/m);
+        const double t3 = (L_c*L_c)*m_c;
+        A[point*4] = 0;
+        A[point*4 + 1] = 1;
+        A[point*4 + 2] = t1*t2*(-K1*t3 + L_c*g_c*m_c*t0) - g*t0/L;
+        A[point*4 + 3] = -b*t1*t2 + t1*t2*(-K2*t3 + b_c);
+    }
+}
+
+/* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint */
 void pendulum_lq_gains(const double *weights, double *K) {
     const double Q1 = weights[0];
     const double Q2 = weights[1];
@@ -406,7 +555,7 @@ void pendulum_lq_gains(const double *weights, double *K) {
     K[1] = sqrt(Q2/R + 2*t0);
 }
 
-/* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R, at each of points points */
+/* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, at each of points points */
 void pendulum_lq_gains_points(long points, const double *restrict weights, long weights_stride, double *restrict K) {
     long point;
     for (point = 0; point < points; ++point) {
@@ -442,38 +591,42 @@ void pendulum_error_matrix_points(long points, const double *restrict K, long K_
     }
 }
 
-/* eq. (19): closed-loop error eigenvalues, rows [re, im] */
+/* eq. (19): closed-loop error eigenvalues, rows [re, im], two per joint */
 void pendulum_error_eigenvalues(const double *K, double *eig) {
     const double K1 = K[0];
     const double K2 = K[1];
     const double t0 = (1.0/2.0)*K2;
-    const double t1 = K1 - 1.0/4.0*(K2*K2);
-    const double t2 = sqrt(fmax(0, -t1));
-    const double t3 = sqrt(fmax(0, t1));
-    eig[0] = -t0 + t2;
-    eig[1] = t3;
-    eig[2] = -t0 - t2;
-    eig[3] = -t3;
+    const double t1 = -t0;
+    const double t2 = K1 - 1.0/4.0*(K2*K2);
+    const double t3 = t2 > 0;
+    const double t4 = -t0 - sqrt(fmax(0, -t2));
+    const double t5 = sqrt(fmax(0, t2));
+    eig[0] = ((t3) ? (t1) : (K1/t4));
+    eig[1] = t5;
+    eig[2] = ((t3) ? (t1) : (t4));
+    eig[3] = -t5;
 }
 
-/* eq. (19): closed-loop error eigenvalues, rows [re, im], at each of points points */
+/* eq. (19): closed-loop error eigenvalues, rows [re, im], two per joint, at each of points points */
 void pendulum_error_eigenvalues_points(long points, const double *restrict K, long K_stride, double *restrict eig) {
     long point;
     for (point = 0; point < points; ++point) {
         const double K1 = K[point*K_stride];
         const double K2 = K[point*K_stride + 1];
         const double t0 = (1.0/2.0)*K2;
-        const double t1 = K1 - 1.0/4.0*(K2*K2);
-        const double t2 = sqrt(fmax(0, -t1));
-        const double t3 = sqrt(fmax(0, t1));
-        eig[point*4] = -t0 + t2;
-        eig[point*4 + 1] = t3;
-        eig[point*4 + 2] = -t0 - t2;
-        eig[point*4 + 3] = -t3;
+        const double t1 = -t0;
+        const double t2 = K1 - 1.0/4.0*(K2*K2);
+        const double t3 = t2 > 0;
+        const double t4 = -t0 - sqrt(fmax(0, -t2));
+        const double t5 = sqrt(fmax(0, t2));
+        eig[point*4] = ((t3) ? (t1) : (K1/t4));
+        eig[point*4 + 1] = t5;
+        eig[point*4 + 2] = ((t3) ? (t1) : (t4));
+        eig[point*4 + 3] = -t5;
     }
 }
 
-/* section IV: sinusoidal reference and its exact derivatives */
+/* section IV: sinusoidal reference of each joint and its exact derivatives */
 void pendulum_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref) {
     const double t = time[0];
     const double amplitude = ref[0];
@@ -487,7 +640,7 @@ void pendulum_reference_sinusoid(const double *time, const double *ref, double *
     a_ref[0] = -(angular_frequency*angular_frequency)*t1;
 }
 
-/* section IV: sinusoidal reference and its exact derivatives, at each of points points */
+/* section IV: sinusoidal reference of each joint and its exact derivatives, at each of points points */
 void pendulum_reference_sinusoid_points(long points, const double *restrict time, long time_stride, const double *restrict ref, long ref_stride, double *restrict x_ref, double *restrict a_ref) {
     long point;
     for (point = 0; point < points; ++point) {
@@ -809,7 +962,7 @@ void pendulum_reference_sinusoid_prepare_points(long points, const double *restr
     }
 }
 
-/* section IV: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare */
+/* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare */
 void pendulum_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref) {
     const double t = time[0];
     const double c0 = consts[0];
@@ -825,7 +978,7 @@ void pendulum_reference_sinusoid_prepared(const double *time, const double *cons
     a_ref[0] = c5*t1;
 }
 
-/* section IV: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare, at each of points points */
+/* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, at each of points points */
 void pendulum_reference_sinusoid_prepared_points(long points, const double *restrict time, long time_stride, const double *restrict consts, long consts_stride, double *restrict x_ref, double *restrict a_ref) {
     long point;
     for (point = 0; point < points; ++point) {
@@ -844,7 +997,7 @@ void pendulum_reference_sinusoid_prepared_points(long points, const double *rest
     }
 }
 
-/* section IV: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare, at each of lanes points */
+/* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, at each of lanes points */
 void pendulum_reference_sinusoid_prepared_lanes(int lanes, const double *restrict time, const double *restrict consts, double *restrict x_ref, double *restrict a_ref) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {

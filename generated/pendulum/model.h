@@ -7,7 +7,7 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { PENDULUM_MODEL_ID = 20207303 };
+enum { PENDULUM_MODEL_ID = 85575086 };
 
 /* pendulum_xdot: state derivative f(x) + g(x) u, eq. (6)-(7).
  * in  x[2]: state [q, dq/dt]
@@ -126,6 +126,58 @@ void pendulum_inverse_dynamics(const double *x, const double *qdd, const double 
 /* pendulum_inverse_dynamics_points: pendulum_inverse_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_inverse_dynamics_points(long points, const double *x, long x_stride, const double *qdd, long qdd_stride, const double *p, long p_stride, double *u);
 
+/* pendulum_forward_dynamics: acceleration for a given torque: the solution of M qdd = B u - h, eq. (5).
+ * in  x[2]: state [q, dq/dt]
+ *     [0] theta [rad]
+ *     [1] dtheta [rad/s]
+ * in  u[1]: input
+ *     [0] tau [N*m]
+ * in  p[4]: model parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * out qdd[1]: d2q/dt2
+ *     [0] qdd[0] [rad/s^2]
+ * 13 operations after common-subexpression elimination.
+ */
+void pendulum_forward_dynamics(const double *x, const double *u, const double *p, double *qdd);
+/* pendulum_forward_dynamics_points: pendulum_forward_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void pendulum_forward_dynamics_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *qdd);
+
+/* pendulum_mass_matrix: mass matrix M(q), eq. (5).
+ * in  q[1]: coordinates
+ *     [0] theta [rad]
+ * in  p[4]: model parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * out M[1]: M(q), symmetric positive definite
+ *     [0] M[0][0] [kg*m^2]
+ * 2 operations after common-subexpression elimination.
+ */
+void pendulum_mass_matrix(const double *q, const double *p, double *M);
+/* pendulum_mass_matrix_points: pendulum_mass_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void pendulum_mass_matrix_points(long points, const double *q, long q_stride, const double *p, long p_stride, double *M);
+
+/* pendulum_bias_forces: Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, eq. (5).
+ * in  x[2]: state [q, dq/dt]
+ *     [0] theta [rad]
+ *     [1] dtheta [rad/s]
+ * in  p[4]: model parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * out h[1]: h(q, qd)
+ *     [0] h[0] [N*m]
+ * 6 operations after common-subexpression elimination.
+ */
+void pendulum_bias_forces(const double *x, const double *p, double *h);
+/* pendulum_bias_forces_points: pendulum_bias_forces at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void pendulum_bias_forces_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *h);
+
 /* pendulum_energy: kinetic, potential and total energy, eq. (3)-(4).
  * in  x[2]: state [q, dq/dt]
  *     [0] theta [rad]
@@ -146,7 +198,7 @@ void pendulum_energy(const double *x, const double *p, double *energy);
 void pendulum_energy_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *energy);
 
 /* pendulum_equilibrium: the equilibrium x(k) of the family, eq. (8).
- * in  index[1]: equilibrium index k (an integer)
+ * in  index[1]: equilibrium index k of each coordinate (integers)
  *     [0] k [1]
  * out x[2]: equilibrium state
  *     [0] x[0] [rad]
@@ -189,7 +241,7 @@ void pendulum_trace_det_points(long points, const double *x, long x_stride, cons
  *     [1] eig[0][1] [1/s]
  *     [2] eig[1][0] [1/s]
  *     [3] eig[1][1] [1/s]
- * 25 operations after common-subexpression elimination.
+ * 37 operations after common-subexpression elimination.
  */
 void pendulum_jacobian_eigenvalues(const double *x, const double *p, double *eig);
 /* pendulum_jacobian_eigenvalues_points: pendulum_jacobian_eigenvalues at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -223,7 +275,7 @@ void pendulum_computed_torque_points(long points, const double *x, long x_stride
  *     [1] dtheta_d [rad/s]
  * in  a_ref[1]: reference acceleration
  *     [0] ddtheta_d [rad/s^2]
- * in  K[2]: feedback gains [K1, K2]
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * in  p[4]: model parameters
@@ -248,7 +300,7 @@ void pendulum_tracking_control_points(long points, const double *x, long x_strid
  *     [1] dtheta_d [rad/s]
  * in  a_ref[1]: reference acceleration
  *     [0] ddtheta_d [rad/s^2]
- * in  K[2]: feedback gains [K1, K2]
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * in  p_plant[4]: plant parameters
@@ -272,12 +324,45 @@ void pendulum_closed_loop(const double *x, const double *x_ref, const double *a_
 /* pendulum_closed_loop_points: pendulum_closed_loop at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_closed_loop_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *xdot, double *u);
 
-/* pendulum_lq_gains: LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R, eq. (16).
- * in  weights[3]: LQ weights [Q1, Q2, R] of eq. (15)
+/* pendulum_closed_loop_jacobian: Jacobian in x of the plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
+ * in  x[2]: state [q, dq/dt]
+ *     [0] theta [rad]
+ *     [1] dtheta [rad/s]
+ * in  x_ref[2]: reference state
+ *     [0] theta_d [rad]
+ *     [1] dtheta_d [rad/s]
+ * in  a_ref[1]: reference acceleration
+ *     [0] ddtheta_d [rad/s^2]
+ * in  K[2]: feedback gains [K1, K2] of each joint
+ *     [0] K1 [1/s^2]
+ *     [1] K2 [1/s]
+ * in  p_plant[4]: plant parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * in  p_ctrl[4]: controller's model parameters
+ *     [0] m_c [kg]
+ *     [1] L_c [m]
+ *     [2] g_c [m/s^2]
+ *     [3] b_c [N*m*s/rad]
+ * out A[2*2] row-major: d xdot / d x
+ *     [0] A[0][0] [1/s, 1/s^2]
+ *     [1] A[0][1] [1/s, 1/s^2]
+ *     [2] A[1][0] [1/s, 1/s^2]
+ *     [3] A[1][1] [1/s, 1/s^2]
+ * 23 operations after common-subexpression elimination.
+ */
+void pendulum_closed_loop_jacobian(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *A);
+/* pendulum_closed_loop_jacobian_points: pendulum_closed_loop_jacobian at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void pendulum_closed_loop_jacobian_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *A);
+
+/* pendulum_lq_gains: LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (16).
+ * in  weights[3]: LQ weights of eq. (15): Q1 of each joint, then Q2 of each joint, then R of each joint
  *     [0] Q1 [1]
  *     [1] Q2 [1]
  *     [2] R [1]
- * out K[2]: [K1, K2]
+ * out K[2]: [K1, K2] of each joint
  *     [0] K[0] [1/s^2]
  *     [1] K[1] [1/s]
  * 10 operations after common-subexpression elimination.
@@ -287,7 +372,7 @@ void pendulum_lq_gains(const double *weights, double *K);
 void pendulum_lq_gains_points(long points, const double *weights, long weights_stride, double *K);
 
 /* pendulum_error_matrix: closed-loop error dynamics matrix, eq. (18).
- * in  K[2]: feedback gains [K1, K2]
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * out A_e[2*2] row-major: d[e, de]/dt = A_e [e, de]
@@ -301,8 +386,8 @@ void pendulum_error_matrix(const double *K, double *A_e);
 /* pendulum_error_matrix_points: pendulum_error_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_error_matrix_points(long points, const double *K, long K_stride, double *A_e);
 
-/* pendulum_error_eigenvalues: closed-loop error eigenvalues, rows [re, im], eq. (19).
- * in  K[2]: feedback gains [K1, K2]
+/* pendulum_error_eigenvalues: closed-loop error eigenvalues, rows [re, im], two per joint, eq. (19).
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * out eig[2*2] row-major: eigenvalues
@@ -310,16 +395,16 @@ void pendulum_error_matrix_points(long points, const double *K, long K_stride, d
  *     [1] eig[0][1] [1/s]
  *     [2] eig[1][0] [1/s]
  *     [3] eig[1][1] [1/s]
- * 15 operations after common-subexpression elimination.
+ * 19 operations after common-subexpression elimination.
  */
 void pendulum_error_eigenvalues(const double *K, double *eig);
 /* pendulum_error_eigenvalues_points: pendulum_error_eigenvalues at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_error_eigenvalues_points(long points, const double *K, long K_stride, double *eig);
 
-/* pendulum_reference_sinusoid: sinusoidal reference and its exact derivatives, section IV.
+/* pendulum_reference_sinusoid: sinusoidal reference of each joint and its exact derivatives, section IV.
  * in  time[1]: time
  *     [0] t [s]
- * in  ref[4]: sinusoid: offset + amplitude cos(angular_frequency t + phase)
+ * in  ref[4]: sinusoid of each joint: offset + amplitude cos(angular_frequency t + phase)
  *     [0] amplitude [rad]
  *     [1] angular_frequency [rad/s]
  *     [2] phase [rad]
@@ -336,7 +421,7 @@ void pendulum_reference_sinusoid(const double *time, const double *ref, double *
 void pendulum_reference_sinusoid_points(long points, const double *time, long time_stride, const double *ref, long ref_stride, double *x_ref, double *a_ref);
 
 /* pendulum_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
- * in  K[2]: feedback gains [K1, K2]
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * in  p_plant[4]: plant parameters
@@ -397,7 +482,7 @@ void pendulum_closed_loop_prepared_points(long points, const double *x, long x_s
 void pendulum_closed_loop_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
 
 /* pendulum_tracking_control_prepare: the constants of tracking_control: the parts that depend on K, p only, eq. (12), (17).
- * in  K[2]: feedback gains [K1, K2]
+ * in  K[2]: feedback gains [K1, K2] of each joint
  *     [0] K1 [1/s^2]
  *     [1] K2 [1/s]
  * in  p[4]: model parameters
@@ -482,7 +567,7 @@ void pendulum_xdot_prepared_points(long points, const double *x, long x_stride, 
 void pendulum_xdot_prepared_lanes(int lanes, const double *x, const double *u, const double *consts, double *xdot);
 
 /* pendulum_reference_sinusoid_prepare: the constants of reference_sinusoid: the parts that depend on ref only, section IV.
- * in  ref[4]: sinusoid: offset + amplitude cos(angular_frequency t + phase)
+ * in  ref[4]: sinusoid of each joint: offset + amplitude cos(angular_frequency t + phase)
  *     [0] amplitude [rad]
  *     [1] angular_frequency [rad/s]
  *     [2] phase [rad]
@@ -501,7 +586,7 @@ enum { PENDULUM_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 6 };
 /* pendulum_reference_sinusoid_prepare_points: pendulum_reference_sinusoid_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_reference_sinusoid_prepare_points(long points, const double *ref, long ref_stride, double *consts);
 
-/* pendulum_reference_sinusoid_prepared: sinusoidal reference and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV.
+/* pendulum_reference_sinusoid_prepared: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV.
  * in  time[1]: time
  *     [0] t [s]
  * in  consts[6]: constants of reference_sinusoid from ref
