@@ -18,6 +18,7 @@ so that a compiler can evaluate several points per instruction.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from sympy import sstr
 
@@ -111,11 +112,30 @@ def emit_header(prefix: str, functions: list[Lowered], header: str, model_id: in
     return "\n".join(out) + "\n"
 
 
-def _body(lowered: Lowered, printer: CPrinter, index: Index, indent: str) -> list[str]:
+@dataclass(frozen=True)
+class _Printed:
+    """A lowered function with its expressions printed as C once, for all its variants."""
+
+    lowered: Lowered
+    temporaries: tuple[tuple[str, str], ...]  # name, C expression
+    results: tuple[tuple[str, int, str], ...]  # argument name, index, C expression
+
+
+def _print(lowered: Lowered, printer: CPrinter) -> _Printed:
+    return _Printed(
+        lowered,
+        tuple((str(sym), printer.doprint(expr)) for sym, expr in lowered.temporaries),
+        tuple((arg, i, printer.doprint(expr)) for arg, i, expr in lowered.results),
+    )
+
+
+def _body(printed: _Printed, index: Index, indent: str) -> list[str]:
     """Unpacking, temporaries and results."""
-    out = [f"{indent}const double {sym} = {arg}[{index(arg, i)}];" for sym, arg, i in lowered.unpacked]
-    out += [f"{indent}const double {sym} = {printer.doprint(expr)};" for sym, expr in lowered.temporaries]
-    out += [f"{indent}{arg}[{index(arg, i)}] = {printer.doprint(expr)};" for arg, i, expr in lowered.results]
+    out = [
+        f"{indent}const double {sym} = {arg}[{index(arg, i)}];" for sym, arg, i in printed.lowered.unpacked
+    ]
+    out += [f"{indent}const double {sym} = {text};" for sym, text in printed.temporaries]
+    out += [f"{indent}{arg}[{index(arg, i)}] = {text};" for arg, i, text in printed.results]
     return out
 
 
@@ -129,8 +149,9 @@ def _check_free(lowered: Lowered, names: set[str]) -> None:
         raise ValueError(f"{fn.name}: a symbol or argument is named {', '.join(map(repr, clash))}")
 
 
-def _loop(prefix: str, lowered: Lowered, printer: CPrinter, variant: str, index: Index) -> list[str]:
+def _loop(prefix: str, printed: _Printed, variant: str, index: Index) -> list[str]:
     """``<name>_<variant>``: the body in a loop over ``lanes`` or ``points``."""
+    lowered = printed.lowered
     count, counter, kind = (LANES, LANE, "int") if variant == "lanes" else (POINTS, POINT, "long")
     unused = list(lowered.unused_inputs)
     if variant == "points":
@@ -141,23 +162,23 @@ def _loop(prefix: str, lowered: Lowered, printer: CPrinter, variant: str, index:
     out += [f"    (void){name};" for name in unused]
     out.append(f"    {kind} {counter};")
     out.append(f"    for ({counter} = 0; {counter} < {count}; ++{counter}) {{")
-    out += _body(lowered, printer, index, "        ")
+    out += _body(printed, index, "        ")
     out += ["    }", "}", ""]
     return out
 
 
-def _lanes_definition(prefix: str, lowered: Lowered, printer: CPrinter) -> list[str]:
-    _check_free(lowered, {LANES, LANE})
+def _lanes_definition(prefix: str, printed: _Printed) -> list[str]:
+    _check_free(printed.lowered, {LANES, LANE})
 
     def index(arg: str, i: int) -> str:
         return LANE if i == 0 else f"{i}*{LANES} + {LANE}"
 
-    return _loop(prefix, lowered, printer, "lanes", index)
+    return _loop(prefix, printed, "lanes", index)
 
 
-def _points_definition(prefix: str, lowered: Lowered, printer: CPrinter) -> list[str]:
-    fn = lowered.function
-    _check_free(lowered, {POINTS, POINT} | {f"{a.name}{STRIDE}" for a in fn.inputs})
+def _points_definition(prefix: str, printed: _Printed) -> list[str]:
+    fn = printed.lowered.function
+    _check_free(printed.lowered, {POINTS, POINT} | {f"{a.name}{STRIDE}" for a in fn.inputs})
     # inputs step by their stride, outputs by their size
     step = {a.name: f"{a.name}{STRIDE}" for a in fn.inputs} | {a.name: str(a.size) for a in fn.outputs}
 
@@ -165,7 +186,7 @@ def _points_definition(prefix: str, lowered: Lowered, printer: CPrinter) -> list
         row = f"{POINT}*{step[arg]}"
         return f"{row} + {i}" if i else row
 
-    return _loop(prefix, lowered, printer, "points", index)
+    return _loop(prefix, printed, "points", index)
 
 
 def emit_source(prefix: str, functions: list[Lowered], header: str) -> str:
@@ -173,13 +194,14 @@ def emit_source(prefix: str, functions: list[Lowered], header: str) -> str:
     out = [f"/* {header} */", "#include <math.h>", "", '#include "model.h"', ""]
     for lowered in functions:
         fn = lowered.function
+        printed = _print(lowered, printer)
         out.append(f"/* {fn.equations}: {fn.summary} */")
         out.append(_prototype(prefix, lowered) + " {")
         out += [f"    (void){name};" for name in lowered.unused_inputs]
-        out += _body(lowered, printer, lambda arg, i: str(i), "    ")
+        out += _body(printed, lambda arg, i: str(i), "    ")
         out.append("}")
         out.append("")
-        out += _points_definition(prefix, lowered, printer)
+        out += _points_definition(prefix, printed)
         if fn.lanes:
-            out += _lanes_definition(prefix, lowered, printer)
+            out += _lanes_definition(prefix, printed)
     return "\n".join(out)
