@@ -35,8 +35,8 @@ def write_tree(files: dict[str, str], root: Path, models: list[str] | None = Non
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(text.encode("utf-8"))
     stale = sorted(_tracked_files(root, models) - {Path(name) for name in files})
-    for relative in stale:
-        (root / relative).unlink()
+    for gone in stale:
+        (root / gone).unlink()
     for folder in sorted((p for p in root.rglob("*") if p.is_dir()), reverse=True):
         if not any(folder.iterdir()):
             folder.rmdir()

@@ -5,7 +5,7 @@ TITLE = "Planar 2-link arm with viscous joint friction"
 C_PREFIX = "arm2"
 DOF = 2  # coordinates; the state is [q, dq/dt], 2 * DOF values
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 55724478
+MODEL_ID = 215079300
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (
@@ -38,7 +38,7 @@ SLOTS = {
 }
 
 # function name -> argument names and (rows, cols); matrices are row-major
-SIGNATURES = {
+SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "xdot": {
         "inputs": (("x", (4, 1)), ("u", (2, 1)), ("p", (7, 1)),),
         "outputs": (("xdot", (4, 1)),),

@@ -2,8 +2,12 @@
 #ifndef ARM3_MODEL_H
 #define ARM3_MODEL_H
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { ARM3_MODEL_ID = 108233095 };
+enum { ARM3_MODEL_ID = 78508377 };
 
 /* arm3_xdot: state derivative f(x) + g(x) u, eq. (6)-(7).
  * in  x[6]: state [q, dq/dt]
@@ -38,6 +42,8 @@ enum { ARM3_MODEL_ID = 108233095 };
  * 215 operations after common-subexpression elimination.
  */
 void arm3_xdot(const double *x, const double *u, const double *p, double *xdot);
+/* arm3_xdot_points: arm3_xdot at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_xdot_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *xdot);
 
 /* arm3_jacobian_x: Jacobian of f(x) + g(x) u in x, eq. (9).
  * in  x[6]: state [q, dq/dt]
@@ -102,6 +108,8 @@ void arm3_xdot(const double *x, const double *u, const double *p, double *xdot);
  * 618 operations after common-subexpression elimination.
  */
 void arm3_jacobian_x(const double *x, const double *u, const double *p, double *A);
+/* arm3_jacobian_x_points: arm3_jacobian_x at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_jacobian_x_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *A);
 
 /* arm3_jacobian_u: Jacobian of f(x) + g(x) u in u, eq. (7).
  * in  x[6]: state [q, dq/dt]
@@ -148,6 +156,8 @@ void arm3_jacobian_x(const double *x, const double *u, const double *p, double *
  * 106 operations after common-subexpression elimination.
  */
 void arm3_jacobian_u(const double *x, const double *u, const double *p, double *B);
+/* arm3_jacobian_u_points: arm3_jacobian_u at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_jacobian_u_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *B);
 
 /* arm3_inverse_dynamics: torque for a given acceleration, M qdd + C qd + G + F, eq. (5).
  * in  x[6]: state [q, dq/dt]
@@ -179,6 +189,8 @@ void arm3_jacobian_u(const double *x, const double *u, const double *p, double *
  * 161 operations after common-subexpression elimination.
  */
 void arm3_inverse_dynamics(const double *x, const double *qdd, const double *p, double *u);
+/* arm3_inverse_dynamics_points: arm3_inverse_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_inverse_dynamics_points(long points, const double *x, long x_stride, const double *qdd, long qdd_stride, const double *p, long p_stride, double *u);
 
 /* arm3_forward_dynamics: acceleration for a given torque: the solution of M qdd = B u - h, eq. (5).
  * in  x[6]: state [q, dq/dt]
@@ -210,6 +222,8 @@ void arm3_inverse_dynamics(const double *x, const double *qdd, const double *p, 
  * 215 operations after common-subexpression elimination.
  */
 void arm3_forward_dynamics(const double *x, const double *u, const double *p, double *qdd);
+/* arm3_forward_dynamics_points: arm3_forward_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_forward_dynamics_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *qdd);
 
 /* arm3_mass_matrix: mass matrix M(q), eq. (5).
  * in  q[3]: coordinates
@@ -240,6 +254,8 @@ void arm3_forward_dynamics(const double *x, const double *u, const double *p, do
  * 43 operations after common-subexpression elimination.
  */
 void arm3_mass_matrix(const double *q, const double *p, double *M);
+/* arm3_mass_matrix_points: arm3_mass_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_mass_matrix_points(long points, const double *q, long q_stride, const double *p, long p_stride, double *M);
 
 /* arm3_bias_forces: Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, eq. (5).
  * in  x[6]: state [q, dq/dt]
@@ -267,6 +283,8 @@ void arm3_mass_matrix(const double *q, const double *p, double *M);
  * 101 operations after common-subexpression elimination.
  */
 void arm3_bias_forces(const double *x, const double *p, double *h);
+/* arm3_bias_forces_points: arm3_bias_forces at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_bias_forces_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *h);
 
 /* arm3_energy: kinetic, potential and total energy, eq. (3)-(4).
  * in  x[6]: state [q, dq/dt]
@@ -294,6 +312,8 @@ void arm3_bias_forces(const double *x, const double *p, double *h);
  * 102 operations after common-subexpression elimination.
  */
 void arm3_energy(const double *x, const double *p, double *energy);
+/* arm3_energy_points: arm3_energy at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_energy_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *energy);
 
 /* arm3_equilibrium: the equilibrium x(k) of the family, eq. (8).
  * in  index[3]: equilibrium index k of each coordinate (integers)
@@ -310,6 +330,8 @@ void arm3_energy(const double *x, const double *p, double *energy);
  * 3 operations after common-subexpression elimination.
  */
 void arm3_equilibrium(const double *index, double *x);
+/* arm3_equilibrium_points: arm3_equilibrium at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_equilibrium_points(long points, const double *index, long index_stride, double *x);
 
 /* arm3_computed_torque: computed torque alpha(x) + beta(x) v, eq. (12).
  * in  x[6]: state [q, dq/dt]
@@ -341,6 +363,8 @@ void arm3_equilibrium(const double *index, double *x);
  * 161 operations after common-subexpression elimination.
  */
 void arm3_computed_torque(const double *x, const double *v_cmd, const double *p, double *u);
+/* arm3_computed_torque_points: arm3_computed_torque at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_computed_torque_points(long points, const double *x, long x_stride, const double *v_cmd, long v_cmd_stride, const double *p, long p_stride, double *u);
 
 /* arm3_tracking_control: LQ computed-torque tracking law, eq. (12), (17).
  * in  x[6]: state [q, dq/dt]
@@ -386,6 +410,8 @@ void arm3_computed_torque(const double *x, const double *v_cmd, const double *p,
  * 179 operations after common-subexpression elimination.
  */
 void arm3_tracking_control(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p, double *u);
+/* arm3_tracking_control_points: arm3_tracking_control at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_tracking_control_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p, long p_stride, double *u);
 
 /* arm3_closed_loop: plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
  * in  x[6]: state [q, dq/dt]
@@ -449,6 +475,8 @@ void arm3_tracking_control(const double *x, const double *x_ref, const double *a
  * 392 operations after common-subexpression elimination.
  */
 void arm3_closed_loop(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *xdot, double *u);
+/* arm3_closed_loop_points: arm3_closed_loop at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_closed_loop_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *xdot, double *u);
 
 /* arm3_closed_loop_jacobian: Jacobian in x of the plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
  * in  x[6]: state [q, dq/dt]
@@ -538,6 +566,8 @@ void arm3_closed_loop(const double *x, const double *x_ref, const double *a_ref,
  * 1278 operations after common-subexpression elimination.
  */
 void arm3_closed_loop_jacobian(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *A);
+/* arm3_closed_loop_jacobian_points: arm3_closed_loop_jacobian at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_closed_loop_jacobian_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *A);
 
 /* arm3_lq_gains: LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (16).
  * in  weights[9]: LQ weights of eq. (15): Q1 of each joint, then Q2 of each joint, then R of each joint
@@ -560,6 +590,8 @@ void arm3_closed_loop_jacobian(const double *x, const double *x_ref, const doubl
  * 30 operations after common-subexpression elimination.
  */
 void arm3_lq_gains(const double *weights, double *K);
+/* arm3_lq_gains_points: arm3_lq_gains at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_lq_gains_points(long points, const double *weights, long weights_stride, double *K);
 
 /* arm3_error_matrix: closed-loop error dynamics matrix, eq. (18).
  * in  K[6]: feedback gains [K1, K2] of each joint
@@ -609,6 +641,8 @@ void arm3_lq_gains(const double *weights, double *K);
  * 6 operations after common-subexpression elimination.
  */
 void arm3_error_matrix(const double *K, double *A_e);
+/* arm3_error_matrix_points: arm3_error_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_error_matrix_points(long points, const double *K, long K_stride, double *A_e);
 
 /* arm3_error_eigenvalues: closed-loop error eigenvalues, rows [re, im], two per joint, eq. (19).
  * in  K[6]: feedback gains [K1, K2] of each joint
@@ -634,6 +668,8 @@ void arm3_error_matrix(const double *K, double *A_e);
  * 57 operations after common-subexpression elimination.
  */
 void arm3_error_eigenvalues(const double *K, double *eig);
+/* arm3_error_eigenvalues_points: arm3_error_eigenvalues at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_error_eigenvalues_points(long points, const double *K, long K_stride, double *eig);
 
 /* arm3_reference_sinusoid: sinusoidal reference of each joint and its exact derivatives, section IV.
  * in  time[1]: time
@@ -665,6 +701,8 @@ void arm3_error_eigenvalues(const double *K, double *eig);
  * 36 operations after common-subexpression elimination.
  */
 void arm3_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref);
+/* arm3_reference_sinusoid_points: arm3_reference_sinusoid at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_reference_sinusoid_points(long points, const double *time, long time_stride, const double *ref, long ref_stride, double *x_ref, double *a_ref);
 
 /* arm3_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
  * in  K[6]: feedback gains [K1, K2] of each joint
@@ -780,6 +818,8 @@ void arm3_reference_sinusoid(const double *time, const double *ref, double *x_re
  */
 void arm3_closed_loop_prepare(const double *K, const double *p_plant, const double *p_ctrl, double *consts);
 enum { ARM3_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 79 };
+/* arm3_closed_loop_prepare_points: arm3_closed_loop_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_closed_loop_prepare_points(long points, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *consts);
 
 /* arm3_closed_loop_prepared: plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, eq. (6), (12), (17).
  * in  x[6]: state [q, dq/dt]
@@ -894,8 +934,10 @@ enum { ARM3_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 79 };
  * 357 operations after common-subexpression elimination.
  */
 void arm3_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
-/* arm3_closed_loop_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
-void arm3_closed_loop_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict xdot, double *restrict u);
+/* arm3_closed_loop_prepared_points: arm3_closed_loop_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_closed_loop_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *xdot, double *u);
+/* arm3_closed_loop_prepared_lanes: arm3_closed_loop_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+void arm3_closed_loop_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
 
 /* arm3_tracking_control_prepare: the constants of tracking_control: the parts that depend on K, p only, eq. (12), (17).
  * in  K[6]: feedback gains [K1, K2] of each joint
@@ -964,6 +1006,8 @@ void arm3_closed_loop_prepared_lanes(int lanes, const double *restrict x, const 
  */
 void arm3_tracking_control_prepare(const double *K, const double *p, double *consts);
 enum { ARM3_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 43 };
+/* arm3_tracking_control_prepare_points: arm3_tracking_control_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_tracking_control_prepare_points(long points, const double *K, long K_stride, const double *p, long p_stride, double *consts);
 
 /* arm3_tracking_control_prepared: LQ computed-torque tracking law, from the constants of tracking_control_prepare, eq. (12), (17).
  * in  x[6]: state [q, dq/dt]
@@ -1035,8 +1079,10 @@ enum { ARM3_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 43 };
  * 171 operations after common-subexpression elimination.
  */
 void arm3_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
-/* arm3_tracking_control_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
-void arm3_tracking_control_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict u);
+/* arm3_tracking_control_prepared_points: arm3_tracking_control_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_tracking_control_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *u);
+/* arm3_tracking_control_prepared_lanes: arm3_tracking_control_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+void arm3_tracking_control_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
 
 /* arm3_xdot_prepare: the constants of xdot: the parts that depend on p only, eq. (6)-(7).
  * in  p[10]: model parameters
@@ -1091,6 +1137,8 @@ void arm3_tracking_control_prepared_lanes(int lanes, const double *restrict x, c
  */
 void arm3_xdot_prepare(const double *p, double *consts);
 enum { ARM3_XDOT_PREPARE_CONSTS_SIZE = 36 };
+/* arm3_xdot_prepare_points: arm3_xdot_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_xdot_prepare_points(long points, const double *p, long p_stride, double *consts);
 
 /* arm3_xdot_prepared: state derivative f(x) + g(x) u, from the constants of xdot_prepare, eq. (6)-(7).
  * in  x[6]: state [q, dq/dt]
@@ -1151,8 +1199,10 @@ enum { ARM3_XDOT_PREPARE_CONSTS_SIZE = 36 };
  * 189 operations after common-subexpression elimination.
  */
 void arm3_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot);
-/* arm3_xdot_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
-void arm3_xdot_prepared_lanes(int lanes, const double *restrict x, const double *restrict u, const double *restrict consts, double *restrict xdot);
+/* arm3_xdot_prepared_points: arm3_xdot_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_xdot_prepared_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *consts, long consts_stride, double *xdot);
+/* arm3_xdot_prepared_lanes: arm3_xdot_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+void arm3_xdot_prepared_lanes(int lanes, const double *x, const double *u, const double *consts, double *xdot);
 
 /* arm3_reference_sinusoid_prepare: the constants of reference_sinusoid: the parts that depend on ref only, section IV.
  * in  ref[12]: sinusoid of each joint: offset + amplitude cos(angular_frequency t + phase)
@@ -1191,6 +1241,8 @@ void arm3_xdot_prepared_lanes(int lanes, const double *restrict x, const double 
  */
 void arm3_reference_sinusoid_prepare(const double *ref, double *consts);
 enum { ARM3_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 18 };
+/* arm3_reference_sinusoid_prepare_points: arm3_reference_sinusoid_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_reference_sinusoid_prepare_points(long points, const double *ref, long ref_stride, double *consts);
 
 /* arm3_reference_sinusoid_prepared: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV.
  * in  time[1]: time
@@ -1228,7 +1280,13 @@ enum { ARM3_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 18 };
  * 24 operations after common-subexpression elimination.
  */
 void arm3_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref);
-/* arm3_reference_sinusoid_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
-void arm3_reference_sinusoid_prepared_lanes(int lanes, const double *restrict time, const double *restrict consts, double *restrict x_ref, double *restrict a_ref);
+/* arm3_reference_sinusoid_prepared_points: arm3_reference_sinusoid_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_reference_sinusoid_prepared_points(long points, const double *time, long time_stride, const double *consts, long consts_stride, double *x_ref, double *a_ref);
+/* arm3_reference_sinusoid_prepared_lanes: arm3_reference_sinusoid_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+void arm3_reference_sinusoid_prepared_lanes(int lanes, const double *time, const double *consts, double *x_ref, double *a_ref);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* ARM3_MODEL_H */

@@ -5,7 +5,7 @@ TITLE = "Actuated pendulum with viscous friction"
 C_PREFIX = "pendulum"
 DOF = 1  # coordinates; the state is [q, dq/dt], 2 * DOF values
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 248376576
+MODEL_ID = 85575086
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (
@@ -35,7 +35,7 @@ SLOTS = {
 }
 
 # function name -> argument names and (rows, cols); matrices are row-major
-SIGNATURES = {
+SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "xdot": {
         "inputs": (("x", (2, 1)), ("u", (1, 1)), ("p", (4, 1)),),
         "outputs": (("xdot", (2, 1)),),
