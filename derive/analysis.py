@@ -64,10 +64,11 @@ def _affine_family(solutions: sp.Set, index: sp.Symbol) -> sp.Expr:
 
 
 def equilibria(dyn: Dynamics, index: sp.Symbol) -> EquilibriumFamily:
-    """Solve f(x) = 0 with u = 0 over the reals (eq. (8)); one coordinate for now."""
+    """Solve f(x) = 0 with u = 0 over the reals (eq. (8)) for one coordinate, from the closed-form
+    f (several coordinates: :func:`lattice_equilibria`)."""
     model = dyn.model
-    if len(model.coordinates) != 1:
-        raise DerivationError("eq. (8): the equilibrium solver handles one coordinate so far")
+    if dyn.drift is None:
+        raise DerivationError("eq. (8): solveset needs the closed-form f of one coordinate")
     q, qd = model.q[0], model.qd[0]
     rest = dyn.drift.subs(qd, 0)
     if rest[0] != 0:
@@ -78,6 +79,8 @@ def equilibria(dyn: Dynamics, index: sp.Symbol) -> EquilibriumFamily:
 
 def linearise(dyn: Dynamics, family: EquilibriumFamily) -> Linearisation:
     """The Jacobian of f (eq. (9)), at the equilibria (eq. (10)), with T, D and eq. (11)."""
+    if dyn.drift is None:
+        raise DerivationError("eq. (9): the closed-form Jacobian needs the closed-form f of one coordinate")
     jacobian = sp.simplify(dyn.drift.jacobian(dyn.state))
     at_equilibrium = sp.simplify(jacobian.subs(dict(zip(dyn.state, family.state))))
     trace, determinant = sp.simplify(jacobian.trace()), sp.simplify(jacobian.det())

@@ -87,7 +87,8 @@ def derive_all(model: LagrangianModel) -> Derivation:
     dyn = euler_lagrange(model)
     n = dyn.dof
 
-    linear, configurations = None, ()
+    linear: analysis.Linearisation | None = None
+    configurations: tuple[analysis.Configuration, ...] = ()
     if dyn.drift is not None:
         family = analysis.equilibria(dyn, sp.Symbol("k", integer=True))
         if not _is_zero(dyn.drift.subs(dict(zip(dyn.state, family.state)))):
