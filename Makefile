@@ -5,7 +5,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 DEPS_STAMP := $(VENV)/.deps-stamp
 INSTALL_STAMP := $(VENV)/.install-stamp
-NATIVE_SOURCES := generated/pendulum/model.c generated/pendulum/model.h \
+NATIVE_SOURCES := $(wildcard generated/*/model.c generated/*/model.h) \
 	pendulum/_csrc/simulate.c pendulum/_csrc/simulate.h pendulum/_csrc/vector_math.h \
 	pendulum/_build_native.py setup.py pyproject.toml
 

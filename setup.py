@@ -9,22 +9,31 @@ from pathlib import Path
 from setuptools import setup
 from setuptools.command.build_py import build_py
 
-GENERATED = Path(__file__).resolve().parent / "generated" / "pendulum"
+GENERATED = Path(__file__).resolve().parent / "generated"
 GENERATED_MODULES = ("metadata.py", "casadi_model.py")
 
 
 class BuildPyWithGenerated(build_py):
-    """Ship generated/pendulum/*.py as pendulum._generated, without a second copy in the tree."""
+    """Ship generated/pendulum/*.py as pendulum._generated and every model's as
+    pendulum._generated.<model>, without a second copy in the tree."""
 
     def run(self) -> None:
         super().run()
         target = Path(self.build_lib) / "pendulum" / "_generated"
         target.mkdir(parents=True, exist_ok=True)
         for name in GENERATED_MODULES:
-            shutil.copy2(GENERATED / name, target / name)
+            shutil.copy2(GENERATED / "pendulum" / name, target / name)
+        for folder in sorted(p for p in GENERATED.iterdir() if (p / "metadata.py").is_file()):
+            (target / folder.name).mkdir(exist_ok=True)
+            for name in GENERATED_MODULES:
+                shutil.copy2(folder / name, target / folder.name / name)
 
 
 setup(
-    cffi_modules=["pendulum/_build_native.py:ffibuilder"],
+    cffi_modules=[
+        "pendulum/_build_native.py:ffibuilder",
+        "pendulum/_build_native.py:arm2_ffibuilder",
+        "pendulum/_build_native.py:arm3_ffibuilder",
+    ],
     cmdclass={"build_py": BuildPyWithGenerated},
 )

@@ -16,6 +16,7 @@ from pendulum.analysis import (
 )
 from pendulum.batch import BatchResult, simulate_batch
 from pendulum.control import Controller, lq_gains
+from pendulum.mechanism import Mechanism, RestConfiguration, mechanism, mechanisms
 from pendulum.model import Model, model
 from pendulum.params import PendulumParams
 from pendulum.reference import PAPER_REFERENCE, CallableReference, SampledReference, Sinusoid
@@ -27,9 +28,11 @@ __all__ = [
     "CallableReference",
     "Controller",
     "Equilibrium",
+    "Mechanism",
     "Model",
     "PendulumParams",
     "PhasePortrait",
+    "RestConfiguration",
     "SampledReference",
     "SimulationDiverged",
     "SimulationResult",
@@ -40,6 +43,8 @@ __all__ = [
     "eigenvalues_text",
     "equilibria",
     "lq_gains",
+    "mechanism",
+    "mechanisms",
     "model",
     "phase_portrait",
     "simulate",

@@ -113,5 +113,25 @@ ffibuilder.set_source(
     libraries=["mvec", "m"] if VECTOR_MATH else ["m"],
 )
 
+
+def model_builder(model: str) -> FFI:
+    """The generated functions of another model (``generated/<model>``), without the driver: the
+    point API of ``pendulum.mechanism(model)``."""
+    folder = ROOT / "generated" / model
+    builder = FFI()
+    builder.cdef(_declarations(folder / "model.h"))
+    builder.set_source(
+        f"pendulum._native_{model}",
+        '#include "model.c"\n',
+        include_dirs=[str(folder)],
+        extra_compile_args=BASE_FLAGS,
+        libraries=["m"],
+    )
+    return builder
+
+
+arm2_ffibuilder = model_builder("arm2")
+arm3_ffibuilder = model_builder("arm3")
+
 if __name__ == "__main__":
     ffibuilder.compile(verbose=True)

@@ -8,15 +8,18 @@ sizes the work before anything is allocated.
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass
 from functools import cache
+from types import ModuleType
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from pendulum._generated.metadata import C_PREFIX, MODEL_ID, SIGNATURES
+#: The model the paper's API (``pendulum.model``) evaluates; ``pendulum.mechanism`` takes any.
+PAPER_MODEL = "pendulum"
 
 Array = NDArray[np.float64]
 BACKENDS = ("c", "casadi")
@@ -38,12 +41,19 @@ class FunctionInfo:
 
 
 @cache
-def function_info(function: str) -> FunctionInfo:
-    if function not in SIGNATURES:
+def metadata(model: str = PAPER_MODEL) -> ModuleType:
+    """The generated metadata of ``model``."""
+    return importlib.import_module(f"pendulum._generated.{model}.metadata")
+
+
+@cache
+def function_info(function: str, model: str = PAPER_MODEL) -> FunctionInfo:
+    signatures = metadata(model).SIGNATURES
+    if function not in signatures:
         raise ValueError(
-            f"function must be one of the generated functions {sorted(SIGNATURES)}, got {function!r}"
+            f"function must be one of the generated functions {sorted(signatures)}, got {function!r}"
         )
-    sig = SIGNATURES[function]
+    sig = signatures[function]
     return FunctionInfo(
         name=function,
         input_names=tuple(name for name, _ in sig["inputs"]),
@@ -67,6 +77,7 @@ class Plan:
 
 class Backend(Protocol):
     name: str
+    model: str
 
     def call(self, plan: Plan, inputs: list[Array]) -> list[Array]:
         """Evaluate ``plan.function`` at ``plan.count`` >= 1 points.
@@ -83,14 +94,16 @@ class CBackend:
 
     name = "c"
 
-    def __init__(self) -> None:
-        self._ffi, self._lib = native()
+    def __init__(self, model: str = PAPER_MODEL) -> None:
+        self.model = model
+        self._ffi, self._lib = native(model)
+        self._prefix = metadata(model).C_PREFIX
         self._entries: dict[str, Any] = {}
 
     def _entry(self, function: str) -> Any:
         entry = self._entries.get(function)
         if entry is None:
-            entry = self._entries[function] = getattr(self._lib, f"{C_PREFIX}_{function}_points")
+            entry = self._entries[function] = getattr(self._lib, f"{self._prefix}_{function}_points")
         return entry
 
     def call(self, plan: Plan, inputs: list[Array]) -> list[Array]:
@@ -110,10 +123,9 @@ class CasadiBackend:
 
     name = "casadi"
 
-    def __init__(self) -> None:
-        from pendulum._generated.casadi_model import FUNCTIONS
-
-        self._functions = FUNCTIONS
+    def __init__(self, model: str = PAPER_MODEL) -> None:
+        self.model = model
+        self._functions = importlib.import_module(f"pendulum._generated.{model}.casadi_model").FUNCTIONS
         self._maps: dict[tuple[str, int], Any] = {}
 
     def _mapped(self, function: str, count: int) -> Any:
@@ -140,15 +152,19 @@ class CasadiBackend:
 
 
 @cache
-def native() -> tuple[Any, Any]:
-    """The compiled extension's (ffi, lib), checked to come from the same derive as the metadata."""
-    from pendulum._native import ffi, lib
-
-    compiled = getattr(lib, f"{C_PREFIX.upper()}_MODEL_ID")
-    if compiled != MODEL_ID:
+def native(model: str = PAPER_MODEL) -> tuple[Any, Any]:
+    """The compiled extension's (ffi, lib) of ``model`` (the paper's pendulum's carries the RK4
+    driver too), checked to come from the same derive as the metadata."""
+    module = importlib.import_module(
+        "pendulum._native" if model == PAPER_MODEL else f"pendulum._native_{model}"
+    )
+    ffi, lib = module.ffi, module.lib
+    meta = metadata(model)
+    compiled = getattr(lib, f"{meta.C_PREFIX.upper()}_MODEL_ID")
+    if compiled != meta.MODEL_ID:
         raise ImportError(
             f"the compiled extension (model {compiled}) is older or newer than generated/ (model "
-            f"{MODEL_ID}): rebuild it with `make` in the checkout, or `pip install .`"
+            f"{meta.MODEL_ID}): rebuild it with `make` in the checkout, or `pip install .`"
         )
     return ffi, lib
 
@@ -160,14 +176,14 @@ def check_backend(name: object) -> str:
     return name
 
 
-def get_backend(name: object) -> Backend:
-    """The backend called ``name``: "c" or "casadi"."""
-    return _backend(check_backend(name))
+def get_backend(name: object, model: str = PAPER_MODEL) -> Backend:
+    """The backend called ``name`` ("c" or "casadi") of ``model``."""
+    return _backend(check_backend(name), model)
 
 
 @cache
-def _backend(name: str) -> Backend:
-    return CBackend() if name == "c" else CasadiBackend()
+def _backend(name: str, model: str) -> Backend:
+    return CBackend(model) if name == "c" else CasadiBackend(model)
 
 
 def _shown(shape: tuple[int, ...], size: int) -> str:
@@ -232,7 +248,7 @@ def plan(info: FunctionInfo, names: tuple[str, ...], arrays: list[Array]) -> Pla
 
 # Plans by function and argument shapes: repeated calls with the same shapes (single points in a
 # loop, batches of one size) skip the checks that only depend on shapes.
-_plans: dict[tuple[str, tuple[tuple[int, ...], ...]], Plan] = {}
+_plans: dict[tuple[str, str, tuple[tuple[int, ...], ...]], Plan] = {}
 _MAX_PLANS = 1024
 
 
@@ -246,10 +262,10 @@ def evaluate(
     sized before anything is allocated: more than ``MAX_EVALUATE_BYTES`` is a ValueError.
     """
     arrays = [np.asarray(value, dtype=np.float64) for value in inputs]
-    key = (function, tuple(a.shape for a in arrays))
+    key = (backend.model, function, tuple(a.shape for a in arrays))
     work = _plans.get(key)
     if work is None:
-        info = function_info(function)
+        info = function_info(function, backend.model)
         names = names or info.input_names
         if len(arrays) != len(info.input_sizes):
             raise ValueError(

@@ -142,7 +142,7 @@ def test_a_stale_extension_is_refused(monkeypatch):
     """Metadata from one derive and C compiled from another must not be mixed."""
     from pendulum import backends
 
-    monkeypatch.setattr(backends, "MODEL_ID", -1)
+    monkeypatch.setattr(backends.metadata("pendulum"), "MODEL_ID", -1)
     backends.native.cache_clear()
     try:
         with pytest.raises(ImportError, match="rebuild it with `make`"):

@@ -1,0 +1,221 @@
+"""Every derived mechanism through one API: names, sizes and rules come from its generated metadata.
+
+``mechanisms()`` lists the models ``make derive`` generated (the paper's pendulum and the planar
+arms); ``mechanism(name)`` evaluates their generated functions on either backend, vectorised over
+leading dimensions like :class:`pendulum.Model`. Nothing here knows a model by name.
+"""
+
+from __future__ import annotations
+
+import importlib
+import itertools
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cache
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pendulum import _generated
+from pendulum._checks import check_rule, finite_array
+from pendulum.backends import BACKENDS, evaluate, get_backend
+
+Array = NDArray[np.float64]
+ParamsMapping = Mapping[str, ArrayLike] | None
+
+
+def mechanisms() -> list[str]:
+    """The names of the generated models, e.g. ``['arm2', 'arm3', 'pendulum']``."""
+    return sorted(_generated.models())
+
+
+@cache
+def _metadata(name: str) -> ModuleType:
+    return importlib.import_module(f"pendulum._generated.{name}.metadata")
+
+
+@dataclass(frozen=True)
+class RestConfiguration:
+    """An equilibrium with every coordinate at 0 or pi (qd = 0, u = 0), linearised there."""
+
+    q: tuple[float, ...]
+    eigenvalues: tuple[complex, ...]
+    unstable_directions: int
+    kind: str  # "stable", "unstable (k unstable directions)" or "marginal"
+
+
+def stability_class(eigenvalues: NDArray[np.complex128], rtol: float = 1e-12) -> tuple[str, int]:
+    """('stable' | 'unstable (k unstable directions)' | 'marginal', k) from a linearisation's eigenvalues."""
+    scale = max(float(np.max(np.abs(eigenvalues), initial=0.0)), 1e-300)
+    unstable = int(np.sum(eigenvalues.real > rtol * scale))
+    if unstable:
+        return f"unstable ({unstable} unstable direction{'s' if unstable > 1 else ''})", unstable
+    marginal = bool(np.any(np.abs(eigenvalues.real) <= rtol * scale))
+    return ("marginal" if marginal else "stable"), 0
+
+
+class Mechanism:
+    """The generated functions of one model on the "c" (default) or "casadi" backend."""
+
+    def __init__(self, name: str, backend: str = "c") -> None:
+        if not isinstance(name, str) or name not in _generated.models():
+            raise ValueError(f"mechanism must be one of {mechanisms()}, got {name!r}")
+        if not isinstance(backend, str) or backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+        meta = _metadata(name)
+        self.name: str = name
+        self.title: str = meta.TITLE
+        self.dof: int = meta.DOF
+        self.parameter_names: tuple[str, ...] = tuple(row[0] for row in meta.PARAMETERS)
+        self.units: dict[str, str] = {row[0]: row[1] for row in meta.PARAMETERS}
+        self.defaults: dict[str, float] = {row[0]: row[2] for row in meta.PARAMETERS}
+        self._rules: dict[str, str] = {row[0]: row[3] for row in meta.PARAMETERS}
+        self.state_names: tuple[str, ...] = meta.SLOTS["x"]
+        self.input_names: tuple[str, ...] = meta.SLOTS["u"]
+        self._backend = get_backend(backend, name)
+
+    def __repr__(self) -> str:
+        return f"Mechanism({self.name!r}, backend={self._backend.name!r})"
+
+    # ------------------------------------------------------------------ inputs
+
+    def params(self, params: ParamsMapping = None, name: str = "params") -> Array:
+        """The parameter vector (..., P) from a mapping of names to values (or rows of values);
+        missing names take the defaults. Each is checked against its rule (> 0 or >= 0)."""
+        if params is None:
+            return np.array([self.defaults[p] for p in self.parameter_names])
+        if not isinstance(params, Mapping):
+            raise ValueError(
+                f"{name} must be a mapping of parameter names {list(self.parameter_names)} to values"
+            )
+        unknown = sorted(set(params) - set(self.parameter_names))
+        if unknown:
+            raise ValueError(
+                f"{name}: {self.name} has no parameters {unknown}; it has {list(self.parameter_names)}"
+            )
+        columns = [
+            finite_array(f"{name}: {p}", params.get(p, self.defaults[p])) for p in self.parameter_names
+        ]
+        for p, column in zip(self.parameter_names, columns):
+            check_rule(f"{name}: {p}", column, self._rules[p])
+        try:
+            shape = np.broadcast_shapes(*(c.shape for c in columns))
+        except ValueError:
+            shapes = {p: c.shape for p, c in zip(self.parameter_names, columns)}
+            raise ValueError(f"{name}: the parameter values do not broadcast together: {shapes}") from None
+        return np.stack([np.broadcast_to(c, shape) for c in columns], axis=-1)
+
+    def _coordinates(self, name: str, value: ArrayLike) -> Array:
+        return finite_array(name, value, self.dof)
+
+    def _state(self, q: ArrayLike, qd: ArrayLike) -> Array:
+        q_, qd_ = self._coordinates("q", q), self._coordinates("qd", qd)
+        try:
+            shape = np.broadcast_shapes(q_.shape[:-1], qd_.shape[:-1])
+        except ValueError:
+            raise ValueError(f"q {q_.shape} and qd {qd_.shape} do not broadcast together") from None
+        return np.concatenate(
+            [np.broadcast_to(q_, (*shape, self.dof)), np.broadcast_to(qd_, (*shape, self.dof))], axis=-1
+        )
+
+    def _eval(self, function: str, *inputs: Any) -> list[Array]:
+        outputs = evaluate(self._backend, function, *inputs)
+        if not all(np.all(np.isfinite(out)) for out in outputs):
+            raise ValueError(f"{function}: the result is not finite for these inputs (overflow)")
+        return outputs
+
+    # ------------------------------------------------------------------ dynamics (eq. (5))
+
+    def forward_dynamics(
+        self, q: ArrayLike, qd: ArrayLike, tau: ArrayLike, params: ParamsMapping = None
+    ) -> Array:
+        """qdd solving M(q) qdd = tau - h(q, qd) [rad/s^2], (..., n)."""
+        return self._eval(
+            "forward_dynamics", self._state(q, qd), self._coordinates("tau", tau), self.params(params)
+        )[0]
+
+    def inverse_dynamics(
+        self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, params: ParamsMapping = None
+    ) -> Array:
+        """tau = M(q) qdd + h(q, qd) [N m], (..., n)."""
+        return self._eval(
+            "inverse_dynamics", self._state(q, qd), self._coordinates("qdd", qdd), self.params(params)
+        )[0]
+
+    def mass_matrix(self, q: ArrayLike, params: ParamsMapping = None) -> Array:
+        """M(q) [kg m^2], (..., n, n), symmetric positive definite."""
+        M = self._eval("mass_matrix", self._coordinates("q", q), self.params(params))[0]
+        return (
+            M.reshape(*M.shape[:-2], self.dof, self.dof) if self.dof > 1 else M.reshape(*M.shape[:-1], 1, 1)
+        )
+
+    def energy(self, q: ArrayLike, qd: ArrayLike, params: ParamsMapping = None) -> Array:
+        """[kinetic, potential, total] [J], (..., 3); the potential is 0 hanging straight down."""
+        return self._eval("energy", self._state(q, qd), self.params(params))[0]
+
+    # ------------------------------------------------------------------ analysis (eq. (8)-(11))
+
+    def equilibria(self, params: ParamsMapping = None) -> list[RestConfiguration]:
+        """The 2^n rest configurations q in {0, pi}^n (eq. (8)), each linearised (eq. (10)) with the
+        eigenvalues of the generated Jacobian and the number of unstable directions."""
+        p = self.params(params)
+        if p.ndim != 1:
+            raise ValueError("equilibria takes one parameter set (a mapping of scalars)")
+        rows = []
+        for index in itertools.product((0, 1), repeat=self.dof):
+            x = self._eval("equilibrium", np.array(index, dtype=np.float64))[0]
+            A = self._eval("jacobian_x", x, np.zeros(self.dof), p)[0].reshape(2 * self.dof, 2 * self.dof)
+            eigenvalues = np.linalg.eigvals(A).astype(np.complex128)
+            order = np.lexsort((-eigenvalues.imag, -eigenvalues.real))
+            kind, unstable = stability_class(eigenvalues)
+            rows.append(
+                RestConfiguration(
+                    tuple(float(v) for v in x[: self.dof]),
+                    tuple(complex(e) for e in eigenvalues[order]),
+                    unstable,
+                    kind,
+                )
+            )
+        return rows
+
+    # ------------------------------------------------------------------ control (eq. (16), (19))
+
+    def lq_gains(self, Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike) -> Array:
+        """Per-joint LQ gains [[K1_i, K2_i]] (eq. (16)) for Q = diag(Q1_i, Q2_i), R = diag(R_i),
+        each a length-n sequence (a scalar is used for every joint).
+
+        Only diagonal weights: with them the n double integrators of eq. (13) decouple and each
+        joint has the closed form of eq. (16). A weight matrix is refused, since off-diagonal
+        terms couple the joints and leave no closed form (use scipy.linalg.solve_continuous_are).
+        """
+        columns = []
+        for name, value, rule in (("Q1", Q1, "positive"), ("Q2", Q2, "nonnegative"), ("R", R, "positive")):
+            array = finite_array(name, value)
+            if array.ndim == 2:
+                raise ValueError(
+                    f"{name} must be the n = {self.dof} diagonal weights, not a matrix: off-diagonal weights "
+                    "couple the joints and eq. (16) has no closed form for them"
+                )
+            if array.ndim > 1 or array.size not in (1, self.dof):
+                raise ValueError(
+                    f"{name} must be a scalar or {self.dof} per-joint weights, got shape {array.shape}"
+                )
+            check_rule(name, array, rule)
+            columns.append(np.broadcast_to(array, (self.dof,)))
+        K = self._eval("lq_gains", np.concatenate(columns))[0]
+        return K.reshape(self.dof, 2)
+
+    def error_eigenvalues(self, K: ArrayLike) -> NDArray[np.complex128]:
+        """The closed-loop error eigenvalues of each joint (eq. (19)), (n, 2)."""
+        gains = finite_array("K", K)
+        if gains.shape != (self.dof, 2) or not np.all(gains > 0):
+            raise ValueError(f"K must be {self.dof} rows [K1_i, K2_i], all > 0, got shape {gains.shape}")
+        parts = self._eval("error_eigenvalues", gains.ravel())[0].reshape(self.dof, 2, 2)
+        return parts[..., 0] + 1j * parts[..., 1]
+
+
+def mechanism(name: str, backend: str = "c") -> Mechanism:
+    """The generated model ``name`` (see :func:`mechanisms`) on ``backend`` ("c" or "casadi")."""
+    return Mechanism(name, backend)
