@@ -287,18 +287,23 @@ class StepCheck:
     row: int
     dt_max: float
     eigenvalue: complex
-    where: str
+    where: str  # where the linearisation is taken
+    held: bool  # sampled-data control: RK4 integrates the open-loop plant
 
-    def message(self, dt: float, system: str) -> str:
+    def message(self, dt: float) -> str:
+        system = "open-loop plant" if self.held else "closed loop"
+        label = system + (" (the torque held between samples)" if self.held else "")
         lam = self.eigenvalue
-        text = f"{lam.real:.5g}" if lam.imag == 0 else f"{lam.real:.5g}{lam.imag:+.5g}i"
+        # a double root comes out of eigvals split by rounding (-100 +- 1e-6i): shown as real
+        real = abs(lam.imag) <= 1e-6 * abs(lam)
+        text = f"{lam.real:.5g}" if real else f"{lam.real:.5g}{lam.imag:+.5g}i"
         which = f" (trajectory {self.row})" if len(self.unstable) > 1 else ""
         if lam.real > 0:
-            problem = f"too large for RK4 on the {system}{which}"
-            where = f"{self.where}; a growing mode: the {system.split(' (')[0]} itself is unstable there"
+            problem = f"too large for RK4 on the {label}{which}"
+            where = f"{self.where}; a growing mode: the {system} itself is unstable there"
             rule = f"|dt lambda| <= {RK4_GROWTH_LIMIT:g} to follow its growth"
         else:
-            problem = f"outside RK4's stability region for the {system}{which}"
+            problem = f"outside RK4's stability region for the {label}{which}"
             where, rule = self.where, f"{RK4_STABLE_FRACTION:.0%} of RK4's stability limit along lambda"
         return (
             f"dt = {dt:g} s is {problem}: its eigenvalue {text} ({where}) needs dt <= "
@@ -330,7 +335,7 @@ def _one_row_limit(
     return float(limit[0]), complex(lam[0]), int(place[0])
 
 
-def check_steps(grid: TimeGrid, K: Array, p_plant: Array, p_ctrl: Array) -> tuple[StepCheck, str]:
+def check_steps(grid: TimeGrid, K: Array, p_plant: Array, p_ctrl: Array) -> StepCheck:
     """dt against RK4's stability region for the system RK4 integrates, row by row.
 
     Continuous control: the closed loop of the plant and controller models run, linearised at
@@ -338,12 +343,11 @@ def check_steps(grid: TimeGrid, K: Array, p_plant: Array, p_ctrl: Array) -> tupl
     so the open-loop plant at both equilibria (theta = 0 and pi).
     """
     continuous = grid.hold_steps == 0
-    system = "closed loop" if continuous else "open-loop plant (the torque held between samples)"
     places = ("linearised at rest",) if continuous else ("at theta = 0", "at theta = pi")
     rows = max(len(K), len(p_plant), len(p_ctrl)) if continuous else len(p_plant)
     if rows == 1:
         limit, eigenvalue, at = _one_row_limit(continuous, *(tuple(a[0]) for a in (K, p_plant, p_ctrl)))
-        return StepCheck(np.array([grid.dt > limit]), 0, limit, eigenvalue, places[at]), system
+        return StepCheck(np.array([grid.dt > limit]), 0, limit, eigenvalue, places[at], not continuous)
     unstable = np.empty(rows, dtype=bool)
     best = (math.inf, 0, 0j, places[0])
     for start in range(0, rows, CHECK_ROWS):
@@ -355,7 +359,7 @@ def check_steps(grid: TimeGrid, K: Array, p_plant: Array, p_ctrl: Array) -> tupl
         i = int(smallest.argmin())
         if smallest[i] < best[0]:
             best = (float(smallest[i]), start + i, complex(lam[i]), places[place[i]])
-    return StepCheck(unstable, best[1], best[0], best[2], best[3]), system
+    return StepCheck(unstable, best[1], best[0], best[2], best[3], not continuous)
 
 
 # ----------------------------------------------------------------------------- running
@@ -393,9 +397,9 @@ def execute(
     if (spec.sinusoids is None) == (spec.reference is None):
         raise ValueError("give exactly one of a sinusoid reference or a tabulated reference")
     check_size(spec.count, grid, tabulated=spec.reference is not None)
-    steps, system = check_steps(grid, spec.K, spec.p_plant, spec.p_ctrl)
+    steps = check_steps(grid, spec.K, spec.p_plant, spec.p_ctrl)
     if steps.unstable.all():
-        raise ValueError(steps.message(grid.dt, system))
+        raise ValueError(steps.message(grid.dt))
     table = None if spec.reference is None else half_step_table(spec.reference, grid.dt, grid.n_steps)
     samples = grid.samples
     records = np.full((spec.count, samples, len(RECORD_COLUMNS)), np.nan) if samples else None

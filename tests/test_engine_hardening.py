@@ -337,6 +337,23 @@ def test_a_batch_flags_the_trajectories_whose_step_is_unstable():
     assert np.array_equal(batch.trajectories[0][:, 0], single.theta)
 
 
+def test_step_checks_of_many_rows_are_done_in_pieces_and_name_the_trajectory():
+    """More distinct rows than one evaluation takes (CHECK_ROWS): each keeps its own verdict."""
+    n = _engine.CHECK_ROWS + 3000
+    K = np.tile(K_SET1, (n, 1))
+    stiff = [5, _engine.CHECK_ROWS + 2000]  # one in each piece
+    K[stiff] = [1e4, 200.0]  # double eigenvalue -100: dt <= 0.0251
+    batch = pendulum.simulate_batch(K=K, t_final=0.06, dt=0.03)
+    assert np.flatnonzero(batch.unstable_step).tolist() == stiff
+    assert np.flatnonzero(batch.diverged).tolist() == stiff
+    K[:] = [1e4, 200.0]
+    K[_engine.CHECK_ROWS + 7] = [4e4, 400.0]  # eigenvalue -200: the smallest limit, 0.0125 s
+    with pytest.raises(
+        ValueError, match=rf"closed loop \(trajectory {_engine.CHECK_ROWS + 7}\): its eigenvalue -200"
+    ):
+        pendulum.simulate_batch(K=K, t_final=0.06, dt=0.03)
+
+
 def test_a_non_finite_metric_is_divergence():
     """Defect 6: with the bound at 1e300, x0 = 1e200 kept the state in bounds while e^2 overflowed:
     rms_error = inf, not flagged."""
