@@ -104,7 +104,7 @@ def test_ctrl_c_twice_stops_the_run_promptly_and_cleanly(mode, tmp_path):
 
     The only timing in the suite, and a functional bound: the run stops within the 0.3 s between
     the two signals ("interrupted" before "second"), and the process exits well under 2 s after
-    the first (measured 0.35 s: 0.3 s of it is the wait for the second signal)."""
+    the first (measured 0.5 s: 0.3 s of it is the wait for the second signal)."""
     result, elapsed = _interrupt(mode, tmp_path)
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == ["running", "interrupted", "second", "done"]
@@ -114,15 +114,16 @@ def test_ctrl_c_twice_stops_the_run_promptly_and_cleanly(mode, tmp_path):
 
 def test_progress_is_reported_from_the_calling_thread_and_ends_at_the_total():
     """The progress contract: progress(done, total) in trajectory-steps, from the calling thread,
-    never decreasing, the last call done == total."""
+    never decreasing, the last call done == total. The batch (three threads, ~0.6 s) is long enough
+    to run in worker threads; the simulate() is short enough to run in the calling thread."""
     calls: list[tuple[int, int, bool]] = []
 
     def progress(done: int, total: int) -> None:
         calls.append((done, total, threading.current_thread() is threading.main_thread()))
 
-    batch = pendulum.simulate_batch(K=K_SET1, n=10, t_final=1.0, threads=3, progress=progress)
+    batch = pendulum.simulate_batch(K=K_SET1, n=10, t_final=1000.0, threads=3, progress=progress)
     assert not batch.diverged.any()
-    assert calls[-1] == (10 * 1000, 10 * 1000, True)
+    assert calls[-1] == (10 * 1_000_000, 10 * 1_000_000, True)
     assert all(isinstance(d, int) and isinstance(t, int) and main for d, t, main in calls)
     assert [d for d, _, _ in calls] == sorted(d for d, _, _ in calls)
     single: list[tuple[int, int]] = []
@@ -206,17 +207,17 @@ def test_a_sampled_reference_table_is_sized_before_it_is_built():
 
 def test_the_issue_sizes_are_refused_with_what_to_shrink():
     """Defect 4 at the issue's sizes: t_final = 1e6 s, dt = 1e-3, every step recorded."""
-    peak_message: list[str] = []
+    messages: list[str] = []
 
     def call() -> None:
         try:
             pendulum.simulate(t_final=1e6, dt=1e-3, record_every=1)
         except ValueError as error:
-            peak_message.append(str(error))
+            messages.append(str(error))
             raise
 
     assert _peak_bytes_of(call) < 4 * 2**20
-    message = peak_message[0]
+    message = messages[0]
     assert "records 44.7 GiB" in message and "time 7.5 GiB" in message and "limit 8 GiB" in message
     assert "record_every >= 7" in message  # the smallest stride that fits
 
@@ -241,7 +242,7 @@ def test_a_table_within_the_budget_is_built_in_pieces_equal_to_one_piece():
         ({"dt": 5e-324}, r"dt must be >= 2\.2e-308"),
         ({"dt": 1e-310}, r"dt must be >= 2\.2e-308"),
         ({"t_final": 1e300, "dt": 1e-10}, r"t_final / dt must be <= 1000000000"),
-        ({"t_final": 1e300, "dt": 1e290}, r"t_final / dt must be <= 1000000000"),
+        ({"t_final": 1e300, "dt": 1e290}, r"t_final / dt must be <= 1000000000"),  # finite: as before
         ({"record_every": 10**30}, "record_every must be <= 1000000000"),
     ],
 )
