@@ -17,7 +17,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cache, lru_cache
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -41,7 +41,7 @@ SUMMARY_COLUMNS = (
     "diverged",
     "diverged_time",
 )
-MAX_STEPS = 10**9  # per trajectory; also bounds record_every, which reaches C as a long
+MAX_STEPS = 10**9  # per trajectory
 METRIC_AFTER = 5.0  # s: the default start of max |e| (section IV reads the error after the transient)
 MAX_BYTES = 8 * 2**30  # refuse runs that would allocate more than 8 GiB (records, times, tables)
 #: trajectories x steps. At the bench's 36 ns per trajectory-step on one core (19 ns on two) this is
@@ -139,7 +139,8 @@ def time_grid(
         if period > t_final:
             raise ValueError(f"control_period must be <= t_final = {t_final:g}, got {period:g}")
         hold = _whole_multiple("control_period", period, "dt", dt)
-    stride = 0 if record_every is None else positive_int("record_every", record_every, MAX_STEPS)
+    # positive_int caps it at int64, what cffi passes as a C long
+    stride = 0 if record_every is None else positive_int("record_every", record_every)
     # the paper judges tracking after the transient: from 5 s, or the whole run when shorter
     after = (
         min(METRIC_AFTER, t_final) if metric_after is None else finite_scalar("metric_after", metric_after)
@@ -245,38 +246,18 @@ def rk4_step_limit(eigenvalues: object) -> Array:
     return np.where(size == 0, np.inf, np.where(lam.real > 0, growing, stable))
 
 
-@cache
-def _closed_loop_jacobian_at_rest() -> Any:
-    """d xdot / d x of the generated closed_loop at x = 0, x_ref = 0, a_ref = 0, as f(K, p_plant, p_ctrl).
-
-    Exact, by CasADi from the generated SX function. TODO: use Model.closed_loop_jacobian once the
-    generated closed_loop_jacobian is on main (the same matrix).
-    """
-    import casadi as ca
-
-    from pendulum._generated.casadi_model import FUNCTIONS
-
-    closed_loop = FUNCTIONS["closed_loop"]
-    x, x_ref, a_ref, K, p_plant, p_ctrl = closed_loop.sx_in()
-    xdot = closed_loop(x, x_ref, a_ref, K, p_plant, p_ctrl)[0]
-    at_rest = ca.substitute(ca.jacobian(xdot, x), ca.vertcat(x, x_ref, a_ref), ca.DM.zeros(5))
-    return ca.Function("closed_loop_jacobian_at_rest", [K, p_plant, p_ctrl], [ca.densify(at_rest)])
-
-
 def _closed_loop_eigenvalues(K: Array, p_plant: Array, p_ctrl: Array) -> NDArray[np.complex128]:
-    """(R, 1, 2): the eigenvalues of each row's closed loop linearised at rest."""
-    count = max(len(K), len(p_plant), len(p_ctrl))
-    jacobian = _closed_loop_jacobian_at_rest().map(count)
-    # map repeats an input given once; the output is the count 2x2 matrices side by side
-    out = np.asarray(jacobian(K.T, p_plant.T, p_ctrl.T).full()).reshape(2, count, 2).transpose(1, 0, 2)
-    return np.linalg.eigvals(out)[:, np.newaxis, :]
+    """(R, 1, 2): the eigenvalues of each row's closed loop linearised at rest, zero reference."""
+    rest = np.zeros(2)
+    jacobian = model().closed_loop_jacobian(rest, rest, 0.0, K, p_plant, p_ctrl)
+    return np.linalg.eigvals(jacobian).astype(np.complex128)[:, np.newaxis]
 
 
 def _plant_eigenvalues(p_plant: Array) -> NDArray[np.complex128]:
     """(R, 2, 2): the open-loop plant's eigenvalues at the equilibria k = 0 (hanging), 1 (inverted)."""
-    casadi = model("casadi")
-    equilibria = casadi.equilibrium(np.array([0.0, 1.0]))
-    return casadi.jacobian_eigenvalues(equilibria[:, np.newaxis, :], p_plant).transpose(1, 0, 2)
+    generated = model()
+    equilibria = generated.equilibrium(np.array([0.0, 1.0]))
+    return generated.jacobian_eigenvalues(equilibria[:, np.newaxis, :], p_plant).transpose(1, 0, 2)
 
 
 @dataclass(frozen=True)

@@ -162,8 +162,7 @@ def simulate(
         raise ValueError(f"x0 must be [theta, dtheta], got shape {start.shape}")
     bound = _engine.divergence_bound(divergence_bound)
     report = _engine.progress_callback(progress)
-    # simulate always keeps its trajectory: record_every >= 1
-    stride = positive_int("record_every", record_every, _engine.MAX_STEPS)
+    stride = positive_int("record_every", record_every)  # simulate always keeps its trajectory
     grid = _engine.time_grid(t_final, dt, control_period, stride, metric_after)
     if not isinstance(reference, (Sinusoid, Reference)):
         raise ValueError("reference must be a Sinusoid, CallableReference or SampledReference")

@@ -243,7 +243,7 @@ def test_a_table_within_the_budget_is_built_in_pieces_equal_to_one_piece():
         ({"dt": 1e-310}, r"dt must be >= 2\.2e-308"),
         ({"t_final": 1e300, "dt": 1e-10}, r"t_final / dt must be <= 1000000000"),
         ({"t_final": 1e300, "dt": 1e290}, r"t_final / dt must be <= 1000000000"),  # finite: as before
-        ({"record_every": 10**30}, "record_every must be <= 1000000000"),
+        ({"record_every": 10**30}, "record_every must be <= 9223372036854775807"),
     ],
 )
 def test_overflowing_timing_arguments_are_value_errors(kwargs, message):
