@@ -2,8 +2,12 @@
 #ifndef ARM2_MODEL_H
 #define ARM2_MODEL_H
 
+#ifdef __cplusplus
+extern "C" {
+#endif
+
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { ARM2_MODEL_ID = 55724478 };
+enum { ARM2_MODEL_ID = 215079300 };
 
 /* arm2_xdot: state derivative f(x) + g(x) u, eq. (6)-(7).
  * in  x[4]: state [q, dq/dt]
@@ -30,6 +34,8 @@ enum { ARM2_MODEL_ID = 55724478 };
  * 62 operations after common-subexpression elimination.
  */
 void arm2_xdot(const double *x, const double *u, const double *p, double *xdot);
+/* arm2_xdot_points: arm2_xdot at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_xdot_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *xdot);
 
 /* arm2_jacobian_x: Jacobian of f(x) + g(x) u in x, eq. (9).
  * in  x[4]: state [q, dq/dt]
@@ -68,6 +74,8 @@ void arm2_xdot(const double *x, const double *u, const double *p, double *xdot);
  * 144 operations after common-subexpression elimination.
  */
 void arm2_jacobian_x(const double *x, const double *u, const double *p, double *A);
+/* arm2_jacobian_x_points: arm2_jacobian_x at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_jacobian_x_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *A);
 
 /* arm2_jacobian_u: Jacobian of f(x) + g(x) u in u, eq. (7).
  * in  x[4]: state [q, dq/dt]
@@ -98,6 +106,8 @@ void arm2_jacobian_x(const double *x, const double *u, const double *p, double *
  * 33 operations after common-subexpression elimination.
  */
 void arm2_jacobian_u(const double *x, const double *u, const double *p, double *B);
+/* arm2_jacobian_u_points: arm2_jacobian_u at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_jacobian_u_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *B);
 
 /* arm2_inverse_dynamics: torque for a given acceleration, M qdd + C qd + G + F, eq. (5).
  * in  x[4]: state [q, dq/dt]
@@ -122,6 +132,8 @@ void arm2_jacobian_u(const double *x, const double *u, const double *p, double *
  * 51 operations after common-subexpression elimination.
  */
 void arm2_inverse_dynamics(const double *x, const double *qdd, const double *p, double *u);
+/* arm2_inverse_dynamics_points: arm2_inverse_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_inverse_dynamics_points(long points, const double *x, long x_stride, const double *qdd, long qdd_stride, const double *p, long p_stride, double *u);
 
 /* arm2_forward_dynamics: acceleration for a given torque: the solution of M qdd = B u - h, eq. (5).
  * in  x[4]: state [q, dq/dt]
@@ -146,6 +158,8 @@ void arm2_inverse_dynamics(const double *x, const double *qdd, const double *p, 
  * 62 operations after common-subexpression elimination.
  */
 void arm2_forward_dynamics(const double *x, const double *u, const double *p, double *qdd);
+/* arm2_forward_dynamics_points: arm2_forward_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_forward_dynamics_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *qdd);
 
 /* arm2_mass_matrix: mass matrix M(q), eq. (5).
  * in  q[2]: coordinates
@@ -167,6 +181,8 @@ void arm2_forward_dynamics(const double *x, const double *u, const double *p, do
  * 15 operations after common-subexpression elimination.
  */
 void arm2_mass_matrix(const double *q, const double *p, double *M);
+/* arm2_mass_matrix_points: arm2_mass_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_mass_matrix_points(long points, const double *q, long q_stride, const double *p, long p_stride, double *M);
 
 /* arm2_bias_forces: Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, eq. (5).
  * in  x[4]: state [q, dq/dt]
@@ -188,6 +204,8 @@ void arm2_mass_matrix(const double *q, const double *p, double *M);
  * 28 operations after common-subexpression elimination.
  */
 void arm2_bias_forces(const double *x, const double *p, double *h);
+/* arm2_bias_forces_points: arm2_bias_forces at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_bias_forces_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *h);
 
 /* arm2_energy: kinetic, potential and total energy, eq. (3)-(4).
  * in  x[4]: state [q, dq/dt]
@@ -210,6 +228,8 @@ void arm2_bias_forces(const double *x, const double *p, double *h);
  * 43 operations after common-subexpression elimination.
  */
 void arm2_energy(const double *x, const double *p, double *energy);
+/* arm2_energy_points: arm2_energy at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_energy_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *energy);
 
 /* arm2_equilibrium: the equilibrium x(k) of the family, eq. (8).
  * in  index[2]: equilibrium index k of each coordinate (integers)
@@ -223,6 +243,8 @@ void arm2_energy(const double *x, const double *p, double *energy);
  * 2 operations after common-subexpression elimination.
  */
 void arm2_equilibrium(const double *index, double *x);
+/* arm2_equilibrium_points: arm2_equilibrium at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_equilibrium_points(long points, const double *index, long index_stride, double *x);
 
 /* arm2_computed_torque: computed torque alpha(x) + beta(x) v, eq. (12).
  * in  x[4]: state [q, dq/dt]
@@ -247,6 +269,8 @@ void arm2_equilibrium(const double *index, double *x);
  * 51 operations after common-subexpression elimination.
  */
 void arm2_computed_torque(const double *x, const double *v_cmd, const double *p, double *u);
+/* arm2_computed_torque_points: arm2_computed_torque at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_computed_torque_points(long points, const double *x, long x_stride, const double *v_cmd, long v_cmd_stride, const double *p, long p_stride, double *u);
 
 /* arm2_tracking_control: LQ computed-torque tracking law, eq. (12), (17).
  * in  x[4]: state [q, dq/dt]
@@ -281,6 +305,8 @@ void arm2_computed_torque(const double *x, const double *v_cmd, const double *p,
  * 63 operations after common-subexpression elimination.
  */
 void arm2_tracking_control(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p, double *u);
+/* arm2_tracking_control_points: arm2_tracking_control at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_tracking_control_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p, long p_stride, double *u);
 
 /* arm2_closed_loop: plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
  * in  x[4]: state [q, dq/dt]
@@ -328,6 +354,8 @@ void arm2_tracking_control(const double *x, const double *x_ref, const double *a
  * 125 operations after common-subexpression elimination.
  */
 void arm2_closed_loop(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *xdot, double *u);
+/* arm2_closed_loop_points: arm2_closed_loop at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_closed_loop_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *xdot, double *u);
 
 /* arm2_closed_loop_jacobian: Jacobian in x of the plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
  * in  x[4]: state [q, dq/dt]
@@ -384,6 +412,8 @@ void arm2_closed_loop(const double *x, const double *x_ref, const double *a_ref,
  * 327 operations after common-subexpression elimination.
  */
 void arm2_closed_loop_jacobian(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *A);
+/* arm2_closed_loop_jacobian_points: arm2_closed_loop_jacobian at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_closed_loop_jacobian_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *A);
 
 /* arm2_lq_gains: LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (16).
  * in  weights[6]: LQ weights of eq. (15): Q1 of each joint, then Q2 of each joint, then R of each joint
@@ -401,6 +431,8 @@ void arm2_closed_loop_jacobian(const double *x, const double *x_ref, const doubl
  * 20 operations after common-subexpression elimination.
  */
 void arm2_lq_gains(const double *weights, double *K);
+/* arm2_lq_gains_points: arm2_lq_gains at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_lq_gains_points(long points, const double *weights, long weights_stride, double *K);
 
 /* arm2_error_matrix: closed-loop error dynamics matrix, eq. (18).
  * in  K[4]: feedback gains [K1, K2] of each joint
@@ -428,6 +460,8 @@ void arm2_lq_gains(const double *weights, double *K);
  * 4 operations after common-subexpression elimination.
  */
 void arm2_error_matrix(const double *K, double *A_e);
+/* arm2_error_matrix_points: arm2_error_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_error_matrix_points(long points, const double *K, long K_stride, double *A_e);
 
 /* arm2_error_eigenvalues: closed-loop error eigenvalues, rows [re, im], two per joint, eq. (19).
  * in  K[4]: feedback gains [K1, K2] of each joint
@@ -447,6 +481,8 @@ void arm2_error_matrix(const double *K, double *A_e);
  * 38 operations after common-subexpression elimination.
  */
 void arm2_error_eigenvalues(const double *K, double *eig);
+/* arm2_error_eigenvalues_points: arm2_error_eigenvalues at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_error_eigenvalues_points(long points, const double *K, long K_stride, double *eig);
 
 /* arm2_reference_sinusoid: sinusoidal reference of each joint and its exact derivatives, section IV.
  * in  time[1]: time
@@ -471,6 +507,8 @@ void arm2_error_eigenvalues(const double *K, double *eig);
  * 24 operations after common-subexpression elimination.
  */
 void arm2_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref);
+/* arm2_reference_sinusoid_points: arm2_reference_sinusoid at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_reference_sinusoid_points(long points, const double *time, long time_stride, const double *ref, long ref_stride, double *x_ref, double *a_ref);
 
 /* arm2_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
  * in  K[4]: feedback gains [K1, K2] of each joint
@@ -533,6 +571,8 @@ void arm2_reference_sinusoid(const double *time, const double *ref, double *x_re
  */
 void arm2_closed_loop_prepare(const double *K, const double *p_plant, const double *p_ctrl, double *consts);
 enum { ARM2_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 34 };
+/* arm2_closed_loop_prepare_points: arm2_closed_loop_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_closed_loop_prepare_points(long points, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *consts);
 
 /* arm2_closed_loop_prepared: plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, eq. (6), (12), (17).
  * in  x[4]: state [q, dq/dt]
@@ -594,8 +634,10 @@ enum { ARM2_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 34 };
  * 104 operations after common-subexpression elimination.
  */
 void arm2_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
-/* arm2_closed_loop_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
-void arm2_closed_loop_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict xdot, double *restrict u);
+/* arm2_closed_loop_prepared_points: arm2_closed_loop_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_closed_loop_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *xdot, double *u);
+/* arm2_closed_loop_prepared_lanes: arm2_closed_loop_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+void arm2_closed_loop_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
 
 /* arm2_tracking_control_prepare: the constants of tracking_control: the parts that depend on K, p only, eq. (12), (17).
  * in  K[4]: feedback gains [K1, K2] of each joint
@@ -635,6 +677,8 @@ void arm2_closed_loop_prepared_lanes(int lanes, const double *restrict x, const 
  */
 void arm2_tracking_control_prepare(const double *K, const double *p, double *consts);
 enum { ARM2_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 19 };
+/* arm2_tracking_control_prepare_points: arm2_tracking_control_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_tracking_control_prepare_points(long points, const double *K, long K_stride, const double *p, long p_stride, double *consts);
 
 /* arm2_tracking_control_prepared: LQ computed-torque tracking law, from the constants of tracking_control_prepare, eq. (12), (17).
  * in  x[4]: state [q, dq/dt]
@@ -676,8 +720,10 @@ enum { ARM2_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 19 };
  * 54 operations after common-subexpression elimination.
  */
 void arm2_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
-/* arm2_tracking_control_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
-void arm2_tracking_control_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict u);
+/* arm2_tracking_control_prepared_points: arm2_tracking_control_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_tracking_control_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *u);
+/* arm2_tracking_control_prepared_lanes: arm2_tracking_control_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+void arm2_tracking_control_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
 
 /* arm2_xdot_prepare: the constants of xdot: the parts that depend on p only, eq. (6)-(7).
  * in  p[7]: model parameters
@@ -708,6 +754,8 @@ void arm2_tracking_control_prepared_lanes(int lanes, const double *restrict x, c
  */
 void arm2_xdot_prepare(const double *p, double *consts);
 enum { ARM2_XDOT_PREPARE_CONSTS_SIZE = 15 };
+/* arm2_xdot_prepare_points: arm2_xdot_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_xdot_prepare_points(long points, const double *p, long p_stride, double *consts);
 
 /* arm2_xdot_prepared: state derivative f(x) + g(x) u, from the constants of xdot_prepare, eq. (6)-(7).
  * in  x[4]: state [q, dq/dt]
@@ -742,8 +790,10 @@ enum { ARM2_XDOT_PREPARE_CONSTS_SIZE = 15 };
  * 51 operations after common-subexpression elimination.
  */
 void arm2_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot);
-/* arm2_xdot_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
-void arm2_xdot_prepared_lanes(int lanes, const double *restrict x, const double *restrict u, const double *restrict consts, double *restrict xdot);
+/* arm2_xdot_prepared_points: arm2_xdot_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_xdot_prepared_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *consts, long consts_stride, double *xdot);
+/* arm2_xdot_prepared_lanes: arm2_xdot_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+void arm2_xdot_prepared_lanes(int lanes, const double *x, const double *u, const double *consts, double *xdot);
 
 /* arm2_reference_sinusoid_prepare: the constants of reference_sinusoid: the parts that depend on ref only, section IV.
  * in  ref[8]: sinusoid of each joint: offset + amplitude cos(angular_frequency t + phase)
@@ -772,6 +822,8 @@ void arm2_xdot_prepared_lanes(int lanes, const double *restrict x, const double 
  */
 void arm2_reference_sinusoid_prepare(const double *ref, double *consts);
 enum { ARM2_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 12 };
+/* arm2_reference_sinusoid_prepare_points: arm2_reference_sinusoid_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_reference_sinusoid_prepare_points(long points, const double *ref, long ref_stride, double *consts);
 
 /* arm2_reference_sinusoid_prepared: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV.
  * in  time[1]: time
@@ -800,7 +852,13 @@ enum { ARM2_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 12 };
  * 16 operations after common-subexpression elimination.
  */
 void arm2_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref);
-/* arm2_reference_sinusoid_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j]. */
-void arm2_reference_sinusoid_prepared_lanes(int lanes, const double *restrict time, const double *restrict consts, double *restrict x_ref, double *restrict a_ref);
+/* arm2_reference_sinusoid_prepared_points: arm2_reference_sinusoid_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_reference_sinusoid_prepared_points(long points, const double *time, long time_stride, const double *consts, long consts_stride, double *x_ref, double *a_ref);
+/* arm2_reference_sinusoid_prepared_lanes: arm2_reference_sinusoid_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
+void arm2_reference_sinusoid_prepared_lanes(int lanes, const double *time, const double *consts, double *x_ref, double *a_ref);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif /* ARM2_MODEL_H */

@@ -5,7 +5,7 @@ TITLE = "Planar 3-link arm with viscous joint friction"
 C_PREFIX = "arm3"
 DOF = 3  # coordinates; the state is [q, dq/dt], 2 * DOF values
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 108233095
+MODEL_ID = 78508377
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (
@@ -41,7 +41,7 @@ SLOTS = {
 }
 
 # function name -> argument names and (rows, cols); matrices are row-major
-SIGNATURES = {
+SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "xdot": {
         "inputs": (("x", (6, 1)), ("u", (3, 1)), ("p", (10, 1)),),
         "outputs": (("xdot", (6, 1)),),

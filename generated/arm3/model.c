@@ -87,6 +87,93 @@ void arm3_xdot(const double *x, const double *u, const double *p, double *xdot) 
     xdot[5] = ldl_qdd2;
 }
 
+/* eq. (6)-(7): state derivative f(x) + g(x) u, at each of points points */
+void arm3_xdot_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict xdot) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double tau1 = u[point*u_stride];
+        const double tau2 = u[point*u_stride + 1];
+        const double tau3 = u[point*u_stride + 2];
+        const double m1 = p[point*p_stride];
+        const double m2 = p[point*p_stride + 1];
+        const double m3 = p[point*p_stride + 2];
+        const double L1 = p[point*p_stride + 3];
+        const double L2 = p[point*p_stride + 4];
+        const double L3 = p[point*p_stride + 5];
+        const double b1 = p[point*p_stride + 6];
+        const double b2 = p[point*p_stride + 7];
+        const double b3 = p[point*p_stride + 8];
+        const double g = p[point*p_stride + 9];
+        const double t0 = (L1*L1);
+        const double t1 = (L2*L2);
+        const double t2 = L1*cos(q2);
+        const double t3 = L2*t2;
+        const double t4 = t0 + t1 + 2*t3;
+        const double t5 = q2 + q3;
+        const double t6 = L1*cos(t5);
+        const double t7 = L3*t6;
+        const double t8 = (L3*L3);
+        const double t9 = L2*cos(q3);
+        const double t10 = 2*L3*t9 + t8;
+        const double t11 = L2*m2;
+        const double t12 = t1 + t10;
+        const double t13 = L3 + t9;
+        const double t14 = L3*m3;
+        const double t15 = L1*sin(q1);
+        const double t16 = sin(q1 + q2);
+        const double t17 = L2*sin(q3);
+        const double t18 = 2*dq1;
+        const double t19 = sin(t5);
+        const double t20 = L1*dq2;
+        const double t21 = L1*t19;
+        const double t22 = sin(q2);
+        const double t23 = L2*t22;
+        const double t24 = L3*t19;
+        const double ldl_M00 = m1*t0 + m2*t4 + m3*(t10 + t4 + 2*t7);
+        const double ldl_M10 = m3*(t12 + t3 + t7) + t11*(L2 + t2);
+        const double ldl_M11 = m2*t1 + m3*t12;
+        const double ldl_M20 = t14*(t13 + t6);
+        const double ldl_M21 = t13*t14;
+        const double ldl_M22 = m3*t8;
+        const double ldl_qddy0 = -b1*dq1 + dq3*t14*(2*dq2*t17 + dq3*t17 + dq3*t21 + t17*t18 + t18*t21 + t19*t20) - g*(L2*m3*t16 + m1*t15 + m2*t15 + m3*t15 + t11*t16 + t14*sin(q1 + t5)) + t20*(m3*(dq2*t23 + dq2*t24 + dq3*t24 + t18*t23 + t18*t24) + t11*t22*(dq2 + t18)) + tau1;
+        const double ldl_D0 = ldl_M00;
+        const double ldl_Dinv0 = (1.0/ldl_D0);
+        const double ldl_L10 = ldl_Dinv0*ldl_M10;
+        const double ldl_L20 = ldl_Dinv0*ldl_M20;
+        const double t25 = L1*(dq1*dq1);
+        const double t26 = t25*sin(q2);
+        const double t27 = sin(q3);
+        const double t28 = q1 + q2;
+        const double t29 = L2*sin(t28);
+        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const double ldl_qddy1 = 2*L2*L3*dq1*dq3*m3*t27 + 2*L2*L3*dq2*dq3*m3*t27 + L2*L3*(dq3*dq3)*m3*t27 - L2*m2*t26 - L2*m3*t26 - L3*m3*t25*sin(q2 + q3) - b2*dq2 - g*(m2*t29 + m3*(L3*sin(q3 + t28) + t29)) - ldl_L10*ldl_qddy0 + tau2;
+        const double ldl_Dinv1 = (1.0/ldl_D1);
+        const double ldl_L21 = ldl_Dinv1*(-ldl_D0*ldl_L10*ldl_L20 + ldl_M21);
+        const double t30 = q2 + q3;
+        const double t31 = L3*m3;
+        const double t32 = (dq1*dq1);
+        const double t33 = L2*sin(q3);
+        const double ldl_D2 = -ldl_D0*(ldl_L20*ldl_L20) - ldl_D1*(ldl_L21*ldl_L21) + ldl_M22;
+        const double ldl_qddy2 = -b3*dq3 - g*t31*sin(q1 + t30) - ldl_L20*ldl_qddy0 - ldl_L21*ldl_qddy1 - t31*(L1*t32*sin(t30) + 2*dq1*dq2*t33 + (dq2*dq2)*t33 + t32*t33) + tau3;
+        const double ldl_Dinv2 = (1.0/ldl_D2);
+        const double ldl_qdd2 = ldl_Dinv2*ldl_qddy2;
+        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1 - ldl_L21*ldl_qdd2;
+        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1 - ldl_L20*ldl_qdd2;
+        xdot[point*6] = dq1;
+        xdot[point*6 + 1] = dq2;
+        xdot[point*6 + 2] = dq3;
+        xdot[point*6 + 3] = ldl_qdd0;
+        xdot[point*6 + 4] = ldl_qdd1;
+        xdot[point*6 + 5] = ldl_qdd2;
+    }
+}
+
 /* eq. (9): Jacobian of f(x) + g(x) u in x */
 void arm3_jacobian_x(const double *x, const double *u, const double *p, double *A) {
     const double q1 = x[0];
@@ -309,6 +396,231 @@ void arm3_jacobian_x(const double *x, const double *u, const double *p, double *
     A[35] = ldl_d5_2;
 }
 
+/* eq. (9): Jacobian of f(x) + g(x) u in x, at each of points points */
+void arm3_jacobian_x_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict A) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double tau1 = u[point*u_stride];
+        const double tau2 = u[point*u_stride + 1];
+        const double tau3 = u[point*u_stride + 2];
+        const double m1 = p[point*p_stride];
+        const double m2 = p[point*p_stride + 1];
+        const double m3 = p[point*p_stride + 2];
+        const double L1 = p[point*p_stride + 3];
+        const double L2 = p[point*p_stride + 4];
+        const double L3 = p[point*p_stride + 5];
+        const double b1 = p[point*p_stride + 6];
+        const double b2 = p[point*p_stride + 7];
+        const double b3 = p[point*p_stride + 8];
+        const double g = p[point*p_stride + 9];
+        const double t0 = (L1*L1);
+        const double t1 = (L2*L2);
+        const double t2 = L1*cos(q2);
+        const double t3 = L2*t2;
+        const double t4 = t0 + t1 + 2*t3;
+        const double t5 = q2 + q3;
+        const double t6 = L1*cos(t5);
+        const double t7 = L3*t6;
+        const double t8 = (L3*L3);
+        const double t9 = L2*cos(q3);
+        const double t10 = 2*L3*t9 + t8;
+        const double t11 = L2*m2;
+        const double t12 = t1 + t10;
+        const double t13 = L3 + t9;
+        const double t14 = L3*m3;
+        const double t15 = L1*sin(q1);
+        const double t16 = q1 + q2;
+        const double t17 = sin(t16);
+        const double t18 = L2*m3;
+        const double t19 = q1 + t5;
+        const double t20 = L2*sin(q3);
+        const double t21 = 2*dq1;
+        const double t22 = 2*t20;
+        const double t23 = sin(t5);
+        const double t24 = L1*t23;
+        const double t25 = t14*(dq2*t22 + dq2*t24 + dq3*t20 + dq3*t24 + t20*t21 + t21*t24);
+        const double t26 = L2*sin(q2);
+        const double t27 = m2*t26;
+        const double t28 = L3*t23;
+        const double t29 = dq2*t28;
+        const double t30 = L1*(m3*(dq2*t26 + dq3*t28 + t21*t26 + t21*t28 + t29) + t27*(dq2 + t21));
+        const double t31 = L1*cos(q1);
+        const double t32 = cos(t16);
+        const double t33 = dq3*t14;
+        const double t34 = 2*t26;
+        const double t35 = L1*dq2;
+        const double ldl_M00 = m1*t0 + m2*t4 + m3*(t10 + t4 + 2*t7);
+        const double ldl_M10 = m3*(t12 + t3 + t7) + t11*(L2 + t2);
+        const double ldl_M11 = m2*t1 + m3*t12;
+        const double ldl_M20 = t14*(t13 + t6);
+        const double ldl_M21 = t13*t14;
+        const double ldl_M22 = m3*t8;
+        const double ldl_qddy0 = -b1*dq1 + dq2*t30 + dq3*t25 - g*(m1*t15 + m2*t15 + m3*t15 + t11*t17 + t14*sin(t19) + t17*t18) + tau1;
+        const double ldl_d0_y0 = -g*(m1*t31 + m2*t31 + m3*t31 + t11*t32 + t14*cos(t19) + t18*t32);
+        const double ldl_d3_y0 = -b1 + t33*(t22 + 2*t24) + t35*(m2*t34 + m3*(2*t28 + t34));
+        const double ldl_d4_y0 = t30 + t33*(t22 + t24) + t35*(m3*(t26 + t28) + t27);
+        const double ldl_d5_y0 = L1*m3*t29 + t25 + t33*(t20 + t24);
+        const double ldl_D0 = ldl_M00;
+        const double ldl_Dinv0 = (1.0/ldl_D0);
+        const double ldl_L10 = ldl_Dinv0*ldl_M10;
+        const double ldl_L20 = ldl_Dinv0*ldl_M20;
+        const double t36 = sin(q2);
+        const double t37 = L1*(dq1*dq1);
+        const double t38 = t36*t37;
+        const double t39 = L2*m2;
+        const double t40 = L2*m3;
+        const double t41 = sin(q3);
+        const double t42 = L3*m3*sin(q2 + q3);
+        const double t43 = q1 + q2;
+        const double t44 = L2*sin(t43);
+        const double t45 = q3 + t43;
+        const double t46 = L2*cos(t43);
+        const double t47 = 2*dq1;
+        const double t48 = L1*t47;
+        const double t49 = t36*t48;
+        const double t50 = -2*L2*L3*dq3*m3*t41;
+        const double t51 = L3*t40*t41;
+        const double t52 = 2*t51;
+        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const double ldl_qddy1 = 2*L2*L3*dq1*dq3*m3*t41 + 2*L2*L3*dq2*dq3*m3*t41 + L2*L3*(dq3*dq3)*m3*t41 - b2*dq2 - g*(m2*t44 + m3*(L3*sin(t45) + t44)) - ldl_L10*ldl_qddy0 - t37*t42 - t38*t39 - t38*t40 + tau2;
+        const double ldl_d0_y1 = -g*(m2*t46 + m3*(L3*cos(t45) + t46)) - ldl_L10*ldl_d0_y0;
+        const double ldl_d3_y1 = -ldl_L10*ldl_d3_y0 - t39*t49 - t40*t49 - t42*t48 - t50;
+        const double ldl_d4_y1 = -b2 - ldl_L10*ldl_d4_y0 - t50;
+        const double ldl_d5_y1 = dq2*t52 + dq3*t52 - ldl_L10*ldl_d5_y0 + t47*t51;
+        const double ldl_Dinv1 = (1.0/ldl_D1);
+        const double ldl_L21 = ldl_Dinv1*(-ldl_D0*ldl_L10*ldl_L20 + ldl_M21);
+        const double t53 = q2 + q3;
+        const double t54 = q1 + t53;
+        const double t55 = L3*m3;
+        const double t56 = g*t55;
+        const double t57 = (dq1*dq1);
+        const double t58 = L2*sin(q3);
+        const double t59 = 2*dq1;
+        const double t60 = t58*t59;
+        const double t61 = L1*sin(t53);
+        const double t62 = 2*dq2*t58 + t60;
+        const double ldl_D2 = -ldl_D0*(ldl_L20*ldl_L20) - ldl_D1*(ldl_L21*ldl_L21) + ldl_M22;
+        const double ldl_qddy2 = -b3*dq3 - ldl_L20*ldl_qddy0 - ldl_L21*ldl_qddy1 - t55*((dq2*dq2)*t58 + dq2*t60 + t57*t58 + t57*t61) - t56*sin(t54) + tau3;
+        const double ldl_d0_y2 = -ldl_L20*ldl_d0_y0 - ldl_L21*ldl_d0_y1 - t56*cos(t54);
+        const double ldl_d3_y2 = -ldl_L20*ldl_d3_y0 - ldl_L21*ldl_d3_y1 - t55*(t59*t61 + t62);
+        const double ldl_d4_y2 = -ldl_L20*ldl_d4_y0 - ldl_L21*ldl_d4_y1 - t55*t62;
+        const double ldl_d5_y2 = -b3 - ldl_L20*ldl_d5_y0 - ldl_L21*ldl_d5_y1;
+        const double ldl_Dinv2 = (1.0/ldl_D2);
+        const double ldl_qdd2 = ldl_Dinv2*ldl_qddy2;
+        const double ldl_d0_2 = ldl_Dinv2*ldl_d0_y2;
+        const double ldl_d3_2 = ldl_Dinv2*ldl_d3_y2;
+        const double ldl_d4_2 = ldl_Dinv2*ldl_d4_y2;
+        const double ldl_d5_2 = ldl_Dinv2*ldl_d5_y2;
+        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1 - ldl_L21*ldl_qdd2;
+        const double ldl_d0_1 = ldl_Dinv1*ldl_d0_y1 - ldl_L21*ldl_d0_2;
+        const double ldl_d3_1 = ldl_Dinv1*ldl_d3_y1 - ldl_L21*ldl_d3_2;
+        const double ldl_d4_1 = ldl_Dinv1*ldl_d4_y1 - ldl_L21*ldl_d4_2;
+        const double ldl_d5_1 = ldl_Dinv1*ldl_d5_y1 - ldl_L21*ldl_d5_2;
+        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1 - ldl_L20*ldl_qdd2;
+        const double ldl_d0_0 = ldl_Dinv0*ldl_d0_y0 - ldl_L10*ldl_d0_1 - ldl_L20*ldl_d0_2;
+        const double ldl_d3_0 = ldl_Dinv0*ldl_d3_y0 - ldl_L10*ldl_d3_1 - ldl_L20*ldl_d3_2;
+        const double ldl_d4_0 = ldl_Dinv0*ldl_d4_y0 - ldl_L10*ldl_d4_1 - ldl_L20*ldl_d4_2;
+        const double ldl_d5_0 = ldl_Dinv0*ldl_d5_y0 - ldl_L10*ldl_d5_1 - ldl_L20*ldl_d5_2;
+        const double t63 = q2 + q3;
+        const double t64 = L1*sin(t63);
+        const double t65 = L3*t64;
+        const double t66 = L2*cos(q1 + q2);
+        const double t67 = L3*m3;
+        const double t68 = t67*cos(q1 + t63);
+        const double t69 = cos(t63);
+        const double t70 = L1*dq2;
+        const double t71 = L1*t69;
+        const double t72 = 2*dq1;
+        const double t73 = dq3*t71 + t69*t70 + t71*t72;
+        const double t74 = L1*L2*sin(q2);
+        const double t75 = 2*t74;
+        const double t76 = 2*t65;
+        const double t77 = L2*cos(q2);
+        const double t78 = L3*t69;
+        const double t79 = dq2*t78 + dq3*t78 + t72*t78;
+        const double t80 = L2*sin(q3);
+        const double t81 = 2*L3*t80;
+        const double t82 = L2*cos(q3);
+        const double ldl_d1_y0 = dq3*t67*t73 - g*(m2*t66 + m3*t66 + t68) - ldl_qdd0*(-m2*t75 + m3*(-t75 - t76)) - ldl_qdd1*(-m2*t74 + m3*(-t65 - t74)) + ldl_qdd2*m3*t65 + t70*(m2*t77*(dq2 + t72) + m3*(dq2*t77 + t72*t77 + t79));
+        const double ldl_d2_y0 = L1*dq2*m3*t79 + L3*dq3*m3*(2*dq2*t82 + dq3*t82 + t72*t82 + t73) - g*t68 - ldl_qdd0*m3*(-t76 - t81) - ldl_qdd1*m3*(-t65 - t81) - ldl_qdd2*t67*(-t64 - t80);
+        const double t83 = (dq1*dq1);
+        const double t84 = L1*L2;
+        const double t85 = t83*t84*cos(q2);
+        const double t86 = q2 + q3;
+        const double t87 = L1*L3;
+        const double t88 = m3*t83*t87*cos(t86);
+        const double t89 = L2*cos(q1 + q2);
+        const double t90 = L3*cos(q1 + t86);
+        const double t91 = t84*sin(q2);
+        const double t92 = t87*sin(t86);
+        const double t93 = L2*L3;
+        const double t94 = t93*sin(q3);
+        const double t95 = 2*t94;
+        const double t96 = m3*t93*cos(q3);
+        const double t97 = 2*dq3*t96;
+        const double ldl_d1_y1 = -g*(m2*t89 + m3*(t89 + t90)) - ldl_L10*ldl_d1_y0 - ldl_qdd0*(-m2*t91 + m3*(-t91 - t92)) - m2*t85 - m3*t85 - t88;
+        const double ldl_d2_y1 = dq1*t97 + dq2*t97 + (dq3*dq3)*t96 - g*m3*t90 - ldl_L10*ldl_d2_y0 - ldl_qdd0*m3*(-t92 - t95) + ldl_qdd1*m3*t95 + ldl_qdd2*m3*t94 - t88;
+        const double t98 = q2 + q3;
+        const double t99 = L3*m3;
+        const double t100 = g*t99*cos(q1 + t98);
+        const double t101 = sin(t98);
+        const double t102 = (dq1*dq1);
+        const double t103 = L1*t102*cos(t98);
+        const double t104 = sin(q3);
+        const double t105 = L2*cos(q3);
+        const double ldl_d1_y2 = L1*L3*ldl_qdd0*m3*t101 - ldl_L20*ldl_d1_y0 - ldl_L21*ldl_d1_y1 - t100 - t103*t99;
+        const double ldl_d2_y2 = L2*L3*ldl_qdd1*m3*t104 - ldl_L20*ldl_d2_y0 - ldl_L21*ldl_d2_y1 - ldl_qdd0*t99*(-L1*t101 - L2*t104) - t100 - t99*(2*dq1*dq2*t105 + (dq2*dq2)*t105 + t102*t105 + t103);
+        const double ldl_d1_2 = ldl_Dinv2*ldl_d1_y2;
+        const double ldl_d2_2 = ldl_Dinv2*ldl_d2_y2;
+        const double ldl_d1_1 = ldl_Dinv1*ldl_d1_y1 - ldl_L21*ldl_d1_2;
+        const double ldl_d2_1 = ldl_Dinv1*ldl_d2_y1 - ldl_L21*ldl_d2_2;
+        const double ldl_d1_0 = ldl_Dinv0*ldl_d1_y0 - ldl_L10*ldl_d1_1 - ldl_L20*ldl_d1_2;
+        const double ldl_d2_0 = ldl_Dinv0*ldl_d2_y0 - ldl_L10*ldl_d2_1 - ldl_L20*ldl_d2_2;
+        A[point*36] = 0;
+        A[point*36 + 1] = 0;
+        A[point*36 + 2] = 0;
+        A[point*36 + 3] = 1;
+        A[point*36 + 4] = 0;
+        A[point*36 + 5] = 0;
+        A[point*36 + 6] = 0;
+        A[point*36 + 7] = 0;
+        A[point*36 + 8] = 0;
+        A[point*36 + 9] = 0;
+        A[point*36 + 10] = 1;
+        A[point*36 + 11] = 0;
+        A[point*36 + 12] = 0;
+        A[point*36 + 13] = 0;
+        A[point*36 + 14] = 0;
+        A[point*36 + 15] = 0;
+        A[point*36 + 16] = 0;
+        A[point*36 + 17] = 1;
+        A[point*36 + 18] = ldl_d0_0;
+        A[point*36 + 19] = ldl_d1_0;
+        A[point*36 + 20] = ldl_d2_0;
+        A[point*36 + 21] = ldl_d3_0;
+        A[point*36 + 22] = ldl_d4_0;
+        A[point*36 + 23] = ldl_d5_0;
+        A[point*36 + 24] = ldl_d0_1;
+        A[point*36 + 25] = ldl_d1_1;
+        A[point*36 + 26] = ldl_d2_1;
+        A[point*36 + 27] = ldl_d3_1;
+        A[point*36 + 28] = ldl_d4_1;
+        A[point*36 + 29] = ldl_d5_1;
+        A[point*36 + 30] = ldl_d0_2;
+        A[point*36 + 31] = ldl_d1_2;
+        A[point*36 + 32] = ldl_d2_2;
+        A[point*36 + 33] = ldl_d3_2;
+        A[point*36 + 34] = ldl_d4_2;
+        A[point*36 + 35] = ldl_d5_2;
+    }
+}
+
 /* eq. (7): Jacobian of f(x) + g(x) u in u */
 void arm3_jacobian_u(const double *x, const double *u, const double *p, double *B) {
     (void)u;
@@ -386,6 +698,87 @@ void arm3_jacobian_u(const double *x, const double *u, const double *p, double *
     B[17] = ldl_b2_2;
 }
 
+/* eq. (7): Jacobian of f(x) + g(x) u in u, at each of points points */
+void arm3_jacobian_u_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict B) {
+    (void)u;
+    (void)u_stride;
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double m1 = p[point*p_stride];
+        const double m2 = p[point*p_stride + 1];
+        const double m3 = p[point*p_stride + 2];
+        const double L1 = p[point*p_stride + 3];
+        const double L2 = p[point*p_stride + 4];
+        const double L3 = p[point*p_stride + 5];
+        const double t0 = (L1*L1);
+        const double t1 = (L2*L2);
+        const double t2 = L1*cos(q2);
+        const double t3 = L2*t2;
+        const double t4 = t0 + t1 + 2*t3;
+        const double t5 = L1*cos(q2 + q3);
+        const double t6 = L3*t5;
+        const double t7 = (L3*L3);
+        const double t8 = L2*cos(q3);
+        const double t9 = 2*L3*t8 + t7;
+        const double t10 = t1 + t9;
+        const double t11 = L3 + t8;
+        const double t12 = L3*m3;
+        const double ldl_M00 = m1*t0 + m2*t4 + m3*(t4 + 2*t6 + t9);
+        const double ldl_M10 = L2*m2*(L2 + t2) + m3*(t10 + t3 + t6);
+        const double ldl_M11 = m2*t1 + m3*t10;
+        const double ldl_M20 = t12*(t11 + t5);
+        const double ldl_M21 = t11*t12;
+        const double ldl_M22 = m3*t7;
+        const double ldl_b0_y0 = 1;
+        const double ldl_b1_y0 = 0;
+        const double ldl_b2_y0 = 0;
+        const double ldl_D0 = ldl_M00;
+        const double ldl_Dinv0 = (1.0/ldl_D0);
+        const double ldl_L10 = ldl_Dinv0*ldl_M10;
+        const double ldl_L20 = ldl_Dinv0*ldl_M20;
+        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const double ldl_b0_y1 = -ldl_L10*ldl_b0_y0;
+        const double ldl_b1_y1 = -ldl_L10*ldl_b1_y0 + 1;
+        const double ldl_b2_y1 = -ldl_L10*ldl_b2_y0;
+        const double ldl_Dinv1 = (1.0/ldl_D1);
+        const double ldl_L21 = ldl_Dinv1*(-ldl_D0*ldl_L10*ldl_L20 + ldl_M21);
+        const double ldl_D2 = -ldl_D0*(ldl_L20*ldl_L20) - ldl_D1*(ldl_L21*ldl_L21) + ldl_M22;
+        const double ldl_b0_y2 = -ldl_L20*ldl_b0_y0 - ldl_L21*ldl_b0_y1;
+        const double ldl_b1_y2 = -ldl_L20*ldl_b1_y0 - ldl_L21*ldl_b1_y1;
+        const double ldl_b2_y2 = -ldl_L20*ldl_b2_y0 - ldl_L21*ldl_b2_y1 + 1;
+        const double ldl_Dinv2 = (1.0/ldl_D2);
+        const double ldl_b0_2 = ldl_Dinv2*ldl_b0_y2;
+        const double ldl_b1_2 = ldl_Dinv2*ldl_b1_y2;
+        const double ldl_b2_2 = ldl_Dinv2*ldl_b2_y2;
+        const double ldl_b0_1 = ldl_Dinv1*ldl_b0_y1 - ldl_L21*ldl_b0_2;
+        const double ldl_b1_1 = ldl_Dinv1*ldl_b1_y1 - ldl_L21*ldl_b1_2;
+        const double ldl_b2_1 = ldl_Dinv1*ldl_b2_y1 - ldl_L21*ldl_b2_2;
+        const double ldl_b0_0 = ldl_Dinv0*ldl_b0_y0 - ldl_L10*ldl_b0_1 - ldl_L20*ldl_b0_2;
+        const double ldl_b1_0 = ldl_Dinv0*ldl_b1_y0 - ldl_L10*ldl_b1_1 - ldl_L20*ldl_b1_2;
+        const double ldl_b2_0 = ldl_Dinv0*ldl_b2_y0 - ldl_L10*ldl_b2_1 - ldl_L20*ldl_b2_2;
+        B[point*18] = 0;
+        B[point*18 + 1] = 0;
+        B[point*18 + 2] = 0;
+        B[point*18 + 3] = 0;
+        B[point*18 + 4] = 0;
+        B[point*18 + 5] = 0;
+        B[point*18 + 6] = 0;
+        B[point*18 + 7] = 0;
+        B[point*18 + 8] = 0;
+        B[point*18 + 9] = ldl_b0_0;
+        B[point*18 + 10] = ldl_b1_0;
+        B[point*18 + 11] = ldl_b2_0;
+        B[point*18 + 12] = ldl_b0_1;
+        B[point*18 + 13] = ldl_b1_1;
+        B[point*18 + 14] = ldl_b2_1;
+        B[point*18 + 15] = ldl_b0_2;
+        B[point*18 + 16] = ldl_b1_2;
+        B[point*18 + 17] = ldl_b2_2;
+    }
+}
+
 /* eq. (5): torque for a given acceleration, M qdd + C qd + G + F */
 void arm3_inverse_dynamics(const double *x, const double *qdd, const double *p, double *u) {
     const double q1 = x[0];
@@ -450,6 +843,75 @@ void arm3_inverse_dynamics(const double *x, const double *qdd, const double *p, 
     u[0] = b1*dq1 + ddq1*(m1*t34 + m2*t35 + m3*(2*t10 + t13 + t35)) + ddq2*t15 - dq3*t29*(dq3*t28 + t21*t25 + t22 + t23*t28 + t24 + t26*t27) + g*(m1*t16 + m2*t16 + m3*t16 + m3*t17 + t18 + t20) - t27*(m3*(dq2*t32 + dq2*t33 + dq3*t33 + t23*t32 + t23*t33) + t31*(dq2 + t23)) + t4*t6;
     u[1] = b2*dq2 + ddq1*t15 + ddq2*(m2*t11 + m3*t14) - (dq3*dq3)*t21*t29 + g*(m3*(t17 + t19) + t18) - t23*t39 - t25*t39 + t3*t6 + t31*t37 + t32*t38 + t33*t38;
     u[2] = b3*dq3 + ddq1*t29*t4 + ddq2*t29*t3 + g*t20 + t12*t5 + t29*((dq2*dq2)*t21 + dq2*t24 + t21*t36 + t28*t36);
+}
+
+/* eq. (5): torque for a given acceleration, M qdd + C qd + G + F, at each of points points */
+void arm3_inverse_dynamics_points(long points, const double *restrict x, long x_stride, const double *restrict qdd, long qdd_stride, const double *restrict p, long p_stride, double *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double ddq1 = qdd[point*qdd_stride];
+        const double ddq2 = qdd[point*qdd_stride + 1];
+        const double ddq3 = qdd[point*qdd_stride + 2];
+        const double m1 = p[point*p_stride];
+        const double m2 = p[point*p_stride + 1];
+        const double m3 = p[point*p_stride + 2];
+        const double L1 = p[point*p_stride + 3];
+        const double L2 = p[point*p_stride + 4];
+        const double L3 = p[point*p_stride + 5];
+        const double b1 = p[point*p_stride + 6];
+        const double b2 = p[point*p_stride + 7];
+        const double b3 = p[point*p_stride + 8];
+        const double g = p[point*p_stride + 9];
+        const double t0 = q2 + q3;
+        const double t1 = L1*cos(t0);
+        const double t2 = L2*cos(q3);
+        const double t3 = L3 + t2;
+        const double t4 = t1 + t3;
+        const double t5 = ddq3*m3;
+        const double t6 = L3*t5;
+        const double t7 = L1*cos(q2);
+        const double t8 = L2*m2;
+        const double t9 = L2*t7;
+        const double t10 = L3*t1;
+        const double t11 = (L2*L2);
+        const double t12 = (L3*L3);
+        const double t13 = 2*L3*t2 + t12;
+        const double t14 = t11 + t13;
+        const double t15 = m3*(t10 + t14 + t9) + t8*(L2 + t7);
+        const double t16 = L1*sin(q1);
+        const double t17 = L2*sin(q1 + q2);
+        const double t18 = m2*t17;
+        const double t19 = L3*sin(q1 + t0);
+        const double t20 = m3*t19;
+        const double t21 = L2*sin(q3);
+        const double t22 = dq3*t21;
+        const double t23 = 2*dq1;
+        const double t24 = t21*t23;
+        const double t25 = 2*dq2;
+        const double t26 = sin(t0);
+        const double t27 = L1*dq2;
+        const double t28 = L1*t26;
+        const double t29 = L3*m3;
+        const double t30 = sin(q2);
+        const double t31 = t30*t8;
+        const double t32 = L2*t30;
+        const double t33 = L3*t26;
+        const double t34 = (L1*L1);
+        const double t35 = t11 + t34 + 2*t9;
+        const double t36 = (dq1*dq1);
+        const double t37 = L1*t36;
+        const double t38 = m3*t37;
+        const double t39 = t22*t29;
+        u[point*3] = b1*dq1 + ddq1*(m1*t34 + m2*t35 + m3*(2*t10 + t13 + t35)) + ddq2*t15 - dq3*t29*(dq3*t28 + t21*t25 + t22 + t23*t28 + t24 + t26*t27) + g*(m1*t16 + m2*t16 + m3*t16 + m3*t17 + t18 + t20) - t27*(m3*(dq2*t32 + dq2*t33 + dq3*t33 + t23*t32 + t23*t33) + t31*(dq2 + t23)) + t4*t6;
+        u[point*3 + 1] = b2*dq2 + ddq1*t15 + ddq2*(m2*t11 + m3*t14) - (dq3*dq3)*t21*t29 + g*(m3*(t17 + t19) + t18) - t23*t39 - t25*t39 + t3*t6 + t31*t37 + t32*t38 + t33*t38;
+        u[point*3 + 2] = b3*dq3 + ddq1*t29*t4 + ddq2*t29*t3 + g*t20 + t12*t5 + t29*((dq2*dq2)*t21 + dq2*t24 + t21*t36 + t28*t36);
+    }
 }
 
 /* eq. (5): acceleration for a given torque: the solution of M qdd = B u - h */
@@ -533,6 +995,90 @@ void arm3_forward_dynamics(const double *x, const double *u, const double *p, do
     qdd[2] = ldl_qdd2;
 }
 
+/* eq. (5): acceleration for a given torque: the solution of M qdd = B u - h, at each of points points */
+void arm3_forward_dynamics_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict qdd) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double tau1 = u[point*u_stride];
+        const double tau2 = u[point*u_stride + 1];
+        const double tau3 = u[point*u_stride + 2];
+        const double m1 = p[point*p_stride];
+        const double m2 = p[point*p_stride + 1];
+        const double m3 = p[point*p_stride + 2];
+        const double L1 = p[point*p_stride + 3];
+        const double L2 = p[point*p_stride + 4];
+        const double L3 = p[point*p_stride + 5];
+        const double b1 = p[point*p_stride + 6];
+        const double b2 = p[point*p_stride + 7];
+        const double b3 = p[point*p_stride + 8];
+        const double g = p[point*p_stride + 9];
+        const double t0 = (L1*L1);
+        const double t1 = (L2*L2);
+        const double t2 = L1*cos(q2);
+        const double t3 = L2*t2;
+        const double t4 = t0 + t1 + 2*t3;
+        const double t5 = q2 + q3;
+        const double t6 = L1*cos(t5);
+        const double t7 = L3*t6;
+        const double t8 = (L3*L3);
+        const double t9 = L2*cos(q3);
+        const double t10 = 2*L3*t9 + t8;
+        const double t11 = L2*m2;
+        const double t12 = t1 + t10;
+        const double t13 = L3 + t9;
+        const double t14 = L3*m3;
+        const double t15 = L1*sin(q1);
+        const double t16 = sin(q1 + q2);
+        const double t17 = L2*sin(q3);
+        const double t18 = 2*dq1;
+        const double t19 = sin(t5);
+        const double t20 = L1*dq2;
+        const double t21 = L1*t19;
+        const double t22 = sin(q2);
+        const double t23 = L2*t22;
+        const double t24 = L3*t19;
+        const double ldl_M00 = m1*t0 + m2*t4 + m3*(t10 + t4 + 2*t7);
+        const double ldl_M10 = m3*(t12 + t3 + t7) + t11*(L2 + t2);
+        const double ldl_M11 = m2*t1 + m3*t12;
+        const double ldl_M20 = t14*(t13 + t6);
+        const double ldl_M21 = t13*t14;
+        const double ldl_M22 = m3*t8;
+        const double ldl_qddy0 = -b1*dq1 + dq3*t14*(2*dq2*t17 + dq3*t17 + dq3*t21 + t17*t18 + t18*t21 + t19*t20) - g*(L2*m3*t16 + m1*t15 + m2*t15 + m3*t15 + t11*t16 + t14*sin(q1 + t5)) + t20*(m3*(dq2*t23 + dq2*t24 + dq3*t24 + t18*t23 + t18*t24) + t11*t22*(dq2 + t18)) + tau1;
+        const double ldl_D0 = ldl_M00;
+        const double ldl_Dinv0 = (1.0/ldl_D0);
+        const double ldl_L10 = ldl_Dinv0*ldl_M10;
+        const double ldl_L20 = ldl_Dinv0*ldl_M20;
+        const double t25 = L1*(dq1*dq1);
+        const double t26 = t25*sin(q2);
+        const double t27 = sin(q3);
+        const double t28 = q1 + q2;
+        const double t29 = L2*sin(t28);
+        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const double ldl_qddy1 = 2*L2*L3*dq1*dq3*m3*t27 + 2*L2*L3*dq2*dq3*m3*t27 + L2*L3*(dq3*dq3)*m3*t27 - L2*m2*t26 - L2*m3*t26 - L3*m3*t25*sin(q2 + q3) - b2*dq2 - g*(m2*t29 + m3*(L3*sin(q3 + t28) + t29)) - ldl_L10*ldl_qddy0 + tau2;
+        const double ldl_Dinv1 = (1.0/ldl_D1);
+        const double ldl_L21 = ldl_Dinv1*(-ldl_D0*ldl_L10*ldl_L20 + ldl_M21);
+        const double t30 = q2 + q3;
+        const double t31 = L3*m3;
+        const double t32 = (dq1*dq1);
+        const double t33 = L2*sin(q3);
+        const double ldl_D2 = -ldl_D0*(ldl_L20*ldl_L20) - ldl_D1*(ldl_L21*ldl_L21) + ldl_M22;
+        const double ldl_qddy2 = -b3*dq3 - g*t31*sin(q1 + t30) - ldl_L20*ldl_qddy0 - ldl_L21*ldl_qddy1 - t31*(L1*t32*sin(t30) + 2*dq1*dq2*t33 + (dq2*dq2)*t33 + t32*t33) + tau3;
+        const double ldl_Dinv2 = (1.0/ldl_D2);
+        const double ldl_qdd2 = ldl_Dinv2*ldl_qddy2;
+        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1 - ldl_L21*ldl_qdd2;
+        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1 - ldl_L20*ldl_qdd2;
+        qdd[point*3] = ldl_qdd0;
+        qdd[point*3 + 1] = ldl_qdd1;
+        qdd[point*3 + 2] = ldl_qdd2;
+    }
+}
+
 /* eq. (5): mass matrix M(q) */
 void arm3_mass_matrix(const double *q, const double *p, double *M) {
     const double q2 = q[1];
@@ -568,6 +1114,46 @@ void arm3_mass_matrix(const double *q, const double *p, double *M) {
     M[6] = t14;
     M[7] = t15;
     M[8] = m3*t7;
+}
+
+/* eq. (5): mass matrix M(q), at each of points points */
+void arm3_mass_matrix_points(long points, const double *restrict q, long q_stride, const double *restrict p, long p_stride, double *restrict M) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q2 = q[point*q_stride + 1];
+        const double q3 = q[point*q_stride + 2];
+        const double m1 = p[point*p_stride];
+        const double m2 = p[point*p_stride + 1];
+        const double m3 = p[point*p_stride + 2];
+        const double L1 = p[point*p_stride + 3];
+        const double L2 = p[point*p_stride + 4];
+        const double L3 = p[point*p_stride + 5];
+        const double t0 = (L1*L1);
+        const double t1 = (L2*L2);
+        const double t2 = L1*cos(q2);
+        const double t3 = L2*t2;
+        const double t4 = t0 + t1 + 2*t3;
+        const double t5 = L1*cos(q2 + q3);
+        const double t6 = L3*t5;
+        const double t7 = (L3*L3);
+        const double t8 = L2*cos(q3);
+        const double t9 = 2*L3*t8 + t7;
+        const double t10 = t1 + t9;
+        const double t11 = L2*m2*(L2 + t2) + m3*(t10 + t3 + t6);
+        const double t12 = L3 + t8;
+        const double t13 = L3*m3;
+        const double t14 = t13*(t12 + t5);
+        const double t15 = t12*t13;
+        M[point*9] = m1*t0 + m2*t4 + m3*(t4 + 2*t6 + t9);
+        M[point*9 + 1] = t11;
+        M[point*9 + 2] = t14;
+        M[point*9 + 3] = t11;
+        M[point*9 + 4] = m2*t1 + m3*t10;
+        M[point*9 + 5] = t15;
+        M[point*9 + 6] = t14;
+        M[point*9 + 7] = t15;
+        M[point*9 + 8] = m3*t7;
+    }
 }
 
 /* eq. (5): Coriolis, centrifugal, gravity and friction forces h = C qd + G + F */
@@ -615,6 +1201,54 @@ void arm3_bias_forces(const double *x, const double *p, double *h) {
     h[2] = b3*dq3 + g*t5 + t14*((dq2*dq2)*t6 + dq2*t9 + t13*t18 + t18*t6);
 }
 
+/* eq. (5): Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, at each of points points */
+void arm3_bias_forces_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict h) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double m1 = p[point*p_stride];
+        const double m2 = p[point*p_stride + 1];
+        const double m3 = p[point*p_stride + 2];
+        const double L1 = p[point*p_stride + 3];
+        const double L2 = p[point*p_stride + 4];
+        const double L3 = p[point*p_stride + 5];
+        const double b1 = p[point*p_stride + 6];
+        const double b2 = p[point*p_stride + 7];
+        const double b3 = p[point*p_stride + 8];
+        const double g = p[point*p_stride + 9];
+        const double t0 = L1*sin(q1);
+        const double t1 = q1 + q2;
+        const double t2 = L2*sin(t1);
+        const double t3 = m2*t2;
+        const double t4 = L3*sin(q3 + t1);
+        const double t5 = m3*t4;
+        const double t6 = L2*sin(q3);
+        const double t7 = dq3*t6;
+        const double t8 = 2*dq1;
+        const double t9 = t6*t8;
+        const double t10 = 2*dq2;
+        const double t11 = sin(q2 + q3);
+        const double t12 = L1*dq2;
+        const double t13 = L1*t11;
+        const double t14 = L3*m3;
+        const double t15 = L2*sin(q2);
+        const double t16 = m2*t15;
+        const double t17 = L3*t11;
+        const double t18 = (dq1*dq1);
+        const double t19 = L1*t18;
+        const double t20 = m3*t19;
+        const double t21 = t14*t7;
+        h[point*3] = b1*dq1 - dq3*t14*(dq3*t13 + t10*t6 + t11*t12 + t13*t8 + t7 + t9) + g*(m1*t0 + m2*t0 + m3*t0 + m3*t2 + t3 + t5) - t12*(m3*(dq2*t15 + dq2*t17 + dq3*t17 + t15*t8 + t17*t8) + t16*(dq2 + t8));
+        h[point*3 + 1] = b2*dq2 - (dq3*dq3)*t14*t6 + g*(m3*(t2 + t4) + t3) - t10*t21 + t15*t20 + t16*t19 + t17*t20 - t21*t8;
+        h[point*3 + 2] = b3*dq3 + g*t5 + t14*((dq2*dq2)*t6 + dq2*t9 + t13*t18 + t18*t6);
+    }
+}
+
 /* eq. (3)-(4): kinetic, potential and total energy */
 void arm3_energy(const double *x, const double *p, double *energy) {
     const double q1 = x[0];
@@ -660,6 +1294,54 @@ void arm3_energy(const double *x, const double *p, double *energy) {
     energy[2] = t20 + t24;
 }
 
+/* eq. (3)-(4): kinetic, potential and total energy, at each of points points */
+void arm3_energy_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict energy) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double m1 = p[point*p_stride];
+        const double m2 = p[point*p_stride + 1];
+        const double m3 = p[point*p_stride + 2];
+        const double L1 = p[point*p_stride + 3];
+        const double L2 = p[point*p_stride + 4];
+        const double L3 = p[point*p_stride + 5];
+        const double g = p[point*p_stride + 9];
+        const double t0 = (dq1*dq1);
+        const double t1 = (L1*L1)*t0;
+        const double t2 = (L2*L2);
+        const double t3 = (dq2*dq2);
+        const double t4 = 2*dq1;
+        const double t5 = dq2*t4;
+        const double t6 = cos(q2);
+        const double t7 = L1*t5;
+        const double t8 = 2*L2;
+        const double t9 = L1*t0;
+        const double t10 = L2*t6*t7 + t0*t2 + t1 + t2*t3 + t2*t5 + t6*t8*t9;
+        const double t11 = (L3*L3);
+        const double t12 = dq3*t11;
+        const double t13 = 2*dq2;
+        const double t14 = q2 + q3;
+        const double t15 = L3*cos(t14);
+        const double t16 = L3*cos(q3);
+        const double t17 = t16*t8;
+        const double t18 = dq3*t4;
+        const double t19 = L2*t16;
+        const double t20 = (1.0/2.0)*m1*t1 + (1.0/2.0)*m2*t10 + (1.0/2.0)*m3*(L1*t15*t18 + 4*dq1*dq2*t19 + (dq3*dq3)*t11 + dq3*t13*t19 + t0*t11 + t0*t17 + t10 + t11*t3 + t11*t5 + t12*t13 + t12*t4 + t15*t7 + 2*t15*t9 + t17*t3 + t18*t19);
+        const double t21 = cos(q1);
+        const double t22 = L1 + L2;
+        const double t23 = L1*t21 + L2*cos(q1 + q2);
+        const double t24 = g*(-L1*m1*t21 + L1*m1 + m2*t22 - m2*t23 + m3*(L3 + t22) - m3*(L3*cos(q1 + t14) + t23));
+        energy[point*3] = t20;
+        energy[point*3 + 1] = t24;
+        energy[point*3 + 2] = t20 + t24;
+    }
+}
+
 /* eq. (8): the equilibrium x(k) of the family */
 void arm3_equilibrium(const double *index, double *x) {
     const double k_1 = index[0];
@@ -671,6 +1353,22 @@ void arm3_equilibrium(const double *index, double *x) {
     x[3] = 0;
     x[4] = 0;
     x[5] = 0;
+}
+
+/* eq. (8): the equilibrium x(k) of the family, at each of points points */
+void arm3_equilibrium_points(long points, const double *restrict index, long index_stride, double *restrict x) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double k_1 = index[point*index_stride];
+        const double k_2 = index[point*index_stride + 1];
+        const double k_3 = index[point*index_stride + 2];
+        x[point*6] = 3.14159265358979323846*k_1;
+        x[point*6 + 1] = 3.14159265358979323846*k_2;
+        x[point*6 + 2] = 3.14159265358979323846*k_3;
+        x[point*6 + 3] = 0;
+        x[point*6 + 4] = 0;
+        x[point*6 + 5] = 0;
+    }
 }
 
 /* eq. (12): computed torque alpha(x) + beta(x) v */
@@ -737,6 +1435,75 @@ void arm3_computed_torque(const double *x, const double *v_cmd, const double *p,
     u[0] = b1*dq1 - dq3*t29*(dq3*t28 + t21*t25 + t22 + t23*t28 + t24 + t26*t27) + g*(m1*t16 + m2*t16 + m3*t16 + m3*t17 + t18 + t20) + t15*v_2 - t27*(m3*(dq2*t32 + dq2*t33 + dq3*t33 + t23*t32 + t23*t33) + t31*(dq2 + t23)) + t4*t6 + v_1*(m1*t34 + m2*t35 + m3*(2*t10 + t13 + t35));
     u[1] = b2*dq2 - (dq3*dq3)*t21*t29 + g*(m3*(t17 + t19) + t18) + t15*v_1 - t23*t39 - t25*t39 + t3*t6 + t31*t37 + t32*t38 + t33*t38 + v_2*(m2*t11 + m3*t14);
     u[2] = b3*dq3 + g*t20 + t12*t5 + t29*t3*v_2 + t29*t4*v_1 + t29*((dq2*dq2)*t21 + dq2*t24 + t21*t36 + t28*t36);
+}
+
+/* eq. (12): computed torque alpha(x) + beta(x) v, at each of points points */
+void arm3_computed_torque_points(long points, const double *restrict x, long x_stride, const double *restrict v_cmd, long v_cmd_stride, const double *restrict p, long p_stride, double *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double v_1 = v_cmd[point*v_cmd_stride];
+        const double v_2 = v_cmd[point*v_cmd_stride + 1];
+        const double v_3 = v_cmd[point*v_cmd_stride + 2];
+        const double m1 = p[point*p_stride];
+        const double m2 = p[point*p_stride + 1];
+        const double m3 = p[point*p_stride + 2];
+        const double L1 = p[point*p_stride + 3];
+        const double L2 = p[point*p_stride + 4];
+        const double L3 = p[point*p_stride + 5];
+        const double b1 = p[point*p_stride + 6];
+        const double b2 = p[point*p_stride + 7];
+        const double b3 = p[point*p_stride + 8];
+        const double g = p[point*p_stride + 9];
+        const double t0 = q2 + q3;
+        const double t1 = L1*cos(t0);
+        const double t2 = L2*cos(q3);
+        const double t3 = L3 + t2;
+        const double t4 = t1 + t3;
+        const double t5 = m3*v_3;
+        const double t6 = L3*t5;
+        const double t7 = L1*cos(q2);
+        const double t8 = L2*m2;
+        const double t9 = L2*t7;
+        const double t10 = L3*t1;
+        const double t11 = (L2*L2);
+        const double t12 = (L3*L3);
+        const double t13 = 2*L3*t2 + t12;
+        const double t14 = t11 + t13;
+        const double t15 = m3*(t10 + t14 + t9) + t8*(L2 + t7);
+        const double t16 = L1*sin(q1);
+        const double t17 = L2*sin(q1 + q2);
+        const double t18 = m2*t17;
+        const double t19 = L3*sin(q1 + t0);
+        const double t20 = m3*t19;
+        const double t21 = L2*sin(q3);
+        const double t22 = dq3*t21;
+        const double t23 = 2*dq1;
+        const double t24 = t21*t23;
+        const double t25 = 2*dq2;
+        const double t26 = sin(t0);
+        const double t27 = L1*dq2;
+        const double t28 = L1*t26;
+        const double t29 = L3*m3;
+        const double t30 = sin(q2);
+        const double t31 = t30*t8;
+        const double t32 = L2*t30;
+        const double t33 = L3*t26;
+        const double t34 = (L1*L1);
+        const double t35 = t11 + t34 + 2*t9;
+        const double t36 = (dq1*dq1);
+        const double t37 = L1*t36;
+        const double t38 = m3*t37;
+        const double t39 = t22*t29;
+        u[point*3] = b1*dq1 - dq3*t29*(dq3*t28 + t21*t25 + t22 + t23*t28 + t24 + t26*t27) + g*(m1*t16 + m2*t16 + m3*t16 + m3*t17 + t18 + t20) + t15*v_2 - t27*(m3*(dq2*t32 + dq2*t33 + dq3*t33 + t23*t32 + t23*t33) + t31*(dq2 + t23)) + t4*t6 + v_1*(m1*t34 + m2*t35 + m3*(2*t10 + t13 + t35));
+        u[point*3 + 1] = b2*dq2 - (dq3*dq3)*t21*t29 + g*(m3*(t17 + t19) + t18) + t15*v_1 - t23*t39 - t25*t39 + t3*t6 + t31*t37 + t32*t38 + t33*t38 + v_2*(m2*t11 + m3*t14);
+        u[point*3 + 2] = b3*dq3 + g*t20 + t12*t5 + t29*t3*v_2 + t29*t4*v_1 + t29*((dq2*dq2)*t21 + dq2*t24 + t21*t36 + t28*t36);
+    }
 }
 
 /* eq. (12), (17): LQ computed-torque tracking law */
@@ -818,6 +1585,90 @@ void arm3_tracking_control(const double *x, const double *x_ref, const double *a
     u[0] = b1*dq1 - dq3*t6*(dq3*t21 + t14*t18 + t15 + t16*t21 + t17 + t19*t20) + g*(m1*t8 + m2*t8 + m3*t10 + m3*t8 + t11 + t13) - t20*(m3*(dq2*t25 + dq2*t26 + dq3*t26 + t16*t25 + t16*t26) + t24*(dq2 + t16)) + t27*t35 + t36*(m1*t37 + m2*t38 + m3*(2*t30 + t33 + t38)) + t4*t7;
     u[1] = b2*dq2 - (dq3*dq3)*t14*t6 + g*(m3*(t10 + t12) + t11) - t16*t42 - t18*t42 + t24*t40 + t25*t41 + t26*t41 + t27*(m2*t31 + m3*t34) + t3*t7 + t35*t36;
     u[2] = b3*dq3 + g*t13 + m3*t32*t5 + t27*t3*t6 + t36*t4*t6 + t6*((dq2*dq2)*t14 + dq2*t17 + t14*t39 + t21*t39);
+}
+
+/* eq. (12), (17): LQ computed-torque tracking law, at each of points points */
+void arm3_tracking_control_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict K, long K_stride, const double *restrict p, long p_stride, double *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double q1_d = x_ref[point*x_ref_stride];
+        const double q2_d = x_ref[point*x_ref_stride + 1];
+        const double q3_d = x_ref[point*x_ref_stride + 2];
+        const double dq1_d = x_ref[point*x_ref_stride + 3];
+        const double dq2_d = x_ref[point*x_ref_stride + 4];
+        const double dq3_d = x_ref[point*x_ref_stride + 5];
+        const double ddq1_d = a_ref[point*a_ref_stride];
+        const double ddq2_d = a_ref[point*a_ref_stride + 1];
+        const double ddq3_d = a_ref[point*a_ref_stride + 2];
+        const double K1_1 = K[point*K_stride];
+        const double K2_1 = K[point*K_stride + 1];
+        const double K1_2 = K[point*K_stride + 2];
+        const double K2_2 = K[point*K_stride + 3];
+        const double K1_3 = K[point*K_stride + 4];
+        const double K2_3 = K[point*K_stride + 5];
+        const double m1 = p[point*p_stride];
+        const double m2 = p[point*p_stride + 1];
+        const double m3 = p[point*p_stride + 2];
+        const double L1 = p[point*p_stride + 3];
+        const double L2 = p[point*p_stride + 4];
+        const double L3 = p[point*p_stride + 5];
+        const double b1 = p[point*p_stride + 6];
+        const double b2 = p[point*p_stride + 7];
+        const double b3 = p[point*p_stride + 8];
+        const double g = p[point*p_stride + 9];
+        const double t0 = q2 + q3;
+        const double t1 = L1*cos(t0);
+        const double t2 = L2*cos(q3);
+        const double t3 = L3 + t2;
+        const double t4 = t1 + t3;
+        const double t5 = K1_3*(-q3 + q3_d) + K2_3*(-dq3 + dq3_d) + ddq3_d;
+        const double t6 = L3*m3;
+        const double t7 = t5*t6;
+        const double t8 = L1*sin(q1);
+        const double t9 = q1 + q2;
+        const double t10 = L2*sin(t9);
+        const double t11 = m2*t10;
+        const double t12 = L3*sin(q3 + t9);
+        const double t13 = m3*t12;
+        const double t14 = L2*sin(q3);
+        const double t15 = dq3*t14;
+        const double t16 = 2*dq1;
+        const double t17 = t14*t16;
+        const double t18 = 2*dq2;
+        const double t19 = sin(t0);
+        const double t20 = L1*dq2;
+        const double t21 = L1*t19;
+        const double t22 = sin(q2);
+        const double t23 = L2*m2;
+        const double t24 = t22*t23;
+        const double t25 = L2*t22;
+        const double t26 = L3*t19;
+        const double t27 = K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d;
+        const double t28 = L1*cos(q2);
+        const double t29 = L2*t28;
+        const double t30 = L3*t1;
+        const double t31 = (L2*L2);
+        const double t32 = (L3*L3);
+        const double t33 = 2*L3*t2 + t32;
+        const double t34 = t31 + t33;
+        const double t35 = m3*(t29 + t30 + t34) + t23*(L2 + t28);
+        const double t36 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
+        const double t37 = (L1*L1);
+        const double t38 = 2*t29 + t31 + t37;
+        const double t39 = (dq1*dq1);
+        const double t40 = L1*t39;
+        const double t41 = m3*t40;
+        const double t42 = t15*t6;
+        u[point*3] = b1*dq1 - dq3*t6*(dq3*t21 + t14*t18 + t15 + t16*t21 + t17 + t19*t20) + g*(m1*t8 + m2*t8 + m3*t10 + m3*t8 + t11 + t13) - t20*(m3*(dq2*t25 + dq2*t26 + dq3*t26 + t16*t25 + t16*t26) + t24*(dq2 + t16)) + t27*t35 + t36*(m1*t37 + m2*t38 + m3*(2*t30 + t33 + t38)) + t4*t7;
+        u[point*3 + 1] = b2*dq2 - (dq3*dq3)*t14*t6 + g*(m3*(t10 + t12) + t11) - t16*t42 - t18*t42 + t24*t40 + t25*t41 + t26*t41 + t27*(m2*t31 + m3*t34) + t3*t7 + t35*t36;
+        u[point*3 + 2] = b3*dq3 + g*t13 + m3*t32*t5 + t27*t3*t6 + t36*t4*t6 + t6*((dq2*dq2)*t14 + dq2*t17 + t14*t39 + t21*t39);
+    }
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model */
@@ -975,6 +1826,166 @@ void arm3_closed_loop(const double *x, const double *x_ref, const double *a_ref,
     u[0] = tau1_cmd;
     u[1] = tau2_cmd;
     u[2] = tau3_cmd;
+}
+
+/* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, at each of points points */
+void arm3_closed_loop_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict K, long K_stride, const double *restrict p_plant, long p_plant_stride, const double *restrict p_ctrl, long p_ctrl_stride, double *restrict xdot, double *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double q1_d = x_ref[point*x_ref_stride];
+        const double q2_d = x_ref[point*x_ref_stride + 1];
+        const double q3_d = x_ref[point*x_ref_stride + 2];
+        const double dq1_d = x_ref[point*x_ref_stride + 3];
+        const double dq2_d = x_ref[point*x_ref_stride + 4];
+        const double dq3_d = x_ref[point*x_ref_stride + 5];
+        const double ddq1_d = a_ref[point*a_ref_stride];
+        const double ddq2_d = a_ref[point*a_ref_stride + 1];
+        const double ddq3_d = a_ref[point*a_ref_stride + 2];
+        const double K1_1 = K[point*K_stride];
+        const double K2_1 = K[point*K_stride + 1];
+        const double K1_2 = K[point*K_stride + 2];
+        const double K2_2 = K[point*K_stride + 3];
+        const double K1_3 = K[point*K_stride + 4];
+        const double K2_3 = K[point*K_stride + 5];
+        const double m1 = p_plant[point*p_plant_stride];
+        const double m2 = p_plant[point*p_plant_stride + 1];
+        const double m3 = p_plant[point*p_plant_stride + 2];
+        const double L1 = p_plant[point*p_plant_stride + 3];
+        const double L2 = p_plant[point*p_plant_stride + 4];
+        const double L3 = p_plant[point*p_plant_stride + 5];
+        const double b1 = p_plant[point*p_plant_stride + 6];
+        const double b2 = p_plant[point*p_plant_stride + 7];
+        const double b3 = p_plant[point*p_plant_stride + 8];
+        const double g = p_plant[point*p_plant_stride + 9];
+        const double m1_c = p_ctrl[point*p_ctrl_stride];
+        const double m2_c = p_ctrl[point*p_ctrl_stride + 1];
+        const double m3_c = p_ctrl[point*p_ctrl_stride + 2];
+        const double L1_c = p_ctrl[point*p_ctrl_stride + 3];
+        const double L2_c = p_ctrl[point*p_ctrl_stride + 4];
+        const double L3_c = p_ctrl[point*p_ctrl_stride + 5];
+        const double b1_c = p_ctrl[point*p_ctrl_stride + 6];
+        const double b2_c = p_ctrl[point*p_ctrl_stride + 7];
+        const double b3_c = p_ctrl[point*p_ctrl_stride + 8];
+        const double g_c = p_ctrl[point*p_ctrl_stride + 9];
+        const double t0 = q2 + q3;
+        const double t1 = cos(t0);
+        const double t2 = L1_c*t1;
+        const double t3 = cos(q3);
+        const double t4 = L2_c*t3;
+        const double t5 = L3_c + t4;
+        const double t6 = t2 + t5;
+        const double t7 = K1_3*(-q3 + q3_d) + K2_3*(-dq3 + dq3_d) + ddq3_d;
+        const double t8 = L3_c*m3_c;
+        const double t9 = t7*t8;
+        const double t10 = L1_c*sin(q1);
+        const double t11 = q1 + q2;
+        const double t12 = L2_c*sin(t11);
+        const double t13 = m2_c*t12;
+        const double t14 = L3_c*sin(q3 + t11);
+        const double t15 = m3_c*t14;
+        const double t16 = L2_c*sin(q3);
+        const double t17 = dq3*t16;
+        const double t18 = 2*dq1;
+        const double t19 = t16*t18;
+        const double t20 = 2*dq2;
+        const double t21 = sin(t0);
+        const double t22 = L1_c*dq2;
+        const double t23 = L1_c*t21;
+        const double t24 = sin(q2);
+        const double t25 = L2_c*m2_c;
+        const double t26 = t24*t25;
+        const double t27 = L2_c*t24;
+        const double t28 = L3_c*t21;
+        const double t29 = K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d;
+        const double t30 = cos(q2);
+        const double t31 = L1_c*t30;
+        const double t32 = L2_c*t31;
+        const double t33 = L3_c*t2;
+        const double t34 = (L2_c*L2_c);
+        const double t35 = (L3_c*L3_c);
+        const double t36 = 2*L3_c*t4 + t35;
+        const double t37 = t34 + t36;
+        const double t38 = m3_c*(t32 + t33 + t37) + t25*(L2_c + t31);
+        const double t39 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
+        const double t40 = (L1_c*L1_c);
+        const double t41 = 2*t32 + t34 + t40;
+        const double t42 = (dq1*dq1);
+        const double t43 = L1_c*t42;
+        const double t44 = m3_c*t43;
+        const double t45 = t17*t8;
+        const double t46 = (L1*L1);
+        const double t47 = (L2*L2);
+        const double t48 = L1*t30;
+        const double t49 = L2*t48;
+        const double t50 = t46 + t47 + 2*t49;
+        const double t51 = L1*t1;
+        const double t52 = L3*t51;
+        const double t53 = (L3*L3);
+        const double t54 = L2*t3;
+        const double t55 = 2*L3*t54 + t53;
+        const double t56 = t47 + t55;
+        const double t57 = L3 + t54;
+        const double t58 = L3*m3;
+        const double tau1_cmd = b1_c*dq1 - dq3*t8*(dq3*t23 + t16*t20 + t17 + t18*t23 + t19 + t21*t22) + g_c*(m1_c*t10 + m2_c*t10 + m3_c*t10 + m3_c*t12 + t13 + t15) - t22*(m3_c*(dq2*t27 + dq2*t28 + dq3*t28 + t18*t27 + t18*t28) + t26*(dq2 + t18)) + t29*t38 + t39*(m1_c*t40 + m2_c*t41 + m3_c*(2*t33 + t36 + t41)) + t6*t9;
+        const double tau2_cmd = b2_c*dq2 - (dq3*dq3)*t16*t8 + g_c*(m3_c*(t12 + t14) + t13) - t18*t45 - t20*t45 + t26*t43 + t27*t44 + t28*t44 + t29*(m2_c*t34 + m3_c*t37) + t38*t39 + t5*t9;
+        const double tau3_cmd = b3_c*dq3 + g_c*t15 + m3_c*t35*t7 + t29*t5*t8 + t39*t6*t8 + t8*((dq2*dq2)*t16 + dq2*t19 + t16*t42 + t23*t42);
+        const double ldl_M00 = m1*t46 + m2*t50 + m3*(t50 + 2*t52 + t55);
+        const double ldl_M10 = L2*m2*(L2 + t48) + m3*(t49 + t52 + t56);
+        const double ldl_M11 = m2*t47 + m3*t56;
+        const double ldl_M20 = t58*(t51 + t57);
+        const double ldl_M21 = t57*t58;
+        const double ldl_M22 = m3*t53;
+        const double t59 = L1*sin(q1);
+        const double t60 = q1 + q2;
+        const double t61 = L2*sin(t60);
+        const double t62 = L3*m3;
+        const double t63 = L2*sin(q3);
+        const double t64 = 2*dq1;
+        const double t65 = sin(q2 + q3);
+        const double t66 = L1*dq2;
+        const double t67 = L1*t65;
+        const double t68 = L2*sin(q2);
+        const double t69 = L3*t65;
+        const double ldl_D0 = ldl_M00;
+        const double ldl_qddy0 = -b1*dq1 + dq3*t62*(2*dq2*t63 + dq3*t63 + dq3*t67 + t63*t64 + t64*t67 + t65*t66) - g*(m1*t59 + m2*t59 + m2*t61 + m3*t59 + m3*t61 + t62*sin(q3 + t60)) + t66*(m2*t68*(dq2 + t64) + m3*(dq2*t68 + dq2*t69 + dq3*t69 + t64*t68 + t64*t69)) + tau1_cmd;
+        const double ldl_Dinv0 = (1.0/ldl_D0);
+        const double ldl_L10 = ldl_Dinv0*ldl_M10;
+        const double ldl_L20 = ldl_Dinv0*ldl_M20;
+        const double t70 = L1*(dq1*dq1);
+        const double t71 = t70*sin(q2);
+        const double t72 = sin(q3);
+        const double t73 = q1 + q2;
+        const double t74 = L2*sin(t73);
+        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const double ldl_qddy1 = 2*L2*L3*dq1*dq3*m3*t72 + 2*L2*L3*dq2*dq3*m3*t72 + L2*L3*(dq3*dq3)*m3*t72 - L2*m2*t71 - L2*m3*t71 - L3*m3*t70*sin(q2 + q3) - b2*dq2 - g*(m2*t74 + m3*(L3*sin(q3 + t73) + t74)) - ldl_L10*ldl_qddy0 + tau2_cmd;
+        const double ldl_Dinv1 = (1.0/ldl_D1);
+        const double ldl_L21 = ldl_Dinv1*(-ldl_D0*ldl_L10*ldl_L20 + ldl_M21);
+        const double t75 = q2 + q3;
+        const double t76 = L3*m3;
+        const double t77 = (dq1*dq1);
+        const double t78 = L2*sin(q3);
+        const double ldl_D2 = -ldl_D0*(ldl_L20*ldl_L20) - ldl_D1*(ldl_L21*ldl_L21) + ldl_M22;
+        const double ldl_qddy2 = -b3*dq3 - g*t76*sin(q1 + t75) - ldl_L20*ldl_qddy0 - ldl_L21*ldl_qddy1 - t76*(L1*t77*sin(t75) + 2*dq1*dq2*t78 + (dq2*dq2)*t78 + t77*t78) + tau3_cmd;
+        const double ldl_Dinv2 = (1.0/ldl_D2);
+        const double ldl_qdd2 = ldl_Dinv2*ldl_qddy2;
+        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1 - ldl_L21*ldl_qdd2;
+        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1 - ldl_L20*ldl_qdd2;
+        xdot[point*6] = dq1;
+        xdot[point*6 + 1] = dq2;
+        xdot[point*6 + 2] = dq3;
+        xdot[point*6 + 3] = ldl_qdd0;
+        xdot[point*6 + 4] = ldl_qdd1;
+        xdot[point*6 + 5] = ldl_qdd2;
+        u[point*3] = tau1_cmd;
+        u[point*3 + 1] = tau2_cmd;
+        u[point*3 + 2] = tau3_cmd;
+    }
 }
 
 /* eq. (6), (12), (17): Jacobian in x of the plant driven by the tracking law of the controller's model */
@@ -1358,6 +2369,390 @@ void arm3_closed_loop_jacobian(const double *x, const double *x_ref, const doubl
     A[35] = ldl_d5_2;
 }
 
+/* eq. (6), (12), (17): Jacobian in x of the plant driven by the tracking law of the controller's model, at each of points points */
+void arm3_closed_loop_jacobian_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict K, long K_stride, const double *restrict p_plant, long p_plant_stride, const double *restrict p_ctrl, long p_ctrl_stride, double *restrict A) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double q1_d = x_ref[point*x_ref_stride];
+        const double q2_d = x_ref[point*x_ref_stride + 1];
+        const double q3_d = x_ref[point*x_ref_stride + 2];
+        const double dq1_d = x_ref[point*x_ref_stride + 3];
+        const double dq2_d = x_ref[point*x_ref_stride + 4];
+        const double dq3_d = x_ref[point*x_ref_stride + 5];
+        const double ddq1_d = a_ref[point*a_ref_stride];
+        const double ddq2_d = a_ref[point*a_ref_stride + 1];
+        const double ddq3_d = a_ref[point*a_ref_stride + 2];
+        const double K1_1 = K[point*K_stride];
+        const double K2_1 = K[point*K_stride + 1];
+        const double K1_2 = K[point*K_stride + 2];
+        const double K2_2 = K[point*K_stride + 3];
+        const double K1_3 = K[point*K_stride + 4];
+        const double K2_3 = K[point*K_stride + 5];
+        const double m1 = p_plant[point*p_plant_stride];
+        const double m2 = p_plant[point*p_plant_stride + 1];
+        const double m3 = p_plant[point*p_plant_stride + 2];
+        const double L1 = p_plant[point*p_plant_stride + 3];
+        const double L2 = p_plant[point*p_plant_stride + 4];
+        const double L3 = p_plant[point*p_plant_stride + 5];
+        const double b1 = p_plant[point*p_plant_stride + 6];
+        const double b2 = p_plant[point*p_plant_stride + 7];
+        const double b3 = p_plant[point*p_plant_stride + 8];
+        const double g = p_plant[point*p_plant_stride + 9];
+        const double m1_c = p_ctrl[point*p_ctrl_stride];
+        const double m2_c = p_ctrl[point*p_ctrl_stride + 1];
+        const double m3_c = p_ctrl[point*p_ctrl_stride + 2];
+        const double L1_c = p_ctrl[point*p_ctrl_stride + 3];
+        const double L2_c = p_ctrl[point*p_ctrl_stride + 4];
+        const double L3_c = p_ctrl[point*p_ctrl_stride + 5];
+        const double b1_c = p_ctrl[point*p_ctrl_stride + 6];
+        const double b2_c = p_ctrl[point*p_ctrl_stride + 7];
+        const double b3_c = p_ctrl[point*p_ctrl_stride + 8];
+        const double g_c = p_ctrl[point*p_ctrl_stride + 9];
+        const double t0 = (L1*L1);
+        const double t1 = (L2*L2);
+        const double t2 = cos(q2);
+        const double t3 = L1*t2;
+        const double t4 = L2*t3;
+        const double t5 = t0 + t1 + 2*t4;
+        const double t6 = q2 + q3;
+        const double t7 = cos(t6);
+        const double t8 = L1*t7;
+        const double t9 = L3*t8;
+        const double t10 = (L3*L3);
+        const double t11 = cos(q3);
+        const double t12 = L2*t11;
+        const double t13 = 2*L3*t12 + t10;
+        const double t14 = L2*m2;
+        const double t15 = t1 + t13;
+        const double t16 = L3 + t12;
+        const double t17 = L3*m3;
+        const double t18 = L2_c*t11;
+        const double t19 = L1_c*t7;
+        const double t20 = L3_c*m3_c;
+        const double t21 = t20*(L3_c + t18 + t19);
+        const double t22 = sin(q1);
+        const double t23 = L1_c*t22;
+        const double t24 = q1 + q2;
+        const double t25 = sin(t24);
+        const double t26 = L2_c*t25;
+        const double t27 = q1 + t6;
+        const double t28 = sin(t27);
+        const double t29 = L1*t22;
+        const double t30 = L2*m3;
+        const double t31 = sin(q3);
+        const double t32 = L2*t31;
+        const double t33 = 2*dq1;
+        const double t34 = 2*t32;
+        const double t35 = sin(t6);
+        const double t36 = L1*t35;
+        const double t37 = dq2*t34 + dq2*t36 + dq3*t32 + dq3*t36 + t32*t33 + t33*t36;
+        const double t38 = L2_c*t31;
+        const double t39 = 2*t38;
+        const double t40 = L1_c*t35;
+        const double t41 = t20*(dq2*t39 + dq2*t40 + dq3*t38 + dq3*t40 + t33*t38 + t33*t40);
+        const double t42 = dq2 + t33;
+        const double t43 = sin(q2);
+        const double t44 = L2*t43;
+        const double t45 = m2*t44;
+        const double t46 = L3*t35;
+        const double t47 = m3*(dq2*t44 + dq2*t46 + dq3*t46 + t33*t44 + t33*t46) + t42*t45;
+        const double t48 = L2_c*t43;
+        const double t49 = m2_c*t48;
+        const double t50 = L3_c*t35;
+        const double t51 = dq2*t50;
+        const double t52 = L1_c*(m3_c*(dq2*t48 + dq3*t50 + t33*t48 + t33*t50 + t51) + t42*t49);
+        const double t53 = L1_c*t2;
+        const double t54 = L2_c*m2_c;
+        const double t55 = (L2_c*L2_c);
+        const double t56 = L2_c*t53;
+        const double t57 = L3_c*t19;
+        const double t58 = (L3_c*L3_c) + 2*L3_c*t18;
+        const double t59 = m3_c*(t55 + t56 + t57 + t58) + t54*(L2_c + t53);
+        const double t60 = (L1_c*L1_c);
+        const double t61 = t55 + 2*t56 + t60;
+        const double t62 = m1_c*t60 + m2_c*t61 + m3_c*(2*t57 + t58 + t61);
+        const double t63 = cos(q1);
+        const double t64 = L1*t63;
+        const double t65 = cos(t24);
+        const double t66 = cos(t27);
+        const double t67 = L1_c*t63;
+        const double t68 = dq3*t20;
+        const double t69 = 2*t48;
+        const double t70 = L1_c*dq2;
+        const double t71 = 2*t44;
+        const double ldl_M00 = m1*t0 + m2*t5 + m3*(t13 + t5 + 2*t9);
+        const double ldl_M10 = m3*(t15 + t4 + t9) + t14*(L2 + t3);
+        const double ldl_M11 = m2*t1 + m3*t15;
+        const double ldl_M20 = t17*(t16 + t8);
+        const double ldl_M21 = t16*t17;
+        const double ldl_M22 = m3*t10;
+        const double ldl_qddy0 = L1*dq2*t47 - b1*dq1 + b1_c*dq1 - dq2*t52 + dq3*t17*t37 - dq3*t41 - g*(m1*t29 + m2*t29 + m3*t29 + t14*t25 + t17*t28 + t25*t30) + g_c*(m1_c*t23 + m2_c*t23 + m2_c*t26 + m3_c*t23 + m3_c*t26 + t20*t28) + t21*(K1_3*(-q3 + q3_d) + K2_3*(-dq3 + dq3_d) + ddq3_d) + t59*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) + t62*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d);
+        const double ldl_d0_y0 = -K1_1*t62 - g*(m1*t64 + m2*t64 + m3*t64 + t14*t65 + t17*t66 + t30*t65) + g_c*(L2_c*m3_c*t65 + m1_c*t67 + m2_c*t67 + m3_c*t67 + t20*t66 + t54*t65);
+        const double ldl_d3_y0 = -K2_1*t62 + L1*dq2*(m2*t71 + m3*(2*t46 + t71)) + L3*dq3*m3*(t34 + 2*t36) - b1 + b1_c - t68*(t39 + 2*t40) - t70*(m2_c*t69 + m3_c*(2*t50 + t69));
+        const double ldl_d4_y0 = -K2_2*t59 + L1*dq2*(m3*(t44 + t46) + t45) + L1*t47 + L3*dq3*m3*(t34 + t36) - t52 - t68*(t39 + t40) - t70*(m3_c*(t48 + t50) + t49);
+        const double ldl_d5_y0 = -K2_3*t21 + L1*L3*dq2*m3*t35 - L1_c*m3_c*t51 + L3*dq3*m3*(t32 + t36) + L3*m3*t37 - t41 - t68*(t38 + t40);
+        const double ldl_D0 = ldl_M00;
+        const double ldl_Dinv0 = (1.0/ldl_D0);
+        const double ldl_L10 = ldl_Dinv0*ldl_M10;
+        const double ldl_L20 = ldl_Dinv0*ldl_M20;
+        const double t72 = L2_c*m2_c;
+        const double t73 = (dq1*dq1);
+        const double t74 = sin(q2);
+        const double t75 = t73*t74;
+        const double t76 = L1_c*t75;
+        const double t77 = L2_c*m3_c;
+        const double t78 = sin(q3);
+        const double t79 = (dq3*dq3)*t78;
+        const double t80 = L2*m3;
+        const double t81 = L3*t80;
+        const double t82 = dq3*t78;
+        const double t83 = 2*dq1;
+        const double t84 = 2*L3_c;
+        const double t85 = t77*t84;
+        const double t86 = t82*t85;
+        const double t87 = L1*t75;
+        const double t88 = L2*m2;
+        const double t89 = L3_c*m3_c;
+        const double t90 = q2 + q3;
+        const double t91 = sin(t90);
+        const double t92 = t73*t91;
+        const double t93 = L1_c*L3_c;
+        const double t94 = L1*L3*m3;
+        const double t95 = L2_c*cos(q3);
+        const double t96 = t89*(L3_c + t95);
+        const double t97 = q1 + q2;
+        const double t98 = sin(t97);
+        const double t99 = L2_c*t98;
+        const double t100 = q3 + t97;
+        const double t101 = sin(t100);
+        const double t102 = L2*t98;
+        const double t103 = (L2_c*L2_c);
+        const double t104 = (L3_c*L3_c) + t103 + t84*t95;
+        const double t105 = m2_c*t103 + m3_c*t104;
+        const double t106 = L1_c*cos(q2);
+        const double t107 = m3_c*(L2_c*t106 + t104 + t93*cos(t90)) + t72*(L2_c + t106);
+        const double t108 = cos(t97);
+        const double t109 = L2*t108;
+        const double t110 = cos(t100);
+        const double t111 = L2_c*t108;
+        const double t112 = L1*t74*t83;
+        const double t113 = -2*L2*L3*dq3*m3*t78 + t86;
+        const double t114 = t78*t85;
+        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const double ldl_qddy1 = -L2_c*t79*t89 - b2*dq2 + b2_c*dq2 - dq1*t86 + 2*dq2*t81*t82 - dq2*t86 - g*(m2*t102 + m3*(L3*t101 + t102)) + g_c*(m2_c*t99 + m3_c*(L3_c*t101 + t99)) - ldl_L10*ldl_qddy0 + m3_c*t92*t93 + t105*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) + t107*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d) + t72*t76 + t76*t77 + t79*t81 - t80*t87 + t81*t82*t83 - t87*t88 - t92*t94 + t96*(K1_3*(-q3 + q3_d) + K2_3*(-dq3 + dq3_d) + ddq3_d);
+        const double ldl_d0_y1 = -K1_1*t107 - g*(m2*t109 + m3*(L3*t110 + t109)) + g_c*(m2_c*t111 + m3_c*(L3_c*t110 + t111)) - ldl_L10*ldl_d0_y0;
+        const double ldl_d3_y1 = -K2_1*t107 + 2*L1_c*L2_c*dq1*m2_c*t74 + 2*L1_c*L2_c*dq1*m3_c*t74 + 2*L1_c*L3_c*dq1*m3_c*t91 - ldl_L10*ldl_d3_y0 - t112*t80 - t112*t88 - t113 - t83*t91*t94;
+        const double ldl_d4_y1 = -K2_2*t105 - b2 + b2_c - ldl_L10*ldl_d4_y0 - t113;
+        const double ldl_d5_y1 = -K2_3*t96 + 2*L2*L3*dq1*m3*t78 + 2*L2*L3*dq2*m3*t78 - dq1*t114 - dq2*t114 - ldl_L10*ldl_d5_y0 - t113;
+        const double ldl_Dinv1 = (1.0/ldl_D1);
+        const double ldl_L21 = ldl_Dinv1*(-ldl_D0*ldl_L10*ldl_L20 + ldl_M21);
+        const double t115 = q2 + q3;
+        const double t116 = q1 + t115;
+        const double t117 = sin(t116);
+        const double t118 = L3_c*m3_c;
+        const double t119 = L3*m3;
+        const double t120 = g*t119;
+        const double t121 = (L3_c*L3_c)*m3_c;
+        const double t122 = L2_c*cos(q3) + L3_c;
+        const double t123 = t118*t122;
+        const double t124 = t118*(L1_c*cos(t115) + t122);
+        const double t125 = (dq1*dq1);
+        const double t126 = sin(q3);
+        const double t127 = L2_c*t126;
+        const double t128 = (dq2*dq2);
+        const double t129 = 2*dq1;
+        const double t130 = t127*t129;
+        const double t131 = sin(t115);
+        const double t132 = t125*t131;
+        const double t133 = L2*t126;
+        const double t134 = t129*t133;
+        const double t135 = cos(t116);
+        const double t136 = t129*t131;
+        const double t137 = 2*dq2;
+        const double t138 = t133*t137 + t134;
+        const double t139 = t127*t137 + t130;
+        const double ldl_D2 = -ldl_D0*(ldl_L20*ldl_L20) - ldl_D1*(ldl_L21*ldl_L21) + ldl_M22;
+        const double ldl_qddy2 = -b3*dq3 + b3_c*dq3 + g_c*t117*t118 - ldl_L20*ldl_qddy0 - ldl_L21*ldl_qddy1 - t117*t120 + t118*(L1_c*t132 + dq2*t130 + t125*t127 + t127*t128) - t119*(L1*t132 + dq2*t134 + t125*t133 + t128*t133) + t121*(K1_3*(-q3 + q3_d) + K2_3*(-dq3 + dq3_d) + ddq3_d) + t123*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) + t124*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d);
+        const double ldl_d0_y2 = -K1_1*t124 + L3_c*g_c*m3_c*t135 - ldl_L20*ldl_d0_y0 - ldl_L21*ldl_d0_y1 - t120*t135;
+        const double ldl_d3_y2 = -K2_1*t124 + L3_c*m3_c*(L1_c*t136 + t139) - ldl_L20*ldl_d3_y0 - ldl_L21*ldl_d3_y1 - t119*(L1*t136 + t138);
+        const double ldl_d4_y2 = -K2_2*t123 + L3_c*m3_c*t139 - ldl_L20*ldl_d4_y0 - ldl_L21*ldl_d4_y1 - t119*t138;
+        const double ldl_d5_y2 = -K2_3*t121 - b3 + b3_c - ldl_L20*ldl_d5_y0 - ldl_L21*ldl_d5_y1;
+        const double ldl_Dinv2 = (1.0/ldl_D2);
+        const double ldl_qdd2 = ldl_Dinv2*ldl_qddy2;
+        const double ldl_d0_2 = ldl_Dinv2*ldl_d0_y2;
+        const double ldl_d3_2 = ldl_Dinv2*ldl_d3_y2;
+        const double ldl_d4_2 = ldl_Dinv2*ldl_d4_y2;
+        const double ldl_d5_2 = ldl_Dinv2*ldl_d5_y2;
+        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1 - ldl_L21*ldl_qdd2;
+        const double ldl_d0_1 = ldl_Dinv1*ldl_d0_y1 - ldl_L21*ldl_d0_2;
+        const double ldl_d3_1 = ldl_Dinv1*ldl_d3_y1 - ldl_L21*ldl_d3_2;
+        const double ldl_d4_1 = ldl_Dinv1*ldl_d4_y1 - ldl_L21*ldl_d4_2;
+        const double ldl_d5_1 = ldl_Dinv1*ldl_d5_y1 - ldl_L21*ldl_d5_2;
+        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1 - ldl_L20*ldl_qdd2;
+        const double ldl_d0_0 = ldl_Dinv0*ldl_d0_y0 - ldl_L10*ldl_d0_1 - ldl_L20*ldl_d0_2;
+        const double ldl_d3_0 = ldl_Dinv0*ldl_d3_y0 - ldl_L10*ldl_d3_1 - ldl_L20*ldl_d3_2;
+        const double ldl_d4_0 = ldl_Dinv0*ldl_d4_y0 - ldl_L10*ldl_d4_1 - ldl_L20*ldl_d4_2;
+        const double ldl_d5_0 = ldl_Dinv0*ldl_d5_y0 - ldl_L10*ldl_d5_1 - ldl_L20*ldl_d5_2;
+        const double t140 = q2 + q3;
+        const double t141 = sin(t140);
+        const double t142 = L1_c*t141;
+        const double t143 = K1_3*(-q3 + q3_d) + K2_3*(-dq3 + dq3_d) + ddq3_d;
+        const double t144 = L3_c*m3_c;
+        const double t145 = q1 + q2;
+        const double t146 = cos(t145);
+        const double t147 = L2*t146;
+        const double t148 = cos(q3 + t145);
+        const double t149 = L3*m3;
+        const double t150 = t148*t149;
+        const double t151 = L2_c*t146;
+        const double t152 = sin(q2);
+        const double t153 = L1*L2*t152;
+        const double t154 = 2*t153;
+        const double t155 = L1*t141;
+        const double t156 = L3*t155;
+        const double t157 = 2*t156;
+        const double t158 = cos(t140);
+        const double t159 = L1_c*t158;
+        const double t160 = 2*dq1;
+        const double t161 = dq2*t159 + dq3*t159 + t159*t160;
+        const double t162 = dq3*t144;
+        const double t163 = L1*t158;
+        const double t164 = L1*dq2*t158 + dq3*t163 + t160*t163;
+        const double t165 = cos(q2);
+        const double t166 = L1_c*t165;
+        const double t167 = L2_c*m2_c;
+        const double t168 = cos(q3);
+        const double t169 = L2_c*t168;
+        const double t170 = 2*L3_c;
+        const double t171 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
+        const double t172 = L1_c*L2_c*t152;
+        const double t173 = m2_c*t172;
+        const double t174 = L3_c*t142;
+        const double t175 = 2*t174;
+        const double t176 = K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d;
+        const double t177 = dq2 + t160;
+        const double t178 = dq2*t165;
+        const double t179 = L3_c*t158;
+        const double t180 = dq2*t179 + dq3*t179 + t160*t179;
+        const double t181 = L1_c*dq2;
+        const double t182 = L2*t165;
+        const double t183 = L3*t158;
+        const double t184 = dq2*t183 + dq3*t183 + t160*t183;
+        const double t185 = sin(q3);
+        const double t186 = L2*t185;
+        const double t187 = 2*L3*t186;
+        const double t188 = L2_c*t185;
+        const double t189 = t170*t188;
+        const double t190 = 2*dq2;
+        const double t191 = L2*t168;
+        const double ldl_d1_y0 = -K1_2*(m3_c*((L2_c*L2_c) + L2_c*t166 + (L3_c*L3_c) + L3_c*t159 + t169*t170) + t167*(L2_c + t166)) + L1*L3*ldl_qdd2*m3*t141 + L1*dq2*(m2*t177*t182 + m3*(L2*t178 + t160*t182 + t184)) + L3*dq3*m3*t164 - g*(m2*t147 + m3*t147 + t150) + g_c*(m2_c*t151 + m3_c*t151 + t144*t148) - ldl_qdd0*(-m2*t154 + m3*(-t154 - t157)) - ldl_qdd1*(-m2*t153 + m3*(-t153 - t156)) - t142*t143*t144 - t161*t162 + t171*(m3_c*(-2*t172 - t175) - 2*t173) + t176*(m3_c*(-t172 - t174) - t173) - t181*(m3_c*(L2_c*t160*t165 + L2_c*t178 + t180) + t165*t167*t177);
+        const double ldl_d2_y0 = -K1_3*t144*(L3_c + t159 + t169) + L1*dq2*m3*t184 + L3*dq3*m3*(dq3*t191 + t160*t191 + t164 + t190*t191) + L3_c*g_c*m3_c*t148 + L3_c*m3_c*t143*(-t142 - t188) - g*t150 - ldl_qdd0*m3*(-t157 - t187) - ldl_qdd1*m3*(-t156 - t187) - ldl_qdd2*t149*(-t155 - t186) + m3_c*t171*(-t175 - t189) + m3_c*t176*(-t174 - t189) - m3_c*t180*t181 - t162*(dq3*t169 + t160*t169 + t161 + t169*t190);
+        const double t192 = sin(q2);
+        const double t193 = L1*L2;
+        const double t194 = t192*t193;
+        const double t195 = q2 + q3;
+        const double t196 = sin(t195);
+        const double t197 = L1*L3;
+        const double t198 = t196*t197;
+        const double t199 = (L2_c*L2_c);
+        const double t200 = cos(q3);
+        const double t201 = L2_c*t200;
+        const double t202 = 2*L3_c;
+        const double t203 = t201*t202;
+        const double t204 = q1 + q2;
+        const double t205 = cos(t204);
+        const double t206 = L2*t205;
+        const double t207 = cos(q3 + t204);
+        const double t208 = L3*t207;
+        const double t209 = L2_c*t205;
+        const double t210 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
+        const double t211 = L1_c*L2_c*t192;
+        const double t212 = L1_c*L3_c*t196;
+        const double t213 = (dq1*dq1);
+        const double t214 = cos(q2);
+        const double t215 = t193*t213*t214;
+        const double t216 = cos(t195);
+        const double t217 = -L1_c*L3_c*m3_c*t213*t216 + m3*t197*t213*t216;
+        const double t218 = sin(q3);
+        const double t219 = L2_c*t218;
+        const double t220 = t202*t219;
+        const double t221 = L3_c*m3_c;
+        const double t222 = (dq3*dq3);
+        const double t223 = m3_c*t203;
+        const double ldl_d1_y1 = -K1_2*(m2_c*t199 + m3_c*((L3_c*L3_c) + t199 + t203)) + L1_c*L2_c*m2_c*t213*t214 + L1_c*L2_c*m3_c*t213*t214 - g*(m2*t206 + m3*(t206 + t208)) + g_c*(m2_c*t209 + m3_c*(L3_c*t207 + t209)) - ldl_L10*ldl_d1_y0 - ldl_qdd0*(-m2*t194 + m3*(-t194 - t198)) - m2*t215 - m3*t215 + t210*(-m2_c*t211 + m3_c*(-t211 - t212)) - t217;
+        const double ldl_d2_y1 = -K1_3*t221*(L3_c + t201) + 2*L2*L3*dq1*dq3*m3*t200 + 2*L2*L3*dq2*dq3*m3*t200 + 2*L2*L3*ldl_qdd1*m3*t218 + L2*L3*ldl_qdd2*m3*t218 + L2*L3*m3*t200*t222 + L3_c*g_c*m3_c*t207 - dq1*dq3*t223 - dq2*dq3*t223 - g*m3*t208 - ldl_L10*ldl_d2_y0 - ldl_qdd0*m3*(-2*L2*L3*t218 - t198) + m3_c*t210*(-t212 - t220) - m3_c*t220*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) - t201*t221*t222 - t217 - t219*t221*(K1_3*(-q3 + q3_d) + K2_3*(-dq3 + dq3_d) + ddq3_d);
+        const double t224 = cos(q3);
+        const double t225 = L2_c*t224;
+        const double t226 = L3_c*m3_c;
+        const double t227 = (dq1*dq1);
+        const double t228 = q2 + q3;
+        const double t229 = cos(t228);
+        const double t230 = t227*t229;
+        const double t231 = L1*t230;
+        const double t232 = L3*m3;
+        const double t233 = sin(t228);
+        const double t234 = L1_c*t233;
+        const double t235 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
+        const double t236 = cos(q1 + t228);
+        const double t237 = -L3_c*g_c*m3_c*t236 + g*t232*t236;
+        const double t238 = L2*t224;
+        const double t239 = (dq2*dq2);
+        const double t240 = 2*dq1*dq2;
+        const double t241 = sin(q3);
+        const double t242 = L2_c*t241;
+        const double ldl_d1_y2 = -K1_2*t226*(L3_c + t225) + L1*L3*ldl_qdd0*m3*t233 + L1_c*L3_c*m3_c*t227*t229 - ldl_L20*ldl_d1_y0 - ldl_L21*ldl_d1_y1 - t226*t234*t235 - t231*t232 - t237;
+        const double ldl_d2_y2 = -K1_3*(L3_c*L3_c)*m3_c + L2*L3*ldl_qdd1*m3*t241 + L3_c*m3_c*t235*(-t234 - t242) + L3_c*m3_c*(L1_c*t230 + t225*t227 + t225*t239 + t225*t240) - ldl_L20*ldl_d2_y0 - ldl_L21*ldl_d2_y1 - ldl_qdd0*t232*(-L1*t233 - L2*t241) - t226*t242*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) - t232*(t227*t238 + t231 + t238*t239 + t238*t240) - t237;
+        const double ldl_d1_2 = ldl_Dinv2*ldl_d1_y2;
+        const double ldl_d2_2 = ldl_Dinv2*ldl_d2_y2;
+        const double ldl_d1_1 = ldl_Dinv1*ldl_d1_y1 - ldl_L21*ldl_d1_2;
+        const double ldl_d2_1 = ldl_Dinv1*ldl_d2_y1 - ldl_L21*ldl_d2_2;
+        const double ldl_d1_0 = ldl_Dinv0*ldl_d1_y0 - ldl_L10*ldl_d1_1 - ldl_L20*ldl_d1_2;
+        const double ldl_d2_0 = ldl_Dinv0*ldl_d2_y0 - ldl_L10*ldl_d2_1 - ldl_L20*ldl_d2_2;
+        A[point*36] = 0;
+        A[point*36 + 1] = 0;
+        A[point*36 + 2] = 0;
+        A[point*36 + 3] = 1;
+        A[point*36 + 4] = 0;
+        A[point*36 + 5] = 0;
+        A[point*36 + 6] = 0;
+        A[point*36 + 7] = 0;
+        A[point*36 + 8] = 0;
+        A[point*36 + 9] = 0;
+        A[point*36 + 10] = 1;
+        A[point*36 + 11] = 0;
+        A[point*36 + 12] = 0;
+        A[point*36 + 13] = 0;
+        A[point*36 + 14] = 0;
+        A[point*36 + 15] = 0;
+        A[point*36 + 16] = 0;
+        A[point*36 + 17] = 1;
+        A[point*36 + 18] = ldl_d0_0;
+        A[point*36 + 19] = ldl_d1_0;
+        A[point*36 + 20] = ldl_d2_0;
+        A[point*36 + 21] = ldl_d3_0;
+        A[point*36 + 22] = ldl_d4_0;
+        A[point*36 + 23] = ldl_d5_0;
+        A[point*36 + 24] = ldl_d0_1;
+        A[point*36 + 25] = ldl_d1_1;
+        A[point*36 + 26] = ldl_d2_1;
+        A[point*36 + 27] = ldl_d3_1;
+        A[point*36 + 28] = ldl_d4_1;
+        A[point*36 + 29] = ldl_d5_1;
+        A[point*36 + 30] = ldl_d0_2;
+        A[point*36 + 31] = ldl_d1_2;
+        A[point*36 + 32] = ldl_d2_2;
+        A[point*36 + 33] = ldl_d3_2;
+        A[point*36 + 34] = ldl_d4_2;
+        A[point*36 + 35] = ldl_d5_2;
+    }
+}
+
 /* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint */
 void arm3_lq_gains(const double *weights, double *K) {
     const double Q1_1 = weights[0];
@@ -1378,6 +2773,31 @@ void arm3_lq_gains(const double *weights, double *K) {
     K[3] = sqrt(Q2_2/R_2 + 2*t1);
     K[4] = t2;
     K[5] = sqrt(Q2_3/R_3 + 2*t2);
+}
+
+/* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, at each of points points */
+void arm3_lq_gains_points(long points, const double *restrict weights, long weights_stride, double *restrict K) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double Q1_1 = weights[point*weights_stride];
+        const double Q1_2 = weights[point*weights_stride + 1];
+        const double Q1_3 = weights[point*weights_stride + 2];
+        const double Q2_1 = weights[point*weights_stride + 3];
+        const double Q2_2 = weights[point*weights_stride + 4];
+        const double Q2_3 = weights[point*weights_stride + 5];
+        const double R_1 = weights[point*weights_stride + 6];
+        const double R_2 = weights[point*weights_stride + 7];
+        const double R_3 = weights[point*weights_stride + 8];
+        const double t0 = sqrt(Q1_1)/sqrt(R_1);
+        const double t1 = sqrt(Q1_2)/sqrt(R_2);
+        const double t2 = sqrt(Q1_3)/sqrt(R_3);
+        K[point*6] = t0;
+        K[point*6 + 1] = sqrt(Q2_1/R_1 + 2*t0);
+        K[point*6 + 2] = t1;
+        K[point*6 + 3] = sqrt(Q2_2/R_2 + 2*t1);
+        K[point*6 + 4] = t2;
+        K[point*6 + 5] = sqrt(Q2_3/R_3 + 2*t2);
+    }
 }
 
 /* eq. (18): closed-loop error dynamics matrix */
@@ -1426,6 +2846,55 @@ void arm3_error_matrix(const double *K, double *A_e) {
     A_e[35] = -K2_3;
 }
 
+/* eq. (18): closed-loop error dynamics matrix, at each of points points */
+void arm3_error_matrix_points(long points, const double *restrict K, long K_stride, double *restrict A_e) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double K1_1 = K[point*K_stride];
+        const double K2_1 = K[point*K_stride + 1];
+        const double K1_2 = K[point*K_stride + 2];
+        const double K2_2 = K[point*K_stride + 3];
+        const double K1_3 = K[point*K_stride + 4];
+        const double K2_3 = K[point*K_stride + 5];
+        A_e[point*36] = 0;
+        A_e[point*36 + 1] = 0;
+        A_e[point*36 + 2] = 0;
+        A_e[point*36 + 3] = 1;
+        A_e[point*36 + 4] = 0;
+        A_e[point*36 + 5] = 0;
+        A_e[point*36 + 6] = 0;
+        A_e[point*36 + 7] = 0;
+        A_e[point*36 + 8] = 0;
+        A_e[point*36 + 9] = 0;
+        A_e[point*36 + 10] = 1;
+        A_e[point*36 + 11] = 0;
+        A_e[point*36 + 12] = 0;
+        A_e[point*36 + 13] = 0;
+        A_e[point*36 + 14] = 0;
+        A_e[point*36 + 15] = 0;
+        A_e[point*36 + 16] = 0;
+        A_e[point*36 + 17] = 1;
+        A_e[point*36 + 18] = -K1_1;
+        A_e[point*36 + 19] = 0;
+        A_e[point*36 + 20] = 0;
+        A_e[point*36 + 21] = -K2_1;
+        A_e[point*36 + 22] = 0;
+        A_e[point*36 + 23] = 0;
+        A_e[point*36 + 24] = 0;
+        A_e[point*36 + 25] = -K1_2;
+        A_e[point*36 + 26] = 0;
+        A_e[point*36 + 27] = 0;
+        A_e[point*36 + 28] = -K2_2;
+        A_e[point*36 + 29] = 0;
+        A_e[point*36 + 30] = 0;
+        A_e[point*36 + 31] = 0;
+        A_e[point*36 + 32] = -K1_3;
+        A_e[point*36 + 33] = 0;
+        A_e[point*36 + 34] = 0;
+        A_e[point*36 + 35] = -K2_3;
+    }
+}
+
 /* eq. (19): closed-loop error eigenvalues, rows [re, im], two per joint */
 void arm3_error_eigenvalues(const double *K, double *eig) {
     const double K1_1 = K[0];
@@ -1466,6 +2935,49 @@ void arm3_error_eigenvalues(const double *K, double *eig) {
     eig[11] = -t17;
 }
 
+/* eq. (19): closed-loop error eigenvalues, rows [re, im], two per joint, at each of points points */
+void arm3_error_eigenvalues_points(long points, const double *restrict K, long K_stride, double *restrict eig) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double K1_1 = K[point*K_stride];
+        const double K2_1 = K[point*K_stride + 1];
+        const double K1_2 = K[point*K_stride + 2];
+        const double K2_2 = K[point*K_stride + 3];
+        const double K1_3 = K[point*K_stride + 4];
+        const double K2_3 = K[point*K_stride + 5];
+        const double t0 = (1.0/2.0)*K2_1;
+        const double t1 = -t0;
+        const double t2 = K1_1 - 1.0/4.0*(K2_1*K2_1);
+        const double t3 = t2 > 0;
+        const double t4 = -t0 - sqrt(fmax(0, -t2));
+        const double t5 = sqrt(fmax(0, t2));
+        const double t6 = (1.0/2.0)*K2_2;
+        const double t7 = -t6;
+        const double t8 = K1_2 - 1.0/4.0*(K2_2*K2_2);
+        const double t9 = t8 > 0;
+        const double t10 = -t6 - sqrt(fmax(0, -t8));
+        const double t11 = sqrt(fmax(0, t8));
+        const double t12 = (1.0/2.0)*K2_3;
+        const double t13 = -t12;
+        const double t14 = K1_3 - 1.0/4.0*(K2_3*K2_3);
+        const double t15 = t14 > 0;
+        const double t16 = -t12 - sqrt(fmax(0, -t14));
+        const double t17 = sqrt(fmax(0, t14));
+        eig[point*12] = ((t3) ? (t1) : (K1_1/t4));
+        eig[point*12 + 1] = t5;
+        eig[point*12 + 2] = ((t3) ? (t1) : (t4));
+        eig[point*12 + 3] = -t5;
+        eig[point*12 + 4] = ((t9) ? (t7) : (K1_2/t10));
+        eig[point*12 + 5] = t11;
+        eig[point*12 + 6] = ((t9) ? (t7) : (t10));
+        eig[point*12 + 7] = -t11;
+        eig[point*12 + 8] = ((t15) ? (t13) : (K1_3/t16));
+        eig[point*12 + 9] = t17;
+        eig[point*12 + 10] = ((t15) ? (t13) : (t16));
+        eig[point*12 + 11] = -t17;
+    }
+}
+
 /* section IV: sinusoidal reference of each joint and its exact derivatives */
 void arm3_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref) {
     const double t = time[0];
@@ -1496,6 +3008,41 @@ void arm3_reference_sinusoid(const double *time, const double *ref, double *x_re
     a_ref[0] = -(angular_frequency_1*angular_frequency_1)*t1;
     a_ref[1] = -(angular_frequency_2*angular_frequency_2)*t3;
     a_ref[2] = -(angular_frequency_3*angular_frequency_3)*t5;
+}
+
+/* section IV: sinusoidal reference of each joint and its exact derivatives, at each of points points */
+void arm3_reference_sinusoid_points(long points, const double *restrict time, long time_stride, const double *restrict ref, long ref_stride, double *restrict x_ref, double *restrict a_ref) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double t = time[point*time_stride];
+        const double amplitude_1 = ref[point*ref_stride];
+        const double angular_frequency_1 = ref[point*ref_stride + 1];
+        const double phase_1 = ref[point*ref_stride + 2];
+        const double offset_1 = ref[point*ref_stride + 3];
+        const double amplitude_2 = ref[point*ref_stride + 4];
+        const double angular_frequency_2 = ref[point*ref_stride + 5];
+        const double phase_2 = ref[point*ref_stride + 6];
+        const double offset_2 = ref[point*ref_stride + 7];
+        const double amplitude_3 = ref[point*ref_stride + 8];
+        const double angular_frequency_3 = ref[point*ref_stride + 9];
+        const double phase_3 = ref[point*ref_stride + 10];
+        const double offset_3 = ref[point*ref_stride + 11];
+        const double t0 = angular_frequency_1*t + phase_1;
+        const double t1 = amplitude_1*cos(t0);
+        const double t2 = angular_frequency_2*t + phase_2;
+        const double t3 = amplitude_2*cos(t2);
+        const double t4 = angular_frequency_3*t + phase_3;
+        const double t5 = amplitude_3*cos(t4);
+        x_ref[point*6] = offset_1 + t1;
+        x_ref[point*6 + 1] = offset_2 + t3;
+        x_ref[point*6 + 2] = offset_3 + t5;
+        x_ref[point*6 + 3] = -amplitude_1*angular_frequency_1*sin(t0);
+        x_ref[point*6 + 4] = -amplitude_2*angular_frequency_2*sin(t2);
+        x_ref[point*6 + 5] = -amplitude_3*angular_frequency_3*sin(t4);
+        a_ref[point*3] = -(angular_frequency_1*angular_frequency_1)*t1;
+        a_ref[point*3 + 1] = -(angular_frequency_2*angular_frequency_2)*t3;
+        a_ref[point*3 + 2] = -(angular_frequency_3*angular_frequency_3)*t5;
+    }
 }
 
 /* eq. (6), (12), (17): the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only */
@@ -1625,6 +3172,138 @@ void arm3_closed_loop_prepare(const double *K, const double *p_plant, const doub
     consts[76] = -b3;
     consts[77] = -t19;
     consts[78] = -g*t19;
+}
+
+/* eq. (6), (12), (17): the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, at each of points points */
+void arm3_closed_loop_prepare_points(long points, const double *restrict K, long K_stride, const double *restrict p_plant, long p_plant_stride, const double *restrict p_ctrl, long p_ctrl_stride, double *restrict consts) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double K1_1 = K[point*K_stride];
+        const double K2_1 = K[point*K_stride + 1];
+        const double K1_2 = K[point*K_stride + 2];
+        const double K2_2 = K[point*K_stride + 3];
+        const double K1_3 = K[point*K_stride + 4];
+        const double K2_3 = K[point*K_stride + 5];
+        const double m1 = p_plant[point*p_plant_stride];
+        const double m2 = p_plant[point*p_plant_stride + 1];
+        const double m3 = p_plant[point*p_plant_stride + 2];
+        const double L1 = p_plant[point*p_plant_stride + 3];
+        const double L2 = p_plant[point*p_plant_stride + 4];
+        const double L3 = p_plant[point*p_plant_stride + 5];
+        const double b1 = p_plant[point*p_plant_stride + 6];
+        const double b2 = p_plant[point*p_plant_stride + 7];
+        const double b3 = p_plant[point*p_plant_stride + 8];
+        const double g = p_plant[point*p_plant_stride + 9];
+        const double m1_c = p_ctrl[point*p_ctrl_stride];
+        const double m2_c = p_ctrl[point*p_ctrl_stride + 1];
+        const double m3_c = p_ctrl[point*p_ctrl_stride + 2];
+        const double L1_c = p_ctrl[point*p_ctrl_stride + 3];
+        const double L2_c = p_ctrl[point*p_ctrl_stride + 4];
+        const double L3_c = p_ctrl[point*p_ctrl_stride + 5];
+        const double b1_c = p_ctrl[point*p_ctrl_stride + 6];
+        const double b2_c = p_ctrl[point*p_ctrl_stride + 7];
+        const double b3_c = p_ctrl[point*p_ctrl_stride + 8];
+        const double g_c = p_ctrl[point*p_ctrl_stride + 9];
+        const double t0 = L1_c*m2_c;
+        const double t1 = L1_c*m3_c;
+        const double t2 = L2_c*m3_c;
+        const double t3 = L3_c*m3_c;
+        const double t4 = L1_c*L2_c;
+        const double t5 = L1_c*L3_c;
+        const double t6 = 2*L2_c;
+        const double t7 = (L2_c*L2_c);
+        const double t8 = (L3_c*L3_c);
+        const double t9 = t7 + t8;
+        const double t10 = (L1_c*L1_c);
+        const double t11 = 2*L3_c;
+        const double t12 = L1*L2;
+        const double t13 = (L1*L1);
+        const double t14 = (L2*L2);
+        const double t15 = t13 + t14;
+        const double t16 = L1*L3;
+        const double t17 = 2*L2;
+        const double t18 = (L3*L3);
+        const double t19 = L3*m3;
+        consts[point*79] = b1_c;
+        consts[point*79 + 1] = L1_c*m1_c;
+        consts[point*79 + 2] = t0;
+        consts[point*79 + 3] = t1;
+        consts[point*79 + 4] = L2_c*m2_c;
+        consts[point*79 + 5] = t2;
+        consts[point*79 + 6] = t3;
+        consts[point*79 + 7] = g_c;
+        consts[point*79 + 8] = t4;
+        consts[point*79 + 9] = t5;
+        consts[point*79 + 10] = L3_c*t6;
+        consts[point*79 + 11] = t9;
+        consts[point*79 + 12] = m3_c;
+        consts[point*79 + 13] = L1_c;
+        consts[point*79 + 14] = L2_c;
+        consts[point*79 + 15] = K1_2;
+        consts[point*79 + 16] = K2_2;
+        consts[point*79 + 17] = K1_1;
+        consts[point*79 + 18] = K2_1;
+        consts[point*79 + 19] = 2*t4;
+        consts[point*79 + 20] = t10 + t7;
+        consts[point*79 + 21] = m2_c;
+        consts[point*79 + 22] = 2*t5;
+        consts[point*79 + 23] = t10 + t9;
+        consts[point*79 + 24] = m1_c*t10;
+        consts[point*79 + 25] = L3_c;
+        consts[point*79 + 26] = t6;
+        consts[point*79 + 27] = t11;
+        consts[point*79 + 28] = -L1_c;
+        consts[point*79 + 29] = K1_3;
+        consts[point*79 + 30] = K2_3;
+        consts[point*79 + 31] = 2*L1_c;
+        consts[point*79 + 32] = -t3;
+        consts[point*79 + 33] = b2_c;
+        consts[point*79 + 34] = m2_c*t7;
+        consts[point*79 + 35] = L2_c*t0;
+        consts[point*79 + 36] = L2_c*t1;
+        consts[point*79 + 37] = L3_c*t1;
+        consts[point*79 + 38] = -L3_c*t2;
+        consts[point*79 + 39] = -t11*t2;
+        consts[point*79 + 40] = b3_c;
+        consts[point*79 + 41] = m3_c*t8;
+        consts[point*79 + 42] = g_c*t3;
+        consts[point*79 + 43] = 2*t12;
+        consts[point*79 + 44] = t15;
+        consts[point*79 + 45] = m2;
+        consts[point*79 + 46] = 2*t16;
+        consts[point*79 + 47] = L3*t17;
+        consts[point*79 + 48] = t15 + t18;
+        consts[point*79 + 49] = m3;
+        consts[point*79 + 50] = m1*t13;
+        consts[point*79 + 51] = t12;
+        consts[point*79 + 52] = t16;
+        consts[point*79 + 53] = t14 + t18;
+        consts[point*79 + 54] = L1;
+        consts[point*79 + 55] = L2;
+        consts[point*79 + 56] = L2*m2;
+        consts[point*79 + 57] = m2*t14;
+        consts[point*79 + 58] = L3;
+        consts[point*79 + 59] = t19;
+        consts[point*79 + 60] = m3*t18;
+        consts[point*79 + 61] = -b1;
+        consts[point*79 + 62] = L1*m1;
+        consts[point*79 + 63] = L1*m2;
+        consts[point*79 + 64] = L1*m3;
+        consts[point*79 + 65] = L2*m3;
+        consts[point*79 + 66] = -g;
+        consts[point*79 + 67] = t17;
+        consts[point*79 + 68] = 2*L3;
+        consts[point*79 + 69] = 2*L1;
+        consts[point*79 + 70] = -b2;
+        consts[point*79 + 71] = L2*t19;
+        consts[point*79 + 72] = -m2*t12;
+        consts[point*79 + 73] = -m3*t12;
+        consts[point*79 + 74] = -m3*t16;
+        consts[point*79 + 75] = t17*t19;
+        consts[point*79 + 76] = -b3;
+        consts[point*79 + 77] = -t19;
+        consts[point*79 + 78] = -g*t19;
+    }
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare */
@@ -1814,6 +3493,197 @@ void arm3_closed_loop_prepared(const double *x, const double *x_ref, const doubl
     u[2] = tau3_cmd;
 }
 
+/* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, at each of points points */
+void arm3_closed_loop_prepared_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict consts, long consts_stride, double *restrict xdot, double *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double q1_d = x_ref[point*x_ref_stride];
+        const double q2_d = x_ref[point*x_ref_stride + 1];
+        const double q3_d = x_ref[point*x_ref_stride + 2];
+        const double dq1_d = x_ref[point*x_ref_stride + 3];
+        const double dq2_d = x_ref[point*x_ref_stride + 4];
+        const double dq3_d = x_ref[point*x_ref_stride + 5];
+        const double ddq1_d = a_ref[point*a_ref_stride];
+        const double ddq2_d = a_ref[point*a_ref_stride + 1];
+        const double ddq3_d = a_ref[point*a_ref_stride + 2];
+        const double c0 = consts[point*consts_stride];
+        const double c1 = consts[point*consts_stride + 1];
+        const double c2 = consts[point*consts_stride + 2];
+        const double c3 = consts[point*consts_stride + 3];
+        const double c4 = consts[point*consts_stride + 4];
+        const double c5 = consts[point*consts_stride + 5];
+        const double c6 = consts[point*consts_stride + 6];
+        const double c7 = consts[point*consts_stride + 7];
+        const double c8 = consts[point*consts_stride + 8];
+        const double c9 = consts[point*consts_stride + 9];
+        const double c10 = consts[point*consts_stride + 10];
+        const double c11 = consts[point*consts_stride + 11];
+        const double c12 = consts[point*consts_stride + 12];
+        const double c13 = consts[point*consts_stride + 13];
+        const double c14 = consts[point*consts_stride + 14];
+        const double c15 = consts[point*consts_stride + 15];
+        const double c16 = consts[point*consts_stride + 16];
+        const double c17 = consts[point*consts_stride + 17];
+        const double c18 = consts[point*consts_stride + 18];
+        const double c19 = consts[point*consts_stride + 19];
+        const double c20 = consts[point*consts_stride + 20];
+        const double c21 = consts[point*consts_stride + 21];
+        const double c22 = consts[point*consts_stride + 22];
+        const double c23 = consts[point*consts_stride + 23];
+        const double c24 = consts[point*consts_stride + 24];
+        const double c25 = consts[point*consts_stride + 25];
+        const double c26 = consts[point*consts_stride + 26];
+        const double c27 = consts[point*consts_stride + 27];
+        const double c28 = consts[point*consts_stride + 28];
+        const double c29 = consts[point*consts_stride + 29];
+        const double c30 = consts[point*consts_stride + 30];
+        const double c31 = consts[point*consts_stride + 31];
+        const double c32 = consts[point*consts_stride + 32];
+        const double c33 = consts[point*consts_stride + 33];
+        const double c34 = consts[point*consts_stride + 34];
+        const double c35 = consts[point*consts_stride + 35];
+        const double c36 = consts[point*consts_stride + 36];
+        const double c37 = consts[point*consts_stride + 37];
+        const double c38 = consts[point*consts_stride + 38];
+        const double c39 = consts[point*consts_stride + 39];
+        const double c40 = consts[point*consts_stride + 40];
+        const double c41 = consts[point*consts_stride + 41];
+        const double c42 = consts[point*consts_stride + 42];
+        const double c43 = consts[point*consts_stride + 43];
+        const double c44 = consts[point*consts_stride + 44];
+        const double c45 = consts[point*consts_stride + 45];
+        const double c46 = consts[point*consts_stride + 46];
+        const double c47 = consts[point*consts_stride + 47];
+        const double c48 = consts[point*consts_stride + 48];
+        const double c49 = consts[point*consts_stride + 49];
+        const double c50 = consts[point*consts_stride + 50];
+        const double c51 = consts[point*consts_stride + 51];
+        const double c52 = consts[point*consts_stride + 52];
+        const double c53 = consts[point*consts_stride + 53];
+        const double c54 = consts[point*consts_stride + 54];
+        const double c55 = consts[point*consts_stride + 55];
+        const double c56 = consts[point*consts_stride + 56];
+        const double c57 = consts[point*consts_stride + 57];
+        const double c58 = consts[point*consts_stride + 58];
+        const double c59 = consts[point*consts_stride + 59];
+        const double c60 = consts[point*consts_stride + 60];
+        const double c61 = consts[point*consts_stride + 61];
+        const double c62 = consts[point*consts_stride + 62];
+        const double c63 = consts[point*consts_stride + 63];
+        const double c64 = consts[point*consts_stride + 64];
+        const double c65 = consts[point*consts_stride + 65];
+        const double c66 = consts[point*consts_stride + 66];
+        const double c67 = consts[point*consts_stride + 67];
+        const double c68 = consts[point*consts_stride + 68];
+        const double c69 = consts[point*consts_stride + 69];
+        const double c70 = consts[point*consts_stride + 70];
+        const double c71 = consts[point*consts_stride + 71];
+        const double c72 = consts[point*consts_stride + 72];
+        const double c73 = consts[point*consts_stride + 73];
+        const double c74 = consts[point*consts_stride + 74];
+        const double c75 = consts[point*consts_stride + 75];
+        const double c76 = consts[point*consts_stride + 76];
+        const double c77 = consts[point*consts_stride + 77];
+        const double c78 = consts[point*consts_stride + 78];
+        const double t0 = q2 + q3;
+        const double t1 = cos(t0);
+        const double t2 = cos(q3);
+        const double t3 = c14*t2 + c25;
+        const double t4 = c13*t1 + t3;
+        const double t5 = c29*(-q3 + q3_d) + c30*(-dq3 + dq3_d) + ddq3_d;
+        const double t6 = c6*t5;
+        const double t7 = sin(q1);
+        const double t8 = q1 + q2;
+        const double t9 = sin(t8);
+        const double t10 = c4*t9;
+        const double t11 = sin(q3 + t8);
+        const double t12 = sin(q3);
+        const double t13 = c14*t12;
+        const double t14 = c26*dq1;
+        const double t15 = t12*t14;
+        const double t16 = dq2*t12;
+        const double t17 = sin(t0);
+        const double t18 = c13*t17;
+        const double t19 = dq1*t17;
+        const double t20 = c15*(-q2 + q2_d) + c16*(-dq2 + dq2_d) + ddq2_d;
+        const double t21 = cos(q2);
+        const double t22 = c10*t2;
+        const double t23 = c11 + t22;
+        const double t24 = c12*(c8*t21 + c9*t1 + t23) + c4*(c13*t21 + c14);
+        const double t25 = c17*(-q1 + q1_d) + c18*(-dq1 + dq1_d) + ddq1_d;
+        const double t26 = c19*t21;
+        const double t27 = sin(q2);
+        const double t28 = c25*t17;
+        const double t29 = c39*dq3;
+        const double t30 = (dq1*dq1);
+        const double t31 = t27*t30;
+        const double t32 = c43*t21;
+        const double t33 = c47*t2;
+        const double t34 = c53 + t33;
+        const double t35 = c55*t2 + c58;
+        const double tau1_cmd = c0*dq1 + c28*dq2*(c12*(c14*dq2*t27 + c27*t19 + dq2*t28 + dq3*t28 + t14*t27) + c4*t27*(2*dq1 + dq2)) + c32*dq3*(c26*t16 + c31*t19 + dq2*t18 + dq3*t13 + dq3*t18 + t15) + c7*(c1*t7 + c2*t7 + c3*t7 + c5*t9 + c6*t11 + t10) + t20*t24 + t25*(c12*(c22*t1 + c23 + t22 + t26) + c21*(c20 + t26) + c24) + t4*t6;
+        const double tau2_cmd = c33*dq2 + c35*t31 + c36*t31 + c37*t17*t30 + c38*(dq3*dq3)*t12 + c7*(c12*(c14*t9 + c25*t11) + t10) + dq1*t12*t29 + t16*t29 + t20*(c12*t23 + c34) + t24*t25 + t3*t6;
+        const double tau3_cmd = c40*dq3 + c41*t5 + c42*t11 + c6*t20*t3 + c6*t25*t4 + c6*((dq2*dq2)*t13 + dq2*t15 + t13*t30 + t18*t30);
+        const double ldl_M00 = c45*(c44 + t32) + c49*(c46*t1 + c48 + t32 + t33) + c50;
+        const double ldl_M10 = c49*(c51*t21 + c52*t1 + t34) + c56*(c54*t21 + c55);
+        const double ldl_M11 = c49*t34 + c57;
+        const double ldl_M20 = c59*(c54*t1 + t35);
+        const double ldl_M21 = c59*t35;
+        const double ldl_M22 = c60;
+        const double t36 = sin(q1);
+        const double t37 = q1 + q2;
+        const double t38 = sin(t37);
+        const double t39 = sin(q3);
+        const double t40 = c67*dq1;
+        const double t41 = sin(q2 + q3);
+        const double t42 = c54*dq2;
+        const double t43 = dq1*t41;
+        const double t44 = sin(q2);
+        const double t45 = c58*t41;
+        const double ldl_D0 = ldl_M00;
+        const double ldl_qddy0 = c59*dq3*(c54*dq3*t41 + c55*dq3*t39 + c67*dq2*t39 + c69*t43 + t39*t40 + t41*t42) + c61*dq1 + c66*(c56*t38 + c59*sin(q3 + t37) + c62*t36 + c63*t36 + c64*t36 + c65*t38) + t42*(c49*(c55*dq2*t44 + c68*t43 + dq2*t45 + dq3*t45 + t40*t44) + c56*t44*(2*dq1 + dq2)) + tau1_cmd;
+        const double ldl_Dinv0 = (1.0/ldl_D0);
+        const double ldl_L10 = ldl_Dinv0*ldl_M10;
+        const double ldl_L20 = ldl_Dinv0*ldl_M20;
+        const double t46 = sin(q3);
+        const double t47 = c75*dq3*t46;
+        const double t48 = (dq1*dq1);
+        const double t49 = t48*sin(q2);
+        const double t50 = q1 + q2;
+        const double t51 = sin(t50);
+        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const double ldl_qddy1 = c66*(c49*(c55*t51 + c58*sin(q3 + t50)) + c56*t51) + c70*dq2 + c71*(dq3*dq3)*t46 + c72*t49 + c73*t49 + c74*t48*sin(q2 + q3) + dq1*t47 + dq2*t47 - ldl_L10*ldl_qddy0 + tau2_cmd;
+        const double ldl_Dinv1 = (1.0/ldl_D1);
+        const double ldl_L21 = ldl_Dinv1*(-ldl_D0*ldl_L10*ldl_L20 + ldl_M21);
+        const double t52 = q2 + q3;
+        const double t53 = sin(q3);
+        const double t54 = (dq1*dq1);
+        const double t55 = c55*t53;
+        const double ldl_D2 = -ldl_D0*(ldl_L20*ldl_L20) - ldl_D1*(ldl_L21*ldl_L21) + ldl_M22;
+        const double ldl_qddy2 = c76*dq3 + c77*(c54*t54*sin(t52) + c67*dq1*dq2*t53 + (dq2*dq2)*t55 + t54*t55) + c78*sin(q1 + t52) - ldl_L20*ldl_qddy0 - ldl_L21*ldl_qddy1 + tau3_cmd;
+        const double ldl_Dinv2 = (1.0/ldl_D2);
+        const double ldl_qdd2 = ldl_Dinv2*ldl_qddy2;
+        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1 - ldl_L21*ldl_qdd2;
+        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1 - ldl_L20*ldl_qdd2;
+        xdot[point*6] = dq1;
+        xdot[point*6 + 1] = dq2;
+        xdot[point*6 + 2] = dq3;
+        xdot[point*6 + 3] = ldl_qdd0;
+        xdot[point*6 + 4] = ldl_qdd1;
+        xdot[point*6 + 5] = ldl_qdd2;
+        u[point*3] = tau1_cmd;
+        u[point*3 + 1] = tau2_cmd;
+        u[point*3 + 2] = tau3_cmd;
+    }
+}
+
+/* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, at each of lanes points */
 void arm3_closed_loop_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict xdot, double *restrict u) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
@@ -2078,6 +3948,84 @@ void arm3_tracking_control_prepare(const double *K, const double *p, double *con
     consts[42] = g*t3;
 }
 
+/* eq. (12), (17): the constants of tracking_control: the parts that depend on K, p only, at each of points points */
+void arm3_tracking_control_prepare_points(long points, const double *restrict K, long K_stride, const double *restrict p, long p_stride, double *restrict consts) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double K1_1 = K[point*K_stride];
+        const double K2_1 = K[point*K_stride + 1];
+        const double K1_2 = K[point*K_stride + 2];
+        const double K2_2 = K[point*K_stride + 3];
+        const double K1_3 = K[point*K_stride + 4];
+        const double K2_3 = K[point*K_stride + 5];
+        const double m1 = p[point*p_stride];
+        const double m2 = p[point*p_stride + 1];
+        const double m3 = p[point*p_stride + 2];
+        const double L1 = p[point*p_stride + 3];
+        const double L2 = p[point*p_stride + 4];
+        const double L3 = p[point*p_stride + 5];
+        const double b1 = p[point*p_stride + 6];
+        const double b2 = p[point*p_stride + 7];
+        const double b3 = p[point*p_stride + 8];
+        const double g = p[point*p_stride + 9];
+        const double t0 = L1*m2;
+        const double t1 = L1*m3;
+        const double t2 = L2*m3;
+        const double t3 = L3*m3;
+        const double t4 = L1*L2;
+        const double t5 = L1*L3;
+        const double t6 = 2*L2;
+        const double t7 = (L2*L2);
+        const double t8 = (L3*L3);
+        const double t9 = t7 + t8;
+        const double t10 = (L1*L1);
+        const double t11 = 2*L3;
+        consts[point*43] = b1;
+        consts[point*43 + 1] = L1*m1;
+        consts[point*43 + 2] = t0;
+        consts[point*43 + 3] = t1;
+        consts[point*43 + 4] = L2*m2;
+        consts[point*43 + 5] = t2;
+        consts[point*43 + 6] = t3;
+        consts[point*43 + 7] = g;
+        consts[point*43 + 8] = t4;
+        consts[point*43 + 9] = t5;
+        consts[point*43 + 10] = L3*t6;
+        consts[point*43 + 11] = t9;
+        consts[point*43 + 12] = m3;
+        consts[point*43 + 13] = L1;
+        consts[point*43 + 14] = L2;
+        consts[point*43 + 15] = K1_2;
+        consts[point*43 + 16] = K2_2;
+        consts[point*43 + 17] = K1_1;
+        consts[point*43 + 18] = K2_1;
+        consts[point*43 + 19] = 2*t4;
+        consts[point*43 + 20] = t10 + t7;
+        consts[point*43 + 21] = m2;
+        consts[point*43 + 22] = 2*t5;
+        consts[point*43 + 23] = t10 + t9;
+        consts[point*43 + 24] = m1*t10;
+        consts[point*43 + 25] = L3;
+        consts[point*43 + 26] = t6;
+        consts[point*43 + 27] = t11;
+        consts[point*43 + 28] = -L1;
+        consts[point*43 + 29] = K1_3;
+        consts[point*43 + 30] = K2_3;
+        consts[point*43 + 31] = 2*L1;
+        consts[point*43 + 32] = -t3;
+        consts[point*43 + 33] = b2;
+        consts[point*43 + 34] = m2*t7;
+        consts[point*43 + 35] = L2*t0;
+        consts[point*43 + 36] = L2*t1;
+        consts[point*43 + 37] = L3*t1;
+        consts[point*43 + 38] = -L3*t2;
+        consts[point*43 + 39] = -t11*t2;
+        consts[point*43 + 40] = b3;
+        consts[point*43 + 41] = m3*t8;
+        consts[point*43 + 42] = g*t3;
+    }
+}
+
 /* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare */
 void arm3_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u) {
     const double q1 = x[0];
@@ -2175,6 +4123,107 @@ void arm3_tracking_control_prepared(const double *x, const double *x_ref, const 
     u[2] = c40*dq3 + c41*t5 + c42*t11 + c6*t20*t3 + c6*t25*t4 + c6*((dq2*dq2)*t13 + dq2*t15 + t13*t30 + t18*t30);
 }
 
+/* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare, at each of points points */
+void arm3_tracking_control_prepared_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict consts, long consts_stride, double *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double q1_d = x_ref[point*x_ref_stride];
+        const double q2_d = x_ref[point*x_ref_stride + 1];
+        const double q3_d = x_ref[point*x_ref_stride + 2];
+        const double dq1_d = x_ref[point*x_ref_stride + 3];
+        const double dq2_d = x_ref[point*x_ref_stride + 4];
+        const double dq3_d = x_ref[point*x_ref_stride + 5];
+        const double ddq1_d = a_ref[point*a_ref_stride];
+        const double ddq2_d = a_ref[point*a_ref_stride + 1];
+        const double ddq3_d = a_ref[point*a_ref_stride + 2];
+        const double c0 = consts[point*consts_stride];
+        const double c1 = consts[point*consts_stride + 1];
+        const double c2 = consts[point*consts_stride + 2];
+        const double c3 = consts[point*consts_stride + 3];
+        const double c4 = consts[point*consts_stride + 4];
+        const double c5 = consts[point*consts_stride + 5];
+        const double c6 = consts[point*consts_stride + 6];
+        const double c7 = consts[point*consts_stride + 7];
+        const double c8 = consts[point*consts_stride + 8];
+        const double c9 = consts[point*consts_stride + 9];
+        const double c10 = consts[point*consts_stride + 10];
+        const double c11 = consts[point*consts_stride + 11];
+        const double c12 = consts[point*consts_stride + 12];
+        const double c13 = consts[point*consts_stride + 13];
+        const double c14 = consts[point*consts_stride + 14];
+        const double c15 = consts[point*consts_stride + 15];
+        const double c16 = consts[point*consts_stride + 16];
+        const double c17 = consts[point*consts_stride + 17];
+        const double c18 = consts[point*consts_stride + 18];
+        const double c19 = consts[point*consts_stride + 19];
+        const double c20 = consts[point*consts_stride + 20];
+        const double c21 = consts[point*consts_stride + 21];
+        const double c22 = consts[point*consts_stride + 22];
+        const double c23 = consts[point*consts_stride + 23];
+        const double c24 = consts[point*consts_stride + 24];
+        const double c25 = consts[point*consts_stride + 25];
+        const double c26 = consts[point*consts_stride + 26];
+        const double c27 = consts[point*consts_stride + 27];
+        const double c28 = consts[point*consts_stride + 28];
+        const double c29 = consts[point*consts_stride + 29];
+        const double c30 = consts[point*consts_stride + 30];
+        const double c31 = consts[point*consts_stride + 31];
+        const double c32 = consts[point*consts_stride + 32];
+        const double c33 = consts[point*consts_stride + 33];
+        const double c34 = consts[point*consts_stride + 34];
+        const double c35 = consts[point*consts_stride + 35];
+        const double c36 = consts[point*consts_stride + 36];
+        const double c37 = consts[point*consts_stride + 37];
+        const double c38 = consts[point*consts_stride + 38];
+        const double c39 = consts[point*consts_stride + 39];
+        const double c40 = consts[point*consts_stride + 40];
+        const double c41 = consts[point*consts_stride + 41];
+        const double c42 = consts[point*consts_stride + 42];
+        const double t0 = q2 + q3;
+        const double t1 = cos(t0);
+        const double t2 = cos(q3);
+        const double t3 = c14*t2 + c25;
+        const double t4 = c13*t1 + t3;
+        const double t5 = c29*(-q3 + q3_d) + c30*(-dq3 + dq3_d) + ddq3_d;
+        const double t6 = c6*t5;
+        const double t7 = sin(q1);
+        const double t8 = q1 + q2;
+        const double t9 = sin(t8);
+        const double t10 = c4*t9;
+        const double t11 = sin(q3 + t8);
+        const double t12 = sin(q3);
+        const double t13 = c14*t12;
+        const double t14 = c26*dq1;
+        const double t15 = t12*t14;
+        const double t16 = dq2*t12;
+        const double t17 = sin(t0);
+        const double t18 = c13*t17;
+        const double t19 = dq1*t17;
+        const double t20 = c15*(-q2 + q2_d) + c16*(-dq2 + dq2_d) + ddq2_d;
+        const double t21 = cos(q2);
+        const double t22 = c10*t2;
+        const double t23 = c11 + t22;
+        const double t24 = c12*(c8*t21 + c9*t1 + t23) + c4*(c13*t21 + c14);
+        const double t25 = c17*(-q1 + q1_d) + c18*(-dq1 + dq1_d) + ddq1_d;
+        const double t26 = c19*t21;
+        const double t27 = sin(q2);
+        const double t28 = c25*t17;
+        const double t29 = c39*dq3;
+        const double t30 = (dq1*dq1);
+        const double t31 = t27*t30;
+        u[point*3] = c0*dq1 + c28*dq2*(c12*(c14*dq2*t27 + c27*t19 + dq2*t28 + dq3*t28 + t14*t27) + c4*t27*(2*dq1 + dq2)) + c32*dq3*(c26*t16 + c31*t19 + dq2*t18 + dq3*t13 + dq3*t18 + t15) + c7*(c1*t7 + c2*t7 + c3*t7 + c5*t9 + c6*t11 + t10) + t20*t24 + t25*(c12*(c22*t1 + c23 + t22 + t26) + c21*(c20 + t26) + c24) + t4*t6;
+        u[point*3 + 1] = c33*dq2 + c35*t31 + c36*t31 + c37*t17*t30 + c38*(dq3*dq3)*t12 + c7*(c12*(c14*t9 + c25*t11) + t10) + dq1*t12*t29 + t16*t29 + t20*(c12*t23 + c34) + t24*t25 + t3*t6;
+        u[point*3 + 2] = c40*dq3 + c41*t5 + c42*t11 + c6*t20*t3 + c6*t25*t4 + c6*((dq2*dq2)*t13 + dq2*t15 + t13*t30 + t18*t30);
+    }
+}
+
+/* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare, at each of lanes points */
 void arm3_tracking_control_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict u) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
@@ -2332,6 +4381,67 @@ void arm3_xdot_prepare(const double *p, double *consts) {
     consts[35] = -g*t7;
 }
 
+/* eq. (6)-(7): the constants of xdot: the parts that depend on p only, at each of points points */
+void arm3_xdot_prepare_points(long points, const double *restrict p, long p_stride, double *restrict consts) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double m1 = p[point*p_stride];
+        const double m2 = p[point*p_stride + 1];
+        const double m3 = p[point*p_stride + 2];
+        const double L1 = p[point*p_stride + 3];
+        const double L2 = p[point*p_stride + 4];
+        const double L3 = p[point*p_stride + 5];
+        const double b1 = p[point*p_stride + 6];
+        const double b2 = p[point*p_stride + 7];
+        const double b3 = p[point*p_stride + 8];
+        const double g = p[point*p_stride + 9];
+        const double t0 = L1*L2;
+        const double t1 = (L1*L1);
+        const double t2 = (L2*L2);
+        const double t3 = t1 + t2;
+        const double t4 = L1*L3;
+        const double t5 = 2*L2;
+        const double t6 = (L3*L3);
+        const double t7 = L3*m3;
+        consts[point*36] = 2*t0;
+        consts[point*36 + 1] = t3;
+        consts[point*36 + 2] = m2;
+        consts[point*36 + 3] = 2*t4;
+        consts[point*36 + 4] = L3*t5;
+        consts[point*36 + 5] = t3 + t6;
+        consts[point*36 + 6] = m3;
+        consts[point*36 + 7] = m1*t1;
+        consts[point*36 + 8] = t0;
+        consts[point*36 + 9] = t4;
+        consts[point*36 + 10] = t2 + t6;
+        consts[point*36 + 11] = L1;
+        consts[point*36 + 12] = L2;
+        consts[point*36 + 13] = L2*m2;
+        consts[point*36 + 14] = m2*t2;
+        consts[point*36 + 15] = L3;
+        consts[point*36 + 16] = t7;
+        consts[point*36 + 17] = m3*t6;
+        consts[point*36 + 18] = -b1;
+        consts[point*36 + 19] = L1*m1;
+        consts[point*36 + 20] = L1*m2;
+        consts[point*36 + 21] = L1*m3;
+        consts[point*36 + 22] = L2*m3;
+        consts[point*36 + 23] = -g;
+        consts[point*36 + 24] = t5;
+        consts[point*36 + 25] = 2*L3;
+        consts[point*36 + 26] = 2*L1;
+        consts[point*36 + 27] = -b2;
+        consts[point*36 + 28] = L2*t7;
+        consts[point*36 + 29] = -m2*t0;
+        consts[point*36 + 30] = -m3*t0;
+        consts[point*36 + 31] = -m3*t4;
+        consts[point*36 + 32] = t5*t7;
+        consts[point*36 + 33] = -b3;
+        consts[point*36 + 34] = -t7;
+        consts[point*36 + 35] = -g*t7;
+    }
+}
+
 /* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare */
 void arm3_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot) {
     const double q1 = x[0];
@@ -2435,6 +4545,113 @@ void arm3_xdot_prepared(const double *x, const double *u, const double *consts, 
     xdot[5] = ldl_qdd2;
 }
 
+/* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare, at each of points points */
+void arm3_xdot_prepared_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict consts, long consts_stride, double *restrict xdot) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double q1 = x[point*x_stride];
+        const double q2 = x[point*x_stride + 1];
+        const double q3 = x[point*x_stride + 2];
+        const double dq1 = x[point*x_stride + 3];
+        const double dq2 = x[point*x_stride + 4];
+        const double dq3 = x[point*x_stride + 5];
+        const double tau1 = u[point*u_stride];
+        const double tau2 = u[point*u_stride + 1];
+        const double tau3 = u[point*u_stride + 2];
+        const double c0 = consts[point*consts_stride];
+        const double c1 = consts[point*consts_stride + 1];
+        const double c2 = consts[point*consts_stride + 2];
+        const double c3 = consts[point*consts_stride + 3];
+        const double c4 = consts[point*consts_stride + 4];
+        const double c5 = consts[point*consts_stride + 5];
+        const double c6 = consts[point*consts_stride + 6];
+        const double c7 = consts[point*consts_stride + 7];
+        const double c8 = consts[point*consts_stride + 8];
+        const double c9 = consts[point*consts_stride + 9];
+        const double c10 = consts[point*consts_stride + 10];
+        const double c11 = consts[point*consts_stride + 11];
+        const double c12 = consts[point*consts_stride + 12];
+        const double c13 = consts[point*consts_stride + 13];
+        const double c14 = consts[point*consts_stride + 14];
+        const double c15 = consts[point*consts_stride + 15];
+        const double c16 = consts[point*consts_stride + 16];
+        const double c17 = consts[point*consts_stride + 17];
+        const double c18 = consts[point*consts_stride + 18];
+        const double c19 = consts[point*consts_stride + 19];
+        const double c20 = consts[point*consts_stride + 20];
+        const double c21 = consts[point*consts_stride + 21];
+        const double c22 = consts[point*consts_stride + 22];
+        const double c23 = consts[point*consts_stride + 23];
+        const double c24 = consts[point*consts_stride + 24];
+        const double c25 = consts[point*consts_stride + 25];
+        const double c26 = consts[point*consts_stride + 26];
+        const double c27 = consts[point*consts_stride + 27];
+        const double c28 = consts[point*consts_stride + 28];
+        const double c29 = consts[point*consts_stride + 29];
+        const double c30 = consts[point*consts_stride + 30];
+        const double c31 = consts[point*consts_stride + 31];
+        const double c32 = consts[point*consts_stride + 32];
+        const double c33 = consts[point*consts_stride + 33];
+        const double c34 = consts[point*consts_stride + 34];
+        const double c35 = consts[point*consts_stride + 35];
+        const double t0 = cos(q2);
+        const double t1 = c0*t0;
+        const double t2 = cos(q3);
+        const double t3 = c4*t2;
+        const double t4 = q2 + q3;
+        const double t5 = cos(t4);
+        const double t6 = c10 + t3;
+        const double t7 = c12*t2 + c15;
+        const double t8 = sin(q1);
+        const double t9 = sin(q1 + q2);
+        const double t10 = sin(q3);
+        const double t11 = c24*dq1;
+        const double t12 = sin(t4);
+        const double t13 = c11*dq2;
+        const double t14 = dq1*t12;
+        const double t15 = sin(q2);
+        const double t16 = c15*t12;
+        const double ldl_M00 = c2*(c1 + t1) + c6*(c3*t5 + c5 + t1 + t3) + c7;
+        const double ldl_M10 = c13*(c11*t0 + c12) + c6*(c8*t0 + c9*t5 + t6);
+        const double ldl_M11 = c14 + c6*t6;
+        const double ldl_M20 = c16*(c11*t5 + t7);
+        const double ldl_M21 = c16*t7;
+        const double ldl_M22 = c17;
+        const double ldl_qddy0 = c16*dq3*(c11*dq3*t12 + c12*dq3*t10 + c24*dq2*t10 + c26*t14 + t10*t11 + t12*t13) + c18*dq1 + c23*(c13*t9 + c16*sin(q1 + t4) + c19*t8 + c20*t8 + c21*t8 + c22*t9) + t13*(c13*t15*(2*dq1 + dq2) + c6*(c12*dq2*t15 + c25*t14 + dq2*t16 + dq3*t16 + t11*t15)) + tau1;
+        const double ldl_D0 = ldl_M00;
+        const double ldl_Dinv0 = (1.0/ldl_D0);
+        const double ldl_L10 = ldl_Dinv0*ldl_M10;
+        const double ldl_L20 = ldl_Dinv0*ldl_M20;
+        const double t17 = sin(q3);
+        const double t18 = c32*dq3*t17;
+        const double t19 = (dq1*dq1);
+        const double t20 = t19*sin(q2);
+        const double t21 = q1 + q2;
+        const double t22 = sin(t21);
+        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const double ldl_qddy1 = c23*(c13*t22 + c6*(c12*t22 + c15*sin(q3 + t21))) + c27*dq2 + c28*(dq3*dq3)*t17 + c29*t20 + c30*t20 + c31*t19*sin(q2 + q3) + dq1*t18 + dq2*t18 - ldl_L10*ldl_qddy0 + tau2;
+        const double ldl_Dinv1 = (1.0/ldl_D1);
+        const double ldl_L21 = ldl_Dinv1*(-ldl_D0*ldl_L10*ldl_L20 + ldl_M21);
+        const double t23 = q2 + q3;
+        const double t24 = sin(q3);
+        const double t25 = (dq1*dq1);
+        const double t26 = c12*t24;
+        const double ldl_D2 = -ldl_D0*(ldl_L20*ldl_L20) - ldl_D1*(ldl_L21*ldl_L21) + ldl_M22;
+        const double ldl_qddy2 = c33*dq3 + c34*(c11*t25*sin(t23) + c24*dq1*dq2*t24 + (dq2*dq2)*t26 + t25*t26) + c35*sin(q1 + t23) - ldl_L20*ldl_qddy0 - ldl_L21*ldl_qddy1 + tau3;
+        const double ldl_Dinv2 = (1.0/ldl_D2);
+        const double ldl_qdd2 = ldl_Dinv2*ldl_qddy2;
+        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1 - ldl_L21*ldl_qdd2;
+        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1 - ldl_L20*ldl_qdd2;
+        xdot[point*6] = dq1;
+        xdot[point*6 + 1] = dq2;
+        xdot[point*6 + 2] = dq3;
+        xdot[point*6 + 3] = ldl_qdd0;
+        xdot[point*6 + 4] = ldl_qdd1;
+        xdot[point*6 + 5] = ldl_qdd2;
+    }
+}
+
+/* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare, at each of lanes points */
 void arm3_xdot_prepared_lanes(int lanes, const double *restrict x, const double *restrict u, const double *restrict consts, double *restrict xdot) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
@@ -2574,6 +4791,43 @@ void arm3_reference_sinusoid_prepare(const double *ref, double *consts) {
     consts[17] = -amplitude_3*(angular_frequency_3*angular_frequency_3);
 }
 
+/* section IV: the constants of reference_sinusoid: the parts that depend on ref only, at each of points points */
+void arm3_reference_sinusoid_prepare_points(long points, const double *restrict ref, long ref_stride, double *restrict consts) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double amplitude_1 = ref[point*ref_stride];
+        const double angular_frequency_1 = ref[point*ref_stride + 1];
+        const double phase_1 = ref[point*ref_stride + 2];
+        const double offset_1 = ref[point*ref_stride + 3];
+        const double amplitude_2 = ref[point*ref_stride + 4];
+        const double angular_frequency_2 = ref[point*ref_stride + 5];
+        const double phase_2 = ref[point*ref_stride + 6];
+        const double offset_2 = ref[point*ref_stride + 7];
+        const double amplitude_3 = ref[point*ref_stride + 8];
+        const double angular_frequency_3 = ref[point*ref_stride + 9];
+        const double phase_3 = ref[point*ref_stride + 10];
+        const double offset_3 = ref[point*ref_stride + 11];
+        consts[point*18] = angular_frequency_1;
+        consts[point*18 + 1] = phase_1;
+        consts[point*18 + 2] = amplitude_1;
+        consts[point*18 + 3] = offset_1;
+        consts[point*18 + 4] = angular_frequency_2;
+        consts[point*18 + 5] = phase_2;
+        consts[point*18 + 6] = amplitude_2;
+        consts[point*18 + 7] = offset_2;
+        consts[point*18 + 8] = angular_frequency_3;
+        consts[point*18 + 9] = phase_3;
+        consts[point*18 + 10] = amplitude_3;
+        consts[point*18 + 11] = offset_3;
+        consts[point*18 + 12] = -amplitude_1*angular_frequency_1;
+        consts[point*18 + 13] = -amplitude_2*angular_frequency_2;
+        consts[point*18 + 14] = -amplitude_3*angular_frequency_3;
+        consts[point*18 + 15] = -amplitude_1*(angular_frequency_1*angular_frequency_1);
+        consts[point*18 + 16] = -amplitude_2*(angular_frequency_2*angular_frequency_2);
+        consts[point*18 + 17] = -amplitude_3*(angular_frequency_3*angular_frequency_3);
+    }
+}
+
 /* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare */
 void arm3_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref) {
     const double t = time[0];
@@ -2612,6 +4866,48 @@ void arm3_reference_sinusoid_prepared(const double *time, const double *consts, 
     a_ref[2] = c17*t5;
 }
 
+/* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, at each of points points */
+void arm3_reference_sinusoid_prepared_points(long points, const double *restrict time, long time_stride, const double *restrict consts, long consts_stride, double *restrict x_ref, double *restrict a_ref) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const double t = time[point*time_stride];
+        const double c0 = consts[point*consts_stride];
+        const double c1 = consts[point*consts_stride + 1];
+        const double c2 = consts[point*consts_stride + 2];
+        const double c3 = consts[point*consts_stride + 3];
+        const double c4 = consts[point*consts_stride + 4];
+        const double c5 = consts[point*consts_stride + 5];
+        const double c6 = consts[point*consts_stride + 6];
+        const double c7 = consts[point*consts_stride + 7];
+        const double c8 = consts[point*consts_stride + 8];
+        const double c9 = consts[point*consts_stride + 9];
+        const double c10 = consts[point*consts_stride + 10];
+        const double c11 = consts[point*consts_stride + 11];
+        const double c12 = consts[point*consts_stride + 12];
+        const double c13 = consts[point*consts_stride + 13];
+        const double c14 = consts[point*consts_stride + 14];
+        const double c15 = consts[point*consts_stride + 15];
+        const double c16 = consts[point*consts_stride + 16];
+        const double c17 = consts[point*consts_stride + 17];
+        const double t0 = c0*t + c1;
+        const double t1 = cos(t0);
+        const double t2 = c4*t + c5;
+        const double t3 = cos(t2);
+        const double t4 = c8*t + c9;
+        const double t5 = cos(t4);
+        x_ref[point*6] = c2*t1 + c3;
+        x_ref[point*6 + 1] = c6*t3 + c7;
+        x_ref[point*6 + 2] = c10*t5 + c11;
+        x_ref[point*6 + 3] = c12*sin(t0);
+        x_ref[point*6 + 4] = c13*sin(t2);
+        x_ref[point*6 + 5] = c14*sin(t4);
+        a_ref[point*3] = c15*t1;
+        a_ref[point*3 + 1] = c16*t3;
+        a_ref[point*3 + 2] = c17*t5;
+    }
+}
+
+/* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, at each of lanes points */
 void arm3_reference_sinusoid_prepared_lanes(int lanes, const double *restrict time, const double *restrict consts, double *restrict x_ref, double *restrict a_ref) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
