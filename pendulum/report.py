@@ -325,7 +325,8 @@ def render_markdown(report: dict[str, Any], checks: Sequence[paper.Check]) -> st
     )
     lines += [
         "Overshoot: the largest excursion of e = θd − θ past zero, opposite in sign to e(0), in percent "
-        "of |e(0)|; 0 when e never crosses zero. rms e is the time-integral RMS, √((1/T) ∫ e² dt), by the trapezoid rule on the step grid.",
+        "of |e(0)|; 0 when e never crosses zero. rms e is the time-integral RMS, √((1/T) ∫ e² dt), "
+        "by the trapezoid rule on the step grid.",
         "",
         "## The paper's printed values against its equations",
         "",
