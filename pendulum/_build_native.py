@@ -1,4 +1,5 @@
-"""cffi (API mode) build of ``pendulum._native``: the generated model.c and the RK4 driver.
+"""cffi (API mode) builds of ``pendulum._native`` (the paper's pendulum) and ``pendulum._native_<model>``
+(every other generated model): the generated model.c and the RK4 driver, sized for that model.
 
 Run by ``pip install`` through ``cffi_modules`` in setup.py; never imported at run time. Both C
 files are included into one translation unit so the compiler can inline the generated model
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import os
 import re
+import runpy
 import shlex
 import subprocess
 import sysconfig
@@ -24,7 +26,7 @@ from pathlib import Path
 from cffi import FFI
 
 ROOT = Path(__file__).resolve().parent.parent
-GENERATED = ROOT / "generated" / "pendulum"
+GENERATED = ROOT / "generated"
 CSRC = ROOT / "pendulum" / "_csrc"
 
 # -fno-semantic-interposition: in a shared object, exported functions are otherwise assumed
@@ -100,38 +102,45 @@ print(
     f"{'native' if NATIVE else 'baseline'} instruction set, {LANES} lanes"
 )
 
-ffibuilder = FFI()
-ffibuilder.cdef(_declarations(GENERATED / "model.h") + "\n" + _declarations(CSRC / "simulate.h"))
-ffibuilder.set_source(
-    "pendulum._native",
-    '#include "vector_math.h"\n#include "model.c"\n#include "simulate.c"\n',
-    include_dirs=[str(GENERATED), str(CSRC)],
-    define_macros=([("PENDULUM_VECTOR_MATH", "1")] if VECTOR_MATH else [])
-    + ([("PENDULUM_NATIVE_ISA", "1")] if NATIVE else [])
-    + [("SIM_LANES", str(LANES))],
-    extra_compile_args=BASE_FLAGS + (VECTOR_FLAGS if VECTOR_MATH else []) + ISA_FLAGS,
-    libraries=["mvec", "m"] if VECTOR_MATH else ["m"],
-)
+
+def _sizes(model: str) -> tuple[str, int, int, int]:
+    """(C prefix, coordinates, inputs, parameters) from the model's generated metadata."""
+    meta = runpy.run_path(str(GENERATED / model / "metadata.py"))
+    inputs = meta["SIGNATURES"]["xdot"]["inputs"]
+    size = {name: rows * cols for name, (rows, cols) in inputs}
+    return meta["C_PREFIX"], int(meta["DOF"]), size["u"], size["p"]
 
 
-def model_builder(model: str) -> FFI:
-    """The generated functions of another model (``generated/<model>``), without the driver: the
-    point API of ``pendulum.mechanism(model)``."""
-    folder = ROOT / "generated" / model
-    builder = FFI()
-    builder.cdef(_declarations(folder / "model.h"))
-    builder.set_source(
-        f"pendulum._native_{model}",
-        '#include "model.c"\n',
-        include_dirs=[str(folder)],
-        extra_compile_args=BASE_FLAGS,
-        libraries=["m"],
+def builder(model: str) -> FFI:
+    """The extension of ``generated/<model>``: its functions and the RK4 driver compiled for it."""
+    prefix, dof, inputs, parameters = _sizes(model)
+    folder = GENERATED / model
+    ffi = FFI()
+    ffi.cdef(_declarations(folder / "model.h") + "\n" + _declarations(CSRC / "simulate.h"))
+    ffi.set_source(
+        "pendulum._native" if model == "pendulum" else f"pendulum._native_{model}",
+        '#include "vector_math.h"\n#include "model.c"\n#include "simulate.c"\n',
+        include_dirs=[str(folder), str(CSRC)],
+        define_macros=([("PENDULUM_VECTOR_MATH", "1")] if VECTOR_MATH else [])
+        + ([("PENDULUM_NATIVE_ISA", "1")] if NATIVE else [])
+        + [
+            ("SIM_LANES", str(LANES)),
+            ("SIM_MODEL(name)", f"{prefix}_##name"),
+            ("SIM_CONSTS(name)", f"{prefix.upper()}_##name"),
+            ("SIM_NQ", str(dof)),
+            ("SIM_NU", str(inputs)),
+            ("SIM_NP", str(parameters)),
+        ],
+        extra_compile_args=BASE_FLAGS + (VECTOR_FLAGS if VECTOR_MATH else []) + ISA_FLAGS,
+        libraries=["mvec", "m"] if VECTOR_MATH else ["m"],
     )
-    return builder
+    return ffi
 
 
-arm2_ffibuilder = model_builder("arm2")
-arm3_ffibuilder = model_builder("arm3")
+# one per generated model, named in setup.py's cffi_modules
+ffibuilder = builder("pendulum")
+arm2_ffibuilder = builder("arm2")
+arm3_ffibuilder = builder("arm3")
 
 if __name__ == "__main__":
     ffibuilder.compile(verbose=True)

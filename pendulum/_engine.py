@@ -9,6 +9,7 @@ watches: it reports progress, and on Ctrl-C stops them and waits for them before
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import signal
@@ -17,30 +18,63 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache, lru_cache
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pendulum._checks import finite_scalar, positive_int
-from pendulum.backends import native
-from pendulum.model import model
+from pendulum.backends import PAPER_MODEL, evaluate, get_backend, metadata, native
 from pendulum.reference import Reference, half_step_table
 
 Array = NDArray[np.float64]
 Progress = Callable[[int, int], None]
 
-RECORD_COLUMNS = ("theta", "dtheta", "tau", "theta_d", "dtheta_d", "ddtheta_d")
-SUMMARY_COLUMNS = (
-    "theta_final",
-    "dtheta_final",
-    "rms_error",
-    "max_abs_error_after",
-    "max_abs_torque",
-    "diverged",
-    "diverged_time",
-)
+
+@dataclass(frozen=True)
+class Layout:
+    """A model's sizes and the driver's columns, from its generated metadata (simulate.h)."""
+
+    model: str
+    dof: int  # coordinates NQ; the state has 2 NQ entries
+    inputs: int
+    parameters: int
+    state_names: tuple[str, ...]
+    record_columns: tuple[str, ...]  # x, u, x_ref, a_ref
+    summary_columns: tuple[str, ...]
+
+    @property
+    def width(self) -> dict[str, int]:
+        """Row widths of the driver's per-trajectory inputs."""
+        return {"x0": 2 * self.dof, "p": self.parameters, "K": 2 * self.dof, "ref": 4 * self.dof}
+
+
+@cache
+def layout(model: str = PAPER_MODEL) -> Layout:
+    meta = metadata(model)
+    slots = meta.SLOTS
+    x = tuple(slots["x"])
+    return Layout(
+        model=model,
+        dof=int(meta.DOF),
+        inputs=len(slots["u"]),
+        parameters=len(slots["p"]),
+        state_names=x,
+        record_columns=(*x, *slots["u"], *slots["x_ref"], *slots["a_ref"]),
+        summary_columns=(
+            *(f"{name}_final" for name in x),
+            "rms_error",
+            "max_abs_error_after",
+            "max_abs_torque",
+            "diverged",
+            "diverged_time",
+        ),
+    )
+
+
+RECORD_COLUMNS = layout().record_columns  # the paper's pendulum: theta, dtheta, tau, theta_d, ...
+SUMMARY_COLUMNS = layout().summary_columns
 MAX_STEPS = 10**9  # per trajectory
 METRIC_AFTER = 5.0  # s: the default start of max |e| (section IV reads the error after the transient)
 MAX_BYTES = 8 * 2**30  # refuse runs that would allocate more than 8 GiB (records, times, tables)
@@ -174,13 +208,14 @@ def _gib(size: int) -> str:
     return f"{size / 2**30:.1f} GiB"
 
 
-def check_size(count: int, grid: TimeGrid, tabulated: bool) -> None:
+def check_size(count: int, grid: TimeGrid, tabulated: bool, shape: Layout | None = None) -> None:
     """Refuse a run whose work or memory is out of bounds, before anything is allocated.
 
     Work is trajectories x steps (<= MAX_TRAJECTORY_STEPS); memory is everything the run allocates
     in proportion to its size (<= MAX_BYTES): the records and their times, the summaries and flags,
     and the half-step table of a reference that is not a sinusoid (``tabulated``).
     """
+    shape = shape or layout()
     work = count * grid.n_steps
     if work > MAX_TRAJECTORY_STEPS:
         raise ValueError(
@@ -188,12 +223,13 @@ def check_size(count: int, grid: TimeGrid, tabulated: bool) -> None:
             f"{MAX_TRAJECTORY_STEPS:.0e} (an hour at ~36 ns per trajectory-step): fewer trajectories "
             "(n), a shorter t_final or a larger dt"
         )
-    per_sample = 8 * (1 + count * len(RECORD_COLUMNS))  # a time and a record row per trajectory
+    record_width = len(shape.record_columns)
+    per_sample = 8 * (1 + count * record_width)  # a time and a record row per trajectory
     parts = {
-        "records": 8 * count * grid.samples * len(RECORD_COLUMNS),
+        "records": 8 * count * grid.samples * record_width,
         "time": 8 * grid.samples,
-        "summaries": 8 * count * (len(SUMMARY_COLUMNS) + 1),  # + the flags a result derives
-        "half-step reference table": 24 * (2 * grid.n_steps + 1) if tabulated else 0,
+        "summaries": 8 * count * (len(shape.summary_columns) + 1),  # + the flags a result derives
+        "half-step reference table": 8 * 3 * shape.dof * (2 * grid.n_steps + 1) if tabulated else 0,
     }
     total = sum(parts.values())
     if total <= MAX_BYTES:
@@ -246,18 +282,47 @@ def rk4_step_limit(eigenvalues: object) -> Array:
     return np.where(size == 0, np.inf, np.where(lam.real > 0, growing, stable))
 
 
-def _closed_loop_eigenvalues(K: Array, p_plant: Array, p_ctrl: Array) -> NDArray[np.complex128]:
-    """(R, 1, 2): the eigenvalues of each row's closed loop linearised at rest, zero reference."""
-    rest = np.zeros(2)
-    jacobian = model().closed_loop_jacobian(rest, rest, 0.0, K, p_plant, p_ctrl)
-    return np.linalg.eigvals(jacobian).astype(np.complex128)[:, np.newaxis]
+def _square(matrices: Array, size: int) -> Array:
+    return matrices.reshape(*matrices.shape[:-1], size, size) if matrices.shape[-1] != size else matrices
 
 
-def _plant_eigenvalues(p_plant: Array) -> NDArray[np.complex128]:
-    """(R, 2, 2): the open-loop plant's eigenvalues at the equilibria k = 0 (hanging), 1 (inverted)."""
-    generated = model()
-    equilibria = generated.equilibrium(np.array([0.0, 1.0]))
-    return generated.jacobian_eigenvalues(equilibria[:, np.newaxis, :], p_plant).transpose(1, 0, 2)
+def _closed_loop_eigenvalues(
+    shape: Layout, K: Array, p_plant: Array, p_ctrl: Array
+) -> NDArray[np.complex128]:
+    """(R, 1, 2 NQ): the eigenvalues of each row's closed loop linearised at rest, zero reference."""
+    nx = 2 * shape.dof
+    rest = np.zeros(nx)
+    (jacobian,) = evaluate(
+        get_backend("c", shape.model),
+        "closed_loop_jacobian",
+        rest,
+        rest,
+        np.zeros(shape.dof),
+        K,
+        p_plant,
+        p_ctrl,
+    )
+    return np.linalg.eigvals(_square(jacobian, nx)).astype(np.complex128).reshape(-1, 1, nx)
+
+
+def rest_configurations(shape: Layout) -> list[tuple[int, ...]]:
+    """The equilibrium indices k in {0, 1}^NQ: every coordinate at 0 or pi."""
+    return list(itertools.product((0, 1), repeat=shape.dof))
+
+
+def _plant_eigenvalues(shape: Layout, p_plant: Array) -> NDArray[np.complex128]:
+    """(R, 2^NQ, 2 NQ): the open-loop plant's eigenvalues at each rest configuration (every
+    coordinate hanging down or straight up)."""
+    nx = 2 * shape.dof
+    backend = get_backend("c", shape.model)
+    (states,) = evaluate(backend, "equilibrium", np.array(rest_configurations(shape), dtype=np.float64))
+    (jacobian,) = evaluate(backend, "jacobian_x", states[:, np.newaxis, :], np.zeros(shape.inputs), p_plant)
+    return np.linalg.eigvals(_square(jacobian, nx)).astype(np.complex128).transpose(1, 0, 2)
+
+
+def _place(shape: Layout, index: tuple[int, ...]) -> str:
+    """ "at theta = pi", "at q1 = 0, q2 = pi": where a rest configuration is."""
+    return "at " + ", ".join(f"{q} = {'pi' if k else '0'}" for q, k in zip(shape.state_names, index))
 
 
 @dataclass(frozen=True)
@@ -296,45 +361,61 @@ CHECK_ROWS = 1 << 16  # rows per evaluation of the linearisation: bounded tempor
 
 
 def _step_limits(
-    continuous: bool, K: Array, p_plant: Array, p_ctrl: Array
+    shape: Layout, continuous: bool, K: Array, p_plant: Array, p_ctrl: Array
 ) -> tuple[Array, NDArray[np.complex128], NDArray[np.intp]]:
     """Per row: the smallest step limit of its eigenvalues, that eigenvalue, its place's index."""
-    lam = _closed_loop_eigenvalues(K, p_plant, p_ctrl) if continuous else _plant_eigenvalues(p_plant)
+    if continuous:
+        lam = _closed_loop_eigenvalues(shape, K, p_plant, p_ctrl)
+    else:
+        lam = _plant_eigenvalues(shape, p_plant)
     lam = lam.reshape(len(lam), -1)
     limits = rk4_step_limit(lam)
     which = limits.argmin(axis=1)
     rows = np.arange(len(which))
-    return limits[rows, which], lam[rows, which], which // 2
+    return limits[rows, which], lam[rows, which], which // (2 * shape.dof)
 
 
 @lru_cache(maxsize=1024)
 def _one_row_limit(
-    continuous: bool, K: tuple[float, ...], p_plant: tuple[float, ...], p_ctrl: tuple[float, ...]
+    shape: Layout,
+    continuous: bool,
+    K: tuple[float, ...],
+    p_plant: tuple[float, ...],
+    p_ctrl: tuple[float, ...],
 ) -> tuple[float, complex, int]:
     """_step_limits of one parameter set, remembered: simulate() is often called with the same one."""
-    limit, lam, place = _step_limits(continuous, np.array([K]), np.array([p_plant]), np.array([p_ctrl]))
+    limit, lam, place = _step_limits(
+        shape, continuous, np.array([K]), np.array([p_plant]), np.array([p_ctrl])
+    )
     return float(limit[0]), complex(lam[0]), int(place[0])
 
 
-def check_steps(grid: TimeGrid, K: Array, p_plant: Array, p_ctrl: Array) -> StepCheck:
+def check_steps(
+    grid: TimeGrid, K: Array, p_plant: Array, p_ctrl: Array, shape: Layout | None = None
+) -> StepCheck:
     """dt against RK4's stability region for the system RK4 integrates, row by row.
 
     Continuous control: the closed loop of the plant and controller models run, linearised at
     rest with zero reference. Sampled-data control: within a hold RK4 integrates the plant alone,
     so the open-loop plant at both equilibria (theta = 0 and pi).
     """
+    shape = shape or layout()
     continuous = grid.hold_steps == 0
-    places = ("linearised at rest",) if continuous else ("at theta = 0", "at theta = pi")
+    places = (
+        ("linearised at rest",) if continuous else tuple(_place(shape, k) for k in rest_configurations(shape))
+    )
     rows = max(len(K), len(p_plant), len(p_ctrl)) if continuous else len(p_plant)
     if rows == 1:
-        limit, eigenvalue, at = _one_row_limit(continuous, *(tuple(a[0]) for a in (K, p_plant, p_ctrl)))
+        limit, eigenvalue, at = _one_row_limit(
+            shape, continuous, *(tuple(a[0]) for a in (K, p_plant, p_ctrl))
+        )
         return StepCheck(np.array([grid.dt > limit]), 0, limit, eigenvalue, places[at], not continuous)
     unstable = np.empty(rows, dtype=bool)
     best = (math.inf, 0, 0j, places[0])
     for start in range(0, rows, CHECK_ROWS):
         piece = slice(start, min(start + CHECK_ROWS, rows))
         smallest, lam, place = _step_limits(
-            continuous, *(a if len(a) == 1 else a[piece] for a in (K, p_plant, p_ctrl))
+            shape, continuous, *(a if len(a) == 1 else a[piece] for a in (K, p_plant, p_ctrl))
         )
         unstable[piece] = grid.dt > smallest
         i = int(smallest.argmin())
@@ -350,19 +431,20 @@ def check_steps(grid: TimeGrid, K: Array, p_plant: Array, p_ctrl: Array) -> Step
 class RunSpec:
     """Per-trajectory input rows (one row broadcasts to all) and the reference."""
 
-    x0: Array  # (n or 1, 2)
-    p_plant: Array  # (n or 1, 4)
-    p_ctrl: Array  # (n or 1, 4)
-    K: Array  # (n or 1, 2)
-    sinusoids: Array | None  # (n or 1, 4) sinusoid rows evaluated in C, or None with reference
+    x0: Array  # (n or 1, 2 NQ)
+    p_plant: Array  # (n or 1, NP)
+    p_ctrl: Array  # (n or 1, NP)
+    K: Array  # (n or 1, 2 NQ): K1, K2 of each joint
+    sinusoids: Array | None  # (n or 1, 4 NQ) sinusoid rows evaluated in C, or None with reference
     reference: Reference | None  # tabulated on the half-step grid when sinusoids is None
     count: int
+    model: str = PAPER_MODEL
 
 
 @dataclass(frozen=True)
 class RunOutput:
-    summaries: Array  # (count, 7), columns SUMMARY_COLUMNS
-    records: Array | None  # (count, samples, 6), columns RECORD_COLUMNS
+    summaries: Array  # (count, 2 NQ + 5), columns Layout.summary_columns
+    records: Array | None  # (count, samples, columns), columns Layout.record_columns
     t: Array  # (samples,)
     unstable_step: NDArray[np.bool_]  # (count,): refused for its step; reported as diverged
 
@@ -377,19 +459,23 @@ def execute(
     """
     if (spec.sinusoids is None) == (spec.reference is None):
         raise ValueError("give exactly one of a sinusoid reference or a tabulated reference")
-    check_size(spec.count, grid, tabulated=spec.reference is not None)
-    steps = check_steps(grid, spec.K, spec.p_plant, spec.p_ctrl)
+    shape = layout(spec.model)
+    if spec.reference is not None and shape.dof != 1:
+        raise ValueError("a tabulated reference is for one coordinate; give sinusoid rows of each joint")
+    check_size(spec.count, grid, tabulated=spec.reference is not None, shape=shape)
+    steps = check_steps(grid, spec.K, spec.p_plant, spec.p_ctrl, shape)
     if steps.unstable.all():
         raise ValueError(steps.message(grid.dt))
     table = None if spec.reference is None else half_step_table(spec.reference, grid.dt, grid.n_steps)
     samples = grid.samples
-    records = np.full((spec.count, samples, len(RECORD_COLUMNS)), np.nan) if samples else None
+    records = np.full((spec.count, samples, len(shape.record_columns)), np.nan) if samples else None
     summaries = _run(spec, table, grid, bound, threads, records, progress)
     unstable = np.broadcast_to(steps.unstable, (spec.count,)).copy()
     if unstable.any():
         # never a result: NaN metrics and trajectory; diverged_time says if it also left the bound
-        summaries[unstable, : SUMMARY_COLUMNS.index("diverged")] = np.nan
-        summaries[unstable, SUMMARY_COLUMNS.index("diverged")] = 1.0
+        diverged = shape.summary_columns.index("diverged")
+        summaries[unstable, :diverged] = np.nan
+        summaries[unstable, diverged] = 1.0
         if records is not None:
             records[unstable] = np.nan
     return RunOutput(summaries, records, grid.record_times(), unstable)
@@ -419,8 +505,15 @@ def _run(
     records: Array | None,
     progress: Progress | None,
 ) -> Array:
-    """Run every trajectory in C worker threads; returns summaries (count, 7), fills ``records``."""
-    ffi, lib = native()
+    """Run every trajectory in C worker threads; returns summaries, fills ``records``."""
+    shape = layout(spec.model)
+    ffi, lib = native(spec.model)
+    if (lib.sim_dof(), lib.sim_record_size(), lib.sim_summary_size()) != (
+        shape.dof,
+        len(shape.record_columns),
+        len(shape.summary_columns),
+    ):
+        raise RuntimeError(f"the {spec.model} driver was compiled for other sizes than its metadata's")
     cfg = ffi.new(
         "sim_config *",
         {
@@ -446,17 +539,18 @@ def _run(
         stride = 0 if contiguous.shape[0] == 1 else width
         return ffi.cast("double *", ffi.from_buffer(contiguous)), stride
 
+    widths = shape.width
     inputs = ffi.new("sim_inputs *")
-    inputs.x0, inputs.x0_stride = column(spec.x0, 2)
-    inputs.p_plant, inputs.p_plant_stride = column(spec.p_plant, 4)
-    inputs.p_ctrl, inputs.p_ctrl_stride = column(spec.p_ctrl, 4)
-    inputs.K, inputs.K_stride = column(spec.K, 2)
-    inputs.ref, inputs.ref_stride = column(spec.sinusoids, 4)
-    inputs.table = column(table, 3)[0]
-    summaries = np.empty((spec.count, len(SUMMARY_COLUMNS)))
+    inputs.x0, inputs.x0_stride = column(spec.x0, widths["x0"])
+    inputs.p_plant, inputs.p_plant_stride = column(spec.p_plant, widths["p"])
+    inputs.p_ctrl, inputs.p_ctrl_stride = column(spec.p_ctrl, widths["p"])
+    inputs.K, inputs.K_stride = column(spec.K, widths["K"])
+    inputs.ref, inputs.ref_stride = column(spec.sinusoids, widths["ref"])
+    inputs.table = column(table, 3 * shape.dof)[0]
+    summaries = np.empty((spec.count, len(shape.summary_columns)))
     summary_ptr = ffi.cast("double *", ffi.from_buffer(summaries))
     record_ptr = ffi.NULL if records is None else ffi.cast("double *", ffi.from_buffer(records))
-    width = grid.samples * len(RECORD_COLUMNS)
+    width = grid.samples * len(shape.record_columns)
 
     threads = max(1, min(threads, spec.count))
     edges = np.linspace(0, spec.count, threads + 1).round().astype(int)
@@ -467,7 +561,7 @@ def _run(
     for i, (first, stop) in enumerate(ranges):
         control = ffi.new("sim_control *", {"cancel": cancel, "done": done + i})
         rec = ffi.NULL if records is None else record_ptr + first * width
-        summ = summary_ptr + first * len(SUMMARY_COLUMNS)
+        summ = summary_ptr + first * len(shape.summary_columns)
         calls.append((cfg, inputs, first, stop - first, rec, summ, control))
     buffers += [inputs, summaries, records, cancel, done, calls]
 

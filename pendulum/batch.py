@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine
 from pendulum._checks import finite_array, positive_int
+from pendulum.backends import PAPER_MODEL
 from pendulum.model import ParamsLike, gains_array, params_array
 from pendulum.reference import PAPER_REFERENCE, Reference, sinusoid_rows
 
@@ -24,15 +25,16 @@ MAX_TRAJECTORIES = 10**8
 class BatchResult:
     """Summaries of N trajectories, and the trajectories themselves when recorded."""
 
-    final_state: Array  # (N, 2); NaN where diverged
+    final_state: Array  # (N, 2 NQ); NaN where diverged
     rms_error: Array  # (N,) sqrt((1/T) int e^2 dt), trapezoid rule on the step grid
     max_abs_error_after: Array  # (N,)
     max_abs_torque: Array  # (N,)
     diverged: NDArray[np.bool_]  # (N,) left the bound, a metric overflowed, or unstable_step
     diverged_time: Array  # (N,) when the state left the bound or a metric overflowed; else NaN
     t: Array  # (S,) recorded times, empty when summary only
-    trajectories: Array | None  # (N, S, 6): theta, dtheta, tau, theta_d, dtheta_d, ddtheta_d
+    trajectories: Array | None  # (N, S, columns): the pendulum's theta, dtheta, tau, theta_d, ...
     unstable_step: NDArray[np.bool_]  # (N,) dt outside RK4's stability region for this trajectory
+    columns: tuple[str, ...] = _engine.RECORD_COLUMNS  # of ``trajectories``: x, u, x_ref, a_ref
 
     def __len__(self) -> int:
         return int(self.final_state.shape[0])
@@ -40,7 +42,7 @@ class BatchResult:
 
 def _rows(name: str, value: Array, width: int) -> Array:
     """(N, width) or (1, width): one row is broadcast by the C driver with a stride of 0."""
-    array = value.reshape(1, width) if value.ndim == 1 else value
+    array = value.reshape(1, -1) if value.ndim == 1 else value
     if array.ndim != 2 or array.shape[1] != width:
         raise ValueError(f"{name} must have shape ({width},) or (N, {width}), got {value.shape}")
     if array.shape[0] == 0:
@@ -106,6 +108,22 @@ def simulate_batch(
     sinusoids = sinusoid_rows(reference)
     if sinusoids is not None:
         rows["reference"] = _rows("reference", sinusoids, 4)
+    tabulated = reference if sinusoids is None else None
+    return run_rows(PAPER_MODEL, rows, tabulated, grid, n, threads, divergence_bound, progress)  # type: ignore[arg-type]
+
+
+def run_rows(
+    model: str,
+    rows: dict[str, Array],
+    tabulated: Reference | None,
+    grid: _engine.TimeGrid,
+    n: int | None,
+    threads: int | None,
+    divergence_bound: float,
+    progress: _engine.Progress | None,
+) -> BatchResult:
+    """Run validated input rows (x0, K, plant, controller, and reference unless ``tabulated``)
+    of ``model``: the one path of every batch, the paper's and the mechanisms'."""
     count = _count(rows)
     if n is not None:
         n = positive_int("n", n, MAX_TRAJECTORIES)
@@ -123,19 +141,22 @@ def simulate_batch(
         p_ctrl=rows["controller"],
         K=rows["K"],
         sinusoids=rows.get("reference"),
-        reference=reference if sinusoids is None else None,  # type: ignore[arg-type]
+        reference=tabulated,
         count=count,
+        model=model,
     )
     run = _engine.execute(spec, grid, bound, threads, report)
     summary = run.summaries
+    nx = 2 * _engine.layout(model).dof
     return BatchResult(
-        final_state=summary[:, 0:2],
-        rms_error=summary[:, 2],
-        max_abs_error_after=summary[:, 3],
-        max_abs_torque=summary[:, 4],
-        diverged=summary[:, 5] != 0,
-        diverged_time=summary[:, 6],
+        final_state=summary[:, 0:nx],
+        rms_error=summary[:, nx],
+        max_abs_error_after=summary[:, nx + 1],
+        max_abs_torque=summary[:, nx + 2],
+        diverged=summary[:, nx + 3] != 0,
+        diverged_time=summary[:, nx + 4],
         t=run.t,
         trajectories=run.records,
         unstable_step=run.unstable_step,
+        columns=_engine.layout(model).record_columns,
     )

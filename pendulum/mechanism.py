@@ -18,9 +18,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum import _generated
+from pendulum import _engine, _generated
 from pendulum._checks import check_rule, finite_array
 from pendulum.backends import BACKENDS, evaluate, get_backend
+from pendulum.batch import BatchResult, _rows, run_rows
+from pendulum.reference import PAPER_REFERENCE
+from pendulum.simulate import SimulationDiverged
 
 Array = NDArray[np.float64]
 ParamsMapping = Mapping[str, ArrayLike] | None
@@ -207,6 +210,134 @@ class Mechanism:
         K = self._eval("lq_gains", np.concatenate(columns))[0]
         return K.reshape(self.dof, 2)
 
+    # ------------------------------------------------------------------ simulation
+
+    def _gains(self, K: ArrayLike) -> Array:
+        """Gains (n, 2) or (N, n, 2), every one > 0, as the driver's rows (N or 1, 2n)."""
+        gains = finite_array("K", K)
+        if gains.shape[-2:] != (self.dof, 2) or gains.ndim not in (2, 3):
+            raise ValueError(
+                f"K must have shape ({self.dof}, 2) or (N, {self.dof}, 2): a row [K1_i, K2_i] per joint"
+            )
+        if not np.all(gains > 0):
+            raise ValueError(
+                "K: every K1_i and K2_i must be > 0 (eq. (19): otherwise not asymptotically stable)"
+            )
+        return gains.reshape(-1, 2 * self.dof)
+
+    def _references(self, reference: ArrayLike | None) -> Array:
+        """Sinusoid rows (N or 1, 4n): per joint amplitude, angular frequency, phase, offset."""
+        if reference is None:
+            return np.tile(PAPER_REFERENCE.as_array(), self.dof)[np.newaxis]
+        rows = finite_array("reference", reference)
+        if rows.ndim >= 2 and rows.shape[-2:] == (self.dof, 4):
+            rows = rows.reshape(*rows.shape[:-2], 4 * self.dof)
+        return _rows("reference", rows, 4 * self.dof)
+
+    def simulate_batch(
+        self,
+        x0: ArrayLike | None = None,
+        *,
+        K: ArrayLike,
+        plant: ParamsMapping = None,
+        controller: ParamsMapping = None,
+        reference: ArrayLike | None = None,
+        t_final: float = 10.0,
+        dt: float = 1e-3,
+        control_period: float | None = None,
+        record_every: int | None = None,
+        metric_after: float | None = None,
+        threads: int | None = None,
+        divergence_bound: float = 1e6,
+        n: int | None = None,
+        progress: _engine.Progress | None = None,
+    ) -> BatchResult:
+        """N closed loops of LQ computed torque (eq. (12), (17) per joint) with RK4 in C.
+
+        Args:
+            x0: (2n,) or (N, 2n) initial states [q, qd]; default rest.
+            K: (n, 2) or (N, n, 2) gains, a row [K1_i, K2_i] per joint (see :meth:`lq_gains`).
+            plant, controller: mappings of parameter names to values or (N,) rows; missing names
+                take the defaults. The controller's model may differ from the plant.
+            reference: per-joint sinusoids, (n, 4) or (N, n, 4) (or rows of 4n) of amplitude,
+                angular frequency, phase, offset; default the paper's 0.1 cos(pi t / 2) on every joint.
+            Other arguments as for :func:`pendulum.simulate_batch`, whose summaries this returns
+            (``final_state`` (N, 2n); the errors are e = q_d - q over all joints).
+        """
+        grid = _engine.time_grid(t_final, dt, control_period, record_every, metric_after)
+        nx = 2 * self.dof
+        start = np.zeros(nx) if x0 is None else finite_array("x0", x0, nx)
+        rows = {
+            "x0": _rows("x0", start, nx),
+            "K": self._gains(K),
+            "plant": _rows("plant", self.params(plant, "plant"), len(self.parameter_names)),
+            "controller": _rows(
+                "controller", self.params(controller, "controller"), len(self.parameter_names)
+            ),
+            "reference": self._references(reference),
+        }
+        return run_rows(self.name, rows, None, grid, n, threads, divergence_bound, progress)
+
+    def simulate(
+        self,
+        x0: ArrayLike | None = None,
+        *,
+        K: ArrayLike,
+        plant: ParamsMapping = None,
+        controller: ParamsMapping = None,
+        reference: ArrayLike | None = None,
+        t_final: float = 10.0,
+        dt: float = 1e-3,
+        control_period: float | None = None,
+        record_every: int = 1,
+        metric_after: float | None = None,
+        divergence_bound: float = 1e6,
+        progress: _engine.Progress | None = None,
+    ) -> Trajectory:
+        """One closed loop, recorded: :meth:`simulate_batch` of one trajectory, the same code bit
+        for bit. Raises SimulationDiverged when it diverges."""
+        gains = finite_array("K", K)
+        if gains.ndim != 2:
+            raise ValueError(f"K must have shape ({self.dof}, 2) for one trajectory, got {gains.shape}")
+        start = None if x0 is None else finite_array("x0", x0, 2 * self.dof)
+        if start is not None and start.ndim != 1:
+            raise ValueError(f"x0 must have shape ({2 * self.dof},) for one trajectory, got {start.shape}")
+        batch = self.simulate_batch(
+            start,
+            K=gains,
+            plant=plant,
+            controller=controller,
+            reference=reference,
+            t_final=t_final,
+            dt=dt,
+            control_period=control_period,
+            record_every=record_every,
+            metric_after=metric_after,
+            threads=1,
+            divergence_bound=divergence_bound,
+            n=1,
+            progress=progress,
+        )
+        if len(batch) != 1:
+            raise ValueError("simulate runs one trajectory: give one row of plant, controller and reference")
+        if batch.diverged[0] or batch.trajectories is None:
+            raise SimulationDiverged(
+                float(batch.diverged_time[0]), _engine.divergence_bound(divergence_bound)
+            )
+        rec, n = batch.trajectories[0], self.dof
+        return Trajectory(
+            t=batch.t,
+            q=rec[:, :n],
+            qd=rec[:, n : 2 * n],
+            tau=rec[:, 2 * n : 3 * n],
+            q_d=rec[:, 3 * n : 4 * n],
+            qd_d=rec[:, 4 * n : 5 * n],
+            qdd_d=rec[:, 5 * n : 6 * n],
+            rms_error=float(batch.rms_error[0]),
+            max_abs_error_after=float(batch.max_abs_error_after[0]),
+            max_abs_torque=float(batch.max_abs_torque[0]),
+        )
+
     def error_eigenvalues(self, K: ArrayLike) -> NDArray[np.complex128]:
         """The closed-loop error eigenvalues of each joint (eq. (19)), (n, 2)."""
         gains = finite_array("K", K)
@@ -214,6 +345,27 @@ class Mechanism:
             raise ValueError(f"K must be {self.dof} rows [K1_i, K2_i], all > 0, got shape {gains.shape}")
         parts = self._eval("error_eigenvalues", gains.ravel())[0].reshape(self.dof, 2, 2)
         return parts[..., 0] + 1j * parts[..., 1]
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One simulated closed loop of a mechanism, sampled every ``record_every`` steps."""
+
+    t: Array  # (S,)
+    q: Array  # (S, n)
+    qd: Array  # (S, n)
+    tau: Array  # (S, n)
+    q_d: Array  # (S, n) the reference
+    qd_d: Array  # (S, n)
+    qdd_d: Array  # (S, n)
+    rms_error: float  # sqrt((1/T) int |e|^2 dt), e = q_d - q over all joints, trapezoid rule
+    max_abs_error_after: float  # the largest |e_i| from metric_after on
+    max_abs_torque: float
+
+    @property
+    def error(self) -> Array:
+        """e = q_d - q [rad], (S, n)."""
+        return self.q_d - self.q
 
 
 def mechanism(name: str, backend: str = "c") -> Mechanism:

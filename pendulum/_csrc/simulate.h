@@ -15,10 +15,14 @@
 #ifndef PENDULUM_SIMULATE_H
 #define PENDULUM_SIMULATE_H
 
-/* Columns of one recorded sample and of one trajectory summary. */
-enum { SIM_RECORD_SIZE = 6 };  /* theta, dtheta, tau, theta_d, dtheta_d, ddtheta_d */
-enum { SIM_SUMMARY_SIZE = 7 }; /* theta_f, dtheta_f, rms_error, max_abs_error_after,
-                                  max_abs_torque, diverged (0/1), diverged_time (NaN if not) */
+/* The driver is compiled once per model (see simulate.c); for a model of NQ coordinates and NU
+ * inputs, one recorded sample is x [2 NQ], u [NU], x_ref [2 NQ], a_ref [NQ] (the pendulum's:
+ * theta, dtheta, tau, theta_d, dtheta_d, ddtheta_d) and one summary is the final x [2 NQ],
+ * rms_error, max_abs_error_after, max_abs_torque, diverged (0/1), diverged_time (NaN if not);
+ * errors are e = q_d - q over all joints (rms of its norm, max of its entries). */
+int sim_record_size(void);
+int sim_summary_size(void);
+int sim_dof(void); /* NQ */
 /* Steps of a block between two looks at the cancel flag: 512 steps of 4 lanes take ~70 us. */
 enum { SIM_POLL_STEPS = 512 };
 
@@ -28,17 +32,17 @@ typedef struct {
     long hold_steps;        /* 0: torque evaluated at every RK stage; else held over this many steps */
     long record_stride;     /* record every k-th step (and the last); 0: record nothing */
     long metric_from_step;  /* max |e| counts steps k >= this */
-    double bound;           /* |theta| or |dtheta| above this, or non-finite, is divergence */
+    double bound;           /* a state entry above this in magnitude, or non-finite, is divergence */
 } sim_config;
 
 /* Per-trajectory inputs as rows of arrays; a stride of 0 broadcasts one row to all. */
 typedef struct {
-    const double *x0;      long x0_stride;      /* [2] */
-    const double *p_plant; long p_plant_stride; /* [4] m, L, g, b */
-    const double *p_ctrl;  long p_ctrl_stride;  /* [4] the controller's model */
-    const double *K;       long K_stride;       /* [2] */
-    const double *ref;     long ref_stride;     /* [4] sinusoid, see pendulum_reference_sinusoid */
-    const double *table;   /* or NULL: (2 n_steps + 1) rows of theta_d, dtheta_d, ddtheta_d at
+    const double *x0;      long x0_stride;      /* [2 NQ] */
+    const double *p_plant; long p_plant_stride; /* [NP] the model's parameters */
+    const double *p_ctrl;  long p_ctrl_stride;  /* [NP] the controller's model */
+    const double *K;       long K_stride;       /* [2 NQ] K1, K2 of each joint */
+    const double *ref;     long ref_stride;     /* [4 NQ] sinusoid of each joint (reference_sinusoid) */
+    const double *table;   /* or NULL: (2 n_steps + 1) rows of x_ref [2 NQ], a_ref [NQ] at
                               t = j dt / 2, shared by all trajectories; used when ref is NULL */
 } sim_inputs;
 
@@ -60,11 +64,11 @@ int sim_lanes(void);
 long sim_record_count(const sim_config *cfg);
 
 /* Run trajectories first .. first + count - 1. records: count * sim_record_count rows of
- * SIM_RECORD_SIZE (or NULL); summaries: count rows of SIM_SUMMARY_SIZE; ctl: NULL or how to be
+ * sim_record_size() (or NULL); summaries: count rows of sim_summary_size(); ctl: NULL or how to be
  * watched and stopped. Returns the number of trajectories that diverged, or -1 when cancelled
  * (the outputs are then incomplete). Safe to call concurrently on disjoint ranges.
  *
- * A trajectory diverges when |theta| or |dtheta| leaves cfg->bound or becomes non-finite, or when
+ * A trajectory diverges when a state entry leaves cfg->bound or becomes non-finite, or when
  * one of its metrics becomes non-finite (e^2 or tau overflowing within the bound). rms_error is
  * sqrt((1/T) int_0^T e^2 dt) by the trapezoid rule on the step grid. */
 long sim_run_batch(const sim_config *cfg, const sim_inputs *in, long first, long count,
