@@ -246,7 +246,7 @@ def evaluate(
     sized before anything is allocated: more than ``MAX_EVALUATE_BYTES`` is a ValueError.
     """
     arrays = [np.asarray(value, dtype=np.float64) for value in inputs]
-    key = (function, tuple(a.shape for a in arrays))
+    key = (function, tuple([a.shape for a in arrays]))
     work = _plans.get(key)
     if work is None:
         info = function_info(function)
