@@ -15,6 +15,8 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn, TextIO
 
+import numpy as np
+
 from pendulum import figures, paper
 from pendulum._generated.metadata import PARAMETERS
 from pendulum.analysis import (
@@ -25,6 +27,7 @@ from pendulum.analysis import (
     mismatched_loop,
 )
 from pendulum.control import Controller
+from pendulum.mechanism import Mechanism, mechanism, mechanisms
 from pendulum.params import PendulumParams
 from pendulum.reference import Sinusoid
 from pendulum.report import reproduce
@@ -244,6 +247,9 @@ class Progress:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.csv == "-" and args.json == "-":
         args.parser.error("argument --json: only one of --csv and --json can be '-' (stdout)")
+    if args.model != PAPER:
+        return _simulate_mechanism(args)
+    _refuse_generic_params(args)
     plant = _params(args, "", "plant")
     model = _params(args, "ctrl_", "controller model")
     controller = _controller(args, model) or Controller.lq(*DEFAULT_WEIGHTS, model)
@@ -254,7 +260,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         controller,
         reference,
         plant=plant,
-        x0=tuple(args.x0),
+        x0=(0.0, 0.0) if args.x0 is None else _x0(args.x0, 1),
         t_final=args.t_final,
         dt=args.dt,
         control_period=args.control_period,
@@ -300,6 +306,9 @@ def _plot_title(controller: Controller, plant: PendulumParams) -> str:
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
+    if args.model != PAPER:
+        return _analyze_mechanism(args)
+    _refuse_generic_params(args)
     params = _params(args, "", "params")
     if args.k_max < args.k_min:
         raise ValueError(f"--k-max must be >= --k-min, got k-min = {args.k_min}, k-max = {args.k_max}")
@@ -341,6 +350,208 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
             f"{eigenvalues_text(controller.error_eigenvalues())} ({closed['eigen_class']})"
         )
     return 0
+
+
+# ----------------------------------------------------------------------------- other models
+
+PAPER = "pendulum"
+
+
+def _x0(values: Sequence[float], dof: int) -> tuple[float, ...]:
+    if len(values) != 2 * dof:
+        raise ValueError(f"--x0 takes {2 * dof} values (q and dq/dt of each joint), got {len(values)}")
+    return tuple(values)
+
+
+def _assignments(option: str, items: Sequence[str] | None, names: Sequence[str]) -> dict[str, float]:
+    """``--param m1=0.2`` items as {name: value}; the name must be one of the model's."""
+    values: dict[str, float] = {}
+    for item in items or ():
+        name, sep, text = item.partition("=")
+        if not sep or name not in names:
+            raise ValueError(f"{option} takes NAME=VALUE with NAME one of {', '.join(names)}, got {item!r}")
+        try:
+            values[name] = float(text)
+        except ValueError:
+            raise ValueError(f"{option} {name}: {text!r} is not a number") from None
+    return values
+
+
+def _refuse_generic_params(args: argparse.Namespace) -> None:
+    if args.param or args.ctrl_param:
+        raise ValueError(
+            "--param and --ctrl-param are for --model other than pendulum; use --m, --L, --g, --b"
+        )
+
+
+def _refuse_pendulum_options(args: argparse.Namespace, model: Mechanism) -> None:
+    """The pendulum's own flags mean nothing for another model: say what to use instead."""
+    for prefix in ("", "ctrl_"):
+        for name, (_, default, _) in _PARAM_HELP.items():
+            if getattr(args, f"{prefix}{name}", default) != default:
+                flag = f"--{prefix.replace('_', '-')}{name}"
+                generic = "--ctrl-param" if prefix else "--param"
+                raise ValueError(
+                    f"{flag} is the pendulum's; {model.name} has {', '.join(model.parameter_names)}: "
+                    f"use {generic} NAME=VALUE"
+                )
+
+
+def _mechanism_gains(args: argparse.Namespace, model: Mechanism) -> Any:
+    """K (n, 2): --K K1 K2 on every joint, or eq. (16) of --Q1/--Q2/--R on every joint."""
+    weights = (args.Q1, args.Q2, args.R)
+    if args.K is not None:
+        if any(w is not None for w in weights):
+            args.parser.error("argument --K: not allowed with --Q1/--Q2/--R")
+        return np.array([list(args.K)] * model.dof)
+    q1, q2, r = (default if w is None else w for w, default in zip(weights, DEFAULT_WEIGHTS))
+    return model.lq_gains(q1, q2, r)
+
+
+def _simulate_mechanism(args: argparse.Namespace) -> int:
+    model = mechanism(args.model)
+    _refuse_pendulum_options(args, model)
+    if args.plot is not None:
+        figures.figure_format(args.plot)
+    plant = _assignments("--param", args.param, model.parameter_names)
+    ctrl = _assignments("--ctrl-param", args.ctrl_param, model.parameter_names)
+    K = _mechanism_gains(args, model)
+    reference = [[args.ref_amplitude, args.ref_frequency, args.ref_phase, args.ref_offset]] * model.dof
+    run = model.simulate(
+        None if args.x0 is None else _x0(args.x0, model.dof),
+        K=K,
+        plant=plant,
+        controller=ctrl,
+        reference=reference,
+        t_final=args.t_final,
+        dt=args.dt,
+        control_period=args.control_period,
+        record_every=args.record_every,
+        metric_after=args.metric_after,
+        progress=Progress(sys.stderr, "simulating"),
+    )
+    names = [*model.state_names, *model.input_names]
+    if args.csv is not None:
+        header = [
+            "t",
+            *names,
+            *(f"{q}_d" for q in model.state_names),
+            *(f"dd{q}_d" for q in model.state_names[: model.dof]),
+        ]
+        rows = [
+            [t, *q, *qd, *tau, *q_d, *qd_d, *qdd_d]
+            for t, q, qd, tau, q_d, qd_d, qdd_d in zip(
+                run.t.tolist(),
+                run.q.tolist(),
+                run.qd.tolist(),
+                run.tau.tolist(),
+                run.q_d.tolist(),
+                run.qd_d.tolist(),
+                run.qdd_d.tolist(),
+            )
+        ]
+        text = ",".join(header) + "\n" + "".join(",".join(repr(v) for v in row) + "\n" for row in rows)
+        _write_text(args.csv, text)
+    summary = {
+        "model": model.name,
+        "K": K.tolist(),
+        "plant": {**model.defaults, **plant},
+        "controller_model": {**model.defaults, **ctrl},
+        "closed_loop_eigenvalues": [
+            [[float(e.real), float(e.imag)] for e in row] for row in model.error_eigenvalues(K)
+        ],
+        "rms_error": run.rms_error,
+        "max_abs_error_after": run.max_abs_error_after,
+        "max_abs_torque": run.max_abs_torque,
+        "final_state": [*run.q[-1].tolist(), *run.qd[-1].tolist()],
+        "final_error": run.error[-1].tolist(),
+    }
+    if args.json is not None:
+        _write_text(args.json, json.dumps(summary, allow_nan=False) + "\n")
+    if args.plot is not None:
+        title = f"{model.title}: K = {K.round(4).tolist()}"
+        figures.save(figures.joint_tracking_figure(run, title, list(model.state_names)), args.plot)
+    if "-" not in (args.csv, args.json):
+        eig = "; ".join(
+            f"joint {i + 1}: {eigenvalues_text(row)}" for i, row in enumerate(model.error_eigenvalues(K))
+        )
+        mismatch = (
+            " (the controller's model differs from the plant: the eigenvalues are the nominal loop's)"
+            if ctrl != plant
+            else ""
+        )
+        print(
+            f"{model.name}: K = {K.round(4).tolist()}; closed-loop eigenvalues (eq. (19)) {eig}{mismatch}. "
+            f"Over t = 0 .. {run.t[-1]:g} s: rms error {run.rms_error:.4g} rad, max |e| after "
+            f"{args.metric_after if args.metric_after is not None else min(5.0, args.t_final):g} s "
+            f"{run.max_abs_error_after:.4g} rad, max |tau| {run.max_abs_torque:.4g} N*m, final error "
+            f"{', '.join(f'{e:.3g}' for e in run.error[-1])} rad."
+        )
+        written = [f for f in (args.csv, args.json, args.plot) if f is not None]
+        if written:
+            print(f"wrote {', '.join(written)}")
+    return 0
+
+
+def _analyze_mechanism(args: argparse.Namespace) -> int:
+    model = mechanism(args.model)
+    _refuse_pendulum_options(args, model)
+    if (args.k_min, args.k_max) != (-1, 2):
+        raise ValueError(
+            f"--k-min/--k-max are the pendulum's; {model.name}'s equilibria are its 2^n rest configurations"
+        )
+    params = _assignments("--param", args.param, model.parameter_names)
+    rows = model.equilibria(params)
+    data: dict[str, Any] = {
+        "model": model.name,
+        "params": {**model.defaults, **params},
+        "equilibria": [
+            {"q": list(e.q), "eigenvalues": [[z.real, z.imag] for z in e.eigenvalues], "class": e.kind}
+            for e in rows
+        ],
+    }
+    gains = None
+    if any(v is not None for v in (args.K, args.Q1, args.Q2, args.R)):
+        gains = _mechanism_gains(args, model)
+        data["closed_loop"] = {
+            "K": gains.tolist(),
+            "eigenvalues": [
+                [[float(e.real), float(e.imag)] for e in row] for row in model.error_eigenvalues(gains)
+            ],
+        }
+    if args.json is not None:
+        _write_text(args.json, json.dumps(data, indent=2, allow_nan=False) + "\n")
+        if args.json == "-":
+            return 0
+    print(f"{model.title}: " + ", ".join(f"{k} = {v:g}" for k, v in data["params"].items()))
+    for e in rows:
+        angles = ", ".join("0" if q == 0 else "pi" for q in e.q)
+        print(f"q = ({angles}): {eigenvalues_text(np.array(e.eigenvalues))} -> {e.kind}")
+    if gains is not None:
+        for i, row in enumerate(model.error_eigenvalues(gains)):
+            print(
+                f"closed loop, joint {i + 1}: K = [{gains[i, 0]:.4f}, {gains[i, 1]:.4f}]; "
+                f"eigenvalues (eq. (19)) {eigenvalues_text(row)}"
+            )
+    return 0
+
+
+def _add_model(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--model",
+        default=PAPER,
+        choices=mechanisms(),
+        help="the generated model (default pendulum, the paper's); the others take --param NAME=VALUE",
+    )
+    parser.add_argument(
+        "--param", action="append", metavar="NAME=VALUE", help="a parameter of --model (repeatable)"
+    )
+    parser.add_argument(
+        "--ctrl-param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="a parameter of the controller's model of --model (repeatable)",
+    )
 
 
 # ----------------------------------------------------------------------------- phase-portrait
@@ -404,6 +615,7 @@ def build_parser() -> argparse.ArgumentParser:
         "summary. The plant and the controller's model have separate parameters (mismatch studies); both "
         "default to the paper's values.",
     )
+    _add_model(sim)
     _add_params(sim, "", "plant")
     _add_params(sim, "ctrl-", "controller model")
     _add_gains(sim, optional=False)
@@ -411,10 +623,9 @@ def build_parser() -> argparse.ArgumentParser:
     timing.add_argument(
         "--x0",
         type=float,
-        nargs=2,
-        default=(0.0, 0.0),
-        metavar=("THETA", "DTHETA"),
-        help="initial state [rad, rad/s] (default 0 0)",
+        nargs="+",
+        metavar="X",
+        help="initial state [q, dq/dt] [rad, rad/s], 2 values per joint (default rest)",
     )
     timing.add_argument("--t-final", type=float, default=10.0, metavar="S", help="duration [s] (default 10)")
     timing.add_argument("--dt", type=float, default=1e-3, metavar="S", help="RK4 step [s] (default 0.001)")
@@ -469,6 +680,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Equilibria (k pi, 0) (eq. (8)), the eigenvalues of their linearisation (eq. (10)-(11)) "
         "and their class; with gains, the closed-loop error eigenvalues (eq. (19)).",
     )
+    _add_model(ana)
     _add_params(ana, "", "plant")
     ana.add_argument("--k-min", type=int, default=-1, metavar="K", help="first k (default -1)")
     ana.add_argument("--k-max", type=int, default=2, metavar="K", help="last k (default 2)")

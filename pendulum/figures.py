@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 import numpy as np
@@ -20,6 +21,9 @@ from matplotlib.ticker import FuncFormatter, MultipleLocator
 from pendulum.analysis import MAX_EQUILIBRIUM_INDEX, equilibria, phase_portrait
 from pendulum.model import ParamsLike
 from pendulum.simulate import SimulationResult
+
+if TYPE_CHECKING:
+    from pendulum.mechanism import Trajectory
 
 #: The extensions :func:`save` writes, mapped to matplotlib's format names.
 FORMATS: dict[str, str] = {".png": "png", ".svg": "svg"}
@@ -250,6 +254,30 @@ def simulation_figure(result: SimulationResult, label: str) -> Figure:
     fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize="small", frameon=False)
     axes[-1].set_xlabel("t [s]")
     axes[-1].set_xlim(result.t[0], result.t[-1])
+    return fig
+
+
+def joint_tracking_figure(run: Trajectory, label: str, names: Sequence[str]) -> Figure:
+    """Each joint's angle against its reference, and each joint's error, for a mechanism's run."""
+    n = run.q.shape[1]
+    fig, axes = _new_figure(7.5, 2.2 * (n + 1), rows=n + 1)
+    for i, ax in enumerate(axes[:n]):
+        ax.plot(run.t, run.q_d[:, i], "k--", linewidth=1.2, label="reference")
+        ax.plot(run.t, run.q[:, i], color=_RUN_COLOURS[0], linewidth=1.3, label="simulated")
+        ax.set_ylabel(f"${names[i]}$ [rad]")
+        ax.grid(alpha=0.3)
+    for i in range(n):
+        axes[n].plot(
+            run.t, run.error[:, i], color=_RUN_COLOURS[i % len(_RUN_COLOURS)], label=f"joint {i + 1}"
+        )
+    axes[n].set_ylabel("e = q_d - q [rad]")
+    axes[n].grid(alpha=0.3)
+    axes[n].legend(fontsize="small", frameon=False, ncols=n)
+    fig.suptitle(label, fontsize="medium")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize="small", frameon=False)
+    axes[-1].set_xlabel("t [s]")
+    axes[-1].set_xlim(run.t[0], run.t[-1])
     return fig
 
 

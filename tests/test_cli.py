@@ -179,7 +179,6 @@ def test_simulate_bad_plot_extension_is_refused_before_writing(capsys: Captured,
         (["--K", "1", "2", "--Q1", "3"], "argument --K: not allowed with --Q1/--Q2/--R"),
         (["--csv", "-", "--json", "-"], "argument --json: only one of --csv and --json can be '-' (stdout)"),
         (["--m", "abc"], "argument --m: invalid float value: 'abc'"),
-        (["--x0", "1"], "argument --x0: expected 2 arguments"),
     ],
 )
 def test_simulate_usage_errors(capsys: Captured, argv: list[str], message: str) -> None:
@@ -228,16 +227,16 @@ def test_negative_numbers_are_values(capsys: Captured) -> None:
         (["simulate", "--x0", "-inf", "0"], "pendulum: error: x0 must be finite, got non-finite entries\n"),
         (
             ["simulate", "--x0", "-1e-3"],
-            "pendulum: error: argument --x0: expected 2 arguments (see 'pendulum simulate --help')\n",
+            "pendulum: error: --x0 takes 2 values (q and dq/dt of each joint), got 1\n",
         ),
         # '=' attaches one value: argparse cannot take two that way
         (
             ["simulate", "--x0=-1e-3", "0"],
-            "pendulum: error: argument --x0: expected 2 arguments (see 'pendulum simulate --help')\n",
+            "pendulum: error: unrecognized arguments: 0 (see 'pendulum --help')\n",
         ),
         (
             ["simulate", "--x0", "-1e-3", "-x"],
-            "pendulum: error: argument --x0: expected 2 arguments (see 'pendulum simulate --help')\n",
+            "pendulum: error: unrecognized arguments: -x (see 'pendulum --help')\n",
         ),
     ],
 )
@@ -515,3 +514,46 @@ def test_installed_console_script() -> None:
     bad = subprocess.run([str(script), "simulate", "--R", "0"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and bad.stdout == ""
     assert bad.stderr == "pendulum: error: R must be > 0, got 0.0\n"
+
+
+# ----------------------------------------------------------------------------- --model
+
+
+def test_simulate_another_model(capsys: Captured, tmp_path: Path) -> None:
+    """--model arm2: per-joint gains of eq. (16), the paper's reference on every joint, 2n values of x0."""
+    out_json = tmp_path / "run.json"
+    code, out, err = run(
+        capsys, "simulate", "--model", "arm2", "--x0", "0.1", "-0.1", "0", "0", "--param", "m2=0.2",
+        "--t-final", "2", "--json", str(out_json), "--csv", str(tmp_path / "run.csv"),
+    )  # fmt: skip
+    assert code == 0 and err == "", err
+    assert out.startswith("arm2: K = [[4.4721, 5.38], [4.4721, 5.38]]")
+    data = json.loads(out_json.read_text())
+    assert data["plant"]["m2"] == 0.2 and len(data["final_state"]) == 4
+    header = (tmp_path / "run.csv").read_text().splitlines()[0].split(",")
+    assert header[:7] == ["t", "q1", "q2", "dq1", "dq2", "tau1", "tau2"] and len(header) == 13
+
+
+def test_analyze_another_model(capsys: Captured) -> None:
+    code, out, err = run(capsys, "analyze", "--model", "arm2", "--Q1", "20")
+    assert code == 0 and err == ""
+    assert "q = (pi, 0):" in out and "unstable (2 unstable directions)" in out
+    assert "closed loop, joint 2: K = [4.4721, 5.3800]" in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["simulate", "--model", "arm2", "--m", "0.2"], "--m is the pendulum's; arm2 has m1, m2"),
+        (["simulate", "--model", "arm2", "--param", "m3=1"], "--param takes NAME=VALUE with NAME one of m1"),
+        (["simulate", "--model", "arm2", "--param", "m1=heavy"], "--param m1: 'heavy' is not a number"),
+        (["simulate", "--model", "arm2", "--param", "m1=-1"], "m1 must be > 0"),
+        (["simulate", "--model", "arm2", "--x0", "1", "2", "3"], "--x0 takes 4 values"),
+        (["simulate", "--x0", "1", "2", "3"], "--x0 takes 2 values"),
+        (["simulate", "--model", "arm9"], "invalid choice: 'arm9'"),
+        (["simulate", "--param", "m=1"], "--param and --ctrl-param are for --model other than pendulum"),
+        (["analyze", "--model", "arm2", "--k-max", "5"], "--k-min/--k-max are the pendulum's"),
+    ],
+)
+def test_model_option_errors(capsys: Captured, argv: list[str], message: str) -> None:
+    assert_user_error(capsys, argv, message)
