@@ -102,8 +102,29 @@ def finite_array(name: str, value: ArrayLike, last: int | None = None) -> NDArra
     """``value`` as a C-contiguous float64 array of finite reals, last axis of length ``last``.
 
     Integers, Decimals and Fractions are converted; strings, booleans (also inside a list of
-    numbers), complex numbers and other objects are refused rather than coerced.
+    numbers), complex numbers and other objects are refused rather than coerced. An array that
+    is already float64 and C-contiguous is not copied: a read-only view of it is returned.
     """
+    if type(value) is float:  # the common scalar: no array, no bool scan
+        if last is not None:
+            raise ValueError(f"{name} must have last dimension {last}, got shape ()")
+        if not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got non-finite entries")
+        return np.array(value)
+    if type(value) in (list, tuple) and all(type(v) is float for v in value):  # type: ignore[union-attr]
+        # a flat row of exact floats ([4.47, 5.38]) holds no bool, Decimal or ragged row
+        array = np.array(value, dtype=np.float64)
+    elif isinstance(value, np.ndarray) and value.dtype == np.float64 and value.flags.c_contiguous:
+        array = value.view()
+        array.flags.writeable = False
+    else:
+        array = None
+    if array is not None:
+        if last is not None and (array.ndim == 0 or array.shape[-1] != last):
+            raise ValueError(f"{name} must have last dimension {last}, got shape {array.shape}")
+        if not _all_finite(array):
+            raise ValueError(f"{name} must be finite, got non-finite entries")
+        return array
     try:
         raw = np.asarray(value)
     except ValueError:  # numpy's message for ragged rows is long and names numpy's internals
@@ -122,9 +143,16 @@ def finite_array(name: str, value: ArrayLike, last: int | None = None) -> NDArra
         array = np.array(raw, dtype=np.float64, order="C")
     if last is not None and (array.ndim == 0 or array.shape[-1] != last):
         raise ValueError(f"{name} must have last dimension {last}, got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
+    if not _all_finite(array):
         raise ValueError(f"{name} must be finite, got non-finite entries")
     return array
+
+
+def _all_finite(array: NDArray[np.float64]) -> bool:
+    # a few values: math.isfinite on a list beats numpy's per-call overhead by ~1 us
+    if array.size <= 16:
+        return all(map(math.isfinite, array.ravel().tolist()))
+    return bool(np.isfinite(array).all())
 
 
 def positive_int(name: str, value: Any, maximum: int | None = None) -> int:

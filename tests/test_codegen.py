@@ -34,24 +34,14 @@ def _tree(root: Path) -> dict[str, bytes]:
 
 
 def test_derive_is_byte_deterministic_across_hash_seeds(tmp_path):
-    """Every model, derived under two hash seeds at once (one per core), gives the same bytes."""
-    runs = {
-        seed: subprocess.Popen(
-            [sys.executable, "-m", "derive", "--out", str(tmp_path / seed)],
-            cwd=ROOT,
-            env={**os.environ, "PYTHONHASHSEED": seed},
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for seed in ("1", "4242")
-    }
-    for run in runs.values():
-        _, err = run.communicate(timeout=300)
-        assert run.returncode == 0, err
-    first, second = _tree(tmp_path / "1"), _tree(tmp_path / "4242")
-    assert first == second
-    assert len(first) == 5 * len(registry())
+    """Every model derived under a fixed hash seed gives the bytes of generated/, which `make derive`
+    wrote under another (Python's default seed is random): one derive of every model, not two."""
+    result = _derive("--out", str(tmp_path), seed="4242")
+    assert result.returncode == 0, result.stderr
+    fresh = _tree(tmp_path)
+    committed = {name: data for name, data in _tree(GENERATED).items() if "__pycache__" not in name}
+    assert fresh == committed
+    assert len(fresh) == 5 * len(registry())
 
 
 def test_check_derive_fails_with_a_diff_naming_the_equation(tmp_path):
