@@ -13,10 +13,21 @@ row per point); outputs are written row after row, (points, size).
 A function marked ``lanes`` also gets ``<name>_lanes``: the same statements in a loop over
 independent points, each argument stored lane-minor (element i of lane j at ``arg[i*lanes + j]``),
 so that a compiler can evaluate several points per instruction.
+
+Precision: every value is ``<prefix>_real``, ``double`` by default and ``float`` when compiled
+with ``-DMODEL_SINGLE_PRECISION`` (one switch for every model, for processors without a double
+FPU). The printed expressions are the same text in both (see :class:`derive.printers.CPrinter`):
+math functions are ``<PREFIX>_SIN``-style macros that model.c maps to ``sin`` or ``sinf``, and
+literals are integers or casts to ``<prefix>_real``. In double, ``<prefix>_real`` is a typedef
+(what a reader without a preprocessor, such as cffi's cdef, sees); in float it is a macro.
+
+Index enums: the sizes ``<PREFIX>_NQ``, ``_NX``, ``_NU``, ``_NP`` and one name per element of the
+inputs named ``x``, ``u`` and ``p`` (``<PREFIX>_X_Q1``, ...), from the functions' own arguments.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -30,6 +41,10 @@ LANE = "lane"  # its loop index
 POINTS = "points"  # the point count parameter of a _points function
 POINT = "point"  # its loop index
 STRIDE = "_stride"  # suffix of the row stride parameter of each input of a _points function
+
+PRECISION_SWITCH = "MODEL_SINGLE_PRECISION"  # the define that builds every model in float
+STATE, INPUT, PARAMETERS = "x", "u", "p"  # the inputs whose elements get index enums
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 # ``index(argument name, element)``: the subscript of that element in the printed code
 Index = Callable[[str, int], str]
@@ -53,16 +68,76 @@ def _describe(direction: str, arg: Argument) -> list[str]:
     return lines
 
 
+def _real(prefix: str) -> str:
+    """The floating-point type name of a model's code."""
+    return f"{prefix}_real"
+
+
+def _precision_block(prefix: str) -> list[str]:
+    real = _real(prefix)
+    return [
+        f"/* {real}: the type of every argument and of all arithmetic below. double by default;",
+        f" * float when compiled with -D{PRECISION_SWITCH} (model.c then calls sinf, cosf, ...",
+        " * and has no double operation, for processors without a double-precision FPU). In float it",
+        " * is a macro, so that readers without a preprocessor (cffi) see the one typedef. */",
+        f"#ifdef {PRECISION_SWITCH}",
+        f"#define {real} float",
+        "#else",
+        f"typedef double {real};",
+        "#endif",
+    ]
+
+
+def _input_slots(functions: list[Lowered], name: str) -> tuple[str, ...]:
+    """The element names of the input ``name``: the same in every function that takes it."""
+    layouts = {
+        tuple(slot.name for slot in arg.slots)
+        for lowered in functions
+        for arg in lowered.function.inputs
+        if arg.name == name
+    }
+    if len(layouts) != 1:
+        found = "no function takes it" if not layouts else f"layouts differ: {sorted(layouts)}"
+        raise ValueError(f"input {name!r} for the index enums: {found}")
+    return layouts.pop()
+
+
+def _index_enums(prefix: str, functions: list[Lowered]) -> list[str]:
+    """Sizes and element indices of the state, input and parameter vectors."""
+    upper = prefix.upper()
+    state, inputs, parameters = (_input_slots(functions, n) for n in (STATE, INPUT, PARAMETERS))
+    if len(state) % 2:
+        raise ValueError(f"the state {STATE!r} has {len(state)} elements: not [q, dq/dt]")
+    out = [
+        "/* Sizes: NQ coordinates q, NX = 2 NQ states x = [q, dq/dt], NU inputs u, NP parameters p. */",
+        f"enum {{ {upper}_NQ = {len(state) // 2}, {upper}_NX = {len(state)}, "
+        f"{upper}_NU = {len(inputs)}, {upper}_NP = {len(parameters)} }};",
+        "/* The index of each element of x, u and p. */",
+    ]
+    for arg, slots in ((STATE, state), (INPUT, inputs), (PARAMETERS, parameters)):
+        names = [f"{upper}_{arg.upper()}_{slot.upper()}" for slot in slots]
+        bad = [n for n in names if not _IDENTIFIER.fullmatch(n)]
+        if bad or len(set(names)) != len(names):
+            raise ValueError(f"input {arg!r}: index names {names} are not distinct C identifiers")
+        out.append(
+            f"enum {{ {names[0]} = 0, {', '.join(names[1:])} }};"
+            if names[1:]
+            else f"enum {{ {names[0]} = 0 }};"
+        )
+    return out
+
+
 def _prototype(prefix: str, lowered: Lowered, variant: str = "", restrict: bool = False) -> str:
     """The declaration of ``<name>``, ``<name>_lanes`` or ``<name>_points`` (``variant``)."""
     fn = lowered.function
     pointer = "*restrict " if restrict else "*"
+    real = _real(prefix)
     params = []
     for a in fn.inputs:
-        params.append(f"const double {pointer}{a.name}")
+        params.append(f"const {real} {pointer}{a.name}")
         if variant == "points":
             params.append(f"long {a.name}{STRIDE}")
-    params += [f"double {pointer}{a.name}" for a in fn.outputs]
+    params += [f"{real} {pointer}{a.name}" for a in fn.outputs]
     count = {"": [], "lanes": [f"int {LANES}"], "points": [f"long {POINTS}"]}[variant]
     name = _c_name(prefix, fn.name) + (f"_{variant}" if variant else "")
     return f"void {name}({', '.join(count + params)})"
@@ -83,6 +158,8 @@ def emit_header(prefix: str, functions: list[Lowered], header: str, model_id: in
     out += ["#ifdef __cplusplus", 'extern "C" {', "#endif", ""]
     out.append("/* Identifies this generated code; the runtime checks it against its metadata. */")
     out += [f"enum {{ {prefix.upper()}_MODEL_ID = {model_id} }};", ""]
+    out += [*_precision_block(prefix), ""]
+    out += [*_index_enums(prefix, functions), ""]
     for lowered in functions:
         fn = lowered.function
         out.append(f"/* {_c_name(prefix, fn.name)}: {fn.summary}, {fn.equations}.")
@@ -129,12 +206,12 @@ def _print(lowered: Lowered, printer: CPrinter) -> _Printed:
     )
 
 
-def _body(printed: _Printed, index: Index, indent: str) -> list[str]:
+def _body(printed: _Printed, index: Index, indent: str, real: str) -> list[str]:
     """Unpacking, temporaries and results."""
     out = [
-        f"{indent}const double {sym} = {arg}[{index(arg, i)}];" for sym, arg, i in printed.lowered.unpacked
+        f"{indent}const {real} {sym} = {arg}[{index(arg, i)}];" for sym, arg, i in printed.lowered.unpacked
     ]
-    out += [f"{indent}const double {sym} = {text};" for sym, text in printed.temporaries]
+    out += [f"{indent}const {real} {sym} = {text};" for sym, text in printed.temporaries]
     out += [f"{indent}{arg}[{index(arg, i)}] = {text};" for arg, i, text in printed.results]
     return out
 
@@ -162,7 +239,7 @@ def _loop(prefix: str, printed: _Printed, variant: str, index: Index) -> list[st
     out += [f"    (void){name};" for name in unused]
     out.append(f"    {kind} {counter};")
     out.append(f"    for ({counter} = 0; {counter} < {count}; ++{counter}) {{")
-    out += _body(printed, index, "        ")
+    out += _body(printed, index, "        ", _real(prefix))
     out += ["    }", "}", ""]
     return out
 
@@ -189,19 +266,38 @@ def _points_definition(prefix: str, printed: _Printed) -> list[str]:
     return _loop(prefix, printed, "points", index)
 
 
+def _math_block(math_functions: dict[str, str]) -> list[str]:
+    """The math function macros of the printed code, mapped to the functions of each precision.
+
+    Macros rather than ``#define sin sinf``: the names of <math.h> are reserved (C99 7.1.3).
+    """
+    used = sorted(math_functions.items())
+    out = [f"/* The math functions of each precision (see {PRECISION_SWITCH} in model.h). */"]
+    out.append(f"#ifdef {PRECISION_SWITCH}")
+    out += [f"#define {macro} {function}f" for macro, function in used]
+    out.append("#else")
+    out += [f"#define {macro} {function}" for macro, function in used]
+    return [*out, "#endif", ""]
+
+
 def emit_source(prefix: str, functions: list[Lowered], header: str) -> str:
-    printer = CPrinter()
-    out = [f"/* {header} */", "#include <math.h>", "", '#include "model.h"', ""]
+    printer = CPrinter(real=_real(prefix), math_prefix=f"{prefix.upper()}_")
+    body: list[str] = []
     for lowered in functions:
         fn = lowered.function
         printed = _print(lowered, printer)
-        out.append(f"/* {fn.equations}: {fn.summary} */")
-        out.append(_prototype(prefix, lowered) + " {")
-        out += [f"    (void){name};" for name in lowered.unused_inputs]
-        out += _body(printed, lambda arg, i: str(i), "    ")
-        out.append("}")
-        out.append("")
-        out += _points_definition(prefix, printed)
+        body.append(f"/* {fn.equations}: {fn.summary} */")
+        body.append(_prototype(prefix, lowered) + " {")
+        body += [f"    (void){name};" for name in lowered.unused_inputs]
+        body += _body(printed, lambda arg, i: str(i), "    ", _real(prefix))
+        body.append("}")
+        body.append("")
+        body += _points_definition(prefix, printed)
         if fn.lanes:
-            out += _lanes_definition(prefix, printed)
-    return "\n".join(out)
+            body += _lanes_definition(prefix, printed)
+    out = [f"/* {header} */", "#include <math.h>", "", '#include "model.h"', ""]
+    out += _math_block(printer.math_functions)
+    # a translation unit that includes model.c (the cffi build) keeps no macro of it
+    undefine = ["/* This file's macros end here: a file that includes it does not see them. */"]
+    undefine += [f"#undef {macro}" for macro in sorted(printer.math_functions)]
+    return "\n".join([*out, *body, *undefine]) + "\n"

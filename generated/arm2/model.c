@@ -3,39 +3,52 @@
 
 #include "model.h"
 
+/* The math functions of each precision (see MODEL_SINGLE_PRECISION in model.h). */
+#ifdef MODEL_SINGLE_PRECISION
+#define ARM2_COS cosf
+#define ARM2_FMAX fmaxf
+#define ARM2_SIN sinf
+#define ARM2_SQRT sqrtf
+#else
+#define ARM2_COS cos
+#define ARM2_FMAX fmax
+#define ARM2_SIN sin
+#define ARM2_SQRT sqrt
+#endif
+
 /* eq. (6)-(7): state derivative f(x) + g(x) u */
-void arm2_xdot(const double *x, const double *u, const double *p, double *xdot) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double tau1 = u[0];
-    const double tau2 = u[1];
-    const double m1 = p[0];
-    const double m2 = p[1];
-    const double L1 = p[2];
-    const double L2 = p[3];
-    const double b1 = p[4];
-    const double b2 = p[5];
-    const double g = p[6];
-    const double t0 = (L1*L1);
-    const double t1 = (L2*L2);
-    const double t2 = L1*cos(q2);
-    const double t3 = L2*m2;
-    const double t4 = L1*sin(q1);
-    const double ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
-    const double ldl_M10 = t3*(L2 + t2);
-    const double ldl_M11 = m2*t1;
-    const double ldl_qddy0 = L1*dq2*t3*(2*dq1 + dq2)*sin(q2) - b1*dq1 - g*(m1*t4 + m2*(L2*sin(q1 + q2) + t4)) + tau1;
-    const double ldl_D0 = ldl_M00;
-    const double ldl_Dinv0 = (1.0/ldl_D0);
-    const double ldl_L10 = ldl_Dinv0*ldl_M10;
-    const double t5 = L2*m2;
-    const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-    const double ldl_qddy1 = -L1*(dq1*dq1)*t5*sin(q2) - b2*dq2 - g*t5*sin(q1 + q2) - ldl_L10*ldl_qddy0 + tau2;
-    const double ldl_Dinv1 = (1.0/ldl_D1);
-    const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-    const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+void arm2_xdot(const arm2_real *x, const arm2_real *u, const arm2_real *p, arm2_real *xdot) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real tau1 = u[0];
+    const arm2_real tau2 = u[1];
+    const arm2_real m1 = p[0];
+    const arm2_real m2 = p[1];
+    const arm2_real L1 = p[2];
+    const arm2_real L2 = p[3];
+    const arm2_real b1 = p[4];
+    const arm2_real b2 = p[5];
+    const arm2_real g = p[6];
+    const arm2_real t0 = (L1*L1);
+    const arm2_real t1 = (L2*L2);
+    const arm2_real t2 = L1*ARM2_COS(q2);
+    const arm2_real t3 = L2*m2;
+    const arm2_real t4 = L1*ARM2_SIN(q1);
+    const arm2_real ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
+    const arm2_real ldl_M10 = t3*(L2 + t2);
+    const arm2_real ldl_M11 = m2*t1;
+    const arm2_real ldl_qddy0 = L1*dq2*t3*(2*dq1 + dq2)*ARM2_SIN(q2) - b1*dq1 - g*(m1*t4 + m2*(L2*ARM2_SIN(q1 + q2) + t4)) + tau1;
+    const arm2_real ldl_D0 = ldl_M00;
+    const arm2_real ldl_Dinv0 = (1/ldl_D0);
+    const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+    const arm2_real t5 = L2*m2;
+    const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+    const arm2_real ldl_qddy1 = -L1*(dq1*dq1)*t5*ARM2_SIN(q2) - b2*dq2 - g*t5*ARM2_SIN(q1 + q2) - ldl_L10*ldl_qddy0 + tau2;
+    const arm2_real ldl_Dinv1 = (1/ldl_D1);
+    const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+    const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
     xdot[0] = dq1;
     xdot[1] = dq2;
     xdot[2] = ldl_qdd0;
@@ -43,40 +56,40 @@ void arm2_xdot(const double *x, const double *u, const double *p, double *xdot) 
 }
 
 /* eq. (6)-(7): state derivative f(x) + g(x) u, at each of points points */
-void arm2_xdot_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict xdot) {
+void arm2_xdot_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict u, long u_stride, const arm2_real *restrict p, long p_stride, arm2_real *restrict xdot) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double tau1 = u[point*u_stride];
-        const double tau2 = u[point*u_stride + 1];
-        const double m1 = p[point*p_stride];
-        const double m2 = p[point*p_stride + 1];
-        const double L1 = p[point*p_stride + 2];
-        const double L2 = p[point*p_stride + 3];
-        const double b1 = p[point*p_stride + 4];
-        const double b2 = p[point*p_stride + 5];
-        const double g = p[point*p_stride + 6];
-        const double t0 = (L1*L1);
-        const double t1 = (L2*L2);
-        const double t2 = L1*cos(q2);
-        const double t3 = L2*m2;
-        const double t4 = L1*sin(q1);
-        const double ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
-        const double ldl_M10 = t3*(L2 + t2);
-        const double ldl_M11 = m2*t1;
-        const double ldl_qddy0 = L1*dq2*t3*(2*dq1 + dq2)*sin(q2) - b1*dq1 - g*(m1*t4 + m2*(L2*sin(q1 + q2) + t4)) + tau1;
-        const double ldl_D0 = ldl_M00;
-        const double ldl_Dinv0 = (1.0/ldl_D0);
-        const double ldl_L10 = ldl_Dinv0*ldl_M10;
-        const double t5 = L2*m2;
-        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-        const double ldl_qddy1 = -L1*(dq1*dq1)*t5*sin(q2) - b2*dq2 - g*t5*sin(q1 + q2) - ldl_L10*ldl_qddy0 + tau2;
-        const double ldl_Dinv1 = (1.0/ldl_D1);
-        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real tau1 = u[point*u_stride];
+        const arm2_real tau2 = u[point*u_stride + 1];
+        const arm2_real m1 = p[point*p_stride];
+        const arm2_real m2 = p[point*p_stride + 1];
+        const arm2_real L1 = p[point*p_stride + 2];
+        const arm2_real L2 = p[point*p_stride + 3];
+        const arm2_real b1 = p[point*p_stride + 4];
+        const arm2_real b2 = p[point*p_stride + 5];
+        const arm2_real g = p[point*p_stride + 6];
+        const arm2_real t0 = (L1*L1);
+        const arm2_real t1 = (L2*L2);
+        const arm2_real t2 = L1*ARM2_COS(q2);
+        const arm2_real t3 = L2*m2;
+        const arm2_real t4 = L1*ARM2_SIN(q1);
+        const arm2_real ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
+        const arm2_real ldl_M10 = t3*(L2 + t2);
+        const arm2_real ldl_M11 = m2*t1;
+        const arm2_real ldl_qddy0 = L1*dq2*t3*(2*dq1 + dq2)*ARM2_SIN(q2) - b1*dq1 - g*(m1*t4 + m2*(L2*ARM2_SIN(q1 + q2) + t4)) + tau1;
+        const arm2_real ldl_D0 = ldl_M00;
+        const arm2_real ldl_Dinv0 = (1/ldl_D0);
+        const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+        const arm2_real t5 = L2*m2;
+        const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const arm2_real ldl_qddy1 = -L1*(dq1*dq1)*t5*ARM2_SIN(q2) - b2*dq2 - g*t5*ARM2_SIN(q1 + q2) - ldl_L10*ldl_qddy0 + tau2;
+        const arm2_real ldl_Dinv1 = (1/ldl_D1);
+        const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+        const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
         xdot[point*4] = dq1;
         xdot[point*4 + 1] = dq2;
         xdot[point*4 + 2] = ldl_qdd0;
@@ -85,66 +98,66 @@ void arm2_xdot_points(long points, const double *restrict x, long x_stride, cons
 }
 
 /* eq. (9): Jacobian of f(x) + g(x) u in x */
-void arm2_jacobian_x(const double *x, const double *u, const double *p, double *A) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double tau1 = u[0];
-    const double tau2 = u[1];
-    const double m1 = p[0];
-    const double m2 = p[1];
-    const double L1 = p[2];
-    const double L2 = p[3];
-    const double b1 = p[4];
-    const double b2 = p[5];
-    const double g = p[6];
-    const double t0 = (L1*L1);
-    const double t1 = (L2*L2);
-    const double t2 = L1*cos(q2);
-    const double t3 = L2*m2;
-    const double t4 = 2*dq1 + dq2;
-    const double t5 = L1*t3*sin(q2);
-    const double t6 = dq2*t5;
-    const double t7 = L1*sin(q1);
-    const double t8 = q1 + q2;
-    const double t9 = L1*cos(q1);
-    const double ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
-    const double ldl_M10 = t3*(L2 + t2);
-    const double ldl_M11 = m2*t1;
-    const double ldl_qddy0 = -b1*dq1 - g*(m1*t7 + m2*(L2*sin(t8) + t7)) + t4*t6 + tau1;
-    const double ldl_d0_y0 = -g*(m1*t9 + m2*(L2*cos(t8) + t9));
-    const double ldl_d2_y0 = -b1 + 2*t6;
-    const double ldl_d3_y0 = t4*t5 + t6;
-    const double ldl_D0 = ldl_M00;
-    const double ldl_Dinv0 = (1.0/ldl_D0);
-    const double ldl_L10 = ldl_Dinv0*ldl_M10;
-    const double t10 = q1 + q2;
-    const double t11 = L2*m2;
-    const double t12 = g*t11;
-    const double t13 = L1*t11*sin(q2);
-    const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-    const double ldl_qddy1 = -b2*dq2 - (dq1*dq1)*t13 - ldl_L10*ldl_qddy0 - t12*sin(t10) + tau2;
-    const double ldl_d0_y1 = -ldl_L10*ldl_d0_y0 - t12*cos(t10);
-    const double ldl_d2_y1 = -2*dq1*t13 - ldl_L10*ldl_d2_y0;
-    const double ldl_d3_y1 = -b2 - ldl_L10*ldl_d3_y0;
-    const double ldl_Dinv1 = (1.0/ldl_D1);
-    const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-    const double ldl_d0_1 = ldl_Dinv1*ldl_d0_y1;
-    const double ldl_d2_1 = ldl_Dinv1*ldl_d2_y1;
-    const double ldl_d3_1 = ldl_Dinv1*ldl_d3_y1;
-    const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
-    const double ldl_d0_0 = ldl_Dinv0*ldl_d0_y0 - ldl_L10*ldl_d0_1;
-    const double ldl_d2_0 = ldl_Dinv0*ldl_d2_y0 - ldl_L10*ldl_d2_1;
-    const double ldl_d3_0 = ldl_Dinv0*ldl_d3_y0 - ldl_L10*ldl_d3_1;
-    const double t14 = L2*m2;
-    const double t15 = L1*t14;
-    const double t16 = t15*sin(q2);
-    const double ldl_d1_y0 = dq2*t15*(2*dq1 + dq2)*cos(q2) - g*t14*cos(q1 + q2) + 2*ldl_qdd0*t16 + ldl_qdd1*t16;
-    const double t17 = L2*m2;
-    const double ldl_d1_y1 = L1*L2*ldl_qdd0*m2*sin(q2) - L1*(dq1*dq1)*t17*cos(q2) - g*t17*cos(q1 + q2) - ldl_L10*ldl_d1_y0;
-    const double ldl_d1_1 = ldl_Dinv1*ldl_d1_y1;
-    const double ldl_d1_0 = ldl_Dinv0*ldl_d1_y0 - ldl_L10*ldl_d1_1;
+void arm2_jacobian_x(const arm2_real *x, const arm2_real *u, const arm2_real *p, arm2_real *A) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real tau1 = u[0];
+    const arm2_real tau2 = u[1];
+    const arm2_real m1 = p[0];
+    const arm2_real m2 = p[1];
+    const arm2_real L1 = p[2];
+    const arm2_real L2 = p[3];
+    const arm2_real b1 = p[4];
+    const arm2_real b2 = p[5];
+    const arm2_real g = p[6];
+    const arm2_real t0 = (L1*L1);
+    const arm2_real t1 = (L2*L2);
+    const arm2_real t2 = L1*ARM2_COS(q2);
+    const arm2_real t3 = L2*m2;
+    const arm2_real t4 = 2*dq1 + dq2;
+    const arm2_real t5 = L1*t3*ARM2_SIN(q2);
+    const arm2_real t6 = dq2*t5;
+    const arm2_real t7 = L1*ARM2_SIN(q1);
+    const arm2_real t8 = q1 + q2;
+    const arm2_real t9 = L1*ARM2_COS(q1);
+    const arm2_real ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
+    const arm2_real ldl_M10 = t3*(L2 + t2);
+    const arm2_real ldl_M11 = m2*t1;
+    const arm2_real ldl_qddy0 = -b1*dq1 - g*(m1*t7 + m2*(L2*ARM2_SIN(t8) + t7)) + t4*t6 + tau1;
+    const arm2_real ldl_d0_y0 = -g*(m1*t9 + m2*(L2*ARM2_COS(t8) + t9));
+    const arm2_real ldl_d2_y0 = -b1 + 2*t6;
+    const arm2_real ldl_d3_y0 = t4*t5 + t6;
+    const arm2_real ldl_D0 = ldl_M00;
+    const arm2_real ldl_Dinv0 = (1/ldl_D0);
+    const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+    const arm2_real t10 = q1 + q2;
+    const arm2_real t11 = L2*m2;
+    const arm2_real t12 = g*t11;
+    const arm2_real t13 = L1*t11*ARM2_SIN(q2);
+    const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+    const arm2_real ldl_qddy1 = -b2*dq2 - (dq1*dq1)*t13 - ldl_L10*ldl_qddy0 - t12*ARM2_SIN(t10) + tau2;
+    const arm2_real ldl_d0_y1 = -ldl_L10*ldl_d0_y0 - t12*ARM2_COS(t10);
+    const arm2_real ldl_d2_y1 = -2*dq1*t13 - ldl_L10*ldl_d2_y0;
+    const arm2_real ldl_d3_y1 = -b2 - ldl_L10*ldl_d3_y0;
+    const arm2_real ldl_Dinv1 = (1/ldl_D1);
+    const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+    const arm2_real ldl_d0_1 = ldl_Dinv1*ldl_d0_y1;
+    const arm2_real ldl_d2_1 = ldl_Dinv1*ldl_d2_y1;
+    const arm2_real ldl_d3_1 = ldl_Dinv1*ldl_d3_y1;
+    const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+    const arm2_real ldl_d0_0 = ldl_Dinv0*ldl_d0_y0 - ldl_L10*ldl_d0_1;
+    const arm2_real ldl_d2_0 = ldl_Dinv0*ldl_d2_y0 - ldl_L10*ldl_d2_1;
+    const arm2_real ldl_d3_0 = ldl_Dinv0*ldl_d3_y0 - ldl_L10*ldl_d3_1;
+    const arm2_real t14 = L2*m2;
+    const arm2_real t15 = L1*t14;
+    const arm2_real t16 = t15*ARM2_SIN(q2);
+    const arm2_real ldl_d1_y0 = dq2*t15*(2*dq1 + dq2)*ARM2_COS(q2) - g*t14*ARM2_COS(q1 + q2) + 2*ldl_qdd0*t16 + ldl_qdd1*t16;
+    const arm2_real t17 = L2*m2;
+    const arm2_real ldl_d1_y1 = L1*L2*ldl_qdd0*m2*ARM2_SIN(q2) - L1*(dq1*dq1)*t17*ARM2_COS(q2) - g*t17*ARM2_COS(q1 + q2) - ldl_L10*ldl_d1_y0;
+    const arm2_real ldl_d1_1 = ldl_Dinv1*ldl_d1_y1;
+    const arm2_real ldl_d1_0 = ldl_Dinv0*ldl_d1_y0 - ldl_L10*ldl_d1_1;
     A[0] = 0;
     A[1] = 0;
     A[2] = 1;
@@ -164,68 +177,68 @@ void arm2_jacobian_x(const double *x, const double *u, const double *p, double *
 }
 
 /* eq. (9): Jacobian of f(x) + g(x) u in x, at each of points points */
-void arm2_jacobian_x_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict A) {
+void arm2_jacobian_x_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict u, long u_stride, const arm2_real *restrict p, long p_stride, arm2_real *restrict A) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double tau1 = u[point*u_stride];
-        const double tau2 = u[point*u_stride + 1];
-        const double m1 = p[point*p_stride];
-        const double m2 = p[point*p_stride + 1];
-        const double L1 = p[point*p_stride + 2];
-        const double L2 = p[point*p_stride + 3];
-        const double b1 = p[point*p_stride + 4];
-        const double b2 = p[point*p_stride + 5];
-        const double g = p[point*p_stride + 6];
-        const double t0 = (L1*L1);
-        const double t1 = (L2*L2);
-        const double t2 = L1*cos(q2);
-        const double t3 = L2*m2;
-        const double t4 = 2*dq1 + dq2;
-        const double t5 = L1*t3*sin(q2);
-        const double t6 = dq2*t5;
-        const double t7 = L1*sin(q1);
-        const double t8 = q1 + q2;
-        const double t9 = L1*cos(q1);
-        const double ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
-        const double ldl_M10 = t3*(L2 + t2);
-        const double ldl_M11 = m2*t1;
-        const double ldl_qddy0 = -b1*dq1 - g*(m1*t7 + m2*(L2*sin(t8) + t7)) + t4*t6 + tau1;
-        const double ldl_d0_y0 = -g*(m1*t9 + m2*(L2*cos(t8) + t9));
-        const double ldl_d2_y0 = -b1 + 2*t6;
-        const double ldl_d3_y0 = t4*t5 + t6;
-        const double ldl_D0 = ldl_M00;
-        const double ldl_Dinv0 = (1.0/ldl_D0);
-        const double ldl_L10 = ldl_Dinv0*ldl_M10;
-        const double t10 = q1 + q2;
-        const double t11 = L2*m2;
-        const double t12 = g*t11;
-        const double t13 = L1*t11*sin(q2);
-        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-        const double ldl_qddy1 = -b2*dq2 - (dq1*dq1)*t13 - ldl_L10*ldl_qddy0 - t12*sin(t10) + tau2;
-        const double ldl_d0_y1 = -ldl_L10*ldl_d0_y0 - t12*cos(t10);
-        const double ldl_d2_y1 = -2*dq1*t13 - ldl_L10*ldl_d2_y0;
-        const double ldl_d3_y1 = -b2 - ldl_L10*ldl_d3_y0;
-        const double ldl_Dinv1 = (1.0/ldl_D1);
-        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-        const double ldl_d0_1 = ldl_Dinv1*ldl_d0_y1;
-        const double ldl_d2_1 = ldl_Dinv1*ldl_d2_y1;
-        const double ldl_d3_1 = ldl_Dinv1*ldl_d3_y1;
-        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
-        const double ldl_d0_0 = ldl_Dinv0*ldl_d0_y0 - ldl_L10*ldl_d0_1;
-        const double ldl_d2_0 = ldl_Dinv0*ldl_d2_y0 - ldl_L10*ldl_d2_1;
-        const double ldl_d3_0 = ldl_Dinv0*ldl_d3_y0 - ldl_L10*ldl_d3_1;
-        const double t14 = L2*m2;
-        const double t15 = L1*t14;
-        const double t16 = t15*sin(q2);
-        const double ldl_d1_y0 = dq2*t15*(2*dq1 + dq2)*cos(q2) - g*t14*cos(q1 + q2) + 2*ldl_qdd0*t16 + ldl_qdd1*t16;
-        const double t17 = L2*m2;
-        const double ldl_d1_y1 = L1*L2*ldl_qdd0*m2*sin(q2) - L1*(dq1*dq1)*t17*cos(q2) - g*t17*cos(q1 + q2) - ldl_L10*ldl_d1_y0;
-        const double ldl_d1_1 = ldl_Dinv1*ldl_d1_y1;
-        const double ldl_d1_0 = ldl_Dinv0*ldl_d1_y0 - ldl_L10*ldl_d1_1;
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real tau1 = u[point*u_stride];
+        const arm2_real tau2 = u[point*u_stride + 1];
+        const arm2_real m1 = p[point*p_stride];
+        const arm2_real m2 = p[point*p_stride + 1];
+        const arm2_real L1 = p[point*p_stride + 2];
+        const arm2_real L2 = p[point*p_stride + 3];
+        const arm2_real b1 = p[point*p_stride + 4];
+        const arm2_real b2 = p[point*p_stride + 5];
+        const arm2_real g = p[point*p_stride + 6];
+        const arm2_real t0 = (L1*L1);
+        const arm2_real t1 = (L2*L2);
+        const arm2_real t2 = L1*ARM2_COS(q2);
+        const arm2_real t3 = L2*m2;
+        const arm2_real t4 = 2*dq1 + dq2;
+        const arm2_real t5 = L1*t3*ARM2_SIN(q2);
+        const arm2_real t6 = dq2*t5;
+        const arm2_real t7 = L1*ARM2_SIN(q1);
+        const arm2_real t8 = q1 + q2;
+        const arm2_real t9 = L1*ARM2_COS(q1);
+        const arm2_real ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
+        const arm2_real ldl_M10 = t3*(L2 + t2);
+        const arm2_real ldl_M11 = m2*t1;
+        const arm2_real ldl_qddy0 = -b1*dq1 - g*(m1*t7 + m2*(L2*ARM2_SIN(t8) + t7)) + t4*t6 + tau1;
+        const arm2_real ldl_d0_y0 = -g*(m1*t9 + m2*(L2*ARM2_COS(t8) + t9));
+        const arm2_real ldl_d2_y0 = -b1 + 2*t6;
+        const arm2_real ldl_d3_y0 = t4*t5 + t6;
+        const arm2_real ldl_D0 = ldl_M00;
+        const arm2_real ldl_Dinv0 = (1/ldl_D0);
+        const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+        const arm2_real t10 = q1 + q2;
+        const arm2_real t11 = L2*m2;
+        const arm2_real t12 = g*t11;
+        const arm2_real t13 = L1*t11*ARM2_SIN(q2);
+        const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const arm2_real ldl_qddy1 = -b2*dq2 - (dq1*dq1)*t13 - ldl_L10*ldl_qddy0 - t12*ARM2_SIN(t10) + tau2;
+        const arm2_real ldl_d0_y1 = -ldl_L10*ldl_d0_y0 - t12*ARM2_COS(t10);
+        const arm2_real ldl_d2_y1 = -2*dq1*t13 - ldl_L10*ldl_d2_y0;
+        const arm2_real ldl_d3_y1 = -b2 - ldl_L10*ldl_d3_y0;
+        const arm2_real ldl_Dinv1 = (1/ldl_D1);
+        const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+        const arm2_real ldl_d0_1 = ldl_Dinv1*ldl_d0_y1;
+        const arm2_real ldl_d2_1 = ldl_Dinv1*ldl_d2_y1;
+        const arm2_real ldl_d3_1 = ldl_Dinv1*ldl_d3_y1;
+        const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+        const arm2_real ldl_d0_0 = ldl_Dinv0*ldl_d0_y0 - ldl_L10*ldl_d0_1;
+        const arm2_real ldl_d2_0 = ldl_Dinv0*ldl_d2_y0 - ldl_L10*ldl_d2_1;
+        const arm2_real ldl_d3_0 = ldl_Dinv0*ldl_d3_y0 - ldl_L10*ldl_d3_1;
+        const arm2_real t14 = L2*m2;
+        const arm2_real t15 = L1*t14;
+        const arm2_real t16 = t15*ARM2_SIN(q2);
+        const arm2_real ldl_d1_y0 = dq2*t15*(2*dq1 + dq2)*ARM2_COS(q2) - g*t14*ARM2_COS(q1 + q2) + 2*ldl_qdd0*t16 + ldl_qdd1*t16;
+        const arm2_real t17 = L2*m2;
+        const arm2_real ldl_d1_y1 = L1*L2*ldl_qdd0*m2*ARM2_SIN(q2) - L1*(dq1*dq1)*t17*ARM2_COS(q2) - g*t17*ARM2_COS(q1 + q2) - ldl_L10*ldl_d1_y0;
+        const arm2_real ldl_d1_1 = ldl_Dinv1*ldl_d1_y1;
+        const arm2_real ldl_d1_0 = ldl_Dinv0*ldl_d1_y0 - ldl_L10*ldl_d1_1;
         A[point*16] = 0;
         A[point*16 + 1] = 0;
         A[point*16 + 2] = 1;
@@ -246,32 +259,32 @@ void arm2_jacobian_x_points(long points, const double *restrict x, long x_stride
 }
 
 /* eq. (7): Jacobian of f(x) + g(x) u in u */
-void arm2_jacobian_u(const double *x, const double *u, const double *p, double *B) {
+void arm2_jacobian_u(const arm2_real *x, const arm2_real *u, const arm2_real *p, arm2_real *B) {
     (void)u;
-    const double q2 = x[1];
-    const double m1 = p[0];
-    const double m2 = p[1];
-    const double L1 = p[2];
-    const double L2 = p[3];
-    const double t0 = (L1*L1);
-    const double t1 = (L2*L2);
-    const double t2 = L1*cos(q2);
-    const double ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
-    const double ldl_M10 = L2*m2*(L2 + t2);
-    const double ldl_M11 = m2*t1;
-    const double ldl_b0_y0 = 1;
-    const double ldl_b1_y0 = 0;
-    const double ldl_D0 = ldl_M00;
-    const double ldl_Dinv0 = (1.0/ldl_D0);
-    const double ldl_L10 = ldl_Dinv0*ldl_M10;
-    const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-    const double ldl_b0_y1 = -ldl_L10*ldl_b0_y0;
-    const double ldl_b1_y1 = -ldl_L10*ldl_b1_y0 + 1;
-    const double ldl_Dinv1 = (1.0/ldl_D1);
-    const double ldl_b0_1 = ldl_Dinv1*ldl_b0_y1;
-    const double ldl_b1_1 = ldl_Dinv1*ldl_b1_y1;
-    const double ldl_b0_0 = ldl_Dinv0*ldl_b0_y0 - ldl_L10*ldl_b0_1;
-    const double ldl_b1_0 = ldl_Dinv0*ldl_b1_y0 - ldl_L10*ldl_b1_1;
+    const arm2_real q2 = x[1];
+    const arm2_real m1 = p[0];
+    const arm2_real m2 = p[1];
+    const arm2_real L1 = p[2];
+    const arm2_real L2 = p[3];
+    const arm2_real t0 = (L1*L1);
+    const arm2_real t1 = (L2*L2);
+    const arm2_real t2 = L1*ARM2_COS(q2);
+    const arm2_real ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
+    const arm2_real ldl_M10 = L2*m2*(L2 + t2);
+    const arm2_real ldl_M11 = m2*t1;
+    const arm2_real ldl_b0_y0 = 1;
+    const arm2_real ldl_b1_y0 = 0;
+    const arm2_real ldl_D0 = ldl_M00;
+    const arm2_real ldl_Dinv0 = (1/ldl_D0);
+    const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+    const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+    const arm2_real ldl_b0_y1 = -ldl_L10*ldl_b0_y0;
+    const arm2_real ldl_b1_y1 = -ldl_L10*ldl_b1_y0 + 1;
+    const arm2_real ldl_Dinv1 = (1/ldl_D1);
+    const arm2_real ldl_b0_1 = ldl_Dinv1*ldl_b0_y1;
+    const arm2_real ldl_b1_1 = ldl_Dinv1*ldl_b1_y1;
+    const arm2_real ldl_b0_0 = ldl_Dinv0*ldl_b0_y0 - ldl_L10*ldl_b0_1;
+    const arm2_real ldl_b1_0 = ldl_Dinv0*ldl_b1_y0 - ldl_L10*ldl_b1_1;
     B[0] = 0;
     B[1] = 0;
     B[2] = 0;
@@ -283,35 +296,35 @@ void arm2_jacobian_u(const double *x, const double *u, const double *p, double *
 }
 
 /* eq. (7): Jacobian of f(x) + g(x) u in u, at each of points points */
-void arm2_jacobian_u_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict B) {
+void arm2_jacobian_u_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict u, long u_stride, const arm2_real *restrict p, long p_stride, arm2_real *restrict B) {
     (void)u;
     (void)u_stride;
     long point;
     for (point = 0; point < points; ++point) {
-        const double q2 = x[point*x_stride + 1];
-        const double m1 = p[point*p_stride];
-        const double m2 = p[point*p_stride + 1];
-        const double L1 = p[point*p_stride + 2];
-        const double L2 = p[point*p_stride + 3];
-        const double t0 = (L1*L1);
-        const double t1 = (L2*L2);
-        const double t2 = L1*cos(q2);
-        const double ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
-        const double ldl_M10 = L2*m2*(L2 + t2);
-        const double ldl_M11 = m2*t1;
-        const double ldl_b0_y0 = 1;
-        const double ldl_b1_y0 = 0;
-        const double ldl_D0 = ldl_M00;
-        const double ldl_Dinv0 = (1.0/ldl_D0);
-        const double ldl_L10 = ldl_Dinv0*ldl_M10;
-        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-        const double ldl_b0_y1 = -ldl_L10*ldl_b0_y0;
-        const double ldl_b1_y1 = -ldl_L10*ldl_b1_y0 + 1;
-        const double ldl_Dinv1 = (1.0/ldl_D1);
-        const double ldl_b0_1 = ldl_Dinv1*ldl_b0_y1;
-        const double ldl_b1_1 = ldl_Dinv1*ldl_b1_y1;
-        const double ldl_b0_0 = ldl_Dinv0*ldl_b0_y0 - ldl_L10*ldl_b0_1;
-        const double ldl_b1_0 = ldl_Dinv0*ldl_b1_y0 - ldl_L10*ldl_b1_1;
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real m1 = p[point*p_stride];
+        const arm2_real m2 = p[point*p_stride + 1];
+        const arm2_real L1 = p[point*p_stride + 2];
+        const arm2_real L2 = p[point*p_stride + 3];
+        const arm2_real t0 = (L1*L1);
+        const arm2_real t1 = (L2*L2);
+        const arm2_real t2 = L1*ARM2_COS(q2);
+        const arm2_real ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
+        const arm2_real ldl_M10 = L2*m2*(L2 + t2);
+        const arm2_real ldl_M11 = m2*t1;
+        const arm2_real ldl_b0_y0 = 1;
+        const arm2_real ldl_b1_y0 = 0;
+        const arm2_real ldl_D0 = ldl_M00;
+        const arm2_real ldl_Dinv0 = (1/ldl_D0);
+        const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+        const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const arm2_real ldl_b0_y1 = -ldl_L10*ldl_b0_y0;
+        const arm2_real ldl_b1_y1 = -ldl_L10*ldl_b1_y0 + 1;
+        const arm2_real ldl_Dinv1 = (1/ldl_D1);
+        const arm2_real ldl_b0_1 = ldl_Dinv1*ldl_b0_y1;
+        const arm2_real ldl_b1_1 = ldl_Dinv1*ldl_b1_y1;
+        const arm2_real ldl_b0_0 = ldl_Dinv0*ldl_b0_y0 - ldl_L10*ldl_b0_1;
+        const arm2_real ldl_b1_0 = ldl_Dinv0*ldl_b1_y0 - ldl_L10*ldl_b1_1;
         B[point*8] = 0;
         B[point*8 + 1] = 0;
         B[point*8 + 2] = 0;
@@ -324,150 +337,150 @@ void arm2_jacobian_u_points(long points, const double *restrict x, long x_stride
 }
 
 /* eq. (5): torque for a given acceleration, M qdd + C qd + G + F */
-void arm2_inverse_dynamics(const double *x, const double *qdd, const double *p, double *u) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double ddq1 = qdd[0];
-    const double ddq2 = qdd[1];
-    const double m1 = p[0];
-    const double m2 = p[1];
-    const double L1 = p[2];
-    const double L2 = p[3];
-    const double b1 = p[4];
-    const double b2 = p[5];
-    const double g = p[6];
-    const double t0 = ddq2*m2;
-    const double t1 = L1*cos(q2);
-    const double t2 = L2*(L2 + t1);
-    const double t3 = L1*L2*m2*sin(q2);
-    const double t4 = L1*sin(q1);
-    const double t5 = L2*sin(q1 + q2);
-    const double t6 = (L1*L1);
-    const double t7 = (L2*L2);
+void arm2_inverse_dynamics(const arm2_real *x, const arm2_real *qdd, const arm2_real *p, arm2_real *u) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real ddq1 = qdd[0];
+    const arm2_real ddq2 = qdd[1];
+    const arm2_real m1 = p[0];
+    const arm2_real m2 = p[1];
+    const arm2_real L1 = p[2];
+    const arm2_real L2 = p[3];
+    const arm2_real b1 = p[4];
+    const arm2_real b2 = p[5];
+    const arm2_real g = p[6];
+    const arm2_real t0 = ddq2*m2;
+    const arm2_real t1 = L1*ARM2_COS(q2);
+    const arm2_real t2 = L2*(L2 + t1);
+    const arm2_real t3 = L1*L2*m2*ARM2_SIN(q2);
+    const arm2_real t4 = L1*ARM2_SIN(q1);
+    const arm2_real t5 = L2*ARM2_SIN(q1 + q2);
+    const arm2_real t6 = (L1*L1);
+    const arm2_real t7 = (L2*L2);
     u[0] = b1*dq1 + ddq1*(m1*t6 + m2*(2*L2*t1 + t6 + t7)) - dq2*t3*(2*dq1 + dq2) + g*(m1*t4 + m2*(t4 + t5)) + t0*t2;
     u[1] = b2*dq2 + ddq1*m2*t2 + (dq1*dq1)*t3 + g*m2*t5 + t0*t7;
 }
 
 /* eq. (5): torque for a given acceleration, M qdd + C qd + G + F, at each of points points */
-void arm2_inverse_dynamics_points(long points, const double *restrict x, long x_stride, const double *restrict qdd, long qdd_stride, const double *restrict p, long p_stride, double *restrict u) {
+void arm2_inverse_dynamics_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict qdd, long qdd_stride, const arm2_real *restrict p, long p_stride, arm2_real *restrict u) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double ddq1 = qdd[point*qdd_stride];
-        const double ddq2 = qdd[point*qdd_stride + 1];
-        const double m1 = p[point*p_stride];
-        const double m2 = p[point*p_stride + 1];
-        const double L1 = p[point*p_stride + 2];
-        const double L2 = p[point*p_stride + 3];
-        const double b1 = p[point*p_stride + 4];
-        const double b2 = p[point*p_stride + 5];
-        const double g = p[point*p_stride + 6];
-        const double t0 = ddq2*m2;
-        const double t1 = L1*cos(q2);
-        const double t2 = L2*(L2 + t1);
-        const double t3 = L1*L2*m2*sin(q2);
-        const double t4 = L1*sin(q1);
-        const double t5 = L2*sin(q1 + q2);
-        const double t6 = (L1*L1);
-        const double t7 = (L2*L2);
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real ddq1 = qdd[point*qdd_stride];
+        const arm2_real ddq2 = qdd[point*qdd_stride + 1];
+        const arm2_real m1 = p[point*p_stride];
+        const arm2_real m2 = p[point*p_stride + 1];
+        const arm2_real L1 = p[point*p_stride + 2];
+        const arm2_real L2 = p[point*p_stride + 3];
+        const arm2_real b1 = p[point*p_stride + 4];
+        const arm2_real b2 = p[point*p_stride + 5];
+        const arm2_real g = p[point*p_stride + 6];
+        const arm2_real t0 = ddq2*m2;
+        const arm2_real t1 = L1*ARM2_COS(q2);
+        const arm2_real t2 = L2*(L2 + t1);
+        const arm2_real t3 = L1*L2*m2*ARM2_SIN(q2);
+        const arm2_real t4 = L1*ARM2_SIN(q1);
+        const arm2_real t5 = L2*ARM2_SIN(q1 + q2);
+        const arm2_real t6 = (L1*L1);
+        const arm2_real t7 = (L2*L2);
         u[point*2] = b1*dq1 + ddq1*(m1*t6 + m2*(2*L2*t1 + t6 + t7)) - dq2*t3*(2*dq1 + dq2) + g*(m1*t4 + m2*(t4 + t5)) + t0*t2;
         u[point*2 + 1] = b2*dq2 + ddq1*m2*t2 + (dq1*dq1)*t3 + g*m2*t5 + t0*t7;
     }
 }
 
 /* eq. (5): acceleration for a given torque: the solution of M qdd = B u - h */
-void arm2_forward_dynamics(const double *x, const double *u, const double *p, double *qdd) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double tau1 = u[0];
-    const double tau2 = u[1];
-    const double m1 = p[0];
-    const double m2 = p[1];
-    const double L1 = p[2];
-    const double L2 = p[3];
-    const double b1 = p[4];
-    const double b2 = p[5];
-    const double g = p[6];
-    const double t0 = (L1*L1);
-    const double t1 = (L2*L2);
-    const double t2 = L1*cos(q2);
-    const double t3 = L2*m2;
-    const double t4 = L1*sin(q1);
-    const double ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
-    const double ldl_M10 = t3*(L2 + t2);
-    const double ldl_M11 = m2*t1;
-    const double ldl_qddy0 = L1*dq2*t3*(2*dq1 + dq2)*sin(q2) - b1*dq1 - g*(m1*t4 + m2*(L2*sin(q1 + q2) + t4)) + tau1;
-    const double ldl_D0 = ldl_M00;
-    const double ldl_Dinv0 = (1.0/ldl_D0);
-    const double ldl_L10 = ldl_Dinv0*ldl_M10;
-    const double t5 = L2*m2;
-    const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-    const double ldl_qddy1 = -L1*(dq1*dq1)*t5*sin(q2) - b2*dq2 - g*t5*sin(q1 + q2) - ldl_L10*ldl_qddy0 + tau2;
-    const double ldl_Dinv1 = (1.0/ldl_D1);
-    const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-    const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+void arm2_forward_dynamics(const arm2_real *x, const arm2_real *u, const arm2_real *p, arm2_real *qdd) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real tau1 = u[0];
+    const arm2_real tau2 = u[1];
+    const arm2_real m1 = p[0];
+    const arm2_real m2 = p[1];
+    const arm2_real L1 = p[2];
+    const arm2_real L2 = p[3];
+    const arm2_real b1 = p[4];
+    const arm2_real b2 = p[5];
+    const arm2_real g = p[6];
+    const arm2_real t0 = (L1*L1);
+    const arm2_real t1 = (L2*L2);
+    const arm2_real t2 = L1*ARM2_COS(q2);
+    const arm2_real t3 = L2*m2;
+    const arm2_real t4 = L1*ARM2_SIN(q1);
+    const arm2_real ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
+    const arm2_real ldl_M10 = t3*(L2 + t2);
+    const arm2_real ldl_M11 = m2*t1;
+    const arm2_real ldl_qddy0 = L1*dq2*t3*(2*dq1 + dq2)*ARM2_SIN(q2) - b1*dq1 - g*(m1*t4 + m2*(L2*ARM2_SIN(q1 + q2) + t4)) + tau1;
+    const arm2_real ldl_D0 = ldl_M00;
+    const arm2_real ldl_Dinv0 = (1/ldl_D0);
+    const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+    const arm2_real t5 = L2*m2;
+    const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+    const arm2_real ldl_qddy1 = -L1*(dq1*dq1)*t5*ARM2_SIN(q2) - b2*dq2 - g*t5*ARM2_SIN(q1 + q2) - ldl_L10*ldl_qddy0 + tau2;
+    const arm2_real ldl_Dinv1 = (1/ldl_D1);
+    const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+    const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
     qdd[0] = ldl_qdd0;
     qdd[1] = ldl_qdd1;
 }
 
 /* eq. (5): acceleration for a given torque: the solution of M qdd = B u - h, at each of points points */
-void arm2_forward_dynamics_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict qdd) {
+void arm2_forward_dynamics_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict u, long u_stride, const arm2_real *restrict p, long p_stride, arm2_real *restrict qdd) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double tau1 = u[point*u_stride];
-        const double tau2 = u[point*u_stride + 1];
-        const double m1 = p[point*p_stride];
-        const double m2 = p[point*p_stride + 1];
-        const double L1 = p[point*p_stride + 2];
-        const double L2 = p[point*p_stride + 3];
-        const double b1 = p[point*p_stride + 4];
-        const double b2 = p[point*p_stride + 5];
-        const double g = p[point*p_stride + 6];
-        const double t0 = (L1*L1);
-        const double t1 = (L2*L2);
-        const double t2 = L1*cos(q2);
-        const double t3 = L2*m2;
-        const double t4 = L1*sin(q1);
-        const double ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
-        const double ldl_M10 = t3*(L2 + t2);
-        const double ldl_M11 = m2*t1;
-        const double ldl_qddy0 = L1*dq2*t3*(2*dq1 + dq2)*sin(q2) - b1*dq1 - g*(m1*t4 + m2*(L2*sin(q1 + q2) + t4)) + tau1;
-        const double ldl_D0 = ldl_M00;
-        const double ldl_Dinv0 = (1.0/ldl_D0);
-        const double ldl_L10 = ldl_Dinv0*ldl_M10;
-        const double t5 = L2*m2;
-        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-        const double ldl_qddy1 = -L1*(dq1*dq1)*t5*sin(q2) - b2*dq2 - g*t5*sin(q1 + q2) - ldl_L10*ldl_qddy0 + tau2;
-        const double ldl_Dinv1 = (1.0/ldl_D1);
-        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real tau1 = u[point*u_stride];
+        const arm2_real tau2 = u[point*u_stride + 1];
+        const arm2_real m1 = p[point*p_stride];
+        const arm2_real m2 = p[point*p_stride + 1];
+        const arm2_real L1 = p[point*p_stride + 2];
+        const arm2_real L2 = p[point*p_stride + 3];
+        const arm2_real b1 = p[point*p_stride + 4];
+        const arm2_real b2 = p[point*p_stride + 5];
+        const arm2_real g = p[point*p_stride + 6];
+        const arm2_real t0 = (L1*L1);
+        const arm2_real t1 = (L2*L2);
+        const arm2_real t2 = L1*ARM2_COS(q2);
+        const arm2_real t3 = L2*m2;
+        const arm2_real t4 = L1*ARM2_SIN(q1);
+        const arm2_real ldl_M00 = m1*t0 + m2*(2*L2*t2 + t0 + t1);
+        const arm2_real ldl_M10 = t3*(L2 + t2);
+        const arm2_real ldl_M11 = m2*t1;
+        const arm2_real ldl_qddy0 = L1*dq2*t3*(2*dq1 + dq2)*ARM2_SIN(q2) - b1*dq1 - g*(m1*t4 + m2*(L2*ARM2_SIN(q1 + q2) + t4)) + tau1;
+        const arm2_real ldl_D0 = ldl_M00;
+        const arm2_real ldl_Dinv0 = (1/ldl_D0);
+        const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+        const arm2_real t5 = L2*m2;
+        const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const arm2_real ldl_qddy1 = -L1*(dq1*dq1)*t5*ARM2_SIN(q2) - b2*dq2 - g*t5*ARM2_SIN(q1 + q2) - ldl_L10*ldl_qddy0 + tau2;
+        const arm2_real ldl_Dinv1 = (1/ldl_D1);
+        const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+        const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
         qdd[point*2] = ldl_qdd0;
         qdd[point*2 + 1] = ldl_qdd1;
     }
 }
 
 /* eq. (5): mass matrix M(q) */
-void arm2_mass_matrix(const double *q, const double *p, double *M) {
-    const double q2 = q[1];
-    const double m1 = p[0];
-    const double m2 = p[1];
-    const double L1 = p[2];
-    const double L2 = p[3];
-    const double t0 = (L1*L1);
-    const double t1 = (L2*L2);
-    const double t2 = L1*cos(q2);
-    const double t3 = L2*m2*(L2 + t2);
+void arm2_mass_matrix(const arm2_real *q, const arm2_real *p, arm2_real *M) {
+    const arm2_real q2 = q[1];
+    const arm2_real m1 = p[0];
+    const arm2_real m2 = p[1];
+    const arm2_real L1 = p[2];
+    const arm2_real L2 = p[3];
+    const arm2_real t0 = (L1*L1);
+    const arm2_real t1 = (L2*L2);
+    const arm2_real t2 = L1*ARM2_COS(q2);
+    const arm2_real t3 = L2*m2*(L2 + t2);
     M[0] = m1*t0 + m2*(2*L2*t2 + t0 + t1);
     M[1] = t3;
     M[2] = t3;
@@ -475,18 +488,18 @@ void arm2_mass_matrix(const double *q, const double *p, double *M) {
 }
 
 /* eq. (5): mass matrix M(q), at each of points points */
-void arm2_mass_matrix_points(long points, const double *restrict q, long q_stride, const double *restrict p, long p_stride, double *restrict M) {
+void arm2_mass_matrix_points(long points, const arm2_real *restrict q, long q_stride, const arm2_real *restrict p, long p_stride, arm2_real *restrict M) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q2 = q[point*q_stride + 1];
-        const double m1 = p[point*p_stride];
-        const double m2 = p[point*p_stride + 1];
-        const double L1 = p[point*p_stride + 2];
-        const double L2 = p[point*p_stride + 3];
-        const double t0 = (L1*L1);
-        const double t1 = (L2*L2);
-        const double t2 = L1*cos(q2);
-        const double t3 = L2*m2*(L2 + t2);
+        const arm2_real q2 = q[point*q_stride + 1];
+        const arm2_real m1 = p[point*p_stride];
+        const arm2_real m2 = p[point*p_stride + 1];
+        const arm2_real L1 = p[point*p_stride + 2];
+        const arm2_real L2 = p[point*p_stride + 3];
+        const arm2_real t0 = (L1*L1);
+        const arm2_real t1 = (L2*L2);
+        const arm2_real t2 = L1*ARM2_COS(q2);
+        const arm2_real t3 = L2*m2*(L2 + t2);
         M[point*4] = m1*t0 + m2*(2*L2*t2 + t0 + t1);
         M[point*4 + 1] = t3;
         M[point*4 + 2] = t3;
@@ -495,93 +508,93 @@ void arm2_mass_matrix_points(long points, const double *restrict q, long q_strid
 }
 
 /* eq. (5): Coriolis, centrifugal, gravity and friction forces h = C qd + G + F */
-void arm2_bias_forces(const double *x, const double *p, double *h) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double m1 = p[0];
-    const double m2 = p[1];
-    const double L1 = p[2];
-    const double L2 = p[3];
-    const double b1 = p[4];
-    const double b2 = p[5];
-    const double g = p[6];
-    const double t0 = L1*L2*m2*sin(q2);
-    const double t1 = L1*sin(q1);
-    const double t2 = L2*sin(q1 + q2);
+void arm2_bias_forces(const arm2_real *x, const arm2_real *p, arm2_real *h) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real m1 = p[0];
+    const arm2_real m2 = p[1];
+    const arm2_real L1 = p[2];
+    const arm2_real L2 = p[3];
+    const arm2_real b1 = p[4];
+    const arm2_real b2 = p[5];
+    const arm2_real g = p[6];
+    const arm2_real t0 = L1*L2*m2*ARM2_SIN(q2);
+    const arm2_real t1 = L1*ARM2_SIN(q1);
+    const arm2_real t2 = L2*ARM2_SIN(q1 + q2);
     h[0] = b1*dq1 - dq2*t0*(2*dq1 + dq2) + g*(m1*t1 + m2*(t1 + t2));
     h[1] = b2*dq2 + (dq1*dq1)*t0 + g*m2*t2;
 }
 
 /* eq. (5): Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, at each of points points */
-void arm2_bias_forces_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict h) {
+void arm2_bias_forces_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict p, long p_stride, arm2_real *restrict h) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double m1 = p[point*p_stride];
-        const double m2 = p[point*p_stride + 1];
-        const double L1 = p[point*p_stride + 2];
-        const double L2 = p[point*p_stride + 3];
-        const double b1 = p[point*p_stride + 4];
-        const double b2 = p[point*p_stride + 5];
-        const double g = p[point*p_stride + 6];
-        const double t0 = L1*L2*m2*sin(q2);
-        const double t1 = L1*sin(q1);
-        const double t2 = L2*sin(q1 + q2);
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real m1 = p[point*p_stride];
+        const arm2_real m2 = p[point*p_stride + 1];
+        const arm2_real L1 = p[point*p_stride + 2];
+        const arm2_real L2 = p[point*p_stride + 3];
+        const arm2_real b1 = p[point*p_stride + 4];
+        const arm2_real b2 = p[point*p_stride + 5];
+        const arm2_real g = p[point*p_stride + 6];
+        const arm2_real t0 = L1*L2*m2*ARM2_SIN(q2);
+        const arm2_real t1 = L1*ARM2_SIN(q1);
+        const arm2_real t2 = L2*ARM2_SIN(q1 + q2);
         h[point*2] = b1*dq1 - dq2*t0*(2*dq1 + dq2) + g*(m1*t1 + m2*(t1 + t2));
         h[point*2 + 1] = b2*dq2 + (dq1*dq1)*t0 + g*m2*t2;
     }
 }
 
 /* eq. (3)-(4): kinetic, potential and total energy */
-void arm2_energy(const double *x, const double *p, double *energy) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double m1 = p[0];
-    const double m2 = p[1];
-    const double L1 = p[2];
-    const double L2 = p[3];
-    const double g = p[6];
-    const double t0 = (dq1*dq1);
-    const double t1 = (L1*L1)*t0;
-    const double t2 = (L2*L2);
-    const double t3 = 2*dq1*dq2;
-    const double t4 = L1*L2*cos(q2);
-    const double t5 = (1.0/2.0)*m1*t1 + (1.0/2.0)*m2*((dq2*dq2)*t2 + t0*t2 + 2*t0*t4 + t1 + t2*t3 + t3*t4);
-    const double t6 = cos(q1);
-    const double t7 = g*(-L1*m1*t6 + L1*m1 + m2*(L1 + L2) - m2*(L1*t6 + L2*cos(q1 + q2)));
+void arm2_energy(const arm2_real *x, const arm2_real *p, arm2_real *energy) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real m1 = p[0];
+    const arm2_real m2 = p[1];
+    const arm2_real L1 = p[2];
+    const arm2_real L2 = p[3];
+    const arm2_real g = p[6];
+    const arm2_real t0 = (dq1*dq1);
+    const arm2_real t1 = (L1*L1)*t0;
+    const arm2_real t2 = (L2*L2);
+    const arm2_real t3 = 2*dq1*dq2;
+    const arm2_real t4 = L1*L2*ARM2_COS(q2);
+    const arm2_real t5 = ((arm2_real)1/2)*m1*t1 + ((arm2_real)1/2)*m2*((dq2*dq2)*t2 + t0*t2 + 2*t0*t4 + t1 + t2*t3 + t3*t4);
+    const arm2_real t6 = ARM2_COS(q1);
+    const arm2_real t7 = g*(-L1*m1*t6 + L1*m1 + m2*(L1 + L2) - m2*(L1*t6 + L2*ARM2_COS(q1 + q2)));
     energy[0] = t5;
     energy[1] = t7;
     energy[2] = t5 + t7;
 }
 
 /* eq. (3)-(4): kinetic, potential and total energy, at each of points points */
-void arm2_energy_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict energy) {
+void arm2_energy_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict p, long p_stride, arm2_real *restrict energy) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double m1 = p[point*p_stride];
-        const double m2 = p[point*p_stride + 1];
-        const double L1 = p[point*p_stride + 2];
-        const double L2 = p[point*p_stride + 3];
-        const double g = p[point*p_stride + 6];
-        const double t0 = (dq1*dq1);
-        const double t1 = (L1*L1)*t0;
-        const double t2 = (L2*L2);
-        const double t3 = 2*dq1*dq2;
-        const double t4 = L1*L2*cos(q2);
-        const double t5 = (1.0/2.0)*m1*t1 + (1.0/2.0)*m2*((dq2*dq2)*t2 + t0*t2 + 2*t0*t4 + t1 + t2*t3 + t3*t4);
-        const double t6 = cos(q1);
-        const double t7 = g*(-L1*m1*t6 + L1*m1 + m2*(L1 + L2) - m2*(L1*t6 + L2*cos(q1 + q2)));
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real m1 = p[point*p_stride];
+        const arm2_real m2 = p[point*p_stride + 1];
+        const arm2_real L1 = p[point*p_stride + 2];
+        const arm2_real L2 = p[point*p_stride + 3];
+        const arm2_real g = p[point*p_stride + 6];
+        const arm2_real t0 = (dq1*dq1);
+        const arm2_real t1 = (L1*L1)*t0;
+        const arm2_real t2 = (L2*L2);
+        const arm2_real t3 = 2*dq1*dq2;
+        const arm2_real t4 = L1*L2*ARM2_COS(q2);
+        const arm2_real t5 = ((arm2_real)1/2)*m1*t1 + ((arm2_real)1/2)*m2*((dq2*dq2)*t2 + t0*t2 + 2*t0*t4 + t1 + t2*t3 + t3*t4);
+        const arm2_real t6 = ARM2_COS(q1);
+        const arm2_real t7 = g*(-L1*m1*t6 + L1*m1 + m2*(L1 + L2) - m2*(L1*t6 + L2*ARM2_COS(q1 + q2)));
         energy[point*3] = t5;
         energy[point*3 + 1] = t7;
         energy[point*3 + 2] = t5 + t7;
@@ -589,219 +602,219 @@ void arm2_energy_points(long points, const double *restrict x, long x_stride, co
 }
 
 /* eq. (8): the equilibrium x(k) of the family */
-void arm2_equilibrium(const double *index, double *x) {
-    const double k_1 = index[0];
-    const double k_2 = index[1];
-    x[0] = 3.14159265358979323846*k_1;
-    x[1] = 3.14159265358979323846*k_2;
+void arm2_equilibrium(const arm2_real *index, arm2_real *x) {
+    const arm2_real k_1 = index[0];
+    const arm2_real k_2 = index[1];
+    x[0] = (arm2_real)3.14159265358979323846*k_1;
+    x[1] = (arm2_real)3.14159265358979323846*k_2;
     x[2] = 0;
     x[3] = 0;
 }
 
 /* eq. (8): the equilibrium x(k) of the family, at each of points points */
-void arm2_equilibrium_points(long points, const double *restrict index, long index_stride, double *restrict x) {
+void arm2_equilibrium_points(long points, const arm2_real *restrict index, long index_stride, arm2_real *restrict x) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double k_1 = index[point*index_stride];
-        const double k_2 = index[point*index_stride + 1];
-        x[point*4] = 3.14159265358979323846*k_1;
-        x[point*4 + 1] = 3.14159265358979323846*k_2;
+        const arm2_real k_1 = index[point*index_stride];
+        const arm2_real k_2 = index[point*index_stride + 1];
+        x[point*4] = (arm2_real)3.14159265358979323846*k_1;
+        x[point*4 + 1] = (arm2_real)3.14159265358979323846*k_2;
         x[point*4 + 2] = 0;
         x[point*4 + 3] = 0;
     }
 }
 
 /* eq. (12): computed torque alpha(x) + beta(x) v */
-void arm2_computed_torque(const double *x, const double *v_cmd, const double *p, double *u) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double v_1 = v_cmd[0];
-    const double v_2 = v_cmd[1];
-    const double m1 = p[0];
-    const double m2 = p[1];
-    const double L1 = p[2];
-    const double L2 = p[3];
-    const double b1 = p[4];
-    const double b2 = p[5];
-    const double g = p[6];
-    const double t0 = m2*v_2;
-    const double t1 = L1*cos(q2);
-    const double t2 = L2*(L2 + t1);
-    const double t3 = L1*L2*m2*sin(q2);
-    const double t4 = L1*sin(q1);
-    const double t5 = L2*sin(q1 + q2);
-    const double t6 = (L1*L1);
-    const double t7 = (L2*L2);
+void arm2_computed_torque(const arm2_real *x, const arm2_real *v_cmd, const arm2_real *p, arm2_real *u) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real v_1 = v_cmd[0];
+    const arm2_real v_2 = v_cmd[1];
+    const arm2_real m1 = p[0];
+    const arm2_real m2 = p[1];
+    const arm2_real L1 = p[2];
+    const arm2_real L2 = p[3];
+    const arm2_real b1 = p[4];
+    const arm2_real b2 = p[5];
+    const arm2_real g = p[6];
+    const arm2_real t0 = m2*v_2;
+    const arm2_real t1 = L1*ARM2_COS(q2);
+    const arm2_real t2 = L2*(L2 + t1);
+    const arm2_real t3 = L1*L2*m2*ARM2_SIN(q2);
+    const arm2_real t4 = L1*ARM2_SIN(q1);
+    const arm2_real t5 = L2*ARM2_SIN(q1 + q2);
+    const arm2_real t6 = (L1*L1);
+    const arm2_real t7 = (L2*L2);
     u[0] = b1*dq1 - dq2*t3*(2*dq1 + dq2) + g*(m1*t4 + m2*(t4 + t5)) + t0*t2 + v_1*(m1*t6 + m2*(2*L2*t1 + t6 + t7));
     u[1] = b2*dq2 + (dq1*dq1)*t3 + g*m2*t5 + m2*t2*v_1 + t0*t7;
 }
 
 /* eq. (12): computed torque alpha(x) + beta(x) v, at each of points points */
-void arm2_computed_torque_points(long points, const double *restrict x, long x_stride, const double *restrict v_cmd, long v_cmd_stride, const double *restrict p, long p_stride, double *restrict u) {
+void arm2_computed_torque_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict v_cmd, long v_cmd_stride, const arm2_real *restrict p, long p_stride, arm2_real *restrict u) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double v_1 = v_cmd[point*v_cmd_stride];
-        const double v_2 = v_cmd[point*v_cmd_stride + 1];
-        const double m1 = p[point*p_stride];
-        const double m2 = p[point*p_stride + 1];
-        const double L1 = p[point*p_stride + 2];
-        const double L2 = p[point*p_stride + 3];
-        const double b1 = p[point*p_stride + 4];
-        const double b2 = p[point*p_stride + 5];
-        const double g = p[point*p_stride + 6];
-        const double t0 = m2*v_2;
-        const double t1 = L1*cos(q2);
-        const double t2 = L2*(L2 + t1);
-        const double t3 = L1*L2*m2*sin(q2);
-        const double t4 = L1*sin(q1);
-        const double t5 = L2*sin(q1 + q2);
-        const double t6 = (L1*L1);
-        const double t7 = (L2*L2);
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real v_1 = v_cmd[point*v_cmd_stride];
+        const arm2_real v_2 = v_cmd[point*v_cmd_stride + 1];
+        const arm2_real m1 = p[point*p_stride];
+        const arm2_real m2 = p[point*p_stride + 1];
+        const arm2_real L1 = p[point*p_stride + 2];
+        const arm2_real L2 = p[point*p_stride + 3];
+        const arm2_real b1 = p[point*p_stride + 4];
+        const arm2_real b2 = p[point*p_stride + 5];
+        const arm2_real g = p[point*p_stride + 6];
+        const arm2_real t0 = m2*v_2;
+        const arm2_real t1 = L1*ARM2_COS(q2);
+        const arm2_real t2 = L2*(L2 + t1);
+        const arm2_real t3 = L1*L2*m2*ARM2_SIN(q2);
+        const arm2_real t4 = L1*ARM2_SIN(q1);
+        const arm2_real t5 = L2*ARM2_SIN(q1 + q2);
+        const arm2_real t6 = (L1*L1);
+        const arm2_real t7 = (L2*L2);
         u[point*2] = b1*dq1 - dq2*t3*(2*dq1 + dq2) + g*(m1*t4 + m2*(t4 + t5)) + t0*t2 + v_1*(m1*t6 + m2*(2*L2*t1 + t6 + t7));
         u[point*2 + 1] = b2*dq2 + (dq1*dq1)*t3 + g*m2*t5 + m2*t2*v_1 + t0*t7;
     }
 }
 
 /* eq. (12), (17): LQ computed-torque tracking law */
-void arm2_tracking_control(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p, double *u) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double q1_d = x_ref[0];
-    const double q2_d = x_ref[1];
-    const double dq1_d = x_ref[2];
-    const double dq2_d = x_ref[3];
-    const double ddq1_d = a_ref[0];
-    const double ddq2_d = a_ref[1];
-    const double K1_1 = K[0];
-    const double K2_1 = K[1];
-    const double K1_2 = K[2];
-    const double K2_2 = K[3];
-    const double m1 = p[0];
-    const double m2 = p[1];
-    const double L1 = p[2];
-    const double L2 = p[3];
-    const double b1 = p[4];
-    const double b2 = p[5];
-    const double g = p[6];
-    const double t0 = L1*L2*m2*sin(q2);
-    const double t1 = L1*sin(q1);
-    const double t2 = L2*sin(q1 + q2);
-    const double t3 = m2*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d);
-    const double t4 = L1*cos(q2);
-    const double t5 = L2*(L2 + t4);
-    const double t6 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
-    const double t7 = (L1*L1);
-    const double t8 = (L2*L2);
+void arm2_tracking_control(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *K, const arm2_real *p, arm2_real *u) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real q1_d = x_ref[0];
+    const arm2_real q2_d = x_ref[1];
+    const arm2_real dq1_d = x_ref[2];
+    const arm2_real dq2_d = x_ref[3];
+    const arm2_real ddq1_d = a_ref[0];
+    const arm2_real ddq2_d = a_ref[1];
+    const arm2_real K1_1 = K[0];
+    const arm2_real K2_1 = K[1];
+    const arm2_real K1_2 = K[2];
+    const arm2_real K2_2 = K[3];
+    const arm2_real m1 = p[0];
+    const arm2_real m2 = p[1];
+    const arm2_real L1 = p[2];
+    const arm2_real L2 = p[3];
+    const arm2_real b1 = p[4];
+    const arm2_real b2 = p[5];
+    const arm2_real g = p[6];
+    const arm2_real t0 = L1*L2*m2*ARM2_SIN(q2);
+    const arm2_real t1 = L1*ARM2_SIN(q1);
+    const arm2_real t2 = L2*ARM2_SIN(q1 + q2);
+    const arm2_real t3 = m2*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d);
+    const arm2_real t4 = L1*ARM2_COS(q2);
+    const arm2_real t5 = L2*(L2 + t4);
+    const arm2_real t6 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
+    const arm2_real t7 = (L1*L1);
+    const arm2_real t8 = (L2*L2);
     u[0] = b1*dq1 - dq2*t0*(2*dq1 + dq2) + g*(m1*t1 + m2*(t1 + t2)) + t3*t5 + t6*(m1*t7 + m2*(2*L2*t4 + t7 + t8));
     u[1] = b2*dq2 + (dq1*dq1)*t0 + g*m2*t2 + m2*t5*t6 + t3*t8;
 }
 
 /* eq. (12), (17): LQ computed-torque tracking law, at each of points points */
-void arm2_tracking_control_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict K, long K_stride, const double *restrict p, long p_stride, double *restrict u) {
+void arm2_tracking_control_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict x_ref, long x_ref_stride, const arm2_real *restrict a_ref, long a_ref_stride, const arm2_real *restrict K, long K_stride, const arm2_real *restrict p, long p_stride, arm2_real *restrict u) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double q1_d = x_ref[point*x_ref_stride];
-        const double q2_d = x_ref[point*x_ref_stride + 1];
-        const double dq1_d = x_ref[point*x_ref_stride + 2];
-        const double dq2_d = x_ref[point*x_ref_stride + 3];
-        const double ddq1_d = a_ref[point*a_ref_stride];
-        const double ddq2_d = a_ref[point*a_ref_stride + 1];
-        const double K1_1 = K[point*K_stride];
-        const double K2_1 = K[point*K_stride + 1];
-        const double K1_2 = K[point*K_stride + 2];
-        const double K2_2 = K[point*K_stride + 3];
-        const double m1 = p[point*p_stride];
-        const double m2 = p[point*p_stride + 1];
-        const double L1 = p[point*p_stride + 2];
-        const double L2 = p[point*p_stride + 3];
-        const double b1 = p[point*p_stride + 4];
-        const double b2 = p[point*p_stride + 5];
-        const double g = p[point*p_stride + 6];
-        const double t0 = L1*L2*m2*sin(q2);
-        const double t1 = L1*sin(q1);
-        const double t2 = L2*sin(q1 + q2);
-        const double t3 = m2*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d);
-        const double t4 = L1*cos(q2);
-        const double t5 = L2*(L2 + t4);
-        const double t6 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
-        const double t7 = (L1*L1);
-        const double t8 = (L2*L2);
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real q1_d = x_ref[point*x_ref_stride];
+        const arm2_real q2_d = x_ref[point*x_ref_stride + 1];
+        const arm2_real dq1_d = x_ref[point*x_ref_stride + 2];
+        const arm2_real dq2_d = x_ref[point*x_ref_stride + 3];
+        const arm2_real ddq1_d = a_ref[point*a_ref_stride];
+        const arm2_real ddq2_d = a_ref[point*a_ref_stride + 1];
+        const arm2_real K1_1 = K[point*K_stride];
+        const arm2_real K2_1 = K[point*K_stride + 1];
+        const arm2_real K1_2 = K[point*K_stride + 2];
+        const arm2_real K2_2 = K[point*K_stride + 3];
+        const arm2_real m1 = p[point*p_stride];
+        const arm2_real m2 = p[point*p_stride + 1];
+        const arm2_real L1 = p[point*p_stride + 2];
+        const arm2_real L2 = p[point*p_stride + 3];
+        const arm2_real b1 = p[point*p_stride + 4];
+        const arm2_real b2 = p[point*p_stride + 5];
+        const arm2_real g = p[point*p_stride + 6];
+        const arm2_real t0 = L1*L2*m2*ARM2_SIN(q2);
+        const arm2_real t1 = L1*ARM2_SIN(q1);
+        const arm2_real t2 = L2*ARM2_SIN(q1 + q2);
+        const arm2_real t3 = m2*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d);
+        const arm2_real t4 = L1*ARM2_COS(q2);
+        const arm2_real t5 = L2*(L2 + t4);
+        const arm2_real t6 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
+        const arm2_real t7 = (L1*L1);
+        const arm2_real t8 = (L2*L2);
         u[point*2] = b1*dq1 - dq2*t0*(2*dq1 + dq2) + g*(m1*t1 + m2*(t1 + t2)) + t3*t5 + t6*(m1*t7 + m2*(2*L2*t4 + t7 + t8));
         u[point*2 + 1] = b2*dq2 + (dq1*dq1)*t0 + g*m2*t2 + m2*t5*t6 + t3*t8;
     }
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model */
-void arm2_closed_loop(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *xdot, double *u) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double q1_d = x_ref[0];
-    const double q2_d = x_ref[1];
-    const double dq1_d = x_ref[2];
-    const double dq2_d = x_ref[3];
-    const double ddq1_d = a_ref[0];
-    const double ddq2_d = a_ref[1];
-    const double K1_1 = K[0];
-    const double K2_1 = K[1];
-    const double K1_2 = K[2];
-    const double K2_2 = K[3];
-    const double m1 = p_plant[0];
-    const double m2 = p_plant[1];
-    const double L1 = p_plant[2];
-    const double L2 = p_plant[3];
-    const double b1 = p_plant[4];
-    const double b2 = p_plant[5];
-    const double g = p_plant[6];
-    const double m1_c = p_ctrl[0];
-    const double m2_c = p_ctrl[1];
-    const double L1_c = p_ctrl[2];
-    const double L2_c = p_ctrl[3];
-    const double b1_c = p_ctrl[4];
-    const double b2_c = p_ctrl[5];
-    const double g_c = p_ctrl[6];
-    const double t0 = L1_c*L2_c*m2_c*sin(q2);
-    const double t1 = L1_c*sin(q1);
-    const double t2 = L2_c*sin(q1 + q2);
-    const double t3 = m2_c*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d);
-    const double t4 = cos(q2);
-    const double t5 = L1_c*t4;
-    const double t6 = L2_c*(L2_c + t5);
-    const double t7 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
-    const double t8 = (L1_c*L1_c);
-    const double t9 = (L2_c*L2_c);
-    const double t10 = (L1*L1);
-    const double t11 = (L2*L2);
-    const double t12 = L1*t4;
-    const double tau1_cmd = b1_c*dq1 - dq2*t0*(2*dq1 + dq2) + g_c*(m1_c*t1 + m2_c*(t1 + t2)) + t3*t6 + t7*(m1_c*t8 + m2_c*(2*L2_c*t5 + t8 + t9));
-    const double tau2_cmd = b2_c*dq2 + (dq1*dq1)*t0 + g_c*m2_c*t2 + m2_c*t6*t7 + t3*t9;
-    const double ldl_M00 = m1*t10 + m2*(2*L2*t12 + t10 + t11);
-    const double ldl_M10 = L2*m2*(L2 + t12);
-    const double ldl_M11 = m2*t11;
-    const double t13 = L1*sin(q1);
-    const double ldl_D0 = ldl_M00;
-    const double ldl_qddy0 = L1*L2*dq2*m2*(2*dq1 + dq2)*sin(q2) - b1*dq1 - g*(m1*t13 + m2*(L2*sin(q1 + q2) + t13)) + tau1_cmd;
-    const double ldl_Dinv0 = (1.0/ldl_D0);
-    const double ldl_L10 = ldl_Dinv0*ldl_M10;
-    const double t14 = L2*m2;
-    const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-    const double ldl_qddy1 = -L1*(dq1*dq1)*t14*sin(q2) - b2*dq2 - g*t14*sin(q1 + q2) - ldl_L10*ldl_qddy0 + tau2_cmd;
-    const double ldl_Dinv1 = (1.0/ldl_D1);
-    const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-    const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+void arm2_closed_loop(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *K, const arm2_real *p_plant, const arm2_real *p_ctrl, arm2_real *xdot, arm2_real *u) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real q1_d = x_ref[0];
+    const arm2_real q2_d = x_ref[1];
+    const arm2_real dq1_d = x_ref[2];
+    const arm2_real dq2_d = x_ref[3];
+    const arm2_real ddq1_d = a_ref[0];
+    const arm2_real ddq2_d = a_ref[1];
+    const arm2_real K1_1 = K[0];
+    const arm2_real K2_1 = K[1];
+    const arm2_real K1_2 = K[2];
+    const arm2_real K2_2 = K[3];
+    const arm2_real m1 = p_plant[0];
+    const arm2_real m2 = p_plant[1];
+    const arm2_real L1 = p_plant[2];
+    const arm2_real L2 = p_plant[3];
+    const arm2_real b1 = p_plant[4];
+    const arm2_real b2 = p_plant[5];
+    const arm2_real g = p_plant[6];
+    const arm2_real m1_c = p_ctrl[0];
+    const arm2_real m2_c = p_ctrl[1];
+    const arm2_real L1_c = p_ctrl[2];
+    const arm2_real L2_c = p_ctrl[3];
+    const arm2_real b1_c = p_ctrl[4];
+    const arm2_real b2_c = p_ctrl[5];
+    const arm2_real g_c = p_ctrl[6];
+    const arm2_real t0 = L1_c*L2_c*m2_c*ARM2_SIN(q2);
+    const arm2_real t1 = L1_c*ARM2_SIN(q1);
+    const arm2_real t2 = L2_c*ARM2_SIN(q1 + q2);
+    const arm2_real t3 = m2_c*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d);
+    const arm2_real t4 = ARM2_COS(q2);
+    const arm2_real t5 = L1_c*t4;
+    const arm2_real t6 = L2_c*(L2_c + t5);
+    const arm2_real t7 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
+    const arm2_real t8 = (L1_c*L1_c);
+    const arm2_real t9 = (L2_c*L2_c);
+    const arm2_real t10 = (L1*L1);
+    const arm2_real t11 = (L2*L2);
+    const arm2_real t12 = L1*t4;
+    const arm2_real tau1_cmd = b1_c*dq1 - dq2*t0*(2*dq1 + dq2) + g_c*(m1_c*t1 + m2_c*(t1 + t2)) + t3*t6 + t7*(m1_c*t8 + m2_c*(2*L2_c*t5 + t8 + t9));
+    const arm2_real tau2_cmd = b2_c*dq2 + (dq1*dq1)*t0 + g_c*m2_c*t2 + m2_c*t6*t7 + t3*t9;
+    const arm2_real ldl_M00 = m1*t10 + m2*(2*L2*t12 + t10 + t11);
+    const arm2_real ldl_M10 = L2*m2*(L2 + t12);
+    const arm2_real ldl_M11 = m2*t11;
+    const arm2_real t13 = L1*ARM2_SIN(q1);
+    const arm2_real ldl_D0 = ldl_M00;
+    const arm2_real ldl_qddy0 = L1*L2*dq2*m2*(2*dq1 + dq2)*ARM2_SIN(q2) - b1*dq1 - g*(m1*t13 + m2*(L2*ARM2_SIN(q1 + q2) + t13)) + tau1_cmd;
+    const arm2_real ldl_Dinv0 = (1/ldl_D0);
+    const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+    const arm2_real t14 = L2*m2;
+    const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+    const arm2_real ldl_qddy1 = -L1*(dq1*dq1)*t14*ARM2_SIN(q2) - b2*dq2 - g*t14*ARM2_SIN(q1 + q2) - ldl_L10*ldl_qddy0 + tau2_cmd;
+    const arm2_real ldl_Dinv1 = (1/ldl_D1);
+    const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+    const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
     xdot[0] = dq1;
     xdot[1] = dq2;
     xdot[2] = ldl_qdd0;
@@ -811,66 +824,66 @@ void arm2_closed_loop(const double *x, const double *x_ref, const double *a_ref,
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, at each of points points */
-void arm2_closed_loop_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict K, long K_stride, const double *restrict p_plant, long p_plant_stride, const double *restrict p_ctrl, long p_ctrl_stride, double *restrict xdot, double *restrict u) {
+void arm2_closed_loop_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict x_ref, long x_ref_stride, const arm2_real *restrict a_ref, long a_ref_stride, const arm2_real *restrict K, long K_stride, const arm2_real *restrict p_plant, long p_plant_stride, const arm2_real *restrict p_ctrl, long p_ctrl_stride, arm2_real *restrict xdot, arm2_real *restrict u) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double q1_d = x_ref[point*x_ref_stride];
-        const double q2_d = x_ref[point*x_ref_stride + 1];
-        const double dq1_d = x_ref[point*x_ref_stride + 2];
-        const double dq2_d = x_ref[point*x_ref_stride + 3];
-        const double ddq1_d = a_ref[point*a_ref_stride];
-        const double ddq2_d = a_ref[point*a_ref_stride + 1];
-        const double K1_1 = K[point*K_stride];
-        const double K2_1 = K[point*K_stride + 1];
-        const double K1_2 = K[point*K_stride + 2];
-        const double K2_2 = K[point*K_stride + 3];
-        const double m1 = p_plant[point*p_plant_stride];
-        const double m2 = p_plant[point*p_plant_stride + 1];
-        const double L1 = p_plant[point*p_plant_stride + 2];
-        const double L2 = p_plant[point*p_plant_stride + 3];
-        const double b1 = p_plant[point*p_plant_stride + 4];
-        const double b2 = p_plant[point*p_plant_stride + 5];
-        const double g = p_plant[point*p_plant_stride + 6];
-        const double m1_c = p_ctrl[point*p_ctrl_stride];
-        const double m2_c = p_ctrl[point*p_ctrl_stride + 1];
-        const double L1_c = p_ctrl[point*p_ctrl_stride + 2];
-        const double L2_c = p_ctrl[point*p_ctrl_stride + 3];
-        const double b1_c = p_ctrl[point*p_ctrl_stride + 4];
-        const double b2_c = p_ctrl[point*p_ctrl_stride + 5];
-        const double g_c = p_ctrl[point*p_ctrl_stride + 6];
-        const double t0 = L1_c*L2_c*m2_c*sin(q2);
-        const double t1 = L1_c*sin(q1);
-        const double t2 = L2_c*sin(q1 + q2);
-        const double t3 = m2_c*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d);
-        const double t4 = cos(q2);
-        const double t5 = L1_c*t4;
-        const double t6 = L2_c*(L2_c + t5);
-        const double t7 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
-        const double t8 = (L1_c*L1_c);
-        const double t9 = (L2_c*L2_c);
-        const double t10 = (L1*L1);
-        const double t11 = (L2*L2);
-        const double t12 = L1*t4;
-        const double tau1_cmd = b1_c*dq1 - dq2*t0*(2*dq1 + dq2) + g_c*(m1_c*t1 + m2_c*(t1 + t2)) + t3*t6 + t7*(m1_c*t8 + m2_c*(2*L2_c*t5 + t8 + t9));
-        const double tau2_cmd = b2_c*dq2 + (dq1*dq1)*t0 + g_c*m2_c*t2 + m2_c*t6*t7 + t3*t9;
-        const double ldl_M00 = m1*t10 + m2*(2*L2*t12 + t10 + t11);
-        const double ldl_M10 = L2*m2*(L2 + t12);
-        const double ldl_M11 = m2*t11;
-        const double t13 = L1*sin(q1);
-        const double ldl_D0 = ldl_M00;
-        const double ldl_qddy0 = L1*L2*dq2*m2*(2*dq1 + dq2)*sin(q2) - b1*dq1 - g*(m1*t13 + m2*(L2*sin(q1 + q2) + t13)) + tau1_cmd;
-        const double ldl_Dinv0 = (1.0/ldl_D0);
-        const double ldl_L10 = ldl_Dinv0*ldl_M10;
-        const double t14 = L2*m2;
-        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-        const double ldl_qddy1 = -L1*(dq1*dq1)*t14*sin(q2) - b2*dq2 - g*t14*sin(q1 + q2) - ldl_L10*ldl_qddy0 + tau2_cmd;
-        const double ldl_Dinv1 = (1.0/ldl_D1);
-        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real q1_d = x_ref[point*x_ref_stride];
+        const arm2_real q2_d = x_ref[point*x_ref_stride + 1];
+        const arm2_real dq1_d = x_ref[point*x_ref_stride + 2];
+        const arm2_real dq2_d = x_ref[point*x_ref_stride + 3];
+        const arm2_real ddq1_d = a_ref[point*a_ref_stride];
+        const arm2_real ddq2_d = a_ref[point*a_ref_stride + 1];
+        const arm2_real K1_1 = K[point*K_stride];
+        const arm2_real K2_1 = K[point*K_stride + 1];
+        const arm2_real K1_2 = K[point*K_stride + 2];
+        const arm2_real K2_2 = K[point*K_stride + 3];
+        const arm2_real m1 = p_plant[point*p_plant_stride];
+        const arm2_real m2 = p_plant[point*p_plant_stride + 1];
+        const arm2_real L1 = p_plant[point*p_plant_stride + 2];
+        const arm2_real L2 = p_plant[point*p_plant_stride + 3];
+        const arm2_real b1 = p_plant[point*p_plant_stride + 4];
+        const arm2_real b2 = p_plant[point*p_plant_stride + 5];
+        const arm2_real g = p_plant[point*p_plant_stride + 6];
+        const arm2_real m1_c = p_ctrl[point*p_ctrl_stride];
+        const arm2_real m2_c = p_ctrl[point*p_ctrl_stride + 1];
+        const arm2_real L1_c = p_ctrl[point*p_ctrl_stride + 2];
+        const arm2_real L2_c = p_ctrl[point*p_ctrl_stride + 3];
+        const arm2_real b1_c = p_ctrl[point*p_ctrl_stride + 4];
+        const arm2_real b2_c = p_ctrl[point*p_ctrl_stride + 5];
+        const arm2_real g_c = p_ctrl[point*p_ctrl_stride + 6];
+        const arm2_real t0 = L1_c*L2_c*m2_c*ARM2_SIN(q2);
+        const arm2_real t1 = L1_c*ARM2_SIN(q1);
+        const arm2_real t2 = L2_c*ARM2_SIN(q1 + q2);
+        const arm2_real t3 = m2_c*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d);
+        const arm2_real t4 = ARM2_COS(q2);
+        const arm2_real t5 = L1_c*t4;
+        const arm2_real t6 = L2_c*(L2_c + t5);
+        const arm2_real t7 = K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d;
+        const arm2_real t8 = (L1_c*L1_c);
+        const arm2_real t9 = (L2_c*L2_c);
+        const arm2_real t10 = (L1*L1);
+        const arm2_real t11 = (L2*L2);
+        const arm2_real t12 = L1*t4;
+        const arm2_real tau1_cmd = b1_c*dq1 - dq2*t0*(2*dq1 + dq2) + g_c*(m1_c*t1 + m2_c*(t1 + t2)) + t3*t6 + t7*(m1_c*t8 + m2_c*(2*L2_c*t5 + t8 + t9));
+        const arm2_real tau2_cmd = b2_c*dq2 + (dq1*dq1)*t0 + g_c*m2_c*t2 + m2_c*t6*t7 + t3*t9;
+        const arm2_real ldl_M00 = m1*t10 + m2*(2*L2*t12 + t10 + t11);
+        const arm2_real ldl_M10 = L2*m2*(L2 + t12);
+        const arm2_real ldl_M11 = m2*t11;
+        const arm2_real t13 = L1*ARM2_SIN(q1);
+        const arm2_real ldl_D0 = ldl_M00;
+        const arm2_real ldl_qddy0 = L1*L2*dq2*m2*(2*dq1 + dq2)*ARM2_SIN(q2) - b1*dq1 - g*(m1*t13 + m2*(L2*ARM2_SIN(q1 + q2) + t13)) + tau1_cmd;
+        const arm2_real ldl_Dinv0 = (1/ldl_D0);
+        const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+        const arm2_real t14 = L2*m2;
+        const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const arm2_real ldl_qddy1 = -L1*(dq1*dq1)*t14*ARM2_SIN(q2) - b2*dq2 - g*t14*ARM2_SIN(q1 + q2) - ldl_L10*ldl_qddy0 + tau2_cmd;
+        const arm2_real ldl_Dinv1 = (1/ldl_D1);
+        const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+        const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
         xdot[point*4] = dq1;
         xdot[point*4 + 1] = dq2;
         xdot[point*4 + 2] = ldl_qdd0;
@@ -881,111 +894,111 @@ void arm2_closed_loop_points(long points, const double *restrict x, long x_strid
 }
 
 /* eq. (6), (12), (17): Jacobian in x of the plant driven by the tracking law of the controller's model */
-void arm2_closed_loop_jacobian(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *A) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double q1_d = x_ref[0];
-    const double q2_d = x_ref[1];
-    const double dq1_d = x_ref[2];
-    const double dq2_d = x_ref[3];
-    const double ddq1_d = a_ref[0];
-    const double ddq2_d = a_ref[1];
-    const double K1_1 = K[0];
-    const double K2_1 = K[1];
-    const double K1_2 = K[2];
-    const double K2_2 = K[3];
-    const double m1 = p_plant[0];
-    const double m2 = p_plant[1];
-    const double L1 = p_plant[2];
-    const double L2 = p_plant[3];
-    const double b1 = p_plant[4];
-    const double b2 = p_plant[5];
-    const double g = p_plant[6];
-    const double m1_c = p_ctrl[0];
-    const double m2_c = p_ctrl[1];
-    const double L1_c = p_ctrl[2];
-    const double L2_c = p_ctrl[3];
-    const double b1_c = p_ctrl[4];
-    const double b2_c = p_ctrl[5];
-    const double g_c = p_ctrl[6];
-    const double t0 = (L1*L1);
-    const double t1 = (L2*L2);
-    const double t2 = cos(q2);
-    const double t3 = L1*t2;
-    const double t4 = L2*m2;
-    const double t5 = 2*dq1 + dq2;
-    const double t6 = sin(q2);
-    const double t7 = dq2*t6;
-    const double t8 = L2_c*m2_c;
-    const double t9 = L1_c*t8;
-    const double t10 = t7*t9;
-    const double t11 = sin(q1);
-    const double t12 = L1_c*t11;
-    const double t13 = q1 + q2;
-    const double t14 = sin(t13);
-    const double t15 = L1*t11;
-    const double t16 = L1_c*t2;
-    const double t17 = t8*(L2_c + t16);
-    const double t18 = (L1_c*L1_c);
-    const double t19 = 2*L2_c;
-    const double t20 = m1_c*t18 + m2_c*((L2_c*L2_c) + t16*t19 + t18);
-    const double t21 = cos(q1);
-    const double t22 = L1*t21;
-    const double t23 = cos(t13);
-    const double t24 = L1_c*t21;
-    const double ldl_M00 = m1*t0 + m2*(2*L2*t3 + t0 + t1);
-    const double ldl_M10 = t4*(L2 + t3);
-    const double ldl_M11 = m2*t1;
-    const double ldl_qddy0 = L1*t4*t5*t7 - b1*dq1 + b1_c*dq1 - g*(m1*t15 + m2*(L2*t14 + t15)) + g_c*(m1_c*t12 + m2_c*(L2_c*t14 + t12)) - t10*t5 + t17*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) + t20*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d);
-    const double ldl_d0_y0 = -K1_1*t20 - g*(m1*t22 + m2*(L2*t23 + t22)) + g_c*(m1_c*t24 + m2_c*(L2_c*t23 + t24));
-    const double ldl_d2_y0 = -K2_1*t20 + 2*L1*L2*dq2*m2*t6 - L1_c*m2_c*t19*t7 - b1 + b1_c;
-    const double ldl_d3_y0 = -K2_2*t17 + L1*L2*dq2*m2*t6 + L1*L2*m2*t5*t6 - t10 - t5*t6*t9;
-    const double ldl_D0 = ldl_M00;
-    const double ldl_Dinv0 = (1.0/ldl_D0);
-    const double ldl_L10 = ldl_Dinv0*ldl_M10;
-    const double t25 = q1 + q2;
-    const double t26 = sin(t25);
-    const double t27 = L2_c*m2_c;
-    const double t28 = L2*m2;
-    const double t29 = g*t28;
-    const double t30 = sin(q2);
-    const double t31 = (dq1*dq1)*t30;
-    const double t32 = L1*t28;
-    const double t33 = (L2_c*L2_c)*m2_c;
-    const double t34 = t27*(L1_c*cos(q2) + L2_c);
-    const double t35 = cos(t25);
-    const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-    const double ldl_qddy1 = L1_c*t27*t31 - b2*dq2 + b2_c*dq2 + g_c*t26*t27 - ldl_L10*ldl_qddy0 - t26*t29 - t31*t32 + t33*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) + t34*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d);
-    const double ldl_d0_y1 = -K1_1*t34 + L2_c*g_c*m2_c*t35 - ldl_L10*ldl_d0_y0 - t29*t35;
-    const double ldl_d2_y1 = -K2_1*t34 + 2*L1_c*L2_c*dq1*m2_c*t30 - 2*dq1*t30*t32 - ldl_L10*ldl_d2_y0;
-    const double ldl_d3_y1 = -K2_2*t33 - b2 + b2_c - ldl_L10*ldl_d3_y0;
-    const double ldl_Dinv1 = (1.0/ldl_D1);
-    const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-    const double ldl_d0_1 = ldl_Dinv1*ldl_d0_y1;
-    const double ldl_d2_1 = ldl_Dinv1*ldl_d2_y1;
-    const double ldl_d3_1 = ldl_Dinv1*ldl_d3_y1;
-    const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
-    const double ldl_d0_0 = ldl_Dinv0*ldl_d0_y0 - ldl_L10*ldl_d0_1;
-    const double ldl_d2_0 = ldl_Dinv0*ldl_d2_y0 - ldl_L10*ldl_d2_1;
-    const double ldl_d3_0 = ldl_Dinv0*ldl_d3_y0 - ldl_L10*ldl_d3_1;
-    const double t36 = cos(q1 + q2);
-    const double t37 = sin(q2);
-    const double t38 = cos(q2);
-    const double t39 = L1_c*t38;
-    const double t40 = L2_c*m2_c;
-    const double t41 = 2*dq1 + dq2;
-    const double t42 = L1_c*t37*t40;
-    const double ldl_d1_y0 = -K1_2*t40*(L2_c + t39) + L1*L2*dq2*m2*t38*t41 + 2*L1*L2*ldl_qdd0*m2*t37 + L1*L2*ldl_qdd1*m2*t37 - L2*g*m2*t36 + L2_c*g_c*m2_c*t36 - dq2*t39*t40*t41 - 2*t42*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d) - t42*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d);
-    const double t43 = cos(q1 + q2);
-    const double t44 = L2*m2;
-    const double t45 = sin(q2);
-    const double t46 = (dq1*dq1);
-    const double t47 = cos(q2);
-    const double ldl_d1_y1 = -K1_2*(L2_c*L2_c)*m2_c + L1*L2*ldl_qdd0*m2*t45 - L1*t44*t46*t47 - L1_c*L2_c*m2_c*t45*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d) + L1_c*L2_c*m2_c*t46*t47 + L2_c*g_c*m2_c*t43 - g*t43*t44 - ldl_L10*ldl_d1_y0;
-    const double ldl_d1_1 = ldl_Dinv1*ldl_d1_y1;
-    const double ldl_d1_0 = ldl_Dinv0*ldl_d1_y0 - ldl_L10*ldl_d1_1;
+void arm2_closed_loop_jacobian(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *K, const arm2_real *p_plant, const arm2_real *p_ctrl, arm2_real *A) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real q1_d = x_ref[0];
+    const arm2_real q2_d = x_ref[1];
+    const arm2_real dq1_d = x_ref[2];
+    const arm2_real dq2_d = x_ref[3];
+    const arm2_real ddq1_d = a_ref[0];
+    const arm2_real ddq2_d = a_ref[1];
+    const arm2_real K1_1 = K[0];
+    const arm2_real K2_1 = K[1];
+    const arm2_real K1_2 = K[2];
+    const arm2_real K2_2 = K[3];
+    const arm2_real m1 = p_plant[0];
+    const arm2_real m2 = p_plant[1];
+    const arm2_real L1 = p_plant[2];
+    const arm2_real L2 = p_plant[3];
+    const arm2_real b1 = p_plant[4];
+    const arm2_real b2 = p_plant[5];
+    const arm2_real g = p_plant[6];
+    const arm2_real m1_c = p_ctrl[0];
+    const arm2_real m2_c = p_ctrl[1];
+    const arm2_real L1_c = p_ctrl[2];
+    const arm2_real L2_c = p_ctrl[3];
+    const arm2_real b1_c = p_ctrl[4];
+    const arm2_real b2_c = p_ctrl[5];
+    const arm2_real g_c = p_ctrl[6];
+    const arm2_real t0 = (L1*L1);
+    const arm2_real t1 = (L2*L2);
+    const arm2_real t2 = ARM2_COS(q2);
+    const arm2_real t3 = L1*t2;
+    const arm2_real t4 = L2*m2;
+    const arm2_real t5 = 2*dq1 + dq2;
+    const arm2_real t6 = ARM2_SIN(q2);
+    const arm2_real t7 = dq2*t6;
+    const arm2_real t8 = L2_c*m2_c;
+    const arm2_real t9 = L1_c*t8;
+    const arm2_real t10 = t7*t9;
+    const arm2_real t11 = ARM2_SIN(q1);
+    const arm2_real t12 = L1_c*t11;
+    const arm2_real t13 = q1 + q2;
+    const arm2_real t14 = ARM2_SIN(t13);
+    const arm2_real t15 = L1*t11;
+    const arm2_real t16 = L1_c*t2;
+    const arm2_real t17 = t8*(L2_c + t16);
+    const arm2_real t18 = (L1_c*L1_c);
+    const arm2_real t19 = 2*L2_c;
+    const arm2_real t20 = m1_c*t18 + m2_c*((L2_c*L2_c) + t16*t19 + t18);
+    const arm2_real t21 = ARM2_COS(q1);
+    const arm2_real t22 = L1*t21;
+    const arm2_real t23 = ARM2_COS(t13);
+    const arm2_real t24 = L1_c*t21;
+    const arm2_real ldl_M00 = m1*t0 + m2*(2*L2*t3 + t0 + t1);
+    const arm2_real ldl_M10 = t4*(L2 + t3);
+    const arm2_real ldl_M11 = m2*t1;
+    const arm2_real ldl_qddy0 = L1*t4*t5*t7 - b1*dq1 + b1_c*dq1 - g*(m1*t15 + m2*(L2*t14 + t15)) + g_c*(m1_c*t12 + m2_c*(L2_c*t14 + t12)) - t10*t5 + t17*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) + t20*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d);
+    const arm2_real ldl_d0_y0 = -K1_1*t20 - g*(m1*t22 + m2*(L2*t23 + t22)) + g_c*(m1_c*t24 + m2_c*(L2_c*t23 + t24));
+    const arm2_real ldl_d2_y0 = -K2_1*t20 + 2*L1*L2*dq2*m2*t6 - L1_c*m2_c*t19*t7 - b1 + b1_c;
+    const arm2_real ldl_d3_y0 = -K2_2*t17 + L1*L2*dq2*m2*t6 + L1*L2*m2*t5*t6 - t10 - t5*t6*t9;
+    const arm2_real ldl_D0 = ldl_M00;
+    const arm2_real ldl_Dinv0 = (1/ldl_D0);
+    const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+    const arm2_real t25 = q1 + q2;
+    const arm2_real t26 = ARM2_SIN(t25);
+    const arm2_real t27 = L2_c*m2_c;
+    const arm2_real t28 = L2*m2;
+    const arm2_real t29 = g*t28;
+    const arm2_real t30 = ARM2_SIN(q2);
+    const arm2_real t31 = (dq1*dq1)*t30;
+    const arm2_real t32 = L1*t28;
+    const arm2_real t33 = (L2_c*L2_c)*m2_c;
+    const arm2_real t34 = t27*(L1_c*ARM2_COS(q2) + L2_c);
+    const arm2_real t35 = ARM2_COS(t25);
+    const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+    const arm2_real ldl_qddy1 = L1_c*t27*t31 - b2*dq2 + b2_c*dq2 + g_c*t26*t27 - ldl_L10*ldl_qddy0 - t26*t29 - t31*t32 + t33*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) + t34*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d);
+    const arm2_real ldl_d0_y1 = -K1_1*t34 + L2_c*g_c*m2_c*t35 - ldl_L10*ldl_d0_y0 - t29*t35;
+    const arm2_real ldl_d2_y1 = -K2_1*t34 + 2*L1_c*L2_c*dq1*m2_c*t30 - 2*dq1*t30*t32 - ldl_L10*ldl_d2_y0;
+    const arm2_real ldl_d3_y1 = -K2_2*t33 - b2 + b2_c - ldl_L10*ldl_d3_y0;
+    const arm2_real ldl_Dinv1 = (1/ldl_D1);
+    const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+    const arm2_real ldl_d0_1 = ldl_Dinv1*ldl_d0_y1;
+    const arm2_real ldl_d2_1 = ldl_Dinv1*ldl_d2_y1;
+    const arm2_real ldl_d3_1 = ldl_Dinv1*ldl_d3_y1;
+    const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+    const arm2_real ldl_d0_0 = ldl_Dinv0*ldl_d0_y0 - ldl_L10*ldl_d0_1;
+    const arm2_real ldl_d2_0 = ldl_Dinv0*ldl_d2_y0 - ldl_L10*ldl_d2_1;
+    const arm2_real ldl_d3_0 = ldl_Dinv0*ldl_d3_y0 - ldl_L10*ldl_d3_1;
+    const arm2_real t36 = ARM2_COS(q1 + q2);
+    const arm2_real t37 = ARM2_SIN(q2);
+    const arm2_real t38 = ARM2_COS(q2);
+    const arm2_real t39 = L1_c*t38;
+    const arm2_real t40 = L2_c*m2_c;
+    const arm2_real t41 = 2*dq1 + dq2;
+    const arm2_real t42 = L1_c*t37*t40;
+    const arm2_real ldl_d1_y0 = -K1_2*t40*(L2_c + t39) + L1*L2*dq2*m2*t38*t41 + 2*L1*L2*ldl_qdd0*m2*t37 + L1*L2*ldl_qdd1*m2*t37 - L2*g*m2*t36 + L2_c*g_c*m2_c*t36 - dq2*t39*t40*t41 - 2*t42*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d) - t42*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d);
+    const arm2_real t43 = ARM2_COS(q1 + q2);
+    const arm2_real t44 = L2*m2;
+    const arm2_real t45 = ARM2_SIN(q2);
+    const arm2_real t46 = (dq1*dq1);
+    const arm2_real t47 = ARM2_COS(q2);
+    const arm2_real ldl_d1_y1 = -K1_2*(L2_c*L2_c)*m2_c + L1*L2*ldl_qdd0*m2*t45 - L1*t44*t46*t47 - L1_c*L2_c*m2_c*t45*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d) + L1_c*L2_c*m2_c*t46*t47 + L2_c*g_c*m2_c*t43 - g*t43*t44 - ldl_L10*ldl_d1_y0;
+    const arm2_real ldl_d1_1 = ldl_Dinv1*ldl_d1_y1;
+    const arm2_real ldl_d1_0 = ldl_Dinv0*ldl_d1_y0 - ldl_L10*ldl_d1_1;
     A[0] = 0;
     A[1] = 0;
     A[2] = 1;
@@ -1005,113 +1018,113 @@ void arm2_closed_loop_jacobian(const double *x, const double *x_ref, const doubl
 }
 
 /* eq. (6), (12), (17): Jacobian in x of the plant driven by the tracking law of the controller's model, at each of points points */
-void arm2_closed_loop_jacobian_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict K, long K_stride, const double *restrict p_plant, long p_plant_stride, const double *restrict p_ctrl, long p_ctrl_stride, double *restrict A) {
+void arm2_closed_loop_jacobian_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict x_ref, long x_ref_stride, const arm2_real *restrict a_ref, long a_ref_stride, const arm2_real *restrict K, long K_stride, const arm2_real *restrict p_plant, long p_plant_stride, const arm2_real *restrict p_ctrl, long p_ctrl_stride, arm2_real *restrict A) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double q1_d = x_ref[point*x_ref_stride];
-        const double q2_d = x_ref[point*x_ref_stride + 1];
-        const double dq1_d = x_ref[point*x_ref_stride + 2];
-        const double dq2_d = x_ref[point*x_ref_stride + 3];
-        const double ddq1_d = a_ref[point*a_ref_stride];
-        const double ddq2_d = a_ref[point*a_ref_stride + 1];
-        const double K1_1 = K[point*K_stride];
-        const double K2_1 = K[point*K_stride + 1];
-        const double K1_2 = K[point*K_stride + 2];
-        const double K2_2 = K[point*K_stride + 3];
-        const double m1 = p_plant[point*p_plant_stride];
-        const double m2 = p_plant[point*p_plant_stride + 1];
-        const double L1 = p_plant[point*p_plant_stride + 2];
-        const double L2 = p_plant[point*p_plant_stride + 3];
-        const double b1 = p_plant[point*p_plant_stride + 4];
-        const double b2 = p_plant[point*p_plant_stride + 5];
-        const double g = p_plant[point*p_plant_stride + 6];
-        const double m1_c = p_ctrl[point*p_ctrl_stride];
-        const double m2_c = p_ctrl[point*p_ctrl_stride + 1];
-        const double L1_c = p_ctrl[point*p_ctrl_stride + 2];
-        const double L2_c = p_ctrl[point*p_ctrl_stride + 3];
-        const double b1_c = p_ctrl[point*p_ctrl_stride + 4];
-        const double b2_c = p_ctrl[point*p_ctrl_stride + 5];
-        const double g_c = p_ctrl[point*p_ctrl_stride + 6];
-        const double t0 = (L1*L1);
-        const double t1 = (L2*L2);
-        const double t2 = cos(q2);
-        const double t3 = L1*t2;
-        const double t4 = L2*m2;
-        const double t5 = 2*dq1 + dq2;
-        const double t6 = sin(q2);
-        const double t7 = dq2*t6;
-        const double t8 = L2_c*m2_c;
-        const double t9 = L1_c*t8;
-        const double t10 = t7*t9;
-        const double t11 = sin(q1);
-        const double t12 = L1_c*t11;
-        const double t13 = q1 + q2;
-        const double t14 = sin(t13);
-        const double t15 = L1*t11;
-        const double t16 = L1_c*t2;
-        const double t17 = t8*(L2_c + t16);
-        const double t18 = (L1_c*L1_c);
-        const double t19 = 2*L2_c;
-        const double t20 = m1_c*t18 + m2_c*((L2_c*L2_c) + t16*t19 + t18);
-        const double t21 = cos(q1);
-        const double t22 = L1*t21;
-        const double t23 = cos(t13);
-        const double t24 = L1_c*t21;
-        const double ldl_M00 = m1*t0 + m2*(2*L2*t3 + t0 + t1);
-        const double ldl_M10 = t4*(L2 + t3);
-        const double ldl_M11 = m2*t1;
-        const double ldl_qddy0 = L1*t4*t5*t7 - b1*dq1 + b1_c*dq1 - g*(m1*t15 + m2*(L2*t14 + t15)) + g_c*(m1_c*t12 + m2_c*(L2_c*t14 + t12)) - t10*t5 + t17*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) + t20*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d);
-        const double ldl_d0_y0 = -K1_1*t20 - g*(m1*t22 + m2*(L2*t23 + t22)) + g_c*(m1_c*t24 + m2_c*(L2_c*t23 + t24));
-        const double ldl_d2_y0 = -K2_1*t20 + 2*L1*L2*dq2*m2*t6 - L1_c*m2_c*t19*t7 - b1 + b1_c;
-        const double ldl_d3_y0 = -K2_2*t17 + L1*L2*dq2*m2*t6 + L1*L2*m2*t5*t6 - t10 - t5*t6*t9;
-        const double ldl_D0 = ldl_M00;
-        const double ldl_Dinv0 = (1.0/ldl_D0);
-        const double ldl_L10 = ldl_Dinv0*ldl_M10;
-        const double t25 = q1 + q2;
-        const double t26 = sin(t25);
-        const double t27 = L2_c*m2_c;
-        const double t28 = L2*m2;
-        const double t29 = g*t28;
-        const double t30 = sin(q2);
-        const double t31 = (dq1*dq1)*t30;
-        const double t32 = L1*t28;
-        const double t33 = (L2_c*L2_c)*m2_c;
-        const double t34 = t27*(L1_c*cos(q2) + L2_c);
-        const double t35 = cos(t25);
-        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-        const double ldl_qddy1 = L1_c*t27*t31 - b2*dq2 + b2_c*dq2 + g_c*t26*t27 - ldl_L10*ldl_qddy0 - t26*t29 - t31*t32 + t33*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) + t34*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d);
-        const double ldl_d0_y1 = -K1_1*t34 + L2_c*g_c*m2_c*t35 - ldl_L10*ldl_d0_y0 - t29*t35;
-        const double ldl_d2_y1 = -K2_1*t34 + 2*L1_c*L2_c*dq1*m2_c*t30 - 2*dq1*t30*t32 - ldl_L10*ldl_d2_y0;
-        const double ldl_d3_y1 = -K2_2*t33 - b2 + b2_c - ldl_L10*ldl_d3_y0;
-        const double ldl_Dinv1 = (1.0/ldl_D1);
-        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-        const double ldl_d0_1 = ldl_Dinv1*ldl_d0_y1;
-        const double ldl_d2_1 = ldl_Dinv1*ldl_d2_y1;
-        const double ldl_d3_1 = ldl_Dinv1*ldl_d3_y1;
-        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
-        const double ldl_d0_0 = ldl_Dinv0*ldl_d0_y0 - ldl_L10*ldl_d0_1;
-        const double ldl_d2_0 = ldl_Dinv0*ldl_d2_y0 - ldl_L10*ldl_d2_1;
-        const double ldl_d3_0 = ldl_Dinv0*ldl_d3_y0 - ldl_L10*ldl_d3_1;
-        const double t36 = cos(q1 + q2);
-        const double t37 = sin(q2);
-        const double t38 = cos(q2);
-        const double t39 = L1_c*t38;
-        const double t40 = L2_c*m2_c;
-        const double t41 = 2*dq1 + dq2;
-        const double t42 = L1_c*t37*t40;
-        const double ldl_d1_y0 = -K1_2*t40*(L2_c + t39) + L1*L2*dq2*m2*t38*t41 + 2*L1*L2*ldl_qdd0*m2*t37 + L1*L2*ldl_qdd1*m2*t37 - L2*g*m2*t36 + L2_c*g_c*m2_c*t36 - dq2*t39*t40*t41 - 2*t42*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d) - t42*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d);
-        const double t43 = cos(q1 + q2);
-        const double t44 = L2*m2;
-        const double t45 = sin(q2);
-        const double t46 = (dq1*dq1);
-        const double t47 = cos(q2);
-        const double ldl_d1_y1 = -K1_2*(L2_c*L2_c)*m2_c + L1*L2*ldl_qdd0*m2*t45 - L1*t44*t46*t47 - L1_c*L2_c*m2_c*t45*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d) + L1_c*L2_c*m2_c*t46*t47 + L2_c*g_c*m2_c*t43 - g*t43*t44 - ldl_L10*ldl_d1_y0;
-        const double ldl_d1_1 = ldl_Dinv1*ldl_d1_y1;
-        const double ldl_d1_0 = ldl_Dinv0*ldl_d1_y0 - ldl_L10*ldl_d1_1;
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real q1_d = x_ref[point*x_ref_stride];
+        const arm2_real q2_d = x_ref[point*x_ref_stride + 1];
+        const arm2_real dq1_d = x_ref[point*x_ref_stride + 2];
+        const arm2_real dq2_d = x_ref[point*x_ref_stride + 3];
+        const arm2_real ddq1_d = a_ref[point*a_ref_stride];
+        const arm2_real ddq2_d = a_ref[point*a_ref_stride + 1];
+        const arm2_real K1_1 = K[point*K_stride];
+        const arm2_real K2_1 = K[point*K_stride + 1];
+        const arm2_real K1_2 = K[point*K_stride + 2];
+        const arm2_real K2_2 = K[point*K_stride + 3];
+        const arm2_real m1 = p_plant[point*p_plant_stride];
+        const arm2_real m2 = p_plant[point*p_plant_stride + 1];
+        const arm2_real L1 = p_plant[point*p_plant_stride + 2];
+        const arm2_real L2 = p_plant[point*p_plant_stride + 3];
+        const arm2_real b1 = p_plant[point*p_plant_stride + 4];
+        const arm2_real b2 = p_plant[point*p_plant_stride + 5];
+        const arm2_real g = p_plant[point*p_plant_stride + 6];
+        const arm2_real m1_c = p_ctrl[point*p_ctrl_stride];
+        const arm2_real m2_c = p_ctrl[point*p_ctrl_stride + 1];
+        const arm2_real L1_c = p_ctrl[point*p_ctrl_stride + 2];
+        const arm2_real L2_c = p_ctrl[point*p_ctrl_stride + 3];
+        const arm2_real b1_c = p_ctrl[point*p_ctrl_stride + 4];
+        const arm2_real b2_c = p_ctrl[point*p_ctrl_stride + 5];
+        const arm2_real g_c = p_ctrl[point*p_ctrl_stride + 6];
+        const arm2_real t0 = (L1*L1);
+        const arm2_real t1 = (L2*L2);
+        const arm2_real t2 = ARM2_COS(q2);
+        const arm2_real t3 = L1*t2;
+        const arm2_real t4 = L2*m2;
+        const arm2_real t5 = 2*dq1 + dq2;
+        const arm2_real t6 = ARM2_SIN(q2);
+        const arm2_real t7 = dq2*t6;
+        const arm2_real t8 = L2_c*m2_c;
+        const arm2_real t9 = L1_c*t8;
+        const arm2_real t10 = t7*t9;
+        const arm2_real t11 = ARM2_SIN(q1);
+        const arm2_real t12 = L1_c*t11;
+        const arm2_real t13 = q1 + q2;
+        const arm2_real t14 = ARM2_SIN(t13);
+        const arm2_real t15 = L1*t11;
+        const arm2_real t16 = L1_c*t2;
+        const arm2_real t17 = t8*(L2_c + t16);
+        const arm2_real t18 = (L1_c*L1_c);
+        const arm2_real t19 = 2*L2_c;
+        const arm2_real t20 = m1_c*t18 + m2_c*((L2_c*L2_c) + t16*t19 + t18);
+        const arm2_real t21 = ARM2_COS(q1);
+        const arm2_real t22 = L1*t21;
+        const arm2_real t23 = ARM2_COS(t13);
+        const arm2_real t24 = L1_c*t21;
+        const arm2_real ldl_M00 = m1*t0 + m2*(2*L2*t3 + t0 + t1);
+        const arm2_real ldl_M10 = t4*(L2 + t3);
+        const arm2_real ldl_M11 = m2*t1;
+        const arm2_real ldl_qddy0 = L1*t4*t5*t7 - b1*dq1 + b1_c*dq1 - g*(m1*t15 + m2*(L2*t14 + t15)) + g_c*(m1_c*t12 + m2_c*(L2_c*t14 + t12)) - t10*t5 + t17*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) + t20*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d);
+        const arm2_real ldl_d0_y0 = -K1_1*t20 - g*(m1*t22 + m2*(L2*t23 + t22)) + g_c*(m1_c*t24 + m2_c*(L2_c*t23 + t24));
+        const arm2_real ldl_d2_y0 = -K2_1*t20 + 2*L1*L2*dq2*m2*t6 - L1_c*m2_c*t19*t7 - b1 + b1_c;
+        const arm2_real ldl_d3_y0 = -K2_2*t17 + L1*L2*dq2*m2*t6 + L1*L2*m2*t5*t6 - t10 - t5*t6*t9;
+        const arm2_real ldl_D0 = ldl_M00;
+        const arm2_real ldl_Dinv0 = (1/ldl_D0);
+        const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+        const arm2_real t25 = q1 + q2;
+        const arm2_real t26 = ARM2_SIN(t25);
+        const arm2_real t27 = L2_c*m2_c;
+        const arm2_real t28 = L2*m2;
+        const arm2_real t29 = g*t28;
+        const arm2_real t30 = ARM2_SIN(q2);
+        const arm2_real t31 = (dq1*dq1)*t30;
+        const arm2_real t32 = L1*t28;
+        const arm2_real t33 = (L2_c*L2_c)*m2_c;
+        const arm2_real t34 = t27*(L1_c*ARM2_COS(q2) + L2_c);
+        const arm2_real t35 = ARM2_COS(t25);
+        const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const arm2_real ldl_qddy1 = L1_c*t27*t31 - b2*dq2 + b2_c*dq2 + g_c*t26*t27 - ldl_L10*ldl_qddy0 - t26*t29 - t31*t32 + t33*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d) + t34*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d);
+        const arm2_real ldl_d0_y1 = -K1_1*t34 + L2_c*g_c*m2_c*t35 - ldl_L10*ldl_d0_y0 - t29*t35;
+        const arm2_real ldl_d2_y1 = -K2_1*t34 + 2*L1_c*L2_c*dq1*m2_c*t30 - 2*dq1*t30*t32 - ldl_L10*ldl_d2_y0;
+        const arm2_real ldl_d3_y1 = -K2_2*t33 - b2 + b2_c - ldl_L10*ldl_d3_y0;
+        const arm2_real ldl_Dinv1 = (1/ldl_D1);
+        const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+        const arm2_real ldl_d0_1 = ldl_Dinv1*ldl_d0_y1;
+        const arm2_real ldl_d2_1 = ldl_Dinv1*ldl_d2_y1;
+        const arm2_real ldl_d3_1 = ldl_Dinv1*ldl_d3_y1;
+        const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+        const arm2_real ldl_d0_0 = ldl_Dinv0*ldl_d0_y0 - ldl_L10*ldl_d0_1;
+        const arm2_real ldl_d2_0 = ldl_Dinv0*ldl_d2_y0 - ldl_L10*ldl_d2_1;
+        const arm2_real ldl_d3_0 = ldl_Dinv0*ldl_d3_y0 - ldl_L10*ldl_d3_1;
+        const arm2_real t36 = ARM2_COS(q1 + q2);
+        const arm2_real t37 = ARM2_SIN(q2);
+        const arm2_real t38 = ARM2_COS(q2);
+        const arm2_real t39 = L1_c*t38;
+        const arm2_real t40 = L2_c*m2_c;
+        const arm2_real t41 = 2*dq1 + dq2;
+        const arm2_real t42 = L1_c*t37*t40;
+        const arm2_real ldl_d1_y0 = -K1_2*t40*(L2_c + t39) + L1*L2*dq2*m2*t38*t41 + 2*L1*L2*ldl_qdd0*m2*t37 + L1*L2*ldl_qdd1*m2*t37 - L2*g*m2*t36 + L2_c*g_c*m2_c*t36 - dq2*t39*t40*t41 - 2*t42*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d) - t42*(K1_2*(-q2 + q2_d) + K2_2*(-dq2 + dq2_d) + ddq2_d);
+        const arm2_real t43 = ARM2_COS(q1 + q2);
+        const arm2_real t44 = L2*m2;
+        const arm2_real t45 = ARM2_SIN(q2);
+        const arm2_real t46 = (dq1*dq1);
+        const arm2_real t47 = ARM2_COS(q2);
+        const arm2_real ldl_d1_y1 = -K1_2*(L2_c*L2_c)*m2_c + L1*L2*ldl_qdd0*m2*t45 - L1*t44*t46*t47 - L1_c*L2_c*m2_c*t45*(K1_1*(-q1 + q1_d) + K2_1*(-dq1 + dq1_d) + ddq1_d) + L1_c*L2_c*m2_c*t46*t47 + L2_c*g_c*m2_c*t43 - g*t43*t44 - ldl_L10*ldl_d1_y0;
+        const arm2_real ldl_d1_1 = ldl_Dinv1*ldl_d1_y1;
+        const arm2_real ldl_d1_0 = ldl_Dinv0*ldl_d1_y0 - ldl_L10*ldl_d1_1;
         A[point*16] = 0;
         A[point*16 + 1] = 0;
         A[point*16 + 2] = 1;
@@ -1132,46 +1145,46 @@ void arm2_closed_loop_jacobian_points(long points, const double *restrict x, lon
 }
 
 /* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint */
-void arm2_lq_gains(const double *weights, double *K) {
-    const double Q1_1 = weights[0];
-    const double Q1_2 = weights[1];
-    const double Q2_1 = weights[2];
-    const double Q2_2 = weights[3];
-    const double R_1 = weights[4];
-    const double R_2 = weights[5];
-    const double t0 = sqrt(Q1_1)/sqrt(R_1);
-    const double t1 = sqrt(Q1_2)/sqrt(R_2);
+void arm2_lq_gains(const arm2_real *weights, arm2_real *K) {
+    const arm2_real Q1_1 = weights[0];
+    const arm2_real Q1_2 = weights[1];
+    const arm2_real Q2_1 = weights[2];
+    const arm2_real Q2_2 = weights[3];
+    const arm2_real R_1 = weights[4];
+    const arm2_real R_2 = weights[5];
+    const arm2_real t0 = ARM2_SQRT(Q1_1)/ARM2_SQRT(R_1);
+    const arm2_real t1 = ARM2_SQRT(Q1_2)/ARM2_SQRT(R_2);
     K[0] = t0;
-    K[1] = sqrt(Q2_1/R_1 + 2*t0);
+    K[1] = ARM2_SQRT(Q2_1/R_1 + 2*t0);
     K[2] = t1;
-    K[3] = sqrt(Q2_2/R_2 + 2*t1);
+    K[3] = ARM2_SQRT(Q2_2/R_2 + 2*t1);
 }
 
 /* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, at each of points points */
-void arm2_lq_gains_points(long points, const double *restrict weights, long weights_stride, double *restrict K) {
+void arm2_lq_gains_points(long points, const arm2_real *restrict weights, long weights_stride, arm2_real *restrict K) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double Q1_1 = weights[point*weights_stride];
-        const double Q1_2 = weights[point*weights_stride + 1];
-        const double Q2_1 = weights[point*weights_stride + 2];
-        const double Q2_2 = weights[point*weights_stride + 3];
-        const double R_1 = weights[point*weights_stride + 4];
-        const double R_2 = weights[point*weights_stride + 5];
-        const double t0 = sqrt(Q1_1)/sqrt(R_1);
-        const double t1 = sqrt(Q1_2)/sqrt(R_2);
+        const arm2_real Q1_1 = weights[point*weights_stride];
+        const arm2_real Q1_2 = weights[point*weights_stride + 1];
+        const arm2_real Q2_1 = weights[point*weights_stride + 2];
+        const arm2_real Q2_2 = weights[point*weights_stride + 3];
+        const arm2_real R_1 = weights[point*weights_stride + 4];
+        const arm2_real R_2 = weights[point*weights_stride + 5];
+        const arm2_real t0 = ARM2_SQRT(Q1_1)/ARM2_SQRT(R_1);
+        const arm2_real t1 = ARM2_SQRT(Q1_2)/ARM2_SQRT(R_2);
         K[point*4] = t0;
-        K[point*4 + 1] = sqrt(Q2_1/R_1 + 2*t0);
+        K[point*4 + 1] = ARM2_SQRT(Q2_1/R_1 + 2*t0);
         K[point*4 + 2] = t1;
-        K[point*4 + 3] = sqrt(Q2_2/R_2 + 2*t1);
+        K[point*4 + 3] = ARM2_SQRT(Q2_2/R_2 + 2*t1);
     }
 }
 
 /* eq. (18): closed-loop error dynamics matrix */
-void arm2_error_matrix(const double *K, double *A_e) {
-    const double K1_1 = K[0];
-    const double K2_1 = K[1];
-    const double K1_2 = K[2];
-    const double K2_2 = K[3];
+void arm2_error_matrix(const arm2_real *K, arm2_real *A_e) {
+    const arm2_real K1_1 = K[0];
+    const arm2_real K2_1 = K[1];
+    const arm2_real K1_2 = K[2];
+    const arm2_real K2_2 = K[3];
     A_e[0] = 0;
     A_e[1] = 0;
     A_e[2] = 1;
@@ -1191,13 +1204,13 @@ void arm2_error_matrix(const double *K, double *A_e) {
 }
 
 /* eq. (18): closed-loop error dynamics matrix, at each of points points */
-void arm2_error_matrix_points(long points, const double *restrict K, long K_stride, double *restrict A_e) {
+void arm2_error_matrix_points(long points, const arm2_real *restrict K, long K_stride, arm2_real *restrict A_e) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double K1_1 = K[point*K_stride];
-        const double K2_1 = K[point*K_stride + 1];
-        const double K1_2 = K[point*K_stride + 2];
-        const double K2_2 = K[point*K_stride + 3];
+        const arm2_real K1_1 = K[point*K_stride];
+        const arm2_real K2_1 = K[point*K_stride + 1];
+        const arm2_real K1_2 = K[point*K_stride + 2];
+        const arm2_real K2_2 = K[point*K_stride + 3];
         A_e[point*16] = 0;
         A_e[point*16 + 1] = 0;
         A_e[point*16 + 2] = 1;
@@ -1218,23 +1231,23 @@ void arm2_error_matrix_points(long points, const double *restrict K, long K_stri
 }
 
 /* eq. (19): closed-loop error eigenvalues, rows [re, im], two per joint */
-void arm2_error_eigenvalues(const double *K, double *eig) {
-    const double K1_1 = K[0];
-    const double K2_1 = K[1];
-    const double K1_2 = K[2];
-    const double K2_2 = K[3];
-    const double t0 = (1.0/2.0)*K2_1;
-    const double t1 = -t0;
-    const double t2 = K1_1 - 1.0/4.0*(K2_1*K2_1);
-    const double t3 = t2 > 0;
-    const double t4 = -t0 - sqrt(fmax(0, -t2));
-    const double t5 = sqrt(fmax(0, t2));
-    const double t6 = (1.0/2.0)*K2_2;
-    const double t7 = -t6;
-    const double t8 = K1_2 - 1.0/4.0*(K2_2*K2_2);
-    const double t9 = t8 > 0;
-    const double t10 = -t6 - sqrt(fmax(0, -t8));
-    const double t11 = sqrt(fmax(0, t8));
+void arm2_error_eigenvalues(const arm2_real *K, arm2_real *eig) {
+    const arm2_real K1_1 = K[0];
+    const arm2_real K2_1 = K[1];
+    const arm2_real K1_2 = K[2];
+    const arm2_real K2_2 = K[3];
+    const arm2_real t0 = ((arm2_real)1/2)*K2_1;
+    const arm2_real t1 = -t0;
+    const arm2_real t2 = K1_1 - (arm2_real)1/4*(K2_1*K2_1);
+    const arm2_real t3 = t2 > 0;
+    const arm2_real t4 = -t0 - ARM2_SQRT(ARM2_FMAX(0, -t2));
+    const arm2_real t5 = ARM2_SQRT(ARM2_FMAX(0, t2));
+    const arm2_real t6 = ((arm2_real)1/2)*K2_2;
+    const arm2_real t7 = -t6;
+    const arm2_real t8 = K1_2 - (arm2_real)1/4*(K2_2*K2_2);
+    const arm2_real t9 = t8 > 0;
+    const arm2_real t10 = -t6 - ARM2_SQRT(ARM2_FMAX(0, -t8));
+    const arm2_real t11 = ARM2_SQRT(ARM2_FMAX(0, t8));
     eig[0] = ((t3) ? (t1) : (K1_1/t4));
     eig[1] = t5;
     eig[2] = ((t3) ? (t1) : (t4));
@@ -1246,25 +1259,25 @@ void arm2_error_eigenvalues(const double *K, double *eig) {
 }
 
 /* eq. (19): closed-loop error eigenvalues, rows [re, im], two per joint, at each of points points */
-void arm2_error_eigenvalues_points(long points, const double *restrict K, long K_stride, double *restrict eig) {
+void arm2_error_eigenvalues_points(long points, const arm2_real *restrict K, long K_stride, arm2_real *restrict eig) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double K1_1 = K[point*K_stride];
-        const double K2_1 = K[point*K_stride + 1];
-        const double K1_2 = K[point*K_stride + 2];
-        const double K2_2 = K[point*K_stride + 3];
-        const double t0 = (1.0/2.0)*K2_1;
-        const double t1 = -t0;
-        const double t2 = K1_1 - 1.0/4.0*(K2_1*K2_1);
-        const double t3 = t2 > 0;
-        const double t4 = -t0 - sqrt(fmax(0, -t2));
-        const double t5 = sqrt(fmax(0, t2));
-        const double t6 = (1.0/2.0)*K2_2;
-        const double t7 = -t6;
-        const double t8 = K1_2 - 1.0/4.0*(K2_2*K2_2);
-        const double t9 = t8 > 0;
-        const double t10 = -t6 - sqrt(fmax(0, -t8));
-        const double t11 = sqrt(fmax(0, t8));
+        const arm2_real K1_1 = K[point*K_stride];
+        const arm2_real K2_1 = K[point*K_stride + 1];
+        const arm2_real K1_2 = K[point*K_stride + 2];
+        const arm2_real K2_2 = K[point*K_stride + 3];
+        const arm2_real t0 = ((arm2_real)1/2)*K2_1;
+        const arm2_real t1 = -t0;
+        const arm2_real t2 = K1_1 - (arm2_real)1/4*(K2_1*K2_1);
+        const arm2_real t3 = t2 > 0;
+        const arm2_real t4 = -t0 - ARM2_SQRT(ARM2_FMAX(0, -t2));
+        const arm2_real t5 = ARM2_SQRT(ARM2_FMAX(0, t2));
+        const arm2_real t6 = ((arm2_real)1/2)*K2_2;
+        const arm2_real t7 = -t6;
+        const arm2_real t8 = K1_2 - (arm2_real)1/4*(K2_2*K2_2);
+        const arm2_real t9 = t8 > 0;
+        const arm2_real t10 = -t6 - ARM2_SQRT(ARM2_FMAX(0, -t8));
+        const arm2_real t11 = ARM2_SQRT(ARM2_FMAX(0, t8));
         eig[point*8] = ((t3) ? (t1) : (K1_1/t4));
         eig[point*8 + 1] = t5;
         eig[point*8 + 2] = ((t3) ? (t1) : (t4));
@@ -1277,82 +1290,82 @@ void arm2_error_eigenvalues_points(long points, const double *restrict K, long K
 }
 
 /* section IV: sinusoidal reference of each joint and its exact derivatives */
-void arm2_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref) {
-    const double t = time[0];
-    const double amplitude_1 = ref[0];
-    const double angular_frequency_1 = ref[1];
-    const double phase_1 = ref[2];
-    const double offset_1 = ref[3];
-    const double amplitude_2 = ref[4];
-    const double angular_frequency_2 = ref[5];
-    const double phase_2 = ref[6];
-    const double offset_2 = ref[7];
-    const double t0 = angular_frequency_1*t + phase_1;
-    const double t1 = amplitude_1*cos(t0);
-    const double t2 = angular_frequency_2*t + phase_2;
-    const double t3 = amplitude_2*cos(t2);
+void arm2_reference_sinusoid(const arm2_real *time, const arm2_real *ref, arm2_real *x_ref, arm2_real *a_ref) {
+    const arm2_real t = time[0];
+    const arm2_real amplitude_1 = ref[0];
+    const arm2_real angular_frequency_1 = ref[1];
+    const arm2_real phase_1 = ref[2];
+    const arm2_real offset_1 = ref[3];
+    const arm2_real amplitude_2 = ref[4];
+    const arm2_real angular_frequency_2 = ref[5];
+    const arm2_real phase_2 = ref[6];
+    const arm2_real offset_2 = ref[7];
+    const arm2_real t0 = angular_frequency_1*t + phase_1;
+    const arm2_real t1 = amplitude_1*ARM2_COS(t0);
+    const arm2_real t2 = angular_frequency_2*t + phase_2;
+    const arm2_real t3 = amplitude_2*ARM2_COS(t2);
     x_ref[0] = offset_1 + t1;
     x_ref[1] = offset_2 + t3;
-    x_ref[2] = -amplitude_1*angular_frequency_1*sin(t0);
-    x_ref[3] = -amplitude_2*angular_frequency_2*sin(t2);
+    x_ref[2] = -amplitude_1*angular_frequency_1*ARM2_SIN(t0);
+    x_ref[3] = -amplitude_2*angular_frequency_2*ARM2_SIN(t2);
     a_ref[0] = -(angular_frequency_1*angular_frequency_1)*t1;
     a_ref[1] = -(angular_frequency_2*angular_frequency_2)*t3;
 }
 
 /* section IV: sinusoidal reference of each joint and its exact derivatives, at each of points points */
-void arm2_reference_sinusoid_points(long points, const double *restrict time, long time_stride, const double *restrict ref, long ref_stride, double *restrict x_ref, double *restrict a_ref) {
+void arm2_reference_sinusoid_points(long points, const arm2_real *restrict time, long time_stride, const arm2_real *restrict ref, long ref_stride, arm2_real *restrict x_ref, arm2_real *restrict a_ref) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double t = time[point*time_stride];
-        const double amplitude_1 = ref[point*ref_stride];
-        const double angular_frequency_1 = ref[point*ref_stride + 1];
-        const double phase_1 = ref[point*ref_stride + 2];
-        const double offset_1 = ref[point*ref_stride + 3];
-        const double amplitude_2 = ref[point*ref_stride + 4];
-        const double angular_frequency_2 = ref[point*ref_stride + 5];
-        const double phase_2 = ref[point*ref_stride + 6];
-        const double offset_2 = ref[point*ref_stride + 7];
-        const double t0 = angular_frequency_1*t + phase_1;
-        const double t1 = amplitude_1*cos(t0);
-        const double t2 = angular_frequency_2*t + phase_2;
-        const double t3 = amplitude_2*cos(t2);
+        const arm2_real t = time[point*time_stride];
+        const arm2_real amplitude_1 = ref[point*ref_stride];
+        const arm2_real angular_frequency_1 = ref[point*ref_stride + 1];
+        const arm2_real phase_1 = ref[point*ref_stride + 2];
+        const arm2_real offset_1 = ref[point*ref_stride + 3];
+        const arm2_real amplitude_2 = ref[point*ref_stride + 4];
+        const arm2_real angular_frequency_2 = ref[point*ref_stride + 5];
+        const arm2_real phase_2 = ref[point*ref_stride + 6];
+        const arm2_real offset_2 = ref[point*ref_stride + 7];
+        const arm2_real t0 = angular_frequency_1*t + phase_1;
+        const arm2_real t1 = amplitude_1*ARM2_COS(t0);
+        const arm2_real t2 = angular_frequency_2*t + phase_2;
+        const arm2_real t3 = amplitude_2*ARM2_COS(t2);
         x_ref[point*4] = offset_1 + t1;
         x_ref[point*4 + 1] = offset_2 + t3;
-        x_ref[point*4 + 2] = -amplitude_1*angular_frequency_1*sin(t0);
-        x_ref[point*4 + 3] = -amplitude_2*angular_frequency_2*sin(t2);
+        x_ref[point*4 + 2] = -amplitude_1*angular_frequency_1*ARM2_SIN(t0);
+        x_ref[point*4 + 3] = -amplitude_2*angular_frequency_2*ARM2_SIN(t2);
         a_ref[point*2] = -(angular_frequency_1*angular_frequency_1)*t1;
         a_ref[point*2 + 1] = -(angular_frequency_2*angular_frequency_2)*t3;
     }
 }
 
 /* eq. (6), (12), (17): the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only */
-void arm2_closed_loop_prepare(const double *K, const double *p_plant, const double *p_ctrl, double *consts) {
-    const double K1_1 = K[0];
-    const double K2_1 = K[1];
-    const double K1_2 = K[2];
-    const double K2_2 = K[3];
-    const double m1 = p_plant[0];
-    const double m2 = p_plant[1];
-    const double L1 = p_plant[2];
-    const double L2 = p_plant[3];
-    const double b1 = p_plant[4];
-    const double b2 = p_plant[5];
-    const double g = p_plant[6];
-    const double m1_c = p_ctrl[0];
-    const double m2_c = p_ctrl[1];
-    const double L1_c = p_ctrl[2];
-    const double L2_c = p_ctrl[3];
-    const double b1_c = p_ctrl[4];
-    const double b2_c = p_ctrl[5];
-    const double g_c = p_ctrl[6];
-    const double t0 = (L1_c*L1_c);
-    const double t1 = (L2_c*L2_c);
-    const double t2 = L2_c*m2_c;
-    const double t3 = L1_c*t2;
-    const double t4 = (L1*L1);
-    const double t5 = (L2*L2);
-    const double t6 = L2*m2;
-    const double t7 = L1*t6;
+void arm2_closed_loop_prepare(const arm2_real *K, const arm2_real *p_plant, const arm2_real *p_ctrl, arm2_real *consts) {
+    const arm2_real K1_1 = K[0];
+    const arm2_real K2_1 = K[1];
+    const arm2_real K1_2 = K[2];
+    const arm2_real K2_2 = K[3];
+    const arm2_real m1 = p_plant[0];
+    const arm2_real m2 = p_plant[1];
+    const arm2_real L1 = p_plant[2];
+    const arm2_real L2 = p_plant[3];
+    const arm2_real b1 = p_plant[4];
+    const arm2_real b2 = p_plant[5];
+    const arm2_real g = p_plant[6];
+    const arm2_real m1_c = p_ctrl[0];
+    const arm2_real m2_c = p_ctrl[1];
+    const arm2_real L1_c = p_ctrl[2];
+    const arm2_real L2_c = p_ctrl[3];
+    const arm2_real b1_c = p_ctrl[4];
+    const arm2_real b2_c = p_ctrl[5];
+    const arm2_real g_c = p_ctrl[6];
+    const arm2_real t0 = (L1_c*L1_c);
+    const arm2_real t1 = (L2_c*L2_c);
+    const arm2_real t2 = L2_c*m2_c;
+    const arm2_real t3 = L1_c*t2;
+    const arm2_real t4 = (L1*L1);
+    const arm2_real t5 = (L2*L2);
+    const arm2_real t6 = L2*m2;
+    const arm2_real t7 = L1*t6;
     consts[0] = b1_c;
     consts[1] = L1_c;
     consts[2] = L2_c;
@@ -1390,35 +1403,35 @@ void arm2_closed_loop_prepare(const double *K, const double *p_plant, const doub
 }
 
 /* eq. (6), (12), (17): the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, at each of points points */
-void arm2_closed_loop_prepare_points(long points, const double *restrict K, long K_stride, const double *restrict p_plant, long p_plant_stride, const double *restrict p_ctrl, long p_ctrl_stride, double *restrict consts) {
+void arm2_closed_loop_prepare_points(long points, const arm2_real *restrict K, long K_stride, const arm2_real *restrict p_plant, long p_plant_stride, const arm2_real *restrict p_ctrl, long p_ctrl_stride, arm2_real *restrict consts) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double K1_1 = K[point*K_stride];
-        const double K2_1 = K[point*K_stride + 1];
-        const double K1_2 = K[point*K_stride + 2];
-        const double K2_2 = K[point*K_stride + 3];
-        const double m1 = p_plant[point*p_plant_stride];
-        const double m2 = p_plant[point*p_plant_stride + 1];
-        const double L1 = p_plant[point*p_plant_stride + 2];
-        const double L2 = p_plant[point*p_plant_stride + 3];
-        const double b1 = p_plant[point*p_plant_stride + 4];
-        const double b2 = p_plant[point*p_plant_stride + 5];
-        const double g = p_plant[point*p_plant_stride + 6];
-        const double m1_c = p_ctrl[point*p_ctrl_stride];
-        const double m2_c = p_ctrl[point*p_ctrl_stride + 1];
-        const double L1_c = p_ctrl[point*p_ctrl_stride + 2];
-        const double L2_c = p_ctrl[point*p_ctrl_stride + 3];
-        const double b1_c = p_ctrl[point*p_ctrl_stride + 4];
-        const double b2_c = p_ctrl[point*p_ctrl_stride + 5];
-        const double g_c = p_ctrl[point*p_ctrl_stride + 6];
-        const double t0 = (L1_c*L1_c);
-        const double t1 = (L2_c*L2_c);
-        const double t2 = L2_c*m2_c;
-        const double t3 = L1_c*t2;
-        const double t4 = (L1*L1);
-        const double t5 = (L2*L2);
-        const double t6 = L2*m2;
-        const double t7 = L1*t6;
+        const arm2_real K1_1 = K[point*K_stride];
+        const arm2_real K2_1 = K[point*K_stride + 1];
+        const arm2_real K1_2 = K[point*K_stride + 2];
+        const arm2_real K2_2 = K[point*K_stride + 3];
+        const arm2_real m1 = p_plant[point*p_plant_stride];
+        const arm2_real m2 = p_plant[point*p_plant_stride + 1];
+        const arm2_real L1 = p_plant[point*p_plant_stride + 2];
+        const arm2_real L2 = p_plant[point*p_plant_stride + 3];
+        const arm2_real b1 = p_plant[point*p_plant_stride + 4];
+        const arm2_real b2 = p_plant[point*p_plant_stride + 5];
+        const arm2_real g = p_plant[point*p_plant_stride + 6];
+        const arm2_real m1_c = p_ctrl[point*p_ctrl_stride];
+        const arm2_real m2_c = p_ctrl[point*p_ctrl_stride + 1];
+        const arm2_real L1_c = p_ctrl[point*p_ctrl_stride + 2];
+        const arm2_real L2_c = p_ctrl[point*p_ctrl_stride + 3];
+        const arm2_real b1_c = p_ctrl[point*p_ctrl_stride + 4];
+        const arm2_real b2_c = p_ctrl[point*p_ctrl_stride + 5];
+        const arm2_real g_c = p_ctrl[point*p_ctrl_stride + 6];
+        const arm2_real t0 = (L1_c*L1_c);
+        const arm2_real t1 = (L2_c*L2_c);
+        const arm2_real t2 = L2_c*m2_c;
+        const arm2_real t3 = L1_c*t2;
+        const arm2_real t4 = (L1*L1);
+        const arm2_real t5 = (L2*L2);
+        const arm2_real t6 = L2*m2;
+        const arm2_real t7 = L1*t6;
         consts[point*34] = b1_c;
         consts[point*34 + 1] = L1_c;
         consts[point*34 + 2] = L2_c;
@@ -1457,73 +1470,73 @@ void arm2_closed_loop_prepare_points(long points, const double *restrict K, long
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare */
-void arm2_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double q1_d = x_ref[0];
-    const double q2_d = x_ref[1];
-    const double dq1_d = x_ref[2];
-    const double dq2_d = x_ref[3];
-    const double ddq1_d = a_ref[0];
-    const double ddq2_d = a_ref[1];
-    const double c0 = consts[0];
-    const double c1 = consts[1];
-    const double c2 = consts[2];
-    const double c3 = consts[3];
-    const double c4 = consts[4];
-    const double c5 = consts[5];
-    const double c6 = consts[6];
-    const double c7 = consts[7];
-    const double c8 = consts[8];
-    const double c9 = consts[9];
-    const double c10 = consts[10];
-    const double c11 = consts[11];
-    const double c12 = consts[12];
-    const double c13 = consts[13];
-    const double c14 = consts[14];
-    const double c15 = consts[15];
-    const double c16 = consts[16];
-    const double c17 = consts[17];
-    const double c18 = consts[18];
-    const double c19 = consts[19];
-    const double c20 = consts[20];
-    const double c21 = consts[21];
-    const double c22 = consts[22];
-    const double c23 = consts[23];
-    const double c24 = consts[24];
-    const double c25 = consts[25];
-    const double c26 = consts[26];
-    const double c27 = consts[27];
-    const double c28 = consts[28];
-    const double c29 = consts[29];
-    const double c30 = consts[30];
-    const double c31 = consts[31];
-    const double c32 = consts[32];
-    const double c33 = consts[33];
-    const double t0 = sin(q2);
-    const double t1 = sin(q1);
-    const double t2 = sin(q1 + q2);
-    const double t3 = c11*(-q2 + q2_d) + c12*(-dq2 + dq2_d) + ddq2_d;
-    const double t4 = cos(q2);
-    const double t5 = c13*(c1*t4 + c2);
-    const double t6 = c10*(-dq1 + dq1_d) + c9*(-q1 + q1_d) + ddq1_d;
-    const double tau1_cmd = c0*dq1 + c14*dq2*t0*(2*dq1 + dq2) + c5*(c3*(c1*t1 + c2*t2) + c4*t1) + t3*t5 + t6*(c3*(c6*t4 + c7) + c8);
-    const double tau2_cmd = c15*dq2 + c16*t3 + c17*t2 + c18*(dq1*dq1)*t0 + t5*t6;
-    const double ldl_M00 = c21*(c19*t4 + c20) + c22;
-    const double ldl_M10 = c25*(c23*t4 + c24);
-    const double ldl_M11 = c26;
-    const double t7 = sin(q1);
-    const double ldl_D0 = ldl_M00;
-    const double ldl_qddy0 = c27*dq1 + c29*(c21*(c23*t7 + c24*sin(q1 + q2)) + c28*t7) + c30*dq2*(2*dq1 + dq2)*sin(q2) + tau1_cmd;
-    const double ldl_Dinv0 = (1.0/ldl_D0);
-    const double ldl_L10 = ldl_Dinv0*ldl_M10;
-    const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-    const double ldl_qddy1 = c31*dq2 + c32*sin(q1 + q2) + c33*(dq1*dq1)*sin(q2) - ldl_L10*ldl_qddy0 + tau2_cmd;
-    const double ldl_Dinv1 = (1.0/ldl_D1);
-    const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-    const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+void arm2_closed_loop_prepared(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *consts, arm2_real *xdot, arm2_real *u) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real q1_d = x_ref[0];
+    const arm2_real q2_d = x_ref[1];
+    const arm2_real dq1_d = x_ref[2];
+    const arm2_real dq2_d = x_ref[3];
+    const arm2_real ddq1_d = a_ref[0];
+    const arm2_real ddq2_d = a_ref[1];
+    const arm2_real c0 = consts[0];
+    const arm2_real c1 = consts[1];
+    const arm2_real c2 = consts[2];
+    const arm2_real c3 = consts[3];
+    const arm2_real c4 = consts[4];
+    const arm2_real c5 = consts[5];
+    const arm2_real c6 = consts[6];
+    const arm2_real c7 = consts[7];
+    const arm2_real c8 = consts[8];
+    const arm2_real c9 = consts[9];
+    const arm2_real c10 = consts[10];
+    const arm2_real c11 = consts[11];
+    const arm2_real c12 = consts[12];
+    const arm2_real c13 = consts[13];
+    const arm2_real c14 = consts[14];
+    const arm2_real c15 = consts[15];
+    const arm2_real c16 = consts[16];
+    const arm2_real c17 = consts[17];
+    const arm2_real c18 = consts[18];
+    const arm2_real c19 = consts[19];
+    const arm2_real c20 = consts[20];
+    const arm2_real c21 = consts[21];
+    const arm2_real c22 = consts[22];
+    const arm2_real c23 = consts[23];
+    const arm2_real c24 = consts[24];
+    const arm2_real c25 = consts[25];
+    const arm2_real c26 = consts[26];
+    const arm2_real c27 = consts[27];
+    const arm2_real c28 = consts[28];
+    const arm2_real c29 = consts[29];
+    const arm2_real c30 = consts[30];
+    const arm2_real c31 = consts[31];
+    const arm2_real c32 = consts[32];
+    const arm2_real c33 = consts[33];
+    const arm2_real t0 = ARM2_SIN(q2);
+    const arm2_real t1 = ARM2_SIN(q1);
+    const arm2_real t2 = ARM2_SIN(q1 + q2);
+    const arm2_real t3 = c11*(-q2 + q2_d) + c12*(-dq2 + dq2_d) + ddq2_d;
+    const arm2_real t4 = ARM2_COS(q2);
+    const arm2_real t5 = c13*(c1*t4 + c2);
+    const arm2_real t6 = c10*(-dq1 + dq1_d) + c9*(-q1 + q1_d) + ddq1_d;
+    const arm2_real tau1_cmd = c0*dq1 + c14*dq2*t0*(2*dq1 + dq2) + c5*(c3*(c1*t1 + c2*t2) + c4*t1) + t3*t5 + t6*(c3*(c6*t4 + c7) + c8);
+    const arm2_real tau2_cmd = c15*dq2 + c16*t3 + c17*t2 + c18*(dq1*dq1)*t0 + t5*t6;
+    const arm2_real ldl_M00 = c21*(c19*t4 + c20) + c22;
+    const arm2_real ldl_M10 = c25*(c23*t4 + c24);
+    const arm2_real ldl_M11 = c26;
+    const arm2_real t7 = ARM2_SIN(q1);
+    const arm2_real ldl_D0 = ldl_M00;
+    const arm2_real ldl_qddy0 = c27*dq1 + c29*(c21*(c23*t7 + c24*ARM2_SIN(q1 + q2)) + c28*t7) + c30*dq2*(2*dq1 + dq2)*ARM2_SIN(q2) + tau1_cmd;
+    const arm2_real ldl_Dinv0 = (1/ldl_D0);
+    const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+    const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+    const arm2_real ldl_qddy1 = c31*dq2 + c32*ARM2_SIN(q1 + q2) + c33*(dq1*dq1)*ARM2_SIN(q2) - ldl_L10*ldl_qddy0 + tau2_cmd;
+    const arm2_real ldl_Dinv1 = (1/ldl_D1);
+    const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+    const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
     xdot[0] = dq1;
     xdot[1] = dq2;
     xdot[2] = ldl_qdd0;
@@ -1533,75 +1546,75 @@ void arm2_closed_loop_prepared(const double *x, const double *x_ref, const doubl
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, at each of points points */
-void arm2_closed_loop_prepared_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict consts, long consts_stride, double *restrict xdot, double *restrict u) {
+void arm2_closed_loop_prepared_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict x_ref, long x_ref_stride, const arm2_real *restrict a_ref, long a_ref_stride, const arm2_real *restrict consts, long consts_stride, arm2_real *restrict xdot, arm2_real *restrict u) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double q1_d = x_ref[point*x_ref_stride];
-        const double q2_d = x_ref[point*x_ref_stride + 1];
-        const double dq1_d = x_ref[point*x_ref_stride + 2];
-        const double dq2_d = x_ref[point*x_ref_stride + 3];
-        const double ddq1_d = a_ref[point*a_ref_stride];
-        const double ddq2_d = a_ref[point*a_ref_stride + 1];
-        const double c0 = consts[point*consts_stride];
-        const double c1 = consts[point*consts_stride + 1];
-        const double c2 = consts[point*consts_stride + 2];
-        const double c3 = consts[point*consts_stride + 3];
-        const double c4 = consts[point*consts_stride + 4];
-        const double c5 = consts[point*consts_stride + 5];
-        const double c6 = consts[point*consts_stride + 6];
-        const double c7 = consts[point*consts_stride + 7];
-        const double c8 = consts[point*consts_stride + 8];
-        const double c9 = consts[point*consts_stride + 9];
-        const double c10 = consts[point*consts_stride + 10];
-        const double c11 = consts[point*consts_stride + 11];
-        const double c12 = consts[point*consts_stride + 12];
-        const double c13 = consts[point*consts_stride + 13];
-        const double c14 = consts[point*consts_stride + 14];
-        const double c15 = consts[point*consts_stride + 15];
-        const double c16 = consts[point*consts_stride + 16];
-        const double c17 = consts[point*consts_stride + 17];
-        const double c18 = consts[point*consts_stride + 18];
-        const double c19 = consts[point*consts_stride + 19];
-        const double c20 = consts[point*consts_stride + 20];
-        const double c21 = consts[point*consts_stride + 21];
-        const double c22 = consts[point*consts_stride + 22];
-        const double c23 = consts[point*consts_stride + 23];
-        const double c24 = consts[point*consts_stride + 24];
-        const double c25 = consts[point*consts_stride + 25];
-        const double c26 = consts[point*consts_stride + 26];
-        const double c27 = consts[point*consts_stride + 27];
-        const double c28 = consts[point*consts_stride + 28];
-        const double c29 = consts[point*consts_stride + 29];
-        const double c30 = consts[point*consts_stride + 30];
-        const double c31 = consts[point*consts_stride + 31];
-        const double c32 = consts[point*consts_stride + 32];
-        const double c33 = consts[point*consts_stride + 33];
-        const double t0 = sin(q2);
-        const double t1 = sin(q1);
-        const double t2 = sin(q1 + q2);
-        const double t3 = c11*(-q2 + q2_d) + c12*(-dq2 + dq2_d) + ddq2_d;
-        const double t4 = cos(q2);
-        const double t5 = c13*(c1*t4 + c2);
-        const double t6 = c10*(-dq1 + dq1_d) + c9*(-q1 + q1_d) + ddq1_d;
-        const double tau1_cmd = c0*dq1 + c14*dq2*t0*(2*dq1 + dq2) + c5*(c3*(c1*t1 + c2*t2) + c4*t1) + t3*t5 + t6*(c3*(c6*t4 + c7) + c8);
-        const double tau2_cmd = c15*dq2 + c16*t3 + c17*t2 + c18*(dq1*dq1)*t0 + t5*t6;
-        const double ldl_M00 = c21*(c19*t4 + c20) + c22;
-        const double ldl_M10 = c25*(c23*t4 + c24);
-        const double ldl_M11 = c26;
-        const double t7 = sin(q1);
-        const double ldl_D0 = ldl_M00;
-        const double ldl_qddy0 = c27*dq1 + c29*(c21*(c23*t7 + c24*sin(q1 + q2)) + c28*t7) + c30*dq2*(2*dq1 + dq2)*sin(q2) + tau1_cmd;
-        const double ldl_Dinv0 = (1.0/ldl_D0);
-        const double ldl_L10 = ldl_Dinv0*ldl_M10;
-        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-        const double ldl_qddy1 = c31*dq2 + c32*sin(q1 + q2) + c33*(dq1*dq1)*sin(q2) - ldl_L10*ldl_qddy0 + tau2_cmd;
-        const double ldl_Dinv1 = (1.0/ldl_D1);
-        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real q1_d = x_ref[point*x_ref_stride];
+        const arm2_real q2_d = x_ref[point*x_ref_stride + 1];
+        const arm2_real dq1_d = x_ref[point*x_ref_stride + 2];
+        const arm2_real dq2_d = x_ref[point*x_ref_stride + 3];
+        const arm2_real ddq1_d = a_ref[point*a_ref_stride];
+        const arm2_real ddq2_d = a_ref[point*a_ref_stride + 1];
+        const arm2_real c0 = consts[point*consts_stride];
+        const arm2_real c1 = consts[point*consts_stride + 1];
+        const arm2_real c2 = consts[point*consts_stride + 2];
+        const arm2_real c3 = consts[point*consts_stride + 3];
+        const arm2_real c4 = consts[point*consts_stride + 4];
+        const arm2_real c5 = consts[point*consts_stride + 5];
+        const arm2_real c6 = consts[point*consts_stride + 6];
+        const arm2_real c7 = consts[point*consts_stride + 7];
+        const arm2_real c8 = consts[point*consts_stride + 8];
+        const arm2_real c9 = consts[point*consts_stride + 9];
+        const arm2_real c10 = consts[point*consts_stride + 10];
+        const arm2_real c11 = consts[point*consts_stride + 11];
+        const arm2_real c12 = consts[point*consts_stride + 12];
+        const arm2_real c13 = consts[point*consts_stride + 13];
+        const arm2_real c14 = consts[point*consts_stride + 14];
+        const arm2_real c15 = consts[point*consts_stride + 15];
+        const arm2_real c16 = consts[point*consts_stride + 16];
+        const arm2_real c17 = consts[point*consts_stride + 17];
+        const arm2_real c18 = consts[point*consts_stride + 18];
+        const arm2_real c19 = consts[point*consts_stride + 19];
+        const arm2_real c20 = consts[point*consts_stride + 20];
+        const arm2_real c21 = consts[point*consts_stride + 21];
+        const arm2_real c22 = consts[point*consts_stride + 22];
+        const arm2_real c23 = consts[point*consts_stride + 23];
+        const arm2_real c24 = consts[point*consts_stride + 24];
+        const arm2_real c25 = consts[point*consts_stride + 25];
+        const arm2_real c26 = consts[point*consts_stride + 26];
+        const arm2_real c27 = consts[point*consts_stride + 27];
+        const arm2_real c28 = consts[point*consts_stride + 28];
+        const arm2_real c29 = consts[point*consts_stride + 29];
+        const arm2_real c30 = consts[point*consts_stride + 30];
+        const arm2_real c31 = consts[point*consts_stride + 31];
+        const arm2_real c32 = consts[point*consts_stride + 32];
+        const arm2_real c33 = consts[point*consts_stride + 33];
+        const arm2_real t0 = ARM2_SIN(q2);
+        const arm2_real t1 = ARM2_SIN(q1);
+        const arm2_real t2 = ARM2_SIN(q1 + q2);
+        const arm2_real t3 = c11*(-q2 + q2_d) + c12*(-dq2 + dq2_d) + ddq2_d;
+        const arm2_real t4 = ARM2_COS(q2);
+        const arm2_real t5 = c13*(c1*t4 + c2);
+        const arm2_real t6 = c10*(-dq1 + dq1_d) + c9*(-q1 + q1_d) + ddq1_d;
+        const arm2_real tau1_cmd = c0*dq1 + c14*dq2*t0*(2*dq1 + dq2) + c5*(c3*(c1*t1 + c2*t2) + c4*t1) + t3*t5 + t6*(c3*(c6*t4 + c7) + c8);
+        const arm2_real tau2_cmd = c15*dq2 + c16*t3 + c17*t2 + c18*(dq1*dq1)*t0 + t5*t6;
+        const arm2_real ldl_M00 = c21*(c19*t4 + c20) + c22;
+        const arm2_real ldl_M10 = c25*(c23*t4 + c24);
+        const arm2_real ldl_M11 = c26;
+        const arm2_real t7 = ARM2_SIN(q1);
+        const arm2_real ldl_D0 = ldl_M00;
+        const arm2_real ldl_qddy0 = c27*dq1 + c29*(c21*(c23*t7 + c24*ARM2_SIN(q1 + q2)) + c28*t7) + c30*dq2*(2*dq1 + dq2)*ARM2_SIN(q2) + tau1_cmd;
+        const arm2_real ldl_Dinv0 = (1/ldl_D0);
+        const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+        const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const arm2_real ldl_qddy1 = c31*dq2 + c32*ARM2_SIN(q1 + q2) + c33*(dq1*dq1)*ARM2_SIN(q2) - ldl_L10*ldl_qddy0 + tau2_cmd;
+        const arm2_real ldl_Dinv1 = (1/ldl_D1);
+        const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+        const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
         xdot[point*4] = dq1;
         xdot[point*4 + 1] = dq2;
         xdot[point*4 + 2] = ldl_qdd0;
@@ -1612,75 +1625,75 @@ void arm2_closed_loop_prepared_points(long points, const double *restrict x, lon
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, at each of lanes points */
-void arm2_closed_loop_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict xdot, double *restrict u) {
+void arm2_closed_loop_prepared_lanes(int lanes, const arm2_real *restrict x, const arm2_real *restrict x_ref, const arm2_real *restrict a_ref, const arm2_real *restrict consts, arm2_real *restrict xdot, arm2_real *restrict u) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
-        const double q1 = x[lane];
-        const double q2 = x[1*lanes + lane];
-        const double dq1 = x[2*lanes + lane];
-        const double dq2 = x[3*lanes + lane];
-        const double q1_d = x_ref[lane];
-        const double q2_d = x_ref[1*lanes + lane];
-        const double dq1_d = x_ref[2*lanes + lane];
-        const double dq2_d = x_ref[3*lanes + lane];
-        const double ddq1_d = a_ref[lane];
-        const double ddq2_d = a_ref[1*lanes + lane];
-        const double c0 = consts[lane];
-        const double c1 = consts[1*lanes + lane];
-        const double c2 = consts[2*lanes + lane];
-        const double c3 = consts[3*lanes + lane];
-        const double c4 = consts[4*lanes + lane];
-        const double c5 = consts[5*lanes + lane];
-        const double c6 = consts[6*lanes + lane];
-        const double c7 = consts[7*lanes + lane];
-        const double c8 = consts[8*lanes + lane];
-        const double c9 = consts[9*lanes + lane];
-        const double c10 = consts[10*lanes + lane];
-        const double c11 = consts[11*lanes + lane];
-        const double c12 = consts[12*lanes + lane];
-        const double c13 = consts[13*lanes + lane];
-        const double c14 = consts[14*lanes + lane];
-        const double c15 = consts[15*lanes + lane];
-        const double c16 = consts[16*lanes + lane];
-        const double c17 = consts[17*lanes + lane];
-        const double c18 = consts[18*lanes + lane];
-        const double c19 = consts[19*lanes + lane];
-        const double c20 = consts[20*lanes + lane];
-        const double c21 = consts[21*lanes + lane];
-        const double c22 = consts[22*lanes + lane];
-        const double c23 = consts[23*lanes + lane];
-        const double c24 = consts[24*lanes + lane];
-        const double c25 = consts[25*lanes + lane];
-        const double c26 = consts[26*lanes + lane];
-        const double c27 = consts[27*lanes + lane];
-        const double c28 = consts[28*lanes + lane];
-        const double c29 = consts[29*lanes + lane];
-        const double c30 = consts[30*lanes + lane];
-        const double c31 = consts[31*lanes + lane];
-        const double c32 = consts[32*lanes + lane];
-        const double c33 = consts[33*lanes + lane];
-        const double t0 = sin(q2);
-        const double t1 = sin(q1);
-        const double t2 = sin(q1 + q2);
-        const double t3 = c11*(-q2 + q2_d) + c12*(-dq2 + dq2_d) + ddq2_d;
-        const double t4 = cos(q2);
-        const double t5 = c13*(c1*t4 + c2);
-        const double t6 = c10*(-dq1 + dq1_d) + c9*(-q1 + q1_d) + ddq1_d;
-        const double tau1_cmd = c0*dq1 + c14*dq2*t0*(2*dq1 + dq2) + c5*(c3*(c1*t1 + c2*t2) + c4*t1) + t3*t5 + t6*(c3*(c6*t4 + c7) + c8);
-        const double tau2_cmd = c15*dq2 + c16*t3 + c17*t2 + c18*(dq1*dq1)*t0 + t5*t6;
-        const double ldl_M00 = c21*(c19*t4 + c20) + c22;
-        const double ldl_M10 = c25*(c23*t4 + c24);
-        const double ldl_M11 = c26;
-        const double t7 = sin(q1);
-        const double ldl_D0 = ldl_M00;
-        const double ldl_qddy0 = c27*dq1 + c29*(c21*(c23*t7 + c24*sin(q1 + q2)) + c28*t7) + c30*dq2*(2*dq1 + dq2)*sin(q2) + tau1_cmd;
-        const double ldl_Dinv0 = (1.0/ldl_D0);
-        const double ldl_L10 = ldl_Dinv0*ldl_M10;
-        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-        const double ldl_qddy1 = c31*dq2 + c32*sin(q1 + q2) + c33*(dq1*dq1)*sin(q2) - ldl_L10*ldl_qddy0 + tau2_cmd;
-        const double ldl_Dinv1 = (1.0/ldl_D1);
-        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+        const arm2_real q1 = x[lane];
+        const arm2_real q2 = x[1*lanes + lane];
+        const arm2_real dq1 = x[2*lanes + lane];
+        const arm2_real dq2 = x[3*lanes + lane];
+        const arm2_real q1_d = x_ref[lane];
+        const arm2_real q2_d = x_ref[1*lanes + lane];
+        const arm2_real dq1_d = x_ref[2*lanes + lane];
+        const arm2_real dq2_d = x_ref[3*lanes + lane];
+        const arm2_real ddq1_d = a_ref[lane];
+        const arm2_real ddq2_d = a_ref[1*lanes + lane];
+        const arm2_real c0 = consts[lane];
+        const arm2_real c1 = consts[1*lanes + lane];
+        const arm2_real c2 = consts[2*lanes + lane];
+        const arm2_real c3 = consts[3*lanes + lane];
+        const arm2_real c4 = consts[4*lanes + lane];
+        const arm2_real c5 = consts[5*lanes + lane];
+        const arm2_real c6 = consts[6*lanes + lane];
+        const arm2_real c7 = consts[7*lanes + lane];
+        const arm2_real c8 = consts[8*lanes + lane];
+        const arm2_real c9 = consts[9*lanes + lane];
+        const arm2_real c10 = consts[10*lanes + lane];
+        const arm2_real c11 = consts[11*lanes + lane];
+        const arm2_real c12 = consts[12*lanes + lane];
+        const arm2_real c13 = consts[13*lanes + lane];
+        const arm2_real c14 = consts[14*lanes + lane];
+        const arm2_real c15 = consts[15*lanes + lane];
+        const arm2_real c16 = consts[16*lanes + lane];
+        const arm2_real c17 = consts[17*lanes + lane];
+        const arm2_real c18 = consts[18*lanes + lane];
+        const arm2_real c19 = consts[19*lanes + lane];
+        const arm2_real c20 = consts[20*lanes + lane];
+        const arm2_real c21 = consts[21*lanes + lane];
+        const arm2_real c22 = consts[22*lanes + lane];
+        const arm2_real c23 = consts[23*lanes + lane];
+        const arm2_real c24 = consts[24*lanes + lane];
+        const arm2_real c25 = consts[25*lanes + lane];
+        const arm2_real c26 = consts[26*lanes + lane];
+        const arm2_real c27 = consts[27*lanes + lane];
+        const arm2_real c28 = consts[28*lanes + lane];
+        const arm2_real c29 = consts[29*lanes + lane];
+        const arm2_real c30 = consts[30*lanes + lane];
+        const arm2_real c31 = consts[31*lanes + lane];
+        const arm2_real c32 = consts[32*lanes + lane];
+        const arm2_real c33 = consts[33*lanes + lane];
+        const arm2_real t0 = ARM2_SIN(q2);
+        const arm2_real t1 = ARM2_SIN(q1);
+        const arm2_real t2 = ARM2_SIN(q1 + q2);
+        const arm2_real t3 = c11*(-q2 + q2_d) + c12*(-dq2 + dq2_d) + ddq2_d;
+        const arm2_real t4 = ARM2_COS(q2);
+        const arm2_real t5 = c13*(c1*t4 + c2);
+        const arm2_real t6 = c10*(-dq1 + dq1_d) + c9*(-q1 + q1_d) + ddq1_d;
+        const arm2_real tau1_cmd = c0*dq1 + c14*dq2*t0*(2*dq1 + dq2) + c5*(c3*(c1*t1 + c2*t2) + c4*t1) + t3*t5 + t6*(c3*(c6*t4 + c7) + c8);
+        const arm2_real tau2_cmd = c15*dq2 + c16*t3 + c17*t2 + c18*(dq1*dq1)*t0 + t5*t6;
+        const arm2_real ldl_M00 = c21*(c19*t4 + c20) + c22;
+        const arm2_real ldl_M10 = c25*(c23*t4 + c24);
+        const arm2_real ldl_M11 = c26;
+        const arm2_real t7 = ARM2_SIN(q1);
+        const arm2_real ldl_D0 = ldl_M00;
+        const arm2_real ldl_qddy0 = c27*dq1 + c29*(c21*(c23*t7 + c24*ARM2_SIN(q1 + q2)) + c28*t7) + c30*dq2*(2*dq1 + dq2)*ARM2_SIN(q2) + tau1_cmd;
+        const arm2_real ldl_Dinv0 = (1/ldl_D0);
+        const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+        const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const arm2_real ldl_qddy1 = c31*dq2 + c32*ARM2_SIN(q1 + q2) + c33*(dq1*dq1)*ARM2_SIN(q2) - ldl_L10*ldl_qddy0 + tau2_cmd;
+        const arm2_real ldl_Dinv1 = (1/ldl_D1);
+        const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+        const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
         xdot[lane] = dq1;
         xdot[1*lanes + lane] = dq2;
         xdot[2*lanes + lane] = ldl_qdd0;
@@ -1691,22 +1704,22 @@ void arm2_closed_loop_prepared_lanes(int lanes, const double *restrict x, const 
 }
 
 /* eq. (12), (17): the constants of tracking_control: the parts that depend on K, p only */
-void arm2_tracking_control_prepare(const double *K, const double *p, double *consts) {
-    const double K1_1 = K[0];
-    const double K2_1 = K[1];
-    const double K1_2 = K[2];
-    const double K2_2 = K[3];
-    const double m1 = p[0];
-    const double m2 = p[1];
-    const double L1 = p[2];
-    const double L2 = p[3];
-    const double b1 = p[4];
-    const double b2 = p[5];
-    const double g = p[6];
-    const double t0 = (L1*L1);
-    const double t1 = (L2*L2);
-    const double t2 = L2*m2;
-    const double t3 = L1*t2;
+void arm2_tracking_control_prepare(const arm2_real *K, const arm2_real *p, arm2_real *consts) {
+    const arm2_real K1_1 = K[0];
+    const arm2_real K2_1 = K[1];
+    const arm2_real K1_2 = K[2];
+    const arm2_real K2_2 = K[3];
+    const arm2_real m1 = p[0];
+    const arm2_real m2 = p[1];
+    const arm2_real L1 = p[2];
+    const arm2_real L2 = p[3];
+    const arm2_real b1 = p[4];
+    const arm2_real b2 = p[5];
+    const arm2_real g = p[6];
+    const arm2_real t0 = (L1*L1);
+    const arm2_real t1 = (L2*L2);
+    const arm2_real t2 = L2*m2;
+    const arm2_real t3 = L1*t2;
     consts[0] = b1;
     consts[1] = L1;
     consts[2] = L2;
@@ -1729,24 +1742,24 @@ void arm2_tracking_control_prepare(const double *K, const double *p, double *con
 }
 
 /* eq. (12), (17): the constants of tracking_control: the parts that depend on K, p only, at each of points points */
-void arm2_tracking_control_prepare_points(long points, const double *restrict K, long K_stride, const double *restrict p, long p_stride, double *restrict consts) {
+void arm2_tracking_control_prepare_points(long points, const arm2_real *restrict K, long K_stride, const arm2_real *restrict p, long p_stride, arm2_real *restrict consts) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double K1_1 = K[point*K_stride];
-        const double K2_1 = K[point*K_stride + 1];
-        const double K1_2 = K[point*K_stride + 2];
-        const double K2_2 = K[point*K_stride + 3];
-        const double m1 = p[point*p_stride];
-        const double m2 = p[point*p_stride + 1];
-        const double L1 = p[point*p_stride + 2];
-        const double L2 = p[point*p_stride + 3];
-        const double b1 = p[point*p_stride + 4];
-        const double b2 = p[point*p_stride + 5];
-        const double g = p[point*p_stride + 6];
-        const double t0 = (L1*L1);
-        const double t1 = (L2*L2);
-        const double t2 = L2*m2;
-        const double t3 = L1*t2;
+        const arm2_real K1_1 = K[point*K_stride];
+        const arm2_real K2_1 = K[point*K_stride + 1];
+        const arm2_real K1_2 = K[point*K_stride + 2];
+        const arm2_real K2_2 = K[point*K_stride + 3];
+        const arm2_real m1 = p[point*p_stride];
+        const arm2_real m2 = p[point*p_stride + 1];
+        const arm2_real L1 = p[point*p_stride + 2];
+        const arm2_real L2 = p[point*p_stride + 3];
+        const arm2_real b1 = p[point*p_stride + 4];
+        const arm2_real b2 = p[point*p_stride + 5];
+        const arm2_real g = p[point*p_stride + 6];
+        const arm2_real t0 = (L1*L1);
+        const arm2_real t1 = (L2*L2);
+        const arm2_real t2 = L2*m2;
+        const arm2_real t3 = L1*t2;
         consts[point*19] = b1;
         consts[point*19 + 1] = L1;
         consts[point*19 + 2] = L2;
@@ -1770,150 +1783,150 @@ void arm2_tracking_control_prepare_points(long points, const double *restrict K,
 }
 
 /* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare */
-void arm2_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double q1_d = x_ref[0];
-    const double q2_d = x_ref[1];
-    const double dq1_d = x_ref[2];
-    const double dq2_d = x_ref[3];
-    const double ddq1_d = a_ref[0];
-    const double ddq2_d = a_ref[1];
-    const double c0 = consts[0];
-    const double c1 = consts[1];
-    const double c2 = consts[2];
-    const double c3 = consts[3];
-    const double c4 = consts[4];
-    const double c5 = consts[5];
-    const double c6 = consts[6];
-    const double c7 = consts[7];
-    const double c8 = consts[8];
-    const double c9 = consts[9];
-    const double c10 = consts[10];
-    const double c11 = consts[11];
-    const double c12 = consts[12];
-    const double c13 = consts[13];
-    const double c14 = consts[14];
-    const double c15 = consts[15];
-    const double c16 = consts[16];
-    const double c17 = consts[17];
-    const double c18 = consts[18];
-    const double t0 = sin(q2);
-    const double t1 = sin(q1);
-    const double t2 = sin(q1 + q2);
-    const double t3 = c11*(-q2 + q2_d) + c12*(-dq2 + dq2_d) + ddq2_d;
-    const double t4 = cos(q2);
-    const double t5 = c13*(c1*t4 + c2);
-    const double t6 = c10*(-dq1 + dq1_d) + c9*(-q1 + q1_d) + ddq1_d;
+void arm2_tracking_control_prepared(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *consts, arm2_real *u) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real q1_d = x_ref[0];
+    const arm2_real q2_d = x_ref[1];
+    const arm2_real dq1_d = x_ref[2];
+    const arm2_real dq2_d = x_ref[3];
+    const arm2_real ddq1_d = a_ref[0];
+    const arm2_real ddq2_d = a_ref[1];
+    const arm2_real c0 = consts[0];
+    const arm2_real c1 = consts[1];
+    const arm2_real c2 = consts[2];
+    const arm2_real c3 = consts[3];
+    const arm2_real c4 = consts[4];
+    const arm2_real c5 = consts[5];
+    const arm2_real c6 = consts[6];
+    const arm2_real c7 = consts[7];
+    const arm2_real c8 = consts[8];
+    const arm2_real c9 = consts[9];
+    const arm2_real c10 = consts[10];
+    const arm2_real c11 = consts[11];
+    const arm2_real c12 = consts[12];
+    const arm2_real c13 = consts[13];
+    const arm2_real c14 = consts[14];
+    const arm2_real c15 = consts[15];
+    const arm2_real c16 = consts[16];
+    const arm2_real c17 = consts[17];
+    const arm2_real c18 = consts[18];
+    const arm2_real t0 = ARM2_SIN(q2);
+    const arm2_real t1 = ARM2_SIN(q1);
+    const arm2_real t2 = ARM2_SIN(q1 + q2);
+    const arm2_real t3 = c11*(-q2 + q2_d) + c12*(-dq2 + dq2_d) + ddq2_d;
+    const arm2_real t4 = ARM2_COS(q2);
+    const arm2_real t5 = c13*(c1*t4 + c2);
+    const arm2_real t6 = c10*(-dq1 + dq1_d) + c9*(-q1 + q1_d) + ddq1_d;
     u[0] = c0*dq1 + c14*dq2*t0*(2*dq1 + dq2) + c5*(c3*(c1*t1 + c2*t2) + c4*t1) + t3*t5 + t6*(c3*(c6*t4 + c7) + c8);
     u[1] = c15*dq2 + c16*t3 + c17*t2 + c18*(dq1*dq1)*t0 + t5*t6;
 }
 
 /* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare, at each of points points */
-void arm2_tracking_control_prepared_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict consts, long consts_stride, double *restrict u) {
+void arm2_tracking_control_prepared_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict x_ref, long x_ref_stride, const arm2_real *restrict a_ref, long a_ref_stride, const arm2_real *restrict consts, long consts_stride, arm2_real *restrict u) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double q1_d = x_ref[point*x_ref_stride];
-        const double q2_d = x_ref[point*x_ref_stride + 1];
-        const double dq1_d = x_ref[point*x_ref_stride + 2];
-        const double dq2_d = x_ref[point*x_ref_stride + 3];
-        const double ddq1_d = a_ref[point*a_ref_stride];
-        const double ddq2_d = a_ref[point*a_ref_stride + 1];
-        const double c0 = consts[point*consts_stride];
-        const double c1 = consts[point*consts_stride + 1];
-        const double c2 = consts[point*consts_stride + 2];
-        const double c3 = consts[point*consts_stride + 3];
-        const double c4 = consts[point*consts_stride + 4];
-        const double c5 = consts[point*consts_stride + 5];
-        const double c6 = consts[point*consts_stride + 6];
-        const double c7 = consts[point*consts_stride + 7];
-        const double c8 = consts[point*consts_stride + 8];
-        const double c9 = consts[point*consts_stride + 9];
-        const double c10 = consts[point*consts_stride + 10];
-        const double c11 = consts[point*consts_stride + 11];
-        const double c12 = consts[point*consts_stride + 12];
-        const double c13 = consts[point*consts_stride + 13];
-        const double c14 = consts[point*consts_stride + 14];
-        const double c15 = consts[point*consts_stride + 15];
-        const double c16 = consts[point*consts_stride + 16];
-        const double c17 = consts[point*consts_stride + 17];
-        const double c18 = consts[point*consts_stride + 18];
-        const double t0 = sin(q2);
-        const double t1 = sin(q1);
-        const double t2 = sin(q1 + q2);
-        const double t3 = c11*(-q2 + q2_d) + c12*(-dq2 + dq2_d) + ddq2_d;
-        const double t4 = cos(q2);
-        const double t5 = c13*(c1*t4 + c2);
-        const double t6 = c10*(-dq1 + dq1_d) + c9*(-q1 + q1_d) + ddq1_d;
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real q1_d = x_ref[point*x_ref_stride];
+        const arm2_real q2_d = x_ref[point*x_ref_stride + 1];
+        const arm2_real dq1_d = x_ref[point*x_ref_stride + 2];
+        const arm2_real dq2_d = x_ref[point*x_ref_stride + 3];
+        const arm2_real ddq1_d = a_ref[point*a_ref_stride];
+        const arm2_real ddq2_d = a_ref[point*a_ref_stride + 1];
+        const arm2_real c0 = consts[point*consts_stride];
+        const arm2_real c1 = consts[point*consts_stride + 1];
+        const arm2_real c2 = consts[point*consts_stride + 2];
+        const arm2_real c3 = consts[point*consts_stride + 3];
+        const arm2_real c4 = consts[point*consts_stride + 4];
+        const arm2_real c5 = consts[point*consts_stride + 5];
+        const arm2_real c6 = consts[point*consts_stride + 6];
+        const arm2_real c7 = consts[point*consts_stride + 7];
+        const arm2_real c8 = consts[point*consts_stride + 8];
+        const arm2_real c9 = consts[point*consts_stride + 9];
+        const arm2_real c10 = consts[point*consts_stride + 10];
+        const arm2_real c11 = consts[point*consts_stride + 11];
+        const arm2_real c12 = consts[point*consts_stride + 12];
+        const arm2_real c13 = consts[point*consts_stride + 13];
+        const arm2_real c14 = consts[point*consts_stride + 14];
+        const arm2_real c15 = consts[point*consts_stride + 15];
+        const arm2_real c16 = consts[point*consts_stride + 16];
+        const arm2_real c17 = consts[point*consts_stride + 17];
+        const arm2_real c18 = consts[point*consts_stride + 18];
+        const arm2_real t0 = ARM2_SIN(q2);
+        const arm2_real t1 = ARM2_SIN(q1);
+        const arm2_real t2 = ARM2_SIN(q1 + q2);
+        const arm2_real t3 = c11*(-q2 + q2_d) + c12*(-dq2 + dq2_d) + ddq2_d;
+        const arm2_real t4 = ARM2_COS(q2);
+        const arm2_real t5 = c13*(c1*t4 + c2);
+        const arm2_real t6 = c10*(-dq1 + dq1_d) + c9*(-q1 + q1_d) + ddq1_d;
         u[point*2] = c0*dq1 + c14*dq2*t0*(2*dq1 + dq2) + c5*(c3*(c1*t1 + c2*t2) + c4*t1) + t3*t5 + t6*(c3*(c6*t4 + c7) + c8);
         u[point*2 + 1] = c15*dq2 + c16*t3 + c17*t2 + c18*(dq1*dq1)*t0 + t5*t6;
     }
 }
 
 /* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare, at each of lanes points */
-void arm2_tracking_control_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict u) {
+void arm2_tracking_control_prepared_lanes(int lanes, const arm2_real *restrict x, const arm2_real *restrict x_ref, const arm2_real *restrict a_ref, const arm2_real *restrict consts, arm2_real *restrict u) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
-        const double q1 = x[lane];
-        const double q2 = x[1*lanes + lane];
-        const double dq1 = x[2*lanes + lane];
-        const double dq2 = x[3*lanes + lane];
-        const double q1_d = x_ref[lane];
-        const double q2_d = x_ref[1*lanes + lane];
-        const double dq1_d = x_ref[2*lanes + lane];
-        const double dq2_d = x_ref[3*lanes + lane];
-        const double ddq1_d = a_ref[lane];
-        const double ddq2_d = a_ref[1*lanes + lane];
-        const double c0 = consts[lane];
-        const double c1 = consts[1*lanes + lane];
-        const double c2 = consts[2*lanes + lane];
-        const double c3 = consts[3*lanes + lane];
-        const double c4 = consts[4*lanes + lane];
-        const double c5 = consts[5*lanes + lane];
-        const double c6 = consts[6*lanes + lane];
-        const double c7 = consts[7*lanes + lane];
-        const double c8 = consts[8*lanes + lane];
-        const double c9 = consts[9*lanes + lane];
-        const double c10 = consts[10*lanes + lane];
-        const double c11 = consts[11*lanes + lane];
-        const double c12 = consts[12*lanes + lane];
-        const double c13 = consts[13*lanes + lane];
-        const double c14 = consts[14*lanes + lane];
-        const double c15 = consts[15*lanes + lane];
-        const double c16 = consts[16*lanes + lane];
-        const double c17 = consts[17*lanes + lane];
-        const double c18 = consts[18*lanes + lane];
-        const double t0 = sin(q2);
-        const double t1 = sin(q1);
-        const double t2 = sin(q1 + q2);
-        const double t3 = c11*(-q2 + q2_d) + c12*(-dq2 + dq2_d) + ddq2_d;
-        const double t4 = cos(q2);
-        const double t5 = c13*(c1*t4 + c2);
-        const double t6 = c10*(-dq1 + dq1_d) + c9*(-q1 + q1_d) + ddq1_d;
+        const arm2_real q1 = x[lane];
+        const arm2_real q2 = x[1*lanes + lane];
+        const arm2_real dq1 = x[2*lanes + lane];
+        const arm2_real dq2 = x[3*lanes + lane];
+        const arm2_real q1_d = x_ref[lane];
+        const arm2_real q2_d = x_ref[1*lanes + lane];
+        const arm2_real dq1_d = x_ref[2*lanes + lane];
+        const arm2_real dq2_d = x_ref[3*lanes + lane];
+        const arm2_real ddq1_d = a_ref[lane];
+        const arm2_real ddq2_d = a_ref[1*lanes + lane];
+        const arm2_real c0 = consts[lane];
+        const arm2_real c1 = consts[1*lanes + lane];
+        const arm2_real c2 = consts[2*lanes + lane];
+        const arm2_real c3 = consts[3*lanes + lane];
+        const arm2_real c4 = consts[4*lanes + lane];
+        const arm2_real c5 = consts[5*lanes + lane];
+        const arm2_real c6 = consts[6*lanes + lane];
+        const arm2_real c7 = consts[7*lanes + lane];
+        const arm2_real c8 = consts[8*lanes + lane];
+        const arm2_real c9 = consts[9*lanes + lane];
+        const arm2_real c10 = consts[10*lanes + lane];
+        const arm2_real c11 = consts[11*lanes + lane];
+        const arm2_real c12 = consts[12*lanes + lane];
+        const arm2_real c13 = consts[13*lanes + lane];
+        const arm2_real c14 = consts[14*lanes + lane];
+        const arm2_real c15 = consts[15*lanes + lane];
+        const arm2_real c16 = consts[16*lanes + lane];
+        const arm2_real c17 = consts[17*lanes + lane];
+        const arm2_real c18 = consts[18*lanes + lane];
+        const arm2_real t0 = ARM2_SIN(q2);
+        const arm2_real t1 = ARM2_SIN(q1);
+        const arm2_real t2 = ARM2_SIN(q1 + q2);
+        const arm2_real t3 = c11*(-q2 + q2_d) + c12*(-dq2 + dq2_d) + ddq2_d;
+        const arm2_real t4 = ARM2_COS(q2);
+        const arm2_real t5 = c13*(c1*t4 + c2);
+        const arm2_real t6 = c10*(-dq1 + dq1_d) + c9*(-q1 + q1_d) + ddq1_d;
         u[lane] = c0*dq1 + c14*dq2*t0*(2*dq1 + dq2) + c5*(c3*(c1*t1 + c2*t2) + c4*t1) + t3*t5 + t6*(c3*(c6*t4 + c7) + c8);
         u[1*lanes + lane] = c15*dq2 + c16*t3 + c17*t2 + c18*(dq1*dq1)*t0 + t5*t6;
     }
 }
 
 /* eq. (6)-(7): the constants of xdot: the parts that depend on p only */
-void arm2_xdot_prepare(const double *p, double *consts) {
-    const double m1 = p[0];
-    const double m2 = p[1];
-    const double L1 = p[2];
-    const double L2 = p[3];
-    const double b1 = p[4];
-    const double b2 = p[5];
-    const double g = p[6];
-    const double t0 = (L1*L1);
-    const double t1 = (L2*L2);
-    const double t2 = L2*m2;
-    const double t3 = L1*t2;
+void arm2_xdot_prepare(const arm2_real *p, arm2_real *consts) {
+    const arm2_real m1 = p[0];
+    const arm2_real m2 = p[1];
+    const arm2_real L1 = p[2];
+    const arm2_real L2 = p[3];
+    const arm2_real b1 = p[4];
+    const arm2_real b2 = p[5];
+    const arm2_real g = p[6];
+    const arm2_real t0 = (L1*L1);
+    const arm2_real t1 = (L2*L2);
+    const arm2_real t2 = L2*m2;
+    const arm2_real t3 = L1*t2;
     consts[0] = 2*L1*L2;
     consts[1] = t0 + t1;
     consts[2] = m2;
@@ -1932,20 +1945,20 @@ void arm2_xdot_prepare(const double *p, double *consts) {
 }
 
 /* eq. (6)-(7): the constants of xdot: the parts that depend on p only, at each of points points */
-void arm2_xdot_prepare_points(long points, const double *restrict p, long p_stride, double *restrict consts) {
+void arm2_xdot_prepare_points(long points, const arm2_real *restrict p, long p_stride, arm2_real *restrict consts) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double m1 = p[point*p_stride];
-        const double m2 = p[point*p_stride + 1];
-        const double L1 = p[point*p_stride + 2];
-        const double L2 = p[point*p_stride + 3];
-        const double b1 = p[point*p_stride + 4];
-        const double b2 = p[point*p_stride + 5];
-        const double g = p[point*p_stride + 6];
-        const double t0 = (L1*L1);
-        const double t1 = (L2*L2);
-        const double t2 = L2*m2;
-        const double t3 = L1*t2;
+        const arm2_real m1 = p[point*p_stride];
+        const arm2_real m2 = p[point*p_stride + 1];
+        const arm2_real L1 = p[point*p_stride + 2];
+        const arm2_real L2 = p[point*p_stride + 3];
+        const arm2_real b1 = p[point*p_stride + 4];
+        const arm2_real b2 = p[point*p_stride + 5];
+        const arm2_real g = p[point*p_stride + 6];
+        const arm2_real t0 = (L1*L1);
+        const arm2_real t1 = (L2*L2);
+        const arm2_real t2 = L2*m2;
+        const arm2_real t3 = L1*t2;
         consts[point*15] = 2*L1*L2;
         consts[point*15 + 1] = t0 + t1;
         consts[point*15 + 2] = m2;
@@ -1965,42 +1978,42 @@ void arm2_xdot_prepare_points(long points, const double *restrict p, long p_stri
 }
 
 /* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare */
-void arm2_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot) {
-    const double q1 = x[0];
-    const double q2 = x[1];
-    const double dq1 = x[2];
-    const double dq2 = x[3];
-    const double tau1 = u[0];
-    const double tau2 = u[1];
-    const double c0 = consts[0];
-    const double c1 = consts[1];
-    const double c2 = consts[2];
-    const double c3 = consts[3];
-    const double c4 = consts[4];
-    const double c5 = consts[5];
-    const double c6 = consts[6];
-    const double c7 = consts[7];
-    const double c8 = consts[8];
-    const double c9 = consts[9];
-    const double c10 = consts[10];
-    const double c11 = consts[11];
-    const double c12 = consts[12];
-    const double c13 = consts[13];
-    const double c14 = consts[14];
-    const double t0 = cos(q2);
-    const double t1 = sin(q1);
-    const double ldl_M00 = c2*(c0*t0 + c1) + c3;
-    const double ldl_M10 = c6*(c4*t0 + c5);
-    const double ldl_M11 = c7;
-    const double ldl_qddy0 = c10*(c2*(c4*t1 + c5*sin(q1 + q2)) + c9*t1) + c11*dq2*(2*dq1 + dq2)*sin(q2) + c8*dq1 + tau1;
-    const double ldl_D0 = ldl_M00;
-    const double ldl_Dinv0 = (1.0/ldl_D0);
-    const double ldl_L10 = ldl_Dinv0*ldl_M10;
-    const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-    const double ldl_qddy1 = c12*dq2 + c13*sin(q1 + q2) + c14*(dq1*dq1)*sin(q2) - ldl_L10*ldl_qddy0 + tau2;
-    const double ldl_Dinv1 = (1.0/ldl_D1);
-    const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-    const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+void arm2_xdot_prepared(const arm2_real *x, const arm2_real *u, const arm2_real *consts, arm2_real *xdot) {
+    const arm2_real q1 = x[0];
+    const arm2_real q2 = x[1];
+    const arm2_real dq1 = x[2];
+    const arm2_real dq2 = x[3];
+    const arm2_real tau1 = u[0];
+    const arm2_real tau2 = u[1];
+    const arm2_real c0 = consts[0];
+    const arm2_real c1 = consts[1];
+    const arm2_real c2 = consts[2];
+    const arm2_real c3 = consts[3];
+    const arm2_real c4 = consts[4];
+    const arm2_real c5 = consts[5];
+    const arm2_real c6 = consts[6];
+    const arm2_real c7 = consts[7];
+    const arm2_real c8 = consts[8];
+    const arm2_real c9 = consts[9];
+    const arm2_real c10 = consts[10];
+    const arm2_real c11 = consts[11];
+    const arm2_real c12 = consts[12];
+    const arm2_real c13 = consts[13];
+    const arm2_real c14 = consts[14];
+    const arm2_real t0 = ARM2_COS(q2);
+    const arm2_real t1 = ARM2_SIN(q1);
+    const arm2_real ldl_M00 = c2*(c0*t0 + c1) + c3;
+    const arm2_real ldl_M10 = c6*(c4*t0 + c5);
+    const arm2_real ldl_M11 = c7;
+    const arm2_real ldl_qddy0 = c10*(c2*(c4*t1 + c5*ARM2_SIN(q1 + q2)) + c9*t1) + c11*dq2*(2*dq1 + dq2)*ARM2_SIN(q2) + c8*dq1 + tau1;
+    const arm2_real ldl_D0 = ldl_M00;
+    const arm2_real ldl_Dinv0 = (1/ldl_D0);
+    const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+    const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+    const arm2_real ldl_qddy1 = c12*dq2 + c13*ARM2_SIN(q1 + q2) + c14*(dq1*dq1)*ARM2_SIN(q2) - ldl_L10*ldl_qddy0 + tau2;
+    const arm2_real ldl_Dinv1 = (1/ldl_D1);
+    const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+    const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
     xdot[0] = dq1;
     xdot[1] = dq2;
     xdot[2] = ldl_qdd0;
@@ -2008,44 +2021,44 @@ void arm2_xdot_prepared(const double *x, const double *u, const double *consts, 
 }
 
 /* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare, at each of points points */
-void arm2_xdot_prepared_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict consts, long consts_stride, double *restrict xdot) {
+void arm2_xdot_prepared_points(long points, const arm2_real *restrict x, long x_stride, const arm2_real *restrict u, long u_stride, const arm2_real *restrict consts, long consts_stride, arm2_real *restrict xdot) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double q1 = x[point*x_stride];
-        const double q2 = x[point*x_stride + 1];
-        const double dq1 = x[point*x_stride + 2];
-        const double dq2 = x[point*x_stride + 3];
-        const double tau1 = u[point*u_stride];
-        const double tau2 = u[point*u_stride + 1];
-        const double c0 = consts[point*consts_stride];
-        const double c1 = consts[point*consts_stride + 1];
-        const double c2 = consts[point*consts_stride + 2];
-        const double c3 = consts[point*consts_stride + 3];
-        const double c4 = consts[point*consts_stride + 4];
-        const double c5 = consts[point*consts_stride + 5];
-        const double c6 = consts[point*consts_stride + 6];
-        const double c7 = consts[point*consts_stride + 7];
-        const double c8 = consts[point*consts_stride + 8];
-        const double c9 = consts[point*consts_stride + 9];
-        const double c10 = consts[point*consts_stride + 10];
-        const double c11 = consts[point*consts_stride + 11];
-        const double c12 = consts[point*consts_stride + 12];
-        const double c13 = consts[point*consts_stride + 13];
-        const double c14 = consts[point*consts_stride + 14];
-        const double t0 = cos(q2);
-        const double t1 = sin(q1);
-        const double ldl_M00 = c2*(c0*t0 + c1) + c3;
-        const double ldl_M10 = c6*(c4*t0 + c5);
-        const double ldl_M11 = c7;
-        const double ldl_qddy0 = c10*(c2*(c4*t1 + c5*sin(q1 + q2)) + c9*t1) + c11*dq2*(2*dq1 + dq2)*sin(q2) + c8*dq1 + tau1;
-        const double ldl_D0 = ldl_M00;
-        const double ldl_Dinv0 = (1.0/ldl_D0);
-        const double ldl_L10 = ldl_Dinv0*ldl_M10;
-        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-        const double ldl_qddy1 = c12*dq2 + c13*sin(q1 + q2) + c14*(dq1*dq1)*sin(q2) - ldl_L10*ldl_qddy0 + tau2;
-        const double ldl_Dinv1 = (1.0/ldl_D1);
-        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+        const arm2_real q1 = x[point*x_stride];
+        const arm2_real q2 = x[point*x_stride + 1];
+        const arm2_real dq1 = x[point*x_stride + 2];
+        const arm2_real dq2 = x[point*x_stride + 3];
+        const arm2_real tau1 = u[point*u_stride];
+        const arm2_real tau2 = u[point*u_stride + 1];
+        const arm2_real c0 = consts[point*consts_stride];
+        const arm2_real c1 = consts[point*consts_stride + 1];
+        const arm2_real c2 = consts[point*consts_stride + 2];
+        const arm2_real c3 = consts[point*consts_stride + 3];
+        const arm2_real c4 = consts[point*consts_stride + 4];
+        const arm2_real c5 = consts[point*consts_stride + 5];
+        const arm2_real c6 = consts[point*consts_stride + 6];
+        const arm2_real c7 = consts[point*consts_stride + 7];
+        const arm2_real c8 = consts[point*consts_stride + 8];
+        const arm2_real c9 = consts[point*consts_stride + 9];
+        const arm2_real c10 = consts[point*consts_stride + 10];
+        const arm2_real c11 = consts[point*consts_stride + 11];
+        const arm2_real c12 = consts[point*consts_stride + 12];
+        const arm2_real c13 = consts[point*consts_stride + 13];
+        const arm2_real c14 = consts[point*consts_stride + 14];
+        const arm2_real t0 = ARM2_COS(q2);
+        const arm2_real t1 = ARM2_SIN(q1);
+        const arm2_real ldl_M00 = c2*(c0*t0 + c1) + c3;
+        const arm2_real ldl_M10 = c6*(c4*t0 + c5);
+        const arm2_real ldl_M11 = c7;
+        const arm2_real ldl_qddy0 = c10*(c2*(c4*t1 + c5*ARM2_SIN(q1 + q2)) + c9*t1) + c11*dq2*(2*dq1 + dq2)*ARM2_SIN(q2) + c8*dq1 + tau1;
+        const arm2_real ldl_D0 = ldl_M00;
+        const arm2_real ldl_Dinv0 = (1/ldl_D0);
+        const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+        const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const arm2_real ldl_qddy1 = c12*dq2 + c13*ARM2_SIN(q1 + q2) + c14*(dq1*dq1)*ARM2_SIN(q2) - ldl_L10*ldl_qddy0 + tau2;
+        const arm2_real ldl_Dinv1 = (1/ldl_D1);
+        const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+        const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
         xdot[point*4] = dq1;
         xdot[point*4 + 1] = dq2;
         xdot[point*4 + 2] = ldl_qdd0;
@@ -2054,44 +2067,44 @@ void arm2_xdot_prepared_points(long points, const double *restrict x, long x_str
 }
 
 /* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare, at each of lanes points */
-void arm2_xdot_prepared_lanes(int lanes, const double *restrict x, const double *restrict u, const double *restrict consts, double *restrict xdot) {
+void arm2_xdot_prepared_lanes(int lanes, const arm2_real *restrict x, const arm2_real *restrict u, const arm2_real *restrict consts, arm2_real *restrict xdot) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
-        const double q1 = x[lane];
-        const double q2 = x[1*lanes + lane];
-        const double dq1 = x[2*lanes + lane];
-        const double dq2 = x[3*lanes + lane];
-        const double tau1 = u[lane];
-        const double tau2 = u[1*lanes + lane];
-        const double c0 = consts[lane];
-        const double c1 = consts[1*lanes + lane];
-        const double c2 = consts[2*lanes + lane];
-        const double c3 = consts[3*lanes + lane];
-        const double c4 = consts[4*lanes + lane];
-        const double c5 = consts[5*lanes + lane];
-        const double c6 = consts[6*lanes + lane];
-        const double c7 = consts[7*lanes + lane];
-        const double c8 = consts[8*lanes + lane];
-        const double c9 = consts[9*lanes + lane];
-        const double c10 = consts[10*lanes + lane];
-        const double c11 = consts[11*lanes + lane];
-        const double c12 = consts[12*lanes + lane];
-        const double c13 = consts[13*lanes + lane];
-        const double c14 = consts[14*lanes + lane];
-        const double t0 = cos(q2);
-        const double t1 = sin(q1);
-        const double ldl_M00 = c2*(c0*t0 + c1) + c3;
-        const double ldl_M10 = c6*(c4*t0 + c5);
-        const double ldl_M11 = c7;
-        const double ldl_qddy0 = c10*(c2*(c4*t1 + c5*sin(q1 + q2)) + c9*t1) + c11*dq2*(2*dq1 + dq2)*sin(q2) + c8*dq1 + tau1;
-        const double ldl_D0 = ldl_M00;
-        const double ldl_Dinv0 = (1.0/ldl_D0);
-        const double ldl_L10 = ldl_Dinv0*ldl_M10;
-        const double ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
-        const double ldl_qddy1 = c12*dq2 + c13*sin(q1 + q2) + c14*(dq1*dq1)*sin(q2) - ldl_L10*ldl_qddy0 + tau2;
-        const double ldl_Dinv1 = (1.0/ldl_D1);
-        const double ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
-        const double ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
+        const arm2_real q1 = x[lane];
+        const arm2_real q2 = x[1*lanes + lane];
+        const arm2_real dq1 = x[2*lanes + lane];
+        const arm2_real dq2 = x[3*lanes + lane];
+        const arm2_real tau1 = u[lane];
+        const arm2_real tau2 = u[1*lanes + lane];
+        const arm2_real c0 = consts[lane];
+        const arm2_real c1 = consts[1*lanes + lane];
+        const arm2_real c2 = consts[2*lanes + lane];
+        const arm2_real c3 = consts[3*lanes + lane];
+        const arm2_real c4 = consts[4*lanes + lane];
+        const arm2_real c5 = consts[5*lanes + lane];
+        const arm2_real c6 = consts[6*lanes + lane];
+        const arm2_real c7 = consts[7*lanes + lane];
+        const arm2_real c8 = consts[8*lanes + lane];
+        const arm2_real c9 = consts[9*lanes + lane];
+        const arm2_real c10 = consts[10*lanes + lane];
+        const arm2_real c11 = consts[11*lanes + lane];
+        const arm2_real c12 = consts[12*lanes + lane];
+        const arm2_real c13 = consts[13*lanes + lane];
+        const arm2_real c14 = consts[14*lanes + lane];
+        const arm2_real t0 = ARM2_COS(q2);
+        const arm2_real t1 = ARM2_SIN(q1);
+        const arm2_real ldl_M00 = c2*(c0*t0 + c1) + c3;
+        const arm2_real ldl_M10 = c6*(c4*t0 + c5);
+        const arm2_real ldl_M11 = c7;
+        const arm2_real ldl_qddy0 = c10*(c2*(c4*t1 + c5*ARM2_SIN(q1 + q2)) + c9*t1) + c11*dq2*(2*dq1 + dq2)*ARM2_SIN(q2) + c8*dq1 + tau1;
+        const arm2_real ldl_D0 = ldl_M00;
+        const arm2_real ldl_Dinv0 = (1/ldl_D0);
+        const arm2_real ldl_L10 = ldl_Dinv0*ldl_M10;
+        const arm2_real ldl_D1 = -ldl_D0*(ldl_L10*ldl_L10) + ldl_M11;
+        const arm2_real ldl_qddy1 = c12*dq2 + c13*ARM2_SIN(q1 + q2) + c14*(dq1*dq1)*ARM2_SIN(q2) - ldl_L10*ldl_qddy0 + tau2;
+        const arm2_real ldl_Dinv1 = (1/ldl_D1);
+        const arm2_real ldl_qdd1 = ldl_Dinv1*ldl_qddy1;
+        const arm2_real ldl_qdd0 = ldl_Dinv0*ldl_qddy0 - ldl_L10*ldl_qdd1;
         xdot[lane] = dq1;
         xdot[1*lanes + lane] = dq2;
         xdot[2*lanes + lane] = ldl_qdd0;
@@ -2100,15 +2113,15 @@ void arm2_xdot_prepared_lanes(int lanes, const double *restrict x, const double 
 }
 
 /* section IV: the constants of reference_sinusoid: the parts that depend on ref only */
-void arm2_reference_sinusoid_prepare(const double *ref, double *consts) {
-    const double amplitude_1 = ref[0];
-    const double angular_frequency_1 = ref[1];
-    const double phase_1 = ref[2];
-    const double offset_1 = ref[3];
-    const double amplitude_2 = ref[4];
-    const double angular_frequency_2 = ref[5];
-    const double phase_2 = ref[6];
-    const double offset_2 = ref[7];
+void arm2_reference_sinusoid_prepare(const arm2_real *ref, arm2_real *consts) {
+    const arm2_real amplitude_1 = ref[0];
+    const arm2_real angular_frequency_1 = ref[1];
+    const arm2_real phase_1 = ref[2];
+    const arm2_real offset_1 = ref[3];
+    const arm2_real amplitude_2 = ref[4];
+    const arm2_real angular_frequency_2 = ref[5];
+    const arm2_real phase_2 = ref[6];
+    const arm2_real offset_2 = ref[7];
     consts[0] = angular_frequency_1;
     consts[1] = phase_1;
     consts[2] = amplitude_1;
@@ -2124,17 +2137,17 @@ void arm2_reference_sinusoid_prepare(const double *ref, double *consts) {
 }
 
 /* section IV: the constants of reference_sinusoid: the parts that depend on ref only, at each of points points */
-void arm2_reference_sinusoid_prepare_points(long points, const double *restrict ref, long ref_stride, double *restrict consts) {
+void arm2_reference_sinusoid_prepare_points(long points, const arm2_real *restrict ref, long ref_stride, arm2_real *restrict consts) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double amplitude_1 = ref[point*ref_stride];
-        const double angular_frequency_1 = ref[point*ref_stride + 1];
-        const double phase_1 = ref[point*ref_stride + 2];
-        const double offset_1 = ref[point*ref_stride + 3];
-        const double amplitude_2 = ref[point*ref_stride + 4];
-        const double angular_frequency_2 = ref[point*ref_stride + 5];
-        const double phase_2 = ref[point*ref_stride + 6];
-        const double offset_2 = ref[point*ref_stride + 7];
+        const arm2_real amplitude_1 = ref[point*ref_stride];
+        const arm2_real angular_frequency_1 = ref[point*ref_stride + 1];
+        const arm2_real phase_1 = ref[point*ref_stride + 2];
+        const arm2_real offset_1 = ref[point*ref_stride + 3];
+        const arm2_real amplitude_2 = ref[point*ref_stride + 4];
+        const arm2_real angular_frequency_2 = ref[point*ref_stride + 5];
+        const arm2_real phase_2 = ref[point*ref_stride + 6];
+        const arm2_real offset_2 = ref[point*ref_stride + 7];
         consts[point*12] = angular_frequency_1;
         consts[point*12 + 1] = phase_1;
         consts[point*12 + 2] = amplitude_1;
@@ -2151,88 +2164,94 @@ void arm2_reference_sinusoid_prepare_points(long points, const double *restrict 
 }
 
 /* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare */
-void arm2_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref) {
-    const double t = time[0];
-    const double c0 = consts[0];
-    const double c1 = consts[1];
-    const double c2 = consts[2];
-    const double c3 = consts[3];
-    const double c4 = consts[4];
-    const double c5 = consts[5];
-    const double c6 = consts[6];
-    const double c7 = consts[7];
-    const double c8 = consts[8];
-    const double c9 = consts[9];
-    const double c10 = consts[10];
-    const double c11 = consts[11];
-    const double t0 = c0*t + c1;
-    const double t1 = cos(t0);
-    const double t2 = c4*t + c5;
-    const double t3 = cos(t2);
+void arm2_reference_sinusoid_prepared(const arm2_real *time, const arm2_real *consts, arm2_real *x_ref, arm2_real *a_ref) {
+    const arm2_real t = time[0];
+    const arm2_real c0 = consts[0];
+    const arm2_real c1 = consts[1];
+    const arm2_real c2 = consts[2];
+    const arm2_real c3 = consts[3];
+    const arm2_real c4 = consts[4];
+    const arm2_real c5 = consts[5];
+    const arm2_real c6 = consts[6];
+    const arm2_real c7 = consts[7];
+    const arm2_real c8 = consts[8];
+    const arm2_real c9 = consts[9];
+    const arm2_real c10 = consts[10];
+    const arm2_real c11 = consts[11];
+    const arm2_real t0 = c0*t + c1;
+    const arm2_real t1 = ARM2_COS(t0);
+    const arm2_real t2 = c4*t + c5;
+    const arm2_real t3 = ARM2_COS(t2);
     x_ref[0] = c2*t1 + c3;
     x_ref[1] = c6*t3 + c7;
-    x_ref[2] = c8*sin(t0);
-    x_ref[3] = c9*sin(t2);
+    x_ref[2] = c8*ARM2_SIN(t0);
+    x_ref[3] = c9*ARM2_SIN(t2);
     a_ref[0] = c10*t1;
     a_ref[1] = c11*t3;
 }
 
 /* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, at each of points points */
-void arm2_reference_sinusoid_prepared_points(long points, const double *restrict time, long time_stride, const double *restrict consts, long consts_stride, double *restrict x_ref, double *restrict a_ref) {
+void arm2_reference_sinusoid_prepared_points(long points, const arm2_real *restrict time, long time_stride, const arm2_real *restrict consts, long consts_stride, arm2_real *restrict x_ref, arm2_real *restrict a_ref) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double t = time[point*time_stride];
-        const double c0 = consts[point*consts_stride];
-        const double c1 = consts[point*consts_stride + 1];
-        const double c2 = consts[point*consts_stride + 2];
-        const double c3 = consts[point*consts_stride + 3];
-        const double c4 = consts[point*consts_stride + 4];
-        const double c5 = consts[point*consts_stride + 5];
-        const double c6 = consts[point*consts_stride + 6];
-        const double c7 = consts[point*consts_stride + 7];
-        const double c8 = consts[point*consts_stride + 8];
-        const double c9 = consts[point*consts_stride + 9];
-        const double c10 = consts[point*consts_stride + 10];
-        const double c11 = consts[point*consts_stride + 11];
-        const double t0 = c0*t + c1;
-        const double t1 = cos(t0);
-        const double t2 = c4*t + c5;
-        const double t3 = cos(t2);
+        const arm2_real t = time[point*time_stride];
+        const arm2_real c0 = consts[point*consts_stride];
+        const arm2_real c1 = consts[point*consts_stride + 1];
+        const arm2_real c2 = consts[point*consts_stride + 2];
+        const arm2_real c3 = consts[point*consts_stride + 3];
+        const arm2_real c4 = consts[point*consts_stride + 4];
+        const arm2_real c5 = consts[point*consts_stride + 5];
+        const arm2_real c6 = consts[point*consts_stride + 6];
+        const arm2_real c7 = consts[point*consts_stride + 7];
+        const arm2_real c8 = consts[point*consts_stride + 8];
+        const arm2_real c9 = consts[point*consts_stride + 9];
+        const arm2_real c10 = consts[point*consts_stride + 10];
+        const arm2_real c11 = consts[point*consts_stride + 11];
+        const arm2_real t0 = c0*t + c1;
+        const arm2_real t1 = ARM2_COS(t0);
+        const arm2_real t2 = c4*t + c5;
+        const arm2_real t3 = ARM2_COS(t2);
         x_ref[point*4] = c2*t1 + c3;
         x_ref[point*4 + 1] = c6*t3 + c7;
-        x_ref[point*4 + 2] = c8*sin(t0);
-        x_ref[point*4 + 3] = c9*sin(t2);
+        x_ref[point*4 + 2] = c8*ARM2_SIN(t0);
+        x_ref[point*4 + 3] = c9*ARM2_SIN(t2);
         a_ref[point*2] = c10*t1;
         a_ref[point*2 + 1] = c11*t3;
     }
 }
 
 /* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, at each of lanes points */
-void arm2_reference_sinusoid_prepared_lanes(int lanes, const double *restrict time, const double *restrict consts, double *restrict x_ref, double *restrict a_ref) {
+void arm2_reference_sinusoid_prepared_lanes(int lanes, const arm2_real *restrict time, const arm2_real *restrict consts, arm2_real *restrict x_ref, arm2_real *restrict a_ref) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
-        const double t = time[lane];
-        const double c0 = consts[lane];
-        const double c1 = consts[1*lanes + lane];
-        const double c2 = consts[2*lanes + lane];
-        const double c3 = consts[3*lanes + lane];
-        const double c4 = consts[4*lanes + lane];
-        const double c5 = consts[5*lanes + lane];
-        const double c6 = consts[6*lanes + lane];
-        const double c7 = consts[7*lanes + lane];
-        const double c8 = consts[8*lanes + lane];
-        const double c9 = consts[9*lanes + lane];
-        const double c10 = consts[10*lanes + lane];
-        const double c11 = consts[11*lanes + lane];
-        const double t0 = c0*t + c1;
-        const double t1 = cos(t0);
-        const double t2 = c4*t + c5;
-        const double t3 = cos(t2);
+        const arm2_real t = time[lane];
+        const arm2_real c0 = consts[lane];
+        const arm2_real c1 = consts[1*lanes + lane];
+        const arm2_real c2 = consts[2*lanes + lane];
+        const arm2_real c3 = consts[3*lanes + lane];
+        const arm2_real c4 = consts[4*lanes + lane];
+        const arm2_real c5 = consts[5*lanes + lane];
+        const arm2_real c6 = consts[6*lanes + lane];
+        const arm2_real c7 = consts[7*lanes + lane];
+        const arm2_real c8 = consts[8*lanes + lane];
+        const arm2_real c9 = consts[9*lanes + lane];
+        const arm2_real c10 = consts[10*lanes + lane];
+        const arm2_real c11 = consts[11*lanes + lane];
+        const arm2_real t0 = c0*t + c1;
+        const arm2_real t1 = ARM2_COS(t0);
+        const arm2_real t2 = c4*t + c5;
+        const arm2_real t3 = ARM2_COS(t2);
         x_ref[lane] = c2*t1 + c3;
         x_ref[1*lanes + lane] = c6*t3 + c7;
-        x_ref[2*lanes + lane] = c8*sin(t0);
-        x_ref[3*lanes + lane] = c9*sin(t2);
+        x_ref[2*lanes + lane] = c8*ARM2_SIN(t0);
+        x_ref[3*lanes + lane] = c9*ARM2_SIN(t2);
         a_ref[lane] = c10*t1;
         a_ref[1*lanes + lane] = c11*t3;
     }
 }
+
+/* This file's macros end here: a file that includes it does not see them. */
+#undef ARM2_COS
+#undef ARM2_FMAX
+#undef ARM2_SIN
+#undef ARM2_SQRT

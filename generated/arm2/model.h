@@ -7,7 +7,24 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { ARM2_MODEL_ID = 215079300 };
+enum { ARM2_MODEL_ID = 171244631 };
+
+/* arm2_real: the type of every argument and of all arithmetic below. double by default;
+ * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
+ * and has no double operation, for processors without a double-precision FPU). In float it
+ * is a macro, so that readers without a preprocessor (cffi) see the one typedef. */
+#ifdef MODEL_SINGLE_PRECISION
+#define arm2_real float
+#else
+typedef double arm2_real;
+#endif
+
+/* Sizes: NQ coordinates q, NX = 2 NQ states x = [q, dq/dt], NU inputs u, NP parameters p. */
+enum { ARM2_NQ = 2, ARM2_NX = 4, ARM2_NU = 2, ARM2_NP = 7 };
+/* The index of each element of x, u and p. */
+enum { ARM2_X_Q1 = 0, ARM2_X_Q2, ARM2_X_DQ1, ARM2_X_DQ2 };
+enum { ARM2_U_TAU1 = 0, ARM2_U_TAU2 };
+enum { ARM2_P_M1 = 0, ARM2_P_M2, ARM2_P_L1, ARM2_P_L2, ARM2_P_B1, ARM2_P_B2, ARM2_P_G };
 
 /* arm2_xdot: state derivative f(x) + g(x) u, eq. (6)-(7).
  * in  x[4]: state [q, dq/dt]
@@ -33,9 +50,9 @@ enum { ARM2_MODEL_ID = 215079300 };
  *     [3] xdot[3] [rad/s^2]
  * 62 operations after common-subexpression elimination.
  */
-void arm2_xdot(const double *x, const double *u, const double *p, double *xdot);
+void arm2_xdot(const arm2_real *x, const arm2_real *u, const arm2_real *p, arm2_real *xdot);
 /* arm2_xdot_points: arm2_xdot at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_xdot_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *xdot);
+void arm2_xdot_points(long points, const arm2_real *x, long x_stride, const arm2_real *u, long u_stride, const arm2_real *p, long p_stride, arm2_real *xdot);
 
 /* arm2_jacobian_x: Jacobian of f(x) + g(x) u in x, eq. (9).
  * in  x[4]: state [q, dq/dt]
@@ -73,9 +90,9 @@ void arm2_xdot_points(long points, const double *x, long x_stride, const double 
  *     [15] A[3][3] [1/s, 1/s^2]
  * 144 operations after common-subexpression elimination.
  */
-void arm2_jacobian_x(const double *x, const double *u, const double *p, double *A);
+void arm2_jacobian_x(const arm2_real *x, const arm2_real *u, const arm2_real *p, arm2_real *A);
 /* arm2_jacobian_x_points: arm2_jacobian_x at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_jacobian_x_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *A);
+void arm2_jacobian_x_points(long points, const arm2_real *x, long x_stride, const arm2_real *u, long u_stride, const arm2_real *p, long p_stride, arm2_real *A);
 
 /* arm2_jacobian_u: Jacobian of f(x) + g(x) u in u, eq. (7).
  * in  x[4]: state [q, dq/dt]
@@ -105,9 +122,9 @@ void arm2_jacobian_x_points(long points, const double *x, long x_stride, const d
  *     [7] B[3][1] [rad/s^2/(N*m)]
  * 33 operations after common-subexpression elimination.
  */
-void arm2_jacobian_u(const double *x, const double *u, const double *p, double *B);
+void arm2_jacobian_u(const arm2_real *x, const arm2_real *u, const arm2_real *p, arm2_real *B);
 /* arm2_jacobian_u_points: arm2_jacobian_u at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_jacobian_u_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *B);
+void arm2_jacobian_u_points(long points, const arm2_real *x, long x_stride, const arm2_real *u, long u_stride, const arm2_real *p, long p_stride, arm2_real *B);
 
 /* arm2_inverse_dynamics: torque for a given acceleration, M qdd + C qd + G + F, eq. (5).
  * in  x[4]: state [q, dq/dt]
@@ -131,9 +148,9 @@ void arm2_jacobian_u_points(long points, const double *x, long x_stride, const d
  *     [1] tau2 [N*m]
  * 51 operations after common-subexpression elimination.
  */
-void arm2_inverse_dynamics(const double *x, const double *qdd, const double *p, double *u);
+void arm2_inverse_dynamics(const arm2_real *x, const arm2_real *qdd, const arm2_real *p, arm2_real *u);
 /* arm2_inverse_dynamics_points: arm2_inverse_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_inverse_dynamics_points(long points, const double *x, long x_stride, const double *qdd, long qdd_stride, const double *p, long p_stride, double *u);
+void arm2_inverse_dynamics_points(long points, const arm2_real *x, long x_stride, const arm2_real *qdd, long qdd_stride, const arm2_real *p, long p_stride, arm2_real *u);
 
 /* arm2_forward_dynamics: acceleration for a given torque: the solution of M qdd = B u - h, eq. (5).
  * in  x[4]: state [q, dq/dt]
@@ -157,9 +174,9 @@ void arm2_inverse_dynamics_points(long points, const double *x, long x_stride, c
  *     [1] qdd[1] [rad/s^2]
  * 62 operations after common-subexpression elimination.
  */
-void arm2_forward_dynamics(const double *x, const double *u, const double *p, double *qdd);
+void arm2_forward_dynamics(const arm2_real *x, const arm2_real *u, const arm2_real *p, arm2_real *qdd);
 /* arm2_forward_dynamics_points: arm2_forward_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_forward_dynamics_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *qdd);
+void arm2_forward_dynamics_points(long points, const arm2_real *x, long x_stride, const arm2_real *u, long u_stride, const arm2_real *p, long p_stride, arm2_real *qdd);
 
 /* arm2_mass_matrix: mass matrix M(q), eq. (5).
  * in  q[2]: coordinates
@@ -180,9 +197,9 @@ void arm2_forward_dynamics_points(long points, const double *x, long x_stride, c
  *     [3] M[1][1] [kg*m^2]
  * 15 operations after common-subexpression elimination.
  */
-void arm2_mass_matrix(const double *q, const double *p, double *M);
+void arm2_mass_matrix(const arm2_real *q, const arm2_real *p, arm2_real *M);
 /* arm2_mass_matrix_points: arm2_mass_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_mass_matrix_points(long points, const double *q, long q_stride, const double *p, long p_stride, double *M);
+void arm2_mass_matrix_points(long points, const arm2_real *q, long q_stride, const arm2_real *p, long p_stride, arm2_real *M);
 
 /* arm2_bias_forces: Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, eq. (5).
  * in  x[4]: state [q, dq/dt]
@@ -203,9 +220,9 @@ void arm2_mass_matrix_points(long points, const double *q, long q_stride, const 
  *     [1] h[1] [N*m]
  * 28 operations after common-subexpression elimination.
  */
-void arm2_bias_forces(const double *x, const double *p, double *h);
+void arm2_bias_forces(const arm2_real *x, const arm2_real *p, arm2_real *h);
 /* arm2_bias_forces_points: arm2_bias_forces at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_bias_forces_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *h);
+void arm2_bias_forces_points(long points, const arm2_real *x, long x_stride, const arm2_real *p, long p_stride, arm2_real *h);
 
 /* arm2_energy: kinetic, potential and total energy, eq. (3)-(4).
  * in  x[4]: state [q, dq/dt]
@@ -227,9 +244,9 @@ void arm2_bias_forces_points(long points, const double *x, long x_stride, const 
  *     [2] energy[2] [J]
  * 43 operations after common-subexpression elimination.
  */
-void arm2_energy(const double *x, const double *p, double *energy);
+void arm2_energy(const arm2_real *x, const arm2_real *p, arm2_real *energy);
 /* arm2_energy_points: arm2_energy at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_energy_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *energy);
+void arm2_energy_points(long points, const arm2_real *x, long x_stride, const arm2_real *p, long p_stride, arm2_real *energy);
 
 /* arm2_equilibrium: the equilibrium x(k) of the family, eq. (8).
  * in  index[2]: equilibrium index k of each coordinate (integers)
@@ -242,9 +259,9 @@ void arm2_energy_points(long points, const double *x, long x_stride, const doubl
  *     [3] x[3] [rad/s]
  * 2 operations after common-subexpression elimination.
  */
-void arm2_equilibrium(const double *index, double *x);
+void arm2_equilibrium(const arm2_real *index, arm2_real *x);
 /* arm2_equilibrium_points: arm2_equilibrium at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_equilibrium_points(long points, const double *index, long index_stride, double *x);
+void arm2_equilibrium_points(long points, const arm2_real *index, long index_stride, arm2_real *x);
 
 /* arm2_computed_torque: computed torque alpha(x) + beta(x) v, eq. (12).
  * in  x[4]: state [q, dq/dt]
@@ -268,9 +285,9 @@ void arm2_equilibrium_points(long points, const double *index, long index_stride
  *     [1] tau2 [N*m]
  * 51 operations after common-subexpression elimination.
  */
-void arm2_computed_torque(const double *x, const double *v_cmd, const double *p, double *u);
+void arm2_computed_torque(const arm2_real *x, const arm2_real *v_cmd, const arm2_real *p, arm2_real *u);
 /* arm2_computed_torque_points: arm2_computed_torque at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_computed_torque_points(long points, const double *x, long x_stride, const double *v_cmd, long v_cmd_stride, const double *p, long p_stride, double *u);
+void arm2_computed_torque_points(long points, const arm2_real *x, long x_stride, const arm2_real *v_cmd, long v_cmd_stride, const arm2_real *p, long p_stride, arm2_real *u);
 
 /* arm2_tracking_control: LQ computed-torque tracking law, eq. (12), (17).
  * in  x[4]: state [q, dq/dt]
@@ -304,9 +321,9 @@ void arm2_computed_torque_points(long points, const double *x, long x_stride, co
  *     [1] tau2 [N*m]
  * 63 operations after common-subexpression elimination.
  */
-void arm2_tracking_control(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p, double *u);
+void arm2_tracking_control(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *K, const arm2_real *p, arm2_real *u);
 /* arm2_tracking_control_points: arm2_tracking_control at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_tracking_control_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p, long p_stride, double *u);
+void arm2_tracking_control_points(long points, const arm2_real *x, long x_stride, const arm2_real *x_ref, long x_ref_stride, const arm2_real *a_ref, long a_ref_stride, const arm2_real *K, long K_stride, const arm2_real *p, long p_stride, arm2_real *u);
 
 /* arm2_closed_loop: plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
  * in  x[4]: state [q, dq/dt]
@@ -353,9 +370,9 @@ void arm2_tracking_control_points(long points, const double *x, long x_stride, c
  *     [1] tau2 [N*m]
  * 125 operations after common-subexpression elimination.
  */
-void arm2_closed_loop(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *xdot, double *u);
+void arm2_closed_loop(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *K, const arm2_real *p_plant, const arm2_real *p_ctrl, arm2_real *xdot, arm2_real *u);
 /* arm2_closed_loop_points: arm2_closed_loop at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_closed_loop_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *xdot, double *u);
+void arm2_closed_loop_points(long points, const arm2_real *x, long x_stride, const arm2_real *x_ref, long x_ref_stride, const arm2_real *a_ref, long a_ref_stride, const arm2_real *K, long K_stride, const arm2_real *p_plant, long p_plant_stride, const arm2_real *p_ctrl, long p_ctrl_stride, arm2_real *xdot, arm2_real *u);
 
 /* arm2_closed_loop_jacobian: Jacobian in x of the plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
  * in  x[4]: state [q, dq/dt]
@@ -411,9 +428,9 @@ void arm2_closed_loop_points(long points, const double *x, long x_stride, const 
  *     [15] A[3][3] [1/s, 1/s^2]
  * 327 operations after common-subexpression elimination.
  */
-void arm2_closed_loop_jacobian(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *A);
+void arm2_closed_loop_jacobian(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *K, const arm2_real *p_plant, const arm2_real *p_ctrl, arm2_real *A);
 /* arm2_closed_loop_jacobian_points: arm2_closed_loop_jacobian at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_closed_loop_jacobian_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *A);
+void arm2_closed_loop_jacobian_points(long points, const arm2_real *x, long x_stride, const arm2_real *x_ref, long x_ref_stride, const arm2_real *a_ref, long a_ref_stride, const arm2_real *K, long K_stride, const arm2_real *p_plant, long p_plant_stride, const arm2_real *p_ctrl, long p_ctrl_stride, arm2_real *A);
 
 /* arm2_lq_gains: LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (16).
  * in  weights[6]: LQ weights of eq. (15): Q1 of each joint, then Q2 of each joint, then R of each joint
@@ -430,9 +447,9 @@ void arm2_closed_loop_jacobian_points(long points, const double *x, long x_strid
  *     [3] K[3] [1/s]
  * 20 operations after common-subexpression elimination.
  */
-void arm2_lq_gains(const double *weights, double *K);
+void arm2_lq_gains(const arm2_real *weights, arm2_real *K);
 /* arm2_lq_gains_points: arm2_lq_gains at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_lq_gains_points(long points, const double *weights, long weights_stride, double *K);
+void arm2_lq_gains_points(long points, const arm2_real *weights, long weights_stride, arm2_real *K);
 
 /* arm2_error_matrix: closed-loop error dynamics matrix, eq. (18).
  * in  K[4]: feedback gains [K1, K2] of each joint
@@ -459,9 +476,9 @@ void arm2_lq_gains_points(long points, const double *weights, long weights_strid
  *     [15] A_e[3][3] [1/s, 1/s^2]
  * 4 operations after common-subexpression elimination.
  */
-void arm2_error_matrix(const double *K, double *A_e);
+void arm2_error_matrix(const arm2_real *K, arm2_real *A_e);
 /* arm2_error_matrix_points: arm2_error_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_error_matrix_points(long points, const double *K, long K_stride, double *A_e);
+void arm2_error_matrix_points(long points, const arm2_real *K, long K_stride, arm2_real *A_e);
 
 /* arm2_error_eigenvalues: closed-loop error eigenvalues, rows [re, im], two per joint, eq. (19).
  * in  K[4]: feedback gains [K1, K2] of each joint
@@ -480,9 +497,9 @@ void arm2_error_matrix_points(long points, const double *K, long K_stride, doubl
  *     [7] eig[3][1] [1/s]
  * 38 operations after common-subexpression elimination.
  */
-void arm2_error_eigenvalues(const double *K, double *eig);
+void arm2_error_eigenvalues(const arm2_real *K, arm2_real *eig);
 /* arm2_error_eigenvalues_points: arm2_error_eigenvalues at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_error_eigenvalues_points(long points, const double *K, long K_stride, double *eig);
+void arm2_error_eigenvalues_points(long points, const arm2_real *K, long K_stride, arm2_real *eig);
 
 /* arm2_reference_sinusoid: sinusoidal reference of each joint and its exact derivatives, section IV.
  * in  time[1]: time
@@ -506,9 +523,9 @@ void arm2_error_eigenvalues_points(long points, const double *K, long K_stride, 
  *     [1] a_ref[1] [rad/s^2]
  * 24 operations after common-subexpression elimination.
  */
-void arm2_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref);
+void arm2_reference_sinusoid(const arm2_real *time, const arm2_real *ref, arm2_real *x_ref, arm2_real *a_ref);
 /* arm2_reference_sinusoid_points: arm2_reference_sinusoid at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_reference_sinusoid_points(long points, const double *time, long time_stride, const double *ref, long ref_stride, double *x_ref, double *a_ref);
+void arm2_reference_sinusoid_points(long points, const arm2_real *time, long time_stride, const arm2_real *ref, long ref_stride, arm2_real *x_ref, arm2_real *a_ref);
 
 /* arm2_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
  * in  K[4]: feedback gains [K1, K2] of each joint
@@ -569,10 +586,10 @@ void arm2_reference_sinusoid_points(long points, const double *time, long time_s
  *     [33] c33 = -L1*L2*m2
  * 28 operations after common-subexpression elimination.
  */
-void arm2_closed_loop_prepare(const double *K, const double *p_plant, const double *p_ctrl, double *consts);
+void arm2_closed_loop_prepare(const arm2_real *K, const arm2_real *p_plant, const arm2_real *p_ctrl, arm2_real *consts);
 enum { ARM2_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 34 };
 /* arm2_closed_loop_prepare_points: arm2_closed_loop_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_closed_loop_prepare_points(long points, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *consts);
+void arm2_closed_loop_prepare_points(long points, const arm2_real *K, long K_stride, const arm2_real *p_plant, long p_plant_stride, const arm2_real *p_ctrl, long p_ctrl_stride, arm2_real *consts);
 
 /* arm2_closed_loop_prepared: plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, eq. (6), (12), (17).
  * in  x[4]: state [q, dq/dt]
@@ -633,11 +650,11 @@ void arm2_closed_loop_prepare_points(long points, const double *K, long K_stride
  *     [1] tau2 [N*m]
  * 104 operations after common-subexpression elimination.
  */
-void arm2_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
+void arm2_closed_loop_prepared(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *consts, arm2_real *xdot, arm2_real *u);
 /* arm2_closed_loop_prepared_points: arm2_closed_loop_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_closed_loop_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *xdot, double *u);
+void arm2_closed_loop_prepared_points(long points, const arm2_real *x, long x_stride, const arm2_real *x_ref, long x_ref_stride, const arm2_real *a_ref, long a_ref_stride, const arm2_real *consts, long consts_stride, arm2_real *xdot, arm2_real *u);
 /* arm2_closed_loop_prepared_lanes: arm2_closed_loop_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
-void arm2_closed_loop_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
+void arm2_closed_loop_prepared_lanes(int lanes, const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *consts, arm2_real *xdot, arm2_real *u);
 
 /* arm2_tracking_control_prepare: the constants of tracking_control: the parts that depend on K, p only, eq. (12), (17).
  * in  K[4]: feedback gains [K1, K2] of each joint
@@ -675,10 +692,10 @@ void arm2_closed_loop_prepared_lanes(int lanes, const double *x, const double *x
  *     [18] c18 = L1*L2*m2
  * 12 operations after common-subexpression elimination.
  */
-void arm2_tracking_control_prepare(const double *K, const double *p, double *consts);
+void arm2_tracking_control_prepare(const arm2_real *K, const arm2_real *p, arm2_real *consts);
 enum { ARM2_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 19 };
 /* arm2_tracking_control_prepare_points: arm2_tracking_control_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_tracking_control_prepare_points(long points, const double *K, long K_stride, const double *p, long p_stride, double *consts);
+void arm2_tracking_control_prepare_points(long points, const arm2_real *K, long K_stride, const arm2_real *p, long p_stride, arm2_real *consts);
 
 /* arm2_tracking_control_prepared: LQ computed-torque tracking law, from the constants of tracking_control_prepare, eq. (12), (17).
  * in  x[4]: state [q, dq/dt]
@@ -719,11 +736,11 @@ void arm2_tracking_control_prepare_points(long points, const double *K, long K_s
  *     [1] tau2 [N*m]
  * 54 operations after common-subexpression elimination.
  */
-void arm2_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
+void arm2_tracking_control_prepared(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *consts, arm2_real *u);
 /* arm2_tracking_control_prepared_points: arm2_tracking_control_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_tracking_control_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *u);
+void arm2_tracking_control_prepared_points(long points, const arm2_real *x, long x_stride, const arm2_real *x_ref, long x_ref_stride, const arm2_real *a_ref, long a_ref_stride, const arm2_real *consts, long consts_stride, arm2_real *u);
 /* arm2_tracking_control_prepared_lanes: arm2_tracking_control_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
-void arm2_tracking_control_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
+void arm2_tracking_control_prepared_lanes(int lanes, const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *consts, arm2_real *u);
 
 /* arm2_xdot_prepare: the constants of xdot: the parts that depend on p only, eq. (6)-(7).
  * in  p[7]: model parameters
@@ -752,10 +769,10 @@ void arm2_tracking_control_prepared_lanes(int lanes, const double *x, const doub
  *     [14] c14 = -L1*L2*m2
  * 16 operations after common-subexpression elimination.
  */
-void arm2_xdot_prepare(const double *p, double *consts);
+void arm2_xdot_prepare(const arm2_real *p, arm2_real *consts);
 enum { ARM2_XDOT_PREPARE_CONSTS_SIZE = 15 };
 /* arm2_xdot_prepare_points: arm2_xdot_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_xdot_prepare_points(long points, const double *p, long p_stride, double *consts);
+void arm2_xdot_prepare_points(long points, const arm2_real *p, long p_stride, arm2_real *consts);
 
 /* arm2_xdot_prepared: state derivative f(x) + g(x) u, from the constants of xdot_prepare, eq. (6)-(7).
  * in  x[4]: state [q, dq/dt]
@@ -789,11 +806,11 @@ void arm2_xdot_prepare_points(long points, const double *p, long p_stride, doubl
  *     [3] xdot[3] [rad/s^2]
  * 51 operations after common-subexpression elimination.
  */
-void arm2_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot);
+void arm2_xdot_prepared(const arm2_real *x, const arm2_real *u, const arm2_real *consts, arm2_real *xdot);
 /* arm2_xdot_prepared_points: arm2_xdot_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_xdot_prepared_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *consts, long consts_stride, double *xdot);
+void arm2_xdot_prepared_points(long points, const arm2_real *x, long x_stride, const arm2_real *u, long u_stride, const arm2_real *consts, long consts_stride, arm2_real *xdot);
 /* arm2_xdot_prepared_lanes: arm2_xdot_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
-void arm2_xdot_prepared_lanes(int lanes, const double *x, const double *u, const double *consts, double *xdot);
+void arm2_xdot_prepared_lanes(int lanes, const arm2_real *x, const arm2_real *u, const arm2_real *consts, arm2_real *xdot);
 
 /* arm2_reference_sinusoid_prepare: the constants of reference_sinusoid: the parts that depend on ref only, section IV.
  * in  ref[8]: sinusoid of each joint: offset + amplitude cos(angular_frequency t + phase)
@@ -820,10 +837,10 @@ void arm2_xdot_prepared_lanes(int lanes, const double *x, const double *u, const
  *     [11] c11 = -amplitude_2*angular_frequency_2**2
  * 10 operations after common-subexpression elimination.
  */
-void arm2_reference_sinusoid_prepare(const double *ref, double *consts);
+void arm2_reference_sinusoid_prepare(const arm2_real *ref, arm2_real *consts);
 enum { ARM2_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 12 };
 /* arm2_reference_sinusoid_prepare_points: arm2_reference_sinusoid_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_reference_sinusoid_prepare_points(long points, const double *ref, long ref_stride, double *consts);
+void arm2_reference_sinusoid_prepare_points(long points, const arm2_real *ref, long ref_stride, arm2_real *consts);
 
 /* arm2_reference_sinusoid_prepared: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV.
  * in  time[1]: time
@@ -851,11 +868,11 @@ void arm2_reference_sinusoid_prepare_points(long points, const double *ref, long
  *     [1] a_ref[1] [rad/s^2]
  * 16 operations after common-subexpression elimination.
  */
-void arm2_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref);
+void arm2_reference_sinusoid_prepared(const arm2_real *time, const arm2_real *consts, arm2_real *x_ref, arm2_real *a_ref);
 /* arm2_reference_sinusoid_prepared_points: arm2_reference_sinusoid_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm2_reference_sinusoid_prepared_points(long points, const double *time, long time_stride, const double *consts, long consts_stride, double *x_ref, double *a_ref);
+void arm2_reference_sinusoid_prepared_points(long points, const arm2_real *time, long time_stride, const arm2_real *consts, long consts_stride, arm2_real *x_ref, arm2_real *a_ref);
 /* arm2_reference_sinusoid_prepared_lanes: arm2_reference_sinusoid_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
-void arm2_reference_sinusoid_prepared_lanes(int lanes, const double *time, const double *consts, double *x_ref, double *a_ref);
+void arm2_reference_sinusoid_prepared_lanes(int lanes, const arm2_real *time, const arm2_real *consts, arm2_real *x_ref, arm2_real *a_ref);
 
 #ifdef __cplusplus
 }

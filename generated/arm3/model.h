@@ -7,7 +7,24 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { ARM3_MODEL_ID = 78508377 };
+enum { ARM3_MODEL_ID = 54208306 };
+
+/* arm3_real: the type of every argument and of all arithmetic below. double by default;
+ * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
+ * and has no double operation, for processors without a double-precision FPU). In float it
+ * is a macro, so that readers without a preprocessor (cffi) see the one typedef. */
+#ifdef MODEL_SINGLE_PRECISION
+#define arm3_real float
+#else
+typedef double arm3_real;
+#endif
+
+/* Sizes: NQ coordinates q, NX = 2 NQ states x = [q, dq/dt], NU inputs u, NP parameters p. */
+enum { ARM3_NQ = 3, ARM3_NX = 6, ARM3_NU = 3, ARM3_NP = 10 };
+/* The index of each element of x, u and p. */
+enum { ARM3_X_Q1 = 0, ARM3_X_Q2, ARM3_X_Q3, ARM3_X_DQ1, ARM3_X_DQ2, ARM3_X_DQ3 };
+enum { ARM3_U_TAU1 = 0, ARM3_U_TAU2, ARM3_U_TAU3 };
+enum { ARM3_P_M1 = 0, ARM3_P_M2, ARM3_P_M3, ARM3_P_L1, ARM3_P_L2, ARM3_P_L3, ARM3_P_B1, ARM3_P_B2, ARM3_P_B3, ARM3_P_G };
 
 /* arm3_xdot: state derivative f(x) + g(x) u, eq. (6)-(7).
  * in  x[6]: state [q, dq/dt]
@@ -41,9 +58,9 @@ enum { ARM3_MODEL_ID = 78508377 };
  *     [5] xdot[5] [rad/s^2]
  * 215 operations after common-subexpression elimination.
  */
-void arm3_xdot(const double *x, const double *u, const double *p, double *xdot);
+void arm3_xdot(const arm3_real *x, const arm3_real *u, const arm3_real *p, arm3_real *xdot);
 /* arm3_xdot_points: arm3_xdot at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_xdot_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *xdot);
+void arm3_xdot_points(long points, const arm3_real *x, long x_stride, const arm3_real *u, long u_stride, const arm3_real *p, long p_stride, arm3_real *xdot);
 
 /* arm3_jacobian_x: Jacobian of f(x) + g(x) u in x, eq. (9).
  * in  x[6]: state [q, dq/dt]
@@ -107,9 +124,9 @@ void arm3_xdot_points(long points, const double *x, long x_stride, const double 
  *     [35] A[5][5] [1/s, 1/s^2]
  * 618 operations after common-subexpression elimination.
  */
-void arm3_jacobian_x(const double *x, const double *u, const double *p, double *A);
+void arm3_jacobian_x(const arm3_real *x, const arm3_real *u, const arm3_real *p, arm3_real *A);
 /* arm3_jacobian_x_points: arm3_jacobian_x at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_jacobian_x_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *A);
+void arm3_jacobian_x_points(long points, const arm3_real *x, long x_stride, const arm3_real *u, long u_stride, const arm3_real *p, long p_stride, arm3_real *A);
 
 /* arm3_jacobian_u: Jacobian of f(x) + g(x) u in u, eq. (7).
  * in  x[6]: state [q, dq/dt]
@@ -155,9 +172,9 @@ void arm3_jacobian_x_points(long points, const double *x, long x_stride, const d
  *     [17] B[5][2] [rad/s^2/(N*m)]
  * 106 operations after common-subexpression elimination.
  */
-void arm3_jacobian_u(const double *x, const double *u, const double *p, double *B);
+void arm3_jacobian_u(const arm3_real *x, const arm3_real *u, const arm3_real *p, arm3_real *B);
 /* arm3_jacobian_u_points: arm3_jacobian_u at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_jacobian_u_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *B);
+void arm3_jacobian_u_points(long points, const arm3_real *x, long x_stride, const arm3_real *u, long u_stride, const arm3_real *p, long p_stride, arm3_real *B);
 
 /* arm3_inverse_dynamics: torque for a given acceleration, M qdd + C qd + G + F, eq. (5).
  * in  x[6]: state [q, dq/dt]
@@ -188,9 +205,9 @@ void arm3_jacobian_u_points(long points, const double *x, long x_stride, const d
  *     [2] tau3 [N*m]
  * 161 operations after common-subexpression elimination.
  */
-void arm3_inverse_dynamics(const double *x, const double *qdd, const double *p, double *u);
+void arm3_inverse_dynamics(const arm3_real *x, const arm3_real *qdd, const arm3_real *p, arm3_real *u);
 /* arm3_inverse_dynamics_points: arm3_inverse_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_inverse_dynamics_points(long points, const double *x, long x_stride, const double *qdd, long qdd_stride, const double *p, long p_stride, double *u);
+void arm3_inverse_dynamics_points(long points, const arm3_real *x, long x_stride, const arm3_real *qdd, long qdd_stride, const arm3_real *p, long p_stride, arm3_real *u);
 
 /* arm3_forward_dynamics: acceleration for a given torque: the solution of M qdd = B u - h, eq. (5).
  * in  x[6]: state [q, dq/dt]
@@ -221,9 +238,9 @@ void arm3_inverse_dynamics_points(long points, const double *x, long x_stride, c
  *     [2] qdd[2] [rad/s^2]
  * 215 operations after common-subexpression elimination.
  */
-void arm3_forward_dynamics(const double *x, const double *u, const double *p, double *qdd);
+void arm3_forward_dynamics(const arm3_real *x, const arm3_real *u, const arm3_real *p, arm3_real *qdd);
 /* arm3_forward_dynamics_points: arm3_forward_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_forward_dynamics_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *qdd);
+void arm3_forward_dynamics_points(long points, const arm3_real *x, long x_stride, const arm3_real *u, long u_stride, const arm3_real *p, long p_stride, arm3_real *qdd);
 
 /* arm3_mass_matrix: mass matrix M(q), eq. (5).
  * in  q[3]: coordinates
@@ -253,9 +270,9 @@ void arm3_forward_dynamics_points(long points, const double *x, long x_stride, c
  *     [8] M[2][2] [kg*m^2]
  * 43 operations after common-subexpression elimination.
  */
-void arm3_mass_matrix(const double *q, const double *p, double *M);
+void arm3_mass_matrix(const arm3_real *q, const arm3_real *p, arm3_real *M);
 /* arm3_mass_matrix_points: arm3_mass_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_mass_matrix_points(long points, const double *q, long q_stride, const double *p, long p_stride, double *M);
+void arm3_mass_matrix_points(long points, const arm3_real *q, long q_stride, const arm3_real *p, long p_stride, arm3_real *M);
 
 /* arm3_bias_forces: Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, eq. (5).
  * in  x[6]: state [q, dq/dt]
@@ -282,9 +299,9 @@ void arm3_mass_matrix_points(long points, const double *q, long q_stride, const 
  *     [2] h[2] [N*m]
  * 101 operations after common-subexpression elimination.
  */
-void arm3_bias_forces(const double *x, const double *p, double *h);
+void arm3_bias_forces(const arm3_real *x, const arm3_real *p, arm3_real *h);
 /* arm3_bias_forces_points: arm3_bias_forces at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_bias_forces_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *h);
+void arm3_bias_forces_points(long points, const arm3_real *x, long x_stride, const arm3_real *p, long p_stride, arm3_real *h);
 
 /* arm3_energy: kinetic, potential and total energy, eq. (3)-(4).
  * in  x[6]: state [q, dq/dt]
@@ -311,9 +328,9 @@ void arm3_bias_forces_points(long points, const double *x, long x_stride, const 
  *     [2] energy[2] [J]
  * 102 operations after common-subexpression elimination.
  */
-void arm3_energy(const double *x, const double *p, double *energy);
+void arm3_energy(const arm3_real *x, const arm3_real *p, arm3_real *energy);
 /* arm3_energy_points: arm3_energy at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_energy_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *energy);
+void arm3_energy_points(long points, const arm3_real *x, long x_stride, const arm3_real *p, long p_stride, arm3_real *energy);
 
 /* arm3_equilibrium: the equilibrium x(k) of the family, eq. (8).
  * in  index[3]: equilibrium index k of each coordinate (integers)
@@ -329,9 +346,9 @@ void arm3_energy_points(long points, const double *x, long x_stride, const doubl
  *     [5] x[5] [rad/s]
  * 3 operations after common-subexpression elimination.
  */
-void arm3_equilibrium(const double *index, double *x);
+void arm3_equilibrium(const arm3_real *index, arm3_real *x);
 /* arm3_equilibrium_points: arm3_equilibrium at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_equilibrium_points(long points, const double *index, long index_stride, double *x);
+void arm3_equilibrium_points(long points, const arm3_real *index, long index_stride, arm3_real *x);
 
 /* arm3_computed_torque: computed torque alpha(x) + beta(x) v, eq. (12).
  * in  x[6]: state [q, dq/dt]
@@ -362,9 +379,9 @@ void arm3_equilibrium_points(long points, const double *index, long index_stride
  *     [2] tau3 [N*m]
  * 161 operations after common-subexpression elimination.
  */
-void arm3_computed_torque(const double *x, const double *v_cmd, const double *p, double *u);
+void arm3_computed_torque(const arm3_real *x, const arm3_real *v_cmd, const arm3_real *p, arm3_real *u);
 /* arm3_computed_torque_points: arm3_computed_torque at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_computed_torque_points(long points, const double *x, long x_stride, const double *v_cmd, long v_cmd_stride, const double *p, long p_stride, double *u);
+void arm3_computed_torque_points(long points, const arm3_real *x, long x_stride, const arm3_real *v_cmd, long v_cmd_stride, const arm3_real *p, long p_stride, arm3_real *u);
 
 /* arm3_tracking_control: LQ computed-torque tracking law, eq. (12), (17).
  * in  x[6]: state [q, dq/dt]
@@ -409,9 +426,9 @@ void arm3_computed_torque_points(long points, const double *x, long x_stride, co
  *     [2] tau3 [N*m]
  * 179 operations after common-subexpression elimination.
  */
-void arm3_tracking_control(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p, double *u);
+void arm3_tracking_control(const arm3_real *x, const arm3_real *x_ref, const arm3_real *a_ref, const arm3_real *K, const arm3_real *p, arm3_real *u);
 /* arm3_tracking_control_points: arm3_tracking_control at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_tracking_control_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p, long p_stride, double *u);
+void arm3_tracking_control_points(long points, const arm3_real *x, long x_stride, const arm3_real *x_ref, long x_ref_stride, const arm3_real *a_ref, long a_ref_stride, const arm3_real *K, long K_stride, const arm3_real *p, long p_stride, arm3_real *u);
 
 /* arm3_closed_loop: plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
  * in  x[6]: state [q, dq/dt]
@@ -474,9 +491,9 @@ void arm3_tracking_control_points(long points, const double *x, long x_stride, c
  *     [2] tau3 [N*m]
  * 392 operations after common-subexpression elimination.
  */
-void arm3_closed_loop(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *xdot, double *u);
+void arm3_closed_loop(const arm3_real *x, const arm3_real *x_ref, const arm3_real *a_ref, const arm3_real *K, const arm3_real *p_plant, const arm3_real *p_ctrl, arm3_real *xdot, arm3_real *u);
 /* arm3_closed_loop_points: arm3_closed_loop at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_closed_loop_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *xdot, double *u);
+void arm3_closed_loop_points(long points, const arm3_real *x, long x_stride, const arm3_real *x_ref, long x_ref_stride, const arm3_real *a_ref, long a_ref_stride, const arm3_real *K, long K_stride, const arm3_real *p_plant, long p_plant_stride, const arm3_real *p_ctrl, long p_ctrl_stride, arm3_real *xdot, arm3_real *u);
 
 /* arm3_closed_loop_jacobian: Jacobian in x of the plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
  * in  x[6]: state [q, dq/dt]
@@ -565,9 +582,9 @@ void arm3_closed_loop_points(long points, const double *x, long x_stride, const 
  *     [35] A[5][5] [1/s, 1/s^2]
  * 1278 operations after common-subexpression elimination.
  */
-void arm3_closed_loop_jacobian(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *A);
+void arm3_closed_loop_jacobian(const arm3_real *x, const arm3_real *x_ref, const arm3_real *a_ref, const arm3_real *K, const arm3_real *p_plant, const arm3_real *p_ctrl, arm3_real *A);
 /* arm3_closed_loop_jacobian_points: arm3_closed_loop_jacobian at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_closed_loop_jacobian_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *A);
+void arm3_closed_loop_jacobian_points(long points, const arm3_real *x, long x_stride, const arm3_real *x_ref, long x_ref_stride, const arm3_real *a_ref, long a_ref_stride, const arm3_real *K, long K_stride, const arm3_real *p_plant, long p_plant_stride, const arm3_real *p_ctrl, long p_ctrl_stride, arm3_real *A);
 
 /* arm3_lq_gains: LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (16).
  * in  weights[9]: LQ weights of eq. (15): Q1 of each joint, then Q2 of each joint, then R of each joint
@@ -589,9 +606,9 @@ void arm3_closed_loop_jacobian_points(long points, const double *x, long x_strid
  *     [5] K[5] [1/s]
  * 30 operations after common-subexpression elimination.
  */
-void arm3_lq_gains(const double *weights, double *K);
+void arm3_lq_gains(const arm3_real *weights, arm3_real *K);
 /* arm3_lq_gains_points: arm3_lq_gains at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_lq_gains_points(long points, const double *weights, long weights_stride, double *K);
+void arm3_lq_gains_points(long points, const arm3_real *weights, long weights_stride, arm3_real *K);
 
 /* arm3_error_matrix: closed-loop error dynamics matrix, eq. (18).
  * in  K[6]: feedback gains [K1, K2] of each joint
@@ -640,9 +657,9 @@ void arm3_lq_gains_points(long points, const double *weights, long weights_strid
  *     [35] A_e[5][5] [1/s, 1/s^2]
  * 6 operations after common-subexpression elimination.
  */
-void arm3_error_matrix(const double *K, double *A_e);
+void arm3_error_matrix(const arm3_real *K, arm3_real *A_e);
 /* arm3_error_matrix_points: arm3_error_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_error_matrix_points(long points, const double *K, long K_stride, double *A_e);
+void arm3_error_matrix_points(long points, const arm3_real *K, long K_stride, arm3_real *A_e);
 
 /* arm3_error_eigenvalues: closed-loop error eigenvalues, rows [re, im], two per joint, eq. (19).
  * in  K[6]: feedback gains [K1, K2] of each joint
@@ -667,9 +684,9 @@ void arm3_error_matrix_points(long points, const double *K, long K_stride, doubl
  *     [11] eig[5][1] [1/s]
  * 57 operations after common-subexpression elimination.
  */
-void arm3_error_eigenvalues(const double *K, double *eig);
+void arm3_error_eigenvalues(const arm3_real *K, arm3_real *eig);
 /* arm3_error_eigenvalues_points: arm3_error_eigenvalues at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_error_eigenvalues_points(long points, const double *K, long K_stride, double *eig);
+void arm3_error_eigenvalues_points(long points, const arm3_real *K, long K_stride, arm3_real *eig);
 
 /* arm3_reference_sinusoid: sinusoidal reference of each joint and its exact derivatives, section IV.
  * in  time[1]: time
@@ -700,9 +717,9 @@ void arm3_error_eigenvalues_points(long points, const double *K, long K_stride, 
  *     [2] a_ref[2] [rad/s^2]
  * 36 operations after common-subexpression elimination.
  */
-void arm3_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref);
+void arm3_reference_sinusoid(const arm3_real *time, const arm3_real *ref, arm3_real *x_ref, arm3_real *a_ref);
 /* arm3_reference_sinusoid_points: arm3_reference_sinusoid at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_reference_sinusoid_points(long points, const double *time, long time_stride, const double *ref, long ref_stride, double *x_ref, double *a_ref);
+void arm3_reference_sinusoid_points(long points, const arm3_real *time, long time_stride, const arm3_real *ref, long ref_stride, arm3_real *x_ref, arm3_real *a_ref);
 
 /* arm3_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
  * in  K[6]: feedback gains [K1, K2] of each joint
@@ -816,10 +833,10 @@ void arm3_reference_sinusoid_points(long points, const double *time, long time_s
  *     [78] c78 = -L3*g*m3
  * 71 operations after common-subexpression elimination.
  */
-void arm3_closed_loop_prepare(const double *K, const double *p_plant, const double *p_ctrl, double *consts);
+void arm3_closed_loop_prepare(const arm3_real *K, const arm3_real *p_plant, const arm3_real *p_ctrl, arm3_real *consts);
 enum { ARM3_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 79 };
 /* arm3_closed_loop_prepare_points: arm3_closed_loop_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_closed_loop_prepare_points(long points, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *consts);
+void arm3_closed_loop_prepare_points(long points, const arm3_real *K, long K_stride, const arm3_real *p_plant, long p_plant_stride, const arm3_real *p_ctrl, long p_ctrl_stride, arm3_real *consts);
 
 /* arm3_closed_loop_prepared: plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, eq. (6), (12), (17).
  * in  x[6]: state [q, dq/dt]
@@ -933,11 +950,11 @@ void arm3_closed_loop_prepare_points(long points, const double *K, long K_stride
  *     [2] tau3 [N*m]
  * 357 operations after common-subexpression elimination.
  */
-void arm3_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
+void arm3_closed_loop_prepared(const arm3_real *x, const arm3_real *x_ref, const arm3_real *a_ref, const arm3_real *consts, arm3_real *xdot, arm3_real *u);
 /* arm3_closed_loop_prepared_points: arm3_closed_loop_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_closed_loop_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *xdot, double *u);
+void arm3_closed_loop_prepared_points(long points, const arm3_real *x, long x_stride, const arm3_real *x_ref, long x_ref_stride, const arm3_real *a_ref, long a_ref_stride, const arm3_real *consts, long consts_stride, arm3_real *xdot, arm3_real *u);
 /* arm3_closed_loop_prepared_lanes: arm3_closed_loop_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
-void arm3_closed_loop_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
+void arm3_closed_loop_prepared_lanes(int lanes, const arm3_real *x, const arm3_real *x_ref, const arm3_real *a_ref, const arm3_real *consts, arm3_real *xdot, arm3_real *u);
 
 /* arm3_tracking_control_prepare: the constants of tracking_control: the parts that depend on K, p only, eq. (12), (17).
  * in  K[6]: feedback gains [K1, K2] of each joint
@@ -1004,10 +1021,10 @@ void arm3_closed_loop_prepared_lanes(int lanes, const double *x, const double *x
  *     [42] c42 = L3*g*m3
  * 33 operations after common-subexpression elimination.
  */
-void arm3_tracking_control_prepare(const double *K, const double *p, double *consts);
+void arm3_tracking_control_prepare(const arm3_real *K, const arm3_real *p, arm3_real *consts);
 enum { ARM3_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 43 };
 /* arm3_tracking_control_prepare_points: arm3_tracking_control_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_tracking_control_prepare_points(long points, const double *K, long K_stride, const double *p, long p_stride, double *consts);
+void arm3_tracking_control_prepare_points(long points, const arm3_real *K, long K_stride, const arm3_real *p, long p_stride, arm3_real *consts);
 
 /* arm3_tracking_control_prepared: LQ computed-torque tracking law, from the constants of tracking_control_prepare, eq. (12), (17).
  * in  x[6]: state [q, dq/dt]
@@ -1078,11 +1095,11 @@ void arm3_tracking_control_prepare_points(long points, const double *K, long K_s
  *     [2] tau3 [N*m]
  * 171 operations after common-subexpression elimination.
  */
-void arm3_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
+void arm3_tracking_control_prepared(const arm3_real *x, const arm3_real *x_ref, const arm3_real *a_ref, const arm3_real *consts, arm3_real *u);
 /* arm3_tracking_control_prepared_points: arm3_tracking_control_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_tracking_control_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *u);
+void arm3_tracking_control_prepared_points(long points, const arm3_real *x, long x_stride, const arm3_real *x_ref, long x_ref_stride, const arm3_real *a_ref, long a_ref_stride, const arm3_real *consts, long consts_stride, arm3_real *u);
 /* arm3_tracking_control_prepared_lanes: arm3_tracking_control_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
-void arm3_tracking_control_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
+void arm3_tracking_control_prepared_lanes(int lanes, const arm3_real *x, const arm3_real *x_ref, const arm3_real *a_ref, const arm3_real *consts, arm3_real *u);
 
 /* arm3_xdot_prepare: the constants of xdot: the parts that depend on p only, eq. (6)-(7).
  * in  p[10]: model parameters
@@ -1135,10 +1152,10 @@ void arm3_tracking_control_prepared_lanes(int lanes, const double *x, const doub
  *     [35] c35 = -L3*g*m3
  * 38 operations after common-subexpression elimination.
  */
-void arm3_xdot_prepare(const double *p, double *consts);
+void arm3_xdot_prepare(const arm3_real *p, arm3_real *consts);
 enum { ARM3_XDOT_PREPARE_CONSTS_SIZE = 36 };
 /* arm3_xdot_prepare_points: arm3_xdot_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_xdot_prepare_points(long points, const double *p, long p_stride, double *consts);
+void arm3_xdot_prepare_points(long points, const arm3_real *p, long p_stride, arm3_real *consts);
 
 /* arm3_xdot_prepared: state derivative f(x) + g(x) u, from the constants of xdot_prepare, eq. (6)-(7).
  * in  x[6]: state [q, dq/dt]
@@ -1198,11 +1215,11 @@ void arm3_xdot_prepare_points(long points, const double *p, long p_stride, doubl
  *     [5] xdot[5] [rad/s^2]
  * 189 operations after common-subexpression elimination.
  */
-void arm3_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot);
+void arm3_xdot_prepared(const arm3_real *x, const arm3_real *u, const arm3_real *consts, arm3_real *xdot);
 /* arm3_xdot_prepared_points: arm3_xdot_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_xdot_prepared_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *consts, long consts_stride, double *xdot);
+void arm3_xdot_prepared_points(long points, const arm3_real *x, long x_stride, const arm3_real *u, long u_stride, const arm3_real *consts, long consts_stride, arm3_real *xdot);
 /* arm3_xdot_prepared_lanes: arm3_xdot_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
-void arm3_xdot_prepared_lanes(int lanes, const double *x, const double *u, const double *consts, double *xdot);
+void arm3_xdot_prepared_lanes(int lanes, const arm3_real *x, const arm3_real *u, const arm3_real *consts, arm3_real *xdot);
 
 /* arm3_reference_sinusoid_prepare: the constants of reference_sinusoid: the parts that depend on ref only, section IV.
  * in  ref[12]: sinusoid of each joint: offset + amplitude cos(angular_frequency t + phase)
@@ -1239,10 +1256,10 @@ void arm3_xdot_prepared_lanes(int lanes, const double *x, const double *u, const
  *     [17] c17 = -amplitude_3*angular_frequency_3**2
  * 15 operations after common-subexpression elimination.
  */
-void arm3_reference_sinusoid_prepare(const double *ref, double *consts);
+void arm3_reference_sinusoid_prepare(const arm3_real *ref, arm3_real *consts);
 enum { ARM3_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 18 };
 /* arm3_reference_sinusoid_prepare_points: arm3_reference_sinusoid_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_reference_sinusoid_prepare_points(long points, const double *ref, long ref_stride, double *consts);
+void arm3_reference_sinusoid_prepare_points(long points, const arm3_real *ref, long ref_stride, arm3_real *consts);
 
 /* arm3_reference_sinusoid_prepared: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV.
  * in  time[1]: time
@@ -1279,11 +1296,11 @@ void arm3_reference_sinusoid_prepare_points(long points, const double *ref, long
  *     [2] a_ref[2] [rad/s^2]
  * 24 operations after common-subexpression elimination.
  */
-void arm3_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref);
+void arm3_reference_sinusoid_prepared(const arm3_real *time, const arm3_real *consts, arm3_real *x_ref, arm3_real *a_ref);
 /* arm3_reference_sinusoid_prepared_points: arm3_reference_sinusoid_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void arm3_reference_sinusoid_prepared_points(long points, const double *time, long time_stride, const double *consts, long consts_stride, double *x_ref, double *a_ref);
+void arm3_reference_sinusoid_prepared_points(long points, const arm3_real *time, long time_stride, const arm3_real *consts, long consts_stride, arm3_real *x_ref, arm3_real *a_ref);
 /* arm3_reference_sinusoid_prepared_lanes: arm3_reference_sinusoid_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
-void arm3_reference_sinusoid_prepared_lanes(int lanes, const double *time, const double *consts, double *x_ref, double *a_ref);
+void arm3_reference_sinusoid_prepared_lanes(int lanes, const arm3_real *time, const arm3_real *consts, arm3_real *x_ref, arm3_real *a_ref);
 
 #ifdef __cplusplus
 }

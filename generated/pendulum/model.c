@@ -3,273 +3,286 @@
 
 #include "model.h"
 
+/* The math functions of each precision (see MODEL_SINGLE_PRECISION in model.h). */
+#ifdef MODEL_SINGLE_PRECISION
+#define PENDULUM_COS cosf
+#define PENDULUM_FMAX fmaxf
+#define PENDULUM_SIN sinf
+#define PENDULUM_SQRT sqrtf
+#else
+#define PENDULUM_COS cos
+#define PENDULUM_FMAX fmax
+#define PENDULUM_SIN sin
+#define PENDULUM_SQRT sqrt
+#endif
+
 /* eq. (6)-(7): state derivative f(x) + g(x) u */
-void pendulum_xdot(const double *x, const double *u, const double *p, double *xdot) {
-    const double theta = x[0];
-    const double dtheta = x[1];
-    const double tau = u[0];
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double b = p[3];
-    const double t0 = (1.0/(L*L));
-    const double t1 = (1.0/m);
+void pendulum_xdot(const pendulum_real *x, const pendulum_real *u, const pendulum_real *p, pendulum_real *xdot) {
+    const pendulum_real theta = x[0];
+    const pendulum_real dtheta = x[1];
+    const pendulum_real tau = u[0];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
+    const pendulum_real t0 = (1/(L*L));
+    const pendulum_real t1 = (1/m);
     xdot[0] = dtheta;
-    xdot[1] = -b*dtheta*t0*t1 + t0*t1*tau - g*sin(theta)/L;
+    xdot[1] = -b*dtheta*t0*t1 + t0*t1*tau - g*PENDULUM_SIN(theta)/L;
 }
 
 /* eq. (6)-(7): state derivative f(x) + g(x) u, at each of points points */
-void pendulum_xdot_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict xdot) {
+void pendulum_xdot_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict u, long u_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict xdot) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double dtheta = x[point*x_stride + 1];
-        const double tau = u[point*u_stride];
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double b = p[point*p_stride + 3];
-        const double t0 = (1.0/(L*L));
-        const double t1 = (1.0/m);
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real dtheta = x[point*x_stride + 1];
+        const pendulum_real tau = u[point*u_stride];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
+        const pendulum_real t0 = (1/(L*L));
+        const pendulum_real t1 = (1/m);
         xdot[point*2] = dtheta;
-        xdot[point*2 + 1] = -b*dtheta*t0*t1 + t0*t1*tau - g*sin(theta)/L;
+        xdot[point*2 + 1] = -b*dtheta*t0*t1 + t0*t1*tau - g*PENDULUM_SIN(theta)/L;
     }
 }
 
 /* eq. (7): drift vector field f(x) */
-void pendulum_f(const double *x, const double *p, double *f_x) {
-    const double theta = x[0];
-    const double dtheta = x[1];
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double b = p[3];
+void pendulum_f(const pendulum_real *x, const pendulum_real *p, pendulum_real *f_x) {
+    const pendulum_real theta = x[0];
+    const pendulum_real dtheta = x[1];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
     f_x[0] = dtheta;
-    f_x[1] = -g*sin(theta)/L - b*dtheta/((L*L)*m);
+    f_x[1] = -g*PENDULUM_SIN(theta)/L - b*dtheta/((L*L)*m);
 }
 
 /* eq. (7): drift vector field f(x), at each of points points */
-void pendulum_f_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict f_x) {
+void pendulum_f_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict f_x) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double dtheta = x[point*x_stride + 1];
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double b = p[point*p_stride + 3];
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real dtheta = x[point*x_stride + 1];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
         f_x[point*2] = dtheta;
-        f_x[point*2 + 1] = -g*sin(theta)/L - b*dtheta/((L*L)*m);
+        f_x[point*2 + 1] = -g*PENDULUM_SIN(theta)/L - b*dtheta/((L*L)*m);
     }
 }
 
 /* eq. (7): input vector field g(x) */
-void pendulum_g(const double *x, const double *p, double *g_x) {
+void pendulum_g(const pendulum_real *x, const pendulum_real *p, pendulum_real *g_x) {
     (void)x;
-    const double m = p[0];
-    const double L = p[1];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
     g_x[0] = 0;
     g_x[1] = 1/((L*L)*m);
 }
 
 /* eq. (7): input vector field g(x), at each of points points */
-void pendulum_g_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict g_x) {
+void pendulum_g_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict g_x) {
     (void)x;
     (void)x_stride;
     long point;
     for (point = 0; point < points; ++point) {
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
         g_x[point*2] = 0;
         g_x[point*2 + 1] = 1/((L*L)*m);
     }
 }
 
 /* eq. (9): Jacobian of f(x) + g(x) u in x */
-void pendulum_jacobian_x(const double *x, const double *u, const double *p, double *A) {
+void pendulum_jacobian_x(const pendulum_real *x, const pendulum_real *u, const pendulum_real *p, pendulum_real *A) {
     (void)u;
-    const double theta = x[0];
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double b = p[3];
+    const pendulum_real theta = x[0];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
     A[0] = 0;
     A[1] = 1;
-    A[2] = -g*cos(theta)/L;
+    A[2] = -g*PENDULUM_COS(theta)/L;
     A[3] = -b/((L*L)*m);
 }
 
 /* eq. (9): Jacobian of f(x) + g(x) u in x, at each of points points */
-void pendulum_jacobian_x_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict A) {
+void pendulum_jacobian_x_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict u, long u_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict A) {
     (void)u;
     (void)u_stride;
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double b = p[point*p_stride + 3];
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
         A[point*4] = 0;
         A[point*4 + 1] = 1;
-        A[point*4 + 2] = -g*cos(theta)/L;
+        A[point*4 + 2] = -g*PENDULUM_COS(theta)/L;
         A[point*4 + 3] = -b/((L*L)*m);
     }
 }
 
 /* eq. (7): Jacobian of f(x) + g(x) u in u */
-void pendulum_jacobian_u(const double *x, const double *u, const double *p, double *B) {
+void pendulum_jacobian_u(const pendulum_real *x, const pendulum_real *u, const pendulum_real *p, pendulum_real *B) {
     (void)x;
     (void)u;
-    const double m = p[0];
-    const double L = p[1];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
     B[0] = 0;
     B[1] = 1/((L*L)*m);
 }
 
 /* eq. (7): Jacobian of f(x) + g(x) u in u, at each of points points */
-void pendulum_jacobian_u_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict B) {
+void pendulum_jacobian_u_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict u, long u_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict B) {
     (void)x;
     (void)u;
     (void)x_stride;
     (void)u_stride;
     long point;
     for (point = 0; point < points; ++point) {
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
         B[point*2] = 0;
         B[point*2 + 1] = 1/((L*L)*m);
     }
 }
 
 /* eq. (5): torque for a given acceleration, M qdd + C qd + G + F */
-void pendulum_inverse_dynamics(const double *x, const double *qdd, const double *p, double *u) {
-    const double theta = x[0];
-    const double dtheta = x[1];
-    const double ddtheta = qdd[0];
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double b = p[3];
-    u[0] = (L*L)*ddtheta*m + L*g*m*sin(theta) + b*dtheta;
+void pendulum_inverse_dynamics(const pendulum_real *x, const pendulum_real *qdd, const pendulum_real *p, pendulum_real *u) {
+    const pendulum_real theta = x[0];
+    const pendulum_real dtheta = x[1];
+    const pendulum_real ddtheta = qdd[0];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
+    u[0] = (L*L)*ddtheta*m + L*g*m*PENDULUM_SIN(theta) + b*dtheta;
 }
 
 /* eq. (5): torque for a given acceleration, M qdd + C qd + G + F, at each of points points */
-void pendulum_inverse_dynamics_points(long points, const double *restrict x, long x_stride, const double *restrict qdd, long qdd_stride, const double *restrict p, long p_stride, double *restrict u) {
+void pendulum_inverse_dynamics_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict qdd, long qdd_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict u) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double dtheta = x[point*x_stride + 1];
-        const double ddtheta = qdd[point*qdd_stride];
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double b = p[point*p_stride + 3];
-        u[point*1] = (L*L)*ddtheta*m + L*g*m*sin(theta) + b*dtheta;
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real dtheta = x[point*x_stride + 1];
+        const pendulum_real ddtheta = qdd[point*qdd_stride];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
+        u[point*1] = (L*L)*ddtheta*m + L*g*m*PENDULUM_SIN(theta) + b*dtheta;
     }
 }
 
 /* eq. (5): acceleration for a given torque: the solution of M qdd = B u - h */
-void pendulum_forward_dynamics(const double *x, const double *u, const double *p, double *qdd) {
-    const double theta = x[0];
-    const double dtheta = x[1];
-    const double tau = u[0];
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double b = p[3];
-    const double t0 = (1.0/(L*L));
-    const double t1 = (1.0/m);
-    qdd[0] = -b*dtheta*t0*t1 + t0*t1*tau - g*sin(theta)/L;
+void pendulum_forward_dynamics(const pendulum_real *x, const pendulum_real *u, const pendulum_real *p, pendulum_real *qdd) {
+    const pendulum_real theta = x[0];
+    const pendulum_real dtheta = x[1];
+    const pendulum_real tau = u[0];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
+    const pendulum_real t0 = (1/(L*L));
+    const pendulum_real t1 = (1/m);
+    qdd[0] = -b*dtheta*t0*t1 + t0*t1*tau - g*PENDULUM_SIN(theta)/L;
 }
 
 /* eq. (5): acceleration for a given torque: the solution of M qdd = B u - h, at each of points points */
-void pendulum_forward_dynamics_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict p, long p_stride, double *restrict qdd) {
+void pendulum_forward_dynamics_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict u, long u_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict qdd) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double dtheta = x[point*x_stride + 1];
-        const double tau = u[point*u_stride];
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double b = p[point*p_stride + 3];
-        const double t0 = (1.0/(L*L));
-        const double t1 = (1.0/m);
-        qdd[point*1] = -b*dtheta*t0*t1 + t0*t1*tau - g*sin(theta)/L;
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real dtheta = x[point*x_stride + 1];
+        const pendulum_real tau = u[point*u_stride];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
+        const pendulum_real t0 = (1/(L*L));
+        const pendulum_real t1 = (1/m);
+        qdd[point*1] = -b*dtheta*t0*t1 + t0*t1*tau - g*PENDULUM_SIN(theta)/L;
     }
 }
 
 /* eq. (5): mass matrix M(q) */
-void pendulum_mass_matrix(const double *q, const double *p, double *M) {
+void pendulum_mass_matrix(const pendulum_real *q, const pendulum_real *p, pendulum_real *M) {
     (void)q;
-    const double m = p[0];
-    const double L = p[1];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
     M[0] = (L*L)*m;
 }
 
 /* eq. (5): mass matrix M(q), at each of points points */
-void pendulum_mass_matrix_points(long points, const double *restrict q, long q_stride, const double *restrict p, long p_stride, double *restrict M) {
+void pendulum_mass_matrix_points(long points, const pendulum_real *restrict q, long q_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict M) {
     (void)q;
     (void)q_stride;
     long point;
     for (point = 0; point < points; ++point) {
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
         M[point*1] = (L*L)*m;
     }
 }
 
 /* eq. (5): Coriolis, centrifugal, gravity and friction forces h = C qd + G + F */
-void pendulum_bias_forces(const double *x, const double *p, double *h) {
-    const double theta = x[0];
-    const double dtheta = x[1];
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double b = p[3];
-    h[0] = L*g*m*sin(theta) + b*dtheta;
+void pendulum_bias_forces(const pendulum_real *x, const pendulum_real *p, pendulum_real *h) {
+    const pendulum_real theta = x[0];
+    const pendulum_real dtheta = x[1];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
+    h[0] = L*g*m*PENDULUM_SIN(theta) + b*dtheta;
 }
 
 /* eq. (5): Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, at each of points points */
-void pendulum_bias_forces_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict h) {
+void pendulum_bias_forces_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict h) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double dtheta = x[point*x_stride + 1];
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double b = p[point*p_stride + 3];
-        h[point*1] = L*g*m*sin(theta) + b*dtheta;
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real dtheta = x[point*x_stride + 1];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
+        h[point*1] = L*g*m*PENDULUM_SIN(theta) + b*dtheta;
     }
 }
 
 /* eq. (3)-(4): kinetic, potential and total energy */
-void pendulum_energy(const double *x, const double *p, double *energy) {
-    const double theta = x[0];
-    const double dtheta = x[1];
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double t0 = (1.0/2.0)*(L*L)*(dtheta*dtheta)*m;
-    const double t1 = L*g*m*(1 - cos(theta));
+void pendulum_energy(const pendulum_real *x, const pendulum_real *p, pendulum_real *energy) {
+    const pendulum_real theta = x[0];
+    const pendulum_real dtheta = x[1];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real t0 = ((pendulum_real)1/2)*(L*L)*(dtheta*dtheta)*m;
+    const pendulum_real t1 = L*g*m*(1 - PENDULUM_COS(theta));
     energy[0] = t0;
     energy[1] = t1;
     energy[2] = t0 + t1;
 }
 
 /* eq. (3)-(4): kinetic, potential and total energy, at each of points points */
-void pendulum_energy_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict energy) {
+void pendulum_energy_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict energy) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double dtheta = x[point*x_stride + 1];
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double t0 = (1.0/2.0)*(L*L)*(dtheta*dtheta)*m;
-        const double t1 = L*g*m*(1 - cos(theta));
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real dtheta = x[point*x_stride + 1];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real t0 = ((pendulum_real)1/2)*(L*L)*(dtheta*dtheta)*m;
+        const pendulum_real t1 = L*g*m*(1 - PENDULUM_COS(theta));
         energy[point*3] = t0;
         energy[point*3 + 1] = t1;
         energy[point*3 + 2] = t0 + t1;
@@ -277,67 +290,67 @@ void pendulum_energy_points(long points, const double *restrict x, long x_stride
 }
 
 /* eq. (8): the equilibrium x(k) of the family */
-void pendulum_equilibrium(const double *index, double *x) {
-    const double k = index[0];
-    x[0] = 3.14159265358979323846*k;
+void pendulum_equilibrium(const pendulum_real *index, pendulum_real *x) {
+    const pendulum_real k = index[0];
+    x[0] = (pendulum_real)3.14159265358979323846*k;
     x[1] = 0;
 }
 
 /* eq. (8): the equilibrium x(k) of the family, at each of points points */
-void pendulum_equilibrium_points(long points, const double *restrict index, long index_stride, double *restrict x) {
+void pendulum_equilibrium_points(long points, const pendulum_real *restrict index, long index_stride, pendulum_real *restrict x) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double k = index[point*index_stride];
-        x[point*2] = 3.14159265358979323846*k;
+        const pendulum_real k = index[point*index_stride];
+        x[point*2] = (pendulum_real)3.14159265358979323846*k;
         x[point*2 + 1] = 0;
     }
 }
 
 /* eq. (10)-(11): trace T and determinant D of the Jacobian of f */
-void pendulum_trace_det(const double *x, const double *p, double *TD) {
-    const double theta = x[0];
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double b = p[3];
+void pendulum_trace_det(const pendulum_real *x, const pendulum_real *p, pendulum_real *TD) {
+    const pendulum_real theta = x[0];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
     TD[0] = -b/((L*L)*m);
-    TD[1] = g*cos(theta)/L;
+    TD[1] = g*PENDULUM_COS(theta)/L;
 }
 
 /* eq. (10)-(11): trace T and determinant D of the Jacobian of f, at each of points points */
-void pendulum_trace_det_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict TD) {
+void pendulum_trace_det_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict TD) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double b = p[point*p_stride + 3];
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
         TD[point*2] = -b/((L*L)*m);
-        TD[point*2 + 1] = g*cos(theta)/L;
+        TD[point*2 + 1] = g*PENDULUM_COS(theta)/L;
     }
 }
 
 /* eq. (11): eigenvalues of the Jacobian of f, rows [re, im] */
-void pendulum_jacobian_eigenvalues(const double *x, const double *p, double *eig) {
-    const double theta = x[0];
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double b = p[3];
-    const double t0 = b/((L*L)*m);
-    const double t1 = (1.0/2.0)*t0;
-    const double t2 = -t1;
-    const double t3 = g*cos(theta)/L;
-    const double t4 = t3 - 1.0/4.0*(b*b)/((L*L*L*L)*(m*m));
-    const double t5 = t4 > 0;
-    const double t6 = sqrt(fmax(0, -t4));
-    const double t7 = t1 + t6;
-    const double t8 = -t7;
-    const double t9 = t0 > 0;
-    const double t10 = t2 + t6;
-    const double t11 = ((((t9) ? (t7 != 0) : (t10 != 0))) ? (t3*((t9) ? ((1.0/t8)) : ((1.0/t10)))) : (0));
-    const double t12 = sqrt(fmax(0, t4));
+void pendulum_jacobian_eigenvalues(const pendulum_real *x, const pendulum_real *p, pendulum_real *eig) {
+    const pendulum_real theta = x[0];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
+    const pendulum_real t0 = b/((L*L)*m);
+    const pendulum_real t1 = ((pendulum_real)1/2)*t0;
+    const pendulum_real t2 = -t1;
+    const pendulum_real t3 = g*PENDULUM_COS(theta)/L;
+    const pendulum_real t4 = t3 - (pendulum_real)1/4*(b*b)/((L*L*L*L)*(m*m));
+    const pendulum_real t5 = t4 > 0;
+    const pendulum_real t6 = PENDULUM_SQRT(PENDULUM_FMAX(0, -t4));
+    const pendulum_real t7 = t1 + t6;
+    const pendulum_real t8 = -t7;
+    const pendulum_real t9 = t0 > 0;
+    const pendulum_real t10 = t2 + t6;
+    const pendulum_real t11 = ((((t9) ? (t7 != 0) : (t10 != 0))) ? (t3*((t9) ? ((1/t8)) : ((1/t10)))) : (0));
+    const pendulum_real t12 = PENDULUM_SQRT(PENDULUM_FMAX(0, t4));
     eig[0] = ((t5) ? (t2) : (((t9) ? (t11) : (((t9) ? (t8) : (t10))))));
     eig[1] = t12;
     eig[2] = ((t5) ? (t2) : (((t9) ? (t8) : (t11))));
@@ -345,27 +358,27 @@ void pendulum_jacobian_eigenvalues(const double *x, const double *p, double *eig
 }
 
 /* eq. (11): eigenvalues of the Jacobian of f, rows [re, im], at each of points points */
-void pendulum_jacobian_eigenvalues_points(long points, const double *restrict x, long x_stride, const double *restrict p, long p_stride, double *restrict eig) {
+void pendulum_jacobian_eigenvalues_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict eig) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double b = p[point*p_stride + 3];
-        const double t0 = b/((L*L)*m);
-        const double t1 = (1.0/2.0)*t0;
-        const double t2 = -t1;
-        const double t3 = g*cos(theta)/L;
-        const double t4 = t3 - 1.0/4.0*(b*b)/((L*L*L*L)*(m*m));
-        const double t5 = t4 > 0;
-        const double t6 = sqrt(fmax(0, -t4));
-        const double t7 = t1 + t6;
-        const double t8 = -t7;
-        const double t9 = t0 > 0;
-        const double t10 = t2 + t6;
-        const double t11 = ((((t9) ? (t7 != 0) : (t10 != 0))) ? (t3*((t9) ? ((1.0/t8)) : ((1.0/t10)))) : (0));
-        const double t12 = sqrt(fmax(0, t4));
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
+        const pendulum_real t0 = b/((L*L)*m);
+        const pendulum_real t1 = ((pendulum_real)1/2)*t0;
+        const pendulum_real t2 = -t1;
+        const pendulum_real t3 = g*PENDULUM_COS(theta)/L;
+        const pendulum_real t4 = t3 - (pendulum_real)1/4*(b*b)/((L*L*L*L)*(m*m));
+        const pendulum_real t5 = t4 > 0;
+        const pendulum_real t6 = PENDULUM_SQRT(PENDULUM_FMAX(0, -t4));
+        const pendulum_real t7 = t1 + t6;
+        const pendulum_real t8 = -t7;
+        const pendulum_real t9 = t0 > 0;
+        const pendulum_real t10 = t2 + t6;
+        const pendulum_real t11 = ((((t9) ? (t7 != 0) : (t10 != 0))) ? (t3*((t9) ? ((1/t8)) : ((1/t10)))) : (0));
+        const pendulum_real t12 = PENDULUM_SQRT(PENDULUM_FMAX(0, t4));
         eig[point*4] = ((t5) ? (t2) : (((t9) ? (t11) : (((t9) ? (t8) : (t10))))));
         eig[point*4 + 1] = t12;
         eig[point*4 + 2] = ((t5) ? (t2) : (((t9) ? (t8) : (t11))));
@@ -374,116 +387,116 @@ void pendulum_jacobian_eigenvalues_points(long points, const double *restrict x,
 }
 
 /* eq. (12): computed torque alpha(x) + beta(x) v */
-void pendulum_computed_torque(const double *x, const double *v_cmd, const double *p, double *u) {
-    const double theta = x[0];
-    const double dtheta = x[1];
-    const double v = v_cmd[0];
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double b = p[3];
-    u[0] = (L*L)*m*v + L*g*m*sin(theta) + b*dtheta;
+void pendulum_computed_torque(const pendulum_real *x, const pendulum_real *v_cmd, const pendulum_real *p, pendulum_real *u) {
+    const pendulum_real theta = x[0];
+    const pendulum_real dtheta = x[1];
+    const pendulum_real v = v_cmd[0];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
+    u[0] = (L*L)*m*v + L*g*m*PENDULUM_SIN(theta) + b*dtheta;
 }
 
 /* eq. (12): computed torque alpha(x) + beta(x) v, at each of points points */
-void pendulum_computed_torque_points(long points, const double *restrict x, long x_stride, const double *restrict v_cmd, long v_cmd_stride, const double *restrict p, long p_stride, double *restrict u) {
+void pendulum_computed_torque_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict v_cmd, long v_cmd_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict u) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double dtheta = x[point*x_stride + 1];
-        const double v = v_cmd[point*v_cmd_stride];
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double b = p[point*p_stride + 3];
-        u[point*1] = (L*L)*m*v + L*g*m*sin(theta) + b*dtheta;
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real dtheta = x[point*x_stride + 1];
+        const pendulum_real v = v_cmd[point*v_cmd_stride];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
+        u[point*1] = (L*L)*m*v + L*g*m*PENDULUM_SIN(theta) + b*dtheta;
     }
 }
 
 /* eq. (12), (17): LQ computed-torque tracking law */
-void pendulum_tracking_control(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p, double *u) {
-    const double theta = x[0];
-    const double dtheta = x[1];
-    const double theta_d = x_ref[0];
-    const double dtheta_d = x_ref[1];
-    const double ddtheta_d = a_ref[0];
-    const double K1 = K[0];
-    const double K2 = K[1];
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double b = p[3];
-    u[0] = (L*L)*m*(K1*(-theta + theta_d) + K2*(-dtheta + dtheta_d) + ddtheta_d) + L*g*m*sin(theta) + b*dtheta;
+void pendulum_tracking_control(const pendulum_real *x, const pendulum_real *x_ref, const pendulum_real *a_ref, const pendulum_real *K, const pendulum_real *p, pendulum_real *u) {
+    const pendulum_real theta = x[0];
+    const pendulum_real dtheta = x[1];
+    const pendulum_real theta_d = x_ref[0];
+    const pendulum_real dtheta_d = x_ref[1];
+    const pendulum_real ddtheta_d = a_ref[0];
+    const pendulum_real K1 = K[0];
+    const pendulum_real K2 = K[1];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
+    u[0] = (L*L)*m*(K1*(-theta + theta_d) + K2*(-dtheta + dtheta_d) + ddtheta_d) + L*g*m*PENDULUM_SIN(theta) + b*dtheta;
 }
 
 /* eq. (12), (17): LQ computed-torque tracking law, at each of points points */
-void pendulum_tracking_control_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict K, long K_stride, const double *restrict p, long p_stride, double *restrict u) {
+void pendulum_tracking_control_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict x_ref, long x_ref_stride, const pendulum_real *restrict a_ref, long a_ref_stride, const pendulum_real *restrict K, long K_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict u) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double dtheta = x[point*x_stride + 1];
-        const double theta_d = x_ref[point*x_ref_stride];
-        const double dtheta_d = x_ref[point*x_ref_stride + 1];
-        const double ddtheta_d = a_ref[point*a_ref_stride];
-        const double K1 = K[point*K_stride];
-        const double K2 = K[point*K_stride + 1];
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double b = p[point*p_stride + 3];
-        u[point*1] = (L*L)*m*(K1*(-theta + theta_d) + K2*(-dtheta + dtheta_d) + ddtheta_d) + L*g*m*sin(theta) + b*dtheta;
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real dtheta = x[point*x_stride + 1];
+        const pendulum_real theta_d = x_ref[point*x_ref_stride];
+        const pendulum_real dtheta_d = x_ref[point*x_ref_stride + 1];
+        const pendulum_real ddtheta_d = a_ref[point*a_ref_stride];
+        const pendulum_real K1 = K[point*K_stride];
+        const pendulum_real K2 = K[point*K_stride + 1];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
+        u[point*1] = (L*L)*m*(K1*(-theta + theta_d) + K2*(-dtheta + dtheta_d) + ddtheta_d) + L*g*m*PENDULUM_SIN(theta) + b*dtheta;
     }
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model */
-void pendulum_closed_loop(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *xdot, double *u) {
-    const double theta = x[0];
-    const double dtheta = x[1];
-    const double theta_d = x_ref[0];
-    const double dtheta_d = x_ref[1];
-    const double ddtheta_d = a_ref[0];
-    const double K1 = K[0];
-    const double K2 = K[1];
-    const double m = p_plant[0];
-    const double L = p_plant[1];
-    const double g = p_plant[2];
-    const double b = p_plant[3];
-    const double m_c = p_ctrl[0];
-    const double L_c = p_ctrl[1];
-    const double g_c = p_ctrl[2];
-    const double b_c = p_ctrl[3];
-    const double t0 = sin(theta);
-    const double t1 = (1.0/(L*L));
-    const double t2 = (1.0/m);
-    const double t3 = (L_c*L_c)*m_c*(K1*(-theta + theta_d) + K2*(-dtheta + dtheta_d) + ddtheta_d) + L_c*g_c*m_c*t0 + b_c*dtheta;
+void pendulum_closed_loop(const pendulum_real *x, const pendulum_real *x_ref, const pendulum_real *a_ref, const pendulum_real *K, const pendulum_real *p_plant, const pendulum_real *p_ctrl, pendulum_real *xdot, pendulum_real *u) {
+    const pendulum_real theta = x[0];
+    const pendulum_real dtheta = x[1];
+    const pendulum_real theta_d = x_ref[0];
+    const pendulum_real dtheta_d = x_ref[1];
+    const pendulum_real ddtheta_d = a_ref[0];
+    const pendulum_real K1 = K[0];
+    const pendulum_real K2 = K[1];
+    const pendulum_real m = p_plant[0];
+    const pendulum_real L = p_plant[1];
+    const pendulum_real g = p_plant[2];
+    const pendulum_real b = p_plant[3];
+    const pendulum_real m_c = p_ctrl[0];
+    const pendulum_real L_c = p_ctrl[1];
+    const pendulum_real g_c = p_ctrl[2];
+    const pendulum_real b_c = p_ctrl[3];
+    const pendulum_real t0 = PENDULUM_SIN(theta);
+    const pendulum_real t1 = (1/(L*L));
+    const pendulum_real t2 = (1/m);
+    const pendulum_real t3 = (L_c*L_c)*m_c*(K1*(-theta + theta_d) + K2*(-dtheta + dtheta_d) + ddtheta_d) + L_c*g_c*m_c*t0 + b_c*dtheta;
     xdot[0] = dtheta;
     xdot[1] = -b*dtheta*t1*t2 + t1*t2*t3 - g*t0/L;
     u[0] = t3;
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, at each of points points */
-void pendulum_closed_loop_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict K, long K_stride, const double *restrict p_plant, long p_plant_stride, const double *restrict p_ctrl, long p_ctrl_stride, double *restrict xdot, double *restrict u) {
+void pendulum_closed_loop_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict x_ref, long x_ref_stride, const pendulum_real *restrict a_ref, long a_ref_stride, const pendulum_real *restrict K, long K_stride, const pendulum_real *restrict p_plant, long p_plant_stride, const pendulum_real *restrict p_ctrl, long p_ctrl_stride, pendulum_real *restrict xdot, pendulum_real *restrict u) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double dtheta = x[point*x_stride + 1];
-        const double theta_d = x_ref[point*x_ref_stride];
-        const double dtheta_d = x_ref[point*x_ref_stride + 1];
-        const double ddtheta_d = a_ref[point*a_ref_stride];
-        const double K1 = K[point*K_stride];
-        const double K2 = K[point*K_stride + 1];
-        const double m = p_plant[point*p_plant_stride];
-        const double L = p_plant[point*p_plant_stride + 1];
-        const double g = p_plant[point*p_plant_stride + 2];
-        const double b = p_plant[point*p_plant_stride + 3];
-        const double m_c = p_ctrl[point*p_ctrl_stride];
-        const double L_c = p_ctrl[point*p_ctrl_stride + 1];
-        const double g_c = p_ctrl[point*p_ctrl_stride + 2];
-        const double b_c = p_ctrl[point*p_ctrl_stride + 3];
-        const double t0 = sin(theta);
-        const double t1 = (1.0/(L*L));
-        const double t2 = (1.0/m);
-        const double t3 = (L_c*L_c)*m_c*(K1*(-theta + theta_d) + K2*(-dtheta + dtheta_d) + ddtheta_d) + L_c*g_c*m_c*t0 + b_c*dtheta;
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real dtheta = x[point*x_stride + 1];
+        const pendulum_real theta_d = x_ref[point*x_ref_stride];
+        const pendulum_real dtheta_d = x_ref[point*x_ref_stride + 1];
+        const pendulum_real ddtheta_d = a_ref[point*a_ref_stride];
+        const pendulum_real K1 = K[point*K_stride];
+        const pendulum_real K2 = K[point*K_stride + 1];
+        const pendulum_real m = p_plant[point*p_plant_stride];
+        const pendulum_real L = p_plant[point*p_plant_stride + 1];
+        const pendulum_real g = p_plant[point*p_plant_stride + 2];
+        const pendulum_real b = p_plant[point*p_plant_stride + 3];
+        const pendulum_real m_c = p_ctrl[point*p_ctrl_stride];
+        const pendulum_real L_c = p_ctrl[point*p_ctrl_stride + 1];
+        const pendulum_real g_c = p_ctrl[point*p_ctrl_stride + 2];
+        const pendulum_real b_c = p_ctrl[point*p_ctrl_stride + 3];
+        const pendulum_real t0 = PENDULUM_SIN(theta);
+        const pendulum_real t1 = (1/(L*L));
+        const pendulum_real t2 = (1/m);
+        const pendulum_real t3 = (L_c*L_c)*m_c*(K1*(-theta + theta_d) + K2*(-dtheta + dtheta_d) + ddtheta_d) + L_c*g_c*m_c*t0 + b_c*dtheta;
         xdot[point*2] = dtheta;
         xdot[point*2 + 1] = -b*dtheta*t1*t2 + t1*t2*t3 - g*t0/L;
         u[point*1] = t3;
@@ -491,24 +504,24 @@ void pendulum_closed_loop_points(long points, const double *restrict x, long x_s
 }
 
 /* eq. (6), (12), (17): Jacobian in x of the plant driven by the tracking law of the controller's model */
-void pendulum_closed_loop_jacobian(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *A) {
+void pendulum_closed_loop_jacobian(const pendulum_real *x, const pendulum_real *x_ref, const pendulum_real *a_ref, const pendulum_real *K, const pendulum_real *p_plant, const pendulum_real *p_ctrl, pendulum_real *A) {
     (void)x_ref;
     (void)a_ref;
-    const double theta = x[0];
-    const double K1 = K[0];
-    const double K2 = K[1];
-    const double m = p_plant[0];
-    const double L = p_plant[1];
-    const double g = p_plant[2];
-    const double b = p_plant[3];
-    const double m_c = p_ctrl[0];
-    const double L_c = p_ctrl[1];
-    const double g_c = p_ctrl[2];
-    const double b_c = p_ctrl[3];
-    const double t0 = cos(theta);
-    const double t1 = (1.0/(L*L));
-    const double t2 = (1.0/m);
-    const double t3 = (L_c*L_c)*m_c;
+    const pendulum_real theta = x[0];
+    const pendulum_real K1 = K[0];
+    const pendulum_real K2 = K[1];
+    const pendulum_real m = p_plant[0];
+    const pendulum_real L = p_plant[1];
+    const pendulum_real g = p_plant[2];
+    const pendulum_real b = p_plant[3];
+    const pendulum_real m_c = p_ctrl[0];
+    const pendulum_real L_c = p_ctrl[1];
+    const pendulum_real g_c = p_ctrl[2];
+    const pendulum_real b_c = p_ctrl[3];
+    const pendulum_real t0 = PENDULUM_COS(theta);
+    const pendulum_real t1 = (1/(L*L));
+    const pendulum_real t2 = (1/m);
+    const pendulum_real t3 = (L_c*L_c)*m_c;
     A[0] = 0;
     A[1] = 1;
     A[2] = t1*t2*(-K1*t3 + L_c*g_c*m_c*t0) - g*t0/L;
@@ -516,28 +529,28 @@ void pendulum_closed_loop_jacobian(const double *x, const double *x_ref, const d
 }
 
 /* eq. (6), (12), (17): Jacobian in x of the plant driven by the tracking law of the controller's model, at each of points points */
-void pendulum_closed_loop_jacobian_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict K, long K_stride, const double *restrict p_plant, long p_plant_stride, const double *restrict p_ctrl, long p_ctrl_stride, double *restrict A) {
+void pendulum_closed_loop_jacobian_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict x_ref, long x_ref_stride, const pendulum_real *restrict a_ref, long a_ref_stride, const pendulum_real *restrict K, long K_stride, const pendulum_real *restrict p_plant, long p_plant_stride, const pendulum_real *restrict p_ctrl, long p_ctrl_stride, pendulum_real *restrict A) {
     (void)x_ref;
     (void)a_ref;
     (void)x_ref_stride;
     (void)a_ref_stride;
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double K1 = K[point*K_stride];
-        const double K2 = K[point*K_stride + 1];
-        const double m = p_plant[point*p_plant_stride];
-        const double L = p_plant[point*p_plant_stride + 1];
-        const double g = p_plant[point*p_plant_stride + 2];
-        const double b = p_plant[point*p_plant_stride + 3];
-        const double m_c = p_ctrl[point*p_ctrl_stride];
-        const double L_c = p_ctrl[point*p_ctrl_stride + 1];
-        const double g_c = p_ctrl[point*p_ctrl_stride + 2];
-        const double b_c = p_ctrl[point*p_ctrl_stride + 3];
-        const double t0 = cos(theta);
-        const double t1 = (1.0/(L*L));
-        const double t2 = (1.0/m);
-        const double t3 = (L_c*L_c)*m_c;
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real K1 = K[point*K_stride];
+        const pendulum_real K2 = K[point*K_stride + 1];
+        const pendulum_real m = p_plant[point*p_plant_stride];
+        const pendulum_real L = p_plant[point*p_plant_stride + 1];
+        const pendulum_real g = p_plant[point*p_plant_stride + 2];
+        const pendulum_real b = p_plant[point*p_plant_stride + 3];
+        const pendulum_real m_c = p_ctrl[point*p_ctrl_stride];
+        const pendulum_real L_c = p_ctrl[point*p_ctrl_stride + 1];
+        const pendulum_real g_c = p_ctrl[point*p_ctrl_stride + 2];
+        const pendulum_real b_c = p_ctrl[point*p_ctrl_stride + 3];
+        const pendulum_real t0 = PENDULUM_COS(theta);
+        const pendulum_real t1 = (1/(L*L));
+        const pendulum_real t2 = (1/m);
+        const pendulum_real t3 = (L_c*L_c)*m_c;
         A[point*4] = 0;
         A[point*4 + 1] = 1;
         A[point*4 + 2] = t1*t2*(-K1*t3 + L_c*g_c*m_c*t0) - g*t0/L;
@@ -546,32 +559,32 @@ void pendulum_closed_loop_jacobian_points(long points, const double *restrict x,
 }
 
 /* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint */
-void pendulum_lq_gains(const double *weights, double *K) {
-    const double Q1 = weights[0];
-    const double Q2 = weights[1];
-    const double R = weights[2];
-    const double t0 = sqrt(Q1)/sqrt(R);
+void pendulum_lq_gains(const pendulum_real *weights, pendulum_real *K) {
+    const pendulum_real Q1 = weights[0];
+    const pendulum_real Q2 = weights[1];
+    const pendulum_real R = weights[2];
+    const pendulum_real t0 = PENDULUM_SQRT(Q1)/PENDULUM_SQRT(R);
     K[0] = t0;
-    K[1] = sqrt(Q2/R + 2*t0);
+    K[1] = PENDULUM_SQRT(Q2/R + 2*t0);
 }
 
 /* eq. (16): LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, at each of points points */
-void pendulum_lq_gains_points(long points, const double *restrict weights, long weights_stride, double *restrict K) {
+void pendulum_lq_gains_points(long points, const pendulum_real *restrict weights, long weights_stride, pendulum_real *restrict K) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double Q1 = weights[point*weights_stride];
-        const double Q2 = weights[point*weights_stride + 1];
-        const double R = weights[point*weights_stride + 2];
-        const double t0 = sqrt(Q1)/sqrt(R);
+        const pendulum_real Q1 = weights[point*weights_stride];
+        const pendulum_real Q2 = weights[point*weights_stride + 1];
+        const pendulum_real R = weights[point*weights_stride + 2];
+        const pendulum_real t0 = PENDULUM_SQRT(Q1)/PENDULUM_SQRT(R);
         K[point*2] = t0;
-        K[point*2 + 1] = sqrt(Q2/R + 2*t0);
+        K[point*2 + 1] = PENDULUM_SQRT(Q2/R + 2*t0);
     }
 }
 
 /* eq. (18): closed-loop error dynamics matrix */
-void pendulum_error_matrix(const double *K, double *A_e) {
-    const double K1 = K[0];
-    const double K2 = K[1];
+void pendulum_error_matrix(const pendulum_real *K, pendulum_real *A_e) {
+    const pendulum_real K1 = K[0];
+    const pendulum_real K2 = K[1];
     A_e[0] = 0;
     A_e[1] = 1;
     A_e[2] = -K1;
@@ -579,11 +592,11 @@ void pendulum_error_matrix(const double *K, double *A_e) {
 }
 
 /* eq. (18): closed-loop error dynamics matrix, at each of points points */
-void pendulum_error_matrix_points(long points, const double *restrict K, long K_stride, double *restrict A_e) {
+void pendulum_error_matrix_points(long points, const pendulum_real *restrict K, long K_stride, pendulum_real *restrict A_e) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double K1 = K[point*K_stride];
-        const double K2 = K[point*K_stride + 1];
+        const pendulum_real K1 = K[point*K_stride];
+        const pendulum_real K2 = K[point*K_stride + 1];
         A_e[point*4] = 0;
         A_e[point*4 + 1] = 1;
         A_e[point*4 + 2] = -K1;
@@ -592,15 +605,15 @@ void pendulum_error_matrix_points(long points, const double *restrict K, long K_
 }
 
 /* eq. (19): closed-loop error eigenvalues, rows [re, im], two per joint */
-void pendulum_error_eigenvalues(const double *K, double *eig) {
-    const double K1 = K[0];
-    const double K2 = K[1];
-    const double t0 = (1.0/2.0)*K2;
-    const double t1 = -t0;
-    const double t2 = K1 - 1.0/4.0*(K2*K2);
-    const double t3 = t2 > 0;
-    const double t4 = -t0 - sqrt(fmax(0, -t2));
-    const double t5 = sqrt(fmax(0, t2));
+void pendulum_error_eigenvalues(const pendulum_real *K, pendulum_real *eig) {
+    const pendulum_real K1 = K[0];
+    const pendulum_real K2 = K[1];
+    const pendulum_real t0 = ((pendulum_real)1/2)*K2;
+    const pendulum_real t1 = -t0;
+    const pendulum_real t2 = K1 - (pendulum_real)1/4*(K2*K2);
+    const pendulum_real t3 = t2 > 0;
+    const pendulum_real t4 = -t0 - PENDULUM_SQRT(PENDULUM_FMAX(0, -t2));
+    const pendulum_real t5 = PENDULUM_SQRT(PENDULUM_FMAX(0, t2));
     eig[0] = ((t3) ? (t1) : (K1/t4));
     eig[1] = t5;
     eig[2] = ((t3) ? (t1) : (t4));
@@ -608,17 +621,17 @@ void pendulum_error_eigenvalues(const double *K, double *eig) {
 }
 
 /* eq. (19): closed-loop error eigenvalues, rows [re, im], two per joint, at each of points points */
-void pendulum_error_eigenvalues_points(long points, const double *restrict K, long K_stride, double *restrict eig) {
+void pendulum_error_eigenvalues_points(long points, const pendulum_real *restrict K, long K_stride, pendulum_real *restrict eig) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double K1 = K[point*K_stride];
-        const double K2 = K[point*K_stride + 1];
-        const double t0 = (1.0/2.0)*K2;
-        const double t1 = -t0;
-        const double t2 = K1 - 1.0/4.0*(K2*K2);
-        const double t3 = t2 > 0;
-        const double t4 = -t0 - sqrt(fmax(0, -t2));
-        const double t5 = sqrt(fmax(0, t2));
+        const pendulum_real K1 = K[point*K_stride];
+        const pendulum_real K2 = K[point*K_stride + 1];
+        const pendulum_real t0 = ((pendulum_real)1/2)*K2;
+        const pendulum_real t1 = -t0;
+        const pendulum_real t2 = K1 - (pendulum_real)1/4*(K2*K2);
+        const pendulum_real t3 = t2 > 0;
+        const pendulum_real t4 = -t0 - PENDULUM_SQRT(PENDULUM_FMAX(0, -t2));
+        const pendulum_real t5 = PENDULUM_SQRT(PENDULUM_FMAX(0, t2));
         eig[point*4] = ((t3) ? (t1) : (K1/t4));
         eig[point*4 + 1] = t5;
         eig[point*4 + 2] = ((t3) ? (t1) : (t4));
@@ -627,49 +640,49 @@ void pendulum_error_eigenvalues_points(long points, const double *restrict K, lo
 }
 
 /* section IV: sinusoidal reference of each joint and its exact derivatives */
-void pendulum_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref) {
-    const double t = time[0];
-    const double amplitude = ref[0];
-    const double angular_frequency = ref[1];
-    const double phase = ref[2];
-    const double offset = ref[3];
-    const double t0 = angular_frequency*t + phase;
-    const double t1 = amplitude*cos(t0);
+void pendulum_reference_sinusoid(const pendulum_real *time, const pendulum_real *ref, pendulum_real *x_ref, pendulum_real *a_ref) {
+    const pendulum_real t = time[0];
+    const pendulum_real amplitude = ref[0];
+    const pendulum_real angular_frequency = ref[1];
+    const pendulum_real phase = ref[2];
+    const pendulum_real offset = ref[3];
+    const pendulum_real t0 = angular_frequency*t + phase;
+    const pendulum_real t1 = amplitude*PENDULUM_COS(t0);
     x_ref[0] = offset + t1;
-    x_ref[1] = -amplitude*angular_frequency*sin(t0);
+    x_ref[1] = -amplitude*angular_frequency*PENDULUM_SIN(t0);
     a_ref[0] = -(angular_frequency*angular_frequency)*t1;
 }
 
 /* section IV: sinusoidal reference of each joint and its exact derivatives, at each of points points */
-void pendulum_reference_sinusoid_points(long points, const double *restrict time, long time_stride, const double *restrict ref, long ref_stride, double *restrict x_ref, double *restrict a_ref) {
+void pendulum_reference_sinusoid_points(long points, const pendulum_real *restrict time, long time_stride, const pendulum_real *restrict ref, long ref_stride, pendulum_real *restrict x_ref, pendulum_real *restrict a_ref) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double t = time[point*time_stride];
-        const double amplitude = ref[point*ref_stride];
-        const double angular_frequency = ref[point*ref_stride + 1];
-        const double phase = ref[point*ref_stride + 2];
-        const double offset = ref[point*ref_stride + 3];
-        const double t0 = angular_frequency*t + phase;
-        const double t1 = amplitude*cos(t0);
+        const pendulum_real t = time[point*time_stride];
+        const pendulum_real amplitude = ref[point*ref_stride];
+        const pendulum_real angular_frequency = ref[point*ref_stride + 1];
+        const pendulum_real phase = ref[point*ref_stride + 2];
+        const pendulum_real offset = ref[point*ref_stride + 3];
+        const pendulum_real t0 = angular_frequency*t + phase;
+        const pendulum_real t1 = amplitude*PENDULUM_COS(t0);
         x_ref[point*2] = offset + t1;
-        x_ref[point*2 + 1] = -amplitude*angular_frequency*sin(t0);
+        x_ref[point*2 + 1] = -amplitude*angular_frequency*PENDULUM_SIN(t0);
         a_ref[point*1] = -(angular_frequency*angular_frequency)*t1;
     }
 }
 
 /* eq. (6), (12), (17): the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only */
-void pendulum_closed_loop_prepare(const double *K, const double *p_plant, const double *p_ctrl, double *consts) {
-    const double K1 = K[0];
-    const double K2 = K[1];
-    const double m = p_plant[0];
-    const double L = p_plant[1];
-    const double g = p_plant[2];
-    const double b = p_plant[3];
-    const double m_c = p_ctrl[0];
-    const double L_c = p_ctrl[1];
-    const double g_c = p_ctrl[2];
-    const double b_c = p_ctrl[3];
-    const double t0 = 1/((L*L)*m);
+void pendulum_closed_loop_prepare(const pendulum_real *K, const pendulum_real *p_plant, const pendulum_real *p_ctrl, pendulum_real *consts) {
+    const pendulum_real K1 = K[0];
+    const pendulum_real K2 = K[1];
+    const pendulum_real m = p_plant[0];
+    const pendulum_real L = p_plant[1];
+    const pendulum_real g = p_plant[2];
+    const pendulum_real b = p_plant[3];
+    const pendulum_real m_c = p_ctrl[0];
+    const pendulum_real L_c = p_ctrl[1];
+    const pendulum_real g_c = p_ctrl[2];
+    const pendulum_real b_c = p_ctrl[3];
+    const pendulum_real t0 = 1/((L*L)*m);
     consts[0] = b_c;
     consts[1] = K1;
     consts[2] = K2;
@@ -681,20 +694,20 @@ void pendulum_closed_loop_prepare(const double *K, const double *p_plant, const 
 }
 
 /* eq. (6), (12), (17): the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, at each of points points */
-void pendulum_closed_loop_prepare_points(long points, const double *restrict K, long K_stride, const double *restrict p_plant, long p_plant_stride, const double *restrict p_ctrl, long p_ctrl_stride, double *restrict consts) {
+void pendulum_closed_loop_prepare_points(long points, const pendulum_real *restrict K, long K_stride, const pendulum_real *restrict p_plant, long p_plant_stride, const pendulum_real *restrict p_ctrl, long p_ctrl_stride, pendulum_real *restrict consts) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double K1 = K[point*K_stride];
-        const double K2 = K[point*K_stride + 1];
-        const double m = p_plant[point*p_plant_stride];
-        const double L = p_plant[point*p_plant_stride + 1];
-        const double g = p_plant[point*p_plant_stride + 2];
-        const double b = p_plant[point*p_plant_stride + 3];
-        const double m_c = p_ctrl[point*p_ctrl_stride];
-        const double L_c = p_ctrl[point*p_ctrl_stride + 1];
-        const double g_c = p_ctrl[point*p_ctrl_stride + 2];
-        const double b_c = p_ctrl[point*p_ctrl_stride + 3];
-        const double t0 = 1/((L*L)*m);
+        const pendulum_real K1 = K[point*K_stride];
+        const pendulum_real K2 = K[point*K_stride + 1];
+        const pendulum_real m = p_plant[point*p_plant_stride];
+        const pendulum_real L = p_plant[point*p_plant_stride + 1];
+        const pendulum_real g = p_plant[point*p_plant_stride + 2];
+        const pendulum_real b = p_plant[point*p_plant_stride + 3];
+        const pendulum_real m_c = p_ctrl[point*p_ctrl_stride];
+        const pendulum_real L_c = p_ctrl[point*p_ctrl_stride + 1];
+        const pendulum_real g_c = p_ctrl[point*p_ctrl_stride + 2];
+        const pendulum_real b_c = p_ctrl[point*p_ctrl_stride + 3];
+        const pendulum_real t0 = 1/((L*L)*m);
         consts[point*8] = b_c;
         consts[point*8 + 1] = K1;
         consts[point*8 + 2] = K2;
@@ -707,46 +720,46 @@ void pendulum_closed_loop_prepare_points(long points, const double *restrict K, 
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare */
-void pendulum_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u) {
-    const double theta = x[0];
-    const double dtheta = x[1];
-    const double theta_d = x_ref[0];
-    const double dtheta_d = x_ref[1];
-    const double ddtheta_d = a_ref[0];
-    const double c0 = consts[0];
-    const double c1 = consts[1];
-    const double c2 = consts[2];
-    const double c3 = consts[3];
-    const double c4 = consts[4];
-    const double c5 = consts[5];
-    const double c6 = consts[6];
-    const double c7 = consts[7];
-    const double t0 = sin(theta);
-    const double t1 = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*t0;
+void pendulum_closed_loop_prepared(const pendulum_real *x, const pendulum_real *x_ref, const pendulum_real *a_ref, const pendulum_real *consts, pendulum_real *xdot, pendulum_real *u) {
+    const pendulum_real theta = x[0];
+    const pendulum_real dtheta = x[1];
+    const pendulum_real theta_d = x_ref[0];
+    const pendulum_real dtheta_d = x_ref[1];
+    const pendulum_real ddtheta_d = a_ref[0];
+    const pendulum_real c0 = consts[0];
+    const pendulum_real c1 = consts[1];
+    const pendulum_real c2 = consts[2];
+    const pendulum_real c3 = consts[3];
+    const pendulum_real c4 = consts[4];
+    const pendulum_real c5 = consts[5];
+    const pendulum_real c6 = consts[6];
+    const pendulum_real c7 = consts[7];
+    const pendulum_real t0 = PENDULUM_SIN(theta);
+    const pendulum_real t1 = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*t0;
     xdot[0] = dtheta;
     xdot[1] = c5*t1 + c6*t0 + c7*dtheta;
     u[0] = t1;
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, at each of points points */
-void pendulum_closed_loop_prepared_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict consts, long consts_stride, double *restrict xdot, double *restrict u) {
+void pendulum_closed_loop_prepared_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict x_ref, long x_ref_stride, const pendulum_real *restrict a_ref, long a_ref_stride, const pendulum_real *restrict consts, long consts_stride, pendulum_real *restrict xdot, pendulum_real *restrict u) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double dtheta = x[point*x_stride + 1];
-        const double theta_d = x_ref[point*x_ref_stride];
-        const double dtheta_d = x_ref[point*x_ref_stride + 1];
-        const double ddtheta_d = a_ref[point*a_ref_stride];
-        const double c0 = consts[point*consts_stride];
-        const double c1 = consts[point*consts_stride + 1];
-        const double c2 = consts[point*consts_stride + 2];
-        const double c3 = consts[point*consts_stride + 3];
-        const double c4 = consts[point*consts_stride + 4];
-        const double c5 = consts[point*consts_stride + 5];
-        const double c6 = consts[point*consts_stride + 6];
-        const double c7 = consts[point*consts_stride + 7];
-        const double t0 = sin(theta);
-        const double t1 = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*t0;
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real dtheta = x[point*x_stride + 1];
+        const pendulum_real theta_d = x_ref[point*x_ref_stride];
+        const pendulum_real dtheta_d = x_ref[point*x_ref_stride + 1];
+        const pendulum_real ddtheta_d = a_ref[point*a_ref_stride];
+        const pendulum_real c0 = consts[point*consts_stride];
+        const pendulum_real c1 = consts[point*consts_stride + 1];
+        const pendulum_real c2 = consts[point*consts_stride + 2];
+        const pendulum_real c3 = consts[point*consts_stride + 3];
+        const pendulum_real c4 = consts[point*consts_stride + 4];
+        const pendulum_real c5 = consts[point*consts_stride + 5];
+        const pendulum_real c6 = consts[point*consts_stride + 6];
+        const pendulum_real c7 = consts[point*consts_stride + 7];
+        const pendulum_real t0 = PENDULUM_SIN(theta);
+        const pendulum_real t1 = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*t0;
         xdot[point*2] = dtheta;
         xdot[point*2 + 1] = c5*t1 + c6*t0 + c7*dtheta;
         u[point*1] = t1;
@@ -754,24 +767,24 @@ void pendulum_closed_loop_prepared_points(long points, const double *restrict x,
 }
 
 /* eq. (6), (12), (17): plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, at each of lanes points */
-void pendulum_closed_loop_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict xdot, double *restrict u) {
+void pendulum_closed_loop_prepared_lanes(int lanes, const pendulum_real *restrict x, const pendulum_real *restrict x_ref, const pendulum_real *restrict a_ref, const pendulum_real *restrict consts, pendulum_real *restrict xdot, pendulum_real *restrict u) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
-        const double theta = x[lane];
-        const double dtheta = x[1*lanes + lane];
-        const double theta_d = x_ref[lane];
-        const double dtheta_d = x_ref[1*lanes + lane];
-        const double ddtheta_d = a_ref[lane];
-        const double c0 = consts[lane];
-        const double c1 = consts[1*lanes + lane];
-        const double c2 = consts[2*lanes + lane];
-        const double c3 = consts[3*lanes + lane];
-        const double c4 = consts[4*lanes + lane];
-        const double c5 = consts[5*lanes + lane];
-        const double c6 = consts[6*lanes + lane];
-        const double c7 = consts[7*lanes + lane];
-        const double t0 = sin(theta);
-        const double t1 = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*t0;
+        const pendulum_real theta = x[lane];
+        const pendulum_real dtheta = x[1*lanes + lane];
+        const pendulum_real theta_d = x_ref[lane];
+        const pendulum_real dtheta_d = x_ref[1*lanes + lane];
+        const pendulum_real ddtheta_d = a_ref[lane];
+        const pendulum_real c0 = consts[lane];
+        const pendulum_real c1 = consts[1*lanes + lane];
+        const pendulum_real c2 = consts[2*lanes + lane];
+        const pendulum_real c3 = consts[3*lanes + lane];
+        const pendulum_real c4 = consts[4*lanes + lane];
+        const pendulum_real c5 = consts[5*lanes + lane];
+        const pendulum_real c6 = consts[6*lanes + lane];
+        const pendulum_real c7 = consts[7*lanes + lane];
+        const pendulum_real t0 = PENDULUM_SIN(theta);
+        const pendulum_real t1 = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*t0;
         xdot[lane] = dtheta;
         xdot[1*lanes + lane] = c5*t1 + c6*t0 + c7*dtheta;
         u[lane] = t1;
@@ -779,13 +792,13 @@ void pendulum_closed_loop_prepared_lanes(int lanes, const double *restrict x, co
 }
 
 /* eq. (12), (17): the constants of tracking_control: the parts that depend on K, p only */
-void pendulum_tracking_control_prepare(const double *K, const double *p, double *consts) {
-    const double K1 = K[0];
-    const double K2 = K[1];
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double b = p[3];
+void pendulum_tracking_control_prepare(const pendulum_real *K, const pendulum_real *p, pendulum_real *consts) {
+    const pendulum_real K1 = K[0];
+    const pendulum_real K2 = K[1];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
     consts[0] = b;
     consts[1] = K1;
     consts[2] = K2;
@@ -794,15 +807,15 @@ void pendulum_tracking_control_prepare(const double *K, const double *p, double 
 }
 
 /* eq. (12), (17): the constants of tracking_control: the parts that depend on K, p only, at each of points points */
-void pendulum_tracking_control_prepare_points(long points, const double *restrict K, long K_stride, const double *restrict p, long p_stride, double *restrict consts) {
+void pendulum_tracking_control_prepare_points(long points, const pendulum_real *restrict K, long K_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict consts) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double K1 = K[point*K_stride];
-        const double K2 = K[point*K_stride + 1];
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double b = p[point*p_stride + 3];
+        const pendulum_real K1 = K[point*K_stride];
+        const pendulum_real K2 = K[point*K_stride + 1];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
         consts[point*5] = b;
         consts[point*5 + 1] = K1;
         consts[point*5 + 2] = K2;
@@ -812,77 +825,77 @@ void pendulum_tracking_control_prepare_points(long points, const double *restric
 }
 
 /* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare */
-void pendulum_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u) {
-    const double theta = x[0];
-    const double dtheta = x[1];
-    const double theta_d = x_ref[0];
-    const double dtheta_d = x_ref[1];
-    const double ddtheta_d = a_ref[0];
-    const double c0 = consts[0];
-    const double c1 = consts[1];
-    const double c2 = consts[2];
-    const double c3 = consts[3];
-    const double c4 = consts[4];
-    u[0] = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*sin(theta);
+void pendulum_tracking_control_prepared(const pendulum_real *x, const pendulum_real *x_ref, const pendulum_real *a_ref, const pendulum_real *consts, pendulum_real *u) {
+    const pendulum_real theta = x[0];
+    const pendulum_real dtheta = x[1];
+    const pendulum_real theta_d = x_ref[0];
+    const pendulum_real dtheta_d = x_ref[1];
+    const pendulum_real ddtheta_d = a_ref[0];
+    const pendulum_real c0 = consts[0];
+    const pendulum_real c1 = consts[1];
+    const pendulum_real c2 = consts[2];
+    const pendulum_real c3 = consts[3];
+    const pendulum_real c4 = consts[4];
+    u[0] = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*PENDULUM_SIN(theta);
 }
 
 /* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare, at each of points points */
-void pendulum_tracking_control_prepared_points(long points, const double *restrict x, long x_stride, const double *restrict x_ref, long x_ref_stride, const double *restrict a_ref, long a_ref_stride, const double *restrict consts, long consts_stride, double *restrict u) {
+void pendulum_tracking_control_prepared_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict x_ref, long x_ref_stride, const pendulum_real *restrict a_ref, long a_ref_stride, const pendulum_real *restrict consts, long consts_stride, pendulum_real *restrict u) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double dtheta = x[point*x_stride + 1];
-        const double theta_d = x_ref[point*x_ref_stride];
-        const double dtheta_d = x_ref[point*x_ref_stride + 1];
-        const double ddtheta_d = a_ref[point*a_ref_stride];
-        const double c0 = consts[point*consts_stride];
-        const double c1 = consts[point*consts_stride + 1];
-        const double c2 = consts[point*consts_stride + 2];
-        const double c3 = consts[point*consts_stride + 3];
-        const double c4 = consts[point*consts_stride + 4];
-        u[point*1] = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*sin(theta);
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real dtheta = x[point*x_stride + 1];
+        const pendulum_real theta_d = x_ref[point*x_ref_stride];
+        const pendulum_real dtheta_d = x_ref[point*x_ref_stride + 1];
+        const pendulum_real ddtheta_d = a_ref[point*a_ref_stride];
+        const pendulum_real c0 = consts[point*consts_stride];
+        const pendulum_real c1 = consts[point*consts_stride + 1];
+        const pendulum_real c2 = consts[point*consts_stride + 2];
+        const pendulum_real c3 = consts[point*consts_stride + 3];
+        const pendulum_real c4 = consts[point*consts_stride + 4];
+        u[point*1] = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*PENDULUM_SIN(theta);
     }
 }
 
 /* eq. (12), (17): LQ computed-torque tracking law, from the constants of tracking_control_prepare, at each of lanes points */
-void pendulum_tracking_control_prepared_lanes(int lanes, const double *restrict x, const double *restrict x_ref, const double *restrict a_ref, const double *restrict consts, double *restrict u) {
+void pendulum_tracking_control_prepared_lanes(int lanes, const pendulum_real *restrict x, const pendulum_real *restrict x_ref, const pendulum_real *restrict a_ref, const pendulum_real *restrict consts, pendulum_real *restrict u) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
-        const double theta = x[lane];
-        const double dtheta = x[1*lanes + lane];
-        const double theta_d = x_ref[lane];
-        const double dtheta_d = x_ref[1*lanes + lane];
-        const double ddtheta_d = a_ref[lane];
-        const double c0 = consts[lane];
-        const double c1 = consts[1*lanes + lane];
-        const double c2 = consts[2*lanes + lane];
-        const double c3 = consts[3*lanes + lane];
-        const double c4 = consts[4*lanes + lane];
-        u[lane] = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*sin(theta);
+        const pendulum_real theta = x[lane];
+        const pendulum_real dtheta = x[1*lanes + lane];
+        const pendulum_real theta_d = x_ref[lane];
+        const pendulum_real dtheta_d = x_ref[1*lanes + lane];
+        const pendulum_real ddtheta_d = a_ref[lane];
+        const pendulum_real c0 = consts[lane];
+        const pendulum_real c1 = consts[1*lanes + lane];
+        const pendulum_real c2 = consts[2*lanes + lane];
+        const pendulum_real c3 = consts[3*lanes + lane];
+        const pendulum_real c4 = consts[4*lanes + lane];
+        u[lane] = c0*dtheta + c3*(c1*(-theta + theta_d) + c2*(-dtheta + dtheta_d) + ddtheta_d) + c4*PENDULUM_SIN(theta);
     }
 }
 
 /* eq. (6)-(7): the constants of xdot: the parts that depend on p only */
-void pendulum_xdot_prepare(const double *p, double *consts) {
-    const double m = p[0];
-    const double L = p[1];
-    const double g = p[2];
-    const double b = p[3];
-    const double t0 = 1/((L*L)*m);
+void pendulum_xdot_prepare(const pendulum_real *p, pendulum_real *consts) {
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
+    const pendulum_real t0 = 1/((L*L)*m);
     consts[0] = t0;
     consts[1] = -g/L;
     consts[2] = -b*t0;
 }
 
 /* eq. (6)-(7): the constants of xdot: the parts that depend on p only, at each of points points */
-void pendulum_xdot_prepare_points(long points, const double *restrict p, long p_stride, double *restrict consts) {
+void pendulum_xdot_prepare_points(long points, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict consts) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double m = p[point*p_stride];
-        const double L = p[point*p_stride + 1];
-        const double g = p[point*p_stride + 2];
-        const double b = p[point*p_stride + 3];
-        const double t0 = 1/((L*L)*m);
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
+        const pendulum_real t0 = 1/((L*L)*m);
         consts[point*3] = t0;
         consts[point*3 + 1] = -g/L;
         consts[point*3 + 2] = -b*t0;
@@ -890,53 +903,53 @@ void pendulum_xdot_prepare_points(long points, const double *restrict p, long p_
 }
 
 /* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare */
-void pendulum_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot) {
-    const double theta = x[0];
-    const double dtheta = x[1];
-    const double tau = u[0];
-    const double c0 = consts[0];
-    const double c1 = consts[1];
-    const double c2 = consts[2];
+void pendulum_xdot_prepared(const pendulum_real *x, const pendulum_real *u, const pendulum_real *consts, pendulum_real *xdot) {
+    const pendulum_real theta = x[0];
+    const pendulum_real dtheta = x[1];
+    const pendulum_real tau = u[0];
+    const pendulum_real c0 = consts[0];
+    const pendulum_real c1 = consts[1];
+    const pendulum_real c2 = consts[2];
     xdot[0] = dtheta;
-    xdot[1] = c0*tau + c1*sin(theta) + c2*dtheta;
+    xdot[1] = c0*tau + c1*PENDULUM_SIN(theta) + c2*dtheta;
 }
 
 /* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare, at each of points points */
-void pendulum_xdot_prepared_points(long points, const double *restrict x, long x_stride, const double *restrict u, long u_stride, const double *restrict consts, long consts_stride, double *restrict xdot) {
+void pendulum_xdot_prepared_points(long points, const pendulum_real *restrict x, long x_stride, const pendulum_real *restrict u, long u_stride, const pendulum_real *restrict consts, long consts_stride, pendulum_real *restrict xdot) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double theta = x[point*x_stride];
-        const double dtheta = x[point*x_stride + 1];
-        const double tau = u[point*u_stride];
-        const double c0 = consts[point*consts_stride];
-        const double c1 = consts[point*consts_stride + 1];
-        const double c2 = consts[point*consts_stride + 2];
+        const pendulum_real theta = x[point*x_stride];
+        const pendulum_real dtheta = x[point*x_stride + 1];
+        const pendulum_real tau = u[point*u_stride];
+        const pendulum_real c0 = consts[point*consts_stride];
+        const pendulum_real c1 = consts[point*consts_stride + 1];
+        const pendulum_real c2 = consts[point*consts_stride + 2];
         xdot[point*2] = dtheta;
-        xdot[point*2 + 1] = c0*tau + c1*sin(theta) + c2*dtheta;
+        xdot[point*2 + 1] = c0*tau + c1*PENDULUM_SIN(theta) + c2*dtheta;
     }
 }
 
 /* eq. (6)-(7): state derivative f(x) + g(x) u, from the constants of xdot_prepare, at each of lanes points */
-void pendulum_xdot_prepared_lanes(int lanes, const double *restrict x, const double *restrict u, const double *restrict consts, double *restrict xdot) {
+void pendulum_xdot_prepared_lanes(int lanes, const pendulum_real *restrict x, const pendulum_real *restrict u, const pendulum_real *restrict consts, pendulum_real *restrict xdot) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
-        const double theta = x[lane];
-        const double dtheta = x[1*lanes + lane];
-        const double tau = u[lane];
-        const double c0 = consts[lane];
-        const double c1 = consts[1*lanes + lane];
-        const double c2 = consts[2*lanes + lane];
+        const pendulum_real theta = x[lane];
+        const pendulum_real dtheta = x[1*lanes + lane];
+        const pendulum_real tau = u[lane];
+        const pendulum_real c0 = consts[lane];
+        const pendulum_real c1 = consts[1*lanes + lane];
+        const pendulum_real c2 = consts[2*lanes + lane];
         xdot[lane] = dtheta;
-        xdot[1*lanes + lane] = c0*tau + c1*sin(theta) + c2*dtheta;
+        xdot[1*lanes + lane] = c0*tau + c1*PENDULUM_SIN(theta) + c2*dtheta;
     }
 }
 
 /* section IV: the constants of reference_sinusoid: the parts that depend on ref only */
-void pendulum_reference_sinusoid_prepare(const double *ref, double *consts) {
-    const double amplitude = ref[0];
-    const double angular_frequency = ref[1];
-    const double phase = ref[2];
-    const double offset = ref[3];
+void pendulum_reference_sinusoid_prepare(const pendulum_real *ref, pendulum_real *consts) {
+    const pendulum_real amplitude = ref[0];
+    const pendulum_real angular_frequency = ref[1];
+    const pendulum_real phase = ref[2];
+    const pendulum_real offset = ref[3];
     consts[0] = angular_frequency;
     consts[1] = phase;
     consts[2] = amplitude;
@@ -946,13 +959,13 @@ void pendulum_reference_sinusoid_prepare(const double *ref, double *consts) {
 }
 
 /* section IV: the constants of reference_sinusoid: the parts that depend on ref only, at each of points points */
-void pendulum_reference_sinusoid_prepare_points(long points, const double *restrict ref, long ref_stride, double *restrict consts) {
+void pendulum_reference_sinusoid_prepare_points(long points, const pendulum_real *restrict ref, long ref_stride, pendulum_real *restrict consts) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double amplitude = ref[point*ref_stride];
-        const double angular_frequency = ref[point*ref_stride + 1];
-        const double phase = ref[point*ref_stride + 2];
-        const double offset = ref[point*ref_stride + 3];
+        const pendulum_real amplitude = ref[point*ref_stride];
+        const pendulum_real angular_frequency = ref[point*ref_stride + 1];
+        const pendulum_real phase = ref[point*ref_stride + 2];
+        const pendulum_real offset = ref[point*ref_stride + 3];
         consts[point*6] = angular_frequency;
         consts[point*6 + 1] = phase;
         consts[point*6 + 2] = amplitude;
@@ -963,55 +976,61 @@ void pendulum_reference_sinusoid_prepare_points(long points, const double *restr
 }
 
 /* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare */
-void pendulum_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref) {
-    const double t = time[0];
-    const double c0 = consts[0];
-    const double c1 = consts[1];
-    const double c2 = consts[2];
-    const double c3 = consts[3];
-    const double c4 = consts[4];
-    const double c5 = consts[5];
-    const double t0 = c0*t + c1;
-    const double t1 = cos(t0);
+void pendulum_reference_sinusoid_prepared(const pendulum_real *time, const pendulum_real *consts, pendulum_real *x_ref, pendulum_real *a_ref) {
+    const pendulum_real t = time[0];
+    const pendulum_real c0 = consts[0];
+    const pendulum_real c1 = consts[1];
+    const pendulum_real c2 = consts[2];
+    const pendulum_real c3 = consts[3];
+    const pendulum_real c4 = consts[4];
+    const pendulum_real c5 = consts[5];
+    const pendulum_real t0 = c0*t + c1;
+    const pendulum_real t1 = PENDULUM_COS(t0);
     x_ref[0] = c2*t1 + c3;
-    x_ref[1] = c4*sin(t0);
+    x_ref[1] = c4*PENDULUM_SIN(t0);
     a_ref[0] = c5*t1;
 }
 
 /* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, at each of points points */
-void pendulum_reference_sinusoid_prepared_points(long points, const double *restrict time, long time_stride, const double *restrict consts, long consts_stride, double *restrict x_ref, double *restrict a_ref) {
+void pendulum_reference_sinusoid_prepared_points(long points, const pendulum_real *restrict time, long time_stride, const pendulum_real *restrict consts, long consts_stride, pendulum_real *restrict x_ref, pendulum_real *restrict a_ref) {
     long point;
     for (point = 0; point < points; ++point) {
-        const double t = time[point*time_stride];
-        const double c0 = consts[point*consts_stride];
-        const double c1 = consts[point*consts_stride + 1];
-        const double c2 = consts[point*consts_stride + 2];
-        const double c3 = consts[point*consts_stride + 3];
-        const double c4 = consts[point*consts_stride + 4];
-        const double c5 = consts[point*consts_stride + 5];
-        const double t0 = c0*t + c1;
-        const double t1 = cos(t0);
+        const pendulum_real t = time[point*time_stride];
+        const pendulum_real c0 = consts[point*consts_stride];
+        const pendulum_real c1 = consts[point*consts_stride + 1];
+        const pendulum_real c2 = consts[point*consts_stride + 2];
+        const pendulum_real c3 = consts[point*consts_stride + 3];
+        const pendulum_real c4 = consts[point*consts_stride + 4];
+        const pendulum_real c5 = consts[point*consts_stride + 5];
+        const pendulum_real t0 = c0*t + c1;
+        const pendulum_real t1 = PENDULUM_COS(t0);
         x_ref[point*2] = c2*t1 + c3;
-        x_ref[point*2 + 1] = c4*sin(t0);
+        x_ref[point*2 + 1] = c4*PENDULUM_SIN(t0);
         a_ref[point*1] = c5*t1;
     }
 }
 
 /* section IV: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, at each of lanes points */
-void pendulum_reference_sinusoid_prepared_lanes(int lanes, const double *restrict time, const double *restrict consts, double *restrict x_ref, double *restrict a_ref) {
+void pendulum_reference_sinusoid_prepared_lanes(int lanes, const pendulum_real *restrict time, const pendulum_real *restrict consts, pendulum_real *restrict x_ref, pendulum_real *restrict a_ref) {
     int lane;
     for (lane = 0; lane < lanes; ++lane) {
-        const double t = time[lane];
-        const double c0 = consts[lane];
-        const double c1 = consts[1*lanes + lane];
-        const double c2 = consts[2*lanes + lane];
-        const double c3 = consts[3*lanes + lane];
-        const double c4 = consts[4*lanes + lane];
-        const double c5 = consts[5*lanes + lane];
-        const double t0 = c0*t + c1;
-        const double t1 = cos(t0);
+        const pendulum_real t = time[lane];
+        const pendulum_real c0 = consts[lane];
+        const pendulum_real c1 = consts[1*lanes + lane];
+        const pendulum_real c2 = consts[2*lanes + lane];
+        const pendulum_real c3 = consts[3*lanes + lane];
+        const pendulum_real c4 = consts[4*lanes + lane];
+        const pendulum_real c5 = consts[5*lanes + lane];
+        const pendulum_real t0 = c0*t + c1;
+        const pendulum_real t1 = PENDULUM_COS(t0);
         x_ref[lane] = c2*t1 + c3;
-        x_ref[1*lanes + lane] = c4*sin(t0);
+        x_ref[1*lanes + lane] = c4*PENDULUM_SIN(t0);
         a_ref[lane] = c5*t1;
     }
 }
+
+/* This file's macros end here: a file that includes it does not see them. */
+#undef PENDULUM_COS
+#undef PENDULUM_FMAX
+#undef PENDULUM_SIN
+#undef PENDULUM_SQRT

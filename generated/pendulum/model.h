@@ -7,7 +7,24 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { PENDULUM_MODEL_ID = 85575086 };
+enum { PENDULUM_MODEL_ID = 147107314 };
+
+/* pendulum_real: the type of every argument and of all arithmetic below. double by default;
+ * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
+ * and has no double operation, for processors without a double-precision FPU). In float it
+ * is a macro, so that readers without a preprocessor (cffi) see the one typedef. */
+#ifdef MODEL_SINGLE_PRECISION
+#define pendulum_real float
+#else
+typedef double pendulum_real;
+#endif
+
+/* Sizes: NQ coordinates q, NX = 2 NQ states x = [q, dq/dt], NU inputs u, NP parameters p. */
+enum { PENDULUM_NQ = 1, PENDULUM_NX = 2, PENDULUM_NU = 1, PENDULUM_NP = 4 };
+/* The index of each element of x, u and p. */
+enum { PENDULUM_X_THETA = 0, PENDULUM_X_DTHETA };
+enum { PENDULUM_U_TAU = 0 };
+enum { PENDULUM_P_M = 0, PENDULUM_P_L, PENDULUM_P_G, PENDULUM_P_B };
 
 /* pendulum_xdot: state derivative f(x) + g(x) u, eq. (6)-(7).
  * in  x[2]: state [q, dq/dt]
@@ -25,9 +42,9 @@ enum { PENDULUM_MODEL_ID = 85575086 };
  *     [1] xdot[1] [rad/s^2]
  * 13 operations after common-subexpression elimination.
  */
-void pendulum_xdot(const double *x, const double *u, const double *p, double *xdot);
+void pendulum_xdot(const pendulum_real *x, const pendulum_real *u, const pendulum_real *p, pendulum_real *xdot);
 /* pendulum_xdot_points: pendulum_xdot at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_xdot_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *xdot);
+void pendulum_xdot_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *u, long u_stride, const pendulum_real *p, long p_stride, pendulum_real *xdot);
 
 /* pendulum_f: drift vector field f(x), eq. (7).
  * in  x[2]: state [q, dq/dt]
@@ -43,9 +60,9 @@ void pendulum_xdot_points(long points, const double *x, long x_stride, const dou
  *     [1] f_x[1] [rad/s^2]
  * 9 operations after common-subexpression elimination.
  */
-void pendulum_f(const double *x, const double *p, double *f_x);
+void pendulum_f(const pendulum_real *x, const pendulum_real *p, pendulum_real *f_x);
 /* pendulum_f_points: pendulum_f at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_f_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *f_x);
+void pendulum_f_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *p, long p_stride, pendulum_real *f_x);
 
 /* pendulum_g: input vector field g(x), eq. (7).
  * in  x[2]: state [q, dq/dt]
@@ -61,9 +78,9 @@ void pendulum_f_points(long points, const double *x, long x_stride, const double
  *     [1] g_x[1] [rad/s/(N*m)]
  * 3 operations after common-subexpression elimination.
  */
-void pendulum_g(const double *x, const double *p, double *g_x);
+void pendulum_g(const pendulum_real *x, const pendulum_real *p, pendulum_real *g_x);
 /* pendulum_g_points: pendulum_g at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_g_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *g_x);
+void pendulum_g_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *p, long p_stride, pendulum_real *g_x);
 
 /* pendulum_jacobian_x: Jacobian of f(x) + g(x) u in x, eq. (9).
  * in  x[2]: state [q, dq/dt]
@@ -83,9 +100,9 @@ void pendulum_g_points(long points, const double *x, long x_stride, const double
  *     [3] A[1][1] [1/s, 1/s^2]
  * 8 operations after common-subexpression elimination.
  */
-void pendulum_jacobian_x(const double *x, const double *u, const double *p, double *A);
+void pendulum_jacobian_x(const pendulum_real *x, const pendulum_real *u, const pendulum_real *p, pendulum_real *A);
 /* pendulum_jacobian_x_points: pendulum_jacobian_x at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_jacobian_x_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *A);
+void pendulum_jacobian_x_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *u, long u_stride, const pendulum_real *p, long p_stride, pendulum_real *A);
 
 /* pendulum_jacobian_u: Jacobian of f(x) + g(x) u in u, eq. (7).
  * in  x[2]: state [q, dq/dt]
@@ -103,9 +120,9 @@ void pendulum_jacobian_x_points(long points, const double *x, long x_stride, con
  *     [1] B[1][0] [rad/s^2/(N*m)]
  * 3 operations after common-subexpression elimination.
  */
-void pendulum_jacobian_u(const double *x, const double *u, const double *p, double *B);
+void pendulum_jacobian_u(const pendulum_real *x, const pendulum_real *u, const pendulum_real *p, pendulum_real *B);
 /* pendulum_jacobian_u_points: pendulum_jacobian_u at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_jacobian_u_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *B);
+void pendulum_jacobian_u_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *u, long u_stride, const pendulum_real *p, long p_stride, pendulum_real *B);
 
 /* pendulum_inverse_dynamics: torque for a given acceleration, M qdd + C qd + G + F, eq. (5).
  * in  x[2]: state [q, dq/dt]
@@ -122,9 +139,9 @@ void pendulum_jacobian_u_points(long points, const double *x, long x_stride, con
  *     [0] tau [N*m]
  * 10 operations after common-subexpression elimination.
  */
-void pendulum_inverse_dynamics(const double *x, const double *qdd, const double *p, double *u);
+void pendulum_inverse_dynamics(const pendulum_real *x, const pendulum_real *qdd, const pendulum_real *p, pendulum_real *u);
 /* pendulum_inverse_dynamics_points: pendulum_inverse_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_inverse_dynamics_points(long points, const double *x, long x_stride, const double *qdd, long qdd_stride, const double *p, long p_stride, double *u);
+void pendulum_inverse_dynamics_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *qdd, long qdd_stride, const pendulum_real *p, long p_stride, pendulum_real *u);
 
 /* pendulum_forward_dynamics: acceleration for a given torque: the solution of M qdd = B u - h, eq. (5).
  * in  x[2]: state [q, dq/dt]
@@ -141,9 +158,9 @@ void pendulum_inverse_dynamics_points(long points, const double *x, long x_strid
  *     [0] qdd[0] [rad/s^2]
  * 13 operations after common-subexpression elimination.
  */
-void pendulum_forward_dynamics(const double *x, const double *u, const double *p, double *qdd);
+void pendulum_forward_dynamics(const pendulum_real *x, const pendulum_real *u, const pendulum_real *p, pendulum_real *qdd);
 /* pendulum_forward_dynamics_points: pendulum_forward_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_forward_dynamics_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *p, long p_stride, double *qdd);
+void pendulum_forward_dynamics_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *u, long u_stride, const pendulum_real *p, long p_stride, pendulum_real *qdd);
 
 /* pendulum_mass_matrix: mass matrix M(q), eq. (5).
  * in  q[1]: coordinates
@@ -157,9 +174,9 @@ void pendulum_forward_dynamics_points(long points, const double *x, long x_strid
  *     [0] M[0][0] [kg*m^2]
  * 2 operations after common-subexpression elimination.
  */
-void pendulum_mass_matrix(const double *q, const double *p, double *M);
+void pendulum_mass_matrix(const pendulum_real *q, const pendulum_real *p, pendulum_real *M);
 /* pendulum_mass_matrix_points: pendulum_mass_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_mass_matrix_points(long points, const double *q, long q_stride, const double *p, long p_stride, double *M);
+void pendulum_mass_matrix_points(long points, const pendulum_real *q, long q_stride, const pendulum_real *p, long p_stride, pendulum_real *M);
 
 /* pendulum_bias_forces: Coriolis, centrifugal, gravity and friction forces h = C qd + G + F, eq. (5).
  * in  x[2]: state [q, dq/dt]
@@ -174,9 +191,9 @@ void pendulum_mass_matrix_points(long points, const double *q, long q_stride, co
  *     [0] h[0] [N*m]
  * 6 operations after common-subexpression elimination.
  */
-void pendulum_bias_forces(const double *x, const double *p, double *h);
+void pendulum_bias_forces(const pendulum_real *x, const pendulum_real *p, pendulum_real *h);
 /* pendulum_bias_forces_points: pendulum_bias_forces at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_bias_forces_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *h);
+void pendulum_bias_forces_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *p, long p_stride, pendulum_real *h);
 
 /* pendulum_energy: kinetic, potential and total energy, eq. (3)-(4).
  * in  x[2]: state [q, dq/dt]
@@ -193,9 +210,9 @@ void pendulum_bias_forces_points(long points, const double *x, long x_stride, co
  *     [2] energy[2] [J]
  * 11 operations after common-subexpression elimination.
  */
-void pendulum_energy(const double *x, const double *p, double *energy);
+void pendulum_energy(const pendulum_real *x, const pendulum_real *p, pendulum_real *energy);
 /* pendulum_energy_points: pendulum_energy at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_energy_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *energy);
+void pendulum_energy_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *p, long p_stride, pendulum_real *energy);
 
 /* pendulum_equilibrium: the equilibrium x(k) of the family, eq. (8).
  * in  index[1]: equilibrium index k of each coordinate (integers)
@@ -205,9 +222,9 @@ void pendulum_energy_points(long points, const double *x, long x_stride, const d
  *     [1] x[1] [rad/s]
  * 1 operations after common-subexpression elimination.
  */
-void pendulum_equilibrium(const double *index, double *x);
+void pendulum_equilibrium(const pendulum_real *index, pendulum_real *x);
 /* pendulum_equilibrium_points: pendulum_equilibrium at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_equilibrium_points(long points, const double *index, long index_stride, double *x);
+void pendulum_equilibrium_points(long points, const pendulum_real *index, long index_stride, pendulum_real *x);
 
 /* pendulum_trace_det: trace T and determinant D of the Jacobian of f, eq. (10)-(11).
  * in  x[2]: state [q, dq/dt]
@@ -223,9 +240,9 @@ void pendulum_equilibrium_points(long points, const double *index, long index_st
  *     [1] TD[1] [1/s^2]
  * 7 operations after common-subexpression elimination.
  */
-void pendulum_trace_det(const double *x, const double *p, double *TD);
+void pendulum_trace_det(const pendulum_real *x, const pendulum_real *p, pendulum_real *TD);
 /* pendulum_trace_det_points: pendulum_trace_det at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_trace_det_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *TD);
+void pendulum_trace_det_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *p, long p_stride, pendulum_real *TD);
 
 /* pendulum_jacobian_eigenvalues: eigenvalues of the Jacobian of f, rows [re, im], eq. (11).
  * in  x[2]: state [q, dq/dt]
@@ -243,9 +260,9 @@ void pendulum_trace_det_points(long points, const double *x, long x_stride, cons
  *     [3] eig[1][1] [1/s]
  * 37 operations after common-subexpression elimination.
  */
-void pendulum_jacobian_eigenvalues(const double *x, const double *p, double *eig);
+void pendulum_jacobian_eigenvalues(const pendulum_real *x, const pendulum_real *p, pendulum_real *eig);
 /* pendulum_jacobian_eigenvalues_points: pendulum_jacobian_eigenvalues at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_jacobian_eigenvalues_points(long points, const double *x, long x_stride, const double *p, long p_stride, double *eig);
+void pendulum_jacobian_eigenvalues_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *p, long p_stride, pendulum_real *eig);
 
 /* pendulum_computed_torque: computed torque alpha(x) + beta(x) v, eq. (12).
  * in  x[2]: state [q, dq/dt]
@@ -262,9 +279,9 @@ void pendulum_jacobian_eigenvalues_points(long points, const double *x, long x_s
  *     [0] tau [N*m]
  * 10 operations after common-subexpression elimination.
  */
-void pendulum_computed_torque(const double *x, const double *v_cmd, const double *p, double *u);
+void pendulum_computed_torque(const pendulum_real *x, const pendulum_real *v_cmd, const pendulum_real *p, pendulum_real *u);
 /* pendulum_computed_torque_points: pendulum_computed_torque at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_computed_torque_points(long points, const double *x, long x_stride, const double *v_cmd, long v_cmd_stride, const double *p, long p_stride, double *u);
+void pendulum_computed_torque_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *v_cmd, long v_cmd_stride, const pendulum_real *p, long p_stride, pendulum_real *u);
 
 /* pendulum_tracking_control: LQ computed-torque tracking law, eq. (12), (17).
  * in  x[2]: state [q, dq/dt]
@@ -287,9 +304,9 @@ void pendulum_computed_torque_points(long points, const double *x, long x_stride
  *     [0] tau [N*m]
  * 16 operations after common-subexpression elimination.
  */
-void pendulum_tracking_control(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p, double *u);
+void pendulum_tracking_control(const pendulum_real *x, const pendulum_real *x_ref, const pendulum_real *a_ref, const pendulum_real *K, const pendulum_real *p, pendulum_real *u);
 /* pendulum_tracking_control_points: pendulum_tracking_control at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_tracking_control_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p, long p_stride, double *u);
+void pendulum_tracking_control_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *x_ref, long x_ref_stride, const pendulum_real *a_ref, long a_ref_stride, const pendulum_real *K, long K_stride, const pendulum_real *p, long p_stride, pendulum_real *u);
 
 /* pendulum_closed_loop: plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
  * in  x[2]: state [q, dq/dt]
@@ -320,9 +337,9 @@ void pendulum_tracking_control_points(long points, const double *x, long x_strid
  *     [0] tau [N*m]
  * 28 operations after common-subexpression elimination.
  */
-void pendulum_closed_loop(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *xdot, double *u);
+void pendulum_closed_loop(const pendulum_real *x, const pendulum_real *x_ref, const pendulum_real *a_ref, const pendulum_real *K, const pendulum_real *p_plant, const pendulum_real *p_ctrl, pendulum_real *xdot, pendulum_real *u);
 /* pendulum_closed_loop_points: pendulum_closed_loop at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_closed_loop_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *xdot, double *u);
+void pendulum_closed_loop_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *x_ref, long x_ref_stride, const pendulum_real *a_ref, long a_ref_stride, const pendulum_real *K, long K_stride, const pendulum_real *p_plant, long p_plant_stride, const pendulum_real *p_ctrl, long p_ctrl_stride, pendulum_real *xdot, pendulum_real *u);
 
 /* pendulum_closed_loop_jacobian: Jacobian in x of the plant driven by the tracking law of the controller's model, eq. (6), (12), (17).
  * in  x[2]: state [q, dq/dt]
@@ -353,9 +370,9 @@ void pendulum_closed_loop_points(long points, const double *x, long x_stride, co
  *     [3] A[1][1] [1/s, 1/s^2]
  * 23 operations after common-subexpression elimination.
  */
-void pendulum_closed_loop_jacobian(const double *x, const double *x_ref, const double *a_ref, const double *K, const double *p_plant, const double *p_ctrl, double *A);
+void pendulum_closed_loop_jacobian(const pendulum_real *x, const pendulum_real *x_ref, const pendulum_real *a_ref, const pendulum_real *K, const pendulum_real *p_plant, const pendulum_real *p_ctrl, pendulum_real *A);
 /* pendulum_closed_loop_jacobian_points: pendulum_closed_loop_jacobian at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_closed_loop_jacobian_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *A);
+void pendulum_closed_loop_jacobian_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *x_ref, long x_ref_stride, const pendulum_real *a_ref, long a_ref_stride, const pendulum_real *K, long K_stride, const pendulum_real *p_plant, long p_plant_stride, const pendulum_real *p_ctrl, long p_ctrl_stride, pendulum_real *A);
 
 /* pendulum_lq_gains: LQ gains of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (16).
  * in  weights[3]: LQ weights of eq. (15): Q1 of each joint, then Q2 of each joint, then R of each joint
@@ -367,9 +384,9 @@ void pendulum_closed_loop_jacobian_points(long points, const double *x, long x_s
  *     [1] K[1] [1/s]
  * 10 operations after common-subexpression elimination.
  */
-void pendulum_lq_gains(const double *weights, double *K);
+void pendulum_lq_gains(const pendulum_real *weights, pendulum_real *K);
 /* pendulum_lq_gains_points: pendulum_lq_gains at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_lq_gains_points(long points, const double *weights, long weights_stride, double *K);
+void pendulum_lq_gains_points(long points, const pendulum_real *weights, long weights_stride, pendulum_real *K);
 
 /* pendulum_error_matrix: closed-loop error dynamics matrix, eq. (18).
  * in  K[2]: feedback gains [K1, K2] of each joint
@@ -382,9 +399,9 @@ void pendulum_lq_gains_points(long points, const double *weights, long weights_s
  *     [3] A_e[1][1] [1/s, 1/s^2]
  * 2 operations after common-subexpression elimination.
  */
-void pendulum_error_matrix(const double *K, double *A_e);
+void pendulum_error_matrix(const pendulum_real *K, pendulum_real *A_e);
 /* pendulum_error_matrix_points: pendulum_error_matrix at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_error_matrix_points(long points, const double *K, long K_stride, double *A_e);
+void pendulum_error_matrix_points(long points, const pendulum_real *K, long K_stride, pendulum_real *A_e);
 
 /* pendulum_error_eigenvalues: closed-loop error eigenvalues, rows [re, im], two per joint, eq. (19).
  * in  K[2]: feedback gains [K1, K2] of each joint
@@ -397,9 +414,9 @@ void pendulum_error_matrix_points(long points, const double *K, long K_stride, d
  *     [3] eig[1][1] [1/s]
  * 19 operations after common-subexpression elimination.
  */
-void pendulum_error_eigenvalues(const double *K, double *eig);
+void pendulum_error_eigenvalues(const pendulum_real *K, pendulum_real *eig);
 /* pendulum_error_eigenvalues_points: pendulum_error_eigenvalues at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_error_eigenvalues_points(long points, const double *K, long K_stride, double *eig);
+void pendulum_error_eigenvalues_points(long points, const pendulum_real *K, long K_stride, pendulum_real *eig);
 
 /* pendulum_reference_sinusoid: sinusoidal reference of each joint and its exact derivatives, section IV.
  * in  time[1]: time
@@ -416,9 +433,9 @@ void pendulum_error_eigenvalues_points(long points, const double *K, long K_stri
  *     [0] a_ref[0] [rad/s^2]
  * 12 operations after common-subexpression elimination.
  */
-void pendulum_reference_sinusoid(const double *time, const double *ref, double *x_ref, double *a_ref);
+void pendulum_reference_sinusoid(const pendulum_real *time, const pendulum_real *ref, pendulum_real *x_ref, pendulum_real *a_ref);
 /* pendulum_reference_sinusoid_points: pendulum_reference_sinusoid at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_reference_sinusoid_points(long points, const double *time, long time_stride, const double *ref, long ref_stride, double *x_ref, double *a_ref);
+void pendulum_reference_sinusoid_points(long points, const pendulum_real *time, long time_stride, const pendulum_real *ref, long ref_stride, pendulum_real *x_ref, pendulum_real *a_ref);
 
 /* pendulum_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
  * in  K[2]: feedback gains [K1, K2] of each joint
@@ -445,10 +462,10 @@ void pendulum_reference_sinusoid_points(long points, const double *time, long ti
  *     [7] c7 = -b/(L**2*m)
  * 11 operations after common-subexpression elimination.
  */
-void pendulum_closed_loop_prepare(const double *K, const double *p_plant, const double *p_ctrl, double *consts);
+void pendulum_closed_loop_prepare(const pendulum_real *K, const pendulum_real *p_plant, const pendulum_real *p_ctrl, pendulum_real *consts);
 enum { PENDULUM_CLOSED_LOOP_PREPARE_CONSTS_SIZE = 8 };
 /* pendulum_closed_loop_prepare_points: pendulum_closed_loop_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_closed_loop_prepare_points(long points, const double *K, long K_stride, const double *p_plant, long p_plant_stride, const double *p_ctrl, long p_ctrl_stride, double *consts);
+void pendulum_closed_loop_prepare_points(long points, const pendulum_real *K, long K_stride, const pendulum_real *p_plant, long p_plant_stride, const pendulum_real *p_ctrl, long p_ctrl_stride, pendulum_real *consts);
 
 /* pendulum_closed_loop_prepared: plant driven by the tracking law of the controller's model, from the constants of closed_loop_prepare, eq. (6), (12), (17).
  * in  x[2]: state [q, dq/dt]
@@ -475,11 +492,11 @@ void pendulum_closed_loop_prepare_points(long points, const double *K, long K_st
  *     [0] tau [N*m]
  * 17 operations after common-subexpression elimination.
  */
-void pendulum_closed_loop_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
+void pendulum_closed_loop_prepared(const pendulum_real *x, const pendulum_real *x_ref, const pendulum_real *a_ref, const pendulum_real *consts, pendulum_real *xdot, pendulum_real *u);
 /* pendulum_closed_loop_prepared_points: pendulum_closed_loop_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_closed_loop_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *xdot, double *u);
+void pendulum_closed_loop_prepared_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *x_ref, long x_ref_stride, const pendulum_real *a_ref, long a_ref_stride, const pendulum_real *consts, long consts_stride, pendulum_real *xdot, pendulum_real *u);
 /* pendulum_closed_loop_prepared_lanes: pendulum_closed_loop_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
-void pendulum_closed_loop_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *xdot, double *u);
+void pendulum_closed_loop_prepared_lanes(int lanes, const pendulum_real *x, const pendulum_real *x_ref, const pendulum_real *a_ref, const pendulum_real *consts, pendulum_real *xdot, pendulum_real *u);
 
 /* pendulum_tracking_control_prepare: the constants of tracking_control: the parts that depend on K, p only, eq. (12), (17).
  * in  K[2]: feedback gains [K1, K2] of each joint
@@ -498,10 +515,10 @@ void pendulum_closed_loop_prepared_lanes(int lanes, const double *x, const doubl
  *     [4] c4 = L*g*m
  * 4 operations after common-subexpression elimination.
  */
-void pendulum_tracking_control_prepare(const double *K, const double *p, double *consts);
+void pendulum_tracking_control_prepare(const pendulum_real *K, const pendulum_real *p, pendulum_real *consts);
 enum { PENDULUM_TRACKING_CONTROL_PREPARE_CONSTS_SIZE = 5 };
 /* pendulum_tracking_control_prepare_points: pendulum_tracking_control_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_tracking_control_prepare_points(long points, const double *K, long K_stride, const double *p, long p_stride, double *consts);
+void pendulum_tracking_control_prepare_points(long points, const pendulum_real *K, long K_stride, const pendulum_real *p, long p_stride, pendulum_real *consts);
 
 /* pendulum_tracking_control_prepared: LQ computed-torque tracking law, from the constants of tracking_control_prepare, eq. (12), (17).
  * in  x[2]: state [q, dq/dt]
@@ -522,11 +539,11 @@ void pendulum_tracking_control_prepare_points(long points, const double *K, long
  *     [0] tau [N*m]
  * 12 operations after common-subexpression elimination.
  */
-void pendulum_tracking_control_prepared(const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
+void pendulum_tracking_control_prepared(const pendulum_real *x, const pendulum_real *x_ref, const pendulum_real *a_ref, const pendulum_real *consts, pendulum_real *u);
 /* pendulum_tracking_control_prepared_points: pendulum_tracking_control_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_tracking_control_prepared_points(long points, const double *x, long x_stride, const double *x_ref, long x_ref_stride, const double *a_ref, long a_ref_stride, const double *consts, long consts_stride, double *u);
+void pendulum_tracking_control_prepared_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *x_ref, long x_ref_stride, const pendulum_real *a_ref, long a_ref_stride, const pendulum_real *consts, long consts_stride, pendulum_real *u);
 /* pendulum_tracking_control_prepared_lanes: pendulum_tracking_control_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
-void pendulum_tracking_control_prepared_lanes(int lanes, const double *x, const double *x_ref, const double *a_ref, const double *consts, double *u);
+void pendulum_tracking_control_prepared_lanes(int lanes, const pendulum_real *x, const pendulum_real *x_ref, const pendulum_real *a_ref, const pendulum_real *consts, pendulum_real *u);
 
 /* pendulum_xdot_prepare: the constants of xdot: the parts that depend on p only, eq. (6)-(7).
  * in  p[4]: model parameters
@@ -540,10 +557,10 @@ void pendulum_tracking_control_prepared_lanes(int lanes, const double *x, const 
  *     [2] c2 = -b/(L**2*m)
  * 7 operations after common-subexpression elimination.
  */
-void pendulum_xdot_prepare(const double *p, double *consts);
+void pendulum_xdot_prepare(const pendulum_real *p, pendulum_real *consts);
 enum { PENDULUM_XDOT_PREPARE_CONSTS_SIZE = 3 };
 /* pendulum_xdot_prepare_points: pendulum_xdot_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_xdot_prepare_points(long points, const double *p, long p_stride, double *consts);
+void pendulum_xdot_prepare_points(long points, const pendulum_real *p, long p_stride, pendulum_real *consts);
 
 /* pendulum_xdot_prepared: state derivative f(x) + g(x) u, from the constants of xdot_prepare, eq. (6)-(7).
  * in  x[2]: state [q, dq/dt]
@@ -560,11 +577,11 @@ void pendulum_xdot_prepare_points(long points, const double *p, long p_stride, d
  *     [1] xdot[1] [rad/s^2]
  * 6 operations after common-subexpression elimination.
  */
-void pendulum_xdot_prepared(const double *x, const double *u, const double *consts, double *xdot);
+void pendulum_xdot_prepared(const pendulum_real *x, const pendulum_real *u, const pendulum_real *consts, pendulum_real *xdot);
 /* pendulum_xdot_prepared_points: pendulum_xdot_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_xdot_prepared_points(long points, const double *x, long x_stride, const double *u, long u_stride, const double *consts, long consts_stride, double *xdot);
+void pendulum_xdot_prepared_points(long points, const pendulum_real *x, long x_stride, const pendulum_real *u, long u_stride, const pendulum_real *consts, long consts_stride, pendulum_real *xdot);
 /* pendulum_xdot_prepared_lanes: pendulum_xdot_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
-void pendulum_xdot_prepared_lanes(int lanes, const double *x, const double *u, const double *consts, double *xdot);
+void pendulum_xdot_prepared_lanes(int lanes, const pendulum_real *x, const pendulum_real *u, const pendulum_real *consts, pendulum_real *xdot);
 
 /* pendulum_reference_sinusoid_prepare: the constants of reference_sinusoid: the parts that depend on ref only, section IV.
  * in  ref[4]: sinusoid of each joint: offset + amplitude cos(angular_frequency t + phase)
@@ -581,10 +598,10 @@ void pendulum_xdot_prepared_lanes(int lanes, const double *x, const double *u, c
  *     [5] c5 = -amplitude*angular_frequency**2
  * 5 operations after common-subexpression elimination.
  */
-void pendulum_reference_sinusoid_prepare(const double *ref, double *consts);
+void pendulum_reference_sinusoid_prepare(const pendulum_real *ref, pendulum_real *consts);
 enum { PENDULUM_REFERENCE_SINUSOID_PREPARE_CONSTS_SIZE = 6 };
 /* pendulum_reference_sinusoid_prepare_points: pendulum_reference_sinusoid_prepare at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_reference_sinusoid_prepare_points(long points, const double *ref, long ref_stride, double *consts);
+void pendulum_reference_sinusoid_prepare_points(long points, const pendulum_real *ref, long ref_stride, pendulum_real *consts);
 
 /* pendulum_reference_sinusoid_prepared: sinusoidal reference of each joint and its exact derivatives, from the constants of reference_sinusoid_prepare, section IV.
  * in  time[1]: time
@@ -603,11 +620,11 @@ void pendulum_reference_sinusoid_prepare_points(long points, const double *ref, 
  *     [0] a_ref[0] [rad/s^2]
  * 8 operations after common-subexpression elimination.
  */
-void pendulum_reference_sinusoid_prepared(const double *time, const double *consts, double *x_ref, double *a_ref);
+void pendulum_reference_sinusoid_prepared(const pendulum_real *time, const pendulum_real *consts, pendulum_real *x_ref, pendulum_real *a_ref);
 /* pendulum_reference_sinusoid_prepared_points: pendulum_reference_sinusoid_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
-void pendulum_reference_sinusoid_prepared_points(long points, const double *time, long time_stride, const double *consts, long consts_stride, double *x_ref, double *a_ref);
+void pendulum_reference_sinusoid_prepared_points(long points, const pendulum_real *time, long time_stride, const pendulum_real *consts, long consts_stride, pendulum_real *x_ref, pendulum_real *a_ref);
 /* pendulum_reference_sinusoid_prepared_lanes: pendulum_reference_sinusoid_prepared at lanes points at once: element i of lane j of each argument at arg[i*lanes + j], no argument overlapping another. */
-void pendulum_reference_sinusoid_prepared_lanes(int lanes, const double *time, const double *consts, double *x_ref, double *a_ref);
+void pendulum_reference_sinusoid_prepared_lanes(int lanes, const pendulum_real *time, const pendulum_real *consts, pendulum_real *x_ref, pendulum_real *a_ref);
 
 #ifdef __cplusplus
 }

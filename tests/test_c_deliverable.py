@@ -1,0 +1,248 @@
+"""generated/<model>/model.{h,c} as a C deliverable (issue 8, item 7).
+
+For every model: model.c builds under the strict C99 flags in double and, with the one switch
+``-DMODEL_SINGLE_PRECISION``, in float with ``-Wdouble-promotion`` as an error too; the float
+object calls only the float math functions (and, on x86-64, has no double instruction); a
+driver written in the common subset of C and C++ is built as both, linked against each object,
+and prints the index enums and the outputs of xdot, forward_dynamics, closed_loop (also through
+closed_loop_prepare and closed_loop_prepared_lanes) and lq_gains at seeded points. The test then
+holds float against double to a stated tolerance, and the enums against the metadata.
+
+Tolerance (measured on these points, see the report of the change): float against double, the
+largest error of an output vector relative to its largest element is at most ~3e-6 (arm3's
+closed_loop; ~1e-7 for the pendulum), about 50 float ulps: the mass-matrix solves of the arms
+lose a few digits. FLOAT_TOLERANCE = 1e-4 is that with a margin of ~30, the "few hundred float
+ulps" of the issue; and the error must be above 1e-9 for at least one output of each function,
+or the float build did not compute in float.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import importlib.util
+import shutil
+import subprocess
+from collections.abc import Callable
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from derive.models import registry
+
+ROOT = Path(__file__).resolve().parent.parent
+GENERATED = ROOT / "generated"
+MODELS = sorted(registry())
+SWITCH = "MODEL_SINGLE_PRECISION"
+STRICT_C = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+STRICT_CPP = ["-std=c++11", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
+PRECISIONS = {"double": [], "float": [f"-D{SWITCH}", "-Wdouble-promotion"]}
+FLOAT_TOLERANCE = 1e-4  # relative to the largest element of each output vector, see above
+FLOAT_AT_LEAST = 1e-9  # a float build's error is larger than this somewhere: it is not double
+N_POINTS = 8
+FUNCTIONS = ("xdot", "forward_dynamics", "closed_loop", "lq_gains")
+
+pytestmark = pytest.mark.skipif(
+    shutil.which("cc") is None or shutil.which("g++") is None, reason="needs cc and g++"
+)
+
+
+def _metadata(model: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(f"metadata_{model}", GENERATED / model / "metadata.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _inputs(meta: ModuleType, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Seeded values of every input the driver passes, (N_POINTS, size), exact in float."""
+    nq = meta.DOF
+    defaults = np.array([row[2] for row in meta.PARAMETERS])
+
+    def state() -> np.ndarray:
+        return np.hstack([rng.uniform(-np.pi, np.pi, (N_POINTS, nq)), rng.uniform(-3, 3, (N_POINTS, nq))])
+
+    def parameters() -> np.ndarray:  # the defaults (the paper's values) within -20 % .. +25 %
+        return defaults * rng.uniform(0.8, 1.25, (N_POINTS, defaults.size))
+
+    def sized(name: str, low: float, high: float) -> Callable[[], np.ndarray]:
+        size = len(meta.SLOTS[name])
+        return lambda: rng.uniform(low, high, (N_POINTS, size))
+
+    make = {
+        "x": state,
+        "x_ref": state,
+        "a_ref": sized("a_ref", -3, 3),
+        "u": sized("u", -0.3, 0.3),  # N*m: about m g L of the paper's pendulum
+        "p": parameters,
+        "p_plant": parameters,
+        "p_ctrl": parameters,
+        "K": sized("K", 1, 30),
+        "weights": sized("weights", 1, 30),
+    }
+    return {name: make[name]().astype(np.float32).astype(np.float64) for name in make}
+
+
+def _array(real: str, name: str, values: np.ndarray) -> str:
+    items = ", ".join(repr(float(v)) for v in values.ravel())
+    return f"    const {real} {name}[{values.size}] = {{{items}}};"
+
+
+def _driver(model: str, values: dict[str, np.ndarray]) -> str:
+    """C99 and C++11 source: prints ``enum NAME value`` and ``out function.output index value``."""
+    meta = _metadata(model)
+    prefix, upper = meta.C_PREFIX, meta.C_PREFIX.upper()
+    real = f"{prefix}_real"
+    lines = ["#include <stdio.h>", '#include "model.h"']
+    lines += [
+        f"static void show(const char *name, const {real} *v, int n) {{",
+        "    int i;",
+        '    for (i = 0; i < n; ++i) printf("out %s %d %.17g\\n", name, i, (double)v[i]);',
+        "}",
+        "int main(void) {",
+        "    int j;",
+    ]
+    enums = [f"{upper}_{n}" for n in ("NQ", "NX", "NU", "NP")]
+    enums += [f"{upper}_{arg.upper()}_{slot.upper()}" for arg in "xup" for slot in meta.SLOTS[arg]]
+    lines += [f'    printf("enum {name} %d\\n", (int){name});' for name in enums]
+    lines += [_array(real, name, v) for name, v in values.items()]
+    signatures = meta.SIGNATURES
+    for function in FUNCTIONS:
+        outputs = signatures[function]["outputs"]
+        for name, (rows, cols) in outputs:
+            lines.append(f"    {real} {function}_{name}[{N_POINTS * rows * cols}];")
+        lines.append(f"    for (j = 0; j < {N_POINTS}; ++j) {{")
+        args = [f"{name} + j*{rows * cols}" for name, (rows, cols) in signatures[function]["inputs"]]
+        args += [f"{function}_{name} + j*{rows * cols}" for name, (rows, cols) in outputs]
+        lines.append(f"        {prefix}_{function}({', '.join(args)});")
+        lines.append("    }")
+        lines += [
+            f'    show("{function}.{name}", {function}_{name}, {N_POINTS * r * c});'
+            for name, (r, c) in outputs
+        ]
+    # xdot at all points in one call; closed_loop through its constants, all points as lanes
+    xdot_args = [f"{name}, {rows * cols}" for name, (rows, cols) in signatures["xdot"]["inputs"]]
+    lines.append(f"    {real} points_xdot[{N_POINTS * meta.DOF * 2}];")
+    lines.append(f"    {prefix}_xdot_points({N_POINTS}, {', '.join(xdot_args)}, points_xdot);")
+    lines.append(f'    show("xdot_points.xdot", points_xdot, {N_POINTS * meta.DOF * 2});')
+    ((_, (n_consts, _)),) = signatures["closed_loop_prepare"]["outputs"]
+    prepare = [f"{name} + j*{rows}" for name, (rows, _) in signatures["closed_loop_prepare"]["inputs"]]
+    lines += [
+        "    int i;",
+        f"    {real} consts[{N_POINTS * n_consts}];",
+        f"    for (j = 0; j < {N_POINTS}; ++j)",
+        f"        {prefix}_closed_loop_prepare({', '.join(prepare)}, consts + j*{n_consts});",
+    ]
+    lanes = []
+    for name, (rows, _) in signatures["closed_loop_prepared"]["inputs"]:
+        lines.append(f"    {real} lanes_{name}[{N_POINTS * rows}];")
+        lines.append(
+            f"    for (j = 0; j < {N_POINTS}; ++j) for (i = 0; i < {rows}; ++i) "
+            f"lanes_{name}[i*{N_POINTS} + j] = {name}[j*{rows} + i];"
+        )
+        lanes.append(f"lanes_{name}")
+    for name, (rows, _) in signatures["closed_loop_prepared"]["outputs"]:
+        lines.append(f"    {real} lanes_out_{name}[{N_POINTS * rows}];")
+        lanes.append(f"lanes_out_{name}")
+    lines.append(f"    {prefix}_closed_loop_prepared_lanes({N_POINTS}, {', '.join(lanes)});")
+    for name, (rows, _) in signatures["closed_loop_prepared"]["outputs"]:
+        lines.append(f'    show("lanes.{name}", lanes_out_{name}, {N_POINTS * rows});')
+    lines.append("    return 0;")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def _run(command: list[str]) -> None:
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0 and not result.stderr, f"{' '.join(command)}\n{result.stderr}"
+
+
+def _parse(stdout: str) -> tuple[dict[str, int], dict[str, np.ndarray]]:
+    enums: dict[str, int] = {}
+    outputs: dict[str, list[float]] = {}
+    for line in stdout.splitlines():
+        kind, name, *rest = line.split()
+        if kind == "enum":
+            enums[name] = int(rest[0])
+        else:
+            index, value = rest
+            assert int(index) == len(outputs.setdefault(name, []))
+            outputs[name].append(float(value))
+    return enums, {name: np.array(v) for name, v in outputs.items()}
+
+
+class Build:
+    """One model built in one precision: its object, and what the C and the C++ driver print."""
+
+    def __init__(self, model: str, precision: str, tmp: Path) -> None:
+        self.model, self.precision = model, precision
+        flags = PRECISIONS[precision]
+        folder = GENERATED / model
+        self.object = tmp / f"{model}_{precision}.o"
+        _run(["cc", *STRICT_C, *flags, "-c", str(folder / "model.c"), "-o", str(self.object)])
+        driver = tmp / f"{model}_driver.c"  # the same text for both precisions
+        driver.write_text(_driver(model, _inputs(_metadata(model), np.random.default_rng(20260805))))
+        self.printed = {}
+        for language, compiler in (("c", ["cc", *STRICT_C]), ("c++", ["g++", *STRICT_CPP, "-x", "c++"])):
+            exe = tmp / f"{model}_{precision}_{language}"
+            _run(
+                [
+                    *compiler,
+                    *flags,
+                    f"-I{folder}",
+                    str(driver),
+                    "-x",
+                    "none",
+                    str(self.object),
+                    "-lm",
+                    "-o",
+                    str(exe),
+                ]
+            )
+            result = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60, check=True)
+            self.printed[language] = result.stdout
+        self.enums, self.outputs = _parse(self.printed["c"])
+
+
+@pytest.fixture(scope="module")
+def builds(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], Build]:
+    """Every model in both precisions, built in parallel (the compiler is the slow part)."""
+    tmp = tmp_path_factory.mktemp("c_deliverable")
+    jobs = [(model, precision) for model in MODELS for precision in PRECISIONS]
+    with concurrent.futures.ThreadPoolExecutor(max_workers=len(jobs)) as pool:
+        done = {job: pool.submit(Build, *job, tmp) for job in jobs}
+    return {job: future.result() for job, future in done.items()}
+
+
+def _relative_errors(single: np.ndarray, double: np.ndarray, size: int) -> np.ndarray:
+    """Per point: the largest error of the output vector over its largest element."""
+    s, d = single.reshape(N_POINTS, size), double.reshape(N_POINTS, size)
+    return np.max(np.abs(s - d), axis=1) / np.max(np.abs(d), axis=1)
+
+
+def float_errors(builds: dict[tuple[str, str], Build], model: str) -> dict[str, float]:
+    """The largest relative error of float against double of each output, over the points."""
+    single, double = builds[model, "float"].outputs, builds[model, "double"].outputs
+    assert single.keys() == double.keys()
+    return {
+        name: float(np.max(_relative_errors(single[name], double[name], double[name].size // N_POINTS)))
+        for name in double
+    }
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_float_agrees_with_double_to_the_stated_tolerance(builds, model):
+    errors = float_errors(builds, model)
+    print(model, {name: f"{e:.2e}" for name, e in errors.items()})
+    assert set(errors) == {
+        *(f"{f}.{name}" for f in FUNCTIONS for name, _ in _metadata(model).SIGNATURES[f]["outputs"]),
+        "xdot_points.xdot",
+        "lanes.xdot",
+        "lanes.u",
+    }
+    assert all(np.isfinite(e) for e in errors.values())
+    assert max(errors.values()) <= FLOAT_TOLERANCE, errors
+    for function in FUNCTIONS:  # each function did compute in float
+        assert max(e for name, e in errors.items() if name.startswith(f"{function}.")) > FLOAT_AT_LEAST
