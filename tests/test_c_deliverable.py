@@ -8,18 +8,22 @@ and prints the index enums and the outputs of xdot, forward_dynamics, closed_loo
 closed_loop_prepare and closed_loop_prepared_lanes) and lq_gains at seeded points. The test then
 holds float against double to a stated tolerance, and the enums against the metadata.
 
-Tolerance (measured on these points, see the report of the change): float against double, the
-largest error of an output vector relative to its largest element is at most ~3e-6 (arm3's
-closed_loop; ~1e-7 for the pendulum), about 50 float ulps: the mass-matrix solves of the arms
-lose a few digits. FLOAT_TOLERANCE = 1e-4 is that with a margin of ~30, the "few hundred float
-ulps" of the issue; and the error must be above 1e-9 for at least one output of each function,
-or the float build did not compute in float.
+Tolerance. The error of an output is the largest element error over the largest element of
+the vector, at the worst of the 8 points. Measured (gcc, x86-64, -O2), in float epsilons
+(1.19e-7): xdot 9 (pendulum), 10 (arm2), 8 (arm3); closed_loop 17, 5, 13 (xdot) and 1.4, 2.2,
+3.0 (u); lq_gains 0.3, 0.4, 1.1; the largest, 2.3e-6 (20 eps), is arm3's closed_loop through
+its constants and lanes. The mass-matrix solve and the cancelling terms of the tracking law lose
+a few bits. FLOAT_TOLERANCE = 1e-4 (~840 eps) is the issue's "few hundred float ulps", 40 times
+the measured worst; and each function's error must be above 1e-9 (what double would give), or
+the float build did not compute in float.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
 import importlib.util
+import platform
+import re
 import shutil
 import subprocess
 from collections.abc import Callable
@@ -246,3 +250,89 @@ def test_float_agrees_with_double_to_the_stated_tolerance(builds, model):
     assert max(errors.values()) <= FLOAT_TOLERANCE, errors
     for function in FUNCTIONS:  # each function did compute in float
         assert max(e for name, e in errors.items() if name.startswith(f"{function}.")) > FLOAT_AT_LEAST
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_index_enums_are_the_metadata_layouts(builds, model):
+    """<PREFIX>_NQ/_NX/_NU/_NP and <PREFIX>_X_<SLOT> etc., as printed by the compiled driver (a
+    missing name would not compile), against the metadata the runtime reads."""
+    meta = _metadata(model)
+    upper = meta.C_PREFIX.upper()
+    enums = builds[model, "double"].enums
+    slots = {arg: meta.SLOTS[arg] for arg in "xup"}
+    assert len(slots["x"]) == 2 * meta.DOF
+    assert {name: enums[f"{upper}_{name}"] for name in ("NQ", "NX", "NU", "NP")} == {
+        "NQ": meta.DOF,
+        "NX": 2 * meta.DOF,
+        "NU": len(slots["u"]),
+        "NP": len(meta.PARAMETERS),
+    }
+    for arg, names in slots.items():
+        assert [enums[f"{upper}_{arg.upper()}_{slot.upper()}"] for slot in names] == list(range(len(names)))
+    assert builds[model, "float"].enums == enums
+
+
+def test_pendulum_index_names():
+    """The names a C user writes, spelled out once."""
+    header = (GENERATED / "pendulum" / "model.h").read_text()
+    assert "enum { PENDULUM_NQ = 1, PENDULUM_NX = 2, PENDULUM_NU = 1, PENDULUM_NP = 4 };" in header
+    assert "enum { PENDULUM_X_THETA = 0, PENDULUM_X_DTHETA };" in header
+    assert "enum { PENDULUM_U_TAU = 0 };" in header
+    assert "enum { PENDULUM_P_M = 0, PENDULUM_P_L, PENDULUM_P_G, PENDULUM_P_B };" in header
+
+
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("precision", sorted(PRECISIONS))
+def test_the_header_from_cpp_gives_the_same_results(builds, model, precision):
+    """The driver built as C++ against the C object prints exactly what the C build prints."""
+    build = builds[model, precision]
+    assert build.printed["c++"] == build.printed["c"] and build.outputs
+
+
+@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("precision", sorted(PRECISIONS))
+def test_points_and_lanes_variants_in_both_precisions(builds, model, precision):
+    """xdot_points runs the statements of xdot (equal to the bit); closed_loop_prepared_lanes
+    reorders them through its constants (a few ulps of the precision)."""
+    out = builds[model, precision].outputs
+    assert np.array_equal(out["xdot_points.xdot"], out["xdot.xdot"])
+    eps = float(np.finfo(np.float32 if precision == "float" else np.float64).eps)
+    for name in ("xdot", "u"):
+        size = out[f"closed_loop.{name}"].size // N_POINTS
+        lanes = out[f"lanes.{name}"].reshape(size, N_POINTS).T.ravel()  # lane-minor to rows
+        error = _relative_errors(lanes, out[f"closed_loop.{name}"], size)
+        assert np.max(error) <= 64 * eps, (name, np.max(error) / eps)
+
+
+def _undefined_symbols(obj: Path) -> set[str]:
+    result = subprocess.run(["nm", "-u", str(obj)], capture_output=True, text=True, check=True)
+    return {line.split()[-1] for line in result.stdout.splitlines() if line.strip()}
+
+
+@pytest.mark.skipif(shutil.which("nm") is None, reason="needs nm")
+@pytest.mark.parametrize("model", MODELS)
+def test_single_precision_calls_only_float_math(builds, model):
+    """The float object calls sinf, cosf, ... where the double one calls sin, cos, ..."""
+    double = _undefined_symbols(builds[model, "double"].object)
+    single = _undefined_symbols(builds[model, "float"].object)
+    assert {"sin", "cos", "sqrt"} <= double | {"sincos"}
+    assert single == {f"{name}f" for name in double}
+
+
+# x86-64 scalar and packed double arithmetic and conversions to or from double
+_DOUBLE_INSTRUCTION = re.compile(r"\s(v?(add|sub|mul|div|sqrt|max|min)[sp]d|v?cvt\w*[sp]d\w*)\s")
+
+
+@pytest.mark.skipif(
+    platform.machine() not in ("x86_64", "AMD64") or shutil.which("objdump") is None,
+    reason="reads x86-64 instructions with objdump",
+)
+@pytest.mark.parametrize("model", MODELS)
+def test_single_precision_has_no_double_instruction(builds, model):
+    def instructions(precision: str) -> list[str]:
+        command = ["objdump", "-d", "--no-show-raw-insn", str(builds[model, precision].object)]
+        text = subprocess.run(command, capture_output=True, text=True, check=True).stdout
+        return _DOUBLE_INSTRUCTION.findall(text)
+
+    assert instructions("double")  # the pattern finds double arithmetic where there is some
+    assert instructions("float") == []

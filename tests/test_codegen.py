@@ -146,22 +146,7 @@ def test_header_is_valid_cpp(tmp_path):
     _check_gains(_compile_and_run(tmp_path, str(main), flags, [obj]))
 
 
-@pytest.mark.skipif(shutil.which("g++") is None or shutil.which("cc") is None, reason="needs g++ and cc")
-@pytest.mark.parametrize("name", sorted(registry()))
-def test_every_model_compiles_strictly_as_c_and_its_header_as_cpp(tmp_path, name):
-    """Every model's C (with its _points functions) under the strict C99 flags, and its header
-    from C++ with the same warnings as errors."""
-    folder = GENERATED / name
-    subprocess.run(
-        ["cc", *STRICT_C, "-c", str(folder / "model.c"), "-o", str(tmp_path / "model.o")],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    main = tmp_path / "main.cpp"
-    main.write_text('#include "model.h"\nint main() { return 0; }\n')
-    flags = ["g++", "-std=c++11", "-Wall", "-Wextra", "-Werror", "-pedantic", "-fsyntax-only"]
-    subprocess.run([*flags, f"-I{folder}", str(main)], check=True, capture_output=True, text=True)
+# every model, in both precisions, from C and C++: tests/test_c_deliverable.py
 
 
 def test_c_follows_the_rules():
@@ -174,8 +159,9 @@ def test_c_follows_the_rules():
     defined = re.findall(r"^void (\w+)\(", source, re.M)
     declared = re.findall(r"^void (\w+)\(", header, re.M)
     assert defined == declared and len(defined) >= 15
-    for block in re.findall(r"/\* (\w+): .*?\*/\nvoid (\w+)", header, re.S):
-        assert block[0] == block[1]
+    # the comment right above each declaration (one comment: it does not cross a "*/")
+    blocks = re.findall(r"/\* (\w+): (?:(?!\*/).)*\*/\nvoid (\w+)", header, re.S)
+    assert len(blocks) == len(declared) and all(named == name for named, name in blocks)
     # every function has its _points variant, declared after its own comment
     plain = [name for name in declared if not name.endswith(("_points", "_lanes"))]
     assert [n for n in declared if n.endswith("_points")] == [f"{n}_points" for n in plain]
@@ -183,6 +169,15 @@ def test_c_follows_the_rules():
     # C++ can include the header: no restrict (only the definitions have it), extern "C"
     assert "restrict" not in header and 'extern "C" {' in header and "restrict" in source
     assert header.count(" * in  ") >= len(declared) and "[rad]" in header and "[N*m]" in header
+    # one text for both precisions: no double type, literal or function outside the switch
+    assert not re.search(r"\bdouble\b", source) and "typedef double pendulum_real;" in header
+    assert not re.search(r"\d\.\d", source.replace("(pendulum_real)3.14159265358979323846", ""))
+    macros = re.findall(r"^#define (PENDULUM_\w+) (\w+)$", source, re.M)
+    single, double = macros[: len(macros) // 2], macros[len(macros) // 2 :]
+    assert [(m, f + "f") for m, f in double] == single and ("PENDULUM_SIN", "sin") in double
+    assert not re.search(r"(?<![\w])(sin|cos|sqrt|fmax)f?\(", source)
+    # and its macros end with it (a file that includes model.c, as the cffi build does)
+    assert re.findall(r"^#undef (\w+)$", source, re.M) == [m for m, _ in double]
 
 
 def test_every_generated_file_has_the_fixed_header():
