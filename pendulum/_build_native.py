@@ -103,17 +103,16 @@ print(
 )
 
 
-def _sizes(model: str) -> tuple[str, int, int, int]:
-    """(C prefix, coordinates, inputs, parameters) from the model's generated metadata."""
-    meta = runpy.run_path(str(GENERATED / model / "metadata.py"))
-    inputs = meta["SIGNATURES"]["xdot"]["inputs"]
-    size = {name: rows * cols for name, (rows, cols) in inputs}
-    return meta["C_PREFIX"], int(meta["DOF"]), size["u"], size["p"]
+def _prefix(model: str) -> str:
+    """The model's C prefix, from its generated metadata."""
+    return str(runpy.run_path(str(GENERATED / model / "metadata.py"))["C_PREFIX"])
 
 
 def builder(model: str) -> FFI:
-    """The extension of ``generated/<model>``: its functions and the RK4 driver compiled for it."""
-    prefix, dof, inputs, parameters = _sizes(model)
+    """The extension of ``generated/<model>``: its functions and the RK4 driver compiled for it,
+    sized by the model's generated enums (<PREFIX>_NQ, _NU, _NP in model.h)."""
+    prefix = _prefix(model)
+    upper = prefix.upper()
     folder = GENERATED / model
     ffi = FFI()
     ffi.cdef(_declarations(folder / "model.h") + "\n" + _declarations(CSRC / "simulate.h"))
@@ -126,10 +125,10 @@ def builder(model: str) -> FFI:
         + [
             ("SIM_LANES", str(LANES)),
             ("SIM_MODEL(name)", f"{prefix}_##name"),
-            ("SIM_CONSTS(name)", f"{prefix.upper()}_##name"),
-            ("SIM_NQ", str(dof)),
-            ("SIM_NU", str(inputs)),
-            ("SIM_NP", str(parameters)),
+            ("SIM_CONSTS(name)", f"{upper}_##name"),
+            ("SIM_NQ", f"{upper}_NQ"),
+            ("SIM_NU", f"{upper}_NU"),
+            ("SIM_NP", f"{upper}_NP"),
         ],
         extra_compile_args=BASE_FLAGS + (VECTOR_FLAGS if VECTOR_MATH else []) + ISA_FLAGS,
         libraries=["mvec", "m"] if VECTOR_MATH else ["m"],

@@ -5,7 +5,8 @@
  *
  * The same source serves every model: pendulum/_build_native.py compiles it once per model with
  * SIM_MODEL(name) naming that model's generated functions (pendulum_##name, arm2_##name, ...),
- * SIM_CONSTS(name) its generated size enums, and SIM_NQ, SIM_NU, SIM_NP its sizes.
+ * SIM_CONSTS(name) its generated size enums, and SIM_NQ, SIM_NU, SIM_NP its generated sizes
+ * (<PREFIX>_NQ, _NU, _NP of model.h).
  */
 #include <float.h>
 #include <math.h>
@@ -21,9 +22,9 @@
 #ifndef SIM_MODEL /* the paper's pendulum, when built without the per-model macros */
 #define SIM_MODEL(name) pendulum_##name
 #define SIM_CONSTS(name) PENDULUM_##name
-#define SIM_NQ 1
-#define SIM_NU 1
-#define SIM_NP 4
+#define SIM_NQ PENDULUM_NQ
+#define SIM_NU PENDULUM_NU
+#define SIM_NP PENDULUM_NP
 #endif
 #define LANES SIM_LANES
 #define NQ SIM_NQ       /* coordinates */
