@@ -95,19 +95,27 @@ class CPrinter(C99CodePrinter):
 
     def _print_Piecewise(self, expr: sp.Piecewise) -> str:
         """Nested ``?:`` on one line (SymPy's breaks each branch over three lines)."""
-        *branches, (last, last_condition) = expr.args
-        if last_condition != sp.true:
-            raise ValueError(f"a Piecewise needs a final True branch to print: {expr}")
-        text = self._print(last)
-        for value, condition in reversed(branches):
-            text = f"(({self._print(condition)}) ? ({self._print(value)}) : ({text}))"
-        return text
+        return _nested_branches(self, expr, "(({condition}) ? ({value}) : ({otherwise}))")
 
 
 # SymPy binds each function's printer to C99CodePrinter._print_math_func itself: rebind to ours
 for _name in [name for name in dir(C99CodePrinter) if name.startswith("_print_")]:
     if getattr(C99CodePrinter, _name) is C99CodePrinter._print_math_func:
         setattr(CPrinter, _name, CPrinter._print_math_func)
+
+
+def _nested_branches(printer: C99CodePrinter | PythonCodePrinter, expr: sp.Piecewise, template: str) -> str:
+    """A Piecewise as nested two-way choices, innermost last: ``template`` has the fields
+    condition, value and otherwise."""
+    *branches, (last, last_condition) = expr.args
+    if last_condition != sp.true:
+        raise ValueError(f"a Piecewise needs a final True branch to print: {expr}")
+    text = printer._print(last)
+    for value, condition in reversed(branches):
+        text = template.format(
+            condition=printer._print(condition), value=printer._print(value), otherwise=text
+        )
+    return text
 
 
 class CasadiPrinter(PythonCodePrinter):
@@ -134,10 +142,4 @@ class CasadiPrinter(PythonCodePrinter):
 
     def _print_Piecewise(self, expr: sp.Piecewise) -> str:
         """Nested ``ca.if_else``: a Python conditional cannot branch on a symbolic condition."""
-        *branches, (last, last_condition) = expr.args
-        if last_condition != sp.true:
-            raise ValueError(f"a Piecewise needs a final True branch to print: {expr}")
-        text = self._print(last)
-        for value, condition in reversed(branches):
-            text = f"ca.if_else({self._print(condition)}, {self._print(value)}, {text})"
-        return text
+        return _nested_branches(self, expr, "ca.if_else({condition}, {value}, {otherwise})")

@@ -81,6 +81,20 @@ def _all_finite(array: Array) -> bool:
     return bool(np.isfinite(array).all())
 
 
+def _loop_inputs(
+    x: ArrayLike, x_ref: ArrayLike, a_ref: ArrayLike, K: ArrayLike, plant: ParamsLike, controller: ParamsLike
+) -> dict[str, Array]:
+    """The validated inputs of the closed loop's generated functions, by argument name."""
+    return {
+        "x": _state("x", x),
+        "x_ref": _state("x_ref", x_ref),
+        "a_ref": _scalar("a_ref", a_ref),
+        "K": gains_array(K),
+        "plant": params_array(plant, "plant"),
+        "controller": params_array(controller, "controller"),
+    }
+
+
 class Model:
     """Every generated function of the pendulum, on the "c" (default) or "casadi" backend."""
 
@@ -175,15 +189,7 @@ class Model:
         controller: ParamsLike = None,
     ) -> tuple[Array, Array]:
         """(xdot, tau): the plant driven by the tracking law of the controller's model."""
-        xdot, u = self._eval(
-            "closed_loop",
-            x=_state("x", x),
-            x_ref=_state("x_ref", x_ref),
-            a_ref=_scalar("a_ref", a_ref),
-            K=gains_array(K),
-            plant=params_array(plant, "plant"),
-            controller=params_array(controller, "controller"),
-        )
+        xdot, u = self._eval("closed_loop", **_loop_inputs(x, x_ref, a_ref, K, plant, controller))
         return xdot, u[..., 0]
 
     def closed_loop_jacobian(
@@ -197,15 +203,7 @@ class Model:
     ) -> Array:
         """d xdot / d x of :meth:`closed_loop`, (..., 2, 2); at rest with zero reference it is the
         linearisation of the (possibly mismatched) loop."""
-        return self._eval(
-            "closed_loop_jacobian",
-            x=_state("x", x),
-            x_ref=_state("x_ref", x_ref),
-            a_ref=_scalar("a_ref", a_ref),
-            K=gains_array(K),
-            plant=params_array(plant, "plant"),
-            controller=params_array(controller, "controller"),
-        )[0]
+        return self._eval("closed_loop_jacobian", **_loop_inputs(x, x_ref, a_ref, K, plant, controller))[0]
 
     def lq_gains(self, weights: ArrayLike) -> Array:
         """K = [K1, K2] (eq. (16)) for rows of weights [Q1, Q2, R]."""
