@@ -66,7 +66,7 @@ def batch_runner(threads: int) -> Runner:
 
 def simulate_runner(x0: np.ndarray, dt: float, t_final: float) -> np.ndarray:
     result = pendulum.simulate(pendulum.Controller(tuple(K_SET1)), x0=x0[0], t_final=t_final, dt=dt)
-    return np.array([[result.theta[-1], result.omega[-1]]])
+    return np.array([[result.theta[-1], result.dtheta[-1]]])
 
 
 def baseline_runner(name: str) -> Runner:

@@ -23,17 +23,22 @@ class Equilibrium:
 
     k: int
     theta: float
-    omega: float
+    dtheta: float
     trace: float
     determinant: float
     eigenvalues: tuple[complex, complex]
     kind: str
 
+    @property
+    def omega(self) -> float:
+        """Alias of ``dtheta``, kept for compatibility."""
+        return self.dtheta
+
     def to_dict(self) -> dict[str, object]:
         return {
             "k": self.k,
             "theta": self.theta,
-            "omega": self.omega,
+            "dtheta": self.dtheta,
             "trace": self.trace,
             "determinant": self.determinant,
             "eigenvalues": [[e.real, e.imag] for e in self.eigenvalues],
@@ -172,12 +177,25 @@ def mismatched_loop(K: ArrayLike, plant: ParamsLike = None, controller: ParamsLi
 
 @dataclass(frozen=True)
 class PhasePortrait:
-    """The open-loop vector field f(x) (eq. (7)) on a grid, for Fig. 2."""
+    """The open-loop vector field f(x) (eq. (7)) on a grid, for Fig. 2.
 
-    theta: NDArray[np.float64]  # (n_omega, n_theta)
-    omega: NDArray[np.float64]
+    ``theta`` and ``dtheta`` are the grid of states x = (theta, dtheta); the field there is
+    f(x) = (dtheta, ddtheta): its first component is the state's own ``dtheta`` (theta' = dtheta).
+    """
+
+    theta: NDArray[np.float64]  # (n_dtheta, n_theta)
     dtheta: NDArray[np.float64]
-    domega: NDArray[np.float64]
+    ddtheta: NDArray[np.float64]
+
+    @property
+    def omega(self) -> NDArray[np.float64]:
+        """Alias of ``dtheta``, kept for compatibility."""
+        return self.dtheta
+
+    @property
+    def domega(self) -> NDArray[np.float64]:
+        """Alias of ``ddtheta``, kept for compatibility."""
+        return self.ddtheta
 
 
 def _axis_range(name: str, bounds: ArrayLike) -> tuple[float, float]:
@@ -196,16 +214,30 @@ def _axis_range(name: str, bounds: ArrayLike) -> tuple[float, float]:
 def phase_portrait(
     params: ParamsLike = None,
     theta_range: tuple[float, float] = (-2 * np.pi, 2 * np.pi),
-    omega_range: tuple[float, float] = (-15.0, 15.0),
+    dtheta_range: tuple[float, float] | None = None,
     n: int = 41,
+    *,
+    omega_range: tuple[float, float] | None = None,
 ) -> PhasePortrait:
-    """f(x) with u = 0 on an n-by-n grid over the given ranges."""
+    """f(x) with u = 0 on an n-by-n grid over the given ranges.
+
+    ``dtheta_range`` defaults to (-15, 15) rad/s; ``omega_range`` is its old name, kept for
+    compatibility (giving both is refused).
+    """
+    if omega_range is not None:
+        if dtheta_range is not None:
+            raise ValueError("give dtheta_range or its old name omega_range, not both")
+        dtheta_name, dtheta_range = "omega_range", omega_range
+    else:
+        dtheta_name = "dtheta_range"
+        dtheta_range = (-15.0, 15.0) if dtheta_range is None else dtheta_range
     if positive_int("n", n, maximum=2000) < 2:
         raise ValueError(f"n must be >= 2, got {n}")
     axes = [
         _axis_range(name, bounds)
-        for name, bounds in (("theta_range", theta_range), ("omega_range", omega_range))
+        for name, bounds in (("theta_range", theta_range), (dtheta_name, dtheta_range))
     ]
-    th, om = np.meshgrid(*(np.linspace(lo, hi, n) for lo, hi in axes))
-    field = model().f(np.stack([th, om], axis=-1), params_array(params))
-    return PhasePortrait(th, om, field[..., 0], field[..., 1])
+    th, dth = np.meshgrid(*(np.linspace(lo, hi, n) for lo, hi in axes))
+    field = model().f(np.stack([th, dth], axis=-1), params_array(params))
+    # field[..., 0] is dth itself (theta' = dtheta)
+    return PhasePortrait(th, dth, field[..., 1])

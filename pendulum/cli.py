@@ -216,7 +216,7 @@ def _summary(result: SimulationResult, controller: Controller, plant: PendulumPa
         f"max |e| after {result.metric_after:g} s {result.max_abs_error_after:.4g} rad, "
         f"final error {float(result.error[-1]):.4g} rad, "
         f"max |tau| {result.max_abs_torque:.4g} N*m, {_overshoot_text(result)}, "
-        f"final state theta = {result.theta[-1]:.6g} rad, dtheta = {result.omega[-1]:.6g} rad/s."
+        f"final state theta = {result.theta[-1]:.6g} rad, dtheta = {result.dtheta[-1]:.6g} rad/s."
     )
 
 
@@ -560,7 +560,7 @@ def _add_model(parser: argparse.ArgumentParser) -> None:
 def _cmd_phase_portrait(args: argparse.Namespace) -> int:
     figures.figure_format(args.out)
     params = _params(args, "", "params")
-    fig = figures.phase_portrait_figure(params, tuple(args.theta_range), tuple(args.omega_range))
+    fig = figures.phase_portrait_figure(params, tuple(args.theta_range), tuple(args.dtheta_range))
     figures.save(fig, args.out)
     print(f"wrote {args.out}")
     return 0
@@ -710,12 +710,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="theta axis [rad] (default -2.25 pi .. 2.25 pi)",
     )
     pp.add_argument(
-        "--omega-range",
+        "--dtheta-range",
+        "--omega-range",  # the old name, kept for compatibility
+        dest="dtheta_range",
         type=float,
         nargs=2,
         default=(-20.0, 20.0),
         metavar=("LO", "HI"),
-        help="dtheta axis [rad/s] (default -20 .. 20)",
+        help="dtheta axis [rad/s] (default -20 .. 20; --omega-range is its old name)",
     )
     pp.set_defaults(run=_cmd_phase_portrait, parser=pp)  # parser: usage errors name the subcommand
     return parser

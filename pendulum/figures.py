@@ -93,15 +93,20 @@ MAX_PORTRAIT_SPAN = 40 * math.pi
 def phase_portrait_figure(
     params: ParamsLike = None,
     theta_range: tuple[float, float] = (-2.25 * math.pi, 2.25 * math.pi),
-    omega_range: tuple[float, float] = (-20.0, 20.0),
+    dtheta_range: tuple[float, float] | None = None,
     n: int = 81,
+    *,
+    omega_range: tuple[float, float] | None = None,
 ) -> Figure:
     """Fig. 2: streamlines of the open-loop drift f(x) (eq. (7), u = 0), equilibria (eq. (8)) by class.
 
     Every equilibrium (k pi, 0) inside ``theta_range`` is marked with the class of its
-    linearisation (eq. (10)-(11)).
+    linearisation (eq. (10)-(11)). ``dtheta_range`` defaults to (-20, 20) rad/s; ``omega_range`` is
+    its old name, kept for compatibility (giving both is refused).
     """
-    field = phase_portrait(params, theta_range, omega_range, n)
+    if omega_range is None and dtheta_range is None:
+        dtheta_range = (-20.0, 20.0)
+    field = phase_portrait(params, theta_range, dtheta_range, n, omega_range=omega_range)
     if theta_range[1] - theta_range[0] > MAX_PORTRAIT_SPAN:
         # one marker per equilibrium and a tick every pi/2: wider is unreadable, and slow
         raise ValueError(f"theta_range may span at most {MAX_PORTRAIT_SPAN / math.pi:g} pi rad")
@@ -111,9 +116,9 @@ def phase_portrait_figure(
     fig, (ax,) = _new_figure(7.5, 4.8)
     ax.streamplot(
         field.theta[0],
-        field.omega[:, 0],
+        field.dtheta[:, 0],
         field.dtheta,
-        field.domega,
+        field.ddtheta,
         density=1.6,
         linewidth=0.7,
         arrowsize=0.8,
@@ -127,7 +132,7 @@ def phase_portrait_figure(
         seen.add(eq.kind)
         ax.plot(
             eq.theta,
-            eq.omega,
+            eq.dtheta,
             marker,
             color=colour,
             markersize=9,
@@ -137,7 +142,7 @@ def phase_portrait_figure(
             linestyle="none",
         )
     ax.set_xlim(theta_range)
-    ax.set_ylim(omega_range)
+    ax.set_ylim(field.dtheta[0, 0], field.dtheta[-1, 0])
     ax.xaxis.set_major_locator(MultipleLocator(math.pi / 2))
     ax.xaxis.set_major_formatter(FuncFormatter(_pi_label))
     ax.set_xlabel(r"$\theta$ [rad]")
@@ -180,7 +185,7 @@ def position_tracking_figure(runs: Sequence[LabelledRun]) -> Figure:
 
 def velocity_tracking_figure(runs: Sequence[LabelledRun]) -> Figure:
     """Fig. 5: dtheta_d(t) (section IV) and dtheta(t) of each run."""
-    return _tracking(runs, "omega_d", "omega", r"\dot{\theta}", "rad/s", "Fig. 5: velocity tracking")
+    return _tracking(runs, "dtheta_d", "dtheta", r"\dot{\theta}", "rad/s", "Fig. 5: velocity tracking")
 
 
 def torque_figure(runs: Sequence[LabelledRun]) -> Figure:
@@ -238,7 +243,7 @@ def simulation_figure(result: SimulationResult, label: str) -> Figure:
     fig, axes = _new_figure(7.5, 8.0, rows=4)
     panels = (
         ("theta_d", "theta", r"$\theta$ [rad]"),
-        ("omega_d", "omega", r"$\dot{\theta}$ [rad/s]"),
+        ("dtheta_d", "dtheta", r"$\dot{\theta}$ [rad/s]"),
         (None, "tau", r"$\tau$ [N·m]"),
         (None, "error", r"$e = \theta_d - \theta$ [rad]"),
     )

@@ -8,6 +8,9 @@
                     "rms_error", "max_abs_error_after_5s", "overshoot", "max_abs_torque",
                     "theta_final"}, ..],
      "discrepancies": [str, ..]}
+
+The keys "omega" and "omega_final" are this schema's and stay; each has its model-vocabulary twin
+alongside ("dtheta", "dtheta_final": the same number), as the rest of the package names it.
 """
 
 from __future__ import annotations
@@ -66,7 +69,8 @@ def gain_set_entry(
         "overshoot": overshoot,
         "max_abs_torque": result.max_abs_torque,
         "theta_final": float(result.theta[-1]),
-        "omega_final": float(result.omega[-1]),
+        "omega_final": float(result.dtheta[-1]),  # the schema's key; "dtheta_final" is the same
+        "dtheta_final": float(result.dtheta[-1]),
         "error_final": float(result.error[-1]),
         "label": gain_set.label(),
     }
@@ -74,8 +78,12 @@ def gain_set_entry(
 
 
 def _equilibrium_entry(eq: Equilibrium) -> dict[str, Any]:
-    entry = eq.to_dict()
-    entry["omega"] = eq.omega + 0.0  # -0.0 would print as "-0" in the tables
+    entry: dict[str, Any] = {}
+    for key, value in eq.to_dict().items():
+        entry[key] = value
+        if key == "dtheta":
+            # "omega" is the schema's key, next to the model's "dtheta"; -0.0 would print as "-0"
+            entry["dtheta"] = entry["omega"] = eq.dtheta + 0.0
     return entry
 
 
@@ -260,7 +268,7 @@ def render_markdown(report: dict[str, Any], checks: Sequence[paper.Check]) -> st
             (
                 str(e["k"]),
                 _pi_multiple(e["theta"]),
-                f"{e['omega']:g}",
+                f"{e['omega']:g}",  # the schema's key: a report.json of any version has it
                 _fmt(e["trace"]),
                 _fmt(e["determinant"]),
                 eigenvalues_text(e["eigenvalues"]),

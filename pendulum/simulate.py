@@ -32,15 +32,19 @@ class SimulationDiverged(RuntimeError):
 
 @dataclass(frozen=True)
 class SimulationResult:
-    """A simulated trajectory, sampled every ``record_every`` steps, with its metrics."""
+    """A simulated trajectory, sampled every ``record_every`` steps, with its metrics.
+
+    The columns are named as in the model and the C driver's records: state
+    ``theta``, ``dtheta``; input ``tau``; reference ``theta_d``, ``dtheta_d``, ``ddtheta_d``.
+    """
 
     t: Array
     theta: Array
-    omega: Array
+    dtheta: Array
     tau: Array
     theta_d: Array
-    omega_d: Array
-    alpha_d: Array
+    dtheta_d: Array
+    ddtheta_d: Array
     rms_error: float  # sqrt((1/T) int e^2 dt), trapezoid rule over every step, not only the recorded
     max_abs_error_after: float  # over t >= metric_after
     max_abs_torque: float
@@ -55,7 +59,22 @@ class SimulationResult:
     @property
     def error_rate(self) -> Array:
         """de/dt = dtheta_d - dtheta [rad/s]."""
-        return self.omega_d - self.omega
+        return self.dtheta_d - self.dtheta
+
+    @property
+    def omega(self) -> Array:
+        """Alias of ``dtheta``, kept for compatibility."""
+        return self.dtheta
+
+    @property
+    def omega_d(self) -> Array:
+        """Alias of ``dtheta_d``, kept for compatibility."""
+        return self.dtheta_d
+
+    @property
+    def alpha_d(self) -> Array:
+        """Alias of ``ddtheta_d``, kept for compatibility."""
+        return self.ddtheta_d
 
     def overshoot(self) -> float:
         """Largest excursion of e past zero, opposite to e(0), in percent of |e(0)|; 0 if e(0) = 0.
@@ -72,11 +91,11 @@ class SimulationResult:
         return {
             "t": self.t,
             "theta": self.theta,
-            "omega": self.omega,
+            "dtheta": self.dtheta,
             "tau": self.tau,
             "theta_d": self.theta_d,
-            "omega_d": self.omega_d,
-            "alpha_d": self.alpha_d,
+            "dtheta_d": self.dtheta_d,
+            "ddtheta_d": self.ddtheta_d,
             "error": self.error,
             "error_rate": self.error_rate,
         }
@@ -186,11 +205,11 @@ def simulate(
     return SimulationResult(
         t=t,
         theta=rec[:, 0],
-        omega=rec[:, 1],
+        dtheta=rec[:, 1],
         tau=rec[:, 2],
         theta_d=rec[:, 3],
-        omega_d=rec[:, 4],
-        alpha_d=rec[:, 5],
+        dtheta_d=rec[:, 4],
+        ddtheta_d=rec[:, 5],
         rms_error=float(summary[2]),
         max_abs_error_after=float(summary[3]),
         max_abs_torque=float(summary[4]),

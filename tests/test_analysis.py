@@ -37,7 +37,7 @@ def test_equilibria_up_to_the_bound_are_equilibria_of_the_right_class():
         [edge, np.negative(edge), rng.integers(-MAX_EQUILIBRIUM_INDEX, MAX_EQUILIBRIUM_INDEX, 200)]
     )
     eqs = pendulum.equilibria(P, ks)
-    x = np.array([[e.theta, e.omega] for e in eqs])
+    x = np.array([[e.theta, e.dtheta] for e in eqs])
     assert np.max(np.abs(pendulum.model().f(x, P))) <= 4e-10 * G_OVER_L
     for e in eqs:
         assert e.determinant == pytest.approx((-1) ** e.k * G_OVER_L, rel=1e-15)

@@ -48,7 +48,7 @@ def test_each_trajectory_equals_simulate_bitwise(varied):
         assert batch.rms_error[i] == single.rms_error
         assert batch.max_abs_error_after[i] == single.max_abs_error_after
         assert batch.max_abs_torque[i] == single.max_abs_torque
-        assert np.array_equal(batch.final_state[i], [single.theta[-1], single.omega[-1]])
+        assert np.array_equal(batch.final_state[i], [single.theta[-1], single.dtheta[-1]])
     assert np.array_equal(batch.t, single.t)
 
 
@@ -80,7 +80,7 @@ def test_sampled_data_and_general_references_in_batch():
         [[0.0, 0.0], [0.1, 0.1]], K=K, reference=ref, t_final=1.0, control_period=0.01
     )
     single = pendulum.simulate(Controller(tuple(K)), ref, x0=(0.1, 0.1), t_final=1.0, control_period=0.01)
-    assert batch.final_state[1].tolist() == [single.theta[-1], single.omega[-1]]
+    assert batch.final_state[1].tolist() == [single.theta[-1], single.dtheta[-1]]
 
 
 def test_a_diverging_trajectory_is_flagged_and_spares_the_others():

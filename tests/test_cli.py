@@ -98,7 +98,8 @@ def test_simulate_csv_to_stdout_has_no_summary(capsys: Captured) -> None:
     code, out, err = run(capsys, "simulate", "--K", "2", "3", "--t-final", "1", "--dt", "0.01", "--csv", "-")
     assert code == 0 and err == ""
     rows = list(csv.reader(io.StringIO(out)))
-    assert rows[0] == ["t", "theta", "omega", "tau", "theta_d", "omega_d", "alpha_d", "error", "error_rate"]
+    header = ["t", "theta", "dtheta", "tau", "theta_d", "dtheta_d", "ddtheta_d", "error", "error_rate"]
+    assert rows[0] == header
     assert len(rows) == 1 + 101
     assert float(rows[-1][0]) == pytest.approx(1.0) and float(rows[1][4]) == pytest.approx(0.1)
 
@@ -126,7 +127,7 @@ def test_simulate_json_to_stdout_with_a_custom_reference(capsys: Captured) -> No
     data = json.loads(out)  # nothing but the JSON on stdout
     t = data["t"][37]
     assert data["theta_d"][37] == pytest.approx(0.05 + 0.2 * math.cos(3 * t + 0.5), rel=1e-12)
-    assert data["omega_d"][37] == pytest.approx(-0.6 * math.sin(3 * t + 0.5), rel=1e-12)
+    assert data["dtheta_d"][37] == pytest.approx(-0.6 * math.sin(3 * t + 0.5), rel=1e-12)
     assert data["metric_after"] == 2.0  # min(5 s, t_final)
 
 
@@ -254,15 +255,15 @@ def test_negative_ranges_of_the_phase_portrait(capsys: Captured, tmp_path: Path)
         "--theta-range",
         "-3",
         "3e0",
-        "--omega-range",
+        "--dtheta-range",
         "-2e1",
         "20",
     )
     assert code == 0 and out == f"wrote {target}\n"
     assert_user_error(
         capsys,
-        ["phase-portrait", "--out", str(target), "--omega-range", "-1e-3", "-2e-3"],
-        "omega_range must be (low, high) with low < high, got (-0.001, -0.002)",
+        ["phase-portrait", "--out", str(target), "--dtheta-range", "-1e-3", "-2e-3"],
+        "dtheta_range must be (low, high) with low < high, got (-0.001, -0.002)",
     )
 
 

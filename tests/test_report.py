@@ -59,8 +59,8 @@ def test_report_json_has_the_schema(report: dict[str, Any]) -> None:
     assert report["params"] == {"m": 0.1, "L": 0.15, "g": 9.81, "b": 0.005}
     assert report["x0"] == [0, 0] and report["t_final"] == 10 and report["dt"] == 1e-3
     for eq in report["equilibria"]:
-        assert set(eq) >= {"theta", "omega", "eigenvalues", "class"}
-        assert eq["omega"] == 0 and all(len(pair) == 2 for pair in eq["eigenvalues"])
+        assert set(eq) >= {"theta", "omega", "eigenvalues", "class"}  # the schema's keys
+        assert eq["omega"] == eq["dtheta"] == 0 and all(len(pair) == 2 for pair in eq["eigenvalues"])
     required = {
         "Q1",
         "Q2",
@@ -150,9 +150,9 @@ def test_metrics_match_the_error_dynamics_closed_form(report: dict[str, Any], in
     assert row["theta_final"] == pytest.approx(theta[-1], abs=1e-12)
     # the torque of eq. (5) along theta = theta_d - e
     p = report["params"]
-    omega = -0.1 * w * np.sin(w * t) - de
-    alpha = -0.1 * w**2 * np.cos(w * t) - dde
-    tau = p["m"] * p["L"] ** 2 * alpha + p["b"] * omega + p["m"] * p["g"] * p["L"] * np.sin(theta)
+    dtheta = -0.1 * w * np.sin(w * t) - de
+    ddtheta = -0.1 * w**2 * np.cos(w * t) - dde
+    tau = p["m"] * p["L"] ** 2 * ddtheta + p["b"] * dtheta + p["m"] * p["g"] * p["L"] * np.sin(theta)
     assert row["max_abs_torque"] == pytest.approx(float(np.abs(tau).max()), rel=1e-10)
 
 

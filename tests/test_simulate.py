@@ -47,7 +47,7 @@ def test_rk4_matches_dop853_to_1e_9_over_10_s(weights, x0):
     p = PendulumParams().as_array()
     reference = dop853(controller.K, p, p, list(x0), result.t[::100])
     assert np.abs(result.theta[::100] - reference[0]).max() <= 1e-9
-    assert np.abs(result.omega[::100] - reference[1]).max() <= 1e-8
+    assert np.abs(result.dtheta[::100] - reference[1]).max() <= 1e-8
 
 
 def test_rk4_with_a_mismatched_controller_model_matches_dop853():
@@ -65,7 +65,7 @@ def test_recorded_columns_and_metrics_are_consistent():
     assert result.t.shape == (10001,) and result.t[-1] == pytest.approx(10.0, abs=1e-12)
     theta_d, dtheta_d, ddtheta_d = paper.paper_reference(result.t)
     assert np.allclose(result.theta_d, theta_d, rtol=0, atol=1e-15)
-    assert np.allclose(result.alpha_d, ddtheta_d, rtol=0, atol=1e-14)
+    assert np.allclose(result.ddtheta_d, ddtheta_d, rtol=0, atol=1e-14)
     e = result.error
     assert e[0] == pytest.approx(0.1)
     # the time-integral rms by the trapezoid rule on the step grid
@@ -74,9 +74,9 @@ def test_recorded_columns_and_metrics_are_consistent():
     assert result.max_abs_torque == pytest.approx(np.abs(result.tau).max(), rel=1e-15)
     # the recorded torque is the tracking law at the recorded state (eq. 12, 17)
     K = pendulum.lq_gains(20, 20, 1)
-    x = np.stack([result.theta, result.omega], axis=-1)
-    x_ref = np.stack([result.theta_d, result.omega_d], axis=-1)
-    expected = pendulum.model().tracking_control(x, x_ref, result.alpha_d, K)
+    x = np.stack([result.theta, result.dtheta], axis=-1)
+    x_ref = np.stack([result.theta_d, result.dtheta_d], axis=-1)
+    expected = pendulum.model().tracking_control(x, x_ref, result.ddtheta_d, K)
     # the driver evaluates the same law from constants prepared once: equal to rounding
     assert np.abs(result.tau - expected).max() <= 1e-15
 
@@ -179,7 +179,7 @@ def test_result_exports(tmp_path):
     path = tmp_path / "run.csv"
     result.to_csv(path)
     lines = path.read_text().splitlines()
-    assert lines[0] == "t,theta,omega,tau,theta_d,omega_d,alpha_d,error,error_rate"
+    assert lines[0] == "t,theta,dtheta,tau,theta_d,dtheta_d,ddtheta_d,error,error_rate"
     assert len(lines) == 12
     data = result.to_dict()
     assert data["info"]["K"] == pytest.approx([4.47213595499958, 5.379988])

@@ -171,7 +171,7 @@ def test_build_info_reports_the_compiled_features():
             lambda: pendulum.phase_portrait(theta_range=("a", "b")),
             "theta_range must be an array of real numbers",
         ),
-        (lambda: pendulum.phase_portrait(omega_range=(1.0, -1.0)), r"omega_range must be \(low, high\)"),
+        (lambda: pendulum.phase_portrait(dtheta_range=(1.0, -1.0)), r"dtheta_range must be \(low, high\)"),
     ],
 )
 def test_analysis_inputs_are_validated(call, message):
@@ -276,7 +276,7 @@ def test_eigen_class_names_its_argument(value):
     ("kwargs", "message"),
     [
         ({"theta_range": (-1e308, 1e308)}, r"^theta_range must have a finite width high - low"),
-        ({"omega_range": (-1e308, 1e308)}, r"^omega_range must have a finite width high - low"),
+        ({"dtheta_range": (-1e308, 1e308)}, r"^dtheta_range must have a finite width high - low"),
         (
             {"theta_range": [[0.0, 1.0], [2.0, 3.0]]},
             r"^theta_range must be \(low, high\), got shape \(2, 2\)",
