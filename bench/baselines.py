@@ -16,7 +16,13 @@ t, t + dt/2 and t + dt) and using t_k = k*dt rather than an accumulated sum,
 so that the engines agree to rounding and differ only in how fast they are.
 
 Each engine is a function ``engine(x0, dt, t_final, problem) -> x_final``
-with ``x0`` and ``x_final`` of shape (N, 2). Anything that has to be built
+with ``x0`` and ``x_final`` of shape (N, 2).
+
+The CasADi route (SX RK4 step -> mapaccum -> map -> generated C, -O2) is
+generic: it takes the pendulum's :class:`Problem` above or an
+:class:`ArmProblem`, whose closed loop is the generated CasADi function
+``closed_loop`` of any model (``pendulum._generated.<model>.casadi_model``)
+with its ``reference_sinusoid``; states are then (N, 2n). Anything that has to be built
 first (C compilation, CasADi graphs) is built on the first call and cached,
 so after one untimed warm-up call the engine can be timed with
 :func:`time_call`.
@@ -89,6 +95,55 @@ class Problem:
     K1: float = K1_SET1
     K2: float = K2_SET1
 
+    n_states = 2
+
+
+@dataclass(frozen=True)
+class ArmProblem:
+    """The closed loop of a generated model (e.g. "arm2"), for the CasADi baseline.
+
+    Every field is a flat tuple in the generated layout (metadata SLOTS), so the
+    problem is hashable and keys the build caches: ``K`` is (K1_1, K2_1, K1_2, ...),
+    ``plant`` and ``controller`` are parameter vectors, ``reference`` is the
+    ``ref`` input of ``reference_sinusoid`` (amplitude, angular_frequency, phase,
+    offset per joint).
+    """
+
+    model: str
+    dof: int
+    K: tuple[float, ...]
+    plant: tuple[float, ...]
+    controller: tuple[float, ...]
+    reference: tuple[float, ...]
+
+    @property
+    def n_states(self) -> int:
+        return 2 * self.dof
+
+    @property
+    def gains(self) -> np.ndarray:
+        """(n, 2) rows [K1_i, K2_i]."""
+        return np.array(self.K).reshape(self.dof, 2)
+
+
+def arm_problem(model: str, reference: Reference = Reference()) -> ArmProblem:
+    """The paper's workload on every joint of ``model``: Q1 = Q2 = 20, R = 1, default
+    parameters for plant and controller, theta_d = 0.1 cos(pi t / 2)."""
+    import importlib
+
+    import pendulum
+
+    meta = importlib.import_module(f"pendulum._generated.{model}.metadata")
+    gains = pendulum.mechanism(model).lq_gains(20.0, 20.0, 1.0)
+    params = tuple(float(row[2]) for row in meta.PARAMETERS)
+    ref = (reference.A, reference.w, reference.phi, reference.offset)
+    return ArmProblem(
+        model, int(meta.DOF), tuple(gains.ravel().tolist()), params, params, ref * int(meta.DOF)
+    )
+
+
+AnyProblem = Problem | ArmProblem
+
 
 DEFAULT_PROBLEM = Problem()
 DEFAULT_DT = 1e-3
@@ -106,13 +161,13 @@ def n_steps_for(t_final: float, dt: float) -> int:
     return n
 
 
-def _as_batch(x0: np.ndarray) -> np.ndarray:
-    """Initial states as a C-contiguous float64 (N, 2) array."""
+def _as_batch(x0: np.ndarray, width: int = 2) -> np.ndarray:
+    """Initial states as a C-contiguous float64 (N, width) array."""
     x = np.ascontiguousarray(np.asarray(x0, dtype=np.float64))
     if x.ndim == 1:
-        x = x.reshape(1, 2)
-    if x.ndim != 2 or x.shape[1] != 2:
-        raise ValueError(f"x0 must have shape (N, 2), got {x.shape}")
+        x = x.reshape(1, width)
+    if x.ndim != 2 or x.shape[1] != width:
+        raise ValueError(f"x0 must have shape (N, {width}), got {x.shape}")
     return x
 
 
@@ -214,6 +269,19 @@ def analytic_final_state(
         out[i, 0] = r.A * math.cos(argT) + r.offset - eT
         out[i, 1] = -r.A * r.w * math.sin(argT) - deT
     return out
+
+
+def arm_analytic_q(t_final: float, problem: ArmProblem) -> np.ndarray:
+    """Closed-form q(t_final) of every joint from x0 = 0, shape (n,): with the controller's
+    model equal to the plant, computed torque leaves n decoupled error dynamics
+    e_i'' + K2_i e_i' + K1_i e_i = 0, each the pendulum's closed form above."""
+    if problem.controller != problem.plant:
+        raise ValueError("closed form needs controller == plant")
+    q = []
+    for (k1, k2), ref in zip(problem.gains, np.reshape(problem.reference, (problem.dof, 4))):
+        joint = Problem(reference=Reference(*map(float, ref)), K1=float(k1), K2=float(k2))
+        q.append(analytic_final_state(np.zeros(2), t_final, joint)[0, 0])
+    return np.array(q)
 
 
 # --------------------------------------------------------------------------
@@ -342,19 +410,35 @@ def hand_c(
 # --------------------------------------------------------------------------
 
 
-def casadi_step(problem: Problem, dt: float):
-    """One RK4 step as an SX Function of z = (theta, omega, k) -> z_next.
+def casadi_rhs(problem: AnyProblem):
+    """The closed loop x' = f(t, x) as a function of SX (t, x), x of length problem.n_states.
 
-    The step index k is folded into the state (k -> k + 1, exact in floating
-    point) so that t = k*dt exactly as in the other engines, and mapaccum needs
-    no time input.
+    For the pendulum it is the formulas above; for an :class:`ArmProblem` the generated
+    ``reference_sinusoid`` and ``closed_loop`` of its model, called on SX arguments (so they
+    are inlined and the numeric K and parameters are folded into the expression).
     """
     import casadi as ca
+
+    if isinstance(problem, ArmProblem):
+        import importlib
+
+        functions = importlib.import_module(f"pendulum._generated.{problem.model}.casadi_model").FUNCTIONS
+        closed_loop, reference = functions["closed_loop"], functions["reference_sinusoid"]
+        columns = (problem.K, problem.plant, problem.controller, problem.reference)
+        K, plant, ctrl, ref = (ca.DM(list(v)) for v in columns)
+
+        def f_arm(t, x):
+            x_ref, a_ref = reference(t, ref)
+            xdot, _u = closed_loop(x, x_ref, a_ref, K, plant, ctrl)
+            return xdot
+
+        return f_arm
 
     p, c, r = problem.plant, problem.controller, problem.reference
     mL2 = p.m * p.L * p.L
 
-    def f(t, theta, omega):
+    def f(t, x):
+        theta, omega = x[0], x[1]
         s = ca.sin(theta)  # shared by the plant and the controller
         arg = r.w * t + r.phi
         theta_d = r.A * ca.cos(arg) + r.offset
@@ -362,44 +446,53 @@ def casadi_step(problem: Problem, dt: float):
         ddtheta_d = -r.A * r.w * r.w * ca.cos(arg)
         v = ddtheta_d + problem.K1 * (theta_d - theta) + problem.K2 * (dtheta_d - omega)
         tau = c.m * c.g * c.L * s + c.b * omega + c.m * c.L * c.L * v
-        return omega, -(p.g / p.L) * s - p.b / mL2 * omega + tau / mL2
+        return ca.vertcat(omega, -(p.g / p.L) * s - p.b / mL2 * omega + tau / mL2)
 
-    z = ca.SX.sym("z", 3)
-    theta, omega, k = z[0], z[1], z[2]
+    return f
+
+
+def casadi_step(problem: AnyProblem, dt: float):
+    """One RK4 step as an SX Function of z = (x, k) -> z_next, x of length problem.n_states.
+
+    The step index k is folded into the state (k -> k + 1, exact in floating
+    point) so that t = k*dt exactly as in the other engines, and mapaccum needs
+    no time input; the reference is evaluated at t, t + dt/2 and t + dt.
+    """
+    import casadi as ca
+
+    f, nx = casadi_rhs(problem), problem.n_states
+    z = ca.SX.sym("z", nx + 1)
+    x, k = z[:nx], z[nx]
     t = k * dt
     h = 0.5 * dt
-    k1t, k1o = f(t, theta, omega)
-    k2t, k2o = f(t + h, theta + h * k1t, omega + h * k1o)
-    k3t, k3o = f(t + h, theta + h * k2t, omega + h * k2o)
-    k4t, k4o = f(t + dt, theta + dt * k3t, omega + dt * k3o)
-    z_next = ca.vertcat(
-        theta + dt / 6.0 * (k1t + 2.0 * k2t + 2.0 * k3t + k4t),
-        omega + dt / 6.0 * (k1o + 2.0 * k2o + 2.0 * k3o + k4o),
-        k + 1.0,
-    )
+    k1 = f(t, x)
+    k2 = f(t + h, x + h * k1)
+    k3 = f(t + h, x + h * k2)
+    k4 = f(t + dt, x + dt * k3)
+    z_next = ca.vertcat(x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), k + 1.0)
     return ca.Function("rk4_step", [z], [z_next])
 
 
 @functools.cache
-def casadi_batch_function(problem: Problem, dt: float, n_steps: int, n_traj: int):
-    """(3, N) initial z -> (3, N) final z.
+def casadi_batch_function(problem: AnyProblem, dt: float, n_steps: int, n_traj: int):
+    """(nx + 1, N) initial z -> (nx + 1, N) final z.
 
     mapaccum over the steps (CasADi builds it as a base-10 tree of unrolled
     calls, i.e. loops, not 10^4 inlined copies); only its last column is kept,
-    so each trajectory needs a 3 x n_steps work buffer that the serial map
+    so each trajectory needs a (nx + 1) x n_steps work buffer that the serial map
     reuses. map over trajectories is 'serial': one thread.
     """
     import casadi as ca
 
     step = casadi_step(problem, dt)
     accum = step.mapaccum("rk4_accum", n_steps)
-    z0 = ca.MX.sym("z0", 3)
+    z0 = ca.MX.sym("z0", problem.n_states + 1)
     final = ca.Function("rk4_final", [z0], [accum(z0)[:, n_steps - 1]])
-    return final.map("pendulum_batch", "serial", n_traj, [], [])
+    return final.map("closed_loop_batch", "serial", n_traj, [], [])
 
 
 @functools.cache
-def _casadi_compiled(problem: Problem, dt: float, n_steps: int, n_traj: int):
+def _casadi_compiled(problem: AnyProblem, dt: float, n_steps: int, n_traj: int):
     """Generate C for the batch Function, compile with cc -O2, load it back
     with casadi.external. Cached per (problem, dt, n_steps, N), since N and
     dt are baked into the generated code."""
@@ -421,22 +514,22 @@ _casadi_compiled_tags: list[str] = []
 
 
 def _z0(x: np.ndarray) -> np.ndarray:
-    """(N, 2) states -> (3, N) CasADi layout with step index 0 appended."""
+    """(N, nx) states -> (nx + 1, N) CasADi layout with step index 0 appended."""
     return np.vstack([x.T, np.zeros((1, x.shape[0]))])
 
 
-def _final_states(build, x0: np.ndarray, dt: float, t_final: float, problem: Problem) -> np.ndarray:
-    """Run a batch Function from ``build(problem, dt, n_steps, n_traj)``: (N, 2) final states."""
-    x = _as_batch(x0)
+def _final_states(build, x0: np.ndarray, dt: float, t_final: float, problem: AnyProblem) -> np.ndarray:
+    """Run a batch Function from ``build(problem, dt, n_steps, n_traj)``: (N, nx) final states."""
+    x = _as_batch(x0, problem.n_states)
     fn = build(problem, dt, n_steps_for(t_final, dt), x.shape[0])
-    return np.asarray(fn(_z0(x)))[:2].T.copy()
+    return np.asarray(fn(_z0(x)))[: problem.n_states].T.copy()
 
 
 def casadi_codegen(
     x0: np.ndarray,
     dt: float = DEFAULT_DT,
     t_final: float = DEFAULT_T_FINAL,
-    problem: Problem = DEFAULT_PROBLEM,
+    problem: AnyProblem = DEFAULT_PROBLEM,
 ) -> np.ndarray:
     """CasADi-generated C, compiled -O2, called through casadi.external."""
     return _final_states(_casadi_compiled, x0, dt, t_final, problem)
@@ -446,7 +539,7 @@ def casadi_vm(
     x0: np.ndarray,
     dt: float = DEFAULT_DT,
     t_final: float = DEFAULT_T_FINAL,
-    problem: Problem = DEFAULT_PROBLEM,
+    problem: AnyProblem = DEFAULT_PROBLEM,
 ) -> np.ndarray:
     """The same batch Function evaluated by CasADi's virtual machine."""
     return _final_states(casadi_batch_function, x0, dt, t_final, problem)

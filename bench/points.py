@@ -10,6 +10,11 @@ figure is compared with baselines timed in the same rounds:
   fewer points: it costs microseconds a point);
 - ``floor``: the generated ``_points`` function called through cffi on buffers made beforehand,
   without validation: what is left is the C itself and one cffi call.
+
+The arms (``pendulum.mechanism(name)``, :func:`measure_mechanisms`) time ``forward_dynamics`` on
+the same number of points against the CasADi backend and ``numpy_solve``: ``np.linalg.solve`` of
+the batched M(q) qdd = tau - h alone, with M and h computed beforehand (a lower bound of any
+NumPy route that has M and h).
 """
 
 from __future__ import annotations
@@ -160,9 +165,52 @@ def cells(inner: int) -> list[Cell]:
     ]
 
 
-def measure(repeats: int, inner: int = 2000) -> list[PointRow]:
-    """Every cell timed round-robin, ``repeats`` rounds after one warm-up of each."""
-    todo = cells(inner)
+def mechanism_cells(models: tuple[str, ...]) -> tuple[list[Cell], dict[str, float]]:
+    """forward_dynamics of each model on N_POINTS seeded points: c, casadi and numpy_solve, and
+    the largest difference of each baseline from c (name -> value)."""
+    rng = np.random.default_rng(0)
+    todo, agreement = [], {}
+    for model in models:
+        c, ca = pendulum.mechanism(model), pendulum.mechanism(model, "casadi")
+        q, qd, tau = rng.uniform(-1, 1, (3, N_POINTS, c.dof))
+        M, h = c.mass_matrix(q), c.inverse_dynamics(q, qd, np.zeros_like(q))  # h = tau at qdd = 0
+        function = f"{model}.forward_dynamics"
+        runs = {
+            "c": lambda c=c, q=q, qd=qd, tau=tau: c.forward_dynamics(q, qd, tau),
+            "casadi": lambda ca=ca, q=q, qd=qd, tau=tau: ca.forward_dynamics(q, qd, tau),
+            "numpy_solve": lambda M=M, b=(tau - h)[..., np.newaxis]: np.linalg.solve(M, b)[..., 0],
+        }
+        reference = runs["c"]()
+        for engine, run in runs.items():
+            todo.append(Cell(function, engine, N_POINTS, run, 1))
+            if engine != "c":
+                agreement[f"{function}: max |{engine} - c|"] = float(np.abs(run() - reference).max())
+    return todo, agreement
+
+
+def measure_mechanisms(models: tuple[str, ...], repeats: int) -> tuple[list[PointRow], dict[str, float]]:
+    todo, agreement = mechanism_cells(models)
+    return measure(repeats, todo=todo), agreement
+
+
+def mechanism_targets(rows: list[PointRow], agreement: dict[str, float]) -> list[dict[str, object]]:
+    """Ratios of the baselines to the C backend per point, and the routes' agreement (<= 1e-9)."""
+    out: list[dict[str, object]] = []
+    for function in dict.fromkeys(r.function for r in rows):
+        many = _figure(rows, function, "c", False)
+        out.append({"target": f"{function} c, {N_POINTS} points [ns/point]", "value": round(many, 3)})
+        for engine in ("casadi", "numpy_solve"):
+            value = _figure(rows, function, engine, False) / many
+            out.append({"target": f"{function}: {engine} / c per point", "value": round(value, 3)})
+    for name, value in agreement.items():
+        out.append({"target": name, "value": float(f"{value:.4g}"), "rule": "<= 1e-09", "met": value <= 1e-9})
+    return out
+
+
+def measure(repeats: int, inner: int = 2000, todo: list[Cell] | None = None) -> list[PointRow]:
+    """Every cell (default: the pendulum's) timed round-robin, ``repeats`` rounds after one
+    warm-up of each."""
+    todo = cells(inner) if todo is None else todo
     for cell in todo:
         cell.run()
     seconds: list[list[float]] = [[] for _ in todo]
@@ -187,7 +235,7 @@ def measure(repeats: int, inner: int = 2000) -> list[PointRow]:
             repeats=repeats,
         )
         figure = f"{row.ns_per_point:10.1f} ns/point" if many else f"{row.us_per_call:10.2f} us/call "
-        print(f"  {cell.function:<12} {cell.engine:<10} points={cell.points:<7} {figure}", flush=True)
+        print(f"  {cell.function:<12} {cell.engine:<11} points={cell.points:<7} {figure}", flush=True)
         rows.append(row)
     return rows
 
@@ -233,9 +281,9 @@ def targets(rows: list[PointRow]) -> list[dict[str, object]]:
 
 def print_targets(checks: list[dict[str, object]]) -> None:
     for c in checks:
+        value = "not available" if c["value"] is None else f"{c['value']:g}"
         if "met" in c:
-            print(
-                f"  {'met    ' if c['met'] else 'NOT MET'}  {c['target']}: {c['value']:g} (want {c['rule']})"
-            )
+            status = "n/a    " if c["value"] is None else "met    " if c["met"] else "NOT MET"
+            print(f"  {status}  {c['target']}: {value} (want {c['rule']})")
         else:
-            print(f"           {c['target']}: {c['value']:g}")
+            print(f"           {c['target']}: {value}")

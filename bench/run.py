@@ -3,6 +3,7 @@
     python bench/run.py                 # about 5 minutes on 2 cores
     python bench/run.py --quick         # smaller N and fewer repeats, to try the script
     python bench/run.py --only points   # the point API alone (bench/points.py), ~10 s
+    python bench/run.py --only arms     # the planar arms alone, about 1 minute on 2 cores
 
 Everything runs in this one process (the memory figure in a child, so that it is the child's
 own peak). Each figure is the median of --repeats (>= 5) runs after one untimed warm-up, and
@@ -11,6 +12,13 @@ every comparison is a ratio of figures taken in this run: the machines are share
 Workload: the paper's closed loop, gain set 1 (Q1 = Q2 = 20, R = 1), its reference, x0 = 0,
 10 s. Rows at N = 1e5 integrate 1 s instead (their "t_final" says so): the cost per step does
 not depend on the horizon, and 1e9 steps per run would make the bench take an hour.
+
+Arms group (issue 8): arm2 and arm3 with the same gains and reference on every joint, default
+parameters for plant and controller, x0 = 0, N = 1000 trajectories of 1 s at dt = 1e-3 (10^6
+RK4 steps a run): ``pendulum.mechanism(name).simulate_batch`` on 1 and 2 threads against the
+CasADi route of the same closed loop (the generated ``closed_loop`` and ``reference_sinusoid``
+in an SX RK4 step, mapaccum, map, generated C at -O2), both checked against the closed form of
+the decoupled error dynamics and against each other; then ``forward_dynamics`` on 1e5 points.
 """
 
 from __future__ import annotations
@@ -43,6 +51,13 @@ LONG_N_T_FINAL = 1.0
 Runner = Callable[[np.ndarray, float, float], np.ndarray]  # (x0 (N, 2), dt, t_final) -> final (N, 2)
 
 
+ARM_MODELS = ("arm2", "arm3")
+ARM_N = 1000
+ARM_T_FINAL = 1.0
+ARM_DT = 1e-3
+AGREEMENT = 1e-9  # max |final state difference| between two routes of one closed loop
+
+
 @dataclass
 class Row:
     engine: str
@@ -52,9 +67,10 @@ class Row:
     us_per_trajectory: float | None
     dt: float | None
     t_final: float
-    final_theta_error: float
+    final_theta_error: float  # max over joints of |q_i(t_final) - reference| for an arm
     median_s: float
     repeats: int
+    model: str = "pendulum"
 
 
 def batch_runner(threads: int) -> Runner:
@@ -78,23 +94,51 @@ def baseline_runner(name: str) -> Runner:
     return run
 
 
+def arm_batch_runner(model: str, gains: np.ndarray, threads: int) -> Runner | None:
+    """``pendulum.mechanism(model).simulate_batch``, or None where this build has none yet."""
+    mech = pendulum.mechanism(model)
+    if not hasattr(mech, "simulate_batch"):
+        return None
+
+    def run(x0: np.ndarray, dt: float, t_final: float) -> np.ndarray:
+        return mech.simulate_batch(x0, K=gains, t_final=t_final, dt=dt, threads=threads).final_state
+
+    return run
+
+
+def arm_casadi_runner(problem: bl.ArmProblem) -> Runner:
+    def run(x0: np.ndarray, dt: float, t_final: float) -> np.ndarray:
+        return bl.casadi_codegen(x0, dt, t_final, problem)
+
+    return run
+
+
 @dataclass(frozen=True)
 class Cell:
     engine: str
     run: Runner
     threads: int
     n: int
+    width: int = 2  # states per trajectory: 2 for the pendulum, 2n for an n-link arm
 
 
 def measure_together(
-    cells: list[Cell], dt: float, t_final: float, repeats: int, per: str, ref: float
-) -> list[Row]:
+    cells: list[Cell],
+    dt: float,
+    t_final: float,
+    repeats: int,
+    per: str,
+    ref: float | np.ndarray,
+    model: str = "pendulum",
+) -> tuple[list[Row], list[np.ndarray]]:
     """Time the cells round-robin (one run of each per round, after a warm-up of each), so that
     the machine's drift touches all of them alike and their ratios stay fair.
 
-    ``per`` is "step" (the fixed-step cost) or "trajectory".
+    ``per`` is "step" (the fixed-step cost) or "trajectory"; ``ref`` is the reference value of
+    the coordinates at t_final (theta, or q of every joint). Returns the rows and each cell's
+    final states (of the warm-up run).
     """
-    inputs = [np.zeros((cell.n, 2)) for cell in cells]
+    inputs = [np.zeros((cell.n, cell.width)) for cell in cells]
     finals = [cell.run(x0, dt, t_final) for cell, x0 in zip(cells, inputs)]  # warm-up, builds
     seconds: list[list[float]] = [[] for _ in cells]
     for _ in range(repeats):
@@ -114,20 +158,21 @@ def measure_together(
             us_per_trajectory=bl.us_per_trajectory(median, cell.n) if per == "trajectory" else None,
             dt=dt if cell.engine != "solve_ivp" else None,
             t_final=t_final,
-            final_theta_error=float(np.abs(final[:, 0] - ref).max()),
+            final_theta_error=float(np.abs(final[:, : np.size(ref)] - ref).max()),
             median_s=median,
             repeats=repeats,
+            model=model,
         )
         figure = (
             f"{row.ns_per_step:9.1f} ns/step" if per == "step" else f"{row.us_per_trajectory:9.1f} us/traj"
         )
         print(
-            f"  {cell.engine:<16} threads={cell.threads} N={cell.n:<7} dt={dt:g} t={t_final:g}: {figure}   "
-            f"|theta error| {row.final_theta_error:.1e}",
+            f"  {model:<8} {cell.engine:<16} threads={cell.threads} N={cell.n:<7} dt={dt:g} t={t_final:g}: "
+            f"{figure}   |q error| {row.final_theta_error:.1e}",
             flush=True,
         )
         rows.append(row)
-    return rows
+    return rows, finals
 
 
 def per_step_rows(n_values: tuple[int, ...], repeats: int, refs: dict[float, float]) -> list[Row]:
@@ -147,7 +192,7 @@ def per_step_rows(n_values: tuple[int, ...], repeats: int, refs: dict[float, flo
             cells.append(Cell("casadi_vm", baseline_runner("casadi_vm"), 1, n))
         t_final = T_FINAL if n <= 1000 else LONG_N_T_FINAL
         print(f" N = {n}:")
-        rows += measure_together(cells, 1e-3, t_final, repeats, "step", refs[t_final])
+        rows += measure_together(cells, 1e-3, t_final, repeats, "step", refs[t_final])[0]
     return rows
 
 
@@ -162,7 +207,59 @@ def equal_accuracy_rows(n: int, repeats: int, ref: float) -> list[Row]:
         Cell("numpy_rk4", baseline_runner("numpy_rk4"), 1, n),
         Cell("solve_ivp", baseline_runner("solve_ivp"), 1, 1),
     ]
-    return measure_together(cells, 1e-2, T_FINAL, repeats, "trajectory", ref)
+    return measure_together(cells, 1e-2, T_FINAL, repeats, "trajectory", ref)[0]
+
+
+def arm_rows(n: int, t_final: float, repeats: int) -> tuple[list[Row], list[dict[str, object]]]:
+    """ns per RK4 step of each arm's closed loop, every route of one model timed together, and
+    the targets: CasADi codegen / simulate_batch >= 1.3, the two routes' final states equal."""
+    rows: list[Row] = []
+    checks: list[dict[str, object]] = []
+    for model in ARM_MODELS:
+        problem = bl.arm_problem(model)
+        ref = bl.arm_analytic_q(t_final, problem)
+        cells = [Cell("casadi_codegen", arm_casadi_runner(problem), 1, n, problem.n_states)]
+        batch = {threads: arm_batch_runner(model, problem.gains, threads) for threads in (1, 2)}
+        for threads, run in batch.items():
+            if run is not None:
+                cells.append(Cell("simulate_batch", run, threads, n, problem.n_states))
+        print(f" {model}, N = {n}:", flush=True)
+        got, finals = measure_together(cells, ARM_DT, t_final, repeats, "step", ref, model)
+        rows += got
+        casadi = got[0].ns_per_step or 0.0
+        for threads in (1, 2):
+            ratio = (
+                f"{model}: casadi_codegen / simulate_batch ({threads} thread{'s' * (threads > 1)}) per step"
+            )
+            if batch[threads] is None:
+                print(
+                    f"  {model} simulate_batch threads={threads}: not available (no "
+                    f"pendulum.mechanism({model!r}).simulate_batch in this build)"
+                )
+                checks.append(check(ratio, None, ">=", 1.3))
+                continue
+            index = next(
+                i for i, c in enumerate(cells) if (c.engine, c.threads) == ("simulate_batch", threads)
+            )
+            checks.append(check(ratio, casadi / (got[index].ns_per_step or 1.0), ">=", 1.3))
+            difference = float(np.abs(finals[index] - finals[0]).max())
+            checks.append(
+                check(
+                    f"{model}: max |simulate_batch ({threads}) - casadi_codegen| final state",
+                    difference,
+                    "<=",
+                    AGREEMENT,
+                )
+            )
+        checks.append(
+            check(
+                f"{model}: max |q(t) - closed form| of casadi_codegen",
+                got[0].final_theta_error,
+                "<=",
+                AGREEMENT,
+            )
+        )
+    return rows, checks
 
 
 _MEMORY_CHILD = textwrap.dedent(
@@ -192,6 +289,15 @@ def find(rows: list[Row], engine: str, threads: int, n: int, per: str) -> Row:
         ) is not None:
             return row
     raise KeyError((engine, threads, n, per))
+
+
+def check(name: str, value: float | None, op: str, bound: float) -> dict[str, object]:
+    """One target as results.json holds it; ``value`` None: not measured in this build."""
+    entry: dict[str, object] = {"target": name, "value": None, "rule": f"{op} {bound:g}", "met": False}
+    if value is None:
+        return entry | {"note": "not available"}
+    met = value <= bound if op == "<=" else value >= bound if op == ">=" else value < bound
+    return entry | {"value": float(f"{value:.4g}"), "met": bool(met)}
 
 
 def targets(rows: list[Row], memory: dict[str, float], n_small: int, n_large: int) -> list[dict[str, object]]:
@@ -226,20 +332,17 @@ def targets(rows: list[Row], memory: dict[str, float], n_small: int, n_large: in
         ),
         ("peak memory of N = 1e6, summary only [MiB]", memory["peak_mib"], "<", 200.0),
     ]
-    out = []
-    for name, value, op, bound in checks:
-        met = value <= bound if op == "<=" else value >= bound if op == ">=" else value < bound
-        out.append({"target": name, "value": round(value, 3), "rule": f"{op} {bound:g}", "met": bool(met)})
-    return out
+    return [check(name, value, op, bound) for name, value, op, bound in checks]
 
 
 def print_table(rows: list[Row]) -> None:
-    print(f"\n{'engine':<16}{'thr':>4}{'N':>8}{'dt':>7}{'t':>5}{'ns/step':>10}{'us/traj':>11}{'|err θ|':>10}")
+    print(f"\n{'engine':<22}{'thr':>4}{'N':>8}{'dt':>7}{'t':>5}{'ns/step':>10}{'us/traj':>11}{'|err q|':>10}")
     for r in rows:
         ns = f"{r.ns_per_step:10.1f}" if r.ns_per_step is not None else f"{'-':>10}"
         us = f"{r.us_per_trajectory:11.1f}" if r.us_per_trajectory is not None else f"{'-':>11}"
         dt = f"{r.dt:7g}" if r.dt is not None else f"{'adapt':>7}"
-        print(f"{r.engine:<16}{r.threads:>4}{r.N:>8}{dt}{r.t_final:>5g}{ns}{us}{r.final_theta_error:10.1e}")
+        engine = r.engine if r.model == "pendulum" else f"{r.model} {r.engine}"
+        print(f"{engine:<22}{r.threads:>4}{r.N:>8}{dt}{r.t_final:>5g}{ns}{us}{r.final_theta_error:10.1e}")
 
 
 def run_points(rounds: int) -> dict[str, object]:
@@ -249,6 +352,29 @@ def run_points(rounds: int) -> dict[str, object]:
     print("\npoint-API targets and ratios (within this run):")
     points.print_targets(checks)
     return {"rows": [asdict(r) for r in rows], "targets": checks}
+
+
+def run_arms(repeats: int, point_rounds: int, n: int) -> dict[str, object]:
+    print(
+        f"\nplanar arms, closed loop per RK4 step (N = {n}, t = {ARM_T_FINAL:g} s, dt = {ARM_DT:g}; "
+        "reference: closed form of the decoupled error dynamics):",
+        flush=True,
+    )
+    rows, checks = arm_rows(n, ARM_T_FINAL, repeats)
+    print(f"\npoint API of the arms, {points.N_POINTS} points, {point_rounds} rounds:", flush=True)
+    point_rows, agreement = points.measure_mechanisms(ARM_MODELS, point_rounds)
+    point_checks = points.mechanism_targets(point_rows, agreement)
+    print_table(rows)
+    print("\narm targets (ratios within this run):")
+    points.print_targets(checks)
+    print("\narm point-API figures (ratios within this run):")
+    points.print_targets(point_checks)
+    return {
+        "rows": [asdict(r) for r in rows],
+        "targets": checks,
+        "points": {"rows": [asdict(r) for r in point_rows], "targets": point_checks},
+        "meta": {"N": n, "t_final": ARM_T_FINAL, "dt": ARM_DT, "x0": "0", "weights": "Q1 = Q2 = 20, R = 1"},
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -262,15 +388,22 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         help="results file (default: bench/results.json for the full run, none for --only)",
     )
-    parser.add_argument("--only", choices=["points"], help="run one group: points = the point API")
+    parser.add_argument(
+        "--only",
+        choices=["points", "arms"],
+        help="run one group: points = the point API, arms = arm2 and arm3 (closed loop and points)",
+    )
     args = parser.parse_args(argv)
     if args.repeats < 5:
         parser.error("--repeats must be >= 5: the figures are medians")
     point_rounds = max(args.repeats, 15)  # a round of the point API takes a fraction of a second
-    if args.only == "points":
-        point_results = run_points(point_rounds)
+    arm_n = 100 if args.quick else ARM_N
+    if args.only:
+        group = (
+            run_points(point_rounds) if args.only == "points" else run_arms(args.repeats, point_rounds, arm_n)
+        )
         if args.out:
-            args.out.write_text(json.dumps({"points": point_results}, indent=2) + "\n")
+            args.out.write_text(json.dumps({args.only: group}, indent=2) + "\n")
             print(f"\nwrote {args.out}")
         return 0
     n_small, n_large = 1000, 10_000 if args.quick else 100_000
@@ -294,18 +427,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  peak {memory['peak_mib']:.1f} MiB (numpy and pendulum imported: {imported:.1f} MiB)")
 
     point_results = run_points(point_rounds)
+    arm_results = run_arms(args.repeats, point_rounds, arm_n)
 
     print_table(rows)
     checks = targets(rows, memory, n_small, n_large)
     print("\ntargets (ratios within this run):")
-    for c in checks:
-        print(f"  {'met    ' if c['met'] else 'NOT MET'}  {c['target']}: {c['value']:g} (want {c['rule']})")
+    points.print_targets(checks)
 
     results = {
         "rows": [{k: v for k, v in asdict(r).items()} for r in rows],
         "targets": checks,
         "memory": memory,
         "points": point_results,
+        "arms": arm_results,
         "meta": {
             "workload": "paper closed loop, Q1 = Q2 = 20, R = 1, x0 = 0",
             "reference_theta": refs,
