@@ -226,39 +226,31 @@ def arm_rows(n: int, t_final: float, repeats: int) -> tuple[list[Row], list[dict
         print(f" {model}, N = {n}:", flush=True)
         got, finals = measure_together(cells, ARM_DT, t_final, repeats, "step", ref, model)
         rows += got
-        casadi = got[0].ns_per_step or 0.0
+        casadi = got[0]
+        batch_rows = {
+            c.threads: (r, f) for c, r, f in zip(cells, got, finals) if c.engine == "simulate_batch"
+        }
         for threads in (1, 2):
-            ratio = (
-                f"{model}: casadi_codegen / simulate_batch ({threads} thread{'s' * (threads > 1)}) per step"
-            )
-            if batch[threads] is None:
-                print(
-                    f"  {model} simulate_batch threads={threads}: not available (no "
-                    f"pendulum.mechanism({model!r}).simulate_batch in this build)"
-                )
+            plural = "s" * (threads > 1)
+            ratio = f"{model}: casadi_codegen / simulate_batch ({threads} thread{plural}) per step"
+            if threads not in batch_rows:
+                print(f"  {model} simulate_batch threads={threads}: not available (not in this build)")
                 checks.append(check(ratio, None, ">=", 1.3))
                 continue
-            index = next(
-                i for i, c in enumerate(cells) if (c.engine, c.threads) == ("simulate_batch", threads)
-            )
-            checks.append(check(ratio, casadi / (got[index].ns_per_step or 1.0), ">=", 1.3))
-            difference = float(np.abs(finals[index] - finals[0]).max())
-            checks.append(
+            row, final = batch_rows[threads]
+            difference = float(np.abs(final - finals[0]).max())
+            checks += [
+                check(ratio, (casadi.ns_per_step or 0.0) / (row.ns_per_step or 1.0), ">=", 1.3),
                 check(
-                    f"{model}: max |simulate_batch ({threads}) - casadi_codegen| final state",
+                    f"{model}: max |simulate_batch ({threads}) - casadi_codegen| final",
                     difference,
                     "<=",
                     AGREEMENT,
-                )
-            )
-        checks.append(
-            check(
-                f"{model}: max |q(t) - closed form| of casadi_codegen",
-                got[0].final_theta_error,
-                "<=",
-                AGREEMENT,
-            )
-        )
+                ),
+            ]
+        for row in got:  # every route against the closed form
+            name = f"{model}: max |q(t) - closed form| of {row.engine} ({row.threads})"
+            checks.append(check(name, row.final_theta_error, "<=", AGREEMENT))
     return rows, checks
 
 
