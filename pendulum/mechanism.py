@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -24,6 +24,9 @@ from pendulum.backends import BACKENDS, evaluate, get_backend
 from pendulum.batch import BatchResult, _rows, run_rows
 from pendulum.reference import PAPER_REFERENCE
 from pendulum.simulate import SimulationDiverged
+
+if TYPE_CHECKING:  # casadi is imported when .casadi is first asked for, not with pendulum
+    from pendulum.casadi_functions import CasadiModel
 
 Array = NDArray[np.float64]
 ParamsMapping = Mapping[str, ArrayLike] | None
@@ -81,6 +84,13 @@ class Mechanism:
 
     def __repr__(self) -> str:
         return f"Mechanism({self.name!r}, backend={self._backend.name!r})"
+
+    @property
+    def casadi(self) -> CasadiModel:
+        """The generated ``casadi.Function`` objects and the steps built from them."""
+        from pendulum.casadi_functions import casadi_model
+
+        return casadi_model(self.name)
 
     # ------------------------------------------------------------------ inputs
 
