@@ -28,6 +28,7 @@ from pendulum._checks import finite_scalar, positive_int
 #: The most steps a rollout or sub-steps an open-loop step unrolls: the graph grows with both.
 MAX_ROLLOUT_STEPS = 10**6
 MAX_SUBSTEPS = 1000
+_MAX_BUILT = 64  # steps and rollouts kept per model, by kind, dt and count
 
 
 def _time_step(dt: Any) -> float:
@@ -69,6 +70,14 @@ class CasadiModel:
             raise ValueError(f"function must be one of {sorted(self.functions)}, got {function!r}")
         return self.functions[function]
 
+    def _built(self, key: tuple[str, float, int], build: Callable[[], ca.Function]) -> ca.Function:
+        """The function ``build()`` makes, built once per key (a bounded cache: dt is a float)."""
+        if key not in self._steps:
+            if len(self._steps) >= _MAX_BUILT:
+                self._steps.clear()
+            self._steps[key] = build()
+        return self._steps[key]
+
     def _symbols(self, names: dict[str, int]) -> dict[str, ca.SX]:
         return {name: ca.SX.sym(name, size) for name, size in names.items()}
 
@@ -81,28 +90,7 @@ class CasadiModel:
         Shapes: x (2n), t (1), K (2n: [K1_i, K2_i] per joint), p_plant and p_ctrl (P), ref (4n).
         """
         step = _time_step(dt)
-        key = ("closed", step, 1)
-        if key not in self._steps:
-            n, nx = self.dof, 2 * self.dof
-            s = self._symbols(
-                {"x": nx, "t": 1, "K": nx, "p_plant": self.n_params, "p_ctrl": self.n_params, "ref": 4 * n}
-            )
-            loop, reference = self["closed_loop"], self["reference_sinusoid"]
-
-            def rhs(x: ca.SX, half: int) -> ca.SX:
-                x_ref, a_ref = reference(s["t"] + (0.5 * half) * step, s["ref"])
-                return loop(x, x_ref, a_ref, s["K"], s["p_plant"], s["p_ctrl"])[0]
-
-            x_ref, a_ref = reference(s["t"], s["ref"])
-            u = loop(s["x"], x_ref, a_ref, s["K"], s["p_plant"], s["p_ctrl"])[1]
-            self._steps[key] = ca.Function(
-                f"{self.name}_rk4_step",
-                list(s.values()),
-                [_rk4(rhs, s["x"], step), u],
-                list(s),
-                ["x_next", "u"],
-            )
-        return self._steps[key]
+        return self._built(("closed", step, 1), lambda: self._build_rk4_step(step))
 
     def rollout(self, dt: float, n_steps: int) -> ca.Function:
         """``n_steps`` closed-loop steps (x0, t0, K, p_plant, p_ctrl, ref) -> (x, u) by ``mapaccum``.
@@ -112,52 +100,60 @@ class CasadiModel:
         """
         step = _time_step(dt)
         steps = positive_int("n_steps", n_steps, MAX_ROLLOUT_STEPS)
-        step_fn = self.rk4_step(step)
-        key = ("rollout", step, steps)
-        if key not in self._steps:
-            nx = 2 * self.dof
-            s = {
-                "x0": ca.MX.sym("x0", nx),
-                "t0": ca.MX.sym("t0", 1),
-                "K": ca.MX.sym("K", nx),
-                "p_plant": ca.MX.sym("p_plant", self.n_params),
-                "p_ctrl": ca.MX.sym("p_ctrl", self.n_params),
-                "ref": ca.MX.sym("ref", 4 * self.dof),
-            }
-            # t_k = t0 + k dt, the C driver's times (k dt, exact for t0 = 0), not a running sum
-            times = s["t0"] + ca.DM(range(steps)).T * step
-            accumulate = step_fn.mapaccum(steps)
-            fixed = [ca.repmat(s[name], 1, steps) for name in ("K", "p_plant", "p_ctrl", "ref")]
-            x_next, u = accumulate(s["x0"], times, *fixed)
-            # the torque at the final state, as the driver records it
-            _, u_last = step_fn(
-                x_next[:, -1], s["t0"] + steps * step, s["K"], s["p_plant"], s["p_ctrl"], s["ref"]
-            )
-            self._steps[key] = ca.Function(
-                f"{self.name}_rollout",
-                list(s.values()),
-                [ca.horzcat(s["x0"], x_next), ca.horzcat(u, u_last)],
-                list(s),
-                ["x", "u"],
-            )
-        return self._steps[key]
+        return self._built(("rollout", step, steps), lambda: self._build_rollout(step, steps))
 
     def open_loop_step(self, dt: float, substeps: int = 1) -> ca.Function:
         """x_next = F(x, u, p): ``substeps`` RK4 steps of dt / substeps on ``xdot`` (eq. (6)) with the
         torque u held, for direct multiple shooting. Shapes: x (2n), u (n), p (P)."""
         step = _time_step(dt)
         count = positive_int("substeps", substeps, MAX_SUBSTEPS)
-        key = ("open", step, count)
-        if key not in self._steps:
-            s = self._symbols({"x": 2 * self.dof, "u": self.dof, "p": self.n_params})
-            xdot, h = self["xdot"], step / count
-            x = s["x"]
-            for _ in range(count):
-                x = _rk4(lambda z, _half: xdot(z, s["u"], s["p"]), x, h)
-            self._steps[key] = ca.Function(
-                f"{self.name}_open_loop_step", list(s.values()), [x], list(s), ["x_next"]
-            )
-        return self._steps[key]
+        return self._built(("open", step, count), lambda: self._build_open_loop_step(step, count))
+
+    def _build_rk4_step(self, step: float) -> ca.Function:
+        n, nx = self.dof, 2 * self.dof
+        s = self._symbols(
+            {"x": nx, "t": 1, "K": nx, "p_plant": self.n_params, "p_ctrl": self.n_params, "ref": 4 * n}
+        )
+        loop, reference = self["closed_loop"], self["reference_sinusoid"]
+
+        def rhs(x: ca.SX, half: int) -> ca.SX:
+            x_ref, a_ref = reference(s["t"] + (0.5 * half) * step, s["ref"])
+            return loop(x, x_ref, a_ref, s["K"], s["p_plant"], s["p_ctrl"])[0]
+
+        x_ref, a_ref = reference(s["t"], s["ref"])
+        u = loop(s["x"], x_ref, a_ref, s["K"], s["p_plant"], s["p_ctrl"])[1]
+        return ca.Function(
+            f"{self.name}_rk4_step", list(s.values()), [_rk4(rhs, s["x"], step), u], list(s), ["x_next", "u"]
+        )
+
+    def _build_rollout(self, step: float, steps: int) -> ca.Function:
+        step_fn = self.rk4_step(step)
+        nx = 2 * self.dof
+        sizes = {"x0": nx, "t0": 1, "K": nx, "p_plant": self.n_params, "p_ctrl": self.n_params}
+        s = {name: ca.MX.sym(name, size) for name, size in {**sizes, "ref": 4 * self.dof}.items()}
+        # t_k = t0 + k dt, the C driver's times (k dt, exact for t0 = 0), not a running sum
+        times = s["t0"] + ca.DM(range(steps)).T * step
+        fixed = [ca.repmat(s[name], 1, steps) for name in ("K", "p_plant", "p_ctrl", "ref")]
+        x_next, u = step_fn.mapaccum(steps)(s["x0"], times, *fixed)
+        # the torque at the final state too, as the driver records it
+        _, u_last = step_fn(
+            x_next[:, -1], s["t0"] + steps * step, s["K"], s["p_plant"], s["p_ctrl"], s["ref"]
+        )
+        return ca.Function(
+            f"{self.name}_rollout",
+            list(s.values()),
+            [ca.horzcat(s["x0"], x_next), ca.horzcat(u, u_last)],
+            list(s),
+            ["x", "u"],
+        )
+
+    def _build_open_loop_step(self, step: float, count: int) -> ca.Function:
+        s = self._symbols({"x": 2 * self.dof, "u": self.dof, "p": self.n_params})
+        xdot, h = self["xdot"], step / count
+        x = s["x"]
+        for _ in range(count):
+            x = _rk4(lambda z, _half: xdot(z, s["u"], s["p"]), x, h)
+        return ca.Function(f"{self.name}_open_loop_step", list(s.values()), [x], list(s), ["x_next"])
 
 
 def casadi_model(name: str) -> CasadiModel:
