@@ -50,6 +50,14 @@ def _is_zero(expr: sp.Basic) -> bool:
     return sp.simplify(expr) == 0
 
 
+def equal_expressions(a: sp.Expr, b: sp.Expr) -> bool:
+    """a == b, also for nested radicals simplify cannot denest: equal squares and the same sign."""
+    if sp.simplify(a - b) == 0:
+        return True
+    same_sign = (a.is_nonnegative and b.is_nonnegative) or (a.is_nonpositive and b.is_nonpositive)
+    return bool(same_sign) and sp.simplify(a**2 - b**2) == 0
+
+
 def eigenvalue_parts(center: sp.Expr, discriminant: sp.Expr, product: sp.Expr) -> sp.Matrix:
     """Rows ``[re, im]`` of the roots ``center ± sqrt(discriminant)``, whose product is ``product``,
     for real center and discriminant, in a form without cancellation.
@@ -169,6 +177,22 @@ def _forward_jacobian(dyn: Dynamics, forces: sp.Matrix) -> tuple[Definitions, sp
         fact.solve(rhs.diff(xk) - dyn.mass_matrix.diff(xk) * qdd, f"d{k}_") for k, xk in enumerate(dyn.state)
     ]
     return fact.definitions, sp.Matrix.hstack(*columns)
+
+
+def _stable_riccati(d: Derivation) -> sp.Matrix:
+    """P with each joint's block written R [[K1 K2, K1], [K1, K2]] in eq. (16)'s gains: products
+    and roots of positive terms (the solver's form has R^(3/2), which overflows long before P
+    does), checked equal to the Riccati solution derived."""
+    n, P = d.dof, d.lq.riccati
+    stable = sp.zeros(2 * n, 2 * n)
+    for i in range(n):
+        k1, k2 = d.lq.gains[i, 0], d.lq.gains[i, 1]
+        r = d.lq.input_weights[i]
+        for (row, col), value in {(i, i): r * k1 * k2, (i, n + i): r * k1, (n + i, n + i): r * k2}.items():
+            stable[row, col] = stable[col, row] = value
+    if not all(equal_expressions(a, b) for a, b in zip(stable, P)):
+        raise DerivationError("eq. (16): R [[K1 K2, K1], [K1, K2]] differs from the Riccati solution")
+    return stable
 
 
 def _state_matrix(dyn: Dynamics, acceleration_jacobian: sp.Matrix) -> sp.Matrix:
@@ -291,6 +315,7 @@ def build_functions(d: Derivation) -> list[Function]:
     k_arg = vector_argument(
         "index", "equilibrium index k of each coordinate (integers)", [(k.name, k, "1") for k in indices]
     )
+    riccati = _stable_riccati(d)
     inverse = dyn.input_map.inv() * dyn.generalised_forces
     qdd_arg = vector_argument(
         "qdd", "acceleration", [(c.qdd.name, c.qdd, unit) for c, unit in zip(coords, accel_units)]
@@ -459,6 +484,13 @@ def build_functions(d: Derivation) -> list[Function]:
                     "K", "[K1, K2] of each joint", sp.Matrix(d.lq.gains.reshape(1, 2 * n)).T, gain_units
                 ),
             ),
+        ),
+        Function(
+            "riccati_solution",
+            "Riccati solution P of the Brunovsky form for Q = diag(Q1, Q2), R of each joint",
+            "eq. (15)-(16)",
+            (weights,),
+            (matrix_argument("P", "P, symmetric positive definite, state order [q, dq/dt]", riccati, "1"),),
         ),
         Function(
             "error_matrix",

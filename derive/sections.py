@@ -12,7 +12,7 @@ import sympy as sp
 
 from derive import analysis
 from derive.document import Entry, Section
-from derive.pipeline import Derivation
+from derive.pipeline import Derivation, equal_expressions
 
 
 def latex_names(d: Derivation) -> dict[sp.Symbol, str]:
@@ -280,14 +280,6 @@ def _unify_by_name(expected: sp.Basic, derived: sp.Basic) -> sp.Basic:
     return expected.xreplace({s: by_name[s.name] for s in expected.free_symbols if s.name in by_name})
 
 
-def _equal(a: sp.Expr, b: sp.Expr) -> bool:
-    """a == b, also for nested radicals simplify cannot denest: equal squares and the same sign."""
-    if sp.simplify(a - b) == 0:
-        return True
-    same_sign = (a.is_nonnegative and b.is_nonnegative) or (a.is_nonpositive and b.is_nonpositive)
-    return bool(same_sign) and sp.simplify(a**2 - b**2) == 0
-
-
 def claim_failures(d: Derivation, section_list: list[Section] | None = None) -> list[str]:
     """Every claim of the model that the derivation does not reproduce, one line each naming
     the equation; empty when the algebra agrees with the paper."""
@@ -301,7 +293,7 @@ def claim_failures(d: Derivation, section_list: list[Section] | None = None) -> 
         expected = _unify_by_name(sp.sympify(claim.expected), derived)
         pairs = zip(expected, derived) if isinstance(derived, sp.MatrixBase) else [(expected, derived)]
         same_shape = getattr(expected, "shape", None) == getattr(derived, "shape", None)
-        if not same_shape or not all(_equal(a, b) for a, b in pairs):
+        if not same_shape or not all(equal_expressions(a, b) for a, b in pairs):
             failures.append(
                 f"eq. ({claim.equation}): {claim.what}: derived {derived}, but the paper has {expected}"
             )

@@ -126,13 +126,6 @@ def to_statespace(
     )
 
 
-def _weights(model: str, Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike) -> tuple[Array, Array]:
-    """The generated gains (n, 2) (validated, eq. (16)) and R per joint (n,)."""
-    mech = mechanism(model)
-    K = mech.lq_gains(Q1, Q2, R)
-    return K, np.broadcast_to(finite_array("R", R), (mech.dof,)).astype(np.float64)
-
-
 def riccati_solution(Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike, model: str = "pendulum") -> Array:
     """P (2n, 2n) solving A'P + PA - P B R^-1 B'P + Q = 0 for the Brunovsky (A, B), eq. (13).
 
@@ -144,17 +137,10 @@ def riccati_solution(Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike, model: str = "p
 
     i.e. p11 = sqrt(Q1) sqrt(Q2 + 2 sqrt(Q1 R)), p12 = sqrt(Q1 R), p22 = sqrt(R (Q2 + 2 sqrt(Q1 R))):
     products and square roots of positive terms, nothing cancels. The joints decouple, so P has
-    these entries at (i, i), (i, n + i), (n + i, i), (n + i, n + i) and zeros elsewhere.
+    these entries at (i, i), (i, n + i), (n + i, i), (n + i, n + i) and zeros elsewhere. It is
+    printed from derive (``riccati_solution``), checked there against the Riccati solution.
     """
-    K, r = _weights(model, Q1, Q2, R)
-    n = K.shape[0]
-    K1, K2 = K[:, 0], K[:, 1]
-    joints = np.arange(n)
-    P = np.zeros((2 * n, 2 * n))
-    P[joints, joints] = r * K1 * K2
-    P[joints, n + joints] = P[n + joints, joints] = r * K1
-    P[n + joints, n + joints] = r * K2
-    return P
+    return mechanism(model).riccati_solution(Q1, Q2, R)
 
 
 def lqr(

@@ -203,6 +203,18 @@ class Mechanism:
         joint has the closed form of eq. (16). A weight matrix is refused, since off-diagonal
         terms couple the joints and leave no closed form (use scipy.linalg.solve_continuous_are).
         """
+        K = self._eval("lq_gains", self._weights(Q1, Q2, R))[0]
+        return K.reshape(self.dof, 2)
+
+    def riccati_solution(self, Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike) -> Array:
+        """P (2n, 2n) of A'P + PA - P B R^-1 B'P + Q = 0 for the Brunovsky form (eq. (13), (15)),
+        generated from derive: each joint's block R [[K1 K2, K1], [K1, K2]] at (i, i), (i, n + i),
+        (n + i, n + i), zeros elsewhere. Weights as for :meth:`lq_gains`."""
+        P = self._eval("riccati_solution", self._weights(Q1, Q2, R))[0]
+        return P.reshape(2 * self.dof, 2 * self.dof)
+
+    def _weights(self, Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike) -> Array:
+        """The generated functions' weights [Q1_1.., Q2_1.., R_1..], each checked (see lq_gains)."""
         columns = []
         for name, value, rule in (("Q1", Q1, "positive"), ("Q2", Q2, "nonnegative"), ("R", R, "positive")):
             array = finite_array(name, value)
@@ -217,8 +229,7 @@ class Mechanism:
                 )
             check_rule(name, array, rule)
             columns.append(np.broadcast_to(array, (self.dof,)))
-        K = self._eval("lq_gains", np.concatenate(columns))[0]
-        return K.reshape(self.dof, 2)
+        return np.concatenate(columns)
 
     # ------------------------------------------------------------------ simulation
 

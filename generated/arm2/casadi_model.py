@@ -559,6 +559,27 @@ def _build_lq_gains() -> ca.Function:
     return ca.Function("lq_gains", [weights], [K_out], ["weights"], ["K"])
 
 
+def _build_riccati_solution() -> ca.Function:
+    """Riccati solution P of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (15)-(16)."""
+    weights = ca.SX.sym("weights", 6)
+    Q1_1 = weights[0]
+    Q1_2 = weights[1]
+    Q2_1 = weights[2]
+    Q2_2 = weights[3]
+    R_1 = weights[4]
+    R_2 = weights[5]
+    t0 = ca.sqrt(Q1_1)
+    t1 = ca.sqrt(R_1)
+    t2 = ca.sqrt(Q2_1/R_1 + 2*t0/t1)
+    t3 = t0*t1
+    t4 = ca.sqrt(Q1_2)
+    t5 = ca.sqrt(R_2)
+    t6 = ca.sqrt(Q2_2/R_2 + 2*t4/t5)
+    t7 = t4*t5
+    P_out = ca.blockcat([[t2*t3, 0, t3, 0], [0, t6*t7, 0, t7], [t3, 0, R_1*t2, 0], [0, t7, 0, R_2*t6]])
+    return ca.Function("riccati_solution", [weights], [P_out], ["weights"], ["P"])
+
+
 def _build_error_matrix() -> ca.Function:
     """closed-loop error dynamics matrix, eq. (18)."""
     K = ca.SX.sym("K", 4)
@@ -914,6 +935,7 @@ FUNCTIONS = {
     "closed_loop": _build_closed_loop(),
     "closed_loop_jacobian": _build_closed_loop_jacobian(),
     "lq_gains": _build_lq_gains(),
+    "riccati_solution": _build_riccati_solution(),
     "error_matrix": _build_error_matrix(),
     "error_eigenvalues": _build_error_eigenvalues(),
     "reference_sinusoid": _build_reference_sinusoid(),

@@ -5,7 +5,7 @@ TITLE = "Planar 2-link arm with viscous joint friction"
 C_PREFIX = "arm2"
 DOF = 2  # coordinates; the state is [q, dq/dt], 2 * DOF values
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 171244631
+MODEL_ID = 74176194
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (
@@ -94,6 +94,10 @@ SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "lq_gains": {
         "inputs": (("weights", (6, 1)),),
         "outputs": (("K", (4, 1)),),
+    },
+    "riccati_solution": {
+        "inputs": (("weights", (6, 1)),),
+        "outputs": (("P", (4, 4)),),
     },
     "error_matrix": {
         "inputs": (("K", (4, 1)),),

@@ -1179,6 +1179,77 @@ void arm2_lq_gains_points(long points, const arm2_real *restrict weights, long w
     }
 }
 
+/* eq. (15)-(16): Riccati solution P of the Brunovsky form for Q = diag(Q1, Q2), R of each joint */
+void arm2_riccati_solution(const arm2_real *weights, arm2_real *P) {
+    const arm2_real Q1_1 = weights[0];
+    const arm2_real Q1_2 = weights[1];
+    const arm2_real Q2_1 = weights[2];
+    const arm2_real Q2_2 = weights[3];
+    const arm2_real R_1 = weights[4];
+    const arm2_real R_2 = weights[5];
+    const arm2_real t0 = ARM2_SQRT(Q1_1);
+    const arm2_real t1 = ARM2_SQRT(R_1);
+    const arm2_real t2 = ARM2_SQRT(Q2_1/R_1 + 2*t0/t1);
+    const arm2_real t3 = t0*t1;
+    const arm2_real t4 = ARM2_SQRT(Q1_2);
+    const arm2_real t5 = ARM2_SQRT(R_2);
+    const arm2_real t6 = ARM2_SQRT(Q2_2/R_2 + 2*t4/t5);
+    const arm2_real t7 = t4*t5;
+    P[0] = t2*t3;
+    P[1] = 0;
+    P[2] = t3;
+    P[3] = 0;
+    P[4] = 0;
+    P[5] = t6*t7;
+    P[6] = 0;
+    P[7] = t7;
+    P[8] = t3;
+    P[9] = 0;
+    P[10] = R_1*t2;
+    P[11] = 0;
+    P[12] = 0;
+    P[13] = t7;
+    P[14] = 0;
+    P[15] = R_2*t6;
+}
+
+/* eq. (15)-(16): Riccati solution P of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, at each of points points */
+void arm2_riccati_solution_points(long points, const arm2_real *restrict weights, long weights_stride, arm2_real *restrict P) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const arm2_real Q1_1 = weights[point*weights_stride];
+        const arm2_real Q1_2 = weights[point*weights_stride + 1];
+        const arm2_real Q2_1 = weights[point*weights_stride + 2];
+        const arm2_real Q2_2 = weights[point*weights_stride + 3];
+        const arm2_real R_1 = weights[point*weights_stride + 4];
+        const arm2_real R_2 = weights[point*weights_stride + 5];
+        const arm2_real t0 = ARM2_SQRT(Q1_1);
+        const arm2_real t1 = ARM2_SQRT(R_1);
+        const arm2_real t2 = ARM2_SQRT(Q2_1/R_1 + 2*t0/t1);
+        const arm2_real t3 = t0*t1;
+        const arm2_real t4 = ARM2_SQRT(Q1_2);
+        const arm2_real t5 = ARM2_SQRT(R_2);
+        const arm2_real t6 = ARM2_SQRT(Q2_2/R_2 + 2*t4/t5);
+        const arm2_real t7 = t4*t5;
+        P[point*16] = t2*t3;
+        P[point*16 + 1] = 0;
+        P[point*16 + 2] = t3;
+        P[point*16 + 3] = 0;
+        P[point*16 + 4] = 0;
+        P[point*16 + 5] = t6*t7;
+        P[point*16 + 6] = 0;
+        P[point*16 + 7] = t7;
+        P[point*16 + 8] = t3;
+        P[point*16 + 9] = 0;
+        P[point*16 + 10] = R_1*t2;
+        P[point*16 + 11] = 0;
+        P[point*16 + 12] = 0;
+        P[point*16 + 13] = t7;
+        P[point*16 + 14] = 0;
+        P[point*16 + 15] = R_2*t6;
+    }
+}
+
 /* eq. (18): closed-loop error dynamics matrix */
 void arm2_error_matrix(const arm2_real *K, arm2_real *A_e) {
     const arm2_real K1_1 = K[0];

@@ -7,7 +7,7 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { ARM2_MODEL_ID = 171244631 };
+enum { ARM2_MODEL_ID = 74176194 };
 
 /* arm2_real: the type of every argument and of all arithmetic below. double by default;
  * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
@@ -450,6 +450,37 @@ void arm2_closed_loop_jacobian_points(long points, const arm2_real *x, long x_st
 void arm2_lq_gains(const arm2_real *weights, arm2_real *K);
 /* arm2_lq_gains_points: arm2_lq_gains at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void arm2_lq_gains_points(long points, const arm2_real *weights, long weights_stride, arm2_real *K);
+
+/* arm2_riccati_solution: Riccati solution P of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (15)-(16).
+ * in  weights[6]: LQ weights of eq. (15): Q1 of each joint, then Q2 of each joint, then R of each joint
+ *     [0] Q1_1 [1]
+ *     [1] Q1_2 [1]
+ *     [2] Q2_1 [1]
+ *     [3] Q2_2 [1]
+ *     [4] R_1 [1]
+ *     [5] R_2 [1]
+ * out P[4*4] row-major: P, symmetric positive definite, state order [q, dq/dt]
+ *     [0] P[0][0] [1]
+ *     [1] P[0][1] [1]
+ *     [2] P[0][2] [1]
+ *     [3] P[0][3] [1]
+ *     [4] P[1][0] [1]
+ *     [5] P[1][1] [1]
+ *     [6] P[1][2] [1]
+ *     [7] P[1][3] [1]
+ *     [8] P[2][0] [1]
+ *     [9] P[2][1] [1]
+ *     [10] P[2][2] [1]
+ *     [11] P[2][3] [1]
+ *     [12] P[3][0] [1]
+ *     [13] P[3][1] [1]
+ *     [14] P[3][2] [1]
+ *     [15] P[3][3] [1]
+ * 26 operations after common-subexpression elimination.
+ */
+void arm2_riccati_solution(const arm2_real *weights, arm2_real *P);
+/* arm2_riccati_solution_points: arm2_riccati_solution at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_riccati_solution_points(long points, const arm2_real *weights, long weights_stride, arm2_real *P);
 
 /* arm2_error_matrix: closed-loop error dynamics matrix, eq. (18).
  * in  K[4]: feedback gains [K1, K2] of each joint

@@ -5,7 +5,7 @@ TITLE = "Planar 3-link arm with viscous joint friction"
 C_PREFIX = "arm3"
 DOF = 3  # coordinates; the state is [q, dq/dt], 2 * DOF values
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 54208306
+MODEL_ID = 146636308
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (
@@ -97,6 +97,10 @@ SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "lq_gains": {
         "inputs": (("weights", (9, 1)),),
         "outputs": (("K", (6, 1)),),
+    },
+    "riccati_solution": {
+        "inputs": (("weights", (9, 1)),),
+        "outputs": (("P", (6, 6)),),
     },
     "error_matrix": {
         "inputs": (("K", (6, 1)),),

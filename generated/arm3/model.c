@@ -2813,6 +2813,131 @@ void arm3_lq_gains_points(long points, const arm3_real *restrict weights, long w
     }
 }
 
+/* eq. (15)-(16): Riccati solution P of the Brunovsky form for Q = diag(Q1, Q2), R of each joint */
+void arm3_riccati_solution(const arm3_real *weights, arm3_real *P) {
+    const arm3_real Q1_1 = weights[0];
+    const arm3_real Q1_2 = weights[1];
+    const arm3_real Q1_3 = weights[2];
+    const arm3_real Q2_1 = weights[3];
+    const arm3_real Q2_2 = weights[4];
+    const arm3_real Q2_3 = weights[5];
+    const arm3_real R_1 = weights[6];
+    const arm3_real R_2 = weights[7];
+    const arm3_real R_3 = weights[8];
+    const arm3_real t0 = ARM3_SQRT(Q1_1);
+    const arm3_real t1 = ARM3_SQRT(R_1);
+    const arm3_real t2 = ARM3_SQRT(Q2_1/R_1 + 2*t0/t1);
+    const arm3_real t3 = t0*t1;
+    const arm3_real t4 = ARM3_SQRT(Q1_2);
+    const arm3_real t5 = ARM3_SQRT(R_2);
+    const arm3_real t6 = ARM3_SQRT(Q2_2/R_2 + 2*t4/t5);
+    const arm3_real t7 = t4*t5;
+    const arm3_real t8 = ARM3_SQRT(Q1_3);
+    const arm3_real t9 = ARM3_SQRT(R_3);
+    const arm3_real t10 = ARM3_SQRT(Q2_3/R_3 + 2*t8/t9);
+    const arm3_real t11 = t8*t9;
+    P[0] = t2*t3;
+    P[1] = 0;
+    P[2] = 0;
+    P[3] = t3;
+    P[4] = 0;
+    P[5] = 0;
+    P[6] = 0;
+    P[7] = t6*t7;
+    P[8] = 0;
+    P[9] = 0;
+    P[10] = t7;
+    P[11] = 0;
+    P[12] = 0;
+    P[13] = 0;
+    P[14] = t10*t11;
+    P[15] = 0;
+    P[16] = 0;
+    P[17] = t11;
+    P[18] = t3;
+    P[19] = 0;
+    P[20] = 0;
+    P[21] = R_1*t2;
+    P[22] = 0;
+    P[23] = 0;
+    P[24] = 0;
+    P[25] = t7;
+    P[26] = 0;
+    P[27] = 0;
+    P[28] = R_2*t6;
+    P[29] = 0;
+    P[30] = 0;
+    P[31] = 0;
+    P[32] = t11;
+    P[33] = 0;
+    P[34] = 0;
+    P[35] = R_3*t10;
+}
+
+/* eq. (15)-(16): Riccati solution P of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, at each of points points */
+void arm3_riccati_solution_points(long points, const arm3_real *restrict weights, long weights_stride, arm3_real *restrict P) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const arm3_real Q1_1 = weights[point*weights_stride];
+        const arm3_real Q1_2 = weights[point*weights_stride + 1];
+        const arm3_real Q1_3 = weights[point*weights_stride + 2];
+        const arm3_real Q2_1 = weights[point*weights_stride + 3];
+        const arm3_real Q2_2 = weights[point*weights_stride + 4];
+        const arm3_real Q2_3 = weights[point*weights_stride + 5];
+        const arm3_real R_1 = weights[point*weights_stride + 6];
+        const arm3_real R_2 = weights[point*weights_stride + 7];
+        const arm3_real R_3 = weights[point*weights_stride + 8];
+        const arm3_real t0 = ARM3_SQRT(Q1_1);
+        const arm3_real t1 = ARM3_SQRT(R_1);
+        const arm3_real t2 = ARM3_SQRT(Q2_1/R_1 + 2*t0/t1);
+        const arm3_real t3 = t0*t1;
+        const arm3_real t4 = ARM3_SQRT(Q1_2);
+        const arm3_real t5 = ARM3_SQRT(R_2);
+        const arm3_real t6 = ARM3_SQRT(Q2_2/R_2 + 2*t4/t5);
+        const arm3_real t7 = t4*t5;
+        const arm3_real t8 = ARM3_SQRT(Q1_3);
+        const arm3_real t9 = ARM3_SQRT(R_3);
+        const arm3_real t10 = ARM3_SQRT(Q2_3/R_3 + 2*t8/t9);
+        const arm3_real t11 = t8*t9;
+        P[point*36] = t2*t3;
+        P[point*36 + 1] = 0;
+        P[point*36 + 2] = 0;
+        P[point*36 + 3] = t3;
+        P[point*36 + 4] = 0;
+        P[point*36 + 5] = 0;
+        P[point*36 + 6] = 0;
+        P[point*36 + 7] = t6*t7;
+        P[point*36 + 8] = 0;
+        P[point*36 + 9] = 0;
+        P[point*36 + 10] = t7;
+        P[point*36 + 11] = 0;
+        P[point*36 + 12] = 0;
+        P[point*36 + 13] = 0;
+        P[point*36 + 14] = t10*t11;
+        P[point*36 + 15] = 0;
+        P[point*36 + 16] = 0;
+        P[point*36 + 17] = t11;
+        P[point*36 + 18] = t3;
+        P[point*36 + 19] = 0;
+        P[point*36 + 20] = 0;
+        P[point*36 + 21] = R_1*t2;
+        P[point*36 + 22] = 0;
+        P[point*36 + 23] = 0;
+        P[point*36 + 24] = 0;
+        P[point*36 + 25] = t7;
+        P[point*36 + 26] = 0;
+        P[point*36 + 27] = 0;
+        P[point*36 + 28] = R_2*t6;
+        P[point*36 + 29] = 0;
+        P[point*36 + 30] = 0;
+        P[point*36 + 31] = 0;
+        P[point*36 + 32] = t11;
+        P[point*36 + 33] = 0;
+        P[point*36 + 34] = 0;
+        P[point*36 + 35] = R_3*t10;
+    }
+}
+
 /* eq. (18): closed-loop error dynamics matrix */
 void arm3_error_matrix(const arm3_real *K, arm3_real *A_e) {
     const arm3_real K1_1 = K[0];

@@ -7,7 +7,7 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { ARM3_MODEL_ID = 54208306 };
+enum { ARM3_MODEL_ID = 146636308 };
 
 /* arm3_real: the type of every argument and of all arithmetic below. double by default;
  * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
@@ -609,6 +609,60 @@ void arm3_closed_loop_jacobian_points(long points, const arm3_real *x, long x_st
 void arm3_lq_gains(const arm3_real *weights, arm3_real *K);
 /* arm3_lq_gains_points: arm3_lq_gains at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void arm3_lq_gains_points(long points, const arm3_real *weights, long weights_stride, arm3_real *K);
+
+/* arm3_riccati_solution: Riccati solution P of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (15)-(16).
+ * in  weights[9]: LQ weights of eq. (15): Q1 of each joint, then Q2 of each joint, then R of each joint
+ *     [0] Q1_1 [1]
+ *     [1] Q1_2 [1]
+ *     [2] Q1_3 [1]
+ *     [3] Q2_1 [1]
+ *     [4] Q2_2 [1]
+ *     [5] Q2_3 [1]
+ *     [6] R_1 [1]
+ *     [7] R_2 [1]
+ *     [8] R_3 [1]
+ * out P[6*6] row-major: P, symmetric positive definite, state order [q, dq/dt]
+ *     [0] P[0][0] [1]
+ *     [1] P[0][1] [1]
+ *     [2] P[0][2] [1]
+ *     [3] P[0][3] [1]
+ *     [4] P[0][4] [1]
+ *     [5] P[0][5] [1]
+ *     [6] P[1][0] [1]
+ *     [7] P[1][1] [1]
+ *     [8] P[1][2] [1]
+ *     [9] P[1][3] [1]
+ *     [10] P[1][4] [1]
+ *     [11] P[1][5] [1]
+ *     [12] P[2][0] [1]
+ *     [13] P[2][1] [1]
+ *     [14] P[2][2] [1]
+ *     [15] P[2][3] [1]
+ *     [16] P[2][4] [1]
+ *     [17] P[2][5] [1]
+ *     [18] P[3][0] [1]
+ *     [19] P[3][1] [1]
+ *     [20] P[3][2] [1]
+ *     [21] P[3][3] [1]
+ *     [22] P[3][4] [1]
+ *     [23] P[3][5] [1]
+ *     [24] P[4][0] [1]
+ *     [25] P[4][1] [1]
+ *     [26] P[4][2] [1]
+ *     [27] P[4][3] [1]
+ *     [28] P[4][4] [1]
+ *     [29] P[4][5] [1]
+ *     [30] P[5][0] [1]
+ *     [31] P[5][1] [1]
+ *     [32] P[5][2] [1]
+ *     [33] P[5][3] [1]
+ *     [34] P[5][4] [1]
+ *     [35] P[5][5] [1]
+ * 39 operations after common-subexpression elimination.
+ */
+void arm3_riccati_solution(const arm3_real *weights, arm3_real *P);
+/* arm3_riccati_solution_points: arm3_riccati_solution at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_riccati_solution_points(long points, const arm3_real *weights, long weights_stride, arm3_real *P);
 
 /* arm3_error_matrix: closed-loop error dynamics matrix, eq. (18).
  * in  K[6]: feedback gains [K1, K2] of each joint

@@ -298,6 +298,20 @@ def _build_lq_gains() -> ca.Function:
     return ca.Function("lq_gains", [weights], [K_out], ["weights"], ["K"])
 
 
+def _build_riccati_solution() -> ca.Function:
+    """Riccati solution P of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (15)-(16)."""
+    weights = ca.SX.sym("weights", 3)
+    Q1 = weights[0]
+    Q2 = weights[1]
+    R = weights[2]
+    t0 = ca.sqrt(Q1)
+    t1 = ca.sqrt(R)
+    t2 = ca.sqrt(Q2/R + 2*t0/t1)
+    t3 = t0*t1
+    P_out = ca.blockcat([[t2*t3, t3], [t3, R*t2]])
+    return ca.Function("riccati_solution", [weights], [P_out], ["weights"], ["P"])
+
+
 def _build_error_matrix() -> ca.Function:
     """closed-loop error dynamics matrix, eq. (18)."""
     K = ca.SX.sym("K", 2)
@@ -493,6 +507,7 @@ FUNCTIONS = {
     "closed_loop": _build_closed_loop(),
     "closed_loop_jacobian": _build_closed_loop_jacobian(),
     "lq_gains": _build_lq_gains(),
+    "riccati_solution": _build_riccati_solution(),
     "error_matrix": _build_error_matrix(),
     "error_eigenvalues": _build_error_eigenvalues(),
     "reference_sinusoid": _build_reference_sinusoid(),

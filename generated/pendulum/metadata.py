@@ -5,7 +5,7 @@ TITLE = "Actuated pendulum with viscous friction"
 C_PREFIX = "pendulum"
 DOF = 1  # coordinates; the state is [q, dq/dt], 2 * DOF values
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 147107314
+MODEL_ID = 134706745
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (
@@ -107,6 +107,10 @@ SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "lq_gains": {
         "inputs": (("weights", (3, 1)),),
         "outputs": (("K", (2, 1)),),
+    },
+    "riccati_solution": {
+        "inputs": (("weights", (3, 1)),),
+        "outputs": (("P", (2, 2)),),
     },
     "error_matrix": {
         "inputs": (("K", (2, 1)),),

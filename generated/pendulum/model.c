@@ -581,6 +581,39 @@ void pendulum_lq_gains_points(long points, const pendulum_real *restrict weights
     }
 }
 
+/* eq. (15)-(16): Riccati solution P of the Brunovsky form for Q = diag(Q1, Q2), R of each joint */
+void pendulum_riccati_solution(const pendulum_real *weights, pendulum_real *P) {
+    const pendulum_real Q1 = weights[0];
+    const pendulum_real Q2 = weights[1];
+    const pendulum_real R = weights[2];
+    const pendulum_real t0 = PENDULUM_SQRT(Q1);
+    const pendulum_real t1 = PENDULUM_SQRT(R);
+    const pendulum_real t2 = PENDULUM_SQRT(Q2/R + 2*t0/t1);
+    const pendulum_real t3 = t0*t1;
+    P[0] = t2*t3;
+    P[1] = t3;
+    P[2] = t3;
+    P[3] = R*t2;
+}
+
+/* eq. (15)-(16): Riccati solution P of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, at each of points points */
+void pendulum_riccati_solution_points(long points, const pendulum_real *restrict weights, long weights_stride, pendulum_real *restrict P) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const pendulum_real Q1 = weights[point*weights_stride];
+        const pendulum_real Q2 = weights[point*weights_stride + 1];
+        const pendulum_real R = weights[point*weights_stride + 2];
+        const pendulum_real t0 = PENDULUM_SQRT(Q1);
+        const pendulum_real t1 = PENDULUM_SQRT(R);
+        const pendulum_real t2 = PENDULUM_SQRT(Q2/R + 2*t0/t1);
+        const pendulum_real t3 = t0*t1;
+        P[point*4] = t2*t3;
+        P[point*4 + 1] = t3;
+        P[point*4 + 2] = t3;
+        P[point*4 + 3] = R*t2;
+    }
+}
+
 /* eq. (18): closed-loop error dynamics matrix */
 void pendulum_error_matrix(const pendulum_real *K, pendulum_real *A_e) {
     const pendulum_real K1 = K[0];

@@ -7,7 +7,7 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { PENDULUM_MODEL_ID = 147107314 };
+enum { PENDULUM_MODEL_ID = 134706745 };
 
 /* pendulum_real: the type of every argument and of all arithmetic below. double by default;
  * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
@@ -387,6 +387,22 @@ void pendulum_closed_loop_jacobian_points(long points, const pendulum_real *x, l
 void pendulum_lq_gains(const pendulum_real *weights, pendulum_real *K);
 /* pendulum_lq_gains_points: pendulum_lq_gains at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_lq_gains_points(long points, const pendulum_real *weights, long weights_stride, pendulum_real *K);
+
+/* pendulum_riccati_solution: Riccati solution P of the Brunovsky form for Q = diag(Q1, Q2), R of each joint, eq. (15)-(16).
+ * in  weights[3]: LQ weights of eq. (15): Q1 of each joint, then Q2 of each joint, then R of each joint
+ *     [0] Q1 [1]
+ *     [1] Q2 [1]
+ *     [2] R [1]
+ * out P[2*2] row-major: P, symmetric positive definite, state order [q, dq/dt]
+ *     [0] P[0][0] [1]
+ *     [1] P[0][1] [1]
+ *     [2] P[1][0] [1]
+ *     [3] P[1][1] [1]
+ * 13 operations after common-subexpression elimination.
+ */
+void pendulum_riccati_solution(const pendulum_real *weights, pendulum_real *P);
+/* pendulum_riccati_solution_points: pendulum_riccati_solution at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void pendulum_riccati_solution_points(long points, const pendulum_real *weights, long weights_stride, pendulum_real *P);
 
 /* pendulum_error_matrix: closed-loop error dynamics matrix, eq. (18).
  * in  K[2]: feedback gains [K1, K2] of each joint
