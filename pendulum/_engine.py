@@ -22,9 +22,9 @@ from functools import cache, lru_cache
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from pendulum._checks import finite_scalar, positive_int
+from pendulum._checks import finite_array, finite_scalar, positive_int
 from pendulum.backends import PAPER_MODEL, evaluate, get_backend, metadata, native
 from pendulum.reference import Reference, half_step_table
 
@@ -197,6 +197,119 @@ def progress_callback(value: object) -> Progress | None:
     return value  # type: ignore[return-value]
 
 
+# ----------------------------------------------------------------------------- open-loop torque
+
+
+def _torque_rows(name: str, values: Array, inputs: int, where: str) -> Array:
+    """Rows (R, NU) of torque: (R,) or (R, 1) when NU = 1, (R, NU) otherwise."""
+    if inputs == 1 and values.ndim == 1:
+        return values.reshape(-1, 1)
+    if values.ndim == 2 and values.shape[1] == inputs:
+        return values
+    want = f"(R,) or (R, 1)" if inputs == 1 else f"(R, {inputs})"
+    raise ValueError(f"{name} must have shape {want}, a row of {inputs} input(s) per {where}, got {values.shape}")
+
+
+@dataclass(frozen=True)
+class SampledTorque:
+    """Torque samples on their own time grid, applied by zero-order hold.
+
+    ``t`` (S,) strictly increasing, ``t[0] <= 0``; ``tau`` (S,) for the pendulum, (S, NU) for an
+    arm. At step time t_k = k dt the torque is ``tau[i]`` of the last sample with t[i] <= t_k
+    (to 1e-9 dt, so that samples on the step grid land on their step), held over the step; the
+    last sample is held to t_final.
+    """
+
+    t: ArrayLike
+    tau: ArrayLike
+
+    def __post_init__(self) -> None:
+        t = finite_array("SampledTorque: t", self.t)
+        tau = finite_array("SampledTorque: tau", self.tau)
+        if t.ndim != 1 or t.size == 0:
+            raise ValueError(f"SampledTorque: t must be a non-empty 1-D array of times, got shape {t.shape}")
+        if not np.all(np.diff(t) > 0):
+            raise ValueError("SampledTorque: t must be strictly increasing")
+        if tau.ndim not in (1, 2) or tau.shape[0] != t.size:
+            raise ValueError(
+                f"SampledTorque: tau must have shape ({t.size},) or ({t.size}, NU), a row per time, "
+                f"got {tau.shape}"
+            )
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "tau", tau)
+
+    def table(self, grid: TimeGrid, inputs: int) -> Array:
+        t, tau = np.asarray(self.t), np.asarray(self.tau)
+        rows = _torque_rows("SampledTorque: tau", tau, inputs, "time")
+        slack = 1e-9 * grid.dt
+        if t[0] > slack:
+            raise ValueError(f"SampledTorque: t must start at t <= 0 (the first step), got t[0] = {t[0]:g}")
+        steps = np.arange(grid.n_steps + 1, dtype=np.float64) * grid.dt
+        index = np.searchsorted(t, steps + slack, side="right") - 1
+        return np.ascontiguousarray(rows[index])
+
+
+@dataclass(frozen=True)
+class TorqueSource:
+    """A validated open-loop torque: step samples, a SampledTorque, or a callable t -> tau."""
+
+    samples: Array | None = None
+    sampled: SampledTorque | None = None
+    function: Callable[[float], object] | None = None
+
+    def table(self, grid: TimeGrid, inputs: int) -> Array:
+        """(n_steps + 1, NU): the torque of each step k = 0 .. n_steps (sized by check_size first)."""
+        n = grid.n_steps
+        if self.sampled is not None:
+            return self.sampled.table(grid, inputs)
+        if self.samples is not None:
+            rows = _torque_rows("torque", self.samples, inputs, "step")
+            if len(rows) not in (n, n + 1):
+                raise ValueError(
+                    f"torque must have n_steps = {n} rows (one per step, the last held at t_final) or "
+                    f"n_steps + 1 = {n + 1} (steps k = 0 .. n_steps, t = k dt), got {len(rows)}"
+                )
+            if len(rows) == n:
+                rows = np.concatenate([rows, rows[-1:]])
+            return np.ascontiguousarray(rows, dtype=np.float64)
+        assert self.function is not None
+        table = np.empty((n + 1, inputs))
+        for k in range(n + 1):
+            t = k * grid.dt
+            table[k] = torque_value("torque", self.function(t), inputs, t)
+        return table
+
+
+def torque_value(name: str, value: object, inputs: int, t: float) -> Array:
+    """One torque (NU,) returned by a user's callable at time t, checked: shape and finite."""
+    try:
+        tau = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} returned {value!r} at t = {t:.9g} s, not a number or array of numbers") from None
+    if tau.shape not in ((inputs,), () if inputs == 1 else (inputs,)):
+        want = "a scalar or shape (1,)" if inputs == 1 else f"shape ({inputs},)"
+        raise ValueError(f"{name} must return {want}, got shape {tau.shape} at t = {t:.9g} s")
+    if not np.all(np.isfinite(tau)):
+        raise ValueError(f"{name} returned a non-finite torque {tau.tolist()} at t = {t:.9g} s")
+    return tau.reshape(inputs)
+
+
+def torque_source(value: object) -> TorqueSource:
+    """``torque=`` of simulate: samples on the step grid, a SampledTorque, or a callable t -> tau."""
+    if isinstance(value, SampledTorque):
+        return TorqueSource(sampled=value)
+    if callable(value):
+        return TorqueSource(function=value)
+    if isinstance(value, (str, bytes)) or np.ndim(value) == 0:  # type: ignore[arg-type]
+        raise ValueError(
+            "torque must be samples on the step grid (an array), a SampledTorque or a callable t -> tau"
+        )
+    samples = finite_array("torque", value)  # type: ignore[arg-type]
+    if samples.ndim not in (1, 2) or samples.shape[0] == 0:
+        raise ValueError(f"torque must be (n_steps[+1],) or (n_steps[+1], NU) samples, got {samples.shape}")
+    return TorqueSource(samples=samples)
+
+
 # ----------------------------------------------------------------------------- sizes
 
 
@@ -208,12 +321,15 @@ def _gib(size: int) -> str:
     return f"{size / 2**30:.1f} GiB"
 
 
-def check_size(count: int, grid: TimeGrid, tabulated: bool, shape: Layout | None = None) -> None:
+def check_size(
+    count: int, grid: TimeGrid, tabulated: bool, shape: Layout | None = None, torque_tables: int = 0
+) -> None:
     """Refuse a run whose work or memory is out of bounds, before anything is allocated.
 
     Work is trajectories x steps (<= MAX_TRAJECTORY_STEPS); memory is everything the run allocates
     in proportion to its size (<= MAX_BYTES): the records and their times, the summaries and flags,
-    and the half-step table of a reference that is not a sinusoid (``tabulated``).
+    and the half-step table of a reference that is not a sinusoid (``tabulated``), and
+    ``torque_tables`` open-loop torque tables of (n_steps + 1) rows of the inputs.
     """
     shape = shape or layout()
     work = count * grid.n_steps
@@ -230,6 +346,7 @@ def check_size(count: int, grid: TimeGrid, tabulated: bool, shape: Layout | None
         "time": 8 * grid.samples,
         "summaries": 8 * count * (len(shape.summary_columns) + 1),  # + the flags a result derives
         "half-step reference table": 8 * 3 * shape.dof * (2 * grid.n_steps + 1) if tabulated else 0,
+        "torque table": 8 * torque_tables * shape.inputs * (grid.n_steps + 1),
     }
     total = sum(parts.values())
     if total <= MAX_BYTES:
@@ -391,16 +508,22 @@ def _one_row_limit(
 
 
 def check_steps(
-    grid: TimeGrid, K: Array, p_plant: Array, p_ctrl: Array, shape: Layout | None = None
+    grid: TimeGrid,
+    K: Array,
+    p_plant: Array,
+    p_ctrl: Array,
+    shape: Layout | None = None,
+    open_loop: bool = False,
 ) -> StepCheck:
     """dt against RK4's stability region for the system RK4 integrates, row by row.
 
     Continuous control: the closed loop of the plant and controller models run, linearised at
     rest with zero reference. Sampled-data control: within a hold RK4 integrates the plant alone,
-    so the open-loop plant at both equilibria (theta = 0 and pi).
+    so the open-loop plant at both equilibria (theta = 0 and pi); so too with a given torque
+    (``open_loop``: a torque table or a user controller, held over each step).
     """
     shape = shape or layout()
-    continuous = grid.hold_steps == 0
+    continuous = grid.hold_steps == 0 and not open_loop
     places = (
         ("linearised at rest",) if continuous else tuple(_place(shape, k) for k in rest_configurations(shape))
     )
@@ -439,6 +562,8 @@ class RunSpec:
     reference: Reference | None  # tabulated on the half-step grid when sinusoids is None
     count: int
     model: str = PAPER_MODEL
+    #: open loop: the torque, tabulated on the step grid once the run is sized (K, p_ctrl unused)
+    torque: TorqueSource | None = None
 
 
 @dataclass(frozen=True)
@@ -462,14 +587,21 @@ def execute(
     shape = layout(spec.model)
     if spec.reference is not None and shape.dof != 1:
         raise ValueError("a tabulated reference is for one coordinate; give sinusoid rows of each joint")
-    check_size(spec.count, grid, tabulated=spec.reference is not None, shape=shape)
-    steps = check_steps(grid, spec.K, spec.p_plant, spec.p_ctrl, shape)
+    check_size(
+        spec.count,
+        grid,
+        tabulated=spec.reference is not None,
+        shape=shape,
+        torque_tables=0 if spec.torque is None else 1,
+    )
+    steps = check_steps(grid, spec.K, spec.p_plant, spec.p_ctrl, shape, open_loop=spec.torque is not None)
     if steps.unstable.all():
         raise ValueError(steps.message(grid.dt))
+    torque = None if spec.torque is None else spec.torque.table(grid, shape.inputs)
     table = None if spec.reference is None else half_step_table(spec.reference, grid.dt, grid.n_steps)
     samples = grid.samples
     records = np.full((spec.count, samples, len(shape.record_columns)), np.nan) if samples else None
-    summaries = _run(spec, table, grid, bound, threads, records, progress)
+    summaries = _run(spec, table, grid, bound, threads, records, progress, torque)
     unstable = np.broadcast_to(steps.unstable, (spec.count,)).copy()
     if unstable.any():
         # never a result: NaN metrics and trajectory; diverged_time says if it also left the bound
@@ -504,8 +636,12 @@ def _run(
     threads: int,
     records: Array | None,
     progress: Progress | None,
+    torque: Array | None = None,
 ) -> Array:
-    """Run every trajectory in C worker threads; returns summaries, fills ``records``."""
+    """Run every trajectory in C worker threads; returns summaries, fills ``records``.
+
+    ``torque``: None (closed loop) or the open-loop table (n_steps + 1, NU) shared by all.
+    """
     shape = layout(spec.model)
     ffi, lib = native(spec.model)
     if (lib.sim_dof(), lib.sim_record_size(), lib.sim_summary_size()) != (
@@ -547,6 +683,11 @@ def _run(
     inputs.K, inputs.K_stride = column(spec.K, widths["K"])
     inputs.ref, inputs.ref_stride = column(spec.sinusoids, widths["ref"])
     inputs.table = column(table, 3 * shape.dof)[0]
+    if torque is not None:
+        if torque.shape != (grid.n_steps + 1, shape.inputs):
+            raise RuntimeError("the torque table is not sized as the C driver reads it")
+        inputs.torque = column(torque.reshape(1, -1), 0)[0]  # one table, shared: stride 0
+        inputs.torque_stride = 0
     summaries = np.empty((spec.count, len(shape.summary_columns)))
     summary_ptr = ffi.cast("double *", ffi.from_buffer(summaries))
     record_ptr = ffi.NULL if records is None else ffi.cast("double *", ffi.from_buffer(records))
@@ -648,3 +789,115 @@ def _join_all(workers: list[threading.Thread]) -> None:
                 worker.join(POLL_SECONDS)
             except KeyboardInterrupt:
                 continue
+
+
+# ----------------------------------------------------------------------------- user controller
+
+#: A user controller runs a Python call and four C xdot calls a step (~10 us, see
+#: run_user_controller): 10^7 steps are a couple of minutes, and keep every step in memory.
+MAX_USER_STEPS = 10**7
+UserController = Callable[[float, Array, Array, Array], object]
+
+
+def _step_references(shape: Layout, sinusoids: Array | None, reference: Reference | None, t: Array) -> tuple[Array, Array]:
+    """x_ref (S, 2 NQ) and a_ref (S, NQ) at the step times t."""
+    if sinusoids is not None:
+        x_ref, a_ref = evaluate(get_backend("c", shape.model), "reference_sinusoid", t[:, np.newaxis], sinusoids[0])
+        return np.ascontiguousarray(x_ref.reshape(len(t), -1)), np.ascontiguousarray(a_ref.reshape(len(t), -1))
+    assert reference is not None
+    q, dq, ddq = (np.asarray(v, dtype=np.float64) for v in reference.sample(t))
+    return np.stack([q, dq], axis=1), ddq.reshape(len(t), 1)
+
+
+def run_user_controller(
+    control: UserController,
+    spec: RunSpec,
+    grid: TimeGrid,
+    bound: float,
+    progress: Progress | None,
+) -> RunOutput:
+    """One trajectory under a Python controller ``control(t, x, x_ref, a_ref) -> tau``.
+
+    The controller is sampled once per step, at t_k = k dt with the state x_k, and its torque is
+    held over the step (sampled-data control with control_period = dt); RK4 integrates the
+    plant's generated C ``xdot`` with that torque, called once per stage through cffi, the steps
+    looped in Python. The metrics are the C driver's (simulate.h). It costs ~10 us a step, about
+    100 times the C driver's sampled-data loop (~0.1 us a step for one trajectory).
+    """
+    shape = layout(spec.model)
+    if grid.n_steps > MAX_USER_STEPS:
+        raise ValueError(
+            f"a Python controller runs at most {MAX_USER_STEPS:.0e} steps (~10 us each), got {grid.n_steps}: "
+            "a larger dt or a shorter t_final"
+        )
+    check_size(1, grid, tabulated=True, shape=shape)
+    steps = check_steps(grid, spec.K, spec.p_plant, spec.p_ctrl, shape, open_loop=True)
+    if steps.unstable.all():
+        raise ValueError(steps.message(grid.dt))
+    n, h, nq, nu = grid.n_steps, grid.dt, shape.dof, shape.inputs
+    nx = 2 * nq
+    times = np.arange(n + 1, dtype=np.float64) * h
+    x_ref, a_ref = _step_references(shape, spec.sinusoids, spec.reference, times)
+    ffi, lib = native(spec.model)
+    xdot = getattr(lib, f"{metadata(spec.model).C_PREFIX}_xdot")
+    states = np.empty((n + 1, nx))
+    torques = np.empty((n + 1, nu))
+    x = np.array(spec.x0[0], dtype=np.float64)
+    p = np.ascontiguousarray(spec.p_plant[0], dtype=np.float64)
+    u = np.zeros(nu)
+    xs, k1, k2, k3, k4 = (np.empty(nx) for _ in range(5))
+    pointer = {id(a): ffi.cast("double *", ffi.from_buffer(a)) for a in (x, p, u, xs, k1, k2, k3, k4)}
+    px, pp, pu, pxs = pointer[id(x)], pointer[id(p)], pointer[id(u)], pointer[id(xs)]
+    pk1, pk2, pk3, pk4 = (pointer[id(k)] for k in (k1, k2, k3, k4))
+    died = math.nan
+    last = n
+    for k in range(n + 1):
+        t = float(times[k])
+        states[k] = x
+        u[:] = torque_value("controller", control(t, x.copy(), x_ref[k].copy(), a_ref[k].copy()), nu, t)
+        torques[k] = u
+        if k == n:
+            break
+        # the C driver's RK4 (simulate.c), the same operations in the same order
+        xdot(px, pu, pp, pk1)
+        np.multiply(k1, 0.5 * h, out=xs)
+        xs += x
+        xdot(pxs, pu, pp, pk2)
+        np.multiply(k2, 0.5 * h, out=xs)
+        xs += x
+        xdot(pxs, pu, pp, pk3)
+        np.multiply(k3, h, out=xs)
+        xs += x
+        xdot(pxs, pu, pp, pk4)
+        x += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if not np.all(np.abs(x) <= bound):  # NaN too
+            died, last = (k + 1) * h, k
+            break
+    summaries = np.full((1, len(shape.summary_columns)), np.nan)
+    if math.isnan(died):
+        e = x_ref[:, :nq] - states[:, :nq]
+        e2 = np.einsum("ij,ij->i", e, e)
+        e2[0] *= 0.5
+        e2[-1] *= 0.5
+        total = float(np.sum(e2))
+        if math.isfinite(total):
+            summaries[0, :nx] = states[n]
+            summaries[0, nx] = math.sqrt(total / n)
+            summaries[0, nx + 1] = float(np.max(np.abs(e[grid.metric_from_step :]), initial=0.0))
+            summaries[0, nx + 2] = float(np.max(np.abs(torques)))
+            summaries[0, nx + 3] = 0.0
+        else:  # e^2 overflowed within the bound: divergence, as in the C driver
+            died = float(np.argmax(~np.isfinite(np.cumsum(e2)))) * h
+    if not math.isnan(died):
+        summaries[0, nx + 3] = 1.0
+        summaries[0, nx + 4] = died
+    records = None
+    if grid.samples:
+        index = np.minimum(np.arange(grid.samples) * grid.record_stride, n)
+        records = np.concatenate([states[index], torques[index], x_ref[index], a_ref[index]], axis=1)
+        if not math.isnan(died):
+            records[:] = np.nan
+        records = records[np.newaxis]
+    if progress is not None:
+        progress(n if math.isnan(died) else last + 1, n)
+    return RunOutput(summaries, records, grid.record_times(), np.zeros(1, dtype=bool))

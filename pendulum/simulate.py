@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
@@ -15,6 +16,8 @@ from pendulum._checks import finite_array, positive_int
 from pendulum.control import DEFAULT_WEIGHTS, Controller
 from pendulum.params import PendulumParams
 from pendulum.reference import PAPER_REFERENCE, Reference, Sinusoid, sinusoid_rows
+
+SampledTorque = _engine.SampledTorque  # torque samples on their own time grid (zero-order hold)
 
 Array = NDArray[np.float64]
 
@@ -126,7 +129,7 @@ class SimulationResult:
 
 
 def simulate(
-    controller: Controller | None = None,
+    controller: Controller | _engine.UserController | None = None,
     reference: Reference = PAPER_REFERENCE,
     *,
     plant: PendulumParams | None = None,
@@ -138,11 +141,18 @@ def simulate(
     metric_after: float | None = None,
     divergence_bound: float = 1e6,
     progress: _engine.Progress | None = None,
+    torque: ArrayLike | SampledTorque | Callable[[float], ArrayLike] | None = None,
 ) -> SimulationResult:
-    """Simulate the LQ computed-torque loop with fixed-step RK4.
+    """Simulate the LQ computed-torque loop with fixed-step RK4 (or the plant under a given torque).
 
     Args:
         controller: gains and the controller's model; default ``Controller.lq(20, 20, 1)``.
+            Or a user controller, a callable ``controller(t, x, x_ref, a_ref) -> tau`` of
+            floats and (2,), (2,), (1,) arrays, returning a scalar torque: it is called once per
+            step at t = k dt and its torque held over the step (sampled-data control with
+            control_period = dt; control_period must then be None or dt). It runs in Python at
+            ~10 us a step, about 100 times the C loop's ~0.1 us, and at most 10^7 steps.
+            Must be None with ``torque``.
         reference: the desired trajectory; default the paper's (section IV).
         plant: the plant's parameters (default the paper's); may differ from the controller's.
         x0: initial state [theta, dtheta] (the paper does not state one; default rest).
@@ -157,6 +167,13 @@ def simulate(
         divergence_bound: |theta| or |dtheta| above it stops the run with SimulationDiverged.
         progress: called as ``progress(done, total)`` in trajectory-steps from this thread, at most
             four times a second and once at the end with done == total.
+        torque: open loop, no controller: the torque applied to the plant, held over each step
+            (zero-order hold) and recorded: an array of the torque at the steps t = k dt, either
+            n_steps samples (k = 0 .. n_steps - 1; the last is held at t_final) or n_steps + 1
+            (k = 0 .. n_steps; the last one is only recorded); a :class:`SampledTorque` on its
+            own time grid, resampled by zero-order hold; or a callable ``t -> tau`` called at
+            every step time. The recorded ``tau`` of a sampled-data run (control_period = dt)
+            replays it exactly. The metrics are against ``reference`` as usual.
 
     The metrics are over every step: ``rms_error`` is the time-integral RMS
     sqrt((1/T) int_0^T e^2 dt) by the trapezoid rule on the step grid (both ends weighted 1/2),
@@ -170,10 +187,23 @@ def simulate(
         SimulationDiverged: the state left ``divergence_bound`` or a metric overflowed.
         KeyboardInterrupt: Ctrl-C, within a fraction of a second, once the C worker has stopped.
     """
-    controller = Controller.lq(*DEFAULT_WEIGHTS) if controller is None else controller
+    source = None
+    if torque is not None:
+        if controller is not None:
+            raise ValueError("give either a controller or an open-loop torque, not both (controller must be None)")
+        if control_period is not None:
+            raise ValueError("control_period is for a controller: an open-loop torque is held over each step")
+        source = _engine.torque_source(torque)
+    user = None
+    if controller is not None and not isinstance(controller, Controller):
+        if not callable(controller):
+            raise ValueError(
+                "controller must be a pendulum.Controller or a callable controller(t, x, x_ref, a_ref) -> tau"
+            )
+        user = controller
+    # with torque= or a user controller the driver still reads (and ignores) gains and a model
+    controller = Controller.lq(*DEFAULT_WEIGHTS) if not isinstance(controller, Controller) else controller
     plant = PendulumParams() if plant is None else plant
-    if not isinstance(controller, Controller):
-        raise ValueError("controller must be a pendulum.Controller")
     if not isinstance(plant, PendulumParams):
         raise ValueError("plant must be a PendulumParams")
     start = finite_array("x0", x0)
@@ -183,6 +213,8 @@ def simulate(
     report = _engine.progress_callback(progress)
     stride = positive_int("record_every", record_every)  # simulate always keeps its trajectory
     grid = _engine.time_grid(t_final, dt, control_period, stride, metric_after)
+    if user is not None and grid.hold_steps not in (0, 1):
+        raise ValueError("a user controller is sampled at every step: control_period must be None or dt")
     if not isinstance(reference, (Sinusoid, Reference)):
         raise ValueError("reference must be a Sinusoid, CallableReference or SampledReference")
     sinusoids = sinusoid_rows(reference)
@@ -194,14 +226,19 @@ def simulate(
         sinusoids=sinusoids,
         reference=reference if sinusoids is None else None,
         count=1,
+        torque=source,
     )
     # one trajectory: an unstable step is refused (ValueError), never flagged
-    run = _engine.execute(spec, grid, bound, threads=1, progress=report)
+    if user is not None:
+        run = _engine.run_user_controller(user, spec, grid, bound, report)
+    else:
+        run = _engine.execute(spec, grid, bound, threads=1, progress=report)
     summary = run.summaries[0]
     if summary[5]:
         raise SimulationDiverged(float(summary[6]), bound)
     assert run.records is not None  # record_every >= 1
     t, rec = run.t, run.records[0]
+    lq = source is None and user is None
     return SimulationResult(
         t=t,
         theta=rec[:, 0],
@@ -215,12 +252,13 @@ def simulate(
         max_abs_torque=float(summary[4]),
         metric_after=grid.metric_from_step * grid.dt,
         info={
-            "K": list(controller.K),
-            "controller_params": controller.params.as_dict(),
+            "K": list(controller.K) if lq else None,
+            "controller_params": controller.params.as_dict() if lq else None,
             "plant_params": plant.as_dict(),
             "x0": start.tolist(),
             "dt": grid.dt,
             "t_final": grid.t_final,
             "control_period": None if grid.hold_steps == 0 else grid.hold_steps * grid.dt,
+            "control": "open-loop torque" if source is not None else "user" if user is not None else "lq",
         },
     )

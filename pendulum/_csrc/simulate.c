@@ -1,4 +1,4 @@
-/* Closed-loop RK4 driver; see simulate.h. Hand-written, compiled with the generated model.c.
+/* Closed-loop (or open-loop) RK4 driver; see simulate.h. Hand-written, compiled with the generated model.c.
  *
  * State and stage values are stored lane-minor (element i of lane j at [i * SIM_LANES + j]),
  * the layout of the generated _lanes functions.
@@ -114,7 +114,8 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
     const long n = cfg->n_steps;
     const long stride = cfg->record_stride;
     const long samples = sim_record_count(cfg);
-    const int continuous = cfg->hold_steps <= 0;
+    const int open_loop = in->torque != NULL;
+    const int continuous = !open_loop && cfg->hold_steps <= 0;
     block_constants c;
     ref_lanes r0, rh, r1;
     double x[NX * LANES], xs[NX * LANES], k1[NX * LANES], k2[NX * LANES], k3[NX * LANES], k4[NX * LANES];
@@ -160,7 +161,15 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
             if (cancelled(ctl)) return -1;
             report(ctl, done_before + (long long)count * k);
         }
-        if (continuous) {
+        if (open_loop) {
+            /* the given torque of step k, held over the step; padding lanes repeat the last */
+            for (j = 0; j < LANES; ++j) {
+                const long t = first + (j < count ? j : count - 1);
+                const double *row = in->torque + t * in->torque_stride + (long)NU * k;
+                for (i = 0; i < NU; ++i) held[i * LANES + j] = row[i];
+            }
+            for (j = 0; j < NU * LANES; ++j) tau[j] = held[j];
+        } else if (continuous) {
             SIM_MODEL(closed_loop_prepared_lanes)(LANES, x, r0.x, r0.a, c.loop, k1, tau);
         } else {
             /* a digital controller samples every hold_steps steps, t_final included */

@@ -1,9 +1,10 @@
-/* Closed-loop RK4 driver over the generated model (hand-written, not derived).
+/* Closed-loop (or open-loop) RK4 driver over the generated model (hand-written, not derived).
  *
  * It calls the generated functions of model.h only, in their _prepare / _prepared_lanes form:
  * constants once per trajectory, then every RK4 stage for SIM_LANES trajectories at once
  * (closed_loop for the continuous loop, tracking_control and xdot for the sampled-data loop,
- * reference_sinusoid for analytic references). No allocation, no globals.
+ * reference_sinusoid for analytic references; xdot alone with a given torque table, open loop).
+ * No allocation, no globals.
  *
  * Every trajectory runs in a block of SIM_LANES lanes, the build's vector width (a short block
  * is padded by repeating its last trajectory), and lanes never interact, so a trajectory's result
@@ -44,6 +45,11 @@ typedef struct {
     const double *ref;     long ref_stride;     /* [4 NQ] sinusoid of each joint (reference_sinusoid) */
     const double *table;   /* or NULL: (2 n_steps + 1) rows of x_ref [2 NQ], a_ref [NQ] at
                               t = j dt / 2, shared by all trajectories; used when ref is NULL */
+    const double *torque;  long torque_stride;  /* or NULL (closed loop): open loop, (n_steps + 1)
+                              rows of u [NU], row k applied over step k (zero-order hold) and
+                              recorded at t = k dt; a stride of 0 shares one table, else
+                              (n_steps + 1) NU per trajectory. K, p_ctrl and hold_steps are then
+                              unused (K and p_ctrl must still point to valid rows). */
 } sim_inputs;
 
 /* How a caller in another thread watches and stops a run. C99 has no atomics: the flag is an
