@@ -793,8 +793,8 @@ def _join_all(workers: list[threading.Thread]) -> None:
 
 # ----------------------------------------------------------------------------- user controller
 
-#: A user controller runs a Python call and four C xdot calls a step (~10 us, see
-#: run_user_controller): 10^7 steps are a couple of minutes, and keep every step in memory.
+#: A user controller runs a Python call and four C xdot calls a step (~10 us + the controller's
+#: time, see run_user_controller): 10^7 steps are minutes, and every step is kept in memory.
 MAX_USER_STEPS = 10**7
 UserController = Callable[[float, Array, Array, Array], object]
 
@@ -821,8 +821,10 @@ def run_user_controller(
     The controller is sampled once per step, at t_k = k dt with the state x_k, and its torque is
     held over the step (sampled-data control with control_period = dt); RK4 integrates the
     plant's generated C ``xdot`` with that torque, called once per stage through cffi, the steps
-    looped in Python. The metrics are the C driver's (simulate.h). It costs ~10 us a step, about
-    100 times the C driver's sampled-data loop (~0.1 us a step for one trajectory).
+    looped in Python with the driver's RK4 operations in its order. The metrics are the C driver's
+    (simulate.h). Measured on the pendulum (10^4 steps): ~10 us a step of loop overhead plus the
+    controller's own time (an LQ law through ``evaluate`` adds ~15 us), against ~0.15 us a step
+    for the C driver's sampled-data loop: 60x slower with a free controller, ~150x with that one.
     """
     shape = layout(spec.model)
     if grid.n_steps > MAX_USER_STEPS:
@@ -838,39 +840,50 @@ def run_user_controller(
     nx = 2 * nq
     times = np.arange(n + 1, dtype=np.float64) * h
     x_ref, a_ref = _step_references(shape, spec.sinusoids, spec.reference, times)
+    x_ref.flags.writeable = False  # rows handed to the controller as they are
+    a_ref.flags.writeable = False
     ffi, lib = native(spec.model)
     xdot = getattr(lib, f"{metadata(spec.model).C_PREFIX}_xdot")
     states = np.empty((n + 1, nx))
     torques = np.empty((n + 1, nu))
-    x = np.array(spec.x0[0], dtype=np.float64)
-    p = np.ascontiguousarray(spec.p_plant[0], dtype=np.float64)
-    u = np.zeros(nu)
-    xs, k1, k2, k3, k4 = (np.empty(nx) for _ in range(5))
-    pointer = {id(a): ffi.cast("double *", ffi.from_buffer(a)) for a in (x, p, u, xs, k1, k2, k3, k4)}
-    px, pp, pu, pxs = pointer[id(x)], pointer[id(p)], pointer[id(u)], pointer[id(xs)]
-    pk1, pk2, pk3, pk4 = (pointer[id(k)] for k in (k1, k2, k3, k4))
+    # the state and the stages in cffi arrays, stepped with Python floats: for these few entries
+    # faster than NumPy's per-call overhead, and the same IEEE operations as simulate.c's RK4
+    x = ffi.new("double[]", [float(v) for v in spec.x0[0]])
+    p = ffi.new("double[]", [float(v) for v in spec.p_plant[0]])
+    u = ffi.new("double[]", nu)
+    xs, k1, k2, k3, k4 = (ffi.new("double[]", nx) for _ in range(5))
+    x_view = np.frombuffer(ffi.buffer(x), dtype=np.float64)
+    u_view = np.frombuffer(ffi.buffer(u), dtype=np.float64)
+    entries = range(nx)
+    half, sixth = 0.5 * h, h / 6.0
+    scalar = nu == 1
     died = math.nan
     last = n
     for k in range(n + 1):
-        t = float(times[k])
-        states[k] = x
-        u[:] = torque_value("controller", control(t, x.copy(), x_ref[k].copy(), a_ref[k].copy()), nu, t)
-        torques[k] = u
+        t = k * h
+        states[k] = x_view
+        value = control(t, x_view.copy(), x_ref[k], a_ref[k])
+        if scalar and type(value) is float and math.isfinite(value):
+            u[0] = value  # the common case, checked without NumPy
+        else:
+            u_view[:] = torque_value("controller", value, nu, t)
+        torques[k] = u_view
         if k == n:
             break
-        # the C driver's RK4 (simulate.c), the same operations in the same order
-        xdot(px, pu, pp, pk1)
-        np.multiply(k1, 0.5 * h, out=xs)
-        xs += x
-        xdot(pxs, pu, pp, pk2)
-        np.multiply(k2, 0.5 * h, out=xs)
-        xs += x
-        xdot(pxs, pu, pp, pk3)
-        np.multiply(k3, h, out=xs)
-        xs += x
-        xdot(pxs, pu, pp, pk4)
-        x += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        if not np.all(np.abs(x) <= bound):  # NaN too
+        # simulate.c's RK4, the same operations in the same order
+        xdot(x, u, p, k1)
+        for i in entries:
+            xs[i] = x[i] + half * k1[i]
+        xdot(xs, u, p, k2)
+        for i in entries:
+            xs[i] = x[i] + half * k2[i]
+        xdot(xs, u, p, k3)
+        for i in entries:
+            xs[i] = x[i] + h * k3[i]
+        xdot(xs, u, p, k4)
+        for i in entries:
+            x[i] += sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        if not all(abs(x[i]) <= bound for i in entries):  # NaN too
             died, last = (k + 1) * h, k
             break
     summaries = np.full((1, len(shape.summary_columns)), np.nan)

@@ -150,8 +150,10 @@ def simulate(
             Or a user controller, a callable ``controller(t, x, x_ref, a_ref) -> tau`` of
             floats and (2,), (2,), (1,) arrays, returning a scalar torque: it is called once per
             step at t = k dt and its torque held over the step (sampled-data control with
-            control_period = dt; control_period must then be None or dt). It runs in Python at
-            ~10 us a step, about 100 times the C loop's ~0.1 us, and at most 10^7 steps.
+            control_period = dt; control_period must then be None or dt). x_ref and a_ref are
+            read-only; x is the controller's own copy. It runs in Python: ~10 us a step plus the
+            controller's own time, against ~0.15 us a step for the C loop (60x slower with a free
+            controller; an LQ law through ``pendulum.evaluate`` adds ~15 us), at most 10^7 steps.
             Must be None with ``torque``.
         reference: the desired trajectory; default the paper's (section IV).
         plant: the plant's parameters (default the paper's); may differ from the controller's.
