@@ -121,9 +121,11 @@ def run_rows(
     threads: int | None,
     divergence_bound: float,
     progress: _engine.Progress | None,
+    torque: _engine.TorqueSource | None = None,
 ) -> BatchResult:
     """Run validated input rows (x0, K, plant, controller, and reference unless ``tabulated``)
-    of ``model``: the one path of every batch, the paper's and the mechanisms'."""
+    of ``model``: the one path of every batch, the paper's and the mechanisms'. ``torque``: open
+    loop, one torque table applied to every trajectory (K and controller then unused)."""
     count = _count(rows)
     if n is not None:
         n = positive_int("n", n, MAX_TRAJECTORIES)
@@ -144,6 +146,7 @@ def run_rows(
         reference=tabulated,
         count=count,
         model=model,
+        torque=torque,
     )
     run = _engine.execute(spec, grid, bound, threads, report)
     summary = run.summaries

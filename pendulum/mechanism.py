@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine, _generated
-from pendulum._checks import check_rule, finite_array
+from pendulum._checks import check_rule, finite_array, positive_int
 from pendulum.backends import BACKENDS, evaluate, get_backend
 from pendulum.batch import BatchResult, _rows, run_rows
 from pendulum.reference import PAPER_REFERENCE
@@ -248,7 +248,7 @@ class Mechanism:
         self,
         x0: ArrayLike | None = None,
         *,
-        K: ArrayLike,
+        K: ArrayLike | None = None,
         plant: ParamsMapping = None,
         controller: ParamsMapping = None,
         reference: ArrayLike | None = None,
@@ -261,6 +261,7 @@ class Mechanism:
         divergence_bound: float = 1e6,
         n: int | None = None,
         progress: _engine.Progress | None = None,
+        torque: object = None,
     ) -> BatchResult:
         """N closed loops of LQ computed torque (eq. (12), (17) per joint) with RK4 in C.
 
@@ -271,28 +272,49 @@ class Mechanism:
                 take the defaults. The controller's model may differ from the plant.
             reference: per-joint sinusoids, (n, 4) or (N, n, 4) (or rows of 4n) of amplitude,
                 angular frequency, phase, offset; default the paper's 0.1 cos(pi t / 2) on every joint.
+            torque: open loop instead of K and controller (both must then be None): the joint
+                torques held over each step, shared by every trajectory, as ``torque=`` of
+                :func:`pendulum.simulate` with a row of n torques per step: (n_steps, n) or
+                (n_steps + 1, n) samples, a SampledTorque of (S, n) rows, or a callable t -> (n,).
             Other arguments as for :func:`pendulum.simulate_batch`, whose summaries this returns
             (``final_state`` (N, 2n); the errors are e = q_d - q over all joints).
         """
+        source = self._open_loop(K, controller, control_period, torque)
         grid = _engine.time_grid(t_final, dt, control_period, record_every, metric_after)
         nx = 2 * self.dof
         start = np.zeros(nx) if x0 is None else finite_array("x0", x0, nx)
         rows = {
             "x0": _rows("x0", start, nx),
-            "K": self._gains(K),
+            # open loop: the driver still reads (and ignores) gains: any valid ones
+            "K": self._gains(np.ones((self.dof, 2)) if source is not None else K),
             "plant": _rows("plant", self.params(plant, "plant"), len(self.parameter_names)),
             "controller": _rows(
                 "controller", self.params(controller, "controller"), len(self.parameter_names)
             ),
             "reference": self._references(reference),
         }
-        return run_rows(self.name, rows, None, grid, n, threads, divergence_bound, progress)
+        return run_rows(self.name, rows, None, grid, n, threads, divergence_bound, progress, source)
+
+    @staticmethod
+    def _open_loop(
+        K: object, controller: object, control_period: object, torque: object
+    ) -> _engine.TorqueSource | None:
+        """The validated torque= of an open-loop run, None for the closed loop (then K is needed)."""
+        if torque is None:
+            if K is None:
+                raise ValueError("K is required: the gains of the closed loop (or give an open-loop torque=)")
+            return None
+        if K is not None or controller is not None:
+            raise ValueError("give either a controller (K, controller) or an open-loop torque, not both")
+        if control_period is not None:
+            raise ValueError("control_period is for a controller: an open-loop torque is held over each step")
+        return _engine.torque_source(torque)
 
     def simulate(
         self,
         x0: ArrayLike | None = None,
         *,
-        K: ArrayLike,
+        K: ArrayLike | None = None,
         plant: ParamsMapping = None,
         controller: ParamsMapping = None,
         reference: ArrayLike | None = None,
@@ -303,11 +325,26 @@ class Mechanism:
         metric_after: float | None = None,
         divergence_bound: float = 1e6,
         progress: _engine.Progress | None = None,
+        torque: object = None,
+        control: _engine.UserController | None = None,
     ) -> Trajectory:
         """One closed loop, recorded: :meth:`simulate_batch` of one trajectory, the same code bit
-        for bit. Raises SimulationDiverged when it diverges."""
-        gains = finite_array("K", K)
-        if gains.ndim != 2:
+        for bit. Raises SimulationDiverged when it diverges. ``torque``: open loop, as for
+        :meth:`simulate_batch` (K and controller None).
+
+        ``control``: a user controller instead of K and controller (both None), a callable
+        ``control(t, x, x_ref, a_ref) -> tau`` of (2n,), (2n,), (n,) arrays returning (n,) joint
+        torques; called once per step, its torque held over the step (sampled-data control,
+        control_period None or dt), in Python at ~10 us a step plus its own time (the C loop:
+        ~0.2 us), as ``controller=callable`` of :func:`pendulum.simulate`.
+        """
+        if control is not None:
+            return self._simulate_user(
+                control, x0, K, plant, controller, reference, t_final, dt, control_period,
+                record_every, metric_after, divergence_bound, progress, torque,
+            )
+        gains = None if K is None else finite_array("K", K)
+        if gains is not None and gains.ndim != 2:
             raise ValueError(f"K must have shape ({self.dof}, 2) for one trajectory, got {gains.shape}")
         start = None if x0 is None else finite_array("x0", x0, 2 * self.dof)
         if start is not None and start.ndim != 1:
@@ -327,6 +364,7 @@ class Mechanism:
             divergence_bound=divergence_bound,
             n=1,
             progress=progress,
+            torque=torque,
         )
         if len(batch) != 1:
             raise ValueError("simulate runs one trajectory: give one row of plant, controller and reference")
@@ -346,6 +384,67 @@ class Mechanism:
             rms_error=float(batch.rms_error[0]),
             max_abs_error_after=float(batch.max_abs_error_after[0]),
             max_abs_torque=float(batch.max_abs_torque[0]),
+        )
+
+    def _simulate_user(
+        self,
+        control: _engine.UserController,
+        x0: ArrayLike | None,
+        K: ArrayLike | None,
+        plant: ParamsMapping,
+        controller: ParamsMapping,
+        reference: ArrayLike | None,
+        t_final: float,
+        dt: float,
+        control_period: float | None,
+        record_every: int,
+        metric_after: float | None,
+        divergence_bound: float,
+        progress: _engine.Progress | None,
+        torque: object,
+    ) -> Trajectory:
+        if not callable(control):
+            raise ValueError("control must be a callable control(t, x, x_ref, a_ref) -> tau")
+        if K is not None or controller is not None or torque is not None:
+            raise ValueError("a user control replaces K, controller and torque: give none of them")
+        grid = _engine.time_grid(t_final, dt, control_period, positive_int("record_every", record_every), metric_after)
+        if grid.hold_steps not in (0, 1):
+            raise ValueError("a user controller is sampled at every step: control_period must be None or dt")
+        nx = 2 * self.dof
+        start = np.zeros(nx) if x0 is None else finite_array("x0", x0, nx)
+        if start.ndim != 1:
+            raise ValueError(f"x0 must have shape ({nx},) for one trajectory, got {start.shape}")
+        p = _rows("plant", self.params(plant, "plant"), len(self.parameter_names))
+        ref = self._references(reference)
+        if len(p) != 1 or len(ref) != 1:
+            raise ValueError("simulate runs one trajectory: give one row of plant and reference")
+        spec = _engine.RunSpec(
+            x0=start[np.newaxis],
+            p_plant=p,
+            p_ctrl=p,  # unused
+            K=np.ones((1, nx)),  # unused
+            sinusoids=ref,
+            reference=None,
+            count=1,
+            model=self.name,
+        )
+        bound = _engine.divergence_bound(divergence_bound)
+        run = _engine.run_user_controller(control, spec, grid, bound, _engine.progress_callback(progress))
+        summary = run.summaries[0]
+        if summary[nx + 3] or run.records is None:
+            raise SimulationDiverged(float(summary[nx + 4]), bound)
+        rec, n = run.records[0], self.dof
+        return Trajectory(
+            t=run.t,
+            q=rec[:, :n],
+            qd=rec[:, n : 2 * n],
+            tau=rec[:, 2 * n : 3 * n],
+            q_d=rec[:, 3 * n : 4 * n],
+            qd_d=rec[:, 4 * n : 5 * n],
+            qdd_d=rec[:, 5 * n : 6 * n],
+            rms_error=float(summary[nx]),
+            max_abs_error_after=float(summary[nx + 1]),
+            max_abs_torque=float(summary[nx + 2]),
         )
 
     def error_eigenvalues(self, K: ArrayLike) -> NDArray[np.complex128]:

@@ -153,7 +153,7 @@ def simulate(
             control_period = dt; control_period must then be None or dt). x_ref and a_ref are
             read-only; x is the controller's own copy. It runs in Python: ~10 us a step plus the
             controller's own time, against ~0.15 us a step for the C loop (60x slower with a free
-            controller; an LQ law through ``pendulum.evaluate`` adds ~15 us), at most 10^7 steps.
+            controller; an LQ law through ``backends.evaluate`` adds ~15 us), at most 10^7 steps.
             Must be None with ``torque``.
         reference: the desired trajectory; default the paper's (section IV).
         plant: the plant's parameters (default the paper's); may differ from the controller's.

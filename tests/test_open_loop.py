@@ -140,3 +140,65 @@ def test_torque_table_is_sized_before_allocating() -> None:
     _engine.check_size(1, grid, tabulated=False, torque_tables=1)
     with pytest.raises(ValueError, match="torque table 14.9 GiB"):
         _engine.check_size(1, grid, tabulated=False, torque_tables=2)
+
+
+# ----------------------------------------------------------------------------- arms
+
+ARM = "arm2"
+
+
+def _arm_sampled(**kw: object):  # type: ignore[no-untyped-def]
+    arm = pendulum.mechanism(ARM)
+    K = arm.lq_gains(20, 20, 1)
+    return arm, K, arm.simulate([0.2, -0.1, 0.0, 0.3], K=K, t_final=T, dt=DT, control_period=DT, **kw)
+
+
+def test_arm_replay_and_batch() -> None:
+    arm, _, run = _arm_sampled()
+    assert run.tau.shape == (N + 1, 2)
+    replay = arm.simulate([0.2, -0.1, 0.0, 0.3], torque=run.tau, t_final=T, dt=DT)
+    for name in ("q", "qd", "tau", "q_d", "qd_d", "qdd_d"):
+        np.testing.assert_array_equal(getattr(replay, name), getattr(run, name), err_msg=name)
+    for name in ("rms_error", "max_abs_error_after", "max_abs_torque"):
+        assert getattr(replay, name) == getattr(run, name), name
+    # one torque table shared by a batch: each trajectory as if run alone, whatever the threads
+    x0 = np.array([[0.2, -0.1, 0.0, 0.3], [0.0, 0.0, 0.0, 0.0], [0.1, 0.1, -0.2, 0.0]] * 3)
+    batch = arm.simulate_batch(x0, torque=run.tau, t_final=T, dt=DT, record_every=1, threads=2)
+    assert batch.trajectories is not None
+    np.testing.assert_array_equal(batch.trajectories[0][:, :4], np.c_[run.q, run.qd])
+    alone = arm.simulate(x0[2], torque=run.tau, t_final=T, dt=DT)
+    np.testing.assert_array_equal(batch.trajectories[8][:, :4], np.c_[alone.q, alone.qd])
+
+
+def test_arm_user_controller_matches_sampled_data_c_run() -> None:
+    arm, K, run = _arm_sampled()
+    backend = get_backend("c", ARM)
+    gains, p = K.ravel(), arm.params()
+
+    def law(t: float, x: np.ndarray, x_ref: np.ndarray, a_ref: np.ndarray) -> np.ndarray:
+        (u,) = evaluate(backend, "tracking_control", x, x_ref, a_ref, gains, p)
+        return u
+
+    user = arm.simulate([0.2, -0.1, 0.0, 0.3], control=law, t_final=T, dt=DT)
+    for name in ("q", "qd", "tau", "q_d", "qd_d", "qdd_d"):
+        np.testing.assert_allclose(getattr(user, name), getattr(run, name), rtol=0, atol=TOL, err_msg=name)
+    for name in ("rms_error", "max_abs_error_after", "max_abs_torque"):
+        assert abs(getattr(user, name) - getattr(run, name)) <= TOL, name
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"torque": np.zeros(N + 1)}, r"torque must have shape \(R, 2\)"),
+        ({"torque": np.zeros((N + 1, 3))}, r"torque must have shape \(R, 2\)"),
+        ({"torque": np.zeros((N + 1, 2)), "K": np.ones((2, 2))}, "not both"),
+        ({"torque": np.zeros((N + 1, 2)), "controller": {}}, "not both"),
+        ({}, "K is required"),
+        ({"control": lambda t, x, r, a: 0.0}, r"shape \(2,\), got shape \(\) at t = 0 s"),
+        ({"control": lambda t, x, r, a: np.zeros(2), "K": np.ones((2, 2))}, "give none of them"),
+        ({"control": "lq"}, "control must be a callable"),
+    ],
+)
+def test_arm_bad_inputs(kwargs: dict[str, object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        pendulum.mechanism(ARM).simulate(t_final=T, dt=DT, **kwargs)  # type: ignore[arg-type]
