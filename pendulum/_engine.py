@@ -206,8 +206,10 @@ def _torque_rows(name: str, values: Array, inputs: int, where: str) -> Array:
         return values.reshape(-1, 1)
     if values.ndim == 2 and values.shape[1] == inputs:
         return values
-    want = f"(R,) or (R, 1)" if inputs == 1 else f"(R, {inputs})"
-    raise ValueError(f"{name} must have shape {want}, a row of {inputs} input(s) per {where}, got {values.shape}")
+    want = "(R,) or (R, 1)" if inputs == 1 else f"(R, {inputs})"
+    raise ValueError(
+        f"{name} must have shape {want}, a row of {inputs} input(s) per {where}, got {values.shape}"
+    )
 
 
 @dataclass(frozen=True)
@@ -285,7 +287,9 @@ def torque_value(name: str, value: object, inputs: int, t: float) -> Array:
     try:
         tau = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} returned {value!r} at t = {t:.9g} s, not a number or array of numbers") from None
+        raise ValueError(
+            f"{name} returned {value!r} at t = {t:.9g} s, not a number or array of numbers"
+        ) from None
     if tau.shape not in ((inputs,), () if inputs == 1 else (inputs,)):
         want = "a scalar or shape (1,)" if inputs == 1 else f"shape ({inputs},)"
         raise ValueError(f"{name} must return {want}, got shape {tau.shape} at t = {t:.9g} s")
@@ -799,11 +803,17 @@ MAX_USER_STEPS = 10**7
 UserController = Callable[[float, Array, Array, Array], object]
 
 
-def _step_references(shape: Layout, sinusoids: Array | None, reference: Reference | None, t: Array) -> tuple[Array, Array]:
+def _step_references(
+    shape: Layout, sinusoids: Array | None, reference: Reference | None, t: Array
+) -> tuple[Array, Array]:
     """x_ref (S, 2 NQ) and a_ref (S, NQ) at the step times t."""
     if sinusoids is not None:
-        x_ref, a_ref = evaluate(get_backend("c", shape.model), "reference_sinusoid", t[:, np.newaxis], sinusoids[0])
-        return np.ascontiguousarray(x_ref.reshape(len(t), -1)), np.ascontiguousarray(a_ref.reshape(len(t), -1))
+        x_ref, a_ref = evaluate(
+            get_backend("c", shape.model), "reference_sinusoid", t[:, np.newaxis], sinusoids[0]
+        )
+        return np.ascontiguousarray(x_ref.reshape(len(t), -1)), np.ascontiguousarray(
+            a_ref.reshape(len(t), -1)
+        )
     assert reference is not None
     q, dq, ddq = (np.asarray(v, dtype=np.float64) for v in reference.sample(t))
     return np.stack([q, dq], axis=1), ddq.reshape(len(t), 1)

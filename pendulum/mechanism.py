@@ -283,10 +283,11 @@ class Mechanism:
         grid = _engine.time_grid(t_final, dt, control_period, record_every, metric_after)
         nx = 2 * self.dof
         start = np.zeros(nx) if x0 is None else finite_array("x0", x0, nx)
+        # open loop: the driver still reads (and ignores) gains: any valid ones
+        gains = np.ones((self.dof, 2)) if K is None else K
         rows = {
             "x0": _rows("x0", start, nx),
-            # open loop: the driver still reads (and ignores) gains: any valid ones
-            "K": self._gains(np.ones((self.dof, 2)) if source is not None else K),
+            "K": self._gains(gains),
             "plant": _rows("plant", self.params(plant, "plant"), len(self.parameter_names)),
             "controller": _rows(
                 "controller", self.params(controller, "controller"), len(self.parameter_names)
@@ -340,8 +341,20 @@ class Mechanism:
         """
         if control is not None:
             return self._simulate_user(
-                control, x0, K, plant, controller, reference, t_final, dt, control_period,
-                record_every, metric_after, divergence_bound, progress, torque,
+                control,
+                x0,
+                K,
+                plant,
+                controller,
+                reference,
+                t_final,
+                dt,
+                control_period,
+                record_every,
+                metric_after,
+                divergence_bound,
+                progress,
+                torque,
             )
         gains = None if K is None else finite_array("K", K)
         if gains is not None and gains.ndim != 2:
@@ -407,7 +420,9 @@ class Mechanism:
             raise ValueError("control must be a callable control(t, x, x_ref, a_ref) -> tau")
         if K is not None or controller is not None or torque is not None:
             raise ValueError("a user control replaces K, controller and torque: give none of them")
-        grid = _engine.time_grid(t_final, dt, control_period, positive_int("record_every", record_every), metric_after)
+        grid = _engine.time_grid(
+            t_final, dt, control_period, positive_int("record_every", record_every), metric_after
+        )
         if grid.hold_steps not in (0, 1):
             raise ValueError("a user controller is sampled at every step: control_period must be None or dt")
         nx = 2 * self.dof

@@ -192,7 +192,9 @@ def simulate(
     source = None
     if torque is not None:
         if controller is not None:
-            raise ValueError("give either a controller or an open-loop torque, not both (controller must be None)")
+            raise ValueError(
+                "give either a controller or an open-loop torque, not both (controller must be None)"
+            )
         if control_period is not None:
             raise ValueError("control_period is for a controller: an open-loop torque is held over each step")
         source = _engine.torque_source(torque)

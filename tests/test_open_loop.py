@@ -109,9 +109,15 @@ def test_user_controller_divergence() -> None:
         ({"torque": lambda t: np.nan if t > 1 else 0.0}, "non-finite torque .* at t = 1.001 s"),
         ({"torque": SampledTorque([0.5, 1.0], [1.0, 2.0])}, "start at t <= 0"),
         ({"controller": lambda t, x, r, a: np.ones(3)}, r"controller must return .* at t = 0 s"),
-        ({"controller": lambda t, x, r, a: np.inf if t > 0.5 else 0.0}, "non-finite torque .* at t = 0.501 s"),
+        (
+            {"controller": lambda t, x, r, a: np.inf if t > 0.5 else 0.0},
+            "non-finite torque .* at t = 0.501 s",
+        ),
         ({"controller": lambda t, x, r, a: "x"}, "controller returned 'x' at t = 0 s"),
-        ({"controller": lambda t, x, r, a: 0.0, "control_period": 2 * DT}, "control_period must be None or dt"),
+        (
+            {"controller": lambda t, x, r, a: 0.0, "control_period": 2 * DT},
+            "control_period must be None or dt",
+        ),
         ({"controller": 3}, "controller must be"),
     ],
 )
