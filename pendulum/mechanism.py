@@ -336,8 +336,10 @@ class Mechanism:
         ``control``: a user controller instead of K and controller (both None), a callable
         ``control(t, x, x_ref, a_ref) -> tau`` of (2n,), (2n,), (n,) arrays returning (n,) joint
         torques; called once per step, its torque held over the step (sampled-data control,
-        control_period None or dt), in Python at ~10 us a step plus its own time (the C loop:
-        ~0.2 us), as ``controller=callable`` of :func:`pendulum.simulate`.
+        control_period None or dt), as ``controller=callable`` of :func:`pendulum.simulate`. It
+        runs in Python: measured on arm2 (10^4 steps), ~26 us a step with a controller returning
+        np.zeros(2) and ~45 us with the LQ law through ``backends.evaluate``, against ~1.3 us a
+        step for the C driver's sampled-data loop of one trajectory (~0.8 us open loop).
         """
         if control is not None:
             return self._simulate_user(
