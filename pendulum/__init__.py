@@ -20,7 +20,7 @@ from pendulum.mechanism import Mechanism, RestConfiguration, mechanism, mechanis
 from pendulum.model import Model, model
 from pendulum.params import PendulumParams
 from pendulum.reference import PAPER_REFERENCE, CallableReference, SampledReference, Sinusoid
-from pendulum.simulate import SimulationDiverged, SimulationResult, simulate
+from pendulum.simulate import SampledTorque, SimulationDiverged, SimulationResult, simulate
 
 __all__ = [
     "PAPER_REFERENCE",
@@ -34,6 +34,7 @@ __all__ = [
     "PhasePortrait",
     "RestConfiguration",
     "SampledReference",
+    "SampledTorque",
     "SimulationDiverged",
     "SimulationResult",
     "Sinusoid",
