@@ -21,6 +21,7 @@ from pendulum.model import Model, model
 from pendulum.params import PendulumParams
 from pendulum.reference import PAPER_REFERENCE, CallableReference, SampledReference, Sinusoid
 from pendulum.simulate import SimulationDiverged, SimulationResult, simulate
+from pendulum.tuning import TuningResult, tune_weights
 
 __all__ = [
     "PAPER_REFERENCE",
@@ -37,6 +38,7 @@ __all__ = [
     "SimulationDiverged",
     "SimulationResult",
     "Sinusoid",
+    "TuningResult",
     "classify",
     "closed_loop_eigenvalues",
     "eigen_class",
@@ -49,4 +51,5 @@ __all__ = [
     "phase_portrait",
     "simulate",
     "simulate_batch",
+    "tune_weights",
 ]

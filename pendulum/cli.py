@@ -566,6 +566,45 @@ def _cmd_phase_portrait(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- tune
+
+
+def _weights_text(cost: Any) -> str:
+    q1 = ", ".join(f"{v:.6g}" for v in cost.Q1)
+    q2 = ", ".join(f"{v:.6g}" for v in cost.Q2)
+    K = "; ".join(f"{k1:.6g}, {k2:.6g}" for k1, k2 in cost.K)
+    return f"Q1/R = [{q1}], Q2/R = [{q2}] (R = 1), K = [{K}]"
+
+
+def _cost_text(cost: Any, w: float) -> str:
+    return (
+        f"J = {cost.J:.9g} = tracking {cost.tracking_cost:.9g} + {w:g} * torque {cost.torque_cost:.9g}"
+    )
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from pendulum.tuning import tune_weights, torque_weight_value
+
+    w = torque_weight_value(args.torque_weight)
+    result = tune_weights(w, model=args.model, t_final=args.t_final, dt=args.dt)
+    s = result.scenario
+    lines = [
+        f"scenario: {s.model}, x0 = 0, T = {s.t_final:g} s, dt = {s.dt:g} s, the paper's reference, "
+        f"nominal model; J = (1/T) int e^2 dt + w (1/T) int tau^2 dt, w = {w:g}",
+        f"optimum: {_weights_text(result)}",
+        f"  {_cost_text(result, w)}",
+        f"  IPOPT {result.status}, {result.iterations} iterations, {result.seconds:.2f} s"
+        + (" (K2 dt bound active)" if result.step_bound_active else ""),
+    ]
+    for i, (cost, gain_set) in enumerate(zip(result.paper, paper.GAIN_SETS), start=1):
+        lines.append(f"paper set {i} ({gain_set.weights_label()}): {_weights_text(cost)}")
+        lines.append(f"  {_cost_text(cost, w)}")
+    print("\n".join(lines))
+    if args.json:
+        _write_text(args.json, json.dumps(result.as_dict(), indent=2) + "\n")
+    return 0
+
+
 # ----------------------------------------------------------------------------- parser
 
 
@@ -720,6 +759,25 @@ def build_parser() -> argparse.ArgumentParser:
         help="dtheta axis [rad/s] (default -20 .. 20; --omega-range is its old name)",
     )
     pp.set_defaults(run=_cmd_phase_portrait, parser=pp)  # parser: usage errors name the subcommand
+
+    tune = commands.add_parser(
+        "tune",
+        help="tune the LQ weights for tracking error against torque",
+        description="Minimise J = (1/T) int e^2 dt + w (1/T) int tau^2 dt over Q1/R and Q2/R per joint "
+        "(R = 1: K depends on the ratios only) by IPOPT with exact gradients through the CasADi rollout, "
+        "on x0 = 0, the paper's reference and the nominal model; print the optimum and the paper's two "
+        "gain sets on the same scenario.",
+    )
+    tune.add_argument(
+        "--torque-weight", required=True, type=float, metavar="W", help="w > 0, the weight of the torque term"
+    )
+    tune.add_argument(
+        "--model", default=PAPER, choices=mechanisms(), help="the generated model (default pendulum)"
+    )
+    tune.add_argument("--t-final", type=float, default=paper.T_FINAL, metavar="S", help="horizon T [s] (default 10)")
+    tune.add_argument("--dt", type=float, default=1e-3, metavar="S", help="RK4 step [s] (default 0.001)")
+    tune.add_argument("--json", metavar="FILE", help="write the result as JSON ('-': stdout)")
+    tune.set_defaults(run=_cmd_tune, parser=tune)  # parser: usage errors name the subcommand
     return parser
 
 

@@ -278,17 +278,19 @@ def tune_weights(
         nlp,
         {
             "ipopt.print_level": print_level,
+            "ipopt.sb": "yes",  # no banner
             "print_time": False,
             "ipopt.tol": 1e-12,
             "ipopt.acceptable_tol": 1e-10,
             "ipopt.max_iter": 200,
+            # quasi-Newton: the exact Hessian through the 10^4-step rollout costs ~2.5 s an iteration
+            "ipopt.hessian_approximation": "limited-memory",
         },
     )
     a0, c0 = (GAIN_SETS[0].Q1 / GAIN_SETS[0].R, GAIN_SETS[0].Q2 / GAIN_SETS[0].R) if start is None else start
     x_start = np.concatenate([np.full(n, math.log(a0)), np.full(n, c0)])
     lbx = np.concatenate([np.full(n, math.log(A_BOUNDS[0])), np.zeros(n)])
     ubx = np.concatenate([np.full(n, math.log(A_BOUNDS[1])), np.full(n, C_MAX)])
-    # start feasibly: shrink the start until K2 dt <= MAX_STEP_GAIN
     solution = solver(x0=x_start, lbx=lbx, ubx=ubx, lbg=np.zeros(n), ubg=np.full(n, MAX_STEP_GAIN))
     stats = solver.stats()
     z_opt = np.asarray(solution["x"], dtype=np.float64).ravel()
