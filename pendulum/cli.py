@@ -577,13 +577,11 @@ def _weights_text(cost: Any) -> str:
 
 
 def _cost_text(cost: Any, w: float) -> str:
-    return (
-        f"J = {cost.J:.9g} = tracking {cost.tracking_cost:.9g} + {w:g} * torque {cost.torque_cost:.9g}"
-    )
+    return f"J = {cost.J:.9g} = tracking {cost.tracking_cost:.9g} + {w:g} * torque {cost.torque_cost:.9g}"
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from pendulum.tuning import tune_weights, torque_weight_value
+    from pendulum.tuning import torque_weight_value, tune_weights
 
     w = torque_weight_value(args.torque_weight)
     result = tune_weights(w, model=args.model, t_final=args.t_final, dt=args.dt)
@@ -774,7 +772,9 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument(
         "--model", default=PAPER, choices=mechanisms(), help="the generated model (default pendulum)"
     )
-    tune.add_argument("--t-final", type=float, default=paper.T_FINAL, metavar="S", help="horizon T [s] (default 10)")
+    tune.add_argument(
+        "--t-final", type=float, default=paper.T_FINAL, metavar="S", help="horizon T [s] (default 10)"
+    )
     tune.add_argument("--dt", type=float, default=1e-3, metavar="S", help="RK4 step [s] (default 0.001)")
     tune.add_argument("--json", metavar="FILE", help="write the result as JSON ('-': stdout)")
     tune.set_defaults(run=_cmd_tune, parser=tune)  # parser: usage errors name the subcommand

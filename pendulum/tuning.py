@@ -165,11 +165,9 @@ def scenario(
     )
 
 
-def _trapezoid_mean(f: Any, n_steps: int) -> Any:
+def _trapezoid_mean(f: ca.MX, n_steps: int) -> ca.MX:
     """(1/T) int f dt on the step grid, T = n_steps dt: (sum f - (f_0 + f_N) / 2) / n_steps."""
-    return (ca.sum2(f) - 0.5 * (f[0] + f[-1])) / n_steps if isinstance(f, (ca.MX, ca.SX)) else (
-        (np.sum(f) - 0.5 * (f[0] + f[-1])) / n_steps
-    )
+    return (ca.sum2(f) - 0.5 * (f[0] + f[-1])) / n_steps
 
 
 def _cost_function(s: Scenario) -> ca.Function:
@@ -188,7 +186,9 @@ def _cost_function(s: Scenario) -> ca.Function:
     tau2 = ca.sum1(u**2)
     tracking = _trapezoid_mean(e2, s.n_steps)
     torque = _trapezoid_mean(tau2, s.n_steps)
-    return ca.Function("tuning_cost", [weights], [tracking, torque, K], ["weights"], ["tracking", "torque", "K"])
+    return ca.Function(
+        "tuning_cost", [weights], [tracking, torque, K], ["weights"], ["tracking", "torque", "K"]
+    )
 
 
 def scenario_cost(K: ArrayLike, s: Scenario, torque_weight: float) -> tuple[Array, Array, Array]:
@@ -262,7 +262,9 @@ def tune_weights(
         start: (Q1/R, Q2/R) on every joint to start from; default the paper's first set (20, 20).
     """
     w = torque_weight_value(torque_weight)
-    s = scenario(model, x0=x0, reference=reference, t_final=t_final, dt=dt, plant=plant, controller=controller)
+    s = scenario(
+        model, x0=x0, reference=reference, t_final=t_final, dt=dt, plant=plant, controller=controller
+    )
     n = mechanism(model).dof
     begin = time.perf_counter()
     cost = _cost_function(s)

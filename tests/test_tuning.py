@@ -32,11 +32,12 @@ def test_result_attributes(tuned: dict[float, pendulum.TuningResult]) -> None:
     assert r.status == "Solve_Succeeded"
     assert r.R == (1.0,) and r.torque_weight == 10.0
     assert r.Q1[0] > 0 and r.Q2[0] >= 0
-    K1, K2 = r.K[0]
-    assert K1 == pytest.approx(math.sqrt(r.Q1[0]), rel=1e-12)
-    assert K2 == pytest.approx(math.sqrt(2 * K1 + r.Q2[0]), rel=1e-12)
-    assert K2 >= math.sqrt(2 * K1)
-    assert r.J == pytest.approx(r.tracking_cost + 10.0 * r.torque_cost, rel=1e-15)
+    k1, k2 = r.K[0]
+    assert k1 == pytest.approx(math.sqrt(r.Q1[0]), rel=1e-12)
+    assert k2 == pytest.approx(math.sqrt(2 * k1 + r.Q2[0]), rel=1e-12)
+    assert k2 >= math.sqrt(2 * k1)
+    j_opt = r.J
+    assert j_opt == pytest.approx(r.tracking_cost + 10.0 * r.torque_cost, rel=1e-15)
     assert len(r.paper) == 2
     assert r.paper[0].K[0] == pytest.approx((4.47213595499958, 5.379988095711659), rel=1e-12)
     assert all(r.J <= p.J for p in r.paper)
@@ -68,7 +69,8 @@ def test_optimum_no_worse_than_a_grid(tuned: dict[float, pendulum.TuningResult])
     gains = np.stack([K1[keep], K2[keep]], axis=-1).reshape(-1, 1, 2)
     J, _, _ = scenario_cost(gains, r.scenario, 10.0)
     assert np.all(np.isfinite(J)) and len(J) > 500
-    assert r.J <= J.min() * (1 + 1e-12)
+    j_opt = r.J
+    assert j_opt <= J.min() * (1 + 1e-12)
 
 
 def test_larger_torque_weight_less_torque(tuned: dict[float, pendulum.TuningResult]) -> None:
