@@ -6,8 +6,9 @@ the paper's scenario (x0 = 0, T = 10 s, dt = 1 ms, theta_d = 0.1 cos(pi t / 2), 
 
 K (eq. (16)) depends on Q1/R and Q2/R only, so R = 1 is fixed and the optimisation runs over the
 two ratios per joint, a = Q1/R > 0 and c = Q2/R >= 0 (K1 = sqrt(a), K2 = sqrt(2 K1 + c) >= sqrt(2 K1)),
-as the variables (log a, c). J is built symbolically from the CasADi closed-loop rollout (the C
-driver's RK4, ``CasadiModel.rollout``) and the generated ``lq_gains``, so its gradient is exact, and
+as the variables (log a, c). J is built symbolically from the CasADi closed-loop RK4 step (the C
+driver's, ``CasadiModel.rk4_step``, accumulated by ``mapaccum``) and the generated ``lq_gains``, so
+its gradient is exact, and
 IPOPT solves the problem. One safeguard is added: K2 dt <= ``MAX_STEP_GAIN`` (the fastest error
 eigenvalue of eq. (19) has |lambda| <= K2), keeping the step well inside RK4's stability region;
 the result says whether it is active.
@@ -165,30 +166,54 @@ def scenario(
     )
 
 
-def _trapezoid_mean(f: ca.MX, n_steps: int) -> ca.MX:
-    """(1/T) int f dt on the step grid, T = n_steps dt: (sum f - (f_0 + f_N) / 2) / n_steps."""
-    return (ca.sum2(f) - 0.5 * (f[0] + f[-1])) / n_steps
-
-
 def _cost_function(s: Scenario) -> ca.Function:
-    """(weights [Q1.., Q2.., R..]) -> (tracking_cost, torque_cost, K), symbolic in the weights."""
-    cm = mechanism(s.model).casadi
-    n = cm.dof
-    weights = ca.MX.sym("weights", 3 * n)
-    K = cm["lq_gains"](weights)
-    rollout = cm.rollout(s.dt, s.n_steps)
-    x, u = rollout(ca.DM(s.x0), 0.0, K, ca.DM(s.plant), ca.DM(s.controller), ca.DM(s.reference))
-    times = ca.DM(range(s.n_steps + 1)).T * s.dt
-    reference = cm["reference_sinusoid"].map(s.n_steps + 1)
-    x_ref, _ = reference(times, ca.repmat(ca.DM(s.reference), 1, s.n_steps + 1))
-    e = x_ref[:n, :] - x[:n, :]
-    e2 = ca.sum1(e**2)
-    tau2 = ca.sum1(u**2)
-    tracking = _trapezoid_mean(e2, s.n_steps)
-    torque = _trapezoid_mean(tau2, s.n_steps)
+    """(weights [Q1.., Q2.., R..]) -> (tracking_cost, torque_cost, K) of :func:`_cost`."""
+    weights = ca.MX.sym("weights", 3 * mechanism(s.model).dof)
     return ca.Function(
-        "tuning_cost", [weights], [tracking, torque, K], ["weights"], ["tracking", "torque", "K"]
+        "tuning_cost", [weights], [*_cost(s, weights)], ["weights"], ["tracking", "torque", "K"]
     )
+
+
+def _cost(s: Scenario, weights: ca.MX) -> tuple[ca.MX, ca.MX, ca.MX]:
+    """(tracking_cost, torque_cost, K) as expressions of the weights [Q1.., Q2.., R..].
+
+    The closed-loop step is ``CasadiModel.rk4_step`` (the C driver's RK4, the rollout's step),
+    accumulated by ``mapaccum`` together with the running sums of e^2 and tau^2 at the step
+    times, so that the graph carries 2 scalars rather than the (2n + n, N + 1) records: the
+    trapezoid rule is then sum_{k=0}^{N} f_k - (f_0 + f_N) / 2, divided by N (T = N dt).
+    """
+    cm = mechanism(s.model).casadi
+    n, nx, steps = cm.dof, 2 * cm.dof, s.n_steps
+    step, reference = cm.rk4_step(s.dt), cm["reference_sinusoid"]
+    sym = {
+        "xa": ca.SX.sym("xa", nx + 2),
+        "t": ca.SX.sym("t"),
+        "K": ca.SX.sym("K", nx),
+        "p_plant": ca.SX.sym("p_plant", cm.n_params),
+        "p_ctrl": ca.SX.sym("p_ctrl", cm.n_params),
+        "ref": ca.SX.sym("ref", 4 * n),
+    }
+    fixed = [sym[name] for name in ("K", "p_plant", "p_ctrl", "ref")]
+    x = sym["xa"][:nx]
+    x_next, u = step(x, sym["t"], *fixed)
+    x_ref, _ = reference(sym["t"], sym["ref"])
+    e2, tau2 = ca.sumsqr(x_ref[:n] - x[:n]), ca.sumsqr(u)
+    point = ca.Function("point", [x, sym["t"], *fixed], [e2, tau2])
+    accumulate = ca.Function(
+        "accumulate",
+        list(sym.values()),
+        [ca.vertcat(x_next, sym["xa"][nx] + e2, sym["xa"][nx + 1] + tau2)],
+    ).mapaccum("accumulate_all", steps, {"base": 100})
+
+    K = cm["lq_gains"](weights)
+    given = [K, ca.DM(s.plant), ca.DM(s.controller), ca.DM(s.reference)]
+    times = ca.DM(range(steps)).T * s.dt  # k dt, the C driver's times
+    last = accumulate(ca.vertcat(ca.DM(s.x0), 0.0, 0.0), times, *given)[:, -1]
+    e2_0, tau2_0 = point(ca.DM(s.x0), 0.0, *given)
+    e2_n, tau2_n = point(last[:nx], steps * s.dt, *given)
+    tracking = (last[nx] + 0.5 * (e2_n - e2_0)) / steps
+    torque = (last[nx + 1] + 0.5 * (tau2_n - tau2_0)) / steps
+    return tracking, torque, K
 
 
 def scenario_cost(K: ArrayLike, s: Scenario, torque_weight: float) -> tuple[Array, Array, Array]:
@@ -267,11 +292,10 @@ def tune_weights(
     )
     n = mechanism(model).dof
     begin = time.perf_counter()
-    cost = _cost_function(s)
-    # variables z = [log a_i, c_i]
+    # variables z = [log a_i, c_i]; the expressions inline (a Function call node solves ~2x slower)
     z = ca.MX.sym("z", 2 * n)
     weights = ca.vertcat(ca.exp(z[:n]), z[n:], ca.DM.ones(n) * _R)
-    tracking, torque, K = cost(weights)
+    tracking, torque, K = _cost(s, weights)
     K2 = K[1::2]
     nlp = {"x": z, "f": tracking + w * torque, "g": K2 * s.dt}
     solver = ca.nlpsol(
@@ -285,7 +309,7 @@ def tune_weights(
             "ipopt.tol": 1e-12,
             "ipopt.acceptable_tol": 1e-10,
             "ipopt.max_iter": 200,
-            # quasi-Newton: the exact Hessian through the 10^4-step rollout costs ~2.5 s an iteration
+            # quasi-Newton: an exact Hessian through the 10^4-step rollout costs ~2.5 s an iteration
             "ipopt.hessian_approximation": "limited-memory",
         },
     )
@@ -297,8 +321,9 @@ def tune_weights(
     stats = solver.stats()
     z_opt = np.asarray(solution["x"], dtype=np.float64).ravel()
     w_opt = np.concatenate([np.exp(z_opt[:n]), np.maximum(z_opt[n:], 0.0), np.full(n, _R)])
-    optimum = _weight_cost(cost, w_opt, n, w)
     seconds = time.perf_counter() - begin
+    cost = _cost_function(s)  # the same J as a function of the weights, for the reports
+    optimum = _weight_cost(cost, w_opt, n, w)
     paper_sets = tuple(
         _weight_cost(
             cost, np.concatenate([np.full(n, g.Q1 / g.R), np.full(n, g.Q2 / g.R), np.full(n, _R)]), n, w
