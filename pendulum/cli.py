@@ -1,4 +1,4 @@
-"""The ``pendulum`` command: reproduce the paper, simulate, analyse, draw the phase portrait.
+"""The ``pendulum`` command: reproduce the paper, simulate, analyse, draw the phase portrait, tune.
 
 Bad input (a rule broken, a bad number, an unknown extension, a diverging run, an unwritable
 path, a command line argparse refuses) prints one line ``pendulum: error: ...`` on stderr and
@@ -607,7 +607,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``pendulum`` argument parser with its four subcommands."""
+    """The ``pendulum`` argument parser with its five subcommands."""
     parser = _Parser(
         prog=PROG,
         description="LQ computed-torque control of an actuated pendulum with friction: reproduce the "

@@ -11,7 +11,9 @@ driver's, ``CasadiModel.rk4_step``, accumulated by ``mapaccum``) and the generat
 its gradient is exact, and
 IPOPT solves the problem. One safeguard is added: K2 dt <= ``MAX_STEP_GAIN`` (the fastest error
 eigenvalue of eq. (19) has |lambda| <= K2), keeping the step well inside RK4's stability region;
-the result says whether it is active.
+the result says whether it is active. The Hessian is IPOPT's L-BFGS approximation: an exact one
+through the 10^4-step rollout cost ~2.5 s an iteration (~100 s a tuning); with it one tuning of the
+paper's scenario takes ~2.3 s (25-30 iterations of ~50 ms gradients), over the 2 s target.
 
 :func:`scenario_cost` re-computes J, its two terms, from a C simulation (``simulate_batch``, every
 step recorded) for any gains: the check of the CasADi value and the engine of the grid search.
