@@ -21,6 +21,7 @@ from pendulum.model import Model, model
 from pendulum.params import PendulumParams
 from pendulum.reference import PAPER_REFERENCE, CallableReference, SampledReference, Sinusoid
 from pendulum.simulate import SampledTorque, SimulationDiverged, SimulationResult, simulate
+from pendulum.tuning import TuningResult, tune_weights
 
 __all__ = [
     "PAPER_REFERENCE",
@@ -38,6 +39,7 @@ __all__ = [
     "SimulationDiverged",
     "SimulationResult",
     "Sinusoid",
+    "TuningResult",
     "classify",
     "closed_loop_eigenvalues",
     "eigen_class",
@@ -50,4 +52,5 @@ __all__ = [
     "phase_portrait",
     "simulate",
     "simulate_batch",
+    "tune_weights",
 ]
