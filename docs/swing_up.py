@@ -8,10 +8,8 @@ pumps energy in over several swings. Each interval is integrated by the pendulum
 ``open_loop_step`` (RK4 on the generated ``xdot``, ``SUBSTEPS`` sub-steps); the objective is the
 sum of tau^2 dt, the effort.
 
-The optimal torque is then replayed through the generated C: the compiled ``forward_dynamics``
-(``pendulum.mechanism("pendulum")``) inside a NumPy RK4 with the same sub-steps. That checks the
-CasADi functions against the C, not yet the C batch driver: the driver has no open-loop torque input
-yet (issue 9, item 5).
+The optimal torque is then replayed through the C simulator, ``pendulum.simulate(torque=...)``,
+at the same sub-step: the CasADi solution checked against the compiled driver.
 """
 
 from __future__ import annotations
@@ -84,23 +82,13 @@ def solve(print_level: int = 0) -> SwingUp:
 
 
 def replay(tau: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The final state from START with ``tau`` held on each interval, integrated by RK4 (the same
-    sub-steps as the shooting) on the generated C ``forward_dynamics``."""
-    arm = pendulum.mechanism("pendulum")
-    h = T / N / SUBSTEPS
-
-    def xdot(x: NDArray[np.float64], u: float) -> NDArray[np.float64]:
-        return np.concatenate([x[1:], arm.forward_dynamics(x[:1], x[1:], [u])])
-
-    x = np.array(START, dtype=np.float64)
-    for u in tau:
-        for _ in range(SUBSTEPS):
-            k1 = xdot(x, u)
-            k2 = xdot(x + 0.5 * h * k1, u)
-            k3 = xdot(x + 0.5 * h * k2, u)
-            k4 = xdot(x + h * k3, u)
-            x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return x
+    """The final state from START with ``tau`` held on each interval, run by the C simulator
+    (``pendulum.simulate(torque=...)``: RK4 with the torque held over each step) at the shooting's
+    sub-step, each interval's torque repeated over its SUBSTEPS steps."""
+    run = pendulum.simulate(
+        x0=START, torque=np.repeat(tau, SUBSTEPS), t_final=T, dt=T / N / SUBSTEPS, record_every=N * SUBSTEPS
+    )
+    return np.array([run.theta[-1], run.dtheta[-1]])
 
 
 def main() -> None:
@@ -109,7 +97,7 @@ def main() -> None:
     print(f"  IPOPT: {result.iterations} iterations, {result.seconds:.2f} s")
     print(f"  cost sum tau^2 dt = {result.cost:.6g} N^2 m^2 s, max |tau| = {np.max(np.abs(result.tau)):.6g}")
     print(
-        f"  replayed through the generated C: theta(T) - pi = {result.replayed[0] - math.pi:.3e} rad, "
+        f"  replayed through the C simulator: theta(T) - pi = {result.replayed[0] - math.pi:.3e} rad, "
         f"dtheta(T) = {result.replayed[1]:.3e} rad/s"
     )
 
