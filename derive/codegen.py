@@ -83,24 +83,30 @@ class UnknownSymbol(ValueError):
     """An output uses a symbol that is neither an input nor a definition: the code would not compile."""
 
 
-def _levels(definitions: tuple[tuple[sp.Symbol, sp.Expr], ...]) -> list[list[tuple[sp.Symbol, sp.Expr]]]:
-    """Definitions grouped by dependency depth: a group uses only inputs and earlier groups."""
-    depth: dict[sp.Symbol, int] = {}
-    groups: list[list[tuple[sp.Symbol, sp.Expr]]] = []
-    for symbol, expr in definitions:
-        level = 1 + max((depth[s] for s in expr.free_symbols if s in depth), default=-1)
-        depth[symbol] = level
-        while len(groups) <= level:
-            groups.append([])
-        groups[level].append((symbol, expr))
-    return groups
+def _in_dependency_order(assignments: list[tuple[sp.Symbol, sp.Expr]]) -> list[tuple[sp.Symbol, sp.Expr]]:
+    """The assignments reordered so that each comes after every assignment it uses; among those
+    ready, the earliest in the given order first (deterministic)."""
+    assigned = {symbol for symbol, _ in assignments}
+    done: set[sp.Symbol] = set()
+    pending, ordered = list(assignments), []
+    while pending:
+        for i, (symbol, expr) in enumerate(pending):
+            if (expr.free_symbols & assigned) <= done:
+                ordered.append(pending.pop(i))
+                done.add(symbol)
+                break
+        else:
+            raise ValueError(f"cyclic definitions: {[str(s) for s, _ in pending]}")
+    return ordered
 
 
 def lower(function: Function) -> Lowered:
     """Eliminate common subexpressions across all outputs of ``function``, deterministically.
 
-    Definitions are lowered group by group (see :func:`_levels`), each group's temporaries before
-    its assignments, so a value is always computed before its first use.
+    One elimination runs over the definitions and the outputs together, the defined names taken as
+    atoms, so a subexpression shared by a definition and an output (sin(q2) in the controller's
+    torque and in the plant's bias forces) is computed once; the temporaries and definitions are
+    then put in dependency order, so a value is always computed before its first use.
     """
     arg_names = [a.name for a in (*function.inputs, *function.outputs)]
     input_symbols = {slot.value for a in function.inputs for slot in a.slots}
@@ -117,14 +123,13 @@ def lower(function: Function) -> Lowered:
             raise UnknownSymbol(
                 f"{function.name}: {sorted(map(str, unknown))} are not among its inputs or definitions"
             )
-    names = sp.numbered_symbols("t")
-    temporaries: list[tuple[sp.Symbol, sp.Expr]] = []
-    for group in _levels(function.definitions):
-        shared, reduced_group = sp.cse([e for _, e in group], symbols=names, order="canonical")
-        temporaries += shared
-        temporaries += [(symbol, value) for (symbol, _), value in zip(group, reduced_group)]
-    shared, reduced = sp.cse(exprs, symbols=names, order="canonical")
-    temporaries += shared
+    definitions = [expr for _, expr in function.definitions]
+    shared, reduced_all = sp.cse([*definitions, *exprs], symbols=sp.numbered_symbols("t"), order="canonical")
+    defined_values = list(
+        zip((symbol for symbol, _ in function.definitions), reduced_all[: len(definitions)])
+    )
+    temporaries = _in_dependency_order([*shared, *defined_values])
+    reduced = reduced_all[len(definitions) :]
     results, it = [], iter(reduced)
     for out in function.outputs:
         for index in range(out.size):

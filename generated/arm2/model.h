@@ -7,7 +7,7 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { ARM2_MODEL_ID = 74176194 };
+enum { ARM2_MODEL_ID = 3401853 };
 
 /* arm2_real: the type of every argument and of all arithmetic below. double by default;
  * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
@@ -48,7 +48,7 @@ enum { ARM2_P_M1 = 0, ARM2_P_M2, ARM2_P_L1, ARM2_P_L2, ARM2_P_B1, ARM2_P_B2, ARM
  *     [1] xdot[1] [rad/s]
  *     [2] xdot[2] [rad/s^2]
  *     [3] xdot[3] [rad/s^2]
- * 62 operations after common-subexpression elimination.
+ * 56 operations after common-subexpression elimination.
  */
 void arm2_xdot(const arm2_real *x, const arm2_real *u, const arm2_real *p, arm2_real *xdot);
 /* arm2_xdot_points: arm2_xdot at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -88,7 +88,7 @@ void arm2_xdot_points(long points, const arm2_real *x, long x_stride, const arm2
  *     [13] A[3][1] [1/s, 1/s^2]
  *     [14] A[3][2] [1/s, 1/s^2]
  *     [15] A[3][3] [1/s, 1/s^2]
- * 144 operations after common-subexpression elimination.
+ * 116 operations after common-subexpression elimination.
  */
 void arm2_jacobian_x(const arm2_real *x, const arm2_real *u, const arm2_real *p, arm2_real *A);
 /* arm2_jacobian_x_points: arm2_jacobian_x at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -172,7 +172,7 @@ void arm2_inverse_dynamics_points(long points, const arm2_real *x, long x_stride
  * out qdd[2]: d2q/dt2
  *     [0] qdd[0] [rad/s^2]
  *     [1] qdd[1] [rad/s^2]
- * 62 operations after common-subexpression elimination.
+ * 56 operations after common-subexpression elimination.
  */
 void arm2_forward_dynamics(const arm2_real *x, const arm2_real *u, const arm2_real *p, arm2_real *qdd);
 /* arm2_forward_dynamics_points: arm2_forward_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -368,7 +368,7 @@ void arm2_tracking_control_points(long points, const arm2_real *x, long x_stride
  * out u[2]: input torque
  *     [0] tau1 [N*m]
  *     [1] tau2 [N*m]
- * 125 operations after common-subexpression elimination.
+ * 110 operations after common-subexpression elimination.
  */
 void arm2_closed_loop(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *K, const arm2_real *p_plant, const arm2_real *p_ctrl, arm2_real *xdot, arm2_real *u);
 /* arm2_closed_loop_points: arm2_closed_loop at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -426,7 +426,7 @@ void arm2_closed_loop_points(long points, const arm2_real *x, long x_stride, con
  *     [13] A[3][1] [1/s, 1/s^2]
  *     [14] A[3][2] [1/s, 1/s^2]
  *     [15] A[3][3] [1/s, 1/s^2]
- * 327 operations after common-subexpression elimination.
+ * 243 operations after common-subexpression elimination.
  */
 void arm2_closed_loop_jacobian(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *K, const arm2_real *p_plant, const arm2_real *p_ctrl, arm2_real *A);
 /* arm2_closed_loop_jacobian_points: arm2_closed_loop_jacobian at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -679,7 +679,7 @@ void arm2_closed_loop_prepare_points(long points, const arm2_real *K, long K_str
  * out u[2]: input torque
  *     [0] tau1 [N*m]
  *     [1] tau2 [N*m]
- * 104 operations after common-subexpression elimination.
+ * 91 operations after common-subexpression elimination.
  */
 void arm2_closed_loop_prepared(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *consts, arm2_real *xdot, arm2_real *u);
 /* arm2_closed_loop_prepared_points: arm2_closed_loop_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -835,7 +835,7 @@ void arm2_xdot_prepare_points(long points, const arm2_real *p, long p_stride, ar
  *     [1] xdot[1] [rad/s]
  *     [2] xdot[2] [rad/s^2]
  *     [3] xdot[3] [rad/s^2]
- * 51 operations after common-subexpression elimination.
+ * 48 operations after common-subexpression elimination.
  */
 void arm2_xdot_prepared(const arm2_real *x, const arm2_real *u, const arm2_real *consts, arm2_real *xdot);
 /* arm2_xdot_prepared_points: arm2_xdot_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
