@@ -29,11 +29,13 @@ class BuildPyWithGenerated(build_py):
                 shutil.copy2(folder / name, target / folder.name / name)
 
 
+# one extension per generated model, built by pendulum/_build_native.py's <model>_ffibuilder
+OTHER_MODELS = sorted(p.parent.name for p in GENERATED.glob("*/metadata.py") if p.parent.name != "pendulum")
+
 setup(
     cffi_modules=[
         "pendulum/_build_native.py:ffibuilder",
-        "pendulum/_build_native.py:arm2_ffibuilder",
-        "pendulum/_build_native.py:arm3_ffibuilder",
+        *(f"pendulum/_build_native.py:{model}_ffibuilder" for model in OTHER_MODELS),
     ],
     cmdclass={"build_py": BuildPyWithGenerated},
 )

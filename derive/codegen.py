@@ -113,8 +113,10 @@ def lower(function: Function) -> Lowered:
     defined = [symbol for symbol, _ in function.definitions]
     symbol_names = {str(s) for s in input_symbols} | {str(s) for s in defined}
     clash = (set(arg_names) & symbol_names) | {n for n in arg_names if arg_names.count(n) > 1}
-    if clash or len(set(map(str, defined))) != len(defined) or input_symbols & set(defined):
+    if clash:
         raise NameClash(f"{function.name}: argument names {sorted(clash)} clash with symbols or each other")
+    if len(set(map(str, defined))) != len(defined) or input_symbols & set(defined):
+        raise NameClash(f"{function.name}: a definition repeats a name, or redefines an input")
     exprs = [slot.value for out in function.outputs for slot in out.slots]
     known = input_symbols | set(defined)
     for expr in [*exprs, *(e for _, e in function.definitions)]:

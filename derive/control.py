@@ -201,10 +201,11 @@ def tracking(
 ) -> Tracking:
     """``v_i = qdd_d,i + K1_i e_i + K2_i e_dot_i`` (eq. (17)) and the error dynamics (eq. (18)-(19)).
 
-    The error dynamics are derived, not assumed: with the law, the plant is M (qdd - v) = 0
-    (checked in :func:`computed_torque`), so qdd = v; the state is written as reference minus
-    error, and ``e_ddot = qdd_d - qdd`` must be linear in the error with gain coefficients only.
-    For one coordinate the law is also substituted into the closed-form f(x) + g(x) u.
+    For one coordinate the error dynamics are derived by substituting the law into the closed-form
+    f(x) + g(x) u. For several, qdd = v is taken from :func:`computed_torque`'s symbolic check
+    that the law leaves M (qdd - v) = 0 (M positive definite); then, with the state written as
+    reference minus error, ``e_ddot = qdd_d - qdd`` must be linear in the error with gain
+    coefficients only, and the joints must not couple.
     """
     n = dyn.dof
     e = reference - dyn.state

@@ -49,6 +49,11 @@ class Dynamics:
         return self.mass_matrix * self.model.qdd + self.bias
 
     @property
+    def input_torques(self) -> sp.Matrix:
+        """``B^-1 (M qdd + C qd + G + F)``: the inputs of eq. (5) as functions of (q, qd, qdd)."""
+        return self.input_map.inv() * self.generalised_forces
+
+    @property
     def xdot(self) -> sp.Matrix:
         """``f(x) + g(x) u``, eq. (6); in closed form for one coordinate only."""
         if self.drift is None or self.input_field is None:

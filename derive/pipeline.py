@@ -154,16 +154,13 @@ class _Solved:
     qdd: sp.Matrix
 
 
-def _forward(dyn: Dynamics, forces: sp.Matrix, to: dict[sp.Symbol, sp.Symbol] | None = None) -> _Solved:
-    """qdd for the generalised inputs ``forces`` (B u); ``to`` renames the model's parameters."""
-    to = to or {}
+def _forward(dyn: Dynamics, forces: sp.Matrix) -> _Solved:
+    """qdd for the generalised inputs ``forces`` (B u)."""
     if dyn.drift is not None and dyn.input_field is not None:
-        n = dyn.dof
-        drift, field = dyn.drift.xreplace(to), dyn.input_field.xreplace(to)
         inputs = dyn.input_map.inv() * forces  # eq. (7) is written in u
-        return _Solved([], (drift + field * inputs)[n:, :])
-    fact = factorise(dyn.mass_matrix.xreplace(to), "ldl_")
-    qdd = fact.solve(forces - dyn.bias.xreplace(to), "qdd")
+        return _Solved([], (dyn.drift + dyn.input_field * inputs)[dyn.dof :, :])
+    fact = factorise(dyn.mass_matrix, "ldl_")
+    qdd = fact.solve(forces - dyn.bias, "qdd")
     return _Solved(fact.definitions, qdd)
 
 
@@ -316,7 +313,7 @@ def build_functions(d: Derivation) -> list[Function]:
         "index", "equilibrium index k of each coordinate (integers)", [(k.name, k, "1") for k in indices]
     )
     riccati = _stable_riccati(d)
-    inverse = dyn.input_map.inv() * dyn.generalised_forces
+    inverse = dyn.input_torques
     qdd_arg = vector_argument(
         "qdd", "acceleration", [(c.qdd.name, c.qdd, unit) for c, unit in zip(coords, accel_units)]
     )

@@ -57,12 +57,6 @@ class CPrinter(C99CodePrinter):
             return text
         return f"{self._math(function)}({', '.join(args)})"
 
-    def _print_Max(self, expr: sp.Max) -> str:
-        return self._print_math_func(expr, nest=True)
-
-    def _print_Min(self, expr: sp.Min) -> str:
-        return self._print_math_func(expr, nest=True)
-
     def _print_Pi(self, expr: sp.Basic) -> str:
         return f"({self.real}){_PI_LITERAL}"
 

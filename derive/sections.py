@@ -89,7 +89,7 @@ def _dynamics_entries(d: Derivation) -> tuple[Entry, ...]:
                 velocity,
             ),
         ]
-    inverse = dyn.input_map.inv() * dyn.generalised_forces
+    inverse = dyn.input_torques
     entries += [
         Entry("3", "kinetic energy", r"\mathcal{K}", "K", dyn.kinetic),
         Entry("4", "potential energy", r"\mathcal{P}", "P", dyn.potential),

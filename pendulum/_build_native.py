@@ -136,10 +136,13 @@ def builder(model: str) -> FFI:
     return ffi
 
 
-# one per generated model, named in setup.py's cffi_modules
-ffibuilder = builder("pendulum")
-arm2_ffibuilder = builder("arm2")
-arm3_ffibuilder = builder("arm3")
+#: Every generated model; setup.py's cffi_modules names their builders the same way.
+MODELS = sorted(path.parent.name for path in GENERATED.glob("*/metadata.py"))
+
+ffibuilder = builder("pendulum")  # pendulum._native, which the paper's API uses
+for _model in MODELS:
+    if _model != "pendulum":
+        globals()[f"{_model}_ffibuilder"] = builder(_model)  # pendulum._native_<model>
 
 if __name__ == "__main__":
     ffibuilder.compile(verbose=True)

@@ -103,7 +103,8 @@ def finite_array(name: str, value: ArrayLike, last: int | None = None) -> NDArra
 
     Integers, Decimals and Fractions are converted; strings, booleans (also inside a list of
     numbers), complex numbers and other objects are refused rather than coerced. An array that
-    is already float64 and C-contiguous is not copied: a read-only view of it is returned.
+    is already float64 and C-contiguous is not copied: a read-only view of it is returned, so a
+    caller that keeps the result beyond the call copies it (the caller's array stays writable).
     """
     if type(value) is float:  # the common scalar: no array, no bool scan
         if last is not None:
@@ -114,7 +115,7 @@ def finite_array(name: str, value: ArrayLike, last: int | None = None) -> NDArra
     if type(value) in (list, tuple) and all(type(v) is float for v in value):  # type: ignore[union-attr]
         # a flat row of exact floats ([4.47, 5.38]) holds no bool, Decimal or ragged row
         array = np.array(value, dtype=np.float64)
-    elif isinstance(value, np.ndarray) and value.dtype == np.float64 and value.flags.c_contiguous:
+    elif type(value) is np.ndarray and value.dtype == np.float64 and value.flags.c_contiguous:
         array = value.view()
         array.flags.writeable = False
     else:
@@ -122,7 +123,7 @@ def finite_array(name: str, value: ArrayLike, last: int | None = None) -> NDArra
     if array is not None:
         if last is not None and (array.ndim == 0 or array.shape[-1] != last):
             raise ValueError(f"{name} must have last dimension {last}, got shape {array.shape}")
-        if not _all_finite(array):
+        if not all_finite(array):
             raise ValueError(f"{name} must be finite, got non-finite entries")
         return array
     try:
@@ -143,14 +144,15 @@ def finite_array(name: str, value: ArrayLike, last: int | None = None) -> NDArra
         array = np.array(raw, dtype=np.float64, order="C")
     if last is not None and (array.ndim == 0 or array.shape[-1] != last):
         raise ValueError(f"{name} must have last dimension {last}, got shape {array.shape}")
-    if not _all_finite(array):
+    if not all_finite(array):
         raise ValueError(f"{name} must be finite, got non-finite entries")
     return array
 
 
-def _all_finite(array: NDArray[np.float64]) -> bool:
-    # a few values: math.isfinite on a list beats numpy's per-call overhead by ~1 us
-    if array.size <= 16:
+def all_finite(array: NDArray[np.float64]) -> bool:
+    """Every entry finite: a few values by math.isfinite on a list, which beats numpy's per-call
+    overhead by ~1 us; more by one numpy reduction."""
+    if array.size <= 64:
         return all(map(math.isfinite, array.ravel().tolist()))
     return bool(np.isfinite(array).all())
 

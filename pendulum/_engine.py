@@ -237,8 +237,9 @@ class SampledTorque:
                 f"SampledTorque: tau must have shape ({t.size},) or ({t.size}, NU), a row per time, "
                 f"got {tau.shape}"
             )
-        object.__setattr__(self, "t", t)
-        object.__setattr__(self, "tau", tau)
+        # copies: finite_array may hand back a view of the caller's array, which could change later
+        object.__setattr__(self, "t", t.copy())
+        object.__setattr__(self, "tau", tau.copy())
 
     def table(self, grid: TimeGrid, inputs: int) -> Array:
         t, tau = np.asarray(self.t), np.asarray(self.tau)
@@ -275,6 +276,11 @@ class TorqueSource:
                 rows = np.concatenate([rows, rows[-1:]])
             return np.ascontiguousarray(rows, dtype=np.float64)
         assert self.function is not None
+        if n > MAX_USER_STEPS:
+            raise ValueError(
+                f"a callable torque is called at every step, at most {MAX_USER_STEPS:.0e} of them, got {n}: "
+                "give samples, a larger dt or a shorter t_final"
+            )
         table = np.empty((n + 1, inputs))
         for k in range(n + 1):
             t = k * grid.dt
@@ -523,7 +529,8 @@ def check_steps(
 
     Continuous control: the closed loop of the plant and controller models run, linearised at
     rest with zero reference. Sampled-data control: within a hold RK4 integrates the plant alone,
-    so the open-loop plant at both equilibria (theta = 0 and pi); so too with a given torque
+    so the open-loop plant at every rest configuration (each coordinate at 0 or pi); so too with a
+    given torque
     (``open_loop``: a torque table or a user controller, held over each step).
     """
     shape = shape or layout()
@@ -868,9 +875,12 @@ def run_user_controller(
     half, sixth = 0.5 * h, h / 6.0
     scalar = nu == 1
     died = math.nan
-    last = n
+    reported = time.monotonic()
     for k in range(n + 1):
         t = k * h
+        if progress is not None and k % 1024 == 0 and time.monotonic() - reported >= PROGRESS_SECONDS:
+            progress(k, n)
+            reported = time.monotonic()
         states[k] = x_view
         value = control(t, x_view.copy(), x_ref[k], a_ref[k])
         if scalar and type(value) is float and math.isfinite(value):
@@ -894,7 +904,7 @@ def run_user_controller(
         for i in entries:
             x[i] += sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         if not all(abs(x[i]) <= bound for i in entries):  # NaN too
-            died, last = (k + 1) * h, k
+            died = (k + 1) * h
             break
     summaries = np.full((1, len(shape.summary_columns)), np.nan)
     if math.isnan(died):
@@ -922,5 +932,5 @@ def run_user_controller(
             records[:] = np.nan
         records = records[np.newaxis]
     if progress is not None:
-        progress(n if math.isnan(died) else last + 1, n)
+        progress(n, n)  # the last report has done == total, as _run's, diverged or not
     return RunOutput(summaries, records, grid.record_times(), np.zeros(1, dtype=bool))

@@ -89,8 +89,9 @@ class Backend(Protocol):
 
 
 class CBackend:
-    """The generated C, compiled into ``pendulum._native`` when the package was installed: one
-    call of ``<prefix>_<function>_points`` per evaluation, whatever the number of points."""
+    """The generated C of a model, compiled into ``pendulum._native`` (the paper's pendulum) or
+    ``pendulum._native_<model>`` when the package was installed: one call of
+    ``<prefix>_<function>_points`` per evaluation, whatever the number of points."""
 
     name = "c"
 
@@ -153,8 +154,8 @@ class CasadiBackend:
 
 @cache
 def native(model: str = PAPER_MODEL) -> tuple[Any, Any]:
-    """The compiled extension's (ffi, lib) of ``model`` (the paper's pendulum's carries the RK4
-    driver too), checked to come from the same derive as the metadata."""
+    """The compiled extension's (ffi, lib) of ``model``, its generated functions and the RK4 driver,
+    checked to come from the same derive as the metadata."""
     module = importlib.import_module(
         "pendulum._native" if model == PAPER_MODEL else f"pendulum._native_{model}"
     )

@@ -18,6 +18,7 @@ from typing import Any, NoReturn, TextIO
 import numpy as np
 
 from pendulum import figures, paper
+from pendulum._engine import METRIC_AFTER
 from pendulum._generated.metadata import PARAMETERS
 from pendulum.analysis import (
     MAX_EQUILIBRIUM_INDEX,
@@ -477,13 +478,13 @@ def _simulate_mechanism(args: argparse.Namespace) -> int:
         )
         mismatch = (
             " (the controller's model differs from the plant: the eigenvalues are the nominal loop's)"
-            if ctrl != plant
+            if not np.array_equal(model.params(ctrl), model.params(plant))
             else ""
         )
         print(
             f"{model.name}: K = {K.round(4).tolist()}; closed-loop eigenvalues (eq. (19)) {eig}{mismatch}. "
             f"Over t = 0 .. {run.t[-1]:g} s: rms error {run.rms_error:.4g} rad, max |e| after "
-            f"{args.metric_after if args.metric_after is not None else min(5.0, args.t_final):g} s "
+            f"{args.metric_after if args.metric_after is not None else min(METRIC_AFTER, args.t_final):g} s "
             f"{run.max_abs_error_after:.4g} rad, max |tau| {run.max_abs_torque:.4g} N*m, final error "
             f"{', '.join(f'{e:.3g}' for e in run.error[-1])} rad."
         )
@@ -597,9 +598,10 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     for i, (cost, gain_set) in enumerate(zip(result.paper, paper.GAIN_SETS), start=1):
         lines.append(f"paper set {i} ({gain_set.weights_label()}): {_weights_text(cost)}")
         lines.append(f"  {_cost_text(cost, w)}")
-    print("\n".join(lines))
     if args.json:
-        _write_text(args.json, json.dumps(result.as_dict(), indent=2) + "\n")
+        _write_text(args.json, json.dumps(result.as_dict(), indent=2, allow_nan=False) + "\n")
+    if args.json != "-":  # stdout holds the JSON alone, as for simulate and analyze
+        print("\n".join(lines))
     return 0
 
 

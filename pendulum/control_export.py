@@ -9,10 +9,8 @@
 
 python-control (``pip install lq-pendulum[control]``) is needed by :func:`to_statespace` only.
 
-Note for the integrator: the issue asks for P to be emitted from derive (the Riccati solution
-printed as a generated function beside ``lq_gains``). Until derive emits it, :func:`riccati_solution`
-evaluates its closed form here from the generated gains; ``tests/test_control_export.py`` checks
-that closed form symbolically against the Riccati equation.
+P is printed from derive (the generated ``riccati_solution``, checked there against the Riccati
+solution derive solved for); ``tests/test_control_export.py`` holds it against the closed form.
 """
 
 from __future__ import annotations

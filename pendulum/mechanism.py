@@ -7,12 +7,8 @@ leading dimensions like :class:`pendulum.Model`. Nothing here knows a model by n
 
 from __future__ import annotations
 
-import importlib
-import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass
-from functools import cache
-from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -20,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine, _generated
 from pendulum._checks import check_rule, finite_array, positive_int
-from pendulum.backends import BACKENDS, evaluate, get_backend
+from pendulum.backends import BACKENDS, evaluate, get_backend, metadata
 from pendulum.batch import BatchResult, _rows, run_rows
 from pendulum.reference import PAPER_REFERENCE
 from pendulum.simulate import SimulationDiverged
@@ -35,11 +31,6 @@ ParamsMapping = Mapping[str, ArrayLike] | None
 def mechanisms() -> list[str]:
     """The names of the generated models, e.g. ``['arm2', 'arm3', 'pendulum']``."""
     return sorted(_generated.models())
-
-
-@cache
-def _metadata(name: str) -> ModuleType:
-    return importlib.import_module(f"pendulum._generated.{name}.metadata")
 
 
 @dataclass(frozen=True)
@@ -70,7 +61,7 @@ class Mechanism:
             raise ValueError(f"mechanism must be one of {mechanisms()}, got {name!r}")
         if not isinstance(backend, str) or backend not in BACKENDS:
             raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
-        meta = _metadata(name)
+        meta = metadata(name)
         self.name: str = name
         self.title: str = meta.TITLE
         self.dof: int = meta.DOF
@@ -177,7 +168,7 @@ class Mechanism:
         if p.ndim != 1:
             raise ValueError("equilibria takes one parameter set (a mapping of scalars)")
         rows = []
-        for index in itertools.product((0, 1), repeat=self.dof):
+        for index in _engine.rest_configurations(_engine.layout(self.name)):
             x = self._eval("equilibrium", np.array(index, dtype=np.float64))[0]
             A = self._eval("jacobian_x", x, np.zeros(self.dof), p)[0].reshape(2 * self.dof, 2 * self.dof)
             eigenvalues = np.linalg.eigvals(A).astype(np.complex128)
@@ -398,19 +389,8 @@ class Mechanism:
             raise SimulationDiverged(
                 float(batch.diverged_time[0]), _engine.divergence_bound(divergence_bound)
             )
-        rec, n = batch.trajectories[0], self.dof
-        return Trajectory(
-            t=batch.t,
-            q=rec[:, :n],
-            qd=rec[:, n : 2 * n],
-            tau=rec[:, 2 * n : 3 * n],
-            q_d=rec[:, 3 * n : 4 * n],
-            qd_d=rec[:, 4 * n : 5 * n],
-            qdd_d=rec[:, 5 * n : 6 * n],
-            rms_error=float(batch.rms_error[0]),
-            max_abs_error_after=float(batch.max_abs_error_after[0]),
-            max_abs_torque=float(batch.max_abs_torque[0]),
-        )
+        metrics = (batch.rms_error[0], batch.max_abs_error_after[0], batch.max_abs_torque[0])
+        return Trajectory.from_record(batch.t, batch.trajectories[0], self.dof, metrics)
 
     def _simulate_user(
         self,
@@ -461,19 +441,7 @@ class Mechanism:
         summary = run.summaries[0]
         if summary[nx + 3] or run.records is None:
             raise SimulationDiverged(float(summary[nx + 4]), bound)
-        rec, n = run.records[0], self.dof
-        return Trajectory(
-            t=run.t,
-            q=rec[:, :n],
-            qd=rec[:, n : 2 * n],
-            tau=rec[:, 2 * n : 3 * n],
-            q_d=rec[:, 3 * n : 4 * n],
-            qd_d=rec[:, 4 * n : 5 * n],
-            qdd_d=rec[:, 5 * n : 6 * n],
-            rms_error=float(summary[nx]),
-            max_abs_error_after=float(summary[nx + 1]),
-            max_abs_torque=float(summary[nx + 2]),
-        )
+        return Trajectory.from_record(run.t, run.records[0], self.dof, summary[nx : nx + 3])
 
     def error_eigenvalues(self, K: ArrayLike) -> NDArray[np.complex128]:
         """The closed-loop error eigenvalues of each joint (eq. (19)), (n, 2)."""
@@ -503,6 +471,14 @@ class Trajectory:
     def error(self) -> Array:
         """e = q_d - q [rad], (S, n)."""
         return self.q_d - self.q
+
+    @classmethod
+    def from_record(cls, t: Array, record: Array, n: int, metrics: Any) -> Trajectory:
+        """From the driver's record columns x, u, x_ref, a_ref (a model with n = NU inputs) and the
+        metrics (rms error, max |e| after, max |tau|)."""
+        rms, after, torque = (float(v) for v in metrics)
+        q, qd, tau, q_d, qd_d, qdd_d = (record[:, i * n : (i + 1) * n] for i in range(6))
+        return cls(t, q, qd, tau, q_d, qd_d, qdd_d, rms, after, torque)
 
 
 def mechanism(name: str, backend: str = "c") -> Mechanism:

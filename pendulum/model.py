@@ -6,12 +6,10 @@ Arrays broadcast over leading dimensions: ``x`` is (..., 2), parameters are a Pe
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum._checks import check_rule, finite_array
+from pendulum._checks import all_finite, check_rule, finite_array
 from pendulum._generated.metadata import PARAMETERS
 from pendulum.backends import Backend, check_backend, evaluate, get_backend
 from pendulum.params import PendulumParams
@@ -25,8 +23,6 @@ WEIGHT_RULES = {"Q1": "positive", "Q2": "nonnegative", "R": "positive"}
 _DEFAULT_PARAMS = PendulumParams().as_array()
 _DEFAULT_PARAMS.flags.writeable = False
 _NONNEGATIVE = np.array([rule == "nonnegative" for _, _, _, rule, _ in PARAMETERS])
-# outputs this small are checked element by element: cheaper than a numpy reduction
-_SMALL = 64
 
 
 def params_array(value: ParamsLike, name: str = "params") -> Array:
@@ -75,12 +71,6 @@ def _complex_pairs(parts: Array) -> NDArray[np.complex128]:
     return parts[..., 0] + 1j * parts[..., 1]
 
 
-def _all_finite(array: Array) -> bool:
-    if array.size <= _SMALL:
-        return all(map(math.isfinite, array.ravel().tolist()))
-    return bool(np.isfinite(array).all())
-
-
 def _loop_inputs(
     x: ArrayLike, x_ref: ArrayLike, a_ref: ArrayLike, K: ArrayLike, plant: ParamsLike, controller: ParamsLike
 ) -> dict[str, Array]:
@@ -105,7 +95,7 @@ class Model:
         """``function`` of the validated ``inputs``, given in its argument order under the names
         this API gives them (for messages)."""
         outputs = evaluate(self.backend, function, *inputs.values(), names=tuple(inputs))
-        if not all(map(_all_finite, outputs)):
+        if not all(map(all_finite, outputs)):
             # valid inputs can still overflow (m L^2 near the float range, say): never return NaN
             raise ValueError(f"{function}: the result is not finite for these inputs (overflow)")
         return outputs

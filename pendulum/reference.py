@@ -91,7 +91,7 @@ class SampledReference:
     _columns: tuple[Array, Array, Array, Array] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        t = finite_array("SampledReference: t", self.t)
+        t = finite_array("SampledReference: t", self.t).copy()  # kept: not a view of the caller's
         if t.ndim != 1 or t.size < 2:
             raise ValueError(f"SampledReference: t must be 1-D with at least 2 samples, got shape {t.shape}")
         if not np.all(np.diff(t) > 0):
@@ -109,7 +109,7 @@ class SampledReference:
                 raise ValueError(
                     f"SampledReference: {name} must have the shape of t {t.shape}, got {column.shape}"
                 )
-            columns.append(column)
+            columns.append(column.copy())
         object.__setattr__(self, "_columns", tuple(columns))
 
     def sample(self, t: Array) -> tuple[Array, Array, Array]:

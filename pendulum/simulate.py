@@ -28,7 +28,7 @@ class SimulationDiverged(RuntimeError):
     def __init__(self, time: float, bound: float) -> None:
         super().__init__(
             f"simulation diverged at t = {time:.6g} s: "
-            f"|theta| or |dtheta| exceeded {bound:g} or became non-finite"
+            f"a state entry exceeded {bound:g} in magnitude, or the state or a metric became non-finite"
         )
         self.time = time
 
@@ -166,7 +166,8 @@ def simulate(
         record_every: keep every k-th step (the last step always).
         metric_after: the time from which ``max_abs_error_after`` counts [s]; default 5 s, or
             t_final when shorter.
-        divergence_bound: |theta| or |dtheta| above it stops the run with SimulationDiverged.
+        divergence_bound: |theta| or |dtheta| above it (or a non-finite state or metric) stops the
+            run with SimulationDiverged.
         progress: called as ``progress(done, total)`` in trajectory-steps from this thread, at most
             four times a second and once at the end with done == total.
         torque: open loop, no controller: the torque applied to the plant, held over each step

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -90,7 +90,6 @@ class TuningResult:
     scenario: Scenario
     status: str  # IPOPT's return status
     step_bound_active: bool  # K2 dt reached MAX_STEP_GAIN on some joint
-    extra: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def as_dict(self) -> dict[str, Any]:
         def cost(c: WeightCost | TuningResult) -> dict[str, Any]:

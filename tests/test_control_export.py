@@ -38,6 +38,11 @@ def test_the_closed_form_solves_the_riccati_equation_symbolically() -> None:
         assert sp.simplify(P[i, j] ** 2 - form**2) == 0
     # positive definite: p11 > 0 and det P = R^2 K1 (K2^2 - K1) = R^2 K1 (K1 + Q2 / R) > 0
     assert sp.simplify(P.det() - R**2 * K1 * (K1 + Q2 / R)) == 0
+    # and the generated riccati_solution is this closed form, at weights over decades
+    for q1, q2, r in ((20, 20, 1), (5, 5, 10), (1e-3, 0, 7.5), (3e4, 2e2, 1e-2)):
+        exact = P.subs({Q1: q1, Q2: q2, R: r}).evalf(30)
+        generated = pendulum.mechanism("pendulum").riccati_solution(q1, q2, r)
+        assert np.allclose(generated, np.array(exact.tolist(), dtype=float), rtol=1e-14, atol=0)
 
 
 def _weights(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -57,9 +62,9 @@ def test_lqr_equals_control_lqr(name: str, seed: int) -> None:
     A, B = brunovsky(name)
     K_c, P_c, E_c = control.lqr(A, B, np.diag(np.r_[Q1, Q2]), np.diag(R))
     assert K.shape == (n, 2 * n) and P.shape == (2 * n, 2 * n) and E.shape == (2 * n,)
-    assert np.max(np.abs(K - K_c)) <= 1e-10 * np.max(np.abs(K))
-    assert np.max(np.abs(P - P_c)) <= 1e-10 * np.max(np.abs(P))
-    assert np.max(np.abs(np.sort_complex(E) - np.sort_complex(E_c))) <= 1e-10 * np.max(np.abs(E))
+    assert np.max(np.abs(K - K_c)) <= 1e-12 * np.max(np.abs(K))
+    assert np.max(np.abs(P - P_c)) <= 1e-12 * np.max(np.abs(P))
+    assert np.max(np.abs(np.sort_complex(E) - np.sort_complex(E_c))) <= 1e-12 * np.max(np.abs(E))
 
 
 @pytest.mark.parametrize("name", pendulum.mechanisms())

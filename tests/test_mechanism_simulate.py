@@ -12,7 +12,7 @@ import pendulum
 @pytest.mark.parametrize("name", ["arm2", "arm3"])
 def test_each_joint_follows_its_error_dynamics(name: str) -> None:
     """With the exact model computed torque leaves e'' = -K1 e - K2 e' per joint (eq. (18)): the
-    simulated error equals expm(A_e t) e(0) to 1e-9 (RK4 at dt = 1e-3: ~1e-13 here)."""
+    simulated error equals expm(A_e t) e(0) to 1e-11 (RK4 at dt = 1e-3: ~1e-13 here)."""
     arm = pendulum.mechanism(name)
     n = arm.dof
     K = arm.lq_gains(np.linspace(5, 20, n), np.linspace(20, 5, n), np.linspace(1, 10, n))
@@ -22,8 +22,8 @@ def test_each_joint_follows_its_error_dynamics(name: str) -> None:
     for i in range(n):
         A_e = np.array([[0.0, 1.0], [-K[i, 0], -K[i, 1]]])
         exact = np.array([scipy.linalg.expm(A_e * t) @ np.array([e[0, i], de[0, i]]) for t in run.t])
-        assert np.max(np.abs(exact[:, 0] - e[:, i])) <= 1e-9
-        assert np.max(np.abs(exact[:, 1] - de[:, i])) <= 1e-9
+        assert np.max(np.abs(exact[:, 0] - e[:, i])) <= 1e-11
+        assert np.max(np.abs(exact[:, 1] - de[:, i])) <= 1e-11
     # the paper's reference on every joint: 0.1 cos(pi t / 2)
     assert np.allclose(run.q_d, 0.1 * np.cos(np.pi / 2 * run.t)[:, np.newaxis], rtol=0, atol=1e-15)
 
@@ -77,7 +77,7 @@ def test_mismatch_and_steps_are_checked_like_the_pendulums() -> None:
     # a controller that believes link 2 carries 3x the mass: the loop still tracks, with an error
     off = arm.simulate(K=K, controller={"m2": 0.3}, t_final=10.0)
     exact = arm.simulate(K=K, t_final=10.0)
-    assert off.rms_error > 1.5 * exact.rms_error
+    assert off.rms_error > 50 * exact.rms_error  # measured 178x
     with pytest.raises(pendulum.SimulationDiverged, match="diverged at t ="):
         arm.simulate([0.0, 0.0, 0.0, 5.0], K=K, t_final=1.0, divergence_bound=1.0)
 

@@ -48,15 +48,15 @@ def test_casadi_J_equals_the_C_simulation(tuned: dict[float, pendulum.TuningResu
     r = tuned[w]
     for cost in (r, *r.paper):
         J, tracking, torque = scenario_cost(np.array(cost.K), r.scenario, w)
-        assert abs(J[0] - cost.J) <= 1e-9 * cost.J
-        assert abs(tracking[0] - cost.tracking_cost) <= 1e-9 * cost.tracking_cost
-        assert abs(torque[0] - cost.torque_cost) <= 1e-9 * cost.torque_cost
+        assert abs(J[0] - cost.J) <= 1e-12 * cost.J
+        assert abs(tracking[0] - cost.tracking_cost) <= 1e-12 * cost.tracking_cost
+        assert abs(torque[0] - cost.torque_cost) <= 1e-12 * cost.torque_cost
 
 
 def test_tracking_cost_is_the_engines_rms_error_squared(tuned: dict[float, pendulum.TuningResult]) -> None:
     r = tuned[10.0]
     batch = pendulum.simulate_batch(K=np.array(r.K[0]), **SHORT)
-    assert batch.rms_error[0] ** 2 == pytest.approx(r.tracking_cost, rel=1e-9)
+    assert batch.rms_error[0] ** 2 == pytest.approx(r.tracking_cost, rel=1e-12)
 
 
 def test_optimum_no_worse_than_a_grid(tuned: dict[float, pendulum.TuningResult]) -> None:
@@ -104,14 +104,14 @@ def test_scenario_is_an_argument() -> None:
     r = tune_weights(10.0, x0=[0.05, 0.0], reference=[[0.2, 1.0, 0.0, 0.0]], plant={"b": 0.01}, **SHORT)
     assert r.scenario.x0 == (0.05, 0.0) and r.scenario.reference == (0.2, 1.0, 0.0, 0.0)
     J, _, _ = scenario_cost(np.array(r.K), r.scenario, 10.0)
-    assert abs(J[0] - r.J) <= 1e-9 * r.J
+    assert abs(J[0] - r.J) <= 1e-12 * r.J
 
 
 def test_arm2_per_joint() -> None:
     r = tune_weights(10.0, model="arm2", t_final=1.0, dt=1e-2)
     assert len(r.Q1) == len(r.Q2) == len(r.K) == 2
     J, _, _ = scenario_cost(np.array(r.K), r.scenario, 10.0)
-    assert abs(J[0] - r.J) <= 1e-9 * r.J
+    assert abs(J[0] - r.J) <= 1e-12 * r.J
     assert all(r.J <= p.J for p in r.paper)
 
 

@@ -5,7 +5,7 @@
  *
  * The same source serves every model: pendulum/_build_native.py compiles it once per model with
  * SIM_MODEL(name) naming that model's generated functions (pendulum_##name, arm2_##name, ...),
- * SIM_CONSTS(name) its generated size enums, and SIM_NQ, SIM_NU, SIM_NP its generated sizes
+ * SIM_CONSTS(name) its generated size enums, and SIM_NQ, SIM_NU its generated sizes
  * (<PREFIX>_NQ, _NU, _NP of model.h).
  */
 #include <float.h>
@@ -24,11 +24,10 @@
 #define SIM_CONSTS(name) PENDULUM_##name
 #define SIM_NQ PENDULUM_NQ
 #define SIM_NU PENDULUM_NU
-#define SIM_NP PENDULUM_NP
 #endif
 #define LANES SIM_LANES
 #define NQ SIM_NQ       /* coordinates */
-#define NX (2 * SIM_NQ) /* state [q, dq/dt] */
+#define NX SIM_CONSTS(NX) /* state [q, dq/dt], 2 NQ */
 #define NU SIM_NU       /* inputs */
 #define RECORD_SIZE (NX + NU + NX + NQ) /* x, u, x_ref, a_ref */
 #define SUMMARY_SIZE (NX + 5)           /* x final, rms e, max |e| after, max |u|, diverged, time */
