@@ -13,12 +13,13 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from derive import analysis, control
+from derive import analysis, control, mismatch
 from derive.analysis import DerivationError
 from derive.codegen import Argument, Function, hoisted, matrix_argument, vector_argument
 from derive.control import joint_symbols
 from derive.euler_lagrange import Dynamics, euler_lagrange
 from derive.linear_solve import Definitions, factorise
+from derive.mismatch import Mismatch
 from derive.model import LagrangianModel
 from derive.reference import SinusoidReference, sinusoid_reference
 
@@ -38,6 +39,7 @@ class Derivation:
     tracking: control.Tracking
     references: tuple[SinusoidReference, ...]  # one per joint
     controller_parameters: tuple[sp.Symbol, ...]  # the controller's own copy of the model parameters
+    mismatch: Mismatch  # the loop on the controller's parameters, linearised at rest
 
     @property
     def dof(self) -> int:
@@ -130,8 +132,9 @@ def derive_all(model: LagrangianModel) -> Derivation:
     track = control.tracking(dyn, ct, x_ref, a_ref, gains)
 
     controller_parameters = tuple(sp.Symbol(f"{p.name}_c", **p.symbol.assumptions0) for p in model.parameters)
+    mis = mismatch.mismatch(dyn, track, controller_parameters)
     return Derivation(
-        model, dyn, family, linear, configurations, ct, ctrb, lq, track, references, controller_parameters
+        model, dyn, family, linear, configurations, ct, ctrb, lq, track, references, controller_parameters, mis
     )
 
 
@@ -521,6 +524,7 @@ def build_functions(d: Derivation) -> list[Function]:
             ),
         ),
     ]
+    functions += mismatch.functions(d.mismatch, K, p, p_plant, p_ctrl)
     return functions + _inner_loop_variants(functions)
 
 

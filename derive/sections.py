@@ -251,6 +251,7 @@ def sections(d: Derivation) -> list[Section]:
             tuple(reference_entries),
         ),
     ]
+    section_list.append(_mismatch_section(d))
     if model.misprints:
         section_list.append(
             Section(
@@ -261,6 +262,63 @@ def sections(d: Derivation) -> list[Section]:
             )
         )
     return section_list
+
+
+def _mismatch_section(d: Derivation) -> Section:
+    """The loop whose controller believes p^ (eq. (12), (17) on p^) driving the plant p, at rest."""
+    mis = d.mismatch
+    one = d.dof == 1
+    entries = [
+        Entry("M.M", "the plant's mass matrix at rest", "M(0)", "M0", mis.inertia[0] if one else mis.inertia),
+        Entry("M.S", "stiffness of the mismatched loop at rest", "S", "S", mis.stiffness[0] if one else mis.stiffness),
+        Entry("M.D", "damping of the mismatched loop at rest", "D", "D", mis.damping[0] if one else mis.damping),
+    ]
+    intro = (
+        "Beyond the paper: the tracking law of eq. (12), (17) computed on the controller's parameters "
+        "(hatted) while the plant has its own. Rest with zero reference stays an equilibrium; there "
+        "the loop linearises to M(0) dq'' + D dq' + S dq = 0 with S = d(h - u^)/dq and "
+        "D = d(h - u^)/dqd (h the plant's bias forces, u^ the controller's torque), checked against "
+        "S = M^(0) K1 + dG/dq - dG^/dq and D = M^(0) K2 + dF/dqd - dF^/dqd. With an exact model "
+        "S = M K1 and D = M K2: eq. (18)."
+    )
+    if not one:
+        intro += (
+            " Its state matrix [[0, I], [-M(0)^-1 S, -M(0)^-1 D]] is the generated closed_loop_jacobian "
+            "at rest with p_plant != p_ctrl; its eigenvalues are found numerically."
+        )
+        return Section("Model mismatch (beyond the paper)", intro, tuple(entries))
+    assert mis.state_matrix is not None and mis.coefficients is not None
+    assert mis.hurwitz is not None and mis.ratio_polynomials is not None
+    intro += (
+        " With one coordinate the characteristic polynomial is s^2 + a1 s + a0 (a1 = D/M, a0 = S/M, "
+        "checked against det(sI - A) of the Jacobian of the closed-form closed loop); by Routh-Hurwitz "
+        "(Hurwitz determinants a1 > 0, a1 a0 > 0) the loop is asymptotically stable iff a1 > 0 and "
+        "a0 > 0. With one parameter wrong alone, p^ = r p and every other exact, a1 and a0 are "
+        "polynomials in the ratio r (M.r.*): the runtime's stability margins solve them exactly."
+    )
+    r = mis.ratio
+    entries += [
+        Entry("M.A", "state matrix of the mismatched loop at rest", "A", "A_mis", mis.state_matrix),
+        Entry("M.p", "characteristic polynomial", r"\det(sI - A)", "char", mis.characteristic),
+        Entry("M.a1", "coefficient a1", "a_1", "a1", mis.coefficients[0]),
+        Entry("M.a0", "coefficient a0", "a_0", "a0", mis.coefficients[1]),
+        Entry("M.H", "Hurwitz determinants (stable iff both > 0)", r"\Delta_{1,2}", "Delta", mis.hurwitz),
+    ]
+    degree = mis.ratio_polynomials.shape[1] // 2
+    for row, (p, pc) in enumerate(zip(d.model.parameters, d.controller_parameters)):
+        coeffs = mis.ratio_polynomials[row, :]
+        polys = [sum((coeffs[half * degree + k] * r**k for k in range(degree)), sp.S.Zero) for half in (0, 1)]
+        name = sp.latex(p.symbol)
+        entries.append(
+            Entry(
+                f"M.r.{p.name}",
+                f"[a1, a0] with {pc.name} = r {p.name}, every other parameter exact",
+                rf"\begin{{bmatrix}}a_1\\a_0\end{{bmatrix}}_{{\hat{{{name}}} = r {name}}}",
+                f"a_r_{p.name}",
+                sp.Matrix(polys),
+            )
+        )
+    return Section("Model mismatch (beyond the paper)", intro, tuple(entries))
 
 
 def results(section_list: list[Section]) -> dict[str, sp.Basic]:

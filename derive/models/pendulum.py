@@ -21,6 +21,10 @@ v, k = sp.Symbol("v", real=True), sp.Symbol("k", integer=True)
 K1, K2, Q1, R = sp.symbols("K1 K2 Q1 R", positive=True)
 Q2 = sp.Symbol("Q2", nonnegative=True)
 
+# The controller's own copy of the parameters, named as the pipeline names them (mismatch claims).
+m_c, L_c, g_c = sp.symbols("m_c L_c g_c", positive=True)
+b_c = sp.Symbol("b_c", nonnegative=True)
+
 _T = -b / (m * L**2)  # trace of A, eq. (10)
 _D = (-1) ** k * g / L  # determinant of A, eq. (10)
 
@@ -76,6 +80,11 @@ MODEL = LagrangianModel(
             "closed-loop eigenvalues",
             sp.Matrix([-K2 / 2 + sp.sqrt(K2**2 / 4 - K1), -K2 / 2 - sp.sqrt(K2**2 / 4 - K1)]),
         ),
+        # beyond the paper: the controller believes (m_c, L_c, g_c, b_c), the plant is (m, L, g, b)
+        Claim("M.S", "stiffness of the mismatched loop at rest", m_c * L_c**2 * K1 + m * g * L - m_c * g_c * L_c),
+        Claim("M.D", "damping of the mismatched loop at rest", m_c * L_c**2 * K2 + b - b_c),
+        Claim("M.a1", "a1 of s^2 + a1 s + a0", (m_c * L_c**2 * K2 + b - b_c) / (m * L**2)),
+        Claim("M.a0", "a0 of s^2 + a1 s + a0", (m_c * L_c**2 * K1 + m * g * L - m_c * g_c * L_c) / (m * L**2)),
     ),
     misprints=(
         "eq. (4) prints P = mg(L - y); with y = -L cos(theta) from eq. (1) that is "

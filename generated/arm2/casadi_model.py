@@ -637,6 +637,46 @@ def _build_reference_sinusoid() -> ca.Function:
     return ca.Function("reference_sinusoid", [time, ref], [x_ref_out, a_ref_out], ["time", "ref"], ["x_ref", "a_ref"])
 
 
+def _build_mismatch_rest() -> ca.Function:
+    """the loop whose controller believes p_ctrl, linearised at rest with zero reference: M0 dq'' + D dq' + S dq = 0, beyond the paper: eq. (12), (17) on p^ != p, at rest."""
+    K = ca.SX.sym("K", 4)
+    p_plant = ca.SX.sym("p_plant", 7)
+    p_ctrl = ca.SX.sym("p_ctrl", 7)
+    K1_1 = K[0]
+    K2_1 = K[1]
+    K1_2 = K[2]
+    K2_2 = K[3]
+    m1 = p_plant[0]
+    m2 = p_plant[1]
+    L1 = p_plant[2]
+    L2 = p_plant[3]
+    b1 = p_plant[4]
+    b2 = p_plant[5]
+    g = p_plant[6]
+    m1_c = p_ctrl[0]
+    m2_c = p_ctrl[1]
+    L1_c = p_ctrl[2]
+    L2_c = p_ctrl[3]
+    b1_c = p_ctrl[4]
+    b2_c = p_ctrl[5]
+    g_c = p_ctrl[6]
+    t0 = L1**2
+    t1 = L2**2
+    t2 = m2*(L1 + L2)
+    t3 = L2*t2
+    t4 = m2_c*(L1_c + L2_c)
+    t5 = L1_c**2
+    t6 = L2_c**2
+    t7 = m1_c*t5 + m2_c*(2*L1_c*L2_c + t5 + t6)
+    t8 = L2_c*t4
+    t9 = L2*g*m2 - L2_c*g_c*m2_c
+    t10 = m2_c*t6
+    M0_out = ca.blockcat([[m1*t0 + m2*(2*L1*L2 + t0 + t1), t3], [t3, m2*t1]])
+    S_out = ca.blockcat([[K1_1*t7 + g*(L1*m1 + t2) - g_c*(L1_c*m1_c + t4), K1_2*t8 + t9], [K1_1*t8 + t9, K1_2*t10 + t9]])
+    D_out = ca.blockcat([[K2_1*t7 + b1 - b1_c, K2_2*t8], [K2_1*t8, K2_2*t10 + b2 - b2_c]])
+    return ca.Function("mismatch_rest", [K, p_plant, p_ctrl], [M0_out, S_out, D_out], ["K", "p_plant", "p_ctrl"], ["M0", "S", "D"])
+
+
 def _build_closed_loop_prepare() -> ca.Function:
     """the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17)."""
     K = ca.SX.sym("K", 4)
@@ -943,6 +983,7 @@ FUNCTIONS = {
     "error_matrix": _build_error_matrix(),
     "error_eigenvalues": _build_error_eigenvalues(),
     "reference_sinusoid": _build_reference_sinusoid(),
+    "mismatch_rest": _build_mismatch_rest(),
     "closed_loop_prepare": _build_closed_loop_prepare(),
     "closed_loop_prepared": _build_closed_loop_prepared(),
     "tracking_control_prepare": _build_tracking_control_prepare(),

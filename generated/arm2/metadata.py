@@ -5,7 +5,7 @@ TITLE = "Planar 2-link arm with viscous joint friction"
 C_PREFIX = "arm2"
 DOF = 2  # coordinates; the state is [q, dq/dt], 2 * DOF values
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 3401853
+MODEL_ID = 155053309
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (
@@ -110,6 +110,10 @@ SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "reference_sinusoid": {
         "inputs": (("time", (1, 1)), ("ref", (8, 1)),),
         "outputs": (("x_ref", (4, 1)), ("a_ref", (2, 1)),),
+    },
+    "mismatch_rest": {
+        "inputs": (("K", (4, 1)), ("p_plant", (7, 1)), ("p_ctrl", (7, 1)),),
+        "outputs": (("M0", (2, 2)), ("S", (2, 2)), ("D", (2, 2)),),
     },
     "closed_loop_prepare": {
         "inputs": (("K", (4, 1)), ("p_plant", (7, 1)), ("p_ctrl", (7, 1)),),

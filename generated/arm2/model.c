@@ -1411,6 +1411,99 @@ void arm2_reference_sinusoid_points(long points, const arm2_real *restrict time,
     }
 }
 
+/* beyond the paper: eq. (12), (17) on p^ != p, at rest: the loop whose controller believes p_ctrl, linearised at rest with zero reference: M0 dq'' + D dq' + S dq = 0 */
+void arm2_mismatch_rest(const arm2_real *K, const arm2_real *p_plant, const arm2_real *p_ctrl, arm2_real *M0, arm2_real *S, arm2_real *D) {
+    const arm2_real K1_1 = K[0];
+    const arm2_real K2_1 = K[1];
+    const arm2_real K1_2 = K[2];
+    const arm2_real K2_2 = K[3];
+    const arm2_real m1 = p_plant[0];
+    const arm2_real m2 = p_plant[1];
+    const arm2_real L1 = p_plant[2];
+    const arm2_real L2 = p_plant[3];
+    const arm2_real b1 = p_plant[4];
+    const arm2_real b2 = p_plant[5];
+    const arm2_real g = p_plant[6];
+    const arm2_real m1_c = p_ctrl[0];
+    const arm2_real m2_c = p_ctrl[1];
+    const arm2_real L1_c = p_ctrl[2];
+    const arm2_real L2_c = p_ctrl[3];
+    const arm2_real b1_c = p_ctrl[4];
+    const arm2_real b2_c = p_ctrl[5];
+    const arm2_real g_c = p_ctrl[6];
+    const arm2_real t0 = (L1*L1);
+    const arm2_real t1 = (L2*L2);
+    const arm2_real t2 = m2*(L1 + L2);
+    const arm2_real t3 = L2*t2;
+    const arm2_real t4 = m2_c*(L1_c + L2_c);
+    const arm2_real t5 = (L1_c*L1_c);
+    const arm2_real t6 = (L2_c*L2_c);
+    const arm2_real t7 = m1_c*t5 + m2_c*(2*L1_c*L2_c + t5 + t6);
+    const arm2_real t8 = L2_c*t4;
+    const arm2_real t9 = L2*g*m2 - L2_c*g_c*m2_c;
+    const arm2_real t10 = m2_c*t6;
+    M0[0] = m1*t0 + m2*(2*L1*L2 + t0 + t1);
+    M0[1] = t3;
+    M0[2] = t3;
+    M0[3] = m2*t1;
+    S[0] = K1_1*t7 + g*(L1*m1 + t2) - g_c*(L1_c*m1_c + t4);
+    S[1] = K1_2*t8 + t9;
+    S[2] = K1_1*t8 + t9;
+    S[3] = K1_2*t10 + t9;
+    D[0] = K2_1*t7 + b1 - b1_c;
+    D[1] = K2_2*t8;
+    D[2] = K2_1*t8;
+    D[3] = K2_2*t10 + b2 - b2_c;
+}
+
+/* beyond the paper: eq. (12), (17) on p^ != p, at rest: the loop whose controller believes p_ctrl, linearised at rest with zero reference: M0 dq'' + D dq' + S dq = 0, at each of points points */
+void arm2_mismatch_rest_points(long points, const arm2_real *restrict K, long K_stride, const arm2_real *restrict p_plant, long p_plant_stride, const arm2_real *restrict p_ctrl, long p_ctrl_stride, arm2_real *restrict M0, arm2_real *restrict S, arm2_real *restrict D) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const arm2_real K1_1 = K[point*K_stride];
+        const arm2_real K2_1 = K[point*K_stride + 1];
+        const arm2_real K1_2 = K[point*K_stride + 2];
+        const arm2_real K2_2 = K[point*K_stride + 3];
+        const arm2_real m1 = p_plant[point*p_plant_stride];
+        const arm2_real m2 = p_plant[point*p_plant_stride + 1];
+        const arm2_real L1 = p_plant[point*p_plant_stride + 2];
+        const arm2_real L2 = p_plant[point*p_plant_stride + 3];
+        const arm2_real b1 = p_plant[point*p_plant_stride + 4];
+        const arm2_real b2 = p_plant[point*p_plant_stride + 5];
+        const arm2_real g = p_plant[point*p_plant_stride + 6];
+        const arm2_real m1_c = p_ctrl[point*p_ctrl_stride];
+        const arm2_real m2_c = p_ctrl[point*p_ctrl_stride + 1];
+        const arm2_real L1_c = p_ctrl[point*p_ctrl_stride + 2];
+        const arm2_real L2_c = p_ctrl[point*p_ctrl_stride + 3];
+        const arm2_real b1_c = p_ctrl[point*p_ctrl_stride + 4];
+        const arm2_real b2_c = p_ctrl[point*p_ctrl_stride + 5];
+        const arm2_real g_c = p_ctrl[point*p_ctrl_stride + 6];
+        const arm2_real t0 = (L1*L1);
+        const arm2_real t1 = (L2*L2);
+        const arm2_real t2 = m2*(L1 + L2);
+        const arm2_real t3 = L2*t2;
+        const arm2_real t4 = m2_c*(L1_c + L2_c);
+        const arm2_real t5 = (L1_c*L1_c);
+        const arm2_real t6 = (L2_c*L2_c);
+        const arm2_real t7 = m1_c*t5 + m2_c*(2*L1_c*L2_c + t5 + t6);
+        const arm2_real t8 = L2_c*t4;
+        const arm2_real t9 = L2*g*m2 - L2_c*g_c*m2_c;
+        const arm2_real t10 = m2_c*t6;
+        M0[point*4] = m1*t0 + m2*(2*L1*L2 + t0 + t1);
+        M0[point*4 + 1] = t3;
+        M0[point*4 + 2] = t3;
+        M0[point*4 + 3] = m2*t1;
+        S[point*4] = K1_1*t7 + g*(L1*m1 + t2) - g_c*(L1_c*m1_c + t4);
+        S[point*4 + 1] = K1_2*t8 + t9;
+        S[point*4 + 2] = K1_1*t8 + t9;
+        S[point*4 + 3] = K1_2*t10 + t9;
+        D[point*4] = K2_1*t7 + b1 - b1_c;
+        D[point*4 + 1] = K2_2*t8;
+        D[point*4 + 2] = K2_1*t8;
+        D[point*4 + 3] = K2_2*t10 + b2 - b2_c;
+    }
+}
+
 /* eq. (6), (12), (17): the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only */
 void arm2_closed_loop_prepare(const arm2_real *K, const arm2_real *p_plant, const arm2_real *p_ctrl, arm2_real *consts) {
     const arm2_real K1_1 = K[0];

@@ -7,7 +7,7 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { ARM2_MODEL_ID = 3401853 };
+enum { ARM2_MODEL_ID = 155053309 };
 
 /* arm2_real: the type of every argument and of all arithmetic below. double by default;
  * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
@@ -557,6 +557,49 @@ void arm2_error_eigenvalues_points(long points, const arm2_real *K, long K_strid
 void arm2_reference_sinusoid(const arm2_real *time, const arm2_real *ref, arm2_real *x_ref, arm2_real *a_ref);
 /* arm2_reference_sinusoid_points: arm2_reference_sinusoid at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void arm2_reference_sinusoid_points(long points, const arm2_real *time, long time_stride, const arm2_real *ref, long ref_stride, arm2_real *x_ref, arm2_real *a_ref);
+
+/* arm2_mismatch_rest: the loop whose controller believes p_ctrl, linearised at rest with zero reference: M0 dq'' + D dq' + S dq = 0, beyond the paper: eq. (12), (17) on p^ != p, at rest.
+ * in  K[4]: feedback gains [K1, K2] of each joint
+ *     [0] K1_1 [1/s^2]
+ *     [1] K2_1 [1/s]
+ *     [2] K1_2 [1/s^2]
+ *     [3] K2_2 [1/s]
+ * in  p_plant[7]: plant parameters
+ *     [0] m1 [kg]
+ *     [1] m2 [kg]
+ *     [2] L1 [m]
+ *     [3] L2 [m]
+ *     [4] b1 [N*m*s/rad]
+ *     [5] b2 [N*m*s/rad]
+ *     [6] g [m/s^2]
+ * in  p_ctrl[7]: controller's model parameters
+ *     [0] m1_c [kg]
+ *     [1] m2_c [kg]
+ *     [2] L1_c [m]
+ *     [3] L2_c [m]
+ *     [4] b1_c [N*m*s/rad]
+ *     [5] b2_c [N*m*s/rad]
+ *     [6] g_c [m/s^2]
+ * out M0[2*2] row-major: the plant's mass matrix at rest
+ *     [0] M0[0][0] [kg*m^2]
+ *     [1] M0[0][1] [kg*m^2]
+ *     [2] M0[1][0] [kg*m^2]
+ *     [3] M0[1][1] [kg*m^2]
+ * out S[2*2] row-major: stiffness d(h - u^)/dq at rest
+ *     [0] S[0][0] [N*m/rad]
+ *     [1] S[0][1] [N*m/rad]
+ *     [2] S[1][0] [N*m/rad]
+ *     [3] S[1][1] [N*m/rad]
+ * out D[2*2] row-major: damping d(h - u^)/dqd at rest
+ *     [0] D[0][0] [N*m*s/rad]
+ *     [1] D[0][1] [N*m*s/rad]
+ *     [2] D[1][0] [N*m*s/rad]
+ *     [3] D[1][1] [N*m*s/rad]
+ * 54 operations after common-subexpression elimination.
+ */
+void arm2_mismatch_rest(const arm2_real *K, const arm2_real *p_plant, const arm2_real *p_ctrl, arm2_real *M0, arm2_real *S, arm2_real *D);
+/* arm2_mismatch_rest_points: arm2_mismatch_rest at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm2_mismatch_rest_points(long points, const arm2_real *K, long K_stride, const arm2_real *p_plant, long p_plant_stride, const arm2_real *p_ctrl, long p_ctrl_stride, arm2_real *M0, arm2_real *S, arm2_real *D);
 
 /* arm2_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
  * in  K[4]: feedback gains [K1, K2] of each joint

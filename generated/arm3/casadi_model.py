@@ -1297,6 +1297,82 @@ def _build_reference_sinusoid() -> ca.Function:
     return ca.Function("reference_sinusoid", [time, ref], [x_ref_out, a_ref_out], ["time", "ref"], ["x_ref", "a_ref"])
 
 
+def _build_mismatch_rest() -> ca.Function:
+    """the loop whose controller believes p_ctrl, linearised at rest with zero reference: M0 dq'' + D dq' + S dq = 0, beyond the paper: eq. (12), (17) on p^ != p, at rest."""
+    K = ca.SX.sym("K", 6)
+    p_plant = ca.SX.sym("p_plant", 10)
+    p_ctrl = ca.SX.sym("p_ctrl", 10)
+    K1_1 = K[0]
+    K2_1 = K[1]
+    K1_2 = K[2]
+    K2_2 = K[3]
+    K1_3 = K[4]
+    K2_3 = K[5]
+    m1 = p_plant[0]
+    m2 = p_plant[1]
+    m3 = p_plant[2]
+    L1 = p_plant[3]
+    L2 = p_plant[4]
+    L3 = p_plant[5]
+    b1 = p_plant[6]
+    b2 = p_plant[7]
+    b3 = p_plant[8]
+    g = p_plant[9]
+    m1_c = p_ctrl[0]
+    m2_c = p_ctrl[1]
+    m3_c = p_ctrl[2]
+    L1_c = p_ctrl[3]
+    L2_c = p_ctrl[4]
+    L3_c = p_ctrl[5]
+    b1_c = p_ctrl[6]
+    b2_c = p_ctrl[7]
+    b3_c = p_ctrl[8]
+    g_c = p_ctrl[9]
+    t0 = L1**2
+    t1 = L2**2
+    t2 = L1*L2
+    t3 = t0 + t1 + 2*t2
+    t4 = L1*L3
+    t5 = L3**2
+    t6 = 2*L2*L3 + t5
+    t7 = L1 + L2
+    t8 = L2*m2
+    t9 = t1 + t6
+    t10 = m3*(t2 + t4 + t9) + t7*t8
+    t11 = L3*m3
+    t12 = t11*(L3 + t7)
+    t13 = L2 + L3
+    t14 = t11*t13
+    t15 = L2*m3 + t11 + t8
+    t16 = L2_c*m2_c
+    t17 = L3_c*m3_c
+    t18 = L2_c*m3_c + t16 + t17
+    t19 = L1_c**2
+    t20 = L2_c**2
+    t21 = L1_c*L2_c
+    t22 = t19 + t20 + 2*t21
+    t23 = L1_c*L3_c
+    t24 = L3_c**2
+    t25 = 2*L2_c*L3_c + t24
+    t26 = m1_c*t19 + m2_c*t22 + m3_c*(t22 + 2*t23 + t25)
+    t27 = L1_c + L2_c
+    t28 = t20 + t25
+    t29 = m3_c*(t21 + t23 + t28) + t16*t27
+    t30 = L3_c + t27
+    t31 = K1_3*t17
+    t32 = g*t11 - g_c*t17
+    t33 = L2_c + L3_c
+    t34 = g*(m3*t13 + t8) - g_c*(m3_c*t33 + t16)
+    t35 = m2_c*t20 + m3_c*t28
+    t36 = t17*t30
+    t37 = t17*t33
+    t38 = m3_c*t24
+    M0_out = ca.blockcat([[m1*t0 + m2*t3 + m3*(t3 + 2*t4 + t6), t10, t12], [t10, m2*t1 + m3*t9, t14], [t12, t14, m3*t5]])
+    S_out = ca.blockcat([[K1_1*t26 + g*(L1*m1 + L1*m2 + L1*m3 + t15) - g_c*(L1_c*m1_c + L1_c*m2_c + L1_c*m3_c + t18), K1_2*t29 + g*t15 - g_c*t18, t30*t31 + t32], [K1_1*t29 + t34, K1_2*t35 + t34, t31*t33 + t32], [K1_1*t36 + t32, K1_2*t37 + t32, K1_3*t38 + t32]])
+    D_out = ca.blockcat([[K2_1*t26 + b1 - b1_c, K2_2*t29, K2_3*t36], [K2_1*t29, K2_2*t35 + b2 - b2_c, K2_3*t37], [K2_1*t36, K2_2*t37, K2_3*t38 + b3 - b3_c]])
+    return ca.Function("mismatch_rest", [K, p_plant, p_ctrl], [M0_out, S_out, D_out], ["K", "p_plant", "p_ctrl"], ["M0", "S", "D"])
+
+
 def _build_closed_loop_prepare() -> ca.Function:
     """the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17)."""
     K = ca.SX.sym("K", 6)
@@ -1863,6 +1939,7 @@ FUNCTIONS = {
     "error_matrix": _build_error_matrix(),
     "error_eigenvalues": _build_error_eigenvalues(),
     "reference_sinusoid": _build_reference_sinusoid(),
+    "mismatch_rest": _build_mismatch_rest(),
     "closed_loop_prepare": _build_closed_loop_prepare(),
     "closed_loop_prepared": _build_closed_loop_prepared(),
     "tracking_control_prepare": _build_tracking_control_prepare(),

@@ -5,7 +5,7 @@ TITLE = "Planar 3-link arm with viscous joint friction"
 C_PREFIX = "arm3"
 DOF = 3  # coordinates; the state is [q, dq/dt], 2 * DOF values
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 191841878
+MODEL_ID = 124946702
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (
@@ -113,6 +113,10 @@ SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "reference_sinusoid": {
         "inputs": (("time", (1, 1)), ("ref", (12, 1)),),
         "outputs": (("x_ref", (6, 1)), ("a_ref", (3, 1)),),
+    },
+    "mismatch_rest": {
+        "inputs": (("K", (6, 1)), ("p_plant", (10, 1)), ("p_ctrl", (10, 1)),),
+        "outputs": (("M0", (3, 3)), ("S", (3, 3)), ("D", (3, 3)),),
     },
     "closed_loop_prepare": {
         "inputs": (("K", (6, 1)), ("p_plant", (10, 1)), ("p_ctrl", (10, 1)),),

@@ -7,7 +7,7 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { ARM3_MODEL_ID = 191841878 };
+enum { ARM3_MODEL_ID = 124946702 };
 
 /* arm3_real: the type of every argument and of all arithmetic below. double by default;
  * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
@@ -774,6 +774,72 @@ void arm3_error_eigenvalues_points(long points, const arm3_real *K, long K_strid
 void arm3_reference_sinusoid(const arm3_real *time, const arm3_real *ref, arm3_real *x_ref, arm3_real *a_ref);
 /* arm3_reference_sinusoid_points: arm3_reference_sinusoid at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void arm3_reference_sinusoid_points(long points, const arm3_real *time, long time_stride, const arm3_real *ref, long ref_stride, arm3_real *x_ref, arm3_real *a_ref);
+
+/* arm3_mismatch_rest: the loop whose controller believes p_ctrl, linearised at rest with zero reference: M0 dq'' + D dq' + S dq = 0, beyond the paper: eq. (12), (17) on p^ != p, at rest.
+ * in  K[6]: feedback gains [K1, K2] of each joint
+ *     [0] K1_1 [1/s^2]
+ *     [1] K2_1 [1/s]
+ *     [2] K1_2 [1/s^2]
+ *     [3] K2_2 [1/s]
+ *     [4] K1_3 [1/s^2]
+ *     [5] K2_3 [1/s]
+ * in  p_plant[10]: plant parameters
+ *     [0] m1 [kg]
+ *     [1] m2 [kg]
+ *     [2] m3 [kg]
+ *     [3] L1 [m]
+ *     [4] L2 [m]
+ *     [5] L3 [m]
+ *     [6] b1 [N*m*s/rad]
+ *     [7] b2 [N*m*s/rad]
+ *     [8] b3 [N*m*s/rad]
+ *     [9] g [m/s^2]
+ * in  p_ctrl[10]: controller's model parameters
+ *     [0] m1_c [kg]
+ *     [1] m2_c [kg]
+ *     [2] m3_c [kg]
+ *     [3] L1_c [m]
+ *     [4] L2_c [m]
+ *     [5] L3_c [m]
+ *     [6] b1_c [N*m*s/rad]
+ *     [7] b2_c [N*m*s/rad]
+ *     [8] b3_c [N*m*s/rad]
+ *     [9] g_c [m/s^2]
+ * out M0[3*3] row-major: the plant's mass matrix at rest
+ *     [0] M0[0][0] [kg*m^2]
+ *     [1] M0[0][1] [kg*m^2]
+ *     [2] M0[0][2] [kg*m^2]
+ *     [3] M0[1][0] [kg*m^2]
+ *     [4] M0[1][1] [kg*m^2]
+ *     [5] M0[1][2] [kg*m^2]
+ *     [6] M0[2][0] [kg*m^2]
+ *     [7] M0[2][1] [kg*m^2]
+ *     [8] M0[2][2] [kg*m^2]
+ * out S[3*3] row-major: stiffness d(h - u^)/dq at rest
+ *     [0] S[0][0] [N*m/rad]
+ *     [1] S[0][1] [N*m/rad]
+ *     [2] S[0][2] [N*m/rad]
+ *     [3] S[1][0] [N*m/rad]
+ *     [4] S[1][1] [N*m/rad]
+ *     [5] S[1][2] [N*m/rad]
+ *     [6] S[2][0] [N*m/rad]
+ *     [7] S[2][1] [N*m/rad]
+ *     [8] S[2][2] [N*m/rad]
+ * out D[3*3] row-major: damping d(h - u^)/dqd at rest
+ *     [0] D[0][0] [N*m*s/rad]
+ *     [1] D[0][1] [N*m*s/rad]
+ *     [2] D[0][2] [N*m*s/rad]
+ *     [3] D[1][0] [N*m*s/rad]
+ *     [4] D[1][1] [N*m*s/rad]
+ *     [5] D[1][2] [N*m*s/rad]
+ *     [6] D[2][0] [N*m*s/rad]
+ *     [7] D[2][1] [N*m*s/rad]
+ *     [8] D[2][2] [N*m*s/rad]
+ * 140 operations after common-subexpression elimination.
+ */
+void arm3_mismatch_rest(const arm3_real *K, const arm3_real *p_plant, const arm3_real *p_ctrl, arm3_real *M0, arm3_real *S, arm3_real *D);
+/* arm3_mismatch_rest_points: arm3_mismatch_rest at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void arm3_mismatch_rest_points(long points, const arm3_real *K, long K_stride, const arm3_real *p_plant, long p_plant_stride, const arm3_real *p_ctrl, long p_ctrl_stride, arm3_real *M0, arm3_real *S, arm3_real *D);
 
 /* arm3_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
  * in  K[6]: feedback gains [K1, K2] of each joint

@@ -352,6 +352,66 @@ def _build_reference_sinusoid() -> ca.Function:
     return ca.Function("reference_sinusoid", [time, ref], [x_ref_out, a_ref_out], ["time", "ref"], ["x_ref", "a_ref"])
 
 
+def _build_mismatch_rest() -> ca.Function:
+    """the loop whose controller believes p_ctrl, linearised at rest with zero reference: M0 dq'' + D dq' + S dq = 0, beyond the paper: eq. (12), (17) on p^ != p, at rest."""
+    K = ca.SX.sym("K", 2)
+    p_plant = ca.SX.sym("p_plant", 4)
+    p_ctrl = ca.SX.sym("p_ctrl", 4)
+    K1 = K[0]
+    K2 = K[1]
+    m = p_plant[0]
+    L = p_plant[1]
+    g = p_plant[2]
+    b = p_plant[3]
+    m_c = p_ctrl[0]
+    L_c = p_ctrl[1]
+    g_c = p_ctrl[2]
+    b_c = p_ctrl[3]
+    t0 = L_c**2*m_c
+    M0_out = ca.vertcat(L**2*m)
+    S_out = ca.vertcat(K1*t0 + L*g*m - L_c*g_c*m_c)
+    D_out = ca.vertcat(K2*t0 + b - b_c)
+    return ca.Function("mismatch_rest", [K, p_plant, p_ctrl], [M0_out, S_out, D_out], ["K", "p_plant", "p_ctrl"], ["M0", "S", "D"])
+
+
+def _build_mismatch_coefficients() -> ca.Function:
+    """a1, a0 of the characteristic polynomial s^2 + a1 s + a0 of the mismatched loop at rest; asymptotically stable iff a1 > 0 and a0 > 0 (Routh-Hurwitz), beyond the paper: eq. (12), (17) on p^ != p, at rest."""
+    K = ca.SX.sym("K", 2)
+    p_plant = ca.SX.sym("p_plant", 4)
+    p_ctrl = ca.SX.sym("p_ctrl", 4)
+    K1 = K[0]
+    K2 = K[1]
+    m = p_plant[0]
+    L = p_plant[1]
+    g = p_plant[2]
+    b = p_plant[3]
+    m_c = p_ctrl[0]
+    L_c = p_ctrl[1]
+    g_c = p_ctrl[2]
+    b_c = p_ctrl[3]
+    t0 = L_c**2*m_c
+    t1 = 1/(L**2*m)
+    a_out = ca.vertcat(t1*(K2*t0 + b - b_c), t1*(K1*t0 + L*g*m - L_c*g_c*m_c))
+    return ca.Function("mismatch_coefficients", [K, p_plant, p_ctrl], [a_out], ["K", "p_plant", "p_ctrl"], ["a"])
+
+
+def _build_mismatch_ratio_polynomials() -> ca.Function:
+    """a1 and a0 as polynomials in r = p^_j / p_j when parameter j alone is wrong (a row per parameter of p, columns a1_r0, a1_r1, a1_r2, a0_r0, a0_r1, a0_r2), beyond the paper: eq. (12), (17) on p^ != p, at rest."""
+    K = ca.SX.sym("K", 2)
+    p = ca.SX.sym("p", 4)
+    K1 = K[0]
+    K2 = K[1]
+    m = p[0]
+    L = p[1]
+    g = p[2]
+    b = p[3]
+    t0 = g/L
+    t1 = -t0
+    t2 = b/(L**2*m)
+    coefficients_out = ca.blockcat([[0, K2, 0, t0, K1 + t1, 0], [0, 0, K2, t0, t1, K1], [K2, 0, 0, K1 + t0, t1, 0], [K2 + t2, -t2, 0, K1, 0, 0]])
+    return ca.Function("mismatch_ratio_polynomials", [K, p], [coefficients_out], ["K", "p"], ["coefficients"])
+
+
 def _build_closed_loop_prepare() -> ca.Function:
     """the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17)."""
     K = ca.SX.sym("K", 2)
@@ -511,6 +571,9 @@ FUNCTIONS = {
     "error_matrix": _build_error_matrix(),
     "error_eigenvalues": _build_error_eigenvalues(),
     "reference_sinusoid": _build_reference_sinusoid(),
+    "mismatch_rest": _build_mismatch_rest(),
+    "mismatch_coefficients": _build_mismatch_coefficients(),
+    "mismatch_ratio_polynomials": _build_mismatch_ratio_polynomials(),
     "closed_loop_prepare": _build_closed_loop_prepare(),
     "closed_loop_prepared": _build_closed_loop_prepared(),
     "tracking_control_prepare": _build_tracking_control_prepare(),

@@ -5,7 +5,7 @@ TITLE = "Actuated pendulum with viscous friction"
 C_PREFIX = "pendulum"
 DOF = 1  # coordinates; the state is [q, dq/dt], 2 * DOF values
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 134706745
+MODEL_ID = 43734462
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (
@@ -123,6 +123,18 @@ SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "reference_sinusoid": {
         "inputs": (("time", (1, 1)), ("ref", (4, 1)),),
         "outputs": (("x_ref", (2, 1)), ("a_ref", (1, 1)),),
+    },
+    "mismatch_rest": {
+        "inputs": (("K", (2, 1)), ("p_plant", (4, 1)), ("p_ctrl", (4, 1)),),
+        "outputs": (("M0", (1, 1)), ("S", (1, 1)), ("D", (1, 1)),),
+    },
+    "mismatch_coefficients": {
+        "inputs": (("K", (2, 1)), ("p_plant", (4, 1)), ("p_ctrl", (4, 1)),),
+        "outputs": (("a", (2, 1)),),
+    },
+    "mismatch_ratio_polynomials": {
+        "inputs": (("K", (2, 1)), ("p", (4, 1)),),
+        "outputs": (("coefficients", (4, 6)),),
     },
     "closed_loop_prepare": {
         "inputs": (("K", (2, 1)), ("p_plant", (4, 1)), ("p_ctrl", (4, 1)),),

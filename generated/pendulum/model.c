@@ -703,6 +703,161 @@ void pendulum_reference_sinusoid_points(long points, const pendulum_real *restri
     }
 }
 
+/* beyond the paper: eq. (12), (17) on p^ != p, at rest: the loop whose controller believes p_ctrl, linearised at rest with zero reference: M0 dq'' + D dq' + S dq = 0 */
+void pendulum_mismatch_rest(const pendulum_real *K, const pendulum_real *p_plant, const pendulum_real *p_ctrl, pendulum_real *M0, pendulum_real *S, pendulum_real *D) {
+    const pendulum_real K1 = K[0];
+    const pendulum_real K2 = K[1];
+    const pendulum_real m = p_plant[0];
+    const pendulum_real L = p_plant[1];
+    const pendulum_real g = p_plant[2];
+    const pendulum_real b = p_plant[3];
+    const pendulum_real m_c = p_ctrl[0];
+    const pendulum_real L_c = p_ctrl[1];
+    const pendulum_real g_c = p_ctrl[2];
+    const pendulum_real b_c = p_ctrl[3];
+    const pendulum_real t0 = (L_c*L_c)*m_c;
+    M0[0] = (L*L)*m;
+    S[0] = K1*t0 + L*g*m - L_c*g_c*m_c;
+    D[0] = K2*t0 + b - b_c;
+}
+
+/* beyond the paper: eq. (12), (17) on p^ != p, at rest: the loop whose controller believes p_ctrl, linearised at rest with zero reference: M0 dq'' + D dq' + S dq = 0, at each of points points */
+void pendulum_mismatch_rest_points(long points, const pendulum_real *restrict K, long K_stride, const pendulum_real *restrict p_plant, long p_plant_stride, const pendulum_real *restrict p_ctrl, long p_ctrl_stride, pendulum_real *restrict M0, pendulum_real *restrict S, pendulum_real *restrict D) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const pendulum_real K1 = K[point*K_stride];
+        const pendulum_real K2 = K[point*K_stride + 1];
+        const pendulum_real m = p_plant[point*p_plant_stride];
+        const pendulum_real L = p_plant[point*p_plant_stride + 1];
+        const pendulum_real g = p_plant[point*p_plant_stride + 2];
+        const pendulum_real b = p_plant[point*p_plant_stride + 3];
+        const pendulum_real m_c = p_ctrl[point*p_ctrl_stride];
+        const pendulum_real L_c = p_ctrl[point*p_ctrl_stride + 1];
+        const pendulum_real g_c = p_ctrl[point*p_ctrl_stride + 2];
+        const pendulum_real b_c = p_ctrl[point*p_ctrl_stride + 3];
+        const pendulum_real t0 = (L_c*L_c)*m_c;
+        M0[point*1] = (L*L)*m;
+        S[point*1] = K1*t0 + L*g*m - L_c*g_c*m_c;
+        D[point*1] = K2*t0 + b - b_c;
+    }
+}
+
+/* beyond the paper: eq. (12), (17) on p^ != p, at rest: a1, a0 of the characteristic polynomial s^2 + a1 s + a0 of the mismatched loop at rest; asymptotically stable iff a1 > 0 and a0 > 0 (Routh-Hurwitz) */
+void pendulum_mismatch_coefficients(const pendulum_real *K, const pendulum_real *p_plant, const pendulum_real *p_ctrl, pendulum_real *a) {
+    const pendulum_real K1 = K[0];
+    const pendulum_real K2 = K[1];
+    const pendulum_real m = p_plant[0];
+    const pendulum_real L = p_plant[1];
+    const pendulum_real g = p_plant[2];
+    const pendulum_real b = p_plant[3];
+    const pendulum_real m_c = p_ctrl[0];
+    const pendulum_real L_c = p_ctrl[1];
+    const pendulum_real g_c = p_ctrl[2];
+    const pendulum_real b_c = p_ctrl[3];
+    const pendulum_real t0 = (L_c*L_c)*m_c;
+    const pendulum_real t1 = 1/((L*L)*m);
+    a[0] = t1*(K2*t0 + b - b_c);
+    a[1] = t1*(K1*t0 + L*g*m - L_c*g_c*m_c);
+}
+
+/* beyond the paper: eq. (12), (17) on p^ != p, at rest: a1, a0 of the characteristic polynomial s^2 + a1 s + a0 of the mismatched loop at rest; asymptotically stable iff a1 > 0 and a0 > 0 (Routh-Hurwitz), at each of points points */
+void pendulum_mismatch_coefficients_points(long points, const pendulum_real *restrict K, long K_stride, const pendulum_real *restrict p_plant, long p_plant_stride, const pendulum_real *restrict p_ctrl, long p_ctrl_stride, pendulum_real *restrict a) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const pendulum_real K1 = K[point*K_stride];
+        const pendulum_real K2 = K[point*K_stride + 1];
+        const pendulum_real m = p_plant[point*p_plant_stride];
+        const pendulum_real L = p_plant[point*p_plant_stride + 1];
+        const pendulum_real g = p_plant[point*p_plant_stride + 2];
+        const pendulum_real b = p_plant[point*p_plant_stride + 3];
+        const pendulum_real m_c = p_ctrl[point*p_ctrl_stride];
+        const pendulum_real L_c = p_ctrl[point*p_ctrl_stride + 1];
+        const pendulum_real g_c = p_ctrl[point*p_ctrl_stride + 2];
+        const pendulum_real b_c = p_ctrl[point*p_ctrl_stride + 3];
+        const pendulum_real t0 = (L_c*L_c)*m_c;
+        const pendulum_real t1 = 1/((L*L)*m);
+        a[point*2] = t1*(K2*t0 + b - b_c);
+        a[point*2 + 1] = t1*(K1*t0 + L*g*m - L_c*g_c*m_c);
+    }
+}
+
+/* beyond the paper: eq. (12), (17) on p^ != p, at rest: a1 and a0 as polynomials in r = p^_j / p_j when parameter j alone is wrong (a row per parameter of p, columns a1_r0, a1_r1, a1_r2, a0_r0, a0_r1, a0_r2) */
+void pendulum_mismatch_ratio_polynomials(const pendulum_real *K, const pendulum_real *p, pendulum_real *coefficients) {
+    const pendulum_real K1 = K[0];
+    const pendulum_real K2 = K[1];
+    const pendulum_real m = p[0];
+    const pendulum_real L = p[1];
+    const pendulum_real g = p[2];
+    const pendulum_real b = p[3];
+    const pendulum_real t0 = g/L;
+    const pendulum_real t1 = -t0;
+    const pendulum_real t2 = b/((L*L)*m);
+    coefficients[0] = 0;
+    coefficients[1] = K2;
+    coefficients[2] = 0;
+    coefficients[3] = t0;
+    coefficients[4] = K1 + t1;
+    coefficients[5] = 0;
+    coefficients[6] = 0;
+    coefficients[7] = 0;
+    coefficients[8] = K2;
+    coefficients[9] = t0;
+    coefficients[10] = t1;
+    coefficients[11] = K1;
+    coefficients[12] = K2;
+    coefficients[13] = 0;
+    coefficients[14] = 0;
+    coefficients[15] = K1 + t0;
+    coefficients[16] = t1;
+    coefficients[17] = 0;
+    coefficients[18] = K2 + t2;
+    coefficients[19] = -t2;
+    coefficients[20] = 0;
+    coefficients[21] = K1;
+    coefficients[22] = 0;
+    coefficients[23] = 0;
+}
+
+/* beyond the paper: eq. (12), (17) on p^ != p, at rest: a1 and a0 as polynomials in r = p^_j / p_j when parameter j alone is wrong (a row per parameter of p, columns a1_r0, a1_r1, a1_r2, a0_r0, a0_r1, a0_r2), at each of points points */
+void pendulum_mismatch_ratio_polynomials_points(long points, const pendulum_real *restrict K, long K_stride, const pendulum_real *restrict p, long p_stride, pendulum_real *restrict coefficients) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const pendulum_real K1 = K[point*K_stride];
+        const pendulum_real K2 = K[point*K_stride + 1];
+        const pendulum_real m = p[point*p_stride];
+        const pendulum_real L = p[point*p_stride + 1];
+        const pendulum_real g = p[point*p_stride + 2];
+        const pendulum_real b = p[point*p_stride + 3];
+        const pendulum_real t0 = g/L;
+        const pendulum_real t1 = -t0;
+        const pendulum_real t2 = b/((L*L)*m);
+        coefficients[point*24] = 0;
+        coefficients[point*24 + 1] = K2;
+        coefficients[point*24 + 2] = 0;
+        coefficients[point*24 + 3] = t0;
+        coefficients[point*24 + 4] = K1 + t1;
+        coefficients[point*24 + 5] = 0;
+        coefficients[point*24 + 6] = 0;
+        coefficients[point*24 + 7] = 0;
+        coefficients[point*24 + 8] = K2;
+        coefficients[point*24 + 9] = t0;
+        coefficients[point*24 + 10] = t1;
+        coefficients[point*24 + 11] = K1;
+        coefficients[point*24 + 12] = K2;
+        coefficients[point*24 + 13] = 0;
+        coefficients[point*24 + 14] = 0;
+        coefficients[point*24 + 15] = K1 + t0;
+        coefficients[point*24 + 16] = t1;
+        coefficients[point*24 + 17] = 0;
+        coefficients[point*24 + 18] = K2 + t2;
+        coefficients[point*24 + 19] = -t2;
+        coefficients[point*24 + 20] = 0;
+        coefficients[point*24 + 21] = K1;
+        coefficients[point*24 + 22] = 0;
+        coefficients[point*24 + 23] = 0;
+    }
+}
+
 /* eq. (6), (12), (17): the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only */
 void pendulum_closed_loop_prepare(const pendulum_real *K, const pendulum_real *p_plant, const pendulum_real *p_ctrl, pendulum_real *consts) {
     const pendulum_real K1 = K[0];

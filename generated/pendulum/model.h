@@ -7,7 +7,7 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { PENDULUM_MODEL_ID = 134706745 };
+enum { PENDULUM_MODEL_ID = 43734462 };
 
 /* pendulum_real: the type of every argument and of all arithmetic below. double by default;
  * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
@@ -452,6 +452,95 @@ void pendulum_error_eigenvalues_points(long points, const pendulum_real *K, long
 void pendulum_reference_sinusoid(const pendulum_real *time, const pendulum_real *ref, pendulum_real *x_ref, pendulum_real *a_ref);
 /* pendulum_reference_sinusoid_points: pendulum_reference_sinusoid at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void pendulum_reference_sinusoid_points(long points, const pendulum_real *time, long time_stride, const pendulum_real *ref, long ref_stride, pendulum_real *x_ref, pendulum_real *a_ref);
+
+/* pendulum_mismatch_rest: the loop whose controller believes p_ctrl, linearised at rest with zero reference: M0 dq'' + D dq' + S dq = 0, beyond the paper: eq. (12), (17) on p^ != p, at rest.
+ * in  K[2]: feedback gains [K1, K2] of each joint
+ *     [0] K1 [1/s^2]
+ *     [1] K2 [1/s]
+ * in  p_plant[4]: plant parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * in  p_ctrl[4]: controller's model parameters
+ *     [0] m_c [kg]
+ *     [1] L_c [m]
+ *     [2] g_c [m/s^2]
+ *     [3] b_c [N*m*s/rad]
+ * out M0[1]: the plant's mass matrix at rest
+ *     [0] M0[0][0] [kg*m^2]
+ * out S[1]: stiffness d(h - u^)/dq at rest
+ *     [0] S[0][0] [N*m/rad]
+ * out D[1]: damping d(h - u^)/dqd at rest
+ *     [0] D[0][0] [N*m*s/rad]
+ * 14 operations after common-subexpression elimination.
+ */
+void pendulum_mismatch_rest(const pendulum_real *K, const pendulum_real *p_plant, const pendulum_real *p_ctrl, pendulum_real *M0, pendulum_real *S, pendulum_real *D);
+/* pendulum_mismatch_rest_points: pendulum_mismatch_rest at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void pendulum_mismatch_rest_points(long points, const pendulum_real *K, long K_stride, const pendulum_real *p_plant, long p_plant_stride, const pendulum_real *p_ctrl, long p_ctrl_stride, pendulum_real *M0, pendulum_real *S, pendulum_real *D);
+
+/* pendulum_mismatch_coefficients: a1, a0 of the characteristic polynomial s^2 + a1 s + a0 of the mismatched loop at rest; asymptotically stable iff a1 > 0 and a0 > 0 (Routh-Hurwitz), beyond the paper: eq. (12), (17) on p^ != p, at rest.
+ * in  K[2]: feedback gains [K1, K2] of each joint
+ *     [0] K1 [1/s^2]
+ *     [1] K2 [1/s]
+ * in  p_plant[4]: plant parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * in  p_ctrl[4]: controller's model parameters
+ *     [0] m_c [kg]
+ *     [1] L_c [m]
+ *     [2] g_c [m/s^2]
+ *     [3] b_c [N*m*s/rad]
+ * out a[2]: [a1, a0]
+ *     [0] a1 [1/s]
+ *     [1] a0 [1/s^2]
+ * 17 operations after common-subexpression elimination.
+ */
+void pendulum_mismatch_coefficients(const pendulum_real *K, const pendulum_real *p_plant, const pendulum_real *p_ctrl, pendulum_real *a);
+/* pendulum_mismatch_coefficients_points: pendulum_mismatch_coefficients at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void pendulum_mismatch_coefficients_points(long points, const pendulum_real *K, long K_stride, const pendulum_real *p_plant, long p_plant_stride, const pendulum_real *p_ctrl, long p_ctrl_stride, pendulum_real *a);
+
+/* pendulum_mismatch_ratio_polynomials: a1 and a0 as polynomials in r = p^_j / p_j when parameter j alone is wrong (a row per parameter of p, columns a1_r0, a1_r1, a1_r2, a0_r0, a0_r1, a0_r2), beyond the paper: eq. (12), (17) on p^ != p, at rest.
+ * in  K[2]: feedback gains [K1, K2] of each joint
+ *     [0] K1 [1/s^2]
+ *     [1] K2 [1/s]
+ * in  p[4]: model parameters
+ *     [0] m [kg]
+ *     [1] L [m]
+ *     [2] g [m/s^2]
+ *     [3] b [N*m*s/rad]
+ * out coefficients[4*6] row-major: row j: a1 = sum a1_rk r^k [1/s], a0 = sum a0_rk r^k [1/s^2]
+ *     [0] coefficients[0][0] [1/s (a1), 1/s^2 (a0)]
+ *     [1] coefficients[0][1] [1/s (a1), 1/s^2 (a0)]
+ *     [2] coefficients[0][2] [1/s (a1), 1/s^2 (a0)]
+ *     [3] coefficients[0][3] [1/s (a1), 1/s^2 (a0)]
+ *     [4] coefficients[0][4] [1/s (a1), 1/s^2 (a0)]
+ *     [5] coefficients[0][5] [1/s (a1), 1/s^2 (a0)]
+ *     [6] coefficients[1][0] [1/s (a1), 1/s^2 (a0)]
+ *     [7] coefficients[1][1] [1/s (a1), 1/s^2 (a0)]
+ *     [8] coefficients[1][2] [1/s (a1), 1/s^2 (a0)]
+ *     [9] coefficients[1][3] [1/s (a1), 1/s^2 (a0)]
+ *     [10] coefficients[1][4] [1/s (a1), 1/s^2 (a0)]
+ *     [11] coefficients[1][5] [1/s (a1), 1/s^2 (a0)]
+ *     [12] coefficients[2][0] [1/s (a1), 1/s^2 (a0)]
+ *     [13] coefficients[2][1] [1/s (a1), 1/s^2 (a0)]
+ *     [14] coefficients[2][2] [1/s (a1), 1/s^2 (a0)]
+ *     [15] coefficients[2][3] [1/s (a1), 1/s^2 (a0)]
+ *     [16] coefficients[2][4] [1/s (a1), 1/s^2 (a0)]
+ *     [17] coefficients[2][5] [1/s (a1), 1/s^2 (a0)]
+ *     [18] coefficients[3][0] [1/s (a1), 1/s^2 (a0)]
+ *     [19] coefficients[3][1] [1/s (a1), 1/s^2 (a0)]
+ *     [20] coefficients[3][2] [1/s (a1), 1/s^2 (a0)]
+ *     [21] coefficients[3][3] [1/s (a1), 1/s^2 (a0)]
+ *     [22] coefficients[3][4] [1/s (a1), 1/s^2 (a0)]
+ *     [23] coefficients[3][5] [1/s (a1), 1/s^2 (a0)]
+ * 9 operations after common-subexpression elimination.
+ */
+void pendulum_mismatch_ratio_polynomials(const pendulum_real *K, const pendulum_real *p, pendulum_real *coefficients);
+/* pendulum_mismatch_ratio_polynomials_points: pendulum_mismatch_ratio_polynomials at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void pendulum_mismatch_ratio_polynomials_points(long points, const pendulum_real *K, long K_stride, const pendulum_real *p, long p_stride, pendulum_real *coefficients);
 
 /* pendulum_closed_loop_prepare: the constants of closed_loop: the parts that depend on K, p_plant, p_ctrl only, eq. (6), (12), (17).
  * in  K[2]: feedback gains [K1, K2] of each joint
