@@ -62,7 +62,9 @@ def mismatch(dyn: Dynamics, track: Tracking, controller_parameters: tuple[sp.Sym
     # dM/dq qdd term vanishing with qdd = 0 there
     residual = dyn.bias - dyn.input_map * torque
     if not _zero(residual.xreplace(rest)):
-        raise DerivationError("mismatch: rest with zero reference is not an equilibrium of the mismatched loop")
+        raise DerivationError(
+            "mismatch: rest with zero reference is not an equilibrium of the mismatched loop"
+        )
     q, qd = dyn.state[:n, :], dyn.state[n:, :]
     stiffness = residual.jacobian(q).xreplace(rest).applyfunc(sp.simplify)
     damping = residual.jacobian(qd).xreplace(rest).applyfunc(sp.simplify)

@@ -270,8 +270,16 @@ def _mismatch_section(d: Derivation) -> Section:
     one = d.dof == 1
     entries = [
         Entry("M.M", "the plant's mass matrix at rest", "M(0)", "M0", mis.inertia[0] if one else mis.inertia),
-        Entry("M.S", "stiffness of the mismatched loop at rest", "S", "S", mis.stiffness[0] if one else mis.stiffness),
-        Entry("M.D", "damping of the mismatched loop at rest", "D", "D", mis.damping[0] if one else mis.damping),
+        Entry(
+            "M.S",
+            "stiffness of the mismatched loop at rest",
+            "S",
+            "S",
+            mis.stiffness[0] if one else mis.stiffness,
+        ),
+        Entry(
+            "M.D", "damping of the mismatched loop at rest", "D", "D", mis.damping[0] if one else mis.damping
+        ),
     ]
     intro = (
         "Beyond the paper: the tracking law of eq. (12), (17) computed on the controller's parameters "

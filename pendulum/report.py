@@ -7,7 +7,13 @@
      "gain_sets": [{"Q1", "Q2", "R", "K", "paper_K", "closed_loop_eigenvalues", "eigen_class",
                     "rms_error", "max_abs_error_after_5s", "overshoot", "max_abs_torque",
                     "theta_final"}, ..],
-     "discrepancies": [str, ..]}
+     "discrepancies": [str, ..],
+     "robustness": [{"Q1", "Q2", "R", "K", "m": [lo, hi], "L": [[lo, hi]], "b": [lo, hi], "g": [lo, hi],
+                     "open": {name: [lower open, upper open]}}, ..]}
+
+"robustness" has one row per gain set: for each parameter alone, the interval of the ratio p^/p
+(controller's over plant's) over which the mismatched loop linearised at rest is asymptotically
+stable (pendulum.stability_margins; null for an unbounded end; "L" one interval per link).
 
 The keys "omega" and "omega_final" are this schema's and stay; each has its model-vocabulary twin
 alongside ("dtheta", "dtheta_final": the same number), as the rest of the package names it.
@@ -30,6 +36,7 @@ from pendulum._checks import finite_array, finite_scalar
 from pendulum._engine import METRIC_AFTER, time_grid
 from pendulum._generated.metadata import PARAMETERS
 from pendulum.analysis import Equilibrium, eigen_class, eigenvalues_text, equilibria
+from pendulum.margins import RatioInterval, stability_margins
 from pendulum.simulate import SimulationResult, simulate
 
 Log = Callable[[str], None]
@@ -116,6 +123,7 @@ def build_report(
         },
         "equilibria": [_equilibrium_entry(eq) for eq in equilibria(paper.PARAMS, paper.EQUILIBRIUM_KS)],
         "gain_sets": rows,
+        "robustness": [robustness_entry(gain_set) for gain_set, _ in runs],
         "discrepancies": [c.discrepancy for c in checks if not c.agrees],
         "checks": [
             {"subject": c.subject, "paper": c.printed, "computed": c.computed, "agrees": c.agrees}
@@ -124,6 +132,95 @@ def build_report(
         "notes": [paper.x0_note(start), _duration_note(t_final, dt)],
     }
     return report, checks
+
+
+def robustness_entry(gain_set: paper.GainSet) -> dict[str, Any]:
+    """One ``robustness`` row: the stable ratio interval of each parameter alone (derived)."""
+    margins = stability_margins(gain_set.gains(), paper.PARAMS)
+    intervals = {name: iv for name, iv in margins.intervals.items() if iv is not None}
+    entry: dict[str, Any] = {
+        "Q1": gain_set.Q1,
+        "Q2": gain_set.Q2,
+        "R": gain_set.R,
+        "K": margins.K.tolist(),
+        "label": gain_set.label(),
+        "method": margins.method,
+        **{name: [iv.as_list()] if name == "L" else iv.as_list() for name, iv in intervals.items()},
+        "open": {name: [iv.lower_open, iv.upper_open] for name, iv in intervals.items()},
+    }
+    return entry
+
+
+#: ``pendulum simulate --K 4.47 5.38 --ctrl-m 0.12``: the controller believes the mass 20 % larger.
+ISSUE_EXAMPLE_MASS_RATIO = 1.2
+
+
+def _bounds(row: dict[str, Any], name: str) -> tuple[float, float | None]:
+    lower, upper = row[name][0] if name == "L" else row[name]
+    return lower, upper
+
+
+def _percent_words(row: dict[str, Any], name: str) -> str:
+    """ "m^ any amount too small and less than 7.34 % too large", from a row's ratio interval."""
+    lower, upper = _bounds(row, name)
+    if lower == 0:
+        below = "anything from 0 (ignored)" if not row["open"][name][0] else "any amount too small"
+    else:
+        below = f"at most {100 * (1 - lower):.3g} % too small"
+    above = "any amount too large" if upper is None else f"less than {100 * (upper - 1):.3g} % too large"
+    return f"{name}^ {below} and {above}"
+
+
+def _robustness_lines(report: dict[str, Any]) -> list[str]:
+    """report.md's robustness section: the margins in a table and in words."""
+    rows = report.get("robustness", [])
+    if not rows:
+        return []
+    names = [name for name in ("m", "L", "b", "g") if name in rows[0]]
+
+    def shown(row: dict[str, Any], name: str) -> str:
+        lower, upper = _bounds(row, name)
+        return RatioInterval(name, lower, upper, *row["open"][name]).text()
+
+    lines = [
+        "## Robustness to model error (linearised at rest)",
+        "",
+        "Each parameter of the controller's model alone wrong, p^ = r p, every other exact: the ratios "
+        "r over which the loop of eq. (12), (17) linearised at rest with zero reference is "
+        "asymptotically stable, from the derived conditions a1(r) > 0 and a0(r) > 0 of its "
+        "characteristic polynomial s² + a1 s + a0 (equations.md, M.a1, M.a0; Routh–Hurwitz). "
+        "( ) excludes an end, [ ] includes it.",
+        "",
+    ]
+    lines += _table(
+        ("gain set", *(f"{n}^/{n}" for n in names)),
+        [(r["label"], *(shown(r, n) for n in names)) for r in rows],
+    )
+    for number, row in enumerate(rows, 1):
+        words = "; ".join(_percent_words(row, n) for n in names)
+        lines.append(f"- Set {number} ({row['label']}) stays stable with {words}.")
+    mass = ", ".join(
+        f"by {100 * (upper - 1):.3g} % or more with set {i}"
+        for i, row in enumerate(rows, 1)
+        if (upper := _bounds(row, "m")[1]) is not None
+    )
+    example = _bounds(rows[0], "m")[1]
+    verdict = "outside" if example is not None and ISSUE_EXAMPLE_MASS_RATIO >= example else "inside"
+    lines += [
+        "",
+        "For the paper's claim that the controller is efficient 'with considerations of different "
+        "parameters': section IV tests only the exact model, and the margins are narrow where it "
+        f"matters. Overestimating the mass destabilises the loop at rest ({mass}): computed torque "
+        "then over-compensates gravity, a0 = (m^ L^² K1 + m g L − m^ g^ L^)/(m L²) turns negative, "
+        f"and only the position gain K1 carries the difference against g/L = "
+        f"{paper.PARAMS.g / paper.PARAMS.L:.4g} s⁻²; L and g behave alike, friction (only in a1) "
+        "much less. "
+        f"The issue's example, m^ = {ISSUE_EXAMPLE_MASS_RATIO:g} m with set 1, lies {verdict}. These are local margins "
+        "of the linearisation at rest; `pendulum robustness` simulates the tracking over a map of two "
+        "ratios.",
+        "",
+    ]
+    return lines
 
 
 def _duration_note(t_final: float, dt: float) -> str:
@@ -343,6 +440,7 @@ def render_markdown(report: dict[str, Any], checks: Sequence[paper.Check]) -> st
         ("statement", "paper", "computed", "agrees"),
         [(c.subject, c.printed, c.computed, "yes" if c.agrees else "**no**") for c in checks],
     )
+    lines += _robustness_lines(report)
     lines += ["## Discrepancies", ""]
     lines += [f"- {d}" for d in report["discrepancies"]] or ["- none"]
     lines += ["", "## Notes", ""]

@@ -81,10 +81,14 @@ MODEL = LagrangianModel(
             sp.Matrix([-K2 / 2 + sp.sqrt(K2**2 / 4 - K1), -K2 / 2 - sp.sqrt(K2**2 / 4 - K1)]),
         ),
         # beyond the paper: the controller believes (m_c, L_c, g_c, b_c), the plant is (m, L, g, b)
-        Claim("M.S", "stiffness of the mismatched loop at rest", m_c * L_c**2 * K1 + m * g * L - m_c * g_c * L_c),
+        Claim(
+            "M.S", "stiffness of the mismatched loop at rest", m_c * L_c**2 * K1 + m * g * L - m_c * g_c * L_c
+        ),
         Claim("M.D", "damping of the mismatched loop at rest", m_c * L_c**2 * K2 + b - b_c),
         Claim("M.a1", "a1 of s^2 + a1 s + a0", (m_c * L_c**2 * K2 + b - b_c) / (m * L**2)),
-        Claim("M.a0", "a0 of s^2 + a1 s + a0", (m_c * L_c**2 * K1 + m * g * L - m_c * g_c * L_c) / (m * L**2)),
+        Claim(
+            "M.a0", "a0 of s^2 + a1 s + a0", (m_c * L_c**2 * K1 + m * g * L - m_c * g_c * L_c) / (m * L**2)
+        ),
     ),
     misprints=(
         "eq. (4) prints P = mg(L - y); with y = -L cos(theta) from eq. (1) that is "
