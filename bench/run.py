@@ -4,6 +4,7 @@
     python bench/run.py --quick         # smaller N and fewer repeats, to try the script
     python bench/run.py --only points   # the point API alone (bench/points.py), ~10 s
     python bench/run.py --only arms     # the planar arms alone, about 1 minute on 2 cores
+    python bench/run.py --only robustness  # the 256 x 256 robustness map, about 5 minutes
 
 Everything runs in this one process (the memory figure in a child, so that it is the child's
 own peak). Each figure is the median of --repeats (>= 5) runs after one untimed warm-up, and
@@ -369,6 +370,52 @@ def run_arms(repeats: int, point_rounds: int, n: int) -> dict[str, object]:
     }
 
 
+def run_robustness(repeats: int, quick: bool) -> dict[str, object]:
+    """The 256 x 256 map of ``pendulum robustness`` (m^/m x b^/b, 10 s, dt = 1e-3) against a plain
+    simulate_batch of as many exact-model trajectories, timed round-robin in this process."""
+    from pendulum.robustness import robustness_map
+
+    size = 64 if quick else 256
+    n = size * size
+    steps = bl.n_steps_for(T_FINAL, 1e-3)
+
+    def the_map() -> object:
+        return robustness_map(
+            K_SET1, x_ratios=np.linspace(0.5, 1.5, size), y_ratios=np.linspace(0.0, 5.0, size)
+        )
+
+    def plain() -> object:
+        return pendulum.simulate_batch(K=K_SET1, t_final=T_FINAL, n=n)
+
+    print(
+        f"\nrobustness map {size} x {size}, {T_FINAL:g} s, dt = 1e-3 ({n * steps:.2g} steps), all cores:",
+        flush=True,
+    )
+    runs = {"map": the_map, "simulate_batch": plain}
+    for run in runs.values():
+        run()  # warm-up
+    seconds: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(repeats):
+        for name, run in runs.items():
+            start = time.perf_counter()
+            run()
+            seconds[name].append(time.perf_counter() - start)
+    medians = {name: float(np.median(times)) for name, times in seconds.items()}
+    for name, median in medians.items():
+        print(f"  {name:<15} median {median:7.2f} s   {1e9 * median / (n * steps):6.1f} ns/step", flush=True)
+    ratio = medians["map"] / medians["simulate_batch"]
+    print(f"  map / plain batch of the same N: {ratio:.3f}")
+    return {
+        "size": [size, size],
+        "t_final": T_FINAL,
+        "dt": 1e-3,
+        "repeats": repeats,
+        "median_s": medians,
+        "ns_per_step": {name: 1e9 * median / (n * steps) for name, median in medians.items()},
+        "map_over_plain_batch": ratio,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -382,8 +429,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--only",
-        choices=["points", "arms"],
-        help="run one group: points = the point API, arms = arm2 and arm3 (closed loop and points)",
+        choices=["points", "arms", "robustness"],
+        help="run one group: points = the point API, arms = arm2 and arm3 (closed loop and points), "
+        "robustness = the 256 x 256 robustness map",
     )
     args = parser.parse_args(argv)
     if args.repeats < 5:
@@ -392,7 +440,11 @@ def main(argv: list[str] | None = None) -> int:
     arm_n = 100 if args.quick else ARM_N
     if args.only:
         group = (
-            run_points(point_rounds) if args.only == "points" else run_arms(args.repeats, point_rounds, arm_n)
+            run_points(point_rounds)
+            if args.only == "points"
+            else run_robustness(args.repeats, args.quick)
+            if args.only == "robustness"
+            else run_arms(args.repeats, point_rounds, arm_n)
         )
         if args.out:
             args.out.write_text(json.dumps({args.only: group}, indent=2) + "\n")

@@ -132,9 +132,20 @@ def derive_all(model: LagrangianModel) -> Derivation:
     track = control.tracking(dyn, ct, x_ref, a_ref, gains)
 
     controller_parameters = tuple(sp.Symbol(f"{p.name}_c", **p.symbol.assumptions0) for p in model.parameters)
-    mis = mismatch.mismatch(dyn, track, controller_parameters)
+    loop = mismatch.mismatch(dyn, track, controller_parameters)
     return Derivation(
-        model, dyn, family, linear, configurations, ct, ctrb, lq, track, references, controller_parameters, mis
+        model,
+        dyn,
+        family,
+        linear,
+        configurations,
+        ct,
+        ctrb,
+        lq,
+        track,
+        references,
+        controller_parameters,
+        loop,
     )
 
 

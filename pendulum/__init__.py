@@ -16,10 +16,12 @@ from pendulum.analysis import (
 )
 from pendulum.batch import BatchResult, simulate_batch
 from pendulum.control import Controller, lq_gains
+from pendulum.margins import RatioInterval, StabilityMargins, stability_margins
 from pendulum.mechanism import Mechanism, RestConfiguration, mechanism, mechanisms
 from pendulum.model import Model, model
 from pendulum.params import PendulumParams
 from pendulum.reference import PAPER_REFERENCE, CallableReference, SampledReference, Sinusoid
+from pendulum.robustness import RobustnessMap, robustness_map
 from pendulum.simulate import SampledTorque, SimulationDiverged, SimulationResult, simulate
 from pendulum.tuning import TuningResult, tune_weights
 
@@ -33,12 +35,15 @@ __all__ = [
     "Model",
     "PendulumParams",
     "PhasePortrait",
+    "RatioInterval",
     "RestConfiguration",
+    "RobustnessMap",
     "SampledReference",
     "SampledTorque",
     "SimulationDiverged",
     "SimulationResult",
     "Sinusoid",
+    "StabilityMargins",
     "TuningResult",
     "classify",
     "closed_loop_eigenvalues",
@@ -50,7 +55,9 @@ __all__ = [
     "mechanisms",
     "model",
     "phase_portrait",
+    "robustness_map",
     "simulate",
     "simulate_batch",
+    "stability_margins",
     "tune_weights",
 ]

@@ -205,7 +205,7 @@ def _robustness_lines(report: dict[str, Any]) -> list[str]:
         if (upper := _bounds(row, "m")[1]) is not None
     )
     example = _bounds(rows[0], "m")[1]
-    verdict = "outside" if example is not None and ISSUE_EXAMPLE_MASS_RATIO >= example else "inside"
+    verdict = "outside" if example is not None and example <= ISSUE_EXAMPLE_MASS_RATIO else "inside"
     lines += [
         "",
         "For the paper's claim that the controller is efficient 'with considerations of different "
@@ -214,10 +214,9 @@ def _robustness_lines(report: dict[str, Any]) -> list[str]:
         "then over-compensates gravity, a0 = (m^ L^² K1 + m g L − m^ g^ L^)/(m L²) turns negative, "
         f"and only the position gain K1 carries the difference against g/L = "
         f"{paper.PARAMS.g / paper.PARAMS.L:.4g} s⁻²; L and g behave alike, friction (only in a1) "
-        "much less. "
-        f"The issue's example, m^ = {ISSUE_EXAMPLE_MASS_RATIO:g} m with set 1, lies {verdict}. These are local margins "
-        "of the linearisation at rest; `pendulum robustness` simulates the tracking over a map of two "
-        "ratios.",
+        f"much less. The issue's example, m^ = {ISSUE_EXAMPLE_MASS_RATIO:g} m with set 1, lies {verdict}. "
+        "These are local margins of the linearisation at rest; `pendulum robustness` simulates "
+        "the tracking over a map of two ratios.",
         "",
     ]
     return lines

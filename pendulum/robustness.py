@@ -22,14 +22,9 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.colors import ListedColormap, LogNorm
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
-from matplotlib.patches import Patch
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine
@@ -39,6 +34,9 @@ from pendulum.backends import evaluate, get_backend
 from pendulum.batch import simulate_batch
 from pendulum.model import ParamsLike, gains_array, params_array
 from pendulum.reference import PAPER_REFERENCE, Sinusoid
+
+if TYPE_CHECKING:  # matplotlib is imported by the figure, not with pendulum
+    from matplotlib.figure import Figure
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -321,6 +319,12 @@ def boundary_coefficients(
 def robustness_figure(result: RobustnessMap, title: str = "") -> Figure:
     """The map: rms tracking error (log colour scale), diverged points black, lost tracking
     hatched, and the derived boundary a0 = 0 (red) and a1 = 0 (orange, dashed) over it."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import ListedColormap, LogNorm
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     fig = Figure(figsize=(7.5, 6.0), layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.subplots()
@@ -332,14 +336,13 @@ def robustness_figure(result: RobustnessMap, title: str = "") -> Figure:
     vmax = min(vmax, COLOUR_CAP)
     if not vmin < vmax:
         vmin, vmax = vmax / 10, vmax
-    shading = "nearest"
     mesh = ax.pcolormesh(
         xs,
         ys,
         np.ma.masked_invalid(np.clip(rms, vmin, vmax)),
         norm=LogNorm(vmin, vmax),
         cmap="viridis",
-        shading=shading,
+        shading="nearest",
     )
     fig.colorbar(
         mesh,
@@ -353,7 +356,7 @@ def robustness_figure(result: RobustnessMap, title: str = "") -> Figure:
             ys,
             np.ma.masked_where(~result.diverged, np.ones(rms.shape)),
             cmap=ListedColormap(["black"]),
-            shading=shading,
+            shading="nearest",
         )
     if result.lost_tracking.any() and len(xs) > 1 and len(ys) > 1:
         ax.contourf(
@@ -361,16 +364,15 @@ def robustness_figure(result: RobustnessMap, title: str = "") -> Figure:
         )
         ax.contour(xs, ys, result.lost_tracking.astype(float), levels=[0.5], colors="white", linewidths=0.8)
     fx, fy, a1, a0 = boundary_coefficients(result)
-    styles = (("a0", a0, "tab:red", "solid"), ("a1", a1, "tab:orange", "dashed"))
+    after, tolerance = result.scenario["metric_after"], result.scenario["tolerance"]
     handles: list[Any] = [
         Patch(color="black", label="diverged"),
         Patch(
-            fill=False,
-            hatch="///",
-            label=f"lost tracking (max |e| after {result.scenario['metric_after']:g} s > {result.scenario['tolerance']:g} rad)",
+            fill=False, hatch="///", label=f"lost tracking (max |e| after {after:g} s > {tolerance:g} rad)"
         ),
     ]
-    for name, values, colour, style in styles:
+    for name, values, colour in (("a0", a0, "tab:red"), ("a1", a1, "tab:orange")):
+        style: Literal["solid", "dashed"] = "solid" if name == "a0" else "dashed"
         if values.min() < 0 < values.max():
             ax.contour(fx, fy, values, levels=[0.0], colors=colour, linestyles=style, linewidths=1.6)
         handles.append(Line2D([], [], color=colour, linestyle=style, label=f"derived boundary {name} = 0"))

@@ -246,3 +246,37 @@ def test_report_md_tables(reproduced: tuple[Path, dict[str, Any], list[str]]) ->
         if rows:
             counts = {line.replace("\\|", "").count("|") for line in rows}
             assert len(counts) == 1, block
+
+
+def test_robustness_section_schema_and_values(report: dict[str, Any]) -> None:
+    """One row per gain set: {"m": [lo, hi], "L": [[lo, hi]], "b": [lo, hi]} of p^/p, null for an
+    unbounded end; the ends by hand: m^/m < (g/L)/(g/L - K1), b^/b < 1 + K2 m L^2/b, L^/L below the
+    smaller root of K1 r^2 - (g/L) r + g/L, every lower end 0 (b's included: b^ = 0 is stable)."""
+    rows = report["robustness"]
+    assert len(rows) == len(report["gain_sets"]) == 2
+    m, L, g, b = 0.1, 0.15, 9.81, 5e-3
+    w = g / L
+    for row, gains in zip(rows, report["gain_sets"]):
+        assert row["K"] == gains["K"] and (row["Q1"], row["Q2"], row["R"]) == (
+            gains["Q1"],
+            gains["Q2"],
+            gains["R"],
+        )
+        K1, K2 = row["K"]
+        assert len(row["m"]) == 2 and len(row["b"]) == 2 and len(row["L"]) == 1 and len(row["L"][0]) == 2
+        assert row["m"][0] == row["L"][0][0] == row["b"][0] == 0
+        assert row["m"][1] == pytest.approx(w / (w - K1), rel=1e-13)
+        assert row["b"][1] == pytest.approx(1 + K2 * m * L**2 / b, rel=1e-13)
+        assert row["L"][0][1] == pytest.approx((w - math.sqrt(w * w - 4 * K1 * w)) / (2 * K1), rel=1e-12)
+        assert row["open"]["m"] == [True, True] and row["open"]["b"] == [False, True]
+    # the issue's example: set 1 with m^ = 1.2 m is outside
+    assert rows[0]["m"][1] < 1.2 and rows[1]["m"][1] < rows[0]["m"][1]
+
+
+def test_report_md_says_what_the_margins_mean(reproduced: tuple[Path, dict[str, Any], list[str]]) -> None:
+    text = (reproduced[0] / "report.md").read_text(encoding="utf-8")
+    assert "## Robustness to model error (linearised at rest)" in text
+    assert "| Q1=Q2=20, R=1, K=[4.472, 5.380] | (0, 1.0734) |" in text
+    assert "m^ any amount too small and less than 7.34 % too large" in text
+    assert "by 7.34 % or more with set 1, by 1.09 % or more with set 2" in text
+    assert "m^ = 1.2 m with set 1, lies outside" in text
