@@ -184,12 +184,7 @@ def functions(mis: Mismatch, K: Argument, p: Argument, p_plant: Argument, p_ctrl
     ]
     if mis.coefficients is None or mis.ratio_polynomials is None:
         return found
-    per_ratio = [
-        (f"{which}_r{k}", f"coefficient of r^{k} in {which}", unit)
-        for which, unit in (("a1", "1/s"), ("a0", "1/s^2"))
-        for k in range(RATIO_DEGREE + 1)
-    ]
-    columns = ", ".join(name for name, _, _ in per_ratio)
+    columns = ", ".join(f"{which}_r{k}" for which in ("a1", "a0") for k in range(RATIO_DEGREE + 1))
     return [
         *found,
         Function(

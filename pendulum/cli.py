@@ -609,14 +609,15 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
-    from pendulum.robustness import data_format, ratio_axis, robustness_figure, robustness_map
+    from pendulum._checks import positive_int
+    from pendulum.robustness import MAX_AXIS, data_format, ratio_axis, robustness_figure, robustness_map
 
     figures.figure_format(args.out)  # every output is checked before the run
     if args.data is not None:
         data_format(args.data)
     plant = _params(args, "", "plant")
     controller = _controller(args, plant) or Controller.lq(*DEFAULT_WEIGHTS, plant)
-    nx, ny = args.n
+    nx, ny = (positive_int(f"--n {axis}", value, MAX_AXIS) for axis, value in zip(("NX", "NY"), args.n))
     xs = ratio_axis(args.x, args.x_range, nx, "--x-range")
     ys = ratio_axis(args.y, args.y_range, ny, "--y-range")
     result = robustness_map(

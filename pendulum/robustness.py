@@ -50,8 +50,8 @@ DEFAULT_RANGES: dict[str, tuple[float, float]] = {
     "b": (0.0, 5.0),
 }
 DEFAULT_SIZE = (256, 256)
-#: At most this many points along an axis (4096^2 = 1.7e7 trajectories).
-MAX_AXIS = 4096
+#: At most this many points along an axis (2048^2 = 4.2e6 trajectories, ~0.5 GiB of rows and results).
+MAX_AXIS = 2048
 #: The top of the colour scale [rad]: one revolution.
 COLOUR_CAP = 2 * np.pi
 #: The fine grid of the derived boundary curves, per axis.
@@ -250,7 +250,8 @@ def robustness_map(
     tol = scalar_with_rule(
         "tolerance", abs(reference.amplitude) if tolerance is None else tolerance, "positive"
     )
-    grid = _engine.time_grid(t_final, dt, None, None, metric_after)  # checked before any work
+    grid = _engine.time_grid(t_final, dt, None, None, metric_after)
+    _engine.check_size(xs.size * ys.size, grid, False)  # the batch's bounds, before any allocation
     after = grid.metric_from_step * grid.dt
 
     rx, ry = np.meshgrid(xs, ys)  # (ny, nx): row iy, column ix

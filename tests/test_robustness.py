@@ -136,7 +136,7 @@ def test_map_validation(kwargs: dict[str, object], message: str) -> None:
 def test_ratio_axis() -> None:
     assert ratio_axis("b", None, 3).tolist() == [0.0, 2.5, 5.0]
     assert ratio_axis("m", (2.0, 2.0), 1).tolist() == [2.0]
-    with pytest.raises(ValueError, match="n must be <= 4096"):
+    with pytest.raises(ValueError, match="n must be <= 2048"):
         ratio_axis("m", None, 5000)
     with pytest.raises(ValueError, match="low <= high"):
         ratio_axis("m", (2.0, 1.0), 3)
@@ -177,7 +177,9 @@ def test_command_writes_the_map(tmp_path: Path, capsys: pytest.CaptureFixture[st
         (["--out", "map.pdf"], "unknown figure extension '.pdf'"),
         (["--data", "map.csv"], "unknown data extension '.csv'"),
         (["--x", "g", "--y", "g"], "two different parameters"),
-        (["--n", "0", "3"], "--x-range: n must be >= 1"),
+        (["--n", "0", "3"], "--n NX must be >= 1, got 0"),
+        (["--n", "3", "5000"], "--n NY must be <= 2048"),
+        (["--n", "2048", "2048", "--t-final", "100"], "trajectory-steps, more than 1e+11"),
         (["--x-range", "0", "1"], "--x-range: the ratios m^/m must be > 0"),
         (["--K", "1", "2", "--Q1", "3"], "argument --K: not allowed with --Q1/--Q2/--R"),
         (["--x", "q"], "argument --x: invalid choice"),
