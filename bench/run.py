@@ -4,7 +4,7 @@
     python bench/run.py --quick         # smaller N and fewer repeats, to try the script
     python bench/run.py --only points   # the point API alone (bench/points.py), ~10 s
     python bench/run.py --only arms     # the planar arms alone, about 1 minute on 2 cores
-    python bench/run.py --only robustness  # the 256 x 256 robustness map, about 5 minutes
+    python bench/run.py --only robustness  # the 256 x 256 robustness map, 6-8 minutes
 
 Everything runs in this one process (the memory figure in a child, so that it is the child's
 own peak). Each figure is the median of --repeats (>= 5) runs after one untimed warm-up, and
