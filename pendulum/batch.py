@@ -60,7 +60,7 @@ def _count(arrays: dict[str, Array]) -> int:
 def simulate_batch(
     x0: ArrayLike = (0.0, 0.0),
     *,
-    K: ArrayLike,
+    K: ArrayLike | None = None,
     plant: ParamsLike = None,
     controller: ParamsLike = None,
     reference: Reference | ArrayLike = PAPER_REFERENCE,
@@ -73,6 +73,7 @@ def simulate_batch(
     divergence_bound: float = 1e6,
     n: int | None = None,
     progress: _engine.Progress | None = None,
+    torque: object = None,
 ) -> BatchResult:
     """Simulate N closed loops; every per-trajectory input is one row (broadcast) or N rows.
 
@@ -87,6 +88,8 @@ def simulate_batch(
         n: the number of trajectories when every input is a single row.
         progress: called as ``progress(done, total)`` in trajectory-steps from the calling thread,
             at most four times a second and once at the end with done == total.
+        torque: open loop (K and controller then None), shared by every trajectory, as for
+            :func:`pendulum.simulate`: samples on the step grid, a SampledTorque or a callable.
         Other arguments as for :func:`pendulum.simulate`.
 
     A diverging trajectory is flagged (``diverged``, ``diverged_time``) with NaN metrics; the
@@ -98,10 +101,13 @@ def simulate_batch(
     checked before anything is allocated. Ctrl-C stops the C workers within a fraction of a
     second and raises KeyboardInterrupt once all of them have stopped.
     """
+    from pendulum.mechanism import Mechanism  # here: pendulum.mechanism imports this module
+
+    source = Mechanism._open_loop(K, controller, control_period, torque)
     grid = _engine.time_grid(t_final, dt, control_period, record_every, metric_after)
     rows = {
         "x0": _rows("x0", finite_array("x0", x0, 2), 2),
-        "K": _rows("K", gains_array(K), 2),
+        "K": _rows("K", gains_array(np.ones(2) if K is None else K), 2),
         "plant": _rows("plant", params_array(plant, "plant"), 4),
         "controller": _rows("controller", params_array(controller, "controller"), 4),
     }
@@ -109,7 +115,7 @@ def simulate_batch(
     if sinusoids is not None:
         rows["reference"] = _rows("reference", sinusoids, 4)
     tabulated = reference if sinusoids is None else None
-    return run_rows(PAPER_MODEL, rows, tabulated, grid, n, threads, divergence_bound, progress)  # type: ignore[arg-type]
+    return run_rows(PAPER_MODEL, rows, tabulated, grid, n, threads, divergence_bound, progress, source)  # type: ignore[arg-type]
 
 
 def run_rows(

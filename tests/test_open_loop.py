@@ -148,6 +148,40 @@ def test_torque_table_is_sized_before_allocating() -> None:
         _engine.check_size(1, grid, tabulated=False, torque_tables=2)
 
 
+def test_paper_batch_replays_a_torque() -> None:
+    """pendulum.simulate_batch(torque=...): the paper's batch API in open loop, each trajectory
+    bitwise its simulate(torque=...) run alone, the same table shared by all, whatever the threads."""
+    run = _sampled()
+    x0 = np.array([X0, (0.0, 0.0), (-0.1, 0.4)] * 3)
+    batch = pendulum.simulate_batch(x0, torque=run.tau, t_final=T, dt=DT, record_every=1, threads=2)
+    assert batch.trajectories is not None and len(batch) == 9
+    np.testing.assert_array_equal(batch.trajectories[0][:, :2], np.c_[run.theta, run.dtheta])
+    alone = simulate(torque=run.tau, x0=x0[2], t_final=T, dt=DT)
+    np.testing.assert_array_equal(batch.trajectories[8][:, :3], np.c_[alone.theta, alone.dtheta, alone.tau])
+    assert batch.rms_error[8] == alone.rms_error and batch.max_abs_torque[8] == alone.max_abs_torque
+    # a mismatched plant changes the response to the same torque (the plant rows are used)
+    heavy = pendulum.simulate_batch(X0, torque=run.tau, plant=PendulumParams(m=0.2), t_final=T, dt=DT)
+    assert abs(heavy.final_state[0, 0] - run.theta[-1]) > 1e-3
+    mech = pendulum.mechanism("pendulum").simulate_batch(np.array(X0), torque=run.tau, t_final=T, dt=DT)
+    np.testing.assert_array_equal(mech.final_state, batch.final_state[:1])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({}, "K is required"),
+        ({"torque": np.zeros(N), "K": (1.0, 1.0)}, "not both"),
+        ({"torque": np.zeros(N), "controller": PendulumParams()}, "not both"),
+        ({"torque": np.zeros(N), "control_period": 2 * DT}, "control_period"),
+        ({"torque": 1.0}, "torque must be"),
+        ({"torque": [np.nan] * N}, "torque"),
+    ],
+)
+def test_paper_batch_bad_torque(kwargs: dict[str, object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        pendulum.simulate_batch(X0, t_final=T, dt=DT, **kwargs)  # type: ignore[arg-type]
+
+
 # ----------------------------------------------------------------------------- arms
 
 ARM = "arm2"
