@@ -1,30 +1,41 @@
-"""Tuning the LQ weights for a trade-off between tracking error and torque (issue 9, item 2).
+"""Tuning the LQ weights for a trade-off between tracking error and torque (issue 9, items 2, 3).
 
 J(w) = (1/T) int_0^T e^2 dt + w (1/T) int_0^T tau^2 dt, with e = q_d - q and tau summed over the
 joints, both integrals by the trapezoid rule on the RK4 step grid of the C driver, by default on
 the paper's scenario (x0 = 0, T = 10 s, dt = 1 ms, theta_d = 0.1 cos(pi t / 2), nominal model).
+A robust variant minimises the mean J over a set of plants (the controller's model nominal).
 
 K (eq. (16)) depends on Q1/R and Q2/R only, so R = 1 is fixed and the optimisation runs over the
 two ratios per joint, a = Q1/R > 0 and c = Q2/R >= 0 (K1 = sqrt(a), K2 = sqrt(2 K1 + c) >= sqrt(2 K1)),
-as the variables (log a, c). J is built symbolically from the CasADi closed-loop RK4 step (the C
-driver's, ``CasadiModel.rk4_step``, accumulated by ``mapaccum``) and the generated ``lq_gains``, so
-its gradient is exact, and
-IPOPT solves the problem. One safeguard is added: K2 dt <= ``MAX_STEP_GAIN`` (the fastest error
-eigenvalue of eq. (19) has |lambda| <= K2), keeping the step well inside RK4's stability region;
-the result says whether it is active. The Hessian is IPOPT's L-BFGS approximation: an exact one
-through the 10^4-step rollout cost ~2.5 s an iteration (~100 s a tuning); with it one tuning of the
-paper's scenario takes ~2.3 s (25-30 iterations of ~50 ms gradients), over the 2 s target.
+by IPOPT over the scale-free variables (log a, log m), m = K2 / sqrt(2 K1) >= 1 the damping margin
+(c = 2 K1 (m^2 - 1)): with c itself the steps span 1e-2 .. 1e4 and L-BFGS stalls on an arm. One safeguard is added: K2 dt <= ``MAX_STEP_GAIN`` (the
+fastest error eigenvalue of eq. (19) has |lambda| <= K2), keeping the step well inside RK4's
+stability region. Every bound the optimum stops on is reported (``active_bounds``).
 
-:func:`scenario_cost` re-computes J, its two terms, from a C simulation (``simulate_batch``, every
+J is the CasADi closed-loop RK4 step of the C driver (``CasadiModel.rk4_step``, generated
+functions only) accumulated by ``mapaccum``. Its gradient is exact and comes from forward
+sensitivities S = dx/dK carried along the same rollout (one pass of 2n + 2n (2n) states: a third
+of the cost of CasADi's reverse mode through 10^4 steps), given to CasADi as the custom Jacobian
+of J(K). The Hessian is IPOPT's L-BFGS approximation (an exact one through the rollout costs
+more than the iterations it saves). When a C compiler is found, both rollouts are compiled by
+CasADi's JIT once per (model, dt, steps) and process (~0.5 s; then ~1.5 ms a rollout against
+~10 ms in CasADi's virtual machine); without one, or with ``PENDULUM_TUNING_JIT=0``, they run
+in the virtual machine, with the same results to rounding.
+
+:func:`scenario_cost` re-computes J, its two terms, from C simulations (the batch engine, every
 step recorded) for any gains: the check of the CasADi value and the engine of the grid search.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import tempfile
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import cache
 from typing import Any
 
 import casadi as ca
@@ -32,22 +43,30 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine
-from pendulum._checks import finite_array, finite_scalar
-from pendulum.mechanism import Mechanism, mechanism
+from pendulum._checks import finite_array, finite_scalar, positive_int
+from pendulum.mechanism import mechanism
 from pendulum.paper import GAIN_SETS
 
 Array = NDArray[np.float64]
 #: K2 dt is kept <= this: |lambda| dt <= 1 for every error eigenvalue, inside RK4's region (2.78).
 MAX_STEP_GAIN = 1.0
-#: Bounds of a = Q1/R (K1 = sqrt(a) in [1e-4, 1e4]) and of c = Q2/R.
+#: Bounds of a = Q1/R (K1 = sqrt(a) in [1e-4, 1e4]) and of the margin m = K2 / sqrt(2 K1) (c >= 0).
 A_BOUNDS = (1e-8, 1e8)
-C_MAX = 1e8
+M_BOUNDS = (1.0, 1e4)
+MAX_PLANTS = 64
+MAX_FRONT_POINTS = 200
+#: The Pareto sweep of ``pendulum reproduce``: 17 log-spaced w in [1e-1, 1e3] (4 a decade, so that
+#: 1, 10 and 100 are on it).
+FRONT_WEIGHTS: tuple[float, ...] = tuple(float(10.0 ** (k / 4 - 1)) for k in range(17))
 _R = 1.0  # fixed: K depends on Q1/R and Q2/R only
+_RECORD_BYTES = 2**26  # trajectories recorded per C batch of scenario_cost, by their size
+_ACTIVE = 1e-6  # relative distance to a bound at which it counts as active
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """The run J is measured on; every field is checked by :func:`scenario`."""
+    """The run J is measured on; every field is checked by :func:`scenario`. ``plants`` holds one
+    parameter vector (the nominal or a given plant) or several (the robust variant: J is the mean)."""
 
     model: str
     x0: tuple[float, ...]
@@ -55,13 +74,26 @@ class Scenario:
     dt: float
     n_steps: int
     reference: tuple[float, ...]  # 4 per joint: amplitude, angular frequency, phase, offset
-    plant: tuple[float, ...]
+    plants: tuple[tuple[float, ...], ...]
     controller: tuple[float, ...]
+
+    def as_dict(self) -> dict[str, Any]:
+        names = mechanism(self.model).parameter_names
+        return {
+            "model": self.model,
+            "x0": list(self.x0),
+            "t_final": self.t_final,
+            "dt": self.dt,
+            "reference": list(self.reference),
+            "plants": [dict(zip(names, p)) for p in self.plants],
+            "controller": dict(zip(names, self.controller)),
+        }
 
 
 @dataclass(frozen=True)
 class WeightCost:
-    """One weight set (R = 1) with its gains and the two terms of J on a scenario."""
+    """One weight set (R = 1) with its gains and the two terms of J on a scenario (means over its
+    plants; ``plant_J`` is J on each)."""
 
     Q1: tuple[float, ...]
     Q2: tuple[float, ...]
@@ -70,57 +102,81 @@ class WeightCost:
     J: float
     tracking_cost: float  # (1/T) int e^2 dt
     torque_cost: float  # (1/T) int tau^2 dt (not yet multiplied by w)
+    plant_J: tuple[float, ...]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "Q1": list(self.Q1),
+            "Q2": list(self.Q2),
+            "R": list(self.R),
+            "K": [list(k) for k in self.K],
+            "J": self.J,
+            "tracking_cost": self.tracking_cost,
+            "torque_cost": self.torque_cost,
+            "plant_J": list(self.plant_J),
+        }
 
 
 @dataclass(frozen=True)
 class TuningResult:
-    """The optimum of J(w) over Q1/R, Q2/R (R = 1), and the paper's sets on the same scenario."""
+    """The optimum of J(w) over Q1/R, Q2/R (R = 1), and the paper's sets on the same scenario.
 
-    Q1: tuple[float, ...]
-    Q2: tuple[float, ...]
-    R: tuple[float, ...]
-    K: tuple[tuple[float, float], ...]
-    J: float
-    tracking_cost: float
-    torque_cost: float
+    ``Q1``, ``Q2``, ``R``, ``K``, ``J``, ``tracking_cost``, ``torque_cost`` are the optimum's.
+    """
+
+    optimum: WeightCost
     torque_weight: float
     paper: tuple[WeightCost, ...]  # the paper's two gain sets, scaled to R = 1 (same K)
     iterations: int
-    seconds: float
+    seconds: float  # wall time of the call, building included
     scenario: Scenario
     status: str  # IPOPT's return status
-    step_bound_active: bool  # K2 dt reached MAX_STEP_GAIN on some joint
+    active_bounds: tuple[str, ...]  # e.g. "joint 1: K2 dt <= 1": the bounds the optimum is on
+
+    @property
+    def Q1(self) -> tuple[float, ...]:  # noqa: N802 - the paper's symbol
+        return self.optimum.Q1
+
+    @property
+    def Q2(self) -> tuple[float, ...]:  # noqa: N802
+        return self.optimum.Q2
+
+    @property
+    def R(self) -> tuple[float, ...]:  # noqa: N802
+        return self.optimum.R
+
+    @property
+    def K(self) -> tuple[tuple[float, float], ...]:  # noqa: N802
+        return self.optimum.K
+
+    @property
+    def J(self) -> float:  # noqa: N802
+        return self.optimum.J
+
+    @property
+    def tracking_cost(self) -> float:
+        return self.optimum.tracking_cost
+
+    @property
+    def torque_cost(self) -> float:
+        return self.optimum.torque_cost
+
+    @property
+    def step_bound_active(self) -> bool:
+        """K2 dt reached MAX_STEP_GAIN on some joint."""
+        return any("K2 dt" in bound for bound in self.active_bounds)
 
     def as_dict(self) -> dict[str, Any]:
-        def cost(c: WeightCost | TuningResult) -> dict[str, Any]:
-            return {
-                "Q1": list(c.Q1),
-                "Q2": list(c.Q2),
-                "R": list(c.R),
-                "K": [list(k) for k in c.K],
-                "J": c.J,
-                "tracking_cost": c.tracking_cost,
-                "torque_cost": c.torque_cost,
-            }
-
-        s = self.scenario
         return {
             "torque_weight": self.torque_weight,
-            "optimum": cost(self),
-            "paper": [cost(p) for p in self.paper],
+            "optimum": self.optimum.as_dict(),
+            "paper": [p.as_dict() for p in self.paper],
             "iterations": self.iterations,
             "seconds": self.seconds,
             "status": self.status,
+            "active_bounds": list(self.active_bounds),
             "step_bound_active": self.step_bound_active,
-            "scenario": {
-                "model": s.model,
-                "x0": list(s.x0),
-                "t_final": s.t_final,
-                "dt": s.dt,
-                "reference": list(s.reference),
-                "plant": list(s.plant),
-                "controller": list(s.controller),
-            },
+            "scenario": self.scenario.as_dict(),
         }
 
 
@@ -143,9 +199,14 @@ def scenario(
     t_final: float = 10.0,
     dt: float = 1e-3,
     plant: Mapping[str, Any] | None = None,
+    plants: Sequence[Mapping[str, Any]] | None = None,
     controller: Mapping[str, Any] | None = None,
 ) -> Scenario:
-    """A checked scenario; defaults are the paper's (x0 = 0, 10 s, 1 ms, its reference, nominal)."""
+    """A checked scenario; defaults are the paper's (x0 = 0, 10 s, 1 ms, its reference, nominal).
+
+    ``plant``: the one plant (a mapping of parameter names to values, missing names nominal);
+    ``plants``: instead, a set of 1 .. MAX_PLANTS plants for the robust variant (mean J).
+    """
     mech = mechanism(model)
     n = mech.dof
     grid = _engine.time_grid(t_final, dt, None, 1, 0.0)
@@ -155,6 +216,19 @@ def scenario(
     ref = mech._references(reference)
     if ref.shape[0] != 1:
         raise ValueError(f"reference must be one set of {n} sinusoids, got {ref.shape[0]} rows")
+    if plants is None:
+        rows = [mech.params(plant, "plant")]
+    else:
+        if plant is not None:
+            raise ValueError("give either plant (one) or plants (the robust set), not both")
+        if isinstance(plants, Mapping) or not isinstance(plants, Sequence) or isinstance(plants, str):
+            raise ValueError("plants must be a sequence of mappings of parameter names to values")
+        if not 1 <= len(plants) <= MAX_PLANTS:
+            raise ValueError(f"plants must hold 1 .. {MAX_PLANTS} plants, got {len(plants)}")
+        rows = [mech.params(p, f"plants[{i}]") for i, p in enumerate(plants)]
+    for i, row in enumerate(rows):
+        if row.shape != (len(mech.parameter_names),):
+            raise ValueError(f"plants[{i}]: one value per parameter, got shape {row.shape}")
     return Scenario(
         model=model,
         x0=tuple(float(v) for v in start),
@@ -162,72 +236,260 @@ def scenario(
         dt=grid.dt,
         n_steps=grid.n_steps,
         reference=tuple(float(v) for v in ref[0]),
-        plant=tuple(float(v) for v in mech.params(plant, "plant")),
+        plants=tuple(tuple(float(v) for v in row) for row in rows),
         controller=tuple(float(v) for v in mech.params(controller, "controller")),
     )
 
 
-def _cost_function(s: Scenario) -> ca.Function:
-    """(weights [Q1.., Q2.., R..]) -> (tracking_cost, torque_cost, K) of :func:`_cost`."""
-    weights = ca.MX.sym("weights", 3 * mechanism(s.model).dof)
-    return ca.Function(
-        "tuning_cost", [weights], [*_cost(s, weights)], ["weights"], ["tracking", "torque", "K"]
+# ----------------------------------------------------------------------------- the rollouts
+
+
+@cache
+def _compiler() -> str | None:
+    """The C compiler CasADi's JIT runs, None when there is none or PENDULUM_TUNING_JIT=0."""
+    if os.environ.get("PENDULUM_TUNING_JIT", "1") == "0":
+        return None
+    return next((path for cc in ("gcc", "cc", "clang") if (path := shutil.which(cc))), None)
+
+
+def _jit_options(compiler: str) -> dict[str, Any]:
+    directory = tempfile.gettempdir()
+    return {
+        "jit": True,
+        "compiler": "shell",
+        # the source goes to the temporary folder too (the working directory may be read-only)
+        "jit_name": "pendulum_tuning",
+        "jit_temp_suffix": True,
+        "jit_options": {
+            "compiler": compiler,
+            "linker": compiler,
+            "flags": ["-O1"],  # -O2 compiles ~30 % slower and runs no faster here
+            "directory": os.path.join(directory, ""),
+            "verbose": False,
+        },
+    }
+
+
+@dataclass(frozen=True)
+class _Rollouts:
+    """The costs of one closed-loop run, functions of (K, x0, p_plant, p_ctrl, ref).
+
+    ``costs`` -> [tracking, torque]; ``sensitivities`` -> the same and their Jacobian (2, 2n) in K.
+    """
+
+    costs: ca.Function
+    sensitivities: ca.Function
+    compiled: bool
+
+
+_ROLLOUTS: dict[tuple[str, float, int, str | None], _Rollouts] = {}
+_MAX_CACHED = 16
+
+
+def _rollouts(model: str, dt: float, steps: int) -> _Rollouts:
+    key = (model, dt, steps, _compiler())
+    if key not in _ROLLOUTS:
+        if len(_ROLLOUTS) >= _MAX_CACHED:
+            _ROLLOUTS.clear()
+        _ROLLOUTS[key] = _build_rollouts(model, dt, steps, key[3])
+    return _ROLLOUTS[key]
+
+
+def _build_rollouts(model: str, dt: float, steps: int, compiler: str | None) -> _Rollouts:
+    """Both rollouts as MX functions over one ``mapaccum`` of an SX step each.
+
+    The running sums of e^2 and tau^2 (and of their K-derivatives) are carried as states, so the
+    graph holds a few scalars rather than the (3n, N + 1) records: the trapezoid rule is then
+    sum_{k=0}^{N} f_k - (f_0 + f_N) / 2, divided by N (T = N dt). The sensitivities follow
+    S+ = (d step / dx) S + d step / dK from S(0) = 0, and d f_k / dK = (df/dx) S_k + df/dK.
+    """
+    cm = mechanism(model).casadi
+    n, nx = cm.dof, 2 * cm.dof
+    step, reference = cm.rk4_step(dt), cm["reference_sinusoid"]
+    x, t = ca.SX.sym("x", nx), ca.SX.sym("t")
+    K, p_plant, p_ctrl = ca.SX.sym("K", nx), ca.SX.sym("p_plant", cm.n_params), ca.SX.sym("p_ctrl", cm.n_params)
+    ref, S = ca.SX.sym("ref", 4 * n), ca.SX.sym("S", nx, nx)
+    fixed = [K, p_plant, p_ctrl, ref]
+    x_next, u = step(x, t, *fixed)
+    x_ref, _ = reference(t, ref)
+    f = ca.vertcat(ca.sumsqr(x_ref[:n] - x[:n]), ca.sumsqr(u))  # e^2 and tau^2 at (x, t)
+    df = ca.jacobian(f, x) @ S + ca.jacobian(f, K)
+    S_next = ca.jacobian(x_next, x) @ S + ca.jacobian(x_next, K)
+    sums, dsums = ca.SX.sym("sums", 2), ca.SX.sym("dsums", 2 * nx)
+    point = ca.Function("point", [x, t, *fixed], [f])
+    dpoint = ca.Function("dpoint", [x, S, t, *fixed], [f, df])
+    plain = ca.Function("plain", [ca.vertcat(x, sums), t, *fixed], [ca.vertcat(x_next, sums + f)])
+    carried = ca.vertcat(x, ca.vec(S), sums, dsums)
+    sensitive = ca.Function(
+        "sensitive", [carried, t, *fixed], [ca.vertcat(x_next, ca.vec(S_next), sums + f, dsums + ca.vec(df))]
     )
 
+    mx = {"K": ca.MX.sym("K", nx), "x0": ca.MX.sym("x0", nx)}
+    mx |= {"p_plant": ca.MX.sym("p_plant", cm.n_params), "p_ctrl": ca.MX.sym("p_ctrl", cm.n_params)}
+    mx["ref"] = ca.MX.sym("ref", 4 * n)
+    given = [mx["K"], mx["p_plant"], mx["p_ctrl"], mx["ref"]]
+    times = ca.DM(range(steps)).T * dt  # k dt, the C driver's times
+    end = steps * dt
+    last = plain.mapaccum("plain_all", steps)(ca.vertcat(mx["x0"], 0.0, 0.0), times, *given)[:, -1]
+    f_0, f_n = point(mx["x0"], 0.0, *given), point(last[:nx], end, *given)
+    costs = (last[nx:] + 0.5 * (f_n - f_0)) / steps
+    zero_S = ca.DM.zeros(nx, nx)
+    start = ca.vertcat(mx["x0"], ca.vec(zero_S), ca.DM.zeros(2 + 2 * nx))
+    last = sensitive.mapaccum("sensitive_all", steps)(start, times, *given)[:, -1]
+    x_n, S_n = last[:nx], ca.reshape(last[nx : nx + nx * nx], nx, nx)
+    f_0, df_0 = dpoint(mx["x0"], zero_S, 0.0, *given)
+    f_n, df_n = dpoint(x_n, S_n, end, *given)
+    offset = nx + nx * nx
+    d_costs = (ca.reshape(last[offset + 2 :], 2, nx) + 0.5 * (df_n - df_0)) / steps
+    s_costs = (last[offset : offset + 2] + 0.5 * (f_n - f_0)) / steps
+    names = list(mx)
 
-def _cost(s: Scenario, weights: ca.MX) -> tuple[ca.MX, ca.MX, ca.MX]:
-    """(tracking_cost, torque_cost, K) as expressions of the weights [Q1.., Q2.., R..].
+    def build(options: dict[str, Any]) -> tuple[ca.Function, ca.Function]:
+        return (
+            ca.Function("tuning_costs", list(mx.values()), [costs], names, ["costs"], options),
+            ca.Function(
+                "tuning_sensitivities", list(mx.values()), [s_costs, d_costs], names, ["costs", "jac"], options
+            ),
+        )
 
-    The closed-loop step is ``CasadiModel.rk4_step`` (the C driver's RK4, the rollout's step),
-    accumulated by ``mapaccum`` together with the running sums of e^2 and tau^2 at the step
-    times, so that the graph carries 2 scalars rather than the (2n + n, N + 1) records: the
-    trapezoid rule is then sum_{k=0}^{N} f_k - (f_0 + f_N) / 2, divided by N (T = N dt).
-    """
-    cm = mechanism(s.model).casadi
-    n, nx, steps = cm.dof, 2 * cm.dof, s.n_steps
-    step, reference = cm.rk4_step(s.dt), cm["reference_sinusoid"]
-    sym = {
-        "xa": ca.SX.sym("xa", nx + 2),
-        "t": ca.SX.sym("t"),
-        "K": ca.SX.sym("K", nx),
-        "p_plant": ca.SX.sym("p_plant", cm.n_params),
-        "p_ctrl": ca.SX.sym("p_ctrl", cm.n_params),
-        "ref": ca.SX.sym("ref", 4 * n),
-    }
-    fixed = [sym[name] for name in ("K", "p_plant", "p_ctrl", "ref")]
-    x = sym["xa"][:nx]
-    x_next, u = step(x, sym["t"], *fixed)
-    x_ref, _ = reference(sym["t"], sym["ref"])
-    e2, tau2 = ca.sumsqr(x_ref[:n] - x[:n]), ca.sumsqr(u)
-    point = ca.Function("point", [x, sym["t"], *fixed], [e2, tau2])
-    accumulate = ca.Function(
-        "accumulate",
-        list(sym.values()),
-        [ca.vertcat(x_next, sym["xa"][nx] + e2, sym["xa"][nx + 1] + tau2)],
-    ).mapaccum("accumulate_all", steps, {"base": 100})
+    if compiler is not None:
+        try:
+            compiled = build(_jit_options(compiler))
+            return _Rollouts(*compiled, compiled=True)
+        except RuntimeError:  # a compiler that fails: the virtual machine computes the same
+            pass
+    return _Rollouts(*build({}), compiled=False)
 
-    K = cm["lq_gains"](weights)
-    given: list[Any] = [K, ca.DM(s.plant), ca.DM(s.controller), ca.DM(s.reference)]
-    times = ca.DM(range(steps)).T * s.dt  # k dt, the C driver's times
-    last = accumulate(ca.vertcat(ca.DM(s.x0), 0.0, 0.0), times, *given)[:, -1]
-    e2_0, tau2_0 = point(ca.DM(s.x0), 0.0, *given)
-    e2_n, tau2_n = point(last[:nx], steps * s.dt, *given)
-    tracking = (last[nx] + 0.5 * (e2_n - e2_0)) / steps
-    torque = (last[nx + 1] + 0.5 * (tau2_n - tau2_0)) / steps
-    return tracking, torque, K
+
+class _Problem:
+    """J(K) of one scenario (mean over its plants), its exact Jacobian, and the IPOPT solver."""
+
+    def __init__(self, s: Scenario) -> None:
+        cm = mechanism(s.model).casadi
+        self.scenario, self.n = s, cm.dof
+        r = _rollouts(s.model, s.dt, s.n_steps)
+        nx, count = 2 * cm.dof, len(s.plants)
+        plants = ca.DM(np.array(s.plants).T)  # (P, count): one column per plant
+        constants = [ca.DM(s.x0), plants, ca.DM(s.controller), ca.DM(s.reference)]
+        K = ca.MX.sym("K", nx)
+        if count == 1:  # a map of one is a copy of the function, not its compiled code
+            each = r.costs(K, *constants)
+            _, jac_sum = r.sensitivities(K, *constants)
+        else:  # the plants mapped, everything else shared (inputs 0, 1, 3, 4); the Jacobians summed
+            each = r.costs.map("each_plant", "serial", count, [0, 1, 3, 4], [])(K, *constants)
+            _, jac_sum = r.sensitivities.map("sens_plants", "serial", count, [0, 1, 3, 4], [0, 1])(K, *constants)
+        mean = ca.sum2(each) / count
+        outputs = [ca.MX.sym("tracking"), ca.MX.sym("torque")]
+        jacobian = ca.Function(
+            "jac_tuning_J", [K, *outputs], [jac_sum[0, :] / count, jac_sum[1, :] / count]
+        )
+        # jac_penalty 0: CasADi differentiates J through the custom Jacobian, never its own AD
+        self.J = ca.Function(
+            "tuning_J", [K], [mean[0], mean[1]], {"custom_jacobian": jacobian, "jac_penalty": 0}
+        )
+        self.each_plant = ca.Function("tuning_each_plant", [K], [each])
+        self.compiled = r.compiled
+        z, w = ca.MX.sym("z", 2 * self.n), ca.MX.sym("w")
+        gains = cm["lq_gains"](self.weights(z))
+        tracking, torque = self.J(gains)
+        nlp = {"x": z, "p": w, "f": tracking + w * torque, "g": gains[1::2] * s.dt}
+        options = {
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",  # no banner
+            "print_time": False,
+            "ipopt.tol": 1e-12,
+            "ipopt.acceptable_tol": 1e-10,
+            "ipopt.max_iter": 1000,  # L-BFGS on an arm takes a few hundred
+            "ipopt.hessian_approximation": "limited-memory",
+        }
+        self.solver = ca.nlpsol("tune", "ipopt", nlp, options)
+
+    def weights(self, z: Any) -> Any:
+        """[Q1.., Q2.., R..] from the variables z = [log(Q1/R).., log m..]: c = 2 sqrt(a) (m^2 - 1)."""
+        n = self.n
+        return ca.vertcat(ca.exp(z[:n]), 2.0 * ca.exp(0.5 * z[:n]) * ca.expm1(2.0 * z[n:]), ca.DM.ones(n) * _R)
+
+    def bounds(self) -> dict[str, Array]:
+        lo, hi = _problem_bounds(self.n)
+        return {"lbx": lo, "ubx": hi, "lbg": np.zeros(self.n), "ubg": np.full(self.n, MAX_STEP_GAIN)}
+
+    def cost(self, weights: ArrayLike, w: float) -> WeightCost:
+        """The weight set (Q1.., Q2.., R..) with its gains and J on the scenario's plants."""
+        n = self.n
+        values = np.asarray(weights, dtype=np.float64).ravel()
+        gains = np.asarray(mechanism(self.scenario.model).casadi["lq_gains"](values)).ravel()
+        each = np.asarray(self.each_plant(gains), dtype=np.float64).reshape(2, -1)
+        tracking, torque = (float(v) for v in each.mean(axis=1))
+        return WeightCost(
+            Q1=tuple(float(v) for v in values[:n]),
+            Q2=tuple(float(v) for v in values[n : 2 * n]),
+            R=tuple(float(v) for v in values[2 * n :]),
+            K=tuple((float(gains[2 * i]), float(gains[2 * i + 1])) for i in range(n)),
+            J=tracking + w * torque,
+            tracking_cost=tracking,
+            torque_cost=torque,
+            plant_J=tuple(float(v) for v in each[0] + w * each[1]),
+        )
+
+    def active_bounds(self, z: Array, K: Sequence[tuple[float, float]]) -> tuple[str, ...]:
+        n, (lo, hi) = self.n, _problem_bounds(self.n)
+        active = []
+        for i in range(n):
+            joint = f"joint {i + 1}"
+            if z[i] <= lo[i] + _ACTIVE * abs(lo[i]):
+                active.append(f"{joint}: Q1/R >= {A_BOUNDS[0]:g}")
+            if z[i] >= hi[i] - _ACTIVE * abs(hi[i]):
+                active.append(f"{joint}: Q1/R <= {A_BOUNDS[1]:g}")
+            if z[n + i] <= _ACTIVE:
+                active.append(f"{joint}: Q2/R >= 0 (K2 = sqrt(2 K1), critical damping)")
+            if z[n + i] >= hi[n + i] * (1 - _ACTIVE):
+                active.append(f"{joint}: K2 / sqrt(2 K1) <= {M_BOUNDS[1]:g}")
+            if K[i][1] * self.scenario.dt >= MAX_STEP_GAIN * (1 - _ACTIVE):
+                active.append(f"{joint}: K2 dt <= {MAX_STEP_GAIN:g}")
+        return tuple(active)
+
+
+_PROBLEMS: dict[tuple[Scenario, str | None], _Problem] = {}
+
+
+def _problem(s: Scenario) -> _Problem:
+    key = (s, _compiler())
+    if key not in _PROBLEMS:
+        if len(_PROBLEMS) >= _MAX_CACHED:
+            _PROBLEMS.clear()
+        _PROBLEMS[key] = _Problem(s)
+    return _PROBLEMS[key]
+
+
+# ----------------------------------------------------------------------------- the C check
 
 
 def scenario_cost(K: ArrayLike, s: Scenario, torque_weight: float) -> tuple[Array, Array, Array]:
-    """J, tracking and torque terms from C simulations (every step recorded) for gains K of shape
-    (n, 2) or (N, n, 2): the trapezoid rule over the recorded e = q_d - q and tau, summed over joints."""
-    mech = mechanism(s.model)
-    n = mech.dof
+    """J, tracking and torque terms (means over the scenario's plants) from C simulations, every
+    step recorded, for gains K of shape (n, 2) or (G, n, 2): the trapezoid rule over the recorded
+    e = q_d - q and tau, summed over joints. Each gain set runs on every plant; the G x P runs go
+    to the batch engine in as few calls as fit ``_RECORD_BYTES`` of records (one for a few)."""
+    mech = mech_ = mechanism(s.model)
+    n, count = mech.dof, len(s.plants)
     gains = np.asarray(K, dtype=np.float64).reshape(-1, n, 2)
+    columns = len(_engine.layout(s.model).record_columns)
+    per_run = (s.n_steps + 1) * columns * 8
+    chunk = max(1, _RECORD_BYTES // (per_run * count))  # gain sets per call
+    parts = [_recorded_costs(mech_, gains[i : i + chunk], s) for i in range(0, len(gains), chunk)]
+    tracking = np.concatenate([p[0] for p in parts]).reshape(-1, count).mean(axis=1)
+    torque = np.concatenate([p[1] for p in parts]).reshape(-1, count).mean(axis=1)
+    return tracking + torque_weight * torque, tracking, torque
+
+
+def _recorded_costs(mech: Any, gains: Array, s: Scenario) -> tuple[Array, Array]:
+    """Tracking and torque terms of every (gain set, plant) pair, gain-major, NaN where diverged."""
+    n, count = mech.dof, len(s.plants)
+    plants = np.tile(np.array(s.plants), (len(gains), 1))
     result = mech.simulate_batch(
         np.array(s.x0),
-        K=gains,
-        plant=_mapping(mech, s.plant),
-        controller=_mapping(mech, s.controller),
+        K=np.repeat(gains, count, axis=0),
+        plant=dict(zip(mech.parameter_names, plants.T)),
+        controller=dict(zip(mech.parameter_names, s.controller)),
         reference=np.array(s.reference),
         t_final=s.t_final,
         dt=s.dt,
@@ -246,23 +508,55 @@ def scenario_cost(K: ArrayLike, s: Scenario, torque_weight: float) -> tuple[Arra
     torque = (np.sum(t2, axis=1) - 0.5 * (t2[:, 0] + t2[:, -1])) / steps
     tracking[result.diverged] = np.nan
     torque[result.diverged] = np.nan
-    return tracking + torque_weight * torque, tracking, torque
+    return tracking, torque
 
 
-def _mapping(mech: Mechanism, values: Sequence[float]) -> dict[str, float]:
-    return dict(zip(mech.parameter_names, values))
+# ----------------------------------------------------------------------------- tuning
 
 
-def _weight_cost(cost: ca.Function, weights: Array, n: int, w: float) -> WeightCost:
-    tracking, torque, K = (np.asarray(v, dtype=np.float64).ravel() for v in cost(weights))
-    return WeightCost(
-        Q1=tuple(float(v) for v in weights[:n]),
-        Q2=tuple(float(v) for v in weights[n : 2 * n]),
-        R=tuple(float(v) for v in weights[2 * n :]),
-        K=tuple((float(K[2 * i]), float(K[2 * i + 1])) for i in range(n)),
-        J=float(tracking[0] + w * torque[0]),
-        tracking_cost=float(tracking[0]),
-        torque_cost=float(torque[0]),
+def _paper_weights(n: int) -> list[Array]:
+    return [np.concatenate([np.full(n, g.Q1 / g.R), np.full(n, g.Q2 / g.R), np.full(n, _R)]) for g in GAIN_SETS]
+
+
+def _start(start: tuple[float, float] | WeightCost | None, n: int) -> Array:
+    """z = [log(Q1/R).., log m..] to start from: a (Q1/R, Q2/R) pair on every joint or a weight set."""
+    if isinstance(start, WeightCost):
+        a, c = np.array(start.Q1) / np.array(start.R), np.array(start.Q2) / np.array(start.R)
+        if a.shape != (n,):
+            raise ValueError(f"start must have {n} joints, got {a.shape[0]}")
+    else:
+        pair = (GAIN_SETS[0].Q1 / GAIN_SETS[0].R, GAIN_SETS[0].Q2 / GAIN_SETS[0].R) if start is None else start
+        values = finite_array("start", pair)
+        if values.shape != (2,) or not values[0] > 0 or not values[1] >= 0:
+            raise ValueError(f"start must be (Q1/R > 0, Q2/R >= 0), got {pair!r}")
+        a, c = np.full(n, values[0]), np.full(n, values[1])
+    z = np.concatenate([np.log(a), 0.5 * np.log1p(c / (2.0 * np.sqrt(a)))])
+    b = _problem_bounds(n)
+    return np.clip(z, b[0], b[1])
+
+
+def _problem_bounds(n: int) -> tuple[Array, Array]:
+    lo = np.concatenate([np.full(n, math.log(A_BOUNDS[0])), np.full(n, math.log(M_BOUNDS[0]))])
+    hi = np.concatenate([np.full(n, math.log(A_BOUNDS[1])), np.full(n, math.log(M_BOUNDS[1]))])
+    return lo, hi
+
+
+def _tune(problem: _Problem, w: float, z_start: Array, begin: float) -> TuningResult:
+    n = problem.n
+    solution = problem.solver(x0=z_start, p=w, **problem.bounds())
+    stats = problem.solver.stats()
+    z_opt = np.asarray(solution["x"], dtype=np.float64).ravel()
+    z_opt[n:] = np.maximum(z_opt[n:], 0.0)
+    optimum = problem.cost(np.asarray(problem.weights(z_opt)).ravel(), w)
+    return TuningResult(
+        optimum=optimum,
+        torque_weight=w,
+        paper=tuple(problem.cost(weights, w) for weights in _paper_weights(n)),
+        iterations=int(stats.get("iter_count", -1)),
+        seconds=time.perf_counter() - begin,
+        scenario=problem.scenario,
+        status=str(stats.get("return_status", "")),
+        active_bounds=problem.active_bounds(z_opt, optimum.K),
     )
 
 
@@ -275,9 +569,9 @@ def tune_weights(
     t_final: float = 10.0,
     dt: float = 1e-3,
     plant: Mapping[str, Any] | None = None,
+    plants: Sequence[Mapping[str, Any]] | None = None,
     controller: Mapping[str, Any] | None = None,
-    start: tuple[float, float] | None = None,
-    print_level: int = 0,
+    start: tuple[float, float] | WeightCost | None = None,
 ) -> TuningResult:
     """The weights Q1/R, Q2/R per joint (R = 1) minimising J(w) on the scenario, by IPOPT.
 
@@ -285,65 +579,53 @@ def tune_weights(
         torque_weight: w > 0 in J = (1/T) int e^2 dt + w (1/T) int tau^2 dt.
         model, x0, reference, t_final, dt, plant, controller: the scenario (see :func:`scenario`);
             the default is the paper's.
-        start: (Q1/R, Q2/R) on every joint to start from; default the paper's first set (20, 20).
+        plants: the robust variant: minimise the mean J over these plants (mappings of parameter
+            names to values, missing names nominal), the controller's model staying ``controller``.
+        start: (Q1/R, Q2/R) on every joint, or a weight set (a result's ``optimum``), to start
+            from; default the paper's first set (20, 20).
     """
+    begin = time.perf_counter()
     w = torque_weight_value(torque_weight)
     s = scenario(
-        model, x0=x0, reference=reference, t_final=t_final, dt=dt, plant=plant, controller=controller
+        model, x0=x0, reference=reference, t_final=t_final, dt=dt, plant=plant, plants=plants, controller=controller
     )
-    n = mechanism(model).dof
-    begin = time.perf_counter()
-    # variables z = [log a_i, c_i]; the expressions inline (a Function call node solves ~2x slower)
-    z = ca.MX.sym("z", 2 * n)
-    weights = ca.vertcat(ca.exp(z[:n]), z[n:], ca.DM.ones(n) * _R)
-    tracking, torque, K = _cost(s, weights)
-    K2 = K[1::2]
-    nlp = {"x": z, "f": tracking + w * torque, "g": K2 * s.dt}
-    solver = ca.nlpsol(
-        "tune",
-        "ipopt",
-        nlp,
-        {
-            "ipopt.print_level": print_level,
-            "ipopt.sb": "yes",  # no banner
-            "print_time": False,
-            "ipopt.tol": 1e-12,
-            "ipopt.acceptable_tol": 1e-10,
-            "ipopt.max_iter": 200,
-            # quasi-Newton: an exact Hessian through the 10^4-step rollout costs ~2.5 s an iteration
-            "ipopt.hessian_approximation": "limited-memory",
-        },
+    problem = _problem(s)
+    return _tune(problem, w, _start(start, problem.n), begin)
+
+
+def pareto_front(
+    torque_weights: Sequence[float] = FRONT_WEIGHTS,
+    *,
+    model: str = "pendulum",
+    x0: ArrayLike | None = None,
+    reference: ArrayLike | None = None,
+    t_final: float = 10.0,
+    dt: float = 1e-3,
+    plant: Mapping[str, Any] | None = None,
+    plants: Sequence[Mapping[str, Any]] | None = None,
+    controller: Mapping[str, Any] | None = None,
+    progress: Callable[[int, int, TuningResult], None] | None = None,
+) -> tuple[TuningResult, ...]:
+    """The optimum of J(w) for each w of an increasing sweep, on one scenario (see
+    :func:`tune_weights`): the trade-off of tracking against torque. Each tuning starts from the
+    previous optimum; ``progress(done, total, result)`` is called after each."""
+    if isinstance(torque_weights, (str, bytes)) or not isinstance(torque_weights, Sequence):
+        raise ValueError("torque_weights must be a sequence of w > 0")
+    weights = [torque_weight_value(w) for w in torque_weights]
+    positive_int("the number of torque_weights", len(weights), MAX_FRONT_POINTS)
+    if any(b <= a for a, b in zip(weights, weights[1:])):
+        raise ValueError("torque_weights must be strictly increasing")
+    s = scenario(
+        model, x0=x0, reference=reference, t_final=t_final, dt=dt, plant=plant, plants=plants, controller=controller
     )
-    a0, c0 = (GAIN_SETS[0].Q1 / GAIN_SETS[0].R, GAIN_SETS[0].Q2 / GAIN_SETS[0].R) if start is None else start
-    x_start = np.concatenate([np.full(n, math.log(a0)), np.full(n, c0)])
-    lbx = np.concatenate([np.full(n, math.log(A_BOUNDS[0])), np.zeros(n)])
-    ubx = np.concatenate([np.full(n, math.log(A_BOUNDS[1])), np.full(n, C_MAX)])
-    solution = solver(x0=x_start, lbx=lbx, ubx=ubx, lbg=np.zeros(n), ubg=np.full(n, MAX_STEP_GAIN))
-    stats = solver.stats()
-    z_opt = np.asarray(solution["x"], dtype=np.float64).ravel()
-    w_opt = np.concatenate([np.exp(z_opt[:n]), np.maximum(z_opt[n:], 0.0), np.full(n, _R)])
-    seconds = time.perf_counter() - begin
-    cost = _cost_function(s)  # the same J as a function of the weights, for the reports
-    optimum = _weight_cost(cost, w_opt, n, w)
-    paper_sets = tuple(
-        _weight_cost(
-            cost, np.concatenate([np.full(n, g.Q1 / g.R), np.full(n, g.Q2 / g.R), np.full(n, _R)]), n, w
-        )
-        for g in GAIN_SETS
-    )
-    return TuningResult(
-        Q1=optimum.Q1,
-        Q2=optimum.Q2,
-        R=optimum.R,
-        K=optimum.K,
-        J=optimum.J,
-        tracking_cost=optimum.tracking_cost,
-        torque_cost=optimum.torque_cost,
-        torque_weight=w,
-        paper=paper_sets,
-        iterations=int(stats.get("iter_count", -1)),
-        seconds=seconds,
-        scenario=s,
-        status=str(stats.get("return_status", "")),
-        step_bound_active=bool(max(k[1] for k in optimum.K) * s.dt >= MAX_STEP_GAIN * (1 - 1e-6)),
-    )
+    problem = _problem(s)
+    results: list[TuningResult] = []
+    z = _start(None, problem.n)
+    for w in weights:
+        begin = time.perf_counter()
+        result = _tune(problem, w, z, begin)
+        results.append(result)
+        z = _start(result.optimum, problem.n)
+        if progress is not None:
+            progress(len(results), len(weights), result)
+    return tuple(results)
