@@ -581,23 +581,48 @@ def _cost_text(cost: Any, w: float) -> str:
     return f"J = {cost.J:.9g} = tracking {cost.tracking_cost:.9g} + {w:g} * torque {cost.torque_cost:.9g}"
 
 
+def _tune_plants(args: argparse.Namespace) -> list[dict[str, float]] | None:
+    """``--plant m=0.12,b=0.01`` (repeatable): the robust set, each plant its own --plant."""
+    if not args.plant:
+        return None
+    names = mechanism(args.model).parameter_names
+    return [_assignments("--plant", item.split(","), names) for item in args.plant]
+
+
+def _plant_text(values: Sequence[float]) -> str:
+    return ", ".join(f"{v:.6g}" for v in values)
+
+
 def _cmd_tune(args: argparse.Namespace) -> int:
     from pendulum.tuning import torque_weight_value, tune_weights
 
     w = torque_weight_value(args.torque_weight)
-    result = tune_weights(w, model=args.model, t_final=args.t_final, dt=args.dt)
+    plants = _tune_plants(args)
+    result = tune_weights(w, model=args.model, t_final=args.t_final, dt=args.dt, plants=plants)
     s = result.scenario
+    robust = len(s.plants) > 1
+    plant_text = (
+        f"the mean J over {len(s.plants)} plants ({'; '.join(args.plant)}), the controller's model nominal"
+        if robust
+        else "nominal model"
+        if plants is None
+        else f"plant {args.plant[0]}, the controller's model nominal"
+    )
+    bounds = f"; bound active: {'; '.join(result.active_bounds)}" if result.active_bounds else ""
     lines = [
         f"scenario: {s.model}, x0 = 0, T = {s.t_final:g} s, dt = {s.dt:g} s, the paper's reference, "
-        f"nominal model; J = (1/T) int e^2 dt + w (1/T) int tau^2 dt, w = {w:g}",
+        f"{plant_text}; J = (1/T) int e^2 dt + w (1/T) int tau^2 dt, w = {w:g}",
         f"optimum: {_weights_text(result)}",
         f"  {_cost_text(result, w)}",
-        f"  IPOPT {result.status}, {result.iterations} iterations, {result.seconds:.2f} s"
-        + (" (K2 dt bound active)" if result.step_bound_active else ""),
+        f"  IPOPT {result.status}, {result.iterations} iterations, {result.seconds:.2f} s{bounds}",
     ]
+    if robust:
+        lines.append(f"  J on each plant: [{_plant_text(result.optimum.plant_J)}]")
     for i, (cost, gain_set) in enumerate(zip(result.paper, paper.GAIN_SETS), start=1):
         lines.append(f"paper set {i} ({gain_set.weights_label()}): {_weights_text(cost)}")
         lines.append(f"  {_cost_text(cost, w)}")
+        if robust:
+            lines.append(f"  J on each plant: [{_plant_text(cost.plant_J)}]")
     if args.json:
         _write_text(args.json, json.dumps(result.as_dict(), indent=2, allow_nan=False) + "\n")
     if args.json != "-":  # stdout holds the JSON alone, as for simulate and analyze
@@ -778,6 +803,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--t-final", type=float, default=paper.T_FINAL, metavar="S", help="horizon T [s] (default 10)"
     )
     tune.add_argument("--dt", type=float, default=1e-3, metavar="S", help="RK4 step [s] (default 0.001)")
+    tune.add_argument(
+        "--plant",
+        action="append",
+        metavar="NAME=VALUE[,NAME=VALUE]",
+        help="a plant of the robust set (repeat for each; missing names nominal): minimise the mean J "
+        "over them, the controller's model staying nominal (e.g. --plant m=0.12 --plant m=0.08)",
+    )
     tune.add_argument("--json", metavar="FILE", help="write the result as JSON ('-': stdout)")
     tune.set_defaults(run=_cmd_tune, parser=tune)  # parser: usage errors name the subcommand
     return parser

@@ -7,7 +7,9 @@
      "gain_sets": [{"Q1", "Q2", "R", "K", "paper_K", "closed_loop_eigenvalues", "eigen_class",
                     "rms_error", "max_abs_error_after_5s", "overshoot", "max_abs_torque",
                     "theta_final"}, ..],
-     "discrepancies": [str, ..]}
+     "discrepancies": [str, ..],
+     "tuning": {"front": [{"w", "Q1/R", "Q2/R", "K", "J", "tracking_cost", "torque_cost", ..}, ..],
+                "paper_sets": [..], ..}}  (see pendulum.tuning_report)
 
 The keys "omega" and "omega_final" are this schema's and stay; each has its model-vocabulary twin
 alongside ("dtheta", "dtheta_final": the same number), as the rest of the package names it.
@@ -25,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pendulum import figures, paper
+from pendulum import figures, paper, tuning_report
 from pendulum._checks import finite_array, finite_scalar
 from pendulum._engine import METRIC_AFTER, time_grid
 from pendulum._generated.metadata import PARAMETERS
@@ -185,10 +187,15 @@ def reproduce(
         )
         runs.append((gain_set, result))
     report, checks = build_report(runs, start, t_final, dt)
+    report["tuning"] = tuning_report.tuning_section(tuple(start), t_final, dt, say)
 
     directory.mkdir(parents=True, exist_ok=True)
     say(f"writing figures ({', '.join(formats)}) ...")
     written = figures.write_figures([(g.label(), r) for g, r in runs], directory, paper.PARAMS, formats)
+    front = tuning_report.pareto_figure(report["tuning"])
+    written["pareto_front"] = [
+        figures.save(front, directory / f"pareto_front.{fmt.lower().lstrip('.')}") for fmt in formats
+    ]
     report["files"] = {
         "figures": {name: [p.name for p in paths] for name, paths in written.items()},
         "report_md": "report.md",
@@ -347,6 +354,8 @@ def render_markdown(report: dict[str, Any], checks: Sequence[paper.Check]) -> st
     lines += [f"- {d}" for d in report["discrepancies"]] or ["- none"]
     lines += ["", "## Notes", ""]
     lines += [f"- {n}" for n in report["notes"]]
+    if "tuning" in report:
+        lines += ["", *tuning_report.markdown(report["tuning"])]
     lines += ["", "## Figures", ""]
     titles = {
         "fig2_phase_portrait": "Fig. 2: phase portrait of the open loop",
@@ -354,6 +363,7 @@ def render_markdown(report: dict[str, Any], checks: Sequence[paper.Check]) -> st
         "fig5_velocity_tracking": "Fig. 5: velocity tracking",
         "torque": "Applied torque (not in the paper)",
         "tracking_error": "Tracking error (not in the paper)",
+        "pareto_front": "Pareto front: tracking against torque over the torque weight w (not in the paper)",
     }
     for name, files in report.get("files", {}).get("figures", {}).items():
         png = next((f for f in files if f.endswith(".png")), files[0])

@@ -34,7 +34,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 from typing import Any
 
@@ -60,7 +60,7 @@ MAX_FRONT_POINTS = 200
 FRONT_WEIGHTS: tuple[float, ...] = tuple(float(10.0 ** (k / 4 - 1)) for k in range(17))
 _R = 1.0  # fixed: K depends on Q1/R and Q2/R only
 _RECORD_BYTES = 2**26  # trajectories recorded per C batch of scenario_cost, by their size
-_ACTIVE = 1e-6  # relative distance to a bound at which it counts as active
+_ACTIVE = 1e-6  # a bound's multiplier, relative to J, above which it counts as active
 
 
 @dataclass(frozen=True)
@@ -401,8 +401,21 @@ class _Problem:
             "ipopt.acceptable_tol": 1e-10,
             "ipopt.max_iter": 1000,  # L-BFGS on an arm takes a few hundred
             "ipopt.hessian_approximation": "limited-memory",
+            # a trial step to huge gains can blow the rollout up: IPOPT then shortens the step
+            "show_eval_warnings": False,
         }
         self.solver = ca.nlpsol("tune", "ipopt", nlp, options)
+        # from a neighbouring optimum and its multipliers (a sweep): a barrier this small and
+        # bounds pushed this little keep IPOPT near it; this halves the iterations of a sweep
+        warm = {
+            "ipopt.mu_init": 1e-8,
+            "ipopt.bound_push": 1e-9,
+            "ipopt.bound_frac": 1e-9,
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.warm_start_bound_push": 1e-9,
+            "ipopt.warm_start_mult_bound_push": 1e-9,
+        }
+        self.warm_solver = ca.nlpsol("tune_warm", "ipopt", nlp, options | warm)
 
     def weights(self, z: Any) -> Any:
         """[Q1.., Q2.., R..] from the variables z = [log(Q1/R).., log m..]: c = 2 sqrt(a) (m^2 - 1)."""
@@ -431,21 +444,21 @@ class _Problem:
             plant_J=tuple(float(v) for v in each[0] + w * each[1]),
         )
 
-    def active_bounds(self, z: Array, K: Sequence[tuple[float, float]]) -> tuple[str, ...]:
-        n, (lo, hi) = self.n, _problem_bounds(self.n)
+    def active_bounds(self, lam_x: Array, lam_g: Array, f: float) -> tuple[str, ...]:
+        """The bounds the optimum stops on: those whose IPOPT multiplier is not negligible (an
+        inactive bound's is ~1e-12 of J or less, an active one's 1e-2 of J or more here)."""
+        n, threshold = self.n, _ACTIVE * abs(f)
+        names = [
+            (f"Q1/R >= {A_BOUNDS[0]:g}", f"Q1/R <= {A_BOUNDS[1]:g}"),
+            ("Q2/R >= 0 (K2 = sqrt(2 K1): critical damping)", f"K2 / sqrt(2 K1) <= {M_BOUNDS[1]:g}"),
+        ]
         active = []
         for i in range(n):
-            joint = f"joint {i + 1}"
-            if z[i] <= lo[i] + _ACTIVE * abs(lo[i]):
-                active.append(f"{joint}: Q1/R >= {A_BOUNDS[0]:g}")
-            if z[i] >= hi[i] - _ACTIVE * abs(hi[i]):
-                active.append(f"{joint}: Q1/R <= {A_BOUNDS[1]:g}")
-            if z[n + i] <= _ACTIVE:
-                active.append(f"{joint}: Q2/R >= 0 (K2 = sqrt(2 K1), critical damping)")
-            if z[n + i] >= hi[n + i] * (1 - _ACTIVE):
-                active.append(f"{joint}: K2 / sqrt(2 K1) <= {M_BOUNDS[1]:g}")
-            if K[i][1] * self.scenario.dt >= MAX_STEP_GAIN * (1 - _ACTIVE):
-                active.append(f"{joint}: K2 dt <= {MAX_STEP_GAIN:g}")
+            for kind, lam in ((0, lam_x[i]), (1, lam_x[n + i])):
+                if abs(lam) > threshold:  # CasADi's sign: < 0 on a lower bound, > 0 on an upper
+                    active.append(f"joint {i + 1}: {names[kind][0 if lam < 0 else 1]}")
+            if lam_g[i] > threshold:
+                active.append(f"joint {i + 1}: K2 dt <= {MAX_STEP_GAIN:g}")
         return tuple(active)
 
 
@@ -541,14 +554,18 @@ def _problem_bounds(n: int) -> tuple[Array, Array]:
     return lo, hi
 
 
-def _tune(problem: _Problem, w: float, z_start: Array, begin: float) -> TuningResult:
+def _tune(
+    problem: _Problem, w: float, z_start: Array, begin: float, multipliers: dict[str, Any] | None = None
+) -> tuple[TuningResult, dict[str, Any]]:
+    """The optimum from z_start (warm, with a previous solution's ``multipliers``), and its own."""
     n = problem.n
-    solution = problem.solver(x0=z_start, p=w, **problem.bounds())
-    stats = problem.solver.stats()
+    solver = problem.solver if multipliers is None else problem.warm_solver
+    solution = solver(x0=z_start, p=w, **problem.bounds(), **(multipliers or {}))
+    stats = solver.stats()
     z_opt = np.asarray(solution["x"], dtype=np.float64).ravel()
     z_opt[n:] = np.maximum(z_opt[n:], 0.0)
     optimum = problem.cost(np.asarray(problem.weights(z_opt)).ravel(), w)
-    return TuningResult(
+    result = TuningResult(
         optimum=optimum,
         torque_weight=w,
         paper=tuple(problem.cost(weights, w) for weights in _paper_weights(n)),
@@ -556,8 +573,11 @@ def _tune(problem: _Problem, w: float, z_start: Array, begin: float) -> TuningRe
         seconds=time.perf_counter() - begin,
         scenario=problem.scenario,
         status=str(stats.get("return_status", "")),
-        active_bounds=problem.active_bounds(z_opt, optimum.K),
+        active_bounds=problem.active_bounds(
+            np.asarray(solution["lam_x"]).ravel(), np.asarray(solution["lam_g"]).ravel(), float(solution["f"])
+        ),
     )
+    return result, {"lam_x0": solution["lam_x"], "lam_g0": solution["lam_g"]}
 
 
 def tune_weights(
@@ -590,7 +610,7 @@ def tune_weights(
         model, x0=x0, reference=reference, t_final=t_final, dt=dt, plant=plant, plants=plants, controller=controller
     )
     problem = _problem(s)
-    return _tune(problem, w, _start(start, problem.n), begin)
+    return _tune(problem, w, _start(start, problem.n), begin)[0]
 
 
 def pareto_front(
@@ -620,12 +640,26 @@ def pareto_front(
     )
     problem = _problem(s)
     results: list[TuningResult] = []
-    z = _start(None, problem.n)
+    z, multipliers = _start(None, problem.n), None
     for w in weights:
-        begin = time.perf_counter()
-        result = _tune(problem, w, z, begin)
+        result, multipliers = _tune(problem, w, z, time.perf_counter(), multipliers)
         results.append(result)
         z = _start(result.optimum, problem.n)
         if progress is not None:
             progress(len(results), len(weights), result)
-    return tuple(results)
+    return tuple(_repaired(problem, results))
+
+
+def _repaired(problem: _Problem, results: list[TuningResult]) -> list[TuningResult]:
+    """J(w) has local minima (the front jumps where two branches tie): where another point of
+    the sweep gives a lower J at some w, the warm start has followed a worse branch, and that w is
+    tuned again from the better point."""
+    for i, r in enumerate(results):
+        w = r.torque_weight
+        values = [p.tracking_cost + w * p.torque_cost for p in results]
+        best = int(np.argmin(values))
+        if values[best] < r.J * (1 - 1e-9):
+            again, _ = _tune(problem, w, _start(results[best].optimum, problem.n), time.perf_counter())
+            if again.J < r.J:
+                results[i] = replace(again, seconds=r.seconds + again.seconds)
+    return results

@@ -13,7 +13,18 @@ import pytest
 
 import pendulum
 from pendulum.cli import main
-from pendulum.tuning import MAX_STEP_GAIN, scenario_cost, tune_weights
+import casadi as ca
+
+from pendulum.tuning import (
+    A_BOUNDS,
+    MAX_STEP_GAIN,
+    _compiler,
+    _problem,
+    pareto_front,
+    scenario,
+    scenario_cost,
+    tune_weights,
+)
 
 SHORT = {"t_final": 2.0, "dt": 1e-2}
 
@@ -138,3 +149,179 @@ def test_cli_bad_weight_one_line(capsys: pytest.CaptureFixture[str], w: str) -> 
 def test_cli_requires_the_weight(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["tune"]) == 2
     assert "--torque-weight" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- bounds, start
+
+
+def test_active_bounds_are_reported() -> None:
+    """Each bound the optimum can stop on, made to bind: w tiny pushes the gains to their caps."""
+    free = tune_weights(10.0, **SHORT)
+    assert free.active_bounds == () and not free.step_bound_active
+    capped = tune_weights(1e-6, **SHORT)  # K2 dt = 1 at dt = 1e-2 (K2 = 100) before Q1/R = 1e8
+    assert "joint 1: K2 dt <= 1" in capped.active_bounds and capped.step_bound_active
+    assert capped.K[0][1] * SHORT["dt"] == pytest.approx(MAX_STEP_GAIN, rel=1e-6)
+    q1 = tune_weights(1e-4, t_final=2.0, dt=1e-3)  # K2 dt = 1 would need K2 = 1000: Q1/R caps first
+    assert "joint 1: Q1/R <= 1e+08" in q1.active_bounds and not q1.step_bound_active
+    assert q1.Q1[0] == pytest.approx(A_BOUNDS[1], rel=1e-6)
+    assert any("Q2/R >= 0" in b for b in q1.active_bounds)  # critical damping
+    assert q1.K[0][1] == pytest.approx(math.sqrt(2 * q1.K[0][0]), rel=1e-5)
+    data = capped.as_dict()
+    assert data["active_bounds"] == list(capped.active_bounds) and data["step_bound_active"] is True
+
+
+def test_start_does_not_change_the_optimum(tuned: dict[float, pendulum.TuningResult]) -> None:
+    r = tuned[10.0]
+    again = tune_weights(10.0, start=(2.0, 50.0), **SHORT)
+    assert again.J == pytest.approx(r.J, rel=1e-9)
+    assert again.K[0] == pytest.approx(r.K[0], rel=1e-4)
+    warm = tune_weights(10.0, start=r.optimum, **SHORT)
+    assert warm.J == pytest.approx(r.J, rel=1e-12)
+    with pytest.raises(ValueError, match="start"):
+        tune_weights(10.0, start=(0.0, 1.0), **SHORT)
+    with pytest.raises(ValueError, match="start"):
+        tune_weights(10.0, start=(1.0, math.nan), **SHORT)
+
+
+def test_gradient_is_exact() -> None:
+    """The custom Jacobian (forward sensitivities) against central differences of J(K)."""
+    for model, s in (("pendulum", scenario(**SHORT)), ("arm2", scenario("arm2", t_final=1.0, dt=1e-2))):
+        problem = _problem(s)
+        nk = 2 * problem.n
+        K = np.linspace(3.0, 9.0, nk)
+        Km = ca.MX.sym("K", nk)
+        jac = ca.Function("jac_J", [Km], [ca.jacobian(ca.vertcat(*problem.J(Km)), Km)])
+        exact = np.asarray(jac(K))
+        h = 1e-5
+        fd = np.column_stack(
+            [
+                (np.asarray(ca.vertcat(*problem.J(K + h * e))) - np.asarray(ca.vertcat(*problem.J(K - h * e))))
+                .ravel()
+                / (2 * h)
+                for e in np.eye(nk)
+            ]
+        )
+        np.testing.assert_allclose(exact, fd, rtol=1e-6, atol=1e-9 * np.abs(exact).max(), err_msg=model)
+
+
+def test_virtual_machine_without_compiler_agrees(monkeypatch: pytest.MonkeyPatch) -> None:
+    """PENDULUM_TUNING_JIT=0 (or no compiler found): the same optimum from CasADi's VM."""
+    compiled = tune_weights(10.0, **SHORT)
+    monkeypatch.setenv("PENDULUM_TUNING_JIT", "0")
+    _compiler.cache_clear()
+    try:
+        plain = tune_weights(10.0, **SHORT)
+        assert not _problem(plain.scenario).compiled
+    finally:
+        monkeypatch.delenv("PENDULUM_TUNING_JIT")
+        _compiler.cache_clear()
+    assert plain.J == pytest.approx(compiled.J, rel=1e-12)
+    assert plain.K[0] == pytest.approx(compiled.K[0], rel=1e-6)
+
+
+# ----------------------------------------------------------------------------- robust
+
+
+PLANTS = [{"m": 0.12}, {"m": 0.09, "b": 0.008}, {"L": 0.16}]
+
+
+@pytest.fixture(scope="module")
+def robust() -> pendulum.TuningResult:
+    return tune_weights(10.0, plants=PLANTS, **SHORT)
+
+
+def test_robust_one_nominal_plant_is_the_nominal_tuning(tuned: dict[float, pendulum.TuningResult]) -> None:
+    nominal = tuned[10.0]
+    one = tune_weights(10.0, plants=[{}], **SHORT)
+    assert one.scenario == nominal.scenario and one.J == nominal.J
+    twice = tune_weights(10.0, plants=[{}, {}], **SHORT)  # the mean of the map over plants
+    assert twice.J == pytest.approx(nominal.J, rel=1e-12)
+    assert twice.K[0] == pytest.approx(nominal.K[0], rel=1e-6)
+    assert twice.optimum.plant_J == pytest.approx((nominal.J, nominal.J), rel=1e-12)
+
+
+def test_robust_mean_J_equals_one_C_batch(robust: pendulum.TuningResult) -> None:
+    assert robust.status == "Solve_Succeeded" and len(robust.scenario.plants) == 3
+    for cost in (robust.optimum, *robust.paper):
+        J, tracking, torque = scenario_cost(np.array(cost.K), robust.scenario, 10.0)  # 3 runs, one call
+        assert abs(J[0] - cost.J) <= 1e-9 * cost.J
+        assert abs(tracking[0] - cost.tracking_cost) <= 1e-9 * cost.tracking_cost
+        assert abs(torque[0] - cost.torque_cost) <= 1e-9 * cost.torque_cost
+        assert cost.J == pytest.approx(np.mean(cost.plant_J), rel=1e-12)
+
+
+def test_robust_optimum_against_each_plants_own(robust: pendulum.TuningResult) -> None:
+    """Tuned on plant i alone, the gains are best on plant i (a lower bound of the robust gains
+    there) and no better than the robust gains in the mean over the set."""
+    for i, plant in enumerate(PLANTS):
+        own = tune_weights(10.0, plant=plant, controller=None, **SHORT)
+        assert own.J <= robust.optimum.plant_J[i] * (1 + 1e-12)
+        J_set, _, _ = scenario_cost(np.array(own.K), robust.scenario, 10.0)
+        assert robust.J <= J_set[0] * (1 + 1e-12)
+    assert all(robust.J <= p.J for p in robust.paper)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"plants": []}, "1 .. 64 plants"),
+        ({"plants": [{}] * 65}, "1 .. 64 plants"),
+        ({"plants": {"m": 0.1}}, "sequence of mappings"),
+        ({"plants": [{"m": -0.1}]}, r"plants\[0\]: m"),
+        ({"plants": [{}, {"q": 1.0}]}, r"plants\[1\]"),
+        ({"plants": [{"m": [0.1, 0.2]}]}, r"plants\[0\]: one value per parameter"),
+        ({"plants": [{}], "plant": {"m": 0.1}}, "not both"),
+    ],
+)
+def test_robust_bad_plants(kwargs: dict[str, object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        tune_weights(10.0, **SHORT, **kwargs)  # type: ignore[arg-type]
+
+
+def test_cli_robust_plants(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["tune", "--torque-weight", "10", "--t-final", "2", "--dt", "0.01", "--plant", "m=0.12"]
+    assert main([*argv, "--plant", "m=0.09,b=0.008", "--plant", "L=0.16"]) == 0
+    text = capsys.readouterr().out
+    assert "the mean J over 3 plants (m=0.12; m=0.09,b=0.008; L=0.16)" in text
+    assert text.count("J on each plant: [") == 3
+    assert main([*argv, "--json", "-"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["scenario"]["plants"] == [{"m": 0.12, "L": 0.15, "g": 9.81, "b": 0.005}]
+
+
+@pytest.mark.parametrize(
+    ("plant", "message"), [("q=1", "--plant takes NAME=VALUE"), ("m=x", "not a number"), ("m=-1", "m must be > 0")]
+)
+def test_cli_bad_plant(capsys: pytest.CaptureFixture[str], plant: str, message: str) -> None:
+    assert main(["tune", "--torque-weight", "10", "--t-final", "2", "--dt", "0.01", "--plant", plant]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pendulum: error:") and message in err and err.count("\n") == 1
+
+
+def test_cli_reports_an_active_bound(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["tune", "--torque-weight", "1e-6", "--t-final", "2", "--dt", "0.01"]) == 0
+    out = capsys.readouterr().out
+    assert "; bound active: joint 1: Q2/R >= 0" in out and "joint 1: K2 dt <= 1" in out
+
+
+# ----------------------------------------------------------------------------- Pareto front
+
+
+def test_pareto_front_warm_started_equals_cold_tunings(tuned: dict[float, pendulum.TuningResult]) -> None:
+    calls: list[tuple[int, int]] = []
+    front = pareto_front([1.0, 10.0, 100.0], progress=lambda d, t, _r: calls.append((d, t)), **SHORT)
+    assert calls == [(1, 3), (2, 3), (3, 3)]
+    for r in front:
+        assert r.J == pytest.approx(tuned[r.torque_weight].J, rel=1e-9)
+    torque = [r.torque_cost for r in front]
+    tracking = [r.tracking_cost for r in front]
+    assert torque[0] > torque[1] > torque[2] and tracking[0] < tracking[1] < tracking[2]
+
+
+@pytest.mark.parametrize(
+    ("weights", "match"),
+    [([], "torque_weights must be"), ([10.0, 1.0], "strictly increasing"), ([1.0, -1.0], "torque_weight"), ("1", "sequence")],
+)
+def test_pareto_front_bad_weights(weights: object, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        pareto_front(weights, **SHORT)  # type: ignore[arg-type]
