@@ -4,6 +4,7 @@
     python bench/run.py --quick         # smaller N and fewer repeats, to try the script
     python bench/run.py --only points   # the point API alone (bench/points.py), ~10 s
     python bench/run.py --only arms     # the planar arms alone, about 1 minute on 2 cores
+    python bench/run.py --only tuning   # tuning the LQ weights (bench/tuning.py), ~2-3 minutes
 
 Everything runs in this one process (the memory figure in a child, so that it is the child's
 own peak). Each figure is the median of --repeats (>= 5) runs after one untimed warm-up, and
@@ -40,6 +41,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import points  # noqa: E402
+import tuning as tuning_bench  # noqa: E402
 
 import baselines as bl  # noqa: E402
 import pendulum  # noqa: E402
@@ -382,14 +384,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--only",
-        choices=["points", "arms"],
-        help="run one group: points = the point API, arms = arm2 and arm3 (closed loop and points)",
+        choices=["points", "arms", "tuning"],
+        help="run one group: points = the point API, arms = arm2 and arm3 (closed loop and points), "
+        "tuning = the LQ weights (one tuning, a Pareto front, the grid check)",
     )
     args = parser.parse_args(argv)
     if args.repeats < 5:
         parser.error("--repeats must be >= 5: the figures are medians")
     point_rounds = max(args.repeats, 15)  # a round of the point API takes a fraction of a second
     arm_n = 100 if args.quick else ARM_N
+    if args.only == "tuning":
+        group = tuning_bench.measure(args.repeats, args.quick)
+        if args.out:
+            args.out.write_text(json.dumps({"tuning": group}, indent=2) + "\n")
+        return 0
     if args.only:
         group = (
             run_points(point_rounds) if args.only == "points" else run_arms(args.repeats, point_rounds, arm_n)
@@ -420,6 +428,7 @@ def main(argv: list[str] | None = None) -> int:
 
     point_results = run_points(point_rounds)
     arm_results = run_arms(args.repeats, point_rounds, arm_n)
+    tuning_results = tuning_bench.measure(args.repeats, args.quick)
 
     print_table(rows)
     checks = targets(rows, memory, n_small, n_large)
@@ -432,6 +441,7 @@ def main(argv: list[str] | None = None) -> int:
         "memory": memory,
         "points": point_results,
         "arms": arm_results,
+        "tuning": tuning_results,
         "meta": {
             "workload": "paper closed loop, Q1 = Q2 = 20, R = 1, x0 = 0",
             "reference_theta": refs,

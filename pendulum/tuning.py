@@ -8,7 +8,8 @@ A robust variant minimises the mean J over a set of plants (the controller's mod
 K (eq. (16)) depends on Q1/R and Q2/R only, so R = 1 is fixed and the optimisation runs over the
 two ratios per joint, a = Q1/R > 0 and c = Q2/R >= 0 (K1 = sqrt(a), K2 = sqrt(2 K1 + c) >= sqrt(2 K1)),
 by IPOPT over the scale-free variables (log a, log m), m = K2 / sqrt(2 K1) >= 1 the damping margin
-(c = 2 K1 (m^2 - 1)): with c itself the steps span 1e-2 .. 1e4 and L-BFGS stalls on an arm. One safeguard is added: K2 dt <= ``MAX_STEP_GAIN`` (the
+(c = 2 K1 (m^2 - 1)): with c itself the steps span 1e-2 .. 1e4 and L-BFGS stalls on an arm.
+One safeguard is added: K2 dt <= ``MAX_STEP_GAIN`` (the
 fastest error eigenvalue of eq. (19) has |lambda| <= K2), keeping the step well inside RK4's
 stability region. Every bound the optimum stops on is reported (``active_bounds``).
 
@@ -307,7 +308,11 @@ def _build_rollouts(model: str, dt: float, steps: int, compiler: str | None) -> 
     n, nx = cm.dof, 2 * cm.dof
     step, reference = cm.rk4_step(dt), cm["reference_sinusoid"]
     x, t = ca.SX.sym("x", nx), ca.SX.sym("t")
-    K, p_plant, p_ctrl = ca.SX.sym("K", nx), ca.SX.sym("p_plant", cm.n_params), ca.SX.sym("p_ctrl", cm.n_params)
+    K, p_plant, p_ctrl = (
+        ca.SX.sym("K", nx),
+        ca.SX.sym("p_plant", cm.n_params),
+        ca.SX.sym("p_ctrl", cm.n_params),
+    )
     ref, S = ca.SX.sym("ref", 4 * n), ca.SX.sym("S", nx, nx)
     fixed = [K, p_plant, p_ctrl, ref]
     x_next, u = step(x, t, *fixed)
@@ -348,7 +353,12 @@ def _build_rollouts(model: str, dt: float, steps: int, compiler: str | None) -> 
         return (
             ca.Function("tuning_costs", list(mx.values()), [costs], names, ["costs"], options),
             ca.Function(
-                "tuning_sensitivities", list(mx.values()), [s_costs, d_costs], names, ["costs", "jac"], options
+                "tuning_sensitivities",
+                list(mx.values()),
+                [s_costs, d_costs],
+                names,
+                ["costs", "jac"],
+                options,
             ),
         )
 
@@ -377,12 +387,12 @@ class _Problem:
             _, jac_sum = r.sensitivities(K, *constants)
         else:  # the plants mapped, everything else shared (inputs 0, 1, 3, 4); the Jacobians summed
             each = r.costs.map("each_plant", "serial", count, [0, 1, 3, 4], [])(K, *constants)
-            _, jac_sum = r.sensitivities.map("sens_plants", "serial", count, [0, 1, 3, 4], [0, 1])(K, *constants)
+            _, jac_sum = r.sensitivities.map("sens_plants", "serial", count, [0, 1, 3, 4], [0, 1])(
+                K, *constants
+            )
         mean = ca.sum2(each) / count
         outputs = [ca.MX.sym("tracking"), ca.MX.sym("torque")]
-        jacobian = ca.Function(
-            "jac_tuning_J", [K, *outputs], [jac_sum[0, :] / count, jac_sum[1, :] / count]
-        )
+        jacobian = ca.Function("jac_tuning_J", [K, *outputs], [jac_sum[0, :] / count, jac_sum[1, :] / count])
         # jac_penalty 0: CasADi differentiates J through the custom Jacobian, never its own AD
         self.J = ca.Function(
             "tuning_J", [K], [mean[0], mean[1]], {"custom_jacobian": jacobian, "jac_penalty": 0}
@@ -393,13 +403,13 @@ class _Problem:
         gains = cm["lq_gains"](self.weights(z))
         tracking, torque = self.J(gains)
         nlp = {"x": z, "p": w, "f": tracking + w * torque, "g": gains[1::2] * s.dt}
-        options = {
+        options: dict[str, Any] = {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",  # no banner
             "print_time": False,
             "ipopt.tol": 1e-12,
             "ipopt.acceptable_tol": 1e-10,
-            "ipopt.max_iter": 1000,  # L-BFGS on an arm takes a few hundred
+            "ipopt.max_iter": 1000,
             "ipopt.hessian_approximation": "limited-memory",
             # a trial step to huge gains can blow the rollout up: IPOPT then shortens the step
             "show_eval_warnings": False,
@@ -407,7 +417,7 @@ class _Problem:
         self.solver = ca.nlpsol("tune", "ipopt", nlp, options)
         # from a neighbouring optimum and its multipliers (a sweep): a barrier this small and
         # bounds pushed this little keep IPOPT near it; this halves the iterations of a sweep
-        warm = {
+        warm: dict[str, Any] = {
             "ipopt.mu_init": 1e-8,
             "ipopt.bound_push": 1e-9,
             "ipopt.bound_frac": 1e-9,
@@ -420,7 +430,9 @@ class _Problem:
     def weights(self, z: Any) -> Any:
         """[Q1.., Q2.., R..] from the variables z = [log(Q1/R).., log m..]: c = 2 sqrt(a) (m^2 - 1)."""
         n = self.n
-        return ca.vertcat(ca.exp(z[:n]), 2.0 * ca.exp(0.5 * z[:n]) * ca.expm1(2.0 * z[n:]), ca.DM.ones(n) * _R)
+        return ca.vertcat(
+            ca.exp(z[:n]), 2.0 * ca.exp(0.5 * z[:n]) * ca.expm1(2.0 * z[n:]), ca.DM.ones(n) * _R
+        )
 
     def bounds(self) -> dict[str, Array]:
         lo, hi = _problem_bounds(self.n)
@@ -510,15 +522,18 @@ def _recorded_costs(mech: Any, gains: Array, s: Scenario) -> tuple[Array, Array]
     )
     assert result.trajectories is not None
     traj = result.trajectories
-    cols = list(result.columns)
-    q = traj[:, :, [cols.index(name) for name in mech.state_names[:n]]]
-    q_d = traj[:, :, [cols.index(f"{name}_d") for name in mech.state_names[:n]]]
-    tau = traj[:, :, [cols.index(name) for name in mech.input_names]]
-    e2 = np.sum((q_d - q) ** 2, axis=2)
-    t2 = np.sum(tau**2, axis=2)
+    column = {name: i for i, name in enumerate(result.columns)}
     steps = traj.shape[1] - 1
-    tracking = (np.sum(e2, axis=1) - 0.5 * (e2[:, 0] + e2[:, -1])) / steps
-    torque = (np.sum(t2, axis=1) - 0.5 * (t2[:, 0] + t2[:, -1])) / steps
+    tracking, torque = np.zeros(len(traj)), np.zeros(len(traj))
+    # column by column, each sum of squares in one pass (einsum): the records are the big array
+    for name in mech.state_names[:n]:
+        e = traj[:, :, column[f"{name}_d"]] - traj[:, :, column[name]]
+        tracking += np.einsum("ij,ij->i", e, e) - 0.5 * (e[:, 0] ** 2 + e[:, -1] ** 2)
+    for name in mech.input_names:
+        u = traj[:, :, column[name]]
+        torque += np.einsum("ij,ij->i", u, u) - 0.5 * (u[:, 0] ** 2 + u[:, -1] ** 2)
+    tracking /= steps
+    torque /= steps
     tracking[result.diverged] = np.nan
     torque[result.diverged] = np.nan
     return tracking, torque
@@ -528,7 +543,9 @@ def _recorded_costs(mech: Any, gains: Array, s: Scenario) -> tuple[Array, Array]
 
 
 def _paper_weights(n: int) -> list[Array]:
-    return [np.concatenate([np.full(n, g.Q1 / g.R), np.full(n, g.Q2 / g.R), np.full(n, _R)]) for g in GAIN_SETS]
+    return [
+        np.concatenate([np.full(n, g.Q1 / g.R), np.full(n, g.Q2 / g.R), np.full(n, _R)]) for g in GAIN_SETS
+    ]
 
 
 def _start(start: tuple[float, float] | WeightCost | None, n: int) -> Array:
@@ -538,7 +555,9 @@ def _start(start: tuple[float, float] | WeightCost | None, n: int) -> Array:
         if a.shape != (n,):
             raise ValueError(f"start must have {n} joints, got {a.shape[0]}")
     else:
-        pair = (GAIN_SETS[0].Q1 / GAIN_SETS[0].R, GAIN_SETS[0].Q2 / GAIN_SETS[0].R) if start is None else start
+        pair = (
+            (GAIN_SETS[0].Q1 / GAIN_SETS[0].R, GAIN_SETS[0].Q2 / GAIN_SETS[0].R) if start is None else start
+        )
         values = finite_array("start", pair)
         if values.shape != (2,) or not values[0] > 0 or not values[1] >= 0:
             raise ValueError(f"start must be (Q1/R > 0, Q2/R >= 0), got {pair!r}")
@@ -607,7 +626,14 @@ def tune_weights(
     begin = time.perf_counter()
     w = torque_weight_value(torque_weight)
     s = scenario(
-        model, x0=x0, reference=reference, t_final=t_final, dt=dt, plant=plant, plants=plants, controller=controller
+        model,
+        x0=x0,
+        reference=reference,
+        t_final=t_final,
+        dt=dt,
+        plant=plant,
+        plants=plants,
+        controller=controller,
     )
     problem = _problem(s)
     return _tune(problem, w, _start(start, problem.n), begin)[0]
@@ -636,7 +662,14 @@ def pareto_front(
     if any(b <= a for a, b in zip(weights, weights[1:])):
         raise ValueError("torque_weights must be strictly increasing")
     s = scenario(
-        model, x0=x0, reference=reference, t_final=t_final, dt=dt, plant=plant, plants=plants, controller=controller
+        model,
+        x0=x0,
+        reference=reference,
+        t_final=t_final,
+        dt=dt,
+        plant=plant,
+        plants=plants,
+        controller=controller,
     )
     problem = _problem(s)
     results: list[TuningResult] = []

@@ -20,6 +20,7 @@ from pendulum import paper
 from pendulum.analysis import closed_loop_eigenvalues
 from pendulum.report import build_report, reproduce
 from pendulum.simulate import simulate
+from pendulum.tuning import FRONT_WEIGHTS, scenario, scenario_cost
 
 FIGURES = (
     "fig2_phase_portrait",
@@ -27,6 +28,7 @@ FIGURES = (
     "fig5_velocity_tracking",
     "torque",
     "tracking_error",
+    "pareto_front",
 )
 E0 = 0.1  # e(0) = theta_d(0) - theta(0) with x0 = (0, 0)
 
@@ -212,6 +214,8 @@ def test_progress_lines(reproduced: tuple[Path, dict[str, Any], list[str]]) -> N
     out, _, lines = reproduced
     assert lines[0].startswith("simulating set 1") and lines[1].startswith("simulating set 2")
     assert any(line.startswith("writing figures") for line in lines)
+    assert lines[2].startswith("tuning: Pareto front of tracking against torque, 17 log-spaced w")
+    assert [line.split(" w = ")[0] for line in lines[3:20]] == [f"  {k}/17" for k in range(1, 18)]
     assert lines[-2].startswith("figures: ") and str(out / "fig4_position_tracking.png") in lines[-2]
     assert lines[-1] == f"report: {out / 'report.md'} and {out / 'report.json'}"
 
@@ -246,3 +250,72 @@ def test_report_md_tables(reproduced: tuple[Path, dict[str, Any], list[str]]) ->
         if rows:
             counts = {line.replace("\\|", "").count("|") for line in rows}
             assert len(counts) == 1, block
+
+
+# ----------------------------------------------------------------------------- tuning section
+
+
+def test_tuning_section_schema(report: dict[str, Any]) -> None:
+    tuning = report["tuning"]
+    assert set(tuning) >= {"J", "R", "sweep", "scenario", "front", "paper_sets", "seconds"}
+    assert tuning["R"] == 1.0 and "17 log-spaced w in [0.1, 1000]" in tuning["sweep"]
+    assert tuning["scenario"]["t_final"] == report["t_final"] and tuning["scenario"]["dt"] == report["dt"]
+    assert tuning["scenario"]["x0"] == report["x0"]
+    assert [p["w"] for p in tuning["front"]] == pytest.approx(FRONT_WEIGHTS, rel=1e-15)
+    for p in tuning["front"]:
+        assert set(p) >= {"w", "Q1/R", "Q2/R", "K", "J", "tracking_cost", "torque_cost", "paper_J"}
+        assert p["status"] == "Solve_Succeeded"
+    for s, g in zip(tuning["paper_sets"], paper.GAIN_SETS):
+        assert s["weights"] == [g.Q1, g.Q2, g.R]
+        assert s["Q1/R"] == [g.Q1 / g.R] and s["Q2/R"] == [g.Q2 / g.R]
+        assert s["K"][0] == pytest.approx(list(g.gains()), rel=1e-12)
+
+
+def test_tuning_front_values_consistent(report: dict[str, Any]) -> None:
+    front, sets = report["tuning"]["front"], report["tuning"]["paper_sets"]
+    for p in front:
+        w = p["w"]
+        assert p["J"] == pytest.approx(p["tracking_cost"] + w * p["torque_cost"], rel=1e-14)
+        k1, k2 = p["K"][0]
+        assert k1 == pytest.approx(math.sqrt(p["Q1/R"][0]), rel=1e-12)
+        assert k2 == pytest.approx(math.sqrt(2 * k1 + p["Q2/R"][0]), rel=1e-12)
+        assert p["paper_J"] == pytest.approx(
+            [s["tracking_cost"] + w * s["torque_cost"] for s in sets], rel=1e-14
+        )
+        # optimal at its w among every point of the sweep and both paper sets
+        others = [q["tracking_cost"] + w * q["torque_cost"] for q in front]
+        assert p["J"] <= min(others) * (1 + 1e-9) and p["J"] < min(p["paper_J"])
+    # the trade-off: as w grows the tracking cost rises and the torque cost falls
+    tracking = [p["tracking_cost"] for p in front]
+    torque = [p["torque_cost"] for p in front]
+    assert all(a < b for a, b in zip(tracking, tracking[1:]))
+    assert all(a > b for a, b in zip(torque, torque[1:]))
+    # the paper's sets lie above the front: none dominates a tuned point
+    for s in sets:
+        for p in front:
+            assert not (s["tracking_cost"] <= p["tracking_cost"] and s["torque_cost"] <= p["torque_cost"])
+
+
+def test_tuning_terms_from_the_C_engine(report: dict[str, Any]) -> None:
+    """The paper's sets' terms and the w = 10 optimum's, re-computed from C simulations."""
+    s = scenario(x0=report["x0"], t_final=report["t_final"], dt=report["dt"])
+    tuning = report["tuning"]
+    (point,) = [p for p in tuning["front"] if p["w"] == 10.0]
+    rows = [*tuning["paper_sets"], point]
+    J, tracking, torque = scenario_cost(np.array([r["K"] for r in rows]), s, 10.0)
+    for row, tr, tq in zip(rows, tracking, torque):
+        assert abs(tr - row["tracking_cost"]) <= 1e-12 * tr and abs(tq - row["torque_cost"]) <= 1e-12 * tq
+    assert abs(J[-1] - point["J"]) <= 1e-12 * point["J"]
+
+
+def test_report_md_tuning_table(reproduced: tuple[Path, dict[str, Any], list[str]]) -> None:
+    text = (reproduced[0] / "report.md").read_text(encoding="utf-8")
+    assert "## Tuning the weights: the Pareto front" in text
+    header = (
+        "| w | Q1/R | Q2/R | K | tracking | torque | J | J, paper set 1 | J, paper set 2 | bound active |"
+    )
+    block = text.split(header)[1].split("\n\n")[0]
+    rows = [line for line in block.splitlines() if line.startswith("| ") and not line.startswith("|---")]
+    assert len(rows) == 17 and rows[8].startswith("| 10 | ")
+    assert "| Q1=Q2=20, R=1, K=[4.472, 5.380] | [4.472, 5.38] |" in text
+    assert "![Pareto front: tracking against torque" in text

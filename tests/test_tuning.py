@@ -8,13 +8,12 @@ import json
 import math
 from fractions import Fraction
 
+import casadi as ca
 import numpy as np
 import pytest
 
 import pendulum
 from pendulum.cli import main
-import casadi as ca
-
 from pendulum.tuning import (
     A_BOUNDS,
     MAX_STEP_GAIN,
@@ -173,10 +172,10 @@ def test_active_bounds_are_reported() -> None:
 def test_start_does_not_change_the_optimum(tuned: dict[float, pendulum.TuningResult]) -> None:
     r = tuned[10.0]
     again = tune_weights(10.0, start=(2.0, 50.0), **SHORT)
-    assert again.J == pytest.approx(r.J, rel=1e-9)
+    assert abs(again.J - r.J) <= 1e-9 * abs(r.J)
     assert again.K[0] == pytest.approx(r.K[0], rel=1e-4)
     warm = tune_weights(10.0, start=r.optimum, **SHORT)
-    assert warm.J == pytest.approx(r.J, rel=1e-12)
+    assert abs(warm.J - r.J) <= 1e-12 * abs(r.J)
     with pytest.raises(ValueError, match="start"):
         tune_weights(10.0, start=(0.0, 1.0), **SHORT)
     with pytest.raises(ValueError, match="start"):
@@ -195,8 +194,10 @@ def test_gradient_is_exact() -> None:
         h = 1e-5
         fd = np.column_stack(
             [
-                (np.asarray(ca.vertcat(*problem.J(K + h * e))) - np.asarray(ca.vertcat(*problem.J(K - h * e))))
-                .ravel()
+                (
+                    np.asarray(ca.vertcat(*problem.J(K + h * e)))
+                    - np.asarray(ca.vertcat(*problem.J(K - h * e)))
+                ).ravel()
                 / (2 * h)
                 for e in np.eye(nk)
             ]
@@ -215,7 +216,7 @@ def test_virtual_machine_without_compiler_agrees(monkeypatch: pytest.MonkeyPatch
     finally:
         monkeypatch.delenv("PENDULUM_TUNING_JIT")
         _compiler.cache_clear()
-    assert plain.J == pytest.approx(compiled.J, rel=1e-12)
+    assert abs(plain.J - compiled.J) <= 1e-12 * abs(compiled.J)
     assert plain.K[0] == pytest.approx(compiled.K[0], rel=1e-6)
 
 
@@ -235,7 +236,7 @@ def test_robust_one_nominal_plant_is_the_nominal_tuning(tuned: dict[float, pendu
     one = tune_weights(10.0, plants=[{}], **SHORT)
     assert one.scenario == nominal.scenario and one.J == nominal.J
     twice = tune_weights(10.0, plants=[{}, {}], **SHORT)  # the mean of the map over plants
-    assert twice.J == pytest.approx(nominal.J, rel=1e-12)
+    assert abs(twice.J - nominal.J) <= 1e-12 * abs(nominal.J)
     assert twice.K[0] == pytest.approx(nominal.K[0], rel=1e-6)
     assert twice.optimum.plant_J == pytest.approx((nominal.J, nominal.J), rel=1e-12)
 
@@ -247,7 +248,7 @@ def test_robust_mean_J_equals_one_C_batch(robust: pendulum.TuningResult) -> None
         assert abs(J[0] - cost.J) <= 1e-9 * cost.J
         assert abs(tracking[0] - cost.tracking_cost) <= 1e-9 * cost.tracking_cost
         assert abs(torque[0] - cost.torque_cost) <= 1e-9 * cost.torque_cost
-        assert cost.J == pytest.approx(np.mean(cost.plant_J), rel=1e-12)
+        assert abs(cost.J - np.mean(cost.plant_J)) <= 1e-12 * abs(np.mean(cost.plant_J))
 
 
 def test_robust_optimum_against_each_plants_own(robust: pendulum.TuningResult) -> None:
@@ -255,9 +256,9 @@ def test_robust_optimum_against_each_plants_own(robust: pendulum.TuningResult) -
     there) and no better than the robust gains in the mean over the set."""
     for i, plant in enumerate(PLANTS):
         own = tune_weights(10.0, plant=plant, controller=None, **SHORT)
-        assert own.J <= robust.optimum.plant_J[i] * (1 + 1e-12)
+        assert robust.optimum.plant_J[i] * (1 + 1e-12) >= own.J
         J_set, _, _ = scenario_cost(np.array(own.K), robust.scenario, 10.0)
-        assert robust.J <= J_set[0] * (1 + 1e-12)
+        assert J_set[0] * (1 + 1e-12) >= robust.J
     assert all(robust.J <= p.J for p in robust.paper)
 
 
@@ -290,7 +291,8 @@ def test_cli_robust_plants(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 @pytest.mark.parametrize(
-    ("plant", "message"), [("q=1", "--plant takes NAME=VALUE"), ("m=x", "not a number"), ("m=-1", "m must be > 0")]
+    ("plant", "message"),
+    [("q=1", "--plant takes NAME=VALUE"), ("m=x", "not a number"), ("m=-1", "m must be > 0")],
 )
 def test_cli_bad_plant(capsys: pytest.CaptureFixture[str], plant: str, message: str) -> None:
     assert main(["tune", "--torque-weight", "10", "--t-final", "2", "--dt", "0.01", "--plant", plant]) == 2
@@ -312,7 +314,7 @@ def test_pareto_front_warm_started_equals_cold_tunings(tuned: dict[float, pendul
     front = pareto_front([1.0, 10.0, 100.0], progress=lambda d, t, _r: calls.append((d, t)), **SHORT)
     assert calls == [(1, 3), (2, 3), (3, 3)]
     for r in front:
-        assert r.J == pytest.approx(tuned[r.torque_weight].J, rel=1e-9)
+        assert abs(r.J - tuned[r.torque_weight].J) <= 1e-9 * abs(tuned[r.torque_weight].J)
     torque = [r.torque_cost for r in front]
     tracking = [r.tracking_cost for r in front]
     assert torque[0] > torque[1] > torque[2] and tracking[0] < tracking[1] < tracking[2]
@@ -320,7 +322,12 @@ def test_pareto_front_warm_started_equals_cold_tunings(tuned: dict[float, pendul
 
 @pytest.mark.parametrize(
     ("weights", "match"),
-    [([], "torque_weights must be"), ([10.0, 1.0], "strictly increasing"), ([1.0, -1.0], "torque_weight"), ("1", "sequence")],
+    [
+        ([], "torque_weights must be"),
+        ([10.0, 1.0], "strictly increasing"),
+        ([1.0, -1.0], "torque_weight"),
+        ("1", "sequence"),
+    ],
 )
 def test_pareto_front_bad_weights(weights: object, match: str) -> None:
     with pytest.raises(ValueError, match=match):
