@@ -18,10 +18,11 @@ functions only) accumulated by ``mapaccum``. Its gradient is exact and comes fro
 sensitivities S = dx/dK carried along the same rollout (one pass of 2n + 2n (2n) states: a third
 of the cost of CasADi's reverse mode through 10^4 steps), given to CasADi as the custom Jacobian
 of J(K). The Hessian is IPOPT's L-BFGS approximation (an exact one through the rollout costs
-more than the iterations it saves). When a C compiler is found, both rollouts are compiled by
-CasADi's JIT once per (model, dt, steps) and process (~0.5 s; then ~1.5 ms a rollout against
-~10 ms in CasADi's virtual machine); without one, or with ``PENDULUM_TUNING_JIT=0``, they run
-in the virtual machine, with the same results to rounding.
+more than the iterations it saves). When a C compiler is found, both rollouts are generated as
+C by CasADi, compiled (-O1) once per machine, model, dt and step count, and kept in a cache
+folder (:func:`_cache_dir`; ~1 s the first time, then ~1.5 ms a rollout against ~10 ms in CasADi's
+virtual machine); without a compiler, with an unwritable cache, or with
+``PENDULUM_TUNING_JIT=0``, they run in the virtual machine, with the same results to rounding.
 
 :func:`scenario_cost` re-computes J, its two terms, from C simulations (the batch engine, every
 step recorded) for any gains: the check of the CasADi value and the engine of the grid search.
@@ -29,14 +30,18 @@ step recorded) for any gains: the check of the CasADi value and the engine of th
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import math
 import os
 import shutil
+import subprocess
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import cache
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -247,28 +252,63 @@ def scenario(
 
 @cache
 def _compiler() -> str | None:
-    """The C compiler CasADi's JIT runs, None when there is none or PENDULUM_TUNING_JIT=0."""
+    """The C compiler for the rollouts, None when there is none or PENDULUM_TUNING_JIT=0."""
     if os.environ.get("PENDULUM_TUNING_JIT", "1") == "0":
         return None
     return next((path for cc in ("gcc", "cc", "clang") if (path := shutil.which(cc))), None)
 
 
-def _jit_options(compiler: str) -> dict[str, Any]:
-    directory = tempfile.gettempdir()
-    return {
-        "jit": True,
-        "compiler": "shell",
-        # the source goes to the temporary folder too (the working directory may be read-only)
-        "jit_name": "pendulum_tuning",
-        "jit_temp_suffix": True,
-        "jit_options": {
-            "compiler": compiler,
-            "linker": compiler,
-            "flags": ["-O1"],  # -O2 compiles ~30 % slower and runs no faster here
-            "directory": os.path.join(directory, ""),
-            "verbose": False,
-        },
-    }
+def _cache_dir() -> Path:
+    """Where compiled rollouts are kept between processes: PENDULUM_CACHE_DIR, else the user's
+    cache folder (XDG_CACHE_HOME or ~/.cache) /pendulum/tuning."""
+    if os.environ.get("PENDULUM_CACHE_DIR"):
+        return Path(os.environ["PENDULUM_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "pendulum" / "tuning"
+
+
+def _library_key(model: str, dt: float, steps: int, compiler: str) -> str:
+    """Names the compiled library by everything its code depends on: the generated model, this
+    module (the rollout's construction), CasADi, the compiler, dt and the number of steps."""
+    spec = importlib.util.find_spec(f"pendulum._generated.{model}.casadi_model")
+    assert spec is not None and spec.origin is not None
+    digest = hashlib.sha256()
+    for part in (Path(spec.origin).read_bytes(), Path(__file__).read_bytes()):
+        digest.update(part)
+    digest.update(f"{ca.__version__}|{compiler}|{dt!r}|{steps}".encode())
+    return f"{model}_{digest.hexdigest()[:24]}"
+
+
+def _compiled_library(functions: Callable[[], Sequence[ca.Function]], key: str, compiler: str) -> Path | None:
+    """The shared library of ``functions()`` (generated C, -O1), compiled once per key and kept in
+    :func:`_cache_dir`; None when it cannot be compiled or written (the VM then runs them)."""
+    target = _cache_dir() / f"{key}.so"
+    if target.is_file():
+        return target
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=target.parent) as work:
+            generator = ca.CodeGenerator(f"{key}.c")
+            for function in functions():
+                generator.add(function)
+            generator.generate(os.path.join(work, ""))
+            built = os.path.join(work, f"{key}.so")
+            # -O1: -O2 compiles ~30 % slower and runs no faster here
+            command = [
+                compiler,
+                "-O1",
+                "-fPIC",
+                "-shared",
+                "-o",
+                built,
+                os.path.join(work, f"{key}.c"),
+                "-lm",
+            ]
+            subprocess.run(command, check=True, capture_output=True, timeout=300)
+            os.replace(built, target)  # atomic: a concurrent process sees all of it or nothing
+    except (OSError, subprocess.SubprocessError, RuntimeError):
+        return None
+    return target
 
 
 @dataclass(frozen=True)
@@ -292,11 +332,33 @@ def _rollouts(model: str, dt: float, steps: int) -> _Rollouts:
     if key not in _ROLLOUTS:
         if len(_ROLLOUTS) >= _MAX_CACHED:
             _ROLLOUTS.clear()
-        _ROLLOUTS[key] = _build_rollouts(model, dt, steps, key[3])
+        _ROLLOUTS[key] = _load_rollouts(model, dt, steps, key[3])
     return _ROLLOUTS[key]
 
 
-def _build_rollouts(model: str, dt: float, steps: int, compiler: str | None) -> _Rollouts:
+def _load_rollouts(model: str, dt: float, steps: int, compiler: str | None) -> _Rollouts:
+    """The compiled rollouts (from the disk cache, or compiled into it), else the VM's."""
+    if compiler is not None:
+        built: list[_Rollouts] = []
+
+        def functions() -> Sequence[ca.Function]:
+            built.append(_build_rollouts(model, dt, steps))
+            return (built[0].costs, built[0].sensitivities)
+
+        library = _compiled_library(functions, _library_key(model, dt, steps, compiler), compiler)
+        if library is not None:
+            try:
+                costs = ca.external("tuning_costs", str(library))
+                sensitivities = ca.external("tuning_sensitivities", str(library))
+                return _Rollouts(costs, sensitivities, compiled=True)
+            except RuntimeError:  # not loadable here: the virtual machine computes the same
+                pass
+        if built:
+            return built[0]
+    return _build_rollouts(model, dt, steps)
+
+
+def _build_rollouts(model: str, dt: float, steps: int) -> _Rollouts:
     """Both rollouts as MX functions over one ``mapaccum`` of an SX step each.
 
     The running sums of e^2 and tau^2 (and of their K-derivatives) are carried as states, so the
@@ -349,26 +411,12 @@ def _build_rollouts(model: str, dt: float, steps: int, compiler: str | None) -> 
     s_costs = (last[offset : offset + 2] + 0.5 * (f_n - f_0)) / steps
     names = list(mx)
 
-    def build(options: dict[str, Any]) -> tuple[ca.Function, ca.Function]:
-        return (
-            ca.Function("tuning_costs", list(mx.values()), [costs], names, ["costs"], options),
-            ca.Function(
-                "tuning_sensitivities",
-                list(mx.values()),
-                [s_costs, d_costs],
-                names,
-                ["costs", "jac"],
-                options,
-            ),
-        )
-
-    if compiler is not None:
-        try:
-            compiled = build(_jit_options(compiler))
-            return _Rollouts(*compiled, compiled=True)
-        except RuntimeError:  # a compiler that fails: the virtual machine computes the same
-            pass
-    return _Rollouts(*build({}), compiled=False)
+    inputs = list(mx.values())
+    return _Rollouts(
+        ca.Function("tuning_costs", inputs, [costs], names, ["costs"]),
+        ca.Function("tuning_sensitivities", inputs, [s_costs, d_costs], names, ["costs", "jac"]),
+        compiled=False,
+    )
 
 
 class _Problem:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 from fractions import Fraction
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -17,7 +18,10 @@ from pendulum.cli import main
 from pendulum.tuning import (
     A_BOUNDS,
     MAX_STEP_GAIN,
+    Scenario,
+    _build_rollouts,
     _compiler,
+    _load_rollouts,
     _problem,
     pareto_front,
     scenario,
@@ -332,3 +336,52 @@ def test_pareto_front_warm_started_equals_cold_tunings(tuned: dict[float, pendul
 def test_pareto_front_bad_weights(weights: object, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         pareto_front(weights, **SHORT)  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------------------- compiled rollouts
+
+
+def _vm_costs(s: Scenario, K: np.ndarray) -> np.ndarray:
+    vm = _build_rollouts(s.model, s.dt, s.n_steps)
+    return np.concatenate(
+        [np.asarray(v).ravel() for v in vm.sensitivities(K, s.x0, s.plants[0], s.controller, s.reference)]
+    )
+
+
+@pytest.mark.skipif(_compiler() is None, reason="no C compiler")
+def test_compiled_rollouts_are_kept_and_agree_with_the_vm(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("PENDULUM_CACHE_DIR", str(tmp_path / "cache"))
+    s = scenario(**SHORT)
+    K = np.array([6.0, 4.0])
+    first = _load_rollouts(s.model, s.dt, s.n_steps, _compiler())
+    assert first.compiled
+    (library,) = (tmp_path / "cache").glob("pendulum_*.so")
+    stamp = library.stat().st_mtime_ns
+    again = _load_rollouts(s.model, s.dt, s.n_steps, _compiler())  # loaded, not compiled again
+    assert again.compiled and library.stat().st_mtime_ns == stamp
+    assert list((tmp_path / "cache").iterdir()) == [library]  # no build folder left behind
+    args = (K, s.x0, s.plants[0], s.controller, s.reference)
+    compiled = np.concatenate([np.asarray(v).ravel() for v in again.sensitivities(*args)])
+    np.testing.assert_allclose(compiled, _vm_costs(s, K), rtol=1e-13, atol=0)
+    # another dt is another library
+    _load_rollouts(s.model, 2 * s.dt, s.n_steps // 2, _compiler())
+    assert len(list((tmp_path / "cache").glob("pendulum_*.so"))) == 2
+
+
+def test_unwritable_cache_falls_back_to_the_vm(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("PENDULUM_CACHE_DIR", str(blocker / "cache"))
+    s = scenario(**SHORT)
+    loaded = _load_rollouts(s.model, s.dt, s.n_steps, "/nonexistent/cc")
+    assert not loaded.compiled
+    K = np.array([6.0, 4.0])
+    args = (K, s.x0, s.plants[0], s.controller, s.reference)
+    np.testing.assert_array_equal(
+        np.concatenate([np.asarray(v).ravel() for v in loaded.sensitivities(*args)]), _vm_costs(s, K)
+    )
+    monkeypatch.setenv("PENDULUM_CACHE_DIR", str(tmp_path / "cache"))
+    failing = _load_rollouts(s.model, s.dt, s.n_steps, "/nonexistent/cc")  # no compiler there
+    assert not failing.compiled and not list((tmp_path / "cache").glob("*.so"))
