@@ -275,7 +275,7 @@ def _library_key(model: str, dt: float, steps: int, compiler: str) -> str:
     digest = hashlib.sha256()
     for part in (Path(spec.origin).read_bytes(), Path(__file__).read_bytes()):
         digest.update(part)
-    digest.update(f"{ca.__version__}|{compiler}|{dt!r}|{steps}".encode())
+    digest.update(f"{ca.CasadiMeta.version()}|{compiler}|{dt!r}|{steps}".encode())
     return f"{model}_{digest.hexdigest()[:24]}"
 
 
