@@ -19,6 +19,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 
@@ -112,11 +113,13 @@ def measure(repeats: int, quick: bool) -> dict[str, object]:
     )
     cold_repeats = 3 if quick else repeats
     env = dict(os.environ)
-    cold, _ = _cold(env, cold_repeats)
+    cold, _ = _cold(env, cold_repeats)  # tune_weights above filled the cache
+    with tempfile.TemporaryDirectory() as empty:
+        first, _ = _cold(env | {"PENDULUM_CACHE_DIR": empty}, 1)
     cold_vm, _ = _cold(env | {"PENDULUM_TUNING_JIT": "0"}, cold_repeats)
     print(
-        f"  cold tuning in a fresh process (import and build included): {cold:.3f} s with the compiler, "
-        f"{cold_vm:.3f} s without",
+        f"  cold tuning in a fresh process (import and build included): {cold:.3f} s with the compiled "
+        f"rollouts cached, {first:.3f} s compiling them (first run), {cold_vm:.3f} s without a compiler",
         flush=True,
     )
 
@@ -141,8 +144,9 @@ def measure(repeats: int, quick: bool) -> dict[str, object]:
     )
     rows = [
         ("one tuning, warm [s]", warm, "<", 2.0),
-        ("one tuning, cold in a fresh process with the compiler [s]", cold, "<", 2.0),
-        ("one tuning, cold in a fresh process without a compiler [s]", cold_vm, None, None),
+        ("one tuning, cold in a fresh process, compiled rollouts cached [s]", cold, "<", 2.0),
+        ("one tuning, cold in a fresh process, compiling (first run) [s]", first, "<", 2.0),
+        ("one tuning, cold in a fresh process without a compiler [s]", cold_vm, "<", 2.0),
         ("reverse-mode (VM) tuning / ours, warm", warm_reverse / warm, None, None),
         ("20-point Pareto front [s]", front_seconds, "<", 30.0),
         (f"grid check of {len(gains)} gain pairs [s]", grid, "<", 10.0),
