@@ -48,9 +48,9 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum import _engine
+from pendulum import _engine, casadi_functions
 from pendulum._checks import finite_array, finite_scalar, positive_int
-from pendulum.mechanism import mechanism
+from pendulum.mechanism import Mechanism, mechanism
 from pendulum.paper import GAIN_SETS
 
 Array = NDArray[np.float64]
@@ -268,13 +268,13 @@ def _cache_dir() -> Path:
 
 
 def _library_key(model: str, dt: float, steps: int, compiler: str) -> str:
-    """Names the compiled library by everything its code depends on: the generated model, this
-    module (the rollout's construction), CasADi, the compiler, dt and the number of steps."""
+    """Names the compiled library by everything its code depends on: the generated model, the
+    modules that build the step and the rollout, CasADi, the compiler, dt and the step count."""
     spec = importlib.util.find_spec(f"pendulum._generated.{model}.casadi_model")
     assert spec is not None and spec.origin is not None
     digest = hashlib.sha256()
-    for part in (Path(spec.origin).read_bytes(), Path(__file__).read_bytes()):
-        digest.update(part)
+    for source in (spec.origin, casadi_functions.__file__, __file__):
+        digest.update(Path(source).read_bytes())
     digest.update(f"{ca.CasadiMeta.version()}|{compiler}|{dt!r}|{steps}".encode())
     return f"{model}_{digest.hexdigest()[:24]}"
 
@@ -542,19 +542,23 @@ def scenario_cost(K: ArrayLike, s: Scenario, torque_weight: float) -> tuple[Arra
     step recorded, for gains K of shape (n, 2) or (G, n, 2): the trapezoid rule over the recorded
     e = q_d - q and tau, summed over joints. Each gain set runs on every plant; the G x P runs go
     to the batch engine in as few calls as fit ``_RECORD_BYTES`` of records (one for a few)."""
-    mech = mech_ = mechanism(s.model)
+    w = torque_weight_value(torque_weight)
+    mech = mechanism(s.model)
     n, count = mech.dof, len(s.plants)
-    gains = np.asarray(K, dtype=np.float64).reshape(-1, n, 2)
+    values = finite_array("K", K)
+    if values.ndim not in (2, 3) or values.shape[-2:] != (n, 2) or values.size == 0:
+        raise ValueError(f"K must have shape ({n}, 2) or (G, {n}, 2), got {values.shape}")
+    gains = values.reshape(-1, n, 2)
     columns = len(_engine.layout(s.model).record_columns)
     per_run = (s.n_steps + 1) * columns * 8
     chunk = max(1, _RECORD_BYTES // (per_run * count))  # gain sets per call
-    parts = [_recorded_costs(mech_, gains[i : i + chunk], s) for i in range(0, len(gains), chunk)]
+    parts = [_recorded_costs(mech, gains[i : i + chunk], s) for i in range(0, len(gains), chunk)]
     tracking = np.concatenate([p[0] for p in parts]).reshape(-1, count).mean(axis=1)
     torque = np.concatenate([p[1] for p in parts]).reshape(-1, count).mean(axis=1)
-    return tracking + torque_weight * torque, tracking, torque
+    return tracking + w * torque, tracking, torque
 
 
-def _recorded_costs(mech: Any, gains: Array, s: Scenario) -> tuple[Array, Array]:
+def _recorded_costs(mech: Mechanism, gains: Array, s: Scenario) -> tuple[Array, Array]:
     """Tracking and torque terms of every (gain set, plant) pair, gain-major, NaN where diverged."""
     n, count = mech.dof, len(s.plants)
     plants = np.tile(np.array(s.plants), (len(gains), 1))

@@ -385,3 +385,16 @@ def test_unwritable_cache_falls_back_to_the_vm(tmp_path: Path, monkeypatch: pyte
     monkeypatch.setenv("PENDULUM_CACHE_DIR", str(tmp_path / "cache"))
     failing = _load_rollouts(s.model, s.dt, s.n_steps, "/nonexistent/cc")  # no compiler there
     assert not failing.compiled and not list((tmp_path / "cache").glob("*.so"))
+
+
+@pytest.mark.parametrize(
+    ("K", "w", "match"),
+    [
+        ([1.0, 2.0], 10.0, r"K must have shape \(1, 2\)"),
+        ([[1.0, np.nan]], 10.0, "K"),
+        ([[1.0, 2.0]], 0.0, "torque_weight"),
+    ],
+)
+def test_scenario_cost_bad_input(K: object, w: float, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        scenario_cost(K, scenario(**SHORT), w)  # type: ignore[arg-type]
