@@ -478,7 +478,8 @@ def test_reproduce(capsys: Captured, tmp_path: Path) -> None:
     assert "simulating set 1" in err and f"report: {out_dir / 'report.md'}" in err
     report = json.loads((out_dir / "report.json").read_text(encoding="utf-8"))
     assert report["t_final"] == 6
-    assert sorted(p.suffix for p in out_dir.iterdir()) == [".json", ".md"] + [".png"] * 6  # with pareto_front.png
+    # the five figures of the paper and pareto_front.png
+    assert sorted(p.suffix for p in out_dir.iterdir()) == [".json", ".md"] + [".png"] * 6
 
 
 @pytest.mark.parametrize(
