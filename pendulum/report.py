@@ -9,7 +9,9 @@
                     "theta_final"}, ..],
      "discrepancies": [str, ..],
      "robustness": [{"Q1", "Q2", "R", "K", "m": [lo, hi], "L": [[lo, hi]], "b": [lo, hi], "g": [lo, hi],
-                     "open": {name: [lower open, upper open]}}, ..]}
+                     "open": {name: [lower open, upper open]}}, ..],
+     "tuning": {"front": [{"w", "Q1/R", "Q2/R", "K", "J", "tracking_cost", "torque_cost", ..}, ..],
+                "paper_sets": [..], ..}}  (see pendulum.tuning_report)
 
 "robustness" has one row per gain set: for each parameter alone, the interval of the ratio p^/p
 (controller's over plant's) over which the mismatched loop linearised at rest is asymptotically
@@ -31,7 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from pendulum import figures, paper
+from pendulum import figures, paper, tuning_report
 from pendulum._checks import finite_array, finite_scalar
 from pendulum._engine import METRIC_AFTER, time_grid
 from pendulum._generated.metadata import PARAMETERS
@@ -281,10 +283,15 @@ def reproduce(
         )
         runs.append((gain_set, result))
     report, checks = build_report(runs, start, t_final, dt)
+    report["tuning"] = tuning_report.tuning_section(tuple(start), t_final, dt, say)
 
     directory.mkdir(parents=True, exist_ok=True)
     say(f"writing figures ({', '.join(formats)}) ...")
     written = figures.write_figures([(g.label(), r) for g, r in runs], directory, paper.PARAMS, formats)
+    front = tuning_report.pareto_figure(report["tuning"])
+    written["pareto_front"] = [
+        figures.save(front, directory / f"pareto_front.{fmt.lower().lstrip('.')}") for fmt in formats
+    ]
     report["files"] = {
         "figures": {name: [p.name for p in paths] for name, paths in written.items()},
         "report_md": "report.md",
@@ -444,6 +451,8 @@ def render_markdown(report: dict[str, Any], checks: Sequence[paper.Check]) -> st
     lines += [f"- {d}" for d in report["discrepancies"]] or ["- none"]
     lines += ["", "## Notes", ""]
     lines += [f"- {n}" for n in report["notes"]]
+    if "tuning" in report:
+        lines += ["", *tuning_report.markdown(report["tuning"])]
     lines += ["", "## Figures", ""]
     titles = {
         "fig2_phase_portrait": "Fig. 2: phase portrait of the open loop",
@@ -451,6 +460,7 @@ def render_markdown(report: dict[str, Any], checks: Sequence[paper.Check]) -> st
         "fig5_velocity_tracking": "Fig. 5: velocity tracking",
         "torque": "Applied torque (not in the paper)",
         "tracking_error": "Tracking error (not in the paper)",
+        "pareto_front": "Pareto front: tracking against torque over the torque weight w (not in the paper)",
     }
     for name, files in report.get("files", {}).get("figures", {}).items():
         png = next((f for f in files if f.endswith(".png")), files[0])
