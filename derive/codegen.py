@@ -10,6 +10,8 @@ from dataclasses import dataclass, replace
 
 import sympy as sp
 
+from derive.trig_sums import sums_of_angles
+
 
 @dataclass(frozen=True)
 class Slot:
@@ -125,11 +127,15 @@ def lower(function: Function) -> Lowered:
             raise UnknownSymbol(
                 f"{function.name}: {sorted(map(str, unknown))} are not among its inputs or definitions"
             )
-    definitions = [expr for _, expr in function.definitions]
-    shared, reduced_all = sp.cse([*definitions, *exprs], symbols=sp.numbered_symbols("t"), order="canonical")
-    defined_values = list(
-        zip((symbol for symbol, _ in function.definitions), reduced_all[: len(definitions)])
+    # sin/cos of sums of angles from those of the single angles, before CSE (derive/trig_sums.py)
+    trig, rewritten, _ = sums_of_angles(
+        [*(e for _, e in function.definitions), *exprs], set(arg_names) | symbol_names
     )
+    named = [*trig, *zip(defined, rewritten[: len(defined)])]
+    exprs = rewritten[len(defined) :]
+    definitions = [expr for _, expr in named]
+    shared, reduced_all = sp.cse([*definitions, *exprs], symbols=sp.numbered_symbols("t"), order="canonical")
+    defined_values = list(zip((symbol for symbol, _ in named), reduced_all[: len(definitions)]))
     temporaries = _in_dependency_order([*shared, *defined_values])
     reduced = reduced_all[len(definitions) :]
     results, it = [], iter(reduced)

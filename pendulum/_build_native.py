@@ -10,11 +10,17 @@ vector registers with SIMD sin/cos. The default build uses the baseline instruct
 extension runs on any machine of its architecture; PENDULUM_NATIVE=1 builds for this machine's
 (AVX2/AVX-512: about twice as fast, and the wheel then runs only on such CPUs).
 PENDULUM_NO_VECTOR_MATH=1 builds the same code scalar.
+
+On x86-64 the baseline build also carries a second copy of the model and the driver compiled for
+AVX2 (4-lane vector sin/cos, about 2.5 times faster per trajectory than the 2-lane SSE2 ones), in
+a translation unit of its own whose functions end in _avx2; sim_run_batch picks the copy for the
+CPU it runs on (_csrc/isa_dispatch.h). PENDULUM_NO_DISPATCH=1 leaves the copy out.
 """
 
 from __future__ import annotations
 
 import os
+import platform
 import re
 import runpy
 import shlex
@@ -52,30 +58,84 @@ int main(void) {
 """
 
 
-def _vector_math_available() -> bool:
-    """Whether this compiler builds and runs SIMD sin/cos from libmvec for this machine."""
-    if os.environ.get("PENDULUM_NO_VECTOR_MATH"):
-        return False
+def _runs(source: str, flags: list[str], expected: float) -> bool:
+    """Whether ``source`` builds with this compiler and ``flags``, and prints ``expected``."""
     compiler = shlex.split(sysconfig.get_config_var("CC") or "cc")
     with tempfile.TemporaryDirectory() as tmp:
-        source, exe = Path(tmp) / "probe.c", Path(tmp) / "probe"
-        source.write_text(_PROBE)
-        command = [
-            *compiler,
-            *BASE_FLAGS,
-            *VECTOR_FLAGS,
-            *ISA_FLAGS,
-            f"-I{CSRC}",
-            str(source),
-            "-o",
-            str(exe),
-        ]
+        path, exe = Path(tmp) / "probe.c", Path(tmp) / "probe"
+        path.write_text(source)
+        command = [*compiler, *BASE_FLAGS, *flags, f"-I{CSRC}", str(path), "-o", str(exe)]
         try:
             subprocess.run([*command, "-lmvec", "-lm"], check=True, capture_output=True, timeout=60)
             out = subprocess.run([str(exe)], check=True, capture_output=True, text=True, timeout=10).stdout
         except (OSError, subprocess.SubprocessError):
             return False
-    return abs(float(out) - 0.8057398912244449) < 1e-14  # sin(1.75) + cos(1.75)
+    return abs(float(out) - expected) < 1e-14 * max(1.0, abs(expected))
+
+
+def _vector_math_available() -> bool:
+    """Whether this compiler builds and runs SIMD sin/cos from libmvec for this machine."""
+    if os.environ.get("PENDULUM_NO_VECTOR_MATH"):
+        return False
+    return _runs(_PROBE, VECTOR_FLAGS + ISA_FLAGS, 0.8057398912244449)  # sin(1.75) + cos(1.75)
+
+
+_DISPATCH_PROBE = r"""
+#include <math.h>
+#include <stdio.h>
+#define PENDULUM_VECTOR_MATH
+#include "vector_math.h"
+#pragma GCC target("avx2")
+static double sum(const double *x) {
+    double y[8], s = 0.0;
+    int i;
+    for (i = 0; i < 8; ++i) y[i] = sin(x[i]) + cos(x[i]);
+    for (i = 0; i < 8; ++i) s += y[i];
+    return s;
+}
+int main(void) {
+    double x[8];
+    int i;
+    for (i = 0; i < 8; ++i) x[i] = 0.25 * i;
+    __builtin_cpu_init();
+    printf("%.17g\n", __builtin_cpu_supports("avx2") ? sum(x) : 9.506704462279991);
+    return 0;
+}
+"""
+
+
+def _dispatch_available() -> bool:
+    """Whether the baseline build can carry an AVX2 copy: x86-64, a compiler with GCC's target
+    pragma and CPU tests, and libmvec's AVX2 sin/cos (sum over x = 0, 0.25, ..., 1.75 below)."""
+    if os.environ.get("PENDULUM_NO_DISPATCH") or NATIVE or not VECTOR_MATH:
+        return False
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return False
+    return _runs(_DISPATCH_PROBE, VECTOR_FLAGS, 9.506704462279991)
+
+
+def _function_names(declarations: str) -> list[str]:
+    """The functions a header (as :func:`_declarations` gives it) declares."""
+    return re.findall(r"^\s*(?:void|int|long|double)\s+(\w+)\s*\(", declarations, re.MULTILINE)
+
+
+def _avx2_unit(model: str, names: list[str]) -> Path:
+    """The translation unit of the AVX2 copy of ``model``: every external function renamed."""
+    path = ROOT / "build" / "isa" / f"{model}_avx2.c"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lines = [
+        f"/* Written by pendulum/_build_native.py: {model} and the RK4 driver for AVX2 (see",
+        " * _csrc/isa_dispatch.h), every external function renamed *_avx2. */",
+        '#pragma GCC target("avx2")',
+        *(f"#define {name} {name}_avx2" for name in names),
+        '#include "vector_math.h"',
+        '#include "model.c"',
+        '#include "simulate.c"',
+    ]
+    text = "\n".join(lines) + "\n"
+    if not path.is_file() or path.read_text() != text:
+        path.write_text(text)
+    return path
 
 
 def _declarations(header: Path) -> str:
@@ -93,13 +153,15 @@ def _declarations(header: Path) -> str:
 
 
 VECTOR_MATH = _vector_math_available()
+DISPATCH = _dispatch_available()
 # Trajectories per block: a few vector registers' worth (4 = two SSE2 registers in the baseline
 # build, 8 = one AVX-512 or two AVX2 registers natively); measured fastest per trajectory, and a
 # trajectory simulated alone pays for the padding of one block only.
 LANES = (8 if NATIVE else 4) if VECTOR_MATH else 1
 print(
     f"pendulum._native: vector math {'on (libmvec)' if VECTOR_MATH else 'off (scalar build)'}, "
-    f"{'native' if NATIVE else 'baseline'} instruction set, {LANES} lanes"
+    f"{'native' if NATIVE else 'baseline'} instruction set{' + AVX2 copy' if DISPATCH else ''}, "
+    f"{LANES} lanes"
 )
 
 
@@ -115,10 +177,19 @@ def builder(model: str) -> FFI:
     upper = prefix.upper()
     folder = GENERATED / model
     ffi = FFI()
-    ffi.cdef(_declarations(folder / "model.h") + "\n" + _declarations(CSRC / "simulate.h"))
+    declarations = _declarations(folder / "model.h") + "\n" + _declarations(CSRC / "simulate.h")
+    ffi.cdef(declarations)
+    source = '#include "vector_math.h"\n#include "model.c"\n#include "simulate.c"\n'
+    if DISPATCH:  # the baseline sim_run_batch is renamed, and isa_dispatch.h defines the one called
+        source = (
+            '#include "vector_math.h"\n#include "model.c"\n'
+            '#define sim_run_batch sim_run_batch_baseline\n#include "simulate.c"\n'
+            '#undef sim_run_batch\n#include "isa_dispatch.h"\n'
+        )
     ffi.set_source(
         "pendulum._native" if model == "pendulum" else f"pendulum._native_{model}",
-        '#include "vector_math.h"\n#include "model.c"\n#include "simulate.c"\n',
+        source,
+        sources=[str(_avx2_unit(model, _function_names(declarations)))] if DISPATCH else [],
         include_dirs=[str(folder), str(CSRC)],
         define_macros=([("PENDULUM_VECTOR_MATH", "1")] if VECTOR_MATH else [])
         + ([("PENDULUM_NATIVE_ISA", "1")] if NATIVE else [])

@@ -7,7 +7,7 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { ARM2_MODEL_ID = 3401853 };
+enum { ARM2_MODEL_ID = 12126403 };
 
 /* arm2_real: the type of every argument and of all arithmetic below. double by default;
  * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
@@ -88,7 +88,7 @@ void arm2_xdot_points(long points, const arm2_real *x, long x_stride, const arm2
  *     [13] A[3][1] [1/s, 1/s^2]
  *     [14] A[3][2] [1/s, 1/s^2]
  *     [15] A[3][3] [1/s, 1/s^2]
- * 116 operations after common-subexpression elimination.
+ * 119 operations after common-subexpression elimination.
  */
 void arm2_jacobian_x(const arm2_real *x, const arm2_real *u, const arm2_real *p, arm2_real *A);
 /* arm2_jacobian_x_points: arm2_jacobian_x at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -426,7 +426,7 @@ void arm2_closed_loop_points(long points, const arm2_real *x, long x_stride, con
  *     [13] A[3][1] [1/s, 1/s^2]
  *     [14] A[3][2] [1/s, 1/s^2]
  *     [15] A[3][3] [1/s, 1/s^2]
- * 243 operations after common-subexpression elimination.
+ * 246 operations after common-subexpression elimination.
  */
 void arm2_closed_loop_jacobian(const arm2_real *x, const arm2_real *x_ref, const arm2_real *a_ref, const arm2_real *K, const arm2_real *p_plant, const arm2_real *p_ctrl, arm2_real *A);
 /* arm2_closed_loop_jacobian_points: arm2_closed_loop_jacobian at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */

@@ -7,7 +7,7 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { ARM3_MODEL_ID = 191841878 };
+enum { ARM3_MODEL_ID = 68487518 };
 
 /* arm3_real: the type of every argument and of all arithmetic below. double by default;
  * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
@@ -56,7 +56,7 @@ enum { ARM3_P_M1 = 0, ARM3_P_M2, ARM3_P_M3, ARM3_P_L1, ARM3_P_L2, ARM3_P_L3, ARM
  *     [3] xdot[3] [rad/s^2]
  *     [4] xdot[4] [rad/s^2]
  *     [5] xdot[5] [rad/s^2]
- * 189 operations after common-subexpression elimination.
+ * 195 operations after common-subexpression elimination.
  */
 void arm3_xdot(const arm3_real *x, const arm3_real *u, const arm3_real *p, arm3_real *xdot);
 /* arm3_xdot_points: arm3_xdot at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -122,7 +122,7 @@ void arm3_xdot_points(long points, const arm3_real *x, long x_stride, const arm3
  *     [33] A[5][3] [1/s, 1/s^2]
  *     [34] A[5][4] [1/s, 1/s^2]
  *     [35] A[5][5] [1/s, 1/s^2]
- * 483 operations after common-subexpression elimination.
+ * 492 operations after common-subexpression elimination.
  */
 void arm3_jacobian_x(const arm3_real *x, const arm3_real *u, const arm3_real *p, arm3_real *A);
 /* arm3_jacobian_x_points: arm3_jacobian_x at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -203,7 +203,7 @@ void arm3_jacobian_u_points(long points, const arm3_real *x, long x_stride, cons
  *     [0] tau1 [N*m]
  *     [1] tau2 [N*m]
  *     [2] tau3 [N*m]
- * 161 operations after common-subexpression elimination.
+ * 167 operations after common-subexpression elimination.
  */
 void arm3_inverse_dynamics(const arm3_real *x, const arm3_real *qdd, const arm3_real *p, arm3_real *u);
 /* arm3_inverse_dynamics_points: arm3_inverse_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -236,7 +236,7 @@ void arm3_inverse_dynamics_points(long points, const arm3_real *x, long x_stride
  *     [0] qdd[0] [rad/s^2]
  *     [1] qdd[1] [rad/s^2]
  *     [2] qdd[2] [rad/s^2]
- * 189 operations after common-subexpression elimination.
+ * 195 operations after common-subexpression elimination.
  */
 void arm3_forward_dynamics(const arm3_real *x, const arm3_real *u, const arm3_real *p, arm3_real *qdd);
 /* arm3_forward_dynamics_points: arm3_forward_dynamics at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -377,7 +377,7 @@ void arm3_equilibrium_points(long points, const arm3_real *index, long index_str
  *     [0] tau1 [N*m]
  *     [1] tau2 [N*m]
  *     [2] tau3 [N*m]
- * 161 operations after common-subexpression elimination.
+ * 167 operations after common-subexpression elimination.
  */
 void arm3_computed_torque(const arm3_real *x, const arm3_real *v_cmd, const arm3_real *p, arm3_real *u);
 /* arm3_computed_torque_points: arm3_computed_torque at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -424,7 +424,7 @@ void arm3_computed_torque_points(long points, const arm3_real *x, long x_stride,
  *     [0] tau1 [N*m]
  *     [1] tau2 [N*m]
  *     [2] tau3 [N*m]
- * 179 operations after common-subexpression elimination.
+ * 185 operations after common-subexpression elimination.
  */
 void arm3_tracking_control(const arm3_real *x, const arm3_real *x_ref, const arm3_real *a_ref, const arm3_real *K, const arm3_real *p, arm3_real *u);
 /* arm3_tracking_control_points: arm3_tracking_control at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -489,7 +489,7 @@ void arm3_tracking_control_points(long points, const arm3_real *x, long x_stride
  *     [0] tau1 [N*m]
  *     [1] tau2 [N*m]
  *     [2] tau3 [N*m]
- * 352 operations after common-subexpression elimination.
+ * 358 operations after common-subexpression elimination.
  */
 void arm3_closed_loop(const arm3_real *x, const arm3_real *x_ref, const arm3_real *a_ref, const arm3_real *K, const arm3_real *p_plant, const arm3_real *p_ctrl, arm3_real *xdot, arm3_real *u);
 /* arm3_closed_loop_points: arm3_closed_loop at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -580,7 +580,7 @@ void arm3_closed_loop_points(long points, const arm3_real *x, long x_stride, con
  *     [33] A[5][3] [1/s, 1/s^2]
  *     [34] A[5][4] [1/s, 1/s^2]
  *     [35] A[5][5] [1/s, 1/s^2]
- * 910 operations after common-subexpression elimination.
+ * 919 operations after common-subexpression elimination.
  */
 void arm3_closed_loop_jacobian(const arm3_real *x, const arm3_real *x_ref, const arm3_real *a_ref, const arm3_real *K, const arm3_real *p_plant, const arm3_real *p_ctrl, arm3_real *A);
 /* arm3_closed_loop_jacobian_points: arm3_closed_loop_jacobian at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -1002,7 +1002,7 @@ void arm3_closed_loop_prepare_points(long points, const arm3_real *K, long K_str
  *     [0] tau1 [N*m]
  *     [1] tau2 [N*m]
  *     [2] tau3 [N*m]
- * 316 operations after common-subexpression elimination.
+ * 322 operations after common-subexpression elimination.
  */
 void arm3_closed_loop_prepared(const arm3_real *x, const arm3_real *x_ref, const arm3_real *a_ref, const arm3_real *consts, arm3_real *xdot, arm3_real *u);
 /* arm3_closed_loop_prepared_points: arm3_closed_loop_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -1147,7 +1147,7 @@ void arm3_tracking_control_prepare_points(long points, const arm3_real *K, long 
  *     [0] tau1 [N*m]
  *     [1] tau2 [N*m]
  *     [2] tau3 [N*m]
- * 171 operations after common-subexpression elimination.
+ * 177 operations after common-subexpression elimination.
  */
 void arm3_tracking_control_prepared(const arm3_real *x, const arm3_real *x_ref, const arm3_real *a_ref, const arm3_real *consts, arm3_real *u);
 /* arm3_tracking_control_prepared_points: arm3_tracking_control_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
@@ -1267,7 +1267,7 @@ void arm3_xdot_prepare_points(long points, const arm3_real *p, long p_stride, ar
  *     [3] xdot[3] [rad/s^2]
  *     [4] xdot[4] [rad/s^2]
  *     [5] xdot[5] [rad/s^2]
- * 170 operations after common-subexpression elimination.
+ * 176 operations after common-subexpression elimination.
  */
 void arm3_xdot_prepared(const arm3_real *x, const arm3_real *u, const arm3_real *consts, arm3_real *xdot);
 /* arm3_xdot_prepared_points: arm3_xdot_prepared at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
