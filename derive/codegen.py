@@ -108,7 +108,9 @@ def lower(function: Function) -> Lowered:
     One elimination runs over the definitions and the outputs together, the defined names taken as
     atoms, so a subexpression shared by a definition and an output (sin(q2) in the controller's
     torque and in the plant's bias forces) is computed once; the temporaries and definitions are
-    then put in dependency order, so a value is always computed before its first use.
+    then put in dependency order, so a value is always computed before its first use. Before
+    that, sines and cosines of sums of angles are written with the addition formulas where this
+    saves library calls (:mod:`derive.trig_sums`): arm3's closed loop calls 6 instead of 9.
     """
     arg_names = [a.name for a in (*function.inputs, *function.outputs)]
     input_symbols = {slot.value for a in function.inputs for slot in a.slots}

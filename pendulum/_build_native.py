@@ -86,6 +86,9 @@ _DISPATCH_PROBE = r"""
 #define PENDULUM_VECTOR_MATH
 #include "vector_math.h"
 #pragma GCC target("avx2")
+#ifndef __AVX2__
+#error "the target pragma did not take effect"
+#endif
 static double sum(const double *x) {
     double y[8], s = 0.0;
     int i;
@@ -105,8 +108,9 @@ int main(void) {
 
 
 def _dispatch_available() -> bool:
-    """Whether the baseline build can carry an AVX2 copy: x86-64, a compiler with GCC's target
-    pragma and CPU tests, and libmvec's AVX2 sin/cos (sum over x = 0, 0.25, ..., 1.75 below)."""
+    """Whether the baseline build can carry an AVX2 copy: x86-64, a compiler that honours GCC's
+    target pragma and has its CPU tests, and libmvec's AVX2 sin/cos (the probe prints the sum of
+    sin x + cos x over x = 0, 0.25, ..., 1.75)."""
     if os.environ.get("PENDULUM_NO_DISPATCH") or NATIVE or not VECTOR_MATH:
         return False
     if platform.machine().lower() not in ("x86_64", "amd64"):
