@@ -10,6 +10,8 @@ from dataclasses import dataclass, replace
 
 import sympy as sp
 
+from derive.trig_sums import sums_of_angles
+
 
 @dataclass(frozen=True)
 class Slot:
@@ -106,7 +108,9 @@ def lower(function: Function) -> Lowered:
     One elimination runs over the definitions and the outputs together, the defined names taken as
     atoms, so a subexpression shared by a definition and an output (sin(q2) in the controller's
     torque and in the plant's bias forces) is computed once; the temporaries and definitions are
-    then put in dependency order, so a value is always computed before its first use.
+    then put in dependency order, so a value is always computed before its first use. Before
+    that, sines and cosines of sums of angles are written with the addition formulas where this
+    saves library calls (:mod:`derive.trig_sums`): arm3's closed loop calls 6 instead of 9.
     """
     arg_names = [a.name for a in (*function.inputs, *function.outputs)]
     input_symbols = {slot.value for a in function.inputs for slot in a.slots}
@@ -125,11 +129,15 @@ def lower(function: Function) -> Lowered:
             raise UnknownSymbol(
                 f"{function.name}: {sorted(map(str, unknown))} are not among its inputs or definitions"
             )
-    definitions = [expr for _, expr in function.definitions]
-    shared, reduced_all = sp.cse([*definitions, *exprs], symbols=sp.numbered_symbols("t"), order="canonical")
-    defined_values = list(
-        zip((symbol for symbol, _ in function.definitions), reduced_all[: len(definitions)])
+    # sin/cos of sums of angles from those of the single angles, before CSE (derive/trig_sums.py)
+    trig, rewritten, _ = sums_of_angles(
+        [*(e for _, e in function.definitions), *exprs], set(arg_names) | symbol_names
     )
+    named = [*trig, *zip(defined, rewritten[: len(defined)])]
+    exprs = rewritten[len(defined) :]
+    definitions = [expr for _, expr in named]
+    shared, reduced_all = sp.cse([*definitions, *exprs], symbols=sp.numbered_symbols("t"), order="canonical")
+    defined_values = list(zip((symbol for symbol, _ in named), reduced_all[: len(definitions)]))
     temporaries = _in_dependency_order([*shared, *defined_values])
     reduced = reduced_all[len(definitions) :]
     results, it = [], iter(reduced)
