@@ -18,6 +18,7 @@ from pendulum.batch import BatchResult, simulate_batch
 from pendulum.control import Controller, lq_gains
 from pendulum.mechanism import Mechanism, RestConfiguration, mechanism, mechanisms
 from pendulum.model import Model, model
+from pendulum.montecarlo import MonteCarloResult, monte_carlo
 from pendulum.params import PendulumParams
 from pendulum.reference import PAPER_REFERENCE, CallableReference, SampledReference, Sinusoid
 from pendulum.simulate import SampledTorque, SimulationDiverged, SimulationResult, simulate
@@ -31,6 +32,7 @@ __all__ = [
     "Equilibrium",
     "Mechanism",
     "Model",
+    "MonteCarloResult",
     "PendulumParams",
     "PhasePortrait",
     "RestConfiguration",
@@ -49,6 +51,7 @@ __all__ = [
     "mechanism",
     "mechanisms",
     "model",
+    "monte_carlo",
     "phase_portrait",
     "simulate",
     "simulate_batch",

@@ -605,6 +605,179 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------------- montecarlo
+
+
+def _sample_count(text: str) -> int:
+    """--n as an integer; 1e6 and 1_000_000 are read too (a whole number written as a float)."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid sample count: {text!r}") from None
+    if not (math.isfinite(value) and value.is_integer()):
+        raise argparse.ArgumentTypeError(f"the sample count must be a whole number, got {text!r}")
+    return int(value)
+
+
+def _distribution_options(items: Sequence[str] | None, names: Sequence[str]) -> dict[str, str]:
+    """--param NAME=DIST items as {name: dist}; each name once, and one of the model's."""
+    given: dict[str, str] = {}
+    for item in items or ():
+        name, sep, text = item.partition("=")
+        if not sep or name not in names:
+            raise ValueError(f"--param takes NAME=DIST with NAME one of {', '.join(names)}, got {item!r}")
+        if name in given:
+            raise ValueError(f"--param {name} is given twice")
+        given[name] = text
+    return given
+
+
+def _cmd_montecarlo(args: argparse.Namespace) -> int:
+    import os
+    from pathlib import Path
+
+    from pendulum.montecarlo import monte_carlo, parse_distribution
+
+    model = mechanism(args.model)
+    dists = {
+        name: parse_distribution(text, f"--param {name}")
+        for name, text in _distribution_options(args.param, model.parameter_names).items()
+    }
+    ctrl = _assignments("--ctrl-param", args.ctrl_param, model.parameter_names)
+    weights = (args.Q1, args.Q2, args.R)
+    gains: dict[str, Any] = {}
+    if args.K is not None:
+        if any(w is not None for w in weights):
+            args.parser.error("argument --K: not allowed with --Q1/--Q2/--R")
+        gains["K"] = [list(args.K)] * model.dof
+    else:
+        gains["weights"] = tuple(d if w is None else w for w, d in zip(weights, DEFAULT_WEIGHTS))
+    out = Path(args.out)
+    existing = next(path for path in (out, *out.parents) if path.exists())  # "." at worst
+    if not existing.is_dir():
+        raise ValueError(f"--out must be a folder, but {str(existing)!r} is a file")
+    if not os.access(existing, os.W_OK):  # before the run, not after it
+        raise ValueError(f"cannot write {str(out)!r}: {str(existing)!r} is not writable")
+    result = monte_carlo(
+        args.n,
+        dists,
+        seed=args.seed,
+        model=model.name,
+        controller=ctrl,
+        x0=None if args.x0 is None else _x0(args.x0, model.dof),
+        t_final=args.t_final,
+        dt=args.dt,
+        settle_time=args.settle_time,
+        lost_threshold=args.lost_threshold,
+        threads=args.threads,
+        progress=Progress(sys.stderr, "monte carlo"),
+        **gains,
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    data = result.to_dict()
+    written = [out / "montecarlo.json", out / "montecarlo.png"]
+    written[0].write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    figures.save(figures.montecarlo_figure(result), written[1])
+    if args.npz:
+        written.append(result.save_npz(out / "montecarlo.npz"))
+    varied = ", ".join(f"{name} ~ {d.text()}" for name, d in result.distributions.items()) or "none"
+    K = "; ".join(f"{k1:.4g}, {k2:.4g}" for k1, k2 in result.K)
+    print(
+        f"monte carlo: {len(result)} samples of {result.model}, seed {result.seed}; varied: {varied}; "
+        f"K = [{K}]; T = {args.t_final:g} s, dt = {args.dt:g} s"
+    )
+    for name, stats in data["metrics"].items():
+        p = stats["percentiles"]
+        if stats["count"] == 0:
+            print(f"  {name}: no sample without divergence")
+            continue
+        print(
+            f"  {name} [{stats['unit']}] over {stats['count']} samples: mean {stats['mean']:.4g}, "
+            f"p5 {p['5']:.4g}, p50 {p['50']:.4g}, p95 {p['95']:.4g}, p99 {p['99']:.4g}"
+        )
+    counts = data["counts"]
+    print(
+        f"  lost tracking: {result.fraction_lost:.2%} ({counts['lost']} of {counts['samples']}: "
+        f"{counts['diverged']} diverged, {counts['lost'] - counts['diverged']} with max |e| after "
+        f"{result.settle_time:g} s > {result.lost_threshold:g} rad)"
+    )
+    print(f"wrote {', '.join(str(path) for path in written)}")
+    return 0
+
+
+def _add_montecarlo(commands: Any) -> None:
+    from pendulum import montecarlo
+
+    mc = commands.add_parser(
+        "montecarlo",
+        help="Monte Carlo over plant parameters, the controller fixed",
+        description="Draw N plant parameter sets (--param NAME=uniform:LO:HI or NAME=normal:MEAN:STD; "
+        "a normal is truncated to the parameter's physical range by rejection; parameters not given stay "
+        "nominal), simulate each under one controller whose model is nominal (or --ctrl-param) on the "
+        "paper's scenario (x0 = 0, its reference, 5 s), and write the distributions of the rms error, "
+        "max |tau| and the fraction that lost tracking (diverged, or max |e| after --settle-time above "
+        "--lost-threshold) to DIR/montecarlo.json and DIR/montecarlo.png.",
+    )
+    mc.add_argument(
+        "--n",
+        required=True,
+        type=_sample_count,
+        metavar="N",
+        help=f"samples, 1 .. {montecarlo.MAX_SAMPLES:.0e} (1e6 is read as 1000000)",
+    )
+    mc.add_argument(
+        "--model", default=PAPER, choices=mechanisms(), help="the generated model (default pendulum)"
+    )
+    mc.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=DIST",
+        help="a plant parameter's distribution, uniform:LO:HI or normal:MEAN:STD (repeatable)",
+    )
+    mc.add_argument(
+        "--ctrl-param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="a parameter of the controller's model (default nominal; repeatable)",
+    )
+    mc.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the samples (default 0)")
+    _add_gains(mc, optional=False)
+    run = mc.add_argument_group("run")
+    run.add_argument(
+        "--x0", type=float, nargs="+", metavar="X", help="initial state, 2 values per joint (default rest)"
+    )
+    run.add_argument(
+        "--t-final", type=float, default=montecarlo.T_FINAL, metavar="S", help="horizon [s] (default 5)"
+    )
+    run.add_argument(
+        "--dt", type=float, default=montecarlo.DT, metavar="S", help="RK4 step [s] (default 0.001)"
+    )
+    run.add_argument(
+        "--settle-time",
+        type=float,
+        metavar="S",
+        help="max |e| counts from this time [s] (default --t-final / 2)",
+    )
+    run.add_argument(
+        "--lost-threshold",
+        type=float,
+        default=montecarlo.LOST_THRESHOLD,
+        metavar="RAD",
+        help=f"max |e| after --settle-time above this: lost tracking (default {montecarlo.LOST_THRESHOLD:g})",
+    )
+    run.add_argument("--threads", type=int, metavar="T", help="worker threads (default: all cores)")
+    out = mc.add_argument_group("output")
+    out.add_argument(
+        "--out", default="out", metavar="DIR", help="output folder, created if missing (default out)"
+    )
+    out.add_argument("--npz", action="store_true", help="also write every sample to DIR/montecarlo.npz")
+    mc.set_defaults(run=_cmd_montecarlo, parser=mc)  # parser: usage errors name the subcommand
+
+
 # ----------------------------------------------------------------------------- parser
 
 
@@ -780,6 +953,7 @@ def build_parser() -> argparse.ArgumentParser:
     tune.add_argument("--dt", type=float, default=1e-3, metavar="S", help="RK4 step [s] (default 0.001)")
     tune.add_argument("--json", metavar="FILE", help="write the result as JSON ('-': stdout)")
     tune.set_defaults(run=_cmd_tune, parser=tune)  # parser: usage errors name the subcommand
+    _add_montecarlo(commands)
     return parser
 
 

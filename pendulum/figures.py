@@ -24,6 +24,7 @@ from pendulum.simulate import SimulationResult
 
 if TYPE_CHECKING:
     from pendulum.mechanism import Trajectory
+    from pendulum.montecarlo import MonteCarloResult
 
 #: The extensions :func:`save` writes, mapped to matplotlib's format names.
 FORMATS: dict[str, str] = {".png": "png", ".svg": "svg"}
@@ -315,3 +316,73 @@ def write_figures(
         fig = build()
         written[name] = [save(fig, directory / f"{name}{suffix}") for suffix in suffixes]
     return written
+
+
+# ----------------------------------------------------------------------------- Monte Carlo
+
+#: Bins of a Monte Carlo histogram; the axis is logarithmic when the values span more than this ratio.
+MONTE_CARLO_BINS = 60
+LOG_AXIS_SPAN = 30.0
+_MONTE_CARLO_PANELS = (
+    ("rms_error", r"rms error $\sqrt{(1/T)\int e^2 dt}$ [rad]"),
+    ("max_abs_torque", r"max $|\tau|$ [N·m]"),
+    ("max_abs_error_after", r"max $|e|$ after the settle time [rad]"),
+)
+
+
+def _histogram_edges(values: np.ndarray, marked: float | None = None) -> tuple[np.ndarray, bool]:
+    """Shared bin edges of a panel, spanning the values and ``marked`` (a line drawn on the panel),
+    and whether they are logarithmic (values spanning decades)."""
+    low, high = float(values.min()), float(values.max())
+    if marked is not None:
+        low, high = min(low, marked), max(high, marked)
+    if low > 0 and high / low > LOG_AXIS_SPAN:
+        return np.geomspace(low, high, MONTE_CARLO_BINS + 1), True
+    if low == high:  # one value (a degenerate distribution): one bin around it
+        half = max(abs(low) * 0.05, 1e-12)
+        return np.array([low - half, high + half]), False
+    return np.linspace(low, high, MONTE_CARLO_BINS + 1), False
+
+
+def montecarlo_figure(result: MonteCarloResult) -> Figure:
+    """Histograms of the rms error, max |tau| and max |e| after the settle time of a Monte Carlo
+    run, samples that kept tracking and those that lost it stacked; the median and the 95th
+    percentile dashed, the loss threshold on the last panel. Diverged samples have no metrics:
+    the title counts them."""
+    fig = Figure(figsize=(7.5, 8.4), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(_MONTE_CARLO_PANELS), 1)
+    kept = ~result.diverged
+    for ax, (name, label) in zip(axes, _MONTE_CARLO_PANELS):
+        values = result.metric(name)
+        if not kept.any():
+            ax.text(0.5, 0.5, "every sample diverged", ha="center", va="center", transform=ax.transAxes)
+            ax.set_xlabel(label)
+            continue
+        threshold = result.lost_threshold if name == "max_abs_error_after" else None
+        edges, log = _histogram_edges(values[kept], threshold)
+        tracking, _ = np.histogram(values[kept & ~result.lost], edges)
+        lost, _ = np.histogram(values[kept & result.lost], edges)
+        ax.stairs(tracking, edges, fill=True, color=_RUN_COLOURS[0], label="kept tracking")
+        ax.stairs(
+            tracking + lost, edges, baseline=tracking, fill=True, color="tab:red", label="lost tracking"
+        )
+        p50, p95 = np.percentile(values[kept], [50, 95])
+        ax.axvline(p50, color="black", linestyle="--", linewidth=1.0, label=f"median {p50:.3g}")
+        ax.axvline(p95, color="grey", linestyle="--", linewidth=1.0, label=f"95th percentile {p95:.3g}")
+        if threshold is not None:
+            ax.axvline(threshold, color="tab:red", linewidth=1.2, label="loss threshold")
+        if log:
+            ax.set_xscale("log")
+        ax.set_xlabel(label)
+        ax.set_ylabel("samples")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="small", frameon=False)
+    varied = ", ".join(f"{name} ~ {dist.text()}" for name, dist in result.distributions.items()) or "none"
+    fig.suptitle(
+        f"Monte Carlo, {result.model}: N = {len(result)}, seed {result.seed}; varied: {varied}\n"
+        f"lost tracking {result.fraction_lost:.1%} ({np.count_nonzero(result.diverged)} diverged; "
+        f"max |e| after {result.settle_time:g} s > {result.lost_threshold:g} rad)",
+        fontsize="medium",
+    )
+    return fig

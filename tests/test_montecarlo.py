@@ -1,0 +1,427 @@
+"""Monte Carlo over plant parameters: the draws, the metrics against the batch engine run directly,
+the loss of tracking, the JSON, and ``pendulum montecarlo`` end to end. Small N: a sample of the
+5 s scenario is 5000 RK4 steps, ~0.1 ms."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import pendulum
+from images import png_size
+from pendulum import figures, montecarlo
+from pendulum.cli import main
+from pendulum.montecarlo import Normal, Uniform, monte_carlo, parse_distribution, sample_parameters
+
+Captured = pytest.CaptureFixture[str]
+K_SET1 = pendulum.lq_gains(20.0, 20.0, 1.0)
+SPREAD = {"m": "uniform:0.08:0.12", "b": "normal:5e-3:1e-3"}
+N_DRAWS = 20_000
+#: Sample means and variances must be within this many of their standard errors of the truth:
+#: a false alarm has probability ~6e-7 a check.
+SIGMAS = 5.0
+
+
+def _bytes(result: montecarlo.MonteCarloResult) -> list[bytes]:
+    arrays = [
+        result.rms_error,
+        result.max_abs_torque,
+        result.max_abs_error_after,
+        result.lost,
+        result.diverged,
+    ]
+    return [a.tobytes() for a in arrays] + [v.tobytes() for v in result.samples.values()]
+
+
+def _nominal_batch(**kwargs: Any) -> pendulum.BatchResult:
+    """The paper's scenario of the Monte Carlo (x0 = 0, 5 s, settle 2.5 s) straight on the batch engine."""
+    return pendulum.simulate_batch(K=K_SET1, t_final=5.0, dt=1e-3, metric_after=2.5, **kwargs)
+
+
+# ----------------------------------------------------------------------------- reproducibility
+
+
+def test_the_same_seed_gives_bitwise_the_same_samples_and_results() -> None:
+    first = monte_carlo(300, SPREAD, seed=7)
+    again = monte_carlo(300, SPREAD, seed=7, threads=1)  # and the thread count does not matter
+    assert _bytes(first) == _bytes(again)
+    other = monte_carlo(300, SPREAD, seed=8)
+    assert not np.array_equal(first.samples["m"], other.samples["m"])
+    assert not np.array_equal(first.rms_error, other.rms_error)
+
+
+def test_each_parameter_has_its_own_stream() -> None:
+    """Varying b too leaves the samples of m as they were (one stream per parameter)."""
+    alone = sample_parameters(1000, {"m": SPREAD["m"]}, seed=3)
+    both = sample_parameters(1000, SPREAD, seed=3)
+    assert alone["m"].tobytes() == both["m"].tobytes()
+    assert not np.array_equal(both["m"], both["b"])
+
+
+# ----------------------------------------------------------------------------- the draws
+
+
+def _within(samples: np.ndarray, mean: float, std: float) -> None:
+    """Sample mean and variance within SIGMAS standard errors of the distribution's."""
+    n = samples.size
+    assert abs(samples.mean() - mean) <= SIGMAS * std / math.sqrt(n)
+    # Var(s^2) = sigma^4 (kurtosis - 1) / n; every distribution here has kurtosis <= 3.1
+    assert abs(samples.var(ddof=1) - std**2) <= SIGMAS * std**2 * math.sqrt(2.1 / n)
+
+
+def test_uniform_draws_stay_in_their_range_with_its_moments() -> None:
+    m = sample_parameters(N_DRAWS, {"m": "uniform:0.08:0.12"}, seed=11)["m"]
+    assert m.shape == (N_DRAWS,) and m.min() >= 0.08 and m.max() <= 0.12
+    _within(m, 0.10, 0.04 / math.sqrt(12.0))  # uniform: (lo + hi) / 2, (hi - lo) / sqrt(12)
+
+
+def test_normal_draws_have_their_moments() -> None:
+    b = sample_parameters(N_DRAWS, {"b": "normal:5e-3:1e-3"}, seed=12)["b"]
+    assert b.min() >= 0  # 5 std above the bound: truncation changes the moments by < 1e-6
+    _within(b, 5e-3, 1e-3)
+
+
+def test_a_normal_is_truncated_by_rejection_not_clipped() -> None:
+    """normal(0.1, 0.1) for m > 0 is the normal truncated at 0: by hand, mean + std phi(a) / (1 - Phi(a))
+    with a = -1, and SciPy's truncnorm; clipping would put ~16 % of the samples on one value."""
+    m = sample_parameters(N_DRAWS, {"m": "normal:0.1:0.1"}, seed=13)["m"]
+    assert m.min() > 0 and np.unique(m).size == N_DRAWS
+    phi = math.exp(-0.5) / math.sqrt(2 * math.pi)  # phi(-1)
+    tail = 0.5 * (1 + math.erf(1 / math.sqrt(2)))  # 1 - Phi(-1)
+    mean = 0.1 + 0.1 * phi / tail
+    std = 0.1 * math.sqrt(1 - phi / tail - (phi / tail) ** 2)  # a phi(a) = -phi(-1)
+    reference = stats.truncnorm(-1.0, math.inf, loc=0.1, scale=0.1)
+    assert mean == pytest.approx(reference.mean(), rel=1e-12)
+    assert std == pytest.approx(reference.std(), rel=1e-12)
+    _within(m, mean, std)
+
+
+def test_a_half_normal_friction() -> None:
+    """b ~ normal(0, s) for b >= 0 keeps the half normal: mean s sqrt(2 / pi)."""
+    s = 1e-3
+    b = sample_parameters(N_DRAWS, {"b": Normal(0.0, s)}, seed=14)["b"]
+    assert b.min() >= 0
+    _within(b, s * math.sqrt(2 / math.pi), s * math.sqrt(1 - 2 / math.pi))
+
+
+# ----------------------------------------------------------------------------- against the engine
+
+
+@pytest.mark.parametrize(
+    "spread", [None, {"m": "uniform:0.1:0.1"}, {"m": "normal:0.1:0", "b": Uniform(5e-3, 5e-3)}]
+)
+def test_a_degenerate_distribution_gives_the_nominal_metrics_exactly(spread: dict[str, Any] | None) -> None:
+    result = monte_carlo(17, spread)
+    for name, values in result.samples.items():
+        assert np.all(values == result.nominal[name])
+    nominal = _nominal_batch()
+    assert np.array_equal(result.K, K_SET1[np.newaxis])
+    assert np.all(result.rms_error == nominal.rms_error[0])
+    assert np.all(result.max_abs_torque == nominal.max_abs_torque[0])
+    assert np.all(result.max_abs_error_after == nominal.max_abs_error_after[0])
+    assert not result.lost.any() and result.fraction_lost == 0.0
+    # what the metrics are: set 1 at 2.5 s is e ~ 0.131 e^{-1.03 t} (eq. (18)), 0.010 rad
+    assert nominal.max_abs_error_after[0] == pytest.approx(0.0100, abs=2e-4)
+
+
+def test_every_sample_is_the_batch_engine_run_on_its_plant() -> None:
+    result = monte_carlo(64, SPREAD, seed=5)
+    plant = np.tile(pendulum.PendulumParams().as_array(), (64, 1))
+    plant[:, 0], plant[:, 3] = result.samples["m"], result.samples["b"]
+    direct = _nominal_batch(plant=plant)
+    for name in montecarlo.METRICS:
+        assert result.metric(name).tobytes() == getattr(direct, name).tobytes()
+    # and one of them through simulate, the one-trajectory path
+    i = int(np.argmax(result.rms_error))
+    one = pendulum.simulate(
+        pendulum.Controller.lq(20, 20, 1),
+        plant=pendulum.PendulumParams(m=float(result.samples["m"][i]), b=float(result.samples["b"][i])),
+        t_final=5.0,
+        metric_after=2.5,
+    )
+    assert one.rms_error == result.rms_error[i] and one.max_abs_error_after == result.max_abs_error_after[i]
+
+
+def test_an_arm_runs_on_its_mechanism() -> None:
+    arm = pendulum.mechanism("arm2")
+    result = monte_carlo(12, {"m2": "uniform:0.09:0.11"}, model="arm2", t_final=1.0, seed=2)
+    assert result.K.shape == (2, 2) and np.array_equal(result.K, arm.lq_gains(20, 20, 1))
+    direct = arm.simulate_batch(K=result.K, plant={"m2": result.samples["m2"]}, t_final=1.0, metric_after=0.5)
+    assert result.rms_error.tobytes() == direct.rms_error.tobytes()
+    assert result.max_abs_error_after.tobytes() == direct.max_abs_error_after.tobytes()
+
+
+def test_the_controller_model_and_gains_are_fixed_as_given() -> None:
+    """A controller that believes m = 0.12 against the exact plant: the issue's unstable loop."""
+    believed = monte_carlo(3, controller={"m": 0.12}, K=[4.47, 5.38])
+    direct = pendulum.simulate_batch(
+        K=[4.47, 5.38], controller=pendulum.PendulumParams(m=0.12), t_final=5.0, metric_after=2.5
+    )
+    assert np.all(believed.max_abs_error_after == direct.max_abs_error_after[0])
+    assert believed.lost.all() and believed.max_abs_error_after[0] > 1.0  # ~2 rad off, as the issue says
+    assert believed.weights is None and believed.controller["m"] == 0.12
+
+
+# ----------------------------------------------------------------------------- lost tracking
+
+
+def test_a_plant_far_heavier_than_the_controller_believes_loses_tracking() -> None:
+    """m 3-4 x the controller's 0.1 kg: gravity is under-compensated and the gains act 3-4 x weaker."""
+    result = monte_carlo(50, {"m": "uniform:0.3:0.4"})
+    assert result.lost.all() and not result.diverged.any() and result.fraction_lost == 1.0
+    assert np.all(result.max_abs_error_after > montecarlo.LOST_THRESHOLD)
+
+
+def test_lost_is_diverged_or_a_large_error_after_the_settle_time() -> None:
+    """Masses down to 1e-4 kg: below ~2.2e-4 kg, dt = 1 ms is outside RK4's stability region for the
+    loop (m_hat / m K2 dt > 2.78), and those samples are flagged, never given metrics."""
+    result = monte_carlo(100, {"m": "uniform:1e-4:1e-3"}, seed=1)
+    unstable = result.unstable_step
+    assert 0 < unstable.sum() < 100 and np.array_equal(result.diverged, unstable)
+    assert result.samples["m"][unstable].max() < result.samples["m"][~unstable].min()
+    assert np.isnan(result.rms_error[unstable]).all() and np.isfinite(result.rms_error[~unstable]).all()
+    expected = result.diverged | (np.nan_to_num(result.max_abs_error_after) > result.lost_threshold)
+    assert np.array_equal(result.lost, expected)
+    data = result.to_dict()
+    assert data["counts"]["diverged"] == data["counts"]["unstable_step"] == int(unstable.sum())
+    assert data["metrics"]["rms_error"]["count"] == 100 - int(unstable.sum())
+    # the threshold decides: raised above every error, only the diverged are lost
+    lenient = monte_carlo(100, {"m": "uniform:1e-4:1e-3"}, seed=1, lost_threshold=10.0)
+    assert np.array_equal(lenient.lost, unstable)
+
+
+def test_the_settle_time_defaults_to_half_the_horizon() -> None:
+    result = monte_carlo(2, t_final=2.0)
+    assert result.settle_time == 1.0
+    direct = pendulum.simulate_batch(K=K_SET1, t_final=2.0, metric_after=1.0)
+    assert result.max_abs_error_after[0] == direct.max_abs_error_after[0]
+
+
+# ----------------------------------------------------------------------------- JSON and npz
+
+
+def test_the_json_summary(tmp_path: Path) -> None:
+    result = monte_carlo(200, SPREAD, seed=4)
+    data = json.loads(json.dumps(result.to_dict(), allow_nan=False))
+    assert data["schema"] == montecarlo.SCHEMA and data["model"] == "pendulum"
+    assert data["n"] == 200 and data["seed"] == 4
+    assert data["distributions"] == {
+        "m": {"kind": "uniform", "lo": 0.08, "hi": 0.12, "text": "uniform:0.08:0.12"},
+        "b": {"kind": "normal", "mean": 5e-3, "std": 1e-3, "text": "normal:0.005:0.001"},
+    }
+    assert data["nominal"] == {"m": 0.1, "L": 0.15, "g": 9.81, "b": 5e-3}
+    assert data["controller"] == {
+        "K": K_SET1[np.newaxis].tolist(),
+        "weights": {"Q1": 20.0, "Q2": 20.0, "R": 1.0},
+        "model": data["nominal"],
+    }
+    assert data["scenario"]["x0"] == [0.0, 0.0] and data["scenario"]["t_final"] == 5.0
+    assert data["lost_tracking"]["settle_time"] == 2.5 and data["lost_tracking"]["threshold"] == 0.05
+    assert data["fraction_lost"] == result.lost.mean() == data["counts"]["lost"] / 200
+    for name in montecarlo.METRICS:
+        entry = data["metrics"][name]
+        values = result.metric(name)
+        assert entry["count"] == 200 and entry["mean"] == pytest.approx(values.mean(), rel=1e-12)
+        assert entry["std"] == pytest.approx(values.std(ddof=1), rel=1e-12)
+        assert list(entry["percentiles"]) == ["5", "50", "95", "99"]
+        points = [entry["percentiles"][p] for p in ("5", "50", "95", "99")]
+        assert points == sorted(points) and entry["min"] <= points[0] and points[-1] <= entry["max"]
+        assert entry["percentiles"]["50"] == float(np.median(values))
+    assert data["parameter_samples"]["m"]["min"] >= 0.08 and set(data["parameter_samples"]) == {"m", "b"}
+    path = result.save_npz(tmp_path / "samples.npz")
+    with np.load(path) as saved:
+        assert saved["param_m"].tobytes() == result.samples["m"].tobytes()
+        assert saved["lost"].tobytes() == result.lost.tobytes() and int(saved["seed"]) == 4
+
+
+def test_statistics_of_no_finite_value() -> None:
+    empty = montecarlo.statistics(np.array([np.nan, np.nan]))
+    assert empty["count"] == 0 and empty["mean"] is None and empty["percentiles"]["99"] is None
+    assert montecarlo.statistics(np.array([2.0]))["std"] is None
+
+
+def test_the_figure_stacks_the_samples_that_kept_and_lost_tracking() -> None:
+    run = monte_carlo(100, SPREAD, seed=1)  # some keep tracking, some lose it; say 5 diverged too
+    diverged = np.arange(100) < 5
+    gone = np.where(diverged, np.nan, 1.0)
+    result = dataclasses.replace(
+        run,
+        rms_error=run.rms_error * gone,
+        max_abs_torque=run.max_abs_torque * gone,
+        max_abs_error_after=run.max_abs_error_after * gone,
+        diverged=diverged,
+        lost=run.lost | diverged,
+    )
+    kept = ~result.diverged
+    assert result.diverged.any() and (kept & result.lost).any() and (kept & ~result.lost).any()
+    fig = figures.montecarlo_figure(result)
+    assert f"lost tracking {result.fraction_lost:.1%} ({result.diverged.sum()} diverged" in fig.get_suptitle()
+    for ax in fig.get_axes():
+        tracking, lost = (patch.get_data() for patch in ax.patches)  # type: ignore[attr-defined]
+        assert tracking.values.sum() == np.count_nonzero(kept & ~result.lost)
+        assert np.array_equal(lost.baseline, tracking.values)
+        assert (lost.values - lost.baseline).sum() == np.count_nonzero(kept & result.lost)
+
+
+# ----------------------------------------------------------------------------- the client hook
+
+
+def test_a_client_is_passed_to_the_batch_engine_only_when_given(monkeypatch: pytest.MonkeyPatch) -> None:
+    seen: list[dict[str, Any]] = []
+    real = montecarlo.simulate_batch
+
+    def spy(*args: Any, **kwargs: Any) -> pendulum.BatchResult:
+        seen.append(dict(kwargs))
+        kwargs.pop("client", None)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(montecarlo, "simulate_batch", spy)
+    marker = object()
+    monte_carlo(2, t_final=0.1)
+    monte_carlo(2, t_final=0.1, client=marker)
+    assert "client" not in seen[0] and seen[1]["client"] is marker
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"n": 0}, "n must be >= 1"),
+        ({"n": montecarlo.MAX_SAMPLES + 1}, "n must be <= 10000000"),
+        ({"n": True}, "n must be an integer"),
+        ({"n": 2.0}, "n must be an integer"),
+        ({"seed": -1}, "seed must be in [0, 2^64 - 1]"),
+        ({"seed": 2**64}, "seed must be in [0, 2^64 - 1]"),
+        ({"seed": True}, "seed must be an integer"),
+        ({"seed": 1.5}, "seed must be an integer"),
+        ({"distributions": {"mass": "uniform:1:2"}}, "pendulum has no parameter 'mass'"),
+        ({"distributions": {"m": "uniform:2:1"}}, "lo <= hi"),
+        ({"distributions": {"m": "normal:0.1:-1e-3"}}, "std must be >= 0"),
+        ({"distributions": {"m": "normal:0.1:nan"}}, "std must be finite"),
+        ({"distributions": {"m": "uniform:inf:inf"}}, "lo must be finite"),
+        ({"distributions": {"m": "uniform:0:1"}}, "lo must be > 0 (m is positive)"),
+        ({"distributions": {"b": "uniform:-1e-3:1e-3"}}, "lo must be >= 0 (b is nonnegative)"),
+        ({"distributions": {"m": "normal:-0.1:0.1"}}, "mean must be > 0"),
+        ({"distributions": {"m": "beta:1:2"}}, "must be uniform:LO:HI or normal:MEAN:STD"),
+        ({"distributions": {"m": "uniform:1"}}, "must be uniform:LO:HI or normal:MEAN:STD"),
+        ({"distributions": {"m": "uniform:a:2"}}, "'a' is not a number"),
+        ({"distributions": {"m": 0.1}}, "must be a Uniform, a Normal or a string"),
+        ({"distributions": ["m"]}, "distributions must be a mapping"),
+        ({"model": "arm9"}, "model must be one of"),
+        ({"K": [1.0, 2.0], "weights": (1, 1, 1)}, "give K or weights"),
+        ({"K": [[1.0, 2.0], [1.0, 2.0]]}, "K must have shape (1, 2) or (2,)"),
+        ({"K": [0.0, 2.0]}, "K1 and K2 must be > 0"),
+        ({"K": [True, 2.0]}, "bool"),
+        ({"weights": (0, 1, 1)}, "Q1 must be > 0"),
+        ({"weights": (1, 1)}, "weights must be (Q1, Q2, R)"),
+        ({"controller": {"m": -1.0}}, "controller: m must be > 0"),
+        ({"controller": {"m": [0.1, 0.2]}}, "one fixed controller"),
+        ({"x0": [0.0, 0.0, 0.0]}, "x0 must have last dimension 2"),
+        ({"t_final": math.nan}, "t_final must be finite"),
+        ({"dt": 0.3}, "t_final must be a whole multiple of dt"),
+        ({"settle_time": 6.0}, "settle_time must be in [0, t_final = 5]"),
+        ({"settle_time": math.inf}, "settle_time must be finite"),
+        ({"lost_threshold": 0.0}, "lost_threshold must be > 0"),
+        ({"lost_threshold": False}, "lost_threshold must be a real number"),
+        ({"threads": 0}, "threads must be >= 1"),
+        ({"n": 10**7, "t_final": 100.0}, "trajectory-steps"),
+    ],
+)
+def test_bad_input_is_refused(kwargs: dict[str, Any], message: str) -> None:
+    arguments = {"n": 3, **kwargs}
+    with pytest.raises(ValueError) as error:
+        monte_carlo(arguments.pop("n"), **arguments)
+    assert message in str(error.value)
+
+
+def test_distributions_as_objects_and_strings_agree() -> None:
+    assert parse_distribution(" Uniform:0.08:0.12 ") == Uniform(0.08, 0.12)
+    assert parse_distribution("normal:5e-3:1e-3") == Normal(5e-3, 1e-3)
+    with pytest.raises(ValueError, match="lo must be a real number"):
+        Uniform(True, 1.0)  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------------------- the command
+
+
+def test_the_command_end_to_end(tmp_path: Path, capsys: Captured) -> None:
+    out = tmp_path / "mc"
+    argv = ["montecarlo", "--n", "1e2", "--param", "m=uniform:0.08:0.12", "--param", "b=normal:5e-3:1e-3"]
+    code = main([*argv, "--seed", "9", "--out", str(out), "--npz"])
+    stdout, stderr = capsys.readouterr()
+    assert code == 0 and stderr == ""
+    assert "100 samples of pendulum, seed 9" in stdout and "lost tracking:" in stdout
+    data = json.loads((out / "montecarlo.json").read_text())
+    expected = monte_carlo(100, SPREAD, seed=9).to_dict()
+    assert data == json.loads(json.dumps(expected))
+    width, height = png_size(out / "montecarlo.png")
+    assert width > 500 and height > 500
+    with np.load(out / "montecarlo.npz") as saved:
+        assert saved["rms_error"].shape == (100,)
+    # gains by --K, an arm, the controller's model
+    assert main(["montecarlo", "--n", "5", "--K", "4", "5", "--ctrl-param", "m=0.11", "--out", str(out)]) == 0
+    assert json.loads((out / "montecarlo.json").read_text())["controller"]["K"] == [[4.0, 5.0]]
+    arm = ["montecarlo", "--n", "4", "--model", "arm2", "--param", "g=uniform:9.7:9.9", "--t-final", "1"]
+    assert main([*arm, "--out", str(out)]) == 0
+    assert json.loads((out / "montecarlo.json").read_text())["controller"]["K"] == (
+        pendulum.mechanism("arm2").lq_gains(20, 20, 1).tolist()
+    )
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--n", "0"], "n must be >= 1"),
+        (["--n", "2.5"], "the sample count must be a whole number"),
+        (["--n", "x"], "invalid sample count"),
+        (["--n", "nan"], "the sample count must be a whole number"),
+        (["--n", "3", "--param", "m"], "--param takes NAME=DIST"),
+        (["--n", "3", "--param", "q=uniform:1:2"], "NAME one of m, L, g, b"),
+        (["--n", "3", "--param", "m=uniform:1:2", "--param", "m=uniform:1:2"], "given twice"),
+        (["--n", "3", "--param", "m=uniform:2:1"], "--param m: uniform needs lo <= hi"),
+        (["--n", "3", "--param", "b=normal:1:-1"], "--param b: std must be >= 0"),
+        (["--n", "3", "--param", "m=normal:nan:1"], "--param m: mean must be finite"),
+        (["--n", "3", "--param", "m=uniform:True:2"], "'True' is not a number"),
+        (["--n", "3", "--seed", "-2"], "seed must be in"),
+        (["--n", "3", "--K", "1", "2", "--R", "2"], "--K: not allowed with --Q1/--Q2/--R"),
+        (["--n", "3", "--settle-time", "-1"], "settle_time must be in"),
+        (["--n", "3", "--model", "arm2", "--x0", "0", "0"], "--x0 takes 4 values"),
+    ],
+)
+def test_the_command_refuses_bad_input_in_one_line(
+    tmp_path: Path, capsys: Captured, extra: list[str], message: str
+) -> None:
+    code = main(["montecarlo", *extra, "--out", str(tmp_path / "never")])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and err.count("\n") == 1 and err.startswith("pendulum: error: ")
+    assert message in err and not (tmp_path / "never").exists()
+
+
+def test_the_command_has_help(capsys: Captured) -> None:
+    assert main(["montecarlo", "--help"]) == 0
+    out = capsys.readouterr().out
+    for text in (
+        "--param NAME=DIST",
+        "uniform:LO:HI",
+        "--settle-time",
+        "--lost-threshold",
+        "--npz",
+        "--K K1 K2",
+    ):
+        assert text in out
+
+
+def test_the_command_refuses_a_file_as_its_folder(tmp_path: Path, capsys: Captured) -> None:
+    target = tmp_path / "file"
+    target.write_text("")
+    assert main(["montecarlo", "--n", "3", "--out", str(target / "sub")]) == 2
+    assert "is a file" in capsys.readouterr().err
