@@ -4,6 +4,7 @@
     python bench/run.py --quick         # smaller N and fewer repeats, to try the script
     python bench/run.py --only points   # the point API alone (bench/points.py), ~10 s
     python bench/run.py --only arms     # the planar arms alone, about 1 minute on 2 cores
+    python bench/run.py --only montecarlo   # pendulum.monte_carlo, 10^6 x 5 s: about 3 minutes
 
 Everything runs in this one process (the memory figure in a child, so that it is the child's
 own peak). Each figure is the median of --repeats (>= 5) runs after one untimed warm-up, and
@@ -19,6 +20,11 @@ RK4 steps a run): ``pendulum.mechanism(name).simulate_batch`` on 1 and 2 threads
 CasADi route of the same closed loop (the generated ``closed_loop`` and ``reference_sinusoid``
 in an SX RK4 step, mapaccum, map, generated C at -O2), both checked against the closed form of
 the decoupled error dynamics and against each other; then ``forward_dynamics`` on 1e5 points.
+
+Monte Carlo group (issue 10): ``pendulum.monte_carlo`` with m ~ uniform[0.08, 0.12] and
+b ~ normal(5e-3, 1e-3) on the paper's scenario over 5 s: medians per step against simulate_batch
+on the same plant rows at N = 1e4, then one timed run of N = 1e6 (5e9 RK4 steps, 1-2 minutes: a
+median of five would take ten) and its peak memory.
 """
 
 from __future__ import annotations
@@ -369,6 +375,120 @@ def run_arms(repeats: int, point_rounds: int, n: int) -> dict[str, object]:
     }
 
 
+# ----------------------------------------------------------------------------- Monte Carlo (issue 10)
+
+MC_SPREAD = {"m": "uniform:0.08:0.12", "b": "normal:5e-3:1e-3"}
+MC_T_FINAL = 5.0
+MC_N = 10**6
+MC_QUICK_N = 10**5
+MC_OVERHEAD_N = 10**4  # the per-run figures: ~0.3 s a run on 2 threads
+
+_MC_MEMORY_CHILD = textwrap.dedent(
+    """
+    import pendulum
+    result = pendulum.monte_carlo({n}, {spread!r}, t_final={t_final})
+    assert len(result) == {n}
+    with open("/proc/self/status") as status:  # VmHWM: this process's own peak resident memory
+        print(next(int(line.split()[1]) for line in status if line.startswith("VmHWM:")))
+    """
+)
+
+
+def run_montecarlo(quick: bool, repeats: int) -> dict[str, object]:
+    """``pendulum.monte_carlo`` on the paper's scenario (set 1, x0 = 0, 5 s, dt = 1 ms), m and b drawn.
+
+    Per run, round-robin medians at N = 1e4 on 2 threads: monte_carlo against simulate_batch on the
+    same plant rows (its baseline: what sampling, checks and summaries add). Then the issue's figure,
+    N = 1e6 x 5 s on 2 threads (--quick: 1e5): one timed run, since one takes 1-2 minutes; and the peak
+    memory of a 1e6 run in a child (at 0.1 s: memory does not depend on the horizon)."""
+    n_big = MC_QUICK_N if quick else MC_N
+    steps = bl.n_steps_for(MC_T_FINAL, 1e-3)
+    print(f"\nMonte Carlo: {MC_SPREAD}, set 1, x0 = 0, {MC_T_FINAL:g} s, dt = 1e-3, 2 threads", flush=True)
+    sampled = pendulum.monte_carlo(MC_OVERHEAD_N, MC_SPREAD, threads=2)
+    plant = np.tile(pendulum.PendulumParams().as_array(), (MC_OVERHEAD_N, 1))
+    plant[:, 0], plant[:, 3] = sampled.samples["m"], sampled.samples["b"]
+
+    def direct() -> object:
+        return pendulum.simulate_batch(
+            K=K_SET1, plant=plant, t_final=MC_T_FINAL, metric_after=MC_T_FINAL / 2, threads=2
+        )
+
+    def monte_carlo() -> object:
+        return pendulum.monte_carlo(MC_OVERHEAD_N, MC_SPREAD, threads=2)
+
+    cells = {"monte_carlo": monte_carlo, "simulate_batch": direct}
+    seconds: dict[str, list[float]] = {name: [] for name in cells}
+    for run in cells.values():
+        run()  # warm-up
+    for _ in range(repeats):
+        for name, run in cells.items():
+            start = time.perf_counter()
+            run()
+            seconds[name].append(time.perf_counter() - start)
+    medians = {name: float(np.median(times)) for name, times in seconds.items()}
+    per_step = {name: bl.ns_per_step(t, MC_OVERHEAD_N, steps) for name, t in medians.items()}
+    for name in cells:
+        print(f"  {name:<16} N={MC_OVERHEAD_N}: {per_step[name]:7.1f} ns/step (median of {repeats})")
+
+    print(f"  N = {n_big:.0e} x {MC_T_FINAL:g} s = {n_big * steps:.1e} RK4 steps, one run ...", flush=True)
+    start = time.perf_counter()
+    big = pendulum.monte_carlo(n_big, MC_SPREAD, threads=2)
+    wall = time.perf_counter() - start
+    big_ns = bl.ns_per_step(wall, n_big, steps)
+    print(
+        f"  monte_carlo N={n_big}: {wall:.1f} s, {big_ns:.1f} ns/step; lost tracking {big.fraction_lost:.1%}"
+    )
+    code = _MC_MEMORY_CHILD.format(n=MC_N, spread=MC_SPREAD, t_final=0.1)
+    out = subprocess.run(
+        [sys.executable, "-c", code], check=True, capture_output=True, text=True, timeout=600
+    )
+    peak = int(out.stdout.split()[-1]) / 1024
+    print(f"  peak memory of a {MC_N:.0e}-sample run: {peak:.1f} MiB")
+    checks = [
+        check(
+            "monte_carlo / simulate_batch per step, same rows",
+            per_step["monte_carlo"] / per_step["simulate_batch"],
+            "<=",
+            1.05,
+        ),
+        check(f"monte_carlo N = {n_big:.0e} x 5 s, one run [s]", wall, "<=", 180.0),
+        check(f"peak memory of monte_carlo N = {MC_N:.0e} [MiB]", peak, "<", 300.0),
+    ]
+    points.print_targets(checks)
+    return {
+        "rows": [
+            {
+                "engine": name,
+                "threads": 2,
+                "N": MC_OVERHEAD_N,
+                "ns_per_step": per_step[name],
+                "median_s": medians[name],
+                "repeats": repeats,
+            }
+            for name in cells
+        ]
+        + [
+            {
+                "engine": "monte_carlo",
+                "threads": 2,
+                "N": n_big,
+                "ns_per_step": big_ns,
+                "seconds": wall,
+                "repeats": 1,
+                "fraction_lost": big.fraction_lost,
+            }
+        ],
+        "targets": checks,
+        "peak_mib": peak,
+        "meta": {
+            "distributions": MC_SPREAD,
+            "t_final": MC_T_FINAL,
+            "dt": 1e-3,
+            "weights": "Q1 = Q2 = 20, R = 1",
+        },
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -382,8 +502,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--only",
-        choices=["points", "arms"],
-        help="run one group: points = the point API, arms = arm2 and arm3 (closed loop and points)",
+        choices=["points", "arms", "montecarlo"],
+        help="run one group: points = the point API, arms = arm2 and arm3 (closed loop and points), "
+        "montecarlo = pendulum.monte_carlo (10^6 x 5 s; --quick: 10^5)",
     )
     args = parser.parse_args(argv)
     if args.repeats < 5:
@@ -392,7 +513,11 @@ def main(argv: list[str] | None = None) -> int:
     arm_n = 100 if args.quick else ARM_N
     if args.only:
         group = (
-            run_points(point_rounds) if args.only == "points" else run_arms(args.repeats, point_rounds, arm_n)
+            run_points(point_rounds)
+            if args.only == "points"
+            else run_montecarlo(args.quick, args.repeats)
+            if args.only == "montecarlo"
+            else run_arms(args.repeats, point_rounds, arm_n)
         )
         if args.out:
             args.out.write_text(json.dumps({args.only: group}, indent=2) + "\n")
@@ -420,6 +545,7 @@ def main(argv: list[str] | None = None) -> int:
 
     point_results = run_points(point_rounds)
     arm_results = run_arms(args.repeats, point_rounds, arm_n)
+    montecarlo_results = run_montecarlo(args.quick, args.repeats)
 
     print_table(rows)
     checks = targets(rows, memory, n_small, n_large)
@@ -432,6 +558,7 @@ def main(argv: list[str] | None = None) -> int:
         "memory": memory,
         "points": point_results,
         "arms": arm_results,
+        "montecarlo": montecarlo_results,
         "meta": {
             "workload": "paper closed loop, Q1 = Q2 = 20, R = 1, x0 = 0",
             "reference_theta": refs,

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
 import pendulum
@@ -27,6 +29,7 @@ N_DRAWS = 20_000
 #: Sample means and variances must be within this many of their standard errors of the truth:
 #: a false alarm has probability ~6e-7 a check.
 SIGMAS = 5.0
+SETTINGS = settings(max_examples=150, derandomize=True, deadline=None, database=None)
 
 
 def _bytes(result: montecarlo.MonteCarloResult) -> list[bytes]:
@@ -348,6 +351,44 @@ def test_distributions_as_objects_and_strings_agree() -> None:
     assert parse_distribution("normal:5e-3:1e-3") == Normal(5e-3, 1e-3)
     with pytest.raises(ValueError, match="lo must be a real number"):
         Uniform(True, 1.0)  # type: ignore[arg-type]
+
+
+@SETTINGS
+@given(
+    st.text(max_size=40)
+    | st.builds(
+        lambda *p: ":".join(p),
+        st.sampled_from(["uniform", "normal"]),
+        st.text(max_size=8),
+        st.text(max_size=8),
+    )
+)
+def test_any_text_is_a_distribution_or_a_value_error(text: str) -> None:
+    try:
+        dist = parse_distribution(text)
+    except ValueError as error:
+        assert "\n" not in str(error) or "\n" in text
+        return
+    assert isinstance(dist, (Uniform, Normal))
+
+
+@SETTINGS
+@given(
+    lo=st.floats(min_value=5e-324, max_value=1e300),
+    span=st.floats(min_value=0.0, max_value=1e300),
+    seed=st.integers(0, montecarlo.MAX_SEED),
+)
+def test_uniform_draws_are_physical_and_inside_their_range(lo: float, span: float, seed: int) -> None:
+    hi = lo + span
+    drawn = sample_parameters(50, {"m": Uniform(lo, hi)}, seed=seed)["m"]
+    assert np.all((drawn >= lo) & (drawn <= hi) & (drawn > 0))
+
+
+@SETTINGS
+@given(mean=st.floats(min_value=0.0, max_value=1e6), std=st.floats(min_value=0.0, max_value=1e6))
+def test_normal_draws_obey_the_rule(mean: float, std: float) -> None:
+    drawn = sample_parameters(50, {"b": Normal(mean, std)}, seed=0)["b"]
+    assert np.all(np.isfinite(drawn) & (drawn >= 0))
 
 
 # ----------------------------------------------------------------------------- the command
