@@ -3,7 +3,8 @@
 ``monte_carlo(n, {"m": "uniform:0.08:0.12", "b": "normal:5e-3:1e-3"})`` draws n plant parameter
 sets, simulates each under one controller (its gains and its model of the plant fixed at the
 nominal values unless given) and returns the distributions of the rms tracking error, of max |tau|
-and which samples lost tracking. Summaries only: 10^6 samples fit in about 150 MiB.
+and which samples lost tracking. Summaries only: a run of 10^6 samples peaks at ~170 MiB
+(``bench/run.py --only montecarlo``).
 
 Sampling (reproducible bit for bit for a seed, on one NumPy version): each parameter has its own
 stream, ``Generator(PCG64(SeedSequence(seed, spawn_key=(i,))))`` with i its index in the model's
@@ -19,8 +20,8 @@ Lost tracking: a sample loses tracking when it diverged (left the engine's bound
 overflowed, or its dt is outside RK4's stability region for its plant: no result is returned for
 it) or when max |e| over t >= settle_time exceeds lost_threshold. Defaults: settle_time = T / 2
 (2.5 s of the 5 s horizon), lost_threshold = 0.05 rad, half the amplitude of the paper's reference:
-an error that large is no longer tracking it. With the exact model, gain set 1 is at 0.010 rad by
-2.5 s and set 2 at 0.027 rad.
+an error that large is no longer tracking it. With the exact model, the max |e| after 2.5 s is 0.010 rad
+with gain set 1 and 0.030 rad with set 2.
 """
 
 from __future__ import annotations

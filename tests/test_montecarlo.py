@@ -184,7 +184,8 @@ def test_a_plant_far_heavier_than_the_controller_believes_loses_tracking() -> No
 
 def test_lost_is_diverged_or_a_large_error_after_the_settle_time() -> None:
     """Masses down to 1e-4 kg: below ~2.2e-4 kg, dt = 1 ms is outside RK4's stability region for the
-    loop (m_hat / m K2 dt > 2.78), and those samples are flagged, never given metrics."""
+    loop (its fast pole is ~ -(m_hat / m) K2, and dt |pole| above 90 % of RK4's 2.785); those
+    samples are flagged, never given metrics."""
     result = monte_carlo(100, {"m": "uniform:1e-4:1e-3"}, seed=1)
     unstable = result.unstable_step
     assert 0 < unstable.sum() < 100 and np.array_equal(result.diverged, unstable)
