@@ -19,6 +19,7 @@ from pendulum.control import Controller, lq_gains
 from pendulum.margins import RatioInterval, StabilityMargins, stability_margins
 from pendulum.mechanism import Mechanism, RestConfiguration, mechanism, mechanisms
 from pendulum.model import Model, model
+from pendulum.montecarlo import MonteCarloResult, monte_carlo
 from pendulum.params import PendulumParams
 from pendulum.reference import PAPER_REFERENCE, CallableReference, SampledReference, Sinusoid
 from pendulum.robustness import RobustnessMap, robustness_map
@@ -33,6 +34,7 @@ __all__ = [
     "Equilibrium",
     "Mechanism",
     "Model",
+    "MonteCarloResult",
     "PendulumParams",
     "PhasePortrait",
     "RatioInterval",
@@ -54,6 +56,7 @@ __all__ = [
     "mechanism",
     "mechanisms",
     "model",
+    "monte_carlo",
     "phase_portrait",
     "robustness_map",
     "simulate",
