@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum._checks import finite_array, finite_scalar, positive_int
+from pendulum._saturation_noise import Effects
 from pendulum.backends import PAPER_MODEL, evaluate, get_backend, metadata, native
 from pendulum.reference import Reference, half_step_table
 
@@ -575,6 +576,11 @@ class RunSpec:
     model: str = PAPER_MODEL
     #: open loop: the torque, tabulated on the step grid once the run is sized (K, p_ctrl unused)
     torque: TorqueSource | None = None
+    #: torque saturation and measurement noise (pendulum/_saturation_noise.py); none by default
+    effects: Effects = Effects()
+    #: the global index of trajectory 0, which keys its noise: a slice of a batch run with its
+    #: offset gives bitwise the batch's results
+    trajectory_offset: int = 0
 
 
 @dataclass(frozen=True)
@@ -586,12 +592,19 @@ class RunOutput:
 
 
 def execute(
-    spec: RunSpec, grid: TimeGrid, bound: float, threads: int, progress: Progress | None
+    spec: RunSpec,
+    grid: TimeGrid,
+    bound: float,
+    threads: int,
+    progress: Progress | None,
+    refuse_unstable: bool = True,
 ) -> RunOutput:
     """Size, check, allocate and run; trajectories whose step RK4 cannot take are reported diverged.
 
-    Raises ValueError when the run is too large or when dt is outside RK4's stability region for
-    every trajectory; KeyboardInterrupt (once every worker has stopped) on Ctrl-C.
+    Raises ValueError when the run is too large or, with ``refuse_unstable``, when dt is outside
+    RK4's stability region for every trajectory (a slice of a checked batch passes False: its
+    trajectories are flagged as in the batch); KeyboardInterrupt (once every worker has stopped)
+    on Ctrl-C.
     """
     if (spec.sinusoids is None) == (spec.reference is None):
         raise ValueError("give exactly one of a sinusoid reference or a tabulated reference")
@@ -606,7 +619,7 @@ def execute(
         torque_tables=0 if spec.torque is None else 1,
     )
     steps = check_steps(grid, spec.K, spec.p_plant, spec.p_ctrl, shape, open_loop=spec.torque is not None)
-    if steps.unstable.all():
+    if refuse_unstable and steps.unstable.all():
         raise ValueError(steps.message(grid.dt))
     torque = None if spec.torque is None else spec.torque.table(grid, shape.inputs)
     table = None if spec.reference is None else half_step_table(spec.reference, grid.dt, grid.n_steps)
@@ -699,6 +712,19 @@ def _run(
             raise RuntimeError("the torque table is not sized as the C driver reads it")
         inputs.torque = column(torque.reshape(1, -1), 0)[0]  # one table, shared: stride 0
         inputs.torque_stride = 0
+    effects = spec.effects
+    for name, rows, row_width in (
+        ("tau_max", effects.tau_max, shape.inputs),
+        ("noise_std", effects.noise_std, 2 * shape.dof),
+    ):
+        if rows is not None and (rows.ndim != 2 or rows.shape[1] != row_width or len(rows) not in (1, spec.count)):
+            raise RuntimeError(f"the {name} rows are not sized as the C driver reads them")
+    if effects.noise_std is not None and torque is not None:
+        raise RuntimeError("measurement noise needs a controller: the open loop has none")
+    inputs.tau_max, inputs.tau_max_stride = column(effects.tau_max, shape.inputs)
+    inputs.noise_std, inputs.noise_std_stride = column(effects.noise_std, 2 * shape.dof)
+    inputs.seed = effects.seed
+    inputs.trajectory_offset = spec.trajectory_offset
     summaries = np.empty((spec.count, len(shape.summary_columns)))
     summary_ptr = ffi.cast("double *", ffi.from_buffer(summaries))
     record_ptr = ffi.NULL if records is None else ffi.cast("double *", ffi.from_buffer(records))

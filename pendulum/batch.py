@@ -7,15 +7,20 @@ bitwise the same, whatever the number of threads.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine
 from pendulum._checks import finite_array, positive_int
+from pendulum._saturation_noise import Effects, check_effects, check_offset
 from pendulum.backends import PAPER_MODEL
 from pendulum.model import ParamsLike, gains_array, params_array
 from pendulum.reference import PAPER_REFERENCE, Reference, sinusoid_rows
+
+if TYPE_CHECKING:  # dask is optional: imported by pendulum.distributed when a client is given
+    from distributed import Client
 
 Array = NDArray[np.float64]
 MAX_TRAJECTORIES = 10**8
@@ -73,6 +78,12 @@ def simulate_batch(
     divergence_bound: float = 1e6,
     n: int | None = None,
     progress: _engine.Progress | None = None,
+    tau_max: ArrayLike | None = None,
+    noise_std: ArrayLike | None = None,
+    seed: int = 0,
+    trajectory_offset: int = 0,
+    client: Client | None = None,
+    chunk_size: int | None = None,
 ) -> BatchResult:
     """Simulate N closed loops; every per-trajectory input is one row (broadcast) or N rows.
 
@@ -87,6 +98,22 @@ def simulate_batch(
         n: the number of trajectories when every input is a single row.
         progress: called as ``progress(done, total)`` in trajectory-steps from the calling thread,
             at most four times a second and once at the end with done == total.
+        tau_max: torque saturation |tau| <= tau_max [N m]: a scalar, or (N,) a limit per
+            trajectory (inf: none); default None, no limit. Records and ``max_abs_torque`` hold
+            the applied (clipped) torque.
+        noise_std: measurement noise seen by the controller only: (2,) or (N, 2) std of theta
+            [rad] and dtheta [rad/s]; the plant integrates, and the metrics judge, the true state.
+            Continuous control draws one noise per step, held over its RK4 stages; with
+            ``control_period`` one per controller sample. Default None (a zero std is no noise,
+            bit for bit).
+        seed: the noise's seed (0 .. 2^64 - 1). The noise of a trajectory is a function of
+            (seed, trajectory_offset + its index, step) alone: the same on any number of threads
+            and in any slice of the batch run with its offset.
+        trajectory_offset: the global index of the first trajectory (default 0).
+        client: a ``dask.distributed.Client``: the trajectories run on its cluster in chunks of
+            ``chunk_size`` (default: N / (4 x the cluster's worker threads), at least 1024), each
+            chunk on the same C engine, gathered in order; bitwise the local result. ``threads``
+            must then be None. See :func:`pendulum.distributed.run_distributed`.
         Other arguments as for :func:`pendulum.simulate`.
 
     A diverging trajectory is flagged (``diverged``, ``diverged_time``) with NaN metrics; the
@@ -109,7 +136,57 @@ def simulate_batch(
     if sinusoids is not None:
         rows["reference"] = _rows("reference", sinusoids, 4)
     tabulated = reference if sinusoids is None else None
-    return run_rows(PAPER_MODEL, rows, tabulated, grid, n, threads, divergence_bound, progress)  # type: ignore[arg-type]
+    fx = check_effects(tau_max, noise_std, seed, dof=1, inputs=1)
+    if client is not None:
+        from pendulum.distributed import run_distributed
+
+        if threads is not None:
+            raise ValueError("threads is for the local run: with a client the cluster's worker threads run")
+        return run_distributed(
+            client,
+            PAPER_MODEL,
+            rows,
+            tabulated,  # type: ignore[arg-type]
+            grid,
+            n=n,
+            divergence_bound=divergence_bound,
+            progress=progress,
+            effects=fx,
+            trajectory_offset=trajectory_offset,
+            chunk_size=chunk_size,
+        )
+    if chunk_size is not None:
+        raise ValueError("chunk_size is for a run on a client (client=...)")
+    return run_rows(
+        PAPER_MODEL,
+        rows,
+        tabulated,  # type: ignore[arg-type]
+        grid,
+        n,
+        threads,
+        divergence_bound,
+        progress,
+        effects=fx,
+        trajectory_offset=trajectory_offset,
+    )
+
+
+def batch_count(rows: dict[str, Array], fx: Effects, n: int | None) -> int:
+    """N of a batch: the rows' (one row broadcasts), or ``n`` when every input is one row."""
+    per_trajectory = dict(rows)
+    if fx.tau_max is not None:
+        per_trajectory["tau_max"] = fx.tau_max
+    if fx.noise_std is not None:
+        per_trajectory["noise_std"] = fx.noise_std
+    count = _count(per_trajectory)
+    if n is not None:
+        n = positive_int("n", n, MAX_TRAJECTORIES)
+        if count not in (1, n):
+            raise ValueError(f"n = {n} disagrees with the inputs' N = {count}")
+        count = n
+    if count > MAX_TRAJECTORIES:
+        raise ValueError(f"N must be <= {MAX_TRAJECTORIES}, got {count}")
+    return count
 
 
 def run_rows(
@@ -122,18 +199,19 @@ def run_rows(
     divergence_bound: float,
     progress: _engine.Progress | None,
     torque: _engine.TorqueSource | None = None,
+    effects: Effects = Effects(),
+    trajectory_offset: int = 0,
+    refuse_unstable: bool = True,
 ) -> BatchResult:
     """Run validated input rows (x0, K, plant, controller, and reference unless ``tabulated``)
     of ``model``: the one path of every batch, the paper's and the mechanisms'. ``torque``: open
-    loop, one torque table applied to every trajectory (K and controller then unused)."""
-    count = _count(rows)
-    if n is not None:
-        n = positive_int("n", n, MAX_TRAJECTORIES)
-        if count not in (1, n):
-            raise ValueError(f"n = {n} disagrees with the inputs' N = {count}")
-        count = n
-    if count > MAX_TRAJECTORIES:
-        raise ValueError(f"N must be <= {MAX_TRAJECTORIES}, got {count}")
+    loop, one torque table applied to every trajectory (K and controller then unused).
+    ``effects``: validated saturation and noise rows; ``trajectory_offset``: the global index of
+    the first row (keys the noise); ``refuse_unstable``: False for a slice of a checked batch."""
+    count = batch_count(rows, effects, n)
+    offset = check_offset(trajectory_offset, count)
+    if effects.noise_std is not None and torque is not None:
+        raise ValueError("noise_std is measurement noise seen by a controller: an open-loop torque has none")
     threads = _engine.default_threads() if threads is None else positive_int("threads", threads, 256)
     bound = _engine.divergence_bound(divergence_bound)
     report = _engine.progress_callback(progress)
@@ -147,8 +225,10 @@ def run_rows(
         count=count,
         model=model,
         torque=torque,
+        effects=effects,
+        trajectory_offset=offset,
     )
-    run = _engine.execute(spec, grid, bound, threads, report)
+    run = _engine.execute(spec, grid, bound, threads, report, refuse_unstable)
     summary = run.summaries
     nx = 2 * _engine.layout(model).dof
     return BatchResult(

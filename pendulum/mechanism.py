@@ -16,12 +16,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine, _generated
 from pendulum._checks import check_rule, finite_array, positive_int
+from pendulum._saturation_noise import check_effects
 from pendulum.backends import BACKENDS, evaluate, get_backend, metadata
 from pendulum.batch import BatchResult, _rows, run_rows
 from pendulum.reference import PAPER_REFERENCE
 from pendulum.simulate import SimulationDiverged
 
 if TYPE_CHECKING:  # casadi is imported when .casadi is first asked for, not with pendulum
+    from distributed import Client
+
     from pendulum.casadi_functions import CasadiModel
 
 Array = NDArray[np.float64]
@@ -264,6 +267,12 @@ class Mechanism:
         n: int | None = None,
         progress: _engine.Progress | None = None,
         torque: object = None,
+        tau_max: ArrayLike | None = None,
+        noise_std: ArrayLike | None = None,
+        seed: int = 0,
+        trajectory_offset: int = 0,
+        client: Client | None = None,
+        chunk_size: int | None = None,
     ) -> BatchResult:
         """N closed loops of LQ computed torque (eq. (12), (17) per joint) with RK4 in C.
 
@@ -278,6 +287,11 @@ class Mechanism:
                 torques held over each step, shared by every trajectory, as ``torque=`` of
                 :func:`pendulum.simulate` with a row of n torques per step: (n_steps, n) or
                 (n_steps + 1, n) samples, a SampledTorque of (S, n) rows, or a callable t -> (n,).
+            tau_max: joint torque saturation |tau_i| <= tau_max_i [N m]: a scalar for every joint,
+                (n,) per joint or (N, n) per trajectory and joint (> 0, inf: none).
+            noise_std: measurement noise seen by the controller: (2,) [std of q, std of qd] of
+                every joint, (n, 2) a row per joint or (N, n, 2) per trajectory [rad, rad/s].
+            seed, trajectory_offset, client, chunk_size: as for :func:`pendulum.simulate_batch`.
             Other arguments as for :func:`pendulum.simulate_batch`, whose summaries this returns
             (``final_state`` (N, 2n); the errors are e = q_d - q over all joints).
         """
@@ -296,7 +310,41 @@ class Mechanism:
             ),
             "reference": self._references(reference),
         }
-        return run_rows(self.name, rows, None, grid, n, threads, divergence_bound, progress, source)
+        fx = check_effects(tau_max, noise_std, seed, self.dof, len(self.input_names))
+        if client is not None:
+            from pendulum.distributed import run_distributed
+
+            if threads is not None:
+                raise ValueError("threads is for the local run: with a client the cluster's worker threads run")
+            return run_distributed(
+                client,
+                self.name,
+                rows,
+                None,
+                grid,
+                n=n,
+                divergence_bound=divergence_bound,
+                progress=progress,
+                torque=source,
+                effects=fx,
+                trajectory_offset=trajectory_offset,
+                chunk_size=chunk_size,
+            )
+        if chunk_size is not None:
+            raise ValueError("chunk_size is for a run on a client (client=...)")
+        return run_rows(
+            self.name,
+            rows,
+            None,
+            grid,
+            n,
+            threads,
+            divergence_bound,
+            progress,
+            source,
+            effects=fx,
+            trajectory_offset=trajectory_offset,
+        )
 
     @staticmethod
     def _open_loop(
@@ -330,6 +378,9 @@ class Mechanism:
         progress: _engine.Progress | None = None,
         torque: object = None,
         control: _engine.UserController | None = None,
+        tau_max: ArrayLike | None = None,
+        noise_std: ArrayLike | None = None,
+        seed: int = 0,
     ) -> Trajectory:
         """One closed loop, recorded: :meth:`simulate_batch` of one trajectory, the same code bit
         for bit. Raises SimulationDiverged when it diverges. ``torque``: open loop, as for
@@ -342,8 +393,16 @@ class Mechanism:
         runs in Python: measured on arm2 (10^4 steps), ~26 us a step with a controller returning
         np.zeros(2) and ~45 us with the LQ law through ``backends.evaluate``, against ~1.3 us a
         step for the C driver's sampled-data loop of one trajectory (~0.8 us open loop).
+
+        ``tau_max``, ``noise_std``, ``seed``: saturation and measurement noise as for
+        :meth:`simulate_batch` (one trajectory: its global index is 0); not with ``control``.
         """
         if control is not None:
+            if tau_max is not None or noise_std is not None:
+                raise ValueError(
+                    "tau_max and noise_std act on the C engine's LQ controller: a Python control "
+                    "applies its own limits and measurements"
+                )
             return self._simulate_user(
                 control,
                 x0,
@@ -382,6 +441,9 @@ class Mechanism:
             n=1,
             progress=progress,
             torque=torque,
+            tau_max=tau_max,
+            noise_std=noise_std,
+            seed=seed,
         )
         if len(batch) != 1:
             raise ValueError("simulate runs one trajectory: give one row of plant, controller and reference")

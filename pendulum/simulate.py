@@ -13,6 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine
 from pendulum._checks import finite_array, positive_int
+from pendulum._saturation_noise import check_effects
 from pendulum.control import DEFAULT_WEIGHTS, Controller
 from pendulum.params import PendulumParams
 from pendulum.reference import PAPER_REFERENCE, Reference, Sinusoid, sinusoid_rows
@@ -142,6 +143,9 @@ def simulate(
     divergence_bound: float = 1e6,
     progress: _engine.Progress | None = None,
     torque: ArrayLike | SampledTorque | Callable[[float], ArrayLike] | None = None,
+    tau_max: float | None = None,
+    noise_std: ArrayLike | None = None,
+    seed: int = 0,
 ) -> SimulationResult:
     """Simulate the LQ computed-torque loop with fixed-step RK4 (or the plant under a given torque).
 
@@ -177,6 +181,15 @@ def simulate(
             own time grid, resampled by zero-order hold; or a callable ``t -> tau`` called at
             every step time. The recorded ``tau`` of a sampled-data run (control_period = dt)
             replays it exactly. The metrics are against ``reference`` as usual.
+        tau_max: torque saturation |tau| <= tau_max [N m] (> 0; None or inf: no limit); ``tau``
+            and ``max_abs_torque`` are the applied, clipped torque. Also limits a given ``torque``.
+        noise_std: [std of theta, std of dtheta] [rad, rad/s] of Gaussian measurement noise
+            that the LQ controller sees (the plant and the metrics use the true state): one draw
+            per step held over its RK4 stages, or one per sample with ``control_period``. Zero
+            is no noise, bit for bit. Not with ``torque`` (no controller to measure).
+        seed: the noise's seed, 0 .. 2^64 - 1; the run is trajectory 0 of
+            :func:`pendulum.simulate_batch` with the same seed, bit for bit.
+            ``pendulum.measurement_noise(steps, 0, seed)`` gives the standard normal draws.
 
     The metrics are over every step: ``rms_error`` is the time-integral RMS
     sqrt((1/T) int_0^T e^2 dt) by the trapezoid rule on the step grid (both ends weighted 1/2),
@@ -206,6 +219,14 @@ def simulate(
                 "controller must be a pendulum.Controller or a callable controller(t, x, x_ref, a_ref) -> tau"
             )
         user = controller
+    fx = check_effects(tau_max, noise_std, seed, dof=1, inputs=1)
+    if user is not None and not fx.none:
+        raise ValueError(
+            "tau_max and noise_std act on the C engine's LQ controller: a Python controller "
+            "applies its own limits and measurements"
+        )
+    if source is not None and fx.noise_std is not None:
+        raise ValueError("noise_std is measurement noise seen by a controller: an open-loop torque has none")
     # with torque= or a user controller the driver still reads (and ignores) gains and a model
     controller = Controller.lq(*DEFAULT_WEIGHTS) if not isinstance(controller, Controller) else controller
     plant = PendulumParams() if plant is None else plant
@@ -232,6 +253,7 @@ def simulate(
         reference=reference if sinusoids is None else None,
         count=1,
         torque=source,
+        effects=fx,
     )
     # one trajectory: an unstable step is refused (ValueError), never flagged
     if user is not None:
@@ -265,5 +287,8 @@ def simulate(
             "t_final": grid.t_final,
             "control_period": None if grid.hold_steps == 0 else grid.hold_steps * grid.dt,
             "control": "open-loop torque" if source is not None else "user" if user is not None else "lq",
+            "tau_max": None if fx.tau_max is None else float(fx.tau_max[0, 0]),
+            "noise_std": None if fx.noise_std is None else fx.noise_std[0].tolist(),
+            "seed": fx.seed if fx.noise_std is not None else None,
         },
     )

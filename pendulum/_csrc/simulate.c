@@ -11,6 +11,7 @@
 #include <float.h>
 #include <math.h>
 #include <stddef.h>
+#include <stdint.h>
 
 #include "model.h"
 #include "simulate.h"
@@ -49,6 +50,15 @@ typedef struct {
     int sinusoid; /* ref holds sinusoid constants; else the shared table is read */
 } block_constants;
 
+/* Saturation and noise of a block (simulate.h); only filled when the inputs ask for either. */
+typedef struct {
+    double tau_max[NU * LANES]; /* lane-minor; inf where a lane has no limit */
+    double std[NX * LANES];     /* lane-minor std of the measured state */
+    uint64_t key[LANES];        /* the start of each lane's noise stream */
+    int noisy[LANES];           /* some std of the lane is > 0 */
+    int saturate, any_noisy, any_quiet;
+} block_effects;
+
 int sim_record_size(void) { return RECORD_SIZE; }
 int sim_summary_size(void) { return SUMMARY_SIZE; }
 int sim_dof(void) { return NQ; }
@@ -57,6 +67,76 @@ long sim_record_count(const sim_config *cfg) {
     if (cfg->record_stride <= 0) return 0;
     /* every stride-th step, plus the final step when the stride does not land on it */
     return cfg->n_steps / cfg->record_stride + 1 + (cfg->n_steps % cfg->record_stride != 0);
+}
+
+/* ---------------------------------------------------------------- measurement noise */
+
+#define GOLDEN_GAMMA 0x9e3779b97f4a7c15ULL /* SplitMix64's increment, 2^64 / golden ratio */
+#define SEED_SALT 0x5851f42d4c957f2dULL   /* keeps seed 0 from starting at a zero key */
+#define TWO_PI 6.283185307179586
+
+/* SplitMix64's output function: a bijection of 64-bit words with full avalanche. */
+static uint64_t mix64(uint64_t z) {
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+}
+
+static uint64_t noise_key(unsigned long long seed, long long trajectory) {
+    return mix64(mix64((uint64_t)seed ^ SEED_SALT) ^ (uint64_t)trajectory);
+}
+
+/* Standard normal draws of step `step` from the stream starting at key: out [NX]. */
+static void normals(uint64_t key, long long step, double *out) {
+    int pair;
+    for (pair = 0; pair < NX / 2; ++pair) {
+        const uint64_t c = (uint64_t)step * (uint64_t)(NX / 2) + (uint64_t)pair;
+        const uint64_t w1 = mix64(key + GOLDEN_GAMMA * (2 * c + 1));
+        const uint64_t w2 = mix64(key + GOLDEN_GAMMA * (2 * c + 2));
+        /* 53-bit uniforms: u1 in (0, 1] keeps log finite, u2 in [0, 1) */
+        const double u1 = (double)((w1 >> 11) + 1) * 0x1p-53;
+        const double u2 = (double)(w2 >> 11) * 0x1p-53;
+        const double radius = sqrt(-2.0 * log(u1));
+        out[2 * pair] = radius * cos(TWO_PI * u2);
+        out[2 * pair + 1] = radius * sin(TWO_PI * u2);
+    }
+}
+
+void sim_noise(unsigned long long seed, long long trajectory, long long step, double *out) {
+    normals(noise_key(seed, trajectory), step, out);
+}
+
+/* The noise n (lane-minor) of every noisy lane at step `step`; the quiet lanes' is not used. */
+static void draw(const block_effects *fx, long step, double *noise) {
+    double z[NX];
+    int i, j;
+    for (j = 0; j < LANES; ++j) {
+        if (!fx->noisy[j]) continue;
+        normals(fx->key[j], step, z);
+        for (i = 0; i < NX; ++i) noise[i * LANES + j] = fx->std[i * LANES + j] * z[i];
+    }
+}
+
+/* What the controllers measure: y = x + n in a noisy lane, x itself (not x + 0) in a quiet one. */
+static void measure(const block_effects *fx, const double *x, const double *noise, double *y) {
+    int i;
+    for (i = 0; i < NX * LANES; ++i) y[i] = fx->noisy[i % LANES] ? x[i] + noise[i] : x[i];
+}
+
+/* Clip u to the limits; marks in clipped[j] the lanes whose torque was changed. */
+static void saturate(const block_effects *fx, double *u, int *clipped) {
+    int i, j;
+    for (j = 0; j < LANES; ++j) clipped[j] = 0;
+    for (i = 0; i < NU * LANES; ++i) {
+        const double limit = fx->tau_max[i];
+        if (u[i] > limit) {
+            u[i] = limit;
+            clipped[i % LANES] = 1;
+        } else if (u[i] < -limit) {
+            u[i] = -limit;
+            clipped[i % LANES] = 1;
+        }
+    }
 }
 
 /* Put one lane's constants (size values) into a lane-minor array. */
@@ -98,6 +178,52 @@ static int diverged(const double *x, int lane, double bound) {
     return 0;
 }
 
+/* One RK4 stage of the continuous loop with saturation or noise (simulate.h): dx/dt in k and the
+ * applied torque in u for the stage state xs and the step's noise. A quiet lane whose torque is
+ * within its limit keeps the fused closed_loop's values. */
+static void effects_stage(const block_constants *c, const block_effects *fx, const double *xs,
+                          const double *noise, const ref_lanes *r, double *k, double *u) {
+    double y[NX * LANES], measured_u[NU * LANES], plant_k[NX * LANES];
+    int replace[LANES], clipped[LANES];
+    int i, j, any = fx->any_noisy;
+    if (fx->any_quiet) SIM_MODEL(closed_loop_prepared_lanes)(LANES, xs, r->x, r->a, c->loop, k, u);
+    if (fx->any_noisy) {
+        measure(fx, xs, noise, y);
+        SIM_MODEL(tracking_control_prepared_lanes)(LANES, y, r->x, r->a, c->control, measured_u);
+        for (i = 0; i < NU * LANES; ++i) {
+            if (fx->noisy[i % LANES]) u[i] = measured_u[i];
+        }
+    }
+    for (j = 0; j < LANES; ++j) replace[j] = fx->noisy[j];
+    if (fx->saturate) {
+        saturate(fx, u, clipped);
+        for (j = 0; j < LANES; ++j) {
+            replace[j] |= clipped[j];
+            any |= clipped[j];
+        }
+    }
+    if (!any) return;
+    SIM_MODEL(xdot_prepared_lanes)(LANES, xs, u, c->plant, plant_k);
+    for (j = 0; j < LANES; ++j) {
+        if (!replace[j]) continue;
+        for (i = 0; i < NX; ++i) k[i * LANES + j] = plant_k[i * LANES + j];
+    }
+}
+
+/* The sampled-data controller's torque with saturation or noise: on the measurement, clipped. */
+static void effects_sample(const block_constants *c, const block_effects *fx, const double *x,
+                           const double *noise, const ref_lanes *r, double *u) {
+    double y[NX * LANES];
+    int clipped[LANES];
+    if (fx->any_noisy) {
+        measure(fx, x, noise, y);
+        SIM_MODEL(tracking_control_prepared_lanes)(LANES, y, r->x, r->a, c->control, u);
+    } else {
+        SIM_MODEL(tracking_control_prepared_lanes)(LANES, x, r->x, r->a, c->control, u);
+    }
+    if (fx->saturate) saturate(fx, u, clipped);
+}
+
 static int cancelled(const sim_control *ctl) { return ctl != NULL && ctl->cancel != NULL && *ctl->cancel; }
 
 static void report(const sim_control *ctl, long long done) {
@@ -115,12 +241,16 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
     const long samples = sim_record_count(cfg);
     const int open_loop = in->torque != NULL;
     const int continuous = !open_loop && cfg->hold_steps <= 0;
+    /* saturation or noise: the plain loop's calls are replaced where they act (simulate.h) */
+    const int effects = in->tau_max != NULL || in->noise_std != NULL;
     block_constants c;
+    block_effects fx;
     ref_lanes r0, rh, r1;
     double x[NX * LANES], xs[NX * LANES], k1[NX * LANES], k2[NX * LANES], k3[NX * LANES], k4[NX * LANES];
     double tau[NU * LANES], held[NU * LANES], unused[NU * LANES];
+    double noise[NX * LANES]; /* the measurement noise of the current step or sample */
     double sum_e2[LANES], max_e[LANES], max_tau[LANES], died_at[LANES];
-    int alive[LANES];
+    int alive[LANES], clipped[LANES];
     long k, recorded = 0, n_diverged = 0;
     int i, j, live = count;
 
@@ -147,11 +277,31 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
         }
         for (i = 0; i < NX; ++i) x[i * LANES + j] = x0[i];
         for (i = 0; i < NU; ++i) held[i * LANES + j] = 0.0;
+        if (effects) {
+            const double *limit = in->tau_max != NULL ? in->tau_max + t * in->tau_max_stride : NULL;
+            const double *std = in->noise_std != NULL ? in->noise_std + t * in->noise_std_stride : NULL;
+            fx.noisy[j] = 0;
+            for (i = 0; i < NU; ++i) fx.tau_max[i * LANES + j] = limit != NULL ? limit[i] : INFINITY;
+            for (i = 0; i < NX; ++i) {
+                fx.std[i * LANES + j] = std != NULL ? std[i] : 0.0;
+                if (fx.std[i * LANES + j] != 0.0) fx.noisy[j] = 1;
+            }
+            fx.key[j] = noise_key(in->seed, in->trajectory_offset + t);
+        }
         sum_e2[j] = max_e[j] = max_tau[j] = 0.0;
         alive[j] = 1;
         died_at[j] = NAN;
     }
 
+    if (effects) {
+        fx.saturate = in->tau_max != NULL;
+        fx.any_noisy = fx.any_quiet = 0;
+        for (i = 0; i < NX * LANES; ++i) noise[i] = 0.0;
+        for (j = 0; j < LANES; ++j) {
+            fx.any_noisy |= fx.noisy[j];
+            fx.any_quiet |= !fx.noisy[j];
+        }
+    }
     reference_at(in, &c, 0, h, &r0);
     for (k = 0; k <= n; ++k) {
         /* trapezoid weights: the integral of e^2 counts both ends half */
@@ -167,13 +317,24 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
                 const double *row = in->torque + t * in->torque_stride + (long)NU * k;
                 for (i = 0; i < NU; ++i) held[i * LANES + j] = row[i];
             }
+            if (effects && fx.saturate) saturate(&fx, held, clipped);
             for (j = 0; j < NU * LANES; ++j) tau[j] = held[j];
         } else if (continuous) {
-            SIM_MODEL(closed_loop_prepared_lanes)(LANES, x, r0.x, r0.a, c.loop, k1, tau);
+            if (effects) {
+                if (fx.any_noisy) draw(&fx, k, noise); /* held over the step's stages */
+                effects_stage(&c, &fx, x, noise, &r0, k1, tau);
+            } else {
+                SIM_MODEL(closed_loop_prepared_lanes)(LANES, x, r0.x, r0.a, c.loop, k1, tau);
+            }
         } else {
             /* a digital controller samples every hold_steps steps, t_final included */
             if (k % cfg->hold_steps == 0) {
-                SIM_MODEL(tracking_control_prepared_lanes)(LANES, x, r0.x, r0.a, c.control, held);
+                if (effects) {
+                    if (fx.any_noisy) draw(&fx, k, noise); /* one draw per sample */
+                    effects_sample(&c, &fx, x, noise, &r0, held);
+                } else {
+                    SIM_MODEL(tracking_control_prepared_lanes)(LANES, x, r0.x, r0.a, c.control, held);
+                }
             }
             for (j = 0; j < NU * LANES; ++j) tau[j] = held[j];
         }
@@ -215,7 +376,16 @@ static long run_block(const sim_config *cfg, const sim_inputs *in, long first, i
         if (k == n) break;
 
         reference_at(in, &c, 2 * k + 2, h, &r1);
-        if (continuous) {
+        if (continuous && effects) {
+            /* the noise of step k held over its stages */
+            reference_at(in, &c, 2 * k + 1, h, &rh);
+            axpy(xs, x, 0.5 * h, k1);
+            effects_stage(&c, &fx, xs, noise, &rh, k2, unused);
+            axpy(xs, x, 0.5 * h, k2);
+            effects_stage(&c, &fx, xs, noise, &rh, k3, unused);
+            axpy(xs, x, h, k3);
+            effects_stage(&c, &fx, xs, noise, &r1, k4, unused);
+        } else if (continuous) {
             reference_at(in, &c, 2 * k + 1, h, &rh);
             axpy(xs, x, 0.5 * h, k1);
             SIM_MODEL(closed_loop_prepared_lanes)(LANES, xs, rh.x, rh.a, c.loop, k2, unused);

@@ -50,6 +50,14 @@ typedef struct {
                               recorded at t = k dt; a stride of 0 shares one table, else
                               (n_steps + 1) NU per trajectory. K, p_ctrl and hold_steps are then
                               unused (K and p_ctrl must still point to valid rows). */
+    /* Saturation and measurement noise; both NULL: the plain loop above, bit for bit. */
+    const double *tau_max; long tau_max_stride;     /* or NULL: no limit. [NU] |u_i| <= tau_max[i]
+                              (> 0, inf: none); the applied, clipped torque is recorded */
+    const double *noise_std; long noise_std_stride; /* or NULL: no noise. [2 NQ] std of the noise
+                              added to each state entry that the controller measures (>= 0) */
+    unsigned long long seed;    /* keys the noise with the global trajectory index and the step */
+    long long trajectory_offset; /* global index of trajectory 0 of these rows (>= 0): a slice of
+                              a batch run with its offset gets the same noise as in the batch */
 } sim_inputs;
 
 /* How a caller in another thread watches and stops a run. C99 has no atomics: the flag is an
@@ -66,6 +74,14 @@ int sim_build_features(void);
 /* Trajectories per block in this build. */
 int sim_lanes(void);
 
+/* The standard normal draws of the measurement noise of one trajectory at one step: out [2 NQ],
+ * the noise of state entry i is noise_std[i] * out[i]. Counter-based, so any draw is computed on
+ * its own: the two words 2c + 1, 2c + 2 of a SplitMix64 stream whose start is a hash of
+ * (seed, trajectory), c = step NQ + i / 2, give two uniforms and Box-Muller two normals
+ * (entries 2 (i / 2) and 2 (i / 2) + 1). A trajectory's noise depends on nothing else: not on the
+ * thread, the block or the lane that computes it, nor on how a batch is cut into calls. */
+void sim_noise(unsigned long long seed, long long trajectory, long long step, double *out);
+
 /* Number of recorded samples for a config. */
 long sim_record_count(const sim_config *cfg);
 
@@ -76,7 +92,15 @@ long sim_record_count(const sim_config *cfg);
  *
  * A trajectory diverges when a state entry leaves cfg->bound or becomes non-finite, or when
  * one of its metrics becomes non-finite (e^2 or tau overflowing within the bound). rms_error is
- * sqrt((1/T) int_0^T e^2 dt) by the trapezoid rule on the step grid. */
+ * sqrt((1/T) int_0^T e^2 dt) by the trapezoid rule on the step grid.
+ *
+ * Saturation and noise (in->tau_max, in->noise_std): the controller sees x + n, the plant
+ * integrates the true x, and every error and metric is of the true x. Continuous control draws n
+ * once per step, at step k, and holds it over the step's four RK4 stages; sampled-data control
+ * draws it at each sample. A lane whose std row is all zero measures x exactly, and a torque
+ * within its limit is not touched: such a lane runs the fused closed_loop of the plain loop and
+ * its result is bitwise the one without saturation or noise. Otherwise each stage evaluates
+ * tracking_control on the measurement, clips it to the limit and calls the plant's xdot. */
 long sim_run_batch(const sim_config *cfg, const sim_inputs *in, long first, long count,
                    double *records, double *summaries, const sim_control *ctl);
 

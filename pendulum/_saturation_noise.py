@@ -1,0 +1,184 @@
+"""Torque saturation and measurement noise: the inputs checked and shaped as the C driver's rows.
+
+The driver (``pendulum/_csrc/simulate.h``) clips each torque to |u_i| <= tau_max_i and lets the
+controller measure x + n, n ~ N(0, std^2) per state entry, while the plant integrates the true x.
+The noise is counter-based, a function of (seed, global trajectory index, step) alone, so a
+trajectory's noise is the same on any number of threads and in any slice of a batch run with its
+``trajectory_offset``. :func:`measurement_noise` gives the draws the controller saw.
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pendulum._checks import _holds_a_bool, check_rule, finite_array, shown
+from pendulum.backends import PAPER_MODEL, metadata, native
+
+Array = NDArray[np.float64]
+SEED_MAX = 2**64 - 1  # the driver's seed is an unsigned 64-bit word
+OFFSET_MAX = 2**63 - 1  # the global trajectory index is a signed 64-bit word
+
+
+@dataclass(frozen=True)
+class Effects:
+    """Validated saturation and noise of a run: driver rows (N or 1, width), or None for none."""
+
+    tau_max: Array | None = None  # (R, NU) limits > 0, inf where none
+    noise_std: Array | None = None  # (R, 2 NQ) std of each state entry, state order
+    seed: int = 0
+
+    @property
+    def none(self) -> bool:
+        return self.tau_max is None and self.noise_std is None
+
+    def rows(self, piece: slice) -> Effects:
+        """The effects of trajectories ``piece`` (a broadcast row stays one row)."""
+
+        def cut(array: Array | None) -> Array | None:
+            return array if array is None or len(array) == 1 else array[piece]
+
+        return Effects(cut(self.tau_max), cut(self.noise_std), self.seed)
+
+
+def _limits_array(value: object) -> Array:
+    """``tau_max`` as a float array: finite entries, or +inf (no limit) in a float input."""
+    name = "tau_max"
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be a real number or an array of them, got {shown(value)}")
+    try:
+        raw = value if isinstance(value, np.ndarray) else np.asarray(value)
+    except (TypeError, ValueError, OverflowError):
+        raw = None
+    unlimited = None
+    if (
+        raw is not None
+        and raw.dtype.kind == "f"
+        and bool(np.isposinf(raw).any())
+        and (isinstance(value, np.ndarray) or not _holds_a_bool(value))  # type: ignore[arg-type]
+    ):
+        unlimited = np.isposinf(raw)
+        value = np.where(unlimited, 1.0, raw)  # the other entries checked as usual below
+    array = finite_array(name, value)  # type: ignore[arg-type]
+    check_rule(name, array, "positive")
+    return array if unlimited is None else np.where(unlimited, np.inf, array)
+
+
+def torque_limits(value: object, inputs: int) -> Array | None:
+    """``tau_max`` as (R, NU) rows, or None for no limit.
+
+    A scalar limits every input of every trajectory; with one input (the pendulum) an (N,) array
+    gives a limit per trajectory; with NU inputs an (NU,) array a limit per input and (N, NU) one
+    per trajectory and input. Each limit is > 0; +inf (or None) is no limit.
+    """
+    if value is None:
+        return None
+    limits = _limits_array(value)
+    if limits.ndim == 0:
+        rows = np.full((1, inputs), float(limits))
+    elif inputs == 1 and limits.ndim == 1:
+        rows = limits.reshape(-1, 1)
+    elif limits.ndim == 1 and limits.shape[0] == inputs:
+        rows = limits.reshape(1, inputs)
+    elif limits.ndim == 2 and limits.shape[1] == inputs:
+        rows = limits
+    else:
+        want = "a scalar or (N,)" if inputs == 1 else f"a scalar, ({inputs},) or (N, {inputs})"
+        raise ValueError(f"tau_max must be {want}: a limit per input, got shape {limits.shape}")
+    if rows.shape[0] == 0:
+        raise ValueError("tau_max must have at least one row, got an empty array")
+    if bool(np.isposinf(rows).all()):
+        return None  # no limit anywhere: the plain loop
+    return np.ascontiguousarray(rows)
+
+
+def noise_rows(value: ArrayLike | None, dof: int) -> Array | None:
+    """``noise_std`` as (R, 2 NQ) rows in state order (every q_i, then every dq_i), or None.
+
+    (2,) is [std of q, std of dq/dt] of every joint (the pendulum's [theta, dtheta]); an arm also
+    takes (n, 2), a row per joint, and (N, n, 2) per trajectory; the pendulum takes (N, 2). Each
+    std is finite and >= 0 [rad, rad/s]. All zero is no noise: the plain loop, bit for bit.
+    """
+    if value is None:
+        return None
+    std = finite_array("noise_std", value)
+    check_rule("noise_std", std, "nonnegative")
+    if std.shape == (2,):
+        per_joint = np.broadcast_to(std, (1, dof, 2))
+    elif dof > 1 and std.shape == (dof, 2):
+        per_joint = std[np.newaxis]
+    elif std.ndim == 2 and dof == 1 and std.shape[1] == 2:
+        per_joint = std[:, np.newaxis, :]
+    elif std.ndim == 3 and std.shape[1:] == (dof, 2):
+        per_joint = std
+    else:
+        want = "(2,) or (N, 2)" if dof == 1 else f"(2,), ({dof}, 2) or (N, {dof}, 2)"
+        raise ValueError(
+            f"noise_std must be {want}: [std of q, std of dq/dt] per joint, got shape {std.shape}"
+        )
+    if per_joint.shape[0] == 0:
+        raise ValueError("noise_std must have at least one row, got an empty array")
+    if not bool(np.any(per_joint)):
+        return None
+    # state order: q_1 .. q_n, then dq_1 .. dq_n
+    return np.ascontiguousarray(np.concatenate([per_joint[..., 0], per_joint[..., 1]], axis=1))
+
+
+def seed_value(value: object) -> int:
+    """The noise seed: an integer in 0 .. 2^64 - 1."""
+    if not isinstance(value, numbers.Integral) or isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"seed must be an integer in 0 .. 2^64 - 1, got {shown(value)}")
+    seed = int(value)
+    if not 0 <= seed <= SEED_MAX:
+        raise ValueError(f"seed must be in 0 .. 2^64 - 1, got {shown(seed)}")
+    return seed
+
+
+def check_offset(value: object, count: int) -> int:
+    """The global index of a run's first trajectory: an integer >= 0, offset + N within int64."""
+    if not isinstance(value, numbers.Integral) or isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"trajectory_offset must be an integer >= 0, got {shown(value)}")
+    offset = int(value)
+    if offset < 0:
+        raise ValueError(f"trajectory_offset must be >= 0, got {shown(offset)}")
+    if offset > OFFSET_MAX - count:
+        raise ValueError(f"trajectory_offset + N must be <= 2^63 - 1, got {shown(offset)} + {count}")
+    return offset
+
+
+def check_effects(tau_max: object, noise_std: ArrayLike | None, seed: object, dof: int, inputs: int) -> Effects:
+    """Check ``tau_max``, ``noise_std`` and ``seed`` of a simulate function (see the functions above)."""
+    return Effects(torque_limits(tau_max, inputs), noise_rows(noise_std, dof), seed_value(seed))
+
+
+def measurement_noise(
+    steps: ArrayLike,
+    trajectory: int = 0,
+    seed: int = 0,
+    model: str = PAPER_MODEL,
+) -> Array:
+    """The standard normal draws z (S, 2 NQ) of the measurement noise at step indices ``steps``.
+
+    The controller of global trajectory ``trajectory`` measures x_i + std_i z_i at step k (held
+    over the step's RK4 stages; with ``control_period`` drawn at each sample's step). The same
+    draws the C driver makes, from the same C function.
+    """
+    index = np.asarray(steps)
+    if index.dtype.kind not in "iu" or index.ndim != 1:
+        raise ValueError(f"steps must be a 1-D array of integer step indices, got {shown(steps)}")
+    if index.size and (int(index.min()) < 0 or int(index.max()) > OFFSET_MAX):
+        raise ValueError("steps must be >= 0")
+    global_index = check_offset(trajectory, 1)
+    key = seed_value(seed)
+    ffi, lib = native(model)
+    width = 2 * int(metadata(model).DOF)
+    out = np.empty((index.size, width))
+    row = ffi.new("double[]", width)
+    for i, k in enumerate(index.tolist()):
+        lib.sim_noise(key, global_index, k, row)
+        out[i] = np.frombuffer(ffi.buffer(row), dtype=np.float64)
+    return out
+

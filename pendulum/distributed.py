@@ -1,0 +1,278 @@
+"""Batches on a ``dask.distributed`` cluster: chunks of trajectories, each on the same C engine.
+
+:func:`run_distributed` is the one path of every batch run on a cluster (``simulate_batch(...,
+client=client)``, ``Mechanism.simulate_batch(..., client=...)``, and any command that sweeps a
+batch): it validates and sizes the whole batch here, cuts it into chunks of consecutive
+trajectories, runs each chunk on a worker as :func:`pendulum.batch.run_rows` of its row slice
+with its global ``trajectory_offset`` (so that its noise is the batch's), and gathers the
+summaries, and the records when asked, in order. Every trajectory is computed by the same code
+as in a local run, so the result is bitwise the local one.
+
+Workers need this package installed (the same version: the chunk is the function
+``pendulum.distributed._run_chunk``). Dask is an optional dependency: ``pip install
+'lq-pendulum[dask]'``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any, TypeVar
+
+import numpy as np
+
+from pendulum import _engine
+from pendulum._checks import positive_int
+from pendulum._saturation_noise import Effects, check_offset
+from pendulum.batch import BatchResult, batch_count, run_rows
+from pendulum.reference import Reference
+
+if TYPE_CHECKING:
+    from distributed import Client
+
+Array = np.ndarray
+T = TypeVar("T")
+
+#: Chunks per worker thread: enough for the cluster to balance uneven chunks and to report
+#: progress, few enough that a chunk's fixed cost (~10 ms of scheduling and transfer) stays small.
+CHUNKS_PER_THREAD = 4
+#: The smallest default chunk: below ~1000 trajectories a chunk's fixed cost outweighs its work.
+MIN_CHUNK = 1024
+#: Records gathered from a cluster travel through the scheduler's network: refused above this.
+MAX_GATHER_BYTES = 2 * 2**30
+CANCEL_POLL_SECONDS = 1.0  # how often a running chunk asks whether the run was cancelled
+CONNECT_TIMEOUT = 10.0  # s
+
+
+def _distributed() -> Any:
+    try:
+        import distributed
+    except ImportError:
+        raise ValueError(
+            "running on a cluster needs dask.distributed: pip install 'lq-pendulum[dask]'"
+        ) from None
+    return distributed
+
+
+def connect(address: str, timeout: float = CONNECT_TIMEOUT) -> Client:
+    """A Client of the scheduler at ``address`` (``tcp://host:8786``); ValueError if unreachable."""
+    if not isinstance(address, str) or not address.strip():
+        raise ValueError(f"the scheduler address must be a non-empty string, got {address!r}")
+    distributed = _distributed()
+    try:
+        return distributed.Client(address, timeout=timeout)  # type: ignore[no-any-return]
+    except (OSError, TimeoutError, ValueError) as error:
+        raise ValueError(f"cannot reach the Dask scheduler at {address!r}: {error}") from None
+
+
+def chunks(count: int, threads: int, chunk_size: int | None = None) -> list[tuple[int, int]]:
+    """[start, stop) of consecutive chunks covering ``count`` trajectories.
+
+    Default size: count / (CHUNKS_PER_THREAD x threads), at least MIN_CHUNK (and at most count).
+    """
+    if chunk_size is None:
+        size = max(MIN_CHUNK, math.ceil(count / (CHUNKS_PER_THREAD * max(1, threads))))
+    else:
+        size = positive_int("chunk_size", chunk_size)
+    size = min(size, count)
+    return [(start, min(start + size, count)) for start in range(0, count, size)]
+
+
+def _cut(rows: dict[str, Array], piece: slice) -> dict[str, Array]:
+    return {name: array if len(array) == 1 else array[piece] for name, array in rows.items()}
+
+
+class ChunkCancelled(RuntimeError):
+    """Raised in a chunk on its worker when its run was cancelled by the client."""
+
+
+def _cancel_watch(event_name: str) -> _engine.Progress:
+    """A progress callback for a chunk on a worker: raises once the run's cancel event is set,
+    which stops the chunk's C workers (an exception from progress does, see _engine._supervise)."""
+    state: dict[str, Any] = {"last": time.monotonic(), "event": None}
+
+    def watch(done: int, total: int) -> None:
+        now = time.monotonic()
+        if done >= total or now - state["last"] < CANCEL_POLL_SECONDS:
+            return
+        state["last"] = now
+        if state["event"] is None:
+            state["event"] = _distributed().Event(event_name)
+        if state["event"].is_set():
+            raise ChunkCancelled("the run was cancelled by its client")
+
+    return watch
+
+
+def _run_chunk(
+    model: str,
+    rows: dict[str, Array],
+    tabulated: Reference | None,
+    grid: _engine.TimeGrid,
+    count: int,
+    bound: float,
+    torque: _engine.TorqueSource | None,
+    effects: Effects,
+    offset: int,
+    event_name: str,
+) -> BatchResult:
+    """One chunk on a worker: the local engine on one thread (the worker's threads run chunks)."""
+    return run_rows(
+        model,
+        rows,
+        tabulated,
+        grid,
+        count,
+        1,
+        bound,
+        _cancel_watch(event_name),
+        torque,
+        effects=effects,
+        trajectory_offset=offset,
+        refuse_unstable=False,  # the batch was checked as a whole: its trajectories are flagged
+    )
+
+
+def _concatenate(parts: list[BatchResult]) -> BatchResult:
+    def join(name: str) -> Any:
+        return np.concatenate([getattr(part, name) for part in parts])
+
+    first = parts[0]
+    return replace(
+        first,
+        final_state=join("final_state"),
+        rms_error=join("rms_error"),
+        max_abs_error_after=join("max_abs_error_after"),
+        max_abs_torque=join("max_abs_torque"),
+        diverged=join("diverged"),
+        diverged_time=join("diverged_time"),
+        trajectories=None if first.trajectories is None else join("trajectories"),
+        unstable_step=join("unstable_step"),
+    )
+
+
+def run_distributed(
+    client: Client,
+    model: str,
+    rows: dict[str, Array],
+    tabulated: Reference | None,
+    grid: _engine.TimeGrid,
+    *,
+    n: int | None = None,
+    divergence_bound: float = 1e6,
+    progress: _engine.Progress | None = None,
+    torque: _engine.TorqueSource | None = None,
+    effects: Effects = Effects(),
+    trajectory_offset: int = 0,
+    chunk_size: int | None = None,
+) -> BatchResult:
+    """:func:`pendulum.batch.run_rows` of validated rows on the cluster of ``client``.
+
+    Everything is checked here before anything is sent: the inputs, the size of the batch (as a
+    local run's, and records at most MAX_GATHER_BYTES), dt against RK4's region (refused when no
+    trajectory can take it). ``progress(done, total)`` is called in trajectory-steps as chunks
+    complete. On Ctrl-C (or any error) the chunks are cancelled: queued ones are dropped and
+    running ones stop within about a second; then the exception propagates.
+    """
+    distributed = _distributed()
+    if not isinstance(client, distributed.Client):
+        raise ValueError(f"client must be a dask.distributed.Client, got {type(client).__name__}")
+    count = batch_count(rows, effects, n)
+    offset = check_offset(trajectory_offset, count)
+    bound = _engine.divergence_bound(divergence_bound)
+    report = _engine.progress_callback(progress)
+    shape = _engine.layout(model)
+    if effects.noise_std is not None and torque is not None:
+        raise ValueError("noise_std is measurement noise seen by a controller: an open-loop torque has none")
+    if tabulated is not None and shape.dof != 1:
+        raise ValueError("a tabulated reference is for one coordinate; give sinusoid rows of each joint")
+    _engine.check_size(
+        count, grid, tabulated=tabulated is not None, shape=shape, torque_tables=0 if torque is None else 1
+    )
+    gathered = 8 * count * grid.samples * len(shape.record_columns)
+    if gathered > MAX_GATHER_BYTES:
+        raise ValueError(
+            f"the records of {count} trajectories are {gathered / 2**30:.1f} GiB to gather from the cluster "
+            f"(limit {MAX_GATHER_BYTES / 2**30:.0f} GiB): a larger record_every, or summaries only "
+            "(record_every=None)"
+        )
+    steps = _engine.check_steps(
+        grid, rows["K"], rows["plant"], rows["controller"], shape, open_loop=torque is not None
+    )
+    if steps.unstable.all():
+        raise ValueError(steps.message(grid.dt))
+    if torque is not None and torque.samples is None:
+        # tabulated once here, not on every chunk: the same table, so the same result
+        torque = _engine.TorqueSource(samples=torque.table(grid, shape.inputs))
+    pieces = chunks(count, sum(client.nthreads().values()), chunk_size)
+    token = uuid.uuid4().hex
+    event_name = f"pendulum-cancel-{token}"
+    cancel = distributed.Event(event_name, client=client)
+
+    futures = []
+    for i, (start, stop) in enumerate(pieces):
+        piece = slice(start, stop)
+        futures.append(
+            client.submit(
+                _run_chunk,
+                model,
+                _cut(rows, piece),
+                tabulated,
+                grid,
+                stop - start,
+                bound,
+                torque,
+                effects.rows(piece),
+                offset + start,
+                event_name,
+                key=f"pendulum-chunk-{i}-{token}",
+                pure=False,
+            )
+        )
+    return _gather(client, futures, pieces, grid.n_steps, report, cancel)
+
+
+def _gather(
+    client: Client,
+    futures: list[Any],
+    pieces: list[tuple[int, int]],
+    n_steps: int,
+    progress: _engine.Progress | None,
+    cancel: Any,
+) -> BatchResult:
+    """The chunks' results in order, reporting progress as they complete; cancels on any exit
+    but success."""
+    distributed = _distributed()
+    index = {future.key: i for i, future in enumerate(futures)}
+    results: list[BatchResult | None] = [None] * len(futures)
+    total = pieces[-1][1] * n_steps
+    done = 0
+    try:
+        for future in distributed.as_completed(futures):
+            i = index[future.key]
+            results[i] = future.result()
+            done += (pieces[i][1] - pieces[i][0]) * n_steps
+            if progress is not None and done < total:
+                progress(done, total)
+    except BaseException:
+        cancel.set()  # running chunks stop at their next look
+        client.cancel(futures)
+        raise
+    if progress is not None:
+        progress(total, total)
+    cancel.clear()  # frees it on the scheduler
+    return _concatenate([r for r in results if r is not None])
+
+
+def run_task(client: Client, function: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """``function(*args, **kwargs)`` run once on the cluster (a single simulation, say), its result
+    returned; Ctrl-C cancels it (a running C simulation then finishes on its worker)."""
+    future = client.submit(function, *args, pure=False, **kwargs)
+    try:
+        return future.result()  # type: ignore[no-any-return]
+    except BaseException:
+        client.cancel([future])
+        raise
