@@ -4,6 +4,7 @@ The functions here call C and CasADi code printed by ``make derive`` from the sy
 derivation in ``derive/``; see ``generated/pendulum/equations.md`` for every equation.
 """
 
+from pendulum._saturation_noise import measurement_noise
 from pendulum.analysis import (
     Equilibrium,
     PhasePortrait,
@@ -47,6 +48,7 @@ __all__ = [
     "equilibria",
     "lq_gains",
     "mechanism",
+    "measurement_noise",
     "mechanisms",
     "model",
     "phase_portrait",

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum._checks import finite_array, finite_scalar, positive_int
-from pendulum._saturation_noise import Effects
+from pendulum._saturation_noise import NO_EFFECTS, Effects
 from pendulum.backends import PAPER_MODEL, evaluate, get_backend, metadata, native
 from pendulum.reference import Reference, half_step_table
 
@@ -577,7 +577,7 @@ class RunSpec:
     #: open loop: the torque, tabulated on the step grid once the run is sized (K, p_ctrl unused)
     torque: TorqueSource | None = None
     #: torque saturation and measurement noise (pendulum/_saturation_noise.py); none by default
-    effects: Effects = Effects()
+    effects: Effects = NO_EFFECTS
     #: the global index of trajectory 0, which keys its noise: a slice of a batch run with its
     #: offset gives bitwise the batch's results
     trajectory_offset: int = 0
@@ -717,7 +717,7 @@ def _run(
         ("tau_max", effects.tau_max, shape.inputs),
         ("noise_std", effects.noise_std, 2 * shape.dof),
     ):
-        if rows is not None and (rows.ndim != 2 or rows.shape[1] != row_width or len(rows) not in (1, spec.count)):
+        if rows is not None and (rows.shape[1:] != (row_width,) or len(rows) not in (1, spec.count)):
             raise RuntimeError(f"the {name} rows are not sized as the C driver reads them")
     if effects.noise_std is not None and torque is not None:
         raise RuntimeError("measurement noise needs a controller: the open loop has none")

@@ -44,6 +44,9 @@ class Effects:
         return Effects(cut(self.tau_max), cut(self.noise_std), self.seed)
 
 
+NO_EFFECTS = Effects()  # no saturation, no noise: the plain loop
+
+
 def _limits_array(value: object) -> Array:
     """``tau_max`` as a float array: finite entries, or +inf (no limit) in a float input."""
     name = "tau_max"
@@ -149,7 +152,9 @@ def check_offset(value: object, count: int) -> int:
     return offset
 
 
-def check_effects(tau_max: object, noise_std: ArrayLike | None, seed: object, dof: int, inputs: int) -> Effects:
+def check_effects(
+    tau_max: object, noise_std: ArrayLike | None, seed: object, dof: int, inputs: int
+) -> Effects:
     """Check ``tau_max``, ``noise_std`` and ``seed`` of a simulate function (see the functions above)."""
     return Effects(torque_limits(tau_max, inputs), noise_rows(noise_std, dof), seed_value(seed))
 
@@ -181,4 +186,3 @@ def measurement_noise(
         lib.sim_noise(key, global_index, k, row)
         out[i] = np.frombuffer(ffi.buffer(row), dtype=np.float64)
     return out
-

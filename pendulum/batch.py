@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine
 from pendulum._checks import finite_array, positive_int
-from pendulum._saturation_noise import Effects, check_effects, check_offset
+from pendulum._saturation_noise import NO_EFFECTS, Effects, check_effects, check_offset
 from pendulum.backends import PAPER_MODEL
 from pendulum.model import ParamsLike, gains_array, params_array
 from pendulum.reference import PAPER_REFERENCE, Reference, sinusoid_rows
@@ -199,7 +199,7 @@ def run_rows(
     divergence_bound: float,
     progress: _engine.Progress | None,
     torque: _engine.TorqueSource | None = None,
-    effects: Effects = Effects(),
+    effects: Effects = NO_EFFECTS,
     trajectory_offset: int = 0,
     refuse_unstable: bool = True,
 ) -> BatchResult:

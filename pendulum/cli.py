@@ -257,7 +257,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     reference = Sinusoid(args.ref_amplitude, args.ref_frequency, args.ref_phase, args.ref_offset)
     if args.plot is not None:
         figures.figure_format(args.plot)  # before the run, not after it
-    result = simulate(
+    result = _run_simulation(
+        args,
+        simulate,
         controller,
         reference,
         plant=plant,
@@ -267,7 +269,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         control_period=args.control_period,
         record_every=args.record_every,
         metric_after=args.metric_after,
-        progress=Progress(sys.stderr, "simulating"),
+        **_effects_options(args),
     )
     written = []
     if args.csv is not None:
@@ -290,6 +292,56 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if written:
             print(f"wrote {', '.join(written)}")
     return 0
+
+
+def _effects_options(args: argparse.Namespace) -> dict[str, Any]:
+    """simulate's tau_max, noise_std and seed from --tau-max, --noise-std and --seed."""
+    return {"tau_max": args.tau_max, "noise_std": args.noise_std, "seed": args.seed}
+
+
+def _run_simulation(
+    args: argparse.Namespace, function: Callable[..., Any], *call: Any, **options: Any
+) -> Any:
+    """``function(*call, **options)`` here with progress on stderr, or with --scheduler as one task
+    on that Dask cluster (the same code, so the same result bit for bit)."""
+    from pendulum.distributed import run_task, scheduler_client
+
+    with scheduler_client(args.scheduler) as client:
+        if client is None:
+            return function(*call, progress=Progress(sys.stderr, "simulating"), **options)
+        return run_task(client, function, *call, **options)
+
+
+def _add_effects(parser: argparse.ArgumentParser) -> None:
+    """--tau-max, --noise-std, --seed and --scheduler of ``simulate``."""
+    group = parser.add_argument_group("saturation, noise and cluster")
+    group.add_argument(
+        "--tau-max",
+        type=float,
+        metavar="N_M",
+        help="torque saturation |tau| <= N_M on every joint [N m] (default: none)",
+    )
+    group.add_argument(
+        "--noise-std",
+        type=float,
+        nargs=2,
+        metavar=("THETA", "DTHETA"),
+        help="std of Gaussian measurement noise on q [rad] and dq/dt [rad/s] of every joint, seen by "
+        "the controller only (default: none)",
+    )
+    group.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="seed of the noise, 0 .. 2^64 - 1 (default 0)"
+    )
+    _add_scheduler(group)
+
+
+def _add_scheduler(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """--scheduler ADDRESS of a command that can run on a Dask cluster (pendulum.distributed)."""
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on the Dask cluster of this scheduler (tcp://host:8786; needs the [dask] extra)",
+    )
 
 
 def _plot_title(controller: Controller, plant: PendulumParams) -> str:
@@ -418,7 +470,9 @@ def _simulate_mechanism(args: argparse.Namespace) -> int:
     ctrl = _assignments("--ctrl-param", args.ctrl_param, model.parameter_names)
     K = _mechanism_gains(args, model)
     reference = [[args.ref_amplitude, args.ref_frequency, args.ref_phase, args.ref_offset]] * model.dof
-    run = model.simulate(
+    run = _run_simulation(
+        args,
+        model.simulate,
         None if args.x0 is None else _x0(args.x0, model.dof),
         K=K,
         plant=plant,
@@ -429,7 +483,7 @@ def _simulate_mechanism(args: argparse.Namespace) -> int:
         control_period=args.control_period,
         record_every=args.record_every,
         metric_after=args.metric_after,
-        progress=Progress(sys.stderr, "simulating"),
+        **_effects_options(args),
     )
     names = [*model.state_names, *model.input_names]
     if args.csv is not None:
@@ -466,6 +520,7 @@ def _simulate_mechanism(args: argparse.Namespace) -> int:
         "max_abs_torque": run.max_abs_torque,
         "final_state": [*run.q[-1].tolist(), *run.qd[-1].tolist()],
         "final_error": run.error[-1].tolist(),
+        **_effects_options(args),
     }
     if args.json is not None:
         _write_text(args.json, json.dumps(summary, allow_nan=False) + "\n")
@@ -711,6 +766,7 @@ def build_parser() -> argparse.ArgumentParser:
     out.add_argument("--csv", metavar="FILE", help="write the trajectory as CSV ('-': stdout)")
     out.add_argument("--json", metavar="FILE", help="write the trajectory and metrics as JSON ('-': stdout)")
     out.add_argument("--plot", metavar="FILE", help="plot the run (.png or .svg)")
+    _add_effects(sim)
     sim.set_defaults(run=_cmd_simulate, parser=sim)  # parser: usage errors name the subcommand
 
     ana = commands.add_parser(

@@ -18,7 +18,8 @@ from __future__ import annotations
 import math
 import time
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any, TypeVar
 
@@ -26,7 +27,7 @@ import numpy as np
 
 from pendulum import _engine
 from pendulum._checks import positive_int
-from pendulum._saturation_noise import Effects, check_offset
+from pendulum._saturation_noise import NO_EFFECTS, Effects, check_offset
 from pendulum.batch import BatchResult, batch_count, run_rows
 from pendulum.reference import Reference
 
@@ -165,7 +166,7 @@ def run_distributed(
     divergence_bound: float = 1e6,
     progress: _engine.Progress | None = None,
     torque: _engine.TorqueSource | None = None,
-    effects: Effects = Effects(),
+    effects: Effects = NO_EFFECTS,
     trajectory_offset: int = 0,
     chunk_size: int | None = None,
 ) -> BatchResult:
@@ -276,3 +277,17 @@ def run_task(client: Client, function: Callable[..., T], *args: Any, **kwargs: A
     except BaseException:
         client.cancel([future])
         raise
+
+
+@contextmanager
+def scheduler_client(address: str | None) -> Iterator[Client | None]:
+    """For a command's ``--scheduler ADDRESS``: a connected Client, closed on exit; None (run
+    locally) without an address."""
+    if address is None:
+        yield None
+        return
+    client = connect(address)
+    try:
+        yield client
+    finally:
+        client.close()

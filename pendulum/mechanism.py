@@ -315,7 +315,9 @@ class Mechanism:
             from pendulum.distributed import run_distributed
 
             if threads is not None:
-                raise ValueError("threads is for the local run: with a client the cluster's worker threads run")
+                raise ValueError(
+                    "threads is for the local run: with a client the cluster's worker threads run"
+                )
             return run_distributed(
                 client,
                 self.name,
