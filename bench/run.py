@@ -4,6 +4,7 @@
     python bench/run.py --quick         # smaller N and fewer repeats, to try the script
     python bench/run.py --only points   # the point API alone (bench/points.py), ~10 s
     python bench/run.py --only arms     # the planar arms alone, about 1 minute on 2 cores
+    python bench/run.py --only dask     # the Dask path against local threads, about 2 minutes
 
 Everything runs in this one process (the memory figure in a child, so that it is the child's
 own peak). Each figure is the median of --repeats (>= 5) runs after one untimed warm-up, and
@@ -19,6 +20,11 @@ RK4 steps a run): ``pendulum.mechanism(name).simulate_batch`` on 1 and 2 threads
 CasADi route of the same closed loop (the generated ``closed_loop`` and ``reference_sinusoid``
 in an SX RK4 step, mapaccum, map, generated C at -O2), both checked against the closed form of
 the decoupled error dynamics and against each other; then ``forward_dynamics`` on 1e5 points.
+
+Dask group (issue 10): 10^6 trajectories of the paper's scenario, summaries only, with the
+horizon shortened to 0.5 s (the per-step cost does not depend on it), by ``simulate_batch`` on a
+local cluster of two worker processes of one thread each (``client=``) against the same call on
+two local threads; the target is an overhead ratio <= 1.3, and the final states bitwise equal.
 """
 
 from __future__ import annotations
@@ -254,6 +260,47 @@ def arm_rows(n: int, t_final: float, repeats: int) -> tuple[list[Row], list[dict
     return rows, checks
 
 
+DASK_N = 10**6
+DASK_T_FINAL = 0.5
+
+
+def dask_runner(client: object) -> Runner:
+    def run(x0: np.ndarray, dt: float, t_final: float) -> np.ndarray:
+        return pendulum.simulate_batch(x0, K=K_SET1, t_final=t_final, dt=dt, client=client).final_state
+
+    return run
+
+
+def run_dask(repeats: int, n: int) -> dict[str, object]:
+    """simulate_batch on a local two-process Dask cluster against two local threads, timed
+    together (the cluster's start is not timed: a cluster is started once for many runs)."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        print("\nDask group: dask.distributed is not installed (pip install 'lq-pendulum[dask]')")
+        return {"note": "dask.distributed not installed"}
+    print(f"\nDask path, N = {n}, t = {DASK_T_FINAL:g} s, dt = 1e-3, summaries only:", flush=True)
+    ref = float(bl.reference_solution(np.zeros(2), DASK_T_FINAL)[0, 0])
+    with (
+        LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
+        cells = [
+            Cell("simulate_batch", batch_runner(2), 2, n),
+            Cell("simulate_batch dask", dask_runner(client), 2, n),
+        ]
+        rows, finals = measure_together(cells, 1e-3, DASK_T_FINAL, repeats, "step", ref)
+    ratio = (rows[1].ns_per_step or 0.0) / (rows[0].ns_per_step or 1.0)
+    equal = bool(np.array_equal(finals[0], finals[1]))
+    checks = [
+        check(f"dask 2 processes / 2 local threads per step at N = {n}", ratio, "<=", 1.3),
+        check("dask final states bitwise equal to local (1 = yes)", float(equal), ">=", 1.0),
+    ]
+    print("\nDask targets (ratios within this run):")
+    points.print_targets(checks)
+    return {"rows": [asdict(r) for r in rows], "targets": checks, "meta": {"N": n, "t_final": DASK_T_FINAL}}
+
+
 _MEMORY_CHILD = textwrap.dedent(
     """
     import numpy as np
@@ -382,18 +429,25 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--only",
-        choices=["points", "arms"],
-        help="run one group: points = the point API, arms = arm2 and arm3 (closed loop and points)",
+        choices=["points", "arms", "dask"],
+        help="run one group: points = the point API, arms = arm2 and arm3 (closed loop and points), "
+        "dask = the Dask path against local threads",
     )
     args = parser.parse_args(argv)
     if args.repeats < 5:
         parser.error("--repeats must be >= 5: the figures are medians")
     point_rounds = max(args.repeats, 15)  # a round of the point API takes a fraction of a second
     arm_n = 100 if args.quick else ARM_N
+    dask_n = 10**5 if args.quick else DASK_N
     if args.only:
-        group = (
-            run_points(point_rounds) if args.only == "points" else run_arms(args.repeats, point_rounds, arm_n)
-        )
+        if args.only == "dask":
+            group = run_dask(args.repeats, dask_n)
+        else:
+            group = (
+                run_points(point_rounds)
+                if args.only == "points"
+                else run_arms(args.repeats, point_rounds, arm_n)
+            )
         if args.out:
             args.out.write_text(json.dumps({args.only: group}, indent=2) + "\n")
             print(f"\nwrote {args.out}")
@@ -420,6 +474,7 @@ def main(argv: list[str] | None = None) -> int:
 
     point_results = run_points(point_rounds)
     arm_results = run_arms(args.repeats, point_rounds, arm_n)
+    dask_results = run_dask(args.repeats, dask_n)
 
     print_table(rows)
     checks = targets(rows, memory, n_small, n_large)
@@ -432,6 +487,7 @@ def main(argv: list[str] | None = None) -> int:
         "memory": memory,
         "points": point_results,
         "arms": arm_results,
+        "dask": dask_results,
         "meta": {
             "workload": "paper closed loop, Q1 = Q2 = 20, R = 1, x0 = 0",
             "reference_theta": refs,

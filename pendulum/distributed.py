@@ -58,13 +58,15 @@ def _distributed() -> Any:
     return distributed
 
 
-def connect(address: str, timeout: float = CONNECT_TIMEOUT) -> Client:
-    """A Client of the scheduler at ``address`` (``tcp://host:8786``); ValueError if unreachable."""
+def connect(address: str, timeout: float | None = None) -> Client:
+    """A Client of the scheduler at ``address`` (``tcp://host:8786``); ValueError if unreachable
+    within ``timeout`` seconds (default CONNECT_TIMEOUT)."""
     if not isinstance(address, str) or not address.strip():
         raise ValueError(f"the scheduler address must be a non-empty string, got {address!r}")
     distributed = _distributed()
     try:
-        return distributed.Client(address, timeout=timeout)  # type: ignore[no-any-return]
+        wait = CONNECT_TIMEOUT if timeout is None else timeout
+        return distributed.Client(address, timeout=wait)  # type: ignore[no-any-return]
     except (OSError, TimeoutError, ValueError) as error:
         raise ValueError(f"cannot reach the Dask scheduler at {address!r}: {error}") from None
 

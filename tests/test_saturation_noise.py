@@ -23,8 +23,8 @@ K = pendulum.lq_gains(20.0, 20.0, 1.0)
 P = pendulum.PendulumParams().as_array()
 DT = 1e-3
 #: Python RK4 against the C driver: the same operations on the same generated expressions, the
-#: point functions instead of the lane functions; 1e-13 leaves room for rounding of a few ulps
-#: over 2000 steps of a contracting loop (the measured difference is 0).
+#: point functions instead of the lane functions, summed in another order by NumPy: the measured
+#: difference is at most 6e-16 (arm2), and 1e-13 still fails a single misplaced draw or clip.
 AGREE = 1e-13
 
 

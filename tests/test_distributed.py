@@ -1,0 +1,170 @@
+"""Batches on a dask.distributed cluster (issue 10, item 6): bitwise the local run.
+
+One LocalCluster of two worker processes (one thread each) serves the module; its start takes a
+few seconds. Skipped only when dask.distributed is not importable.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+import pendulum
+from pendulum import distributed as pd
+from pendulum.cli import main
+
+distributed = pytest.importorskip("distributed")
+
+K = pendulum.lq_gains(20.0, 20.0, 1.0)
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster = distributed.LocalCluster(
+        n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None
+    )
+    with distributed.Client(cluster) as c:
+        yield c
+    cluster.close()
+
+
+def fields(result: pendulum.BatchResult) -> list[np.ndarray]:
+    out = [
+        result.final_state,
+        result.rms_error,
+        result.max_abs_error_after,
+        result.max_abs_torque,
+        result.diverged,
+        result.diverged_time,
+        result.unstable_step,
+        result.t,
+    ]
+    return out + ([] if result.trajectories is None else [result.trajectories])
+
+
+def assert_bitwise(a: pendulum.BatchResult, b: pendulum.BatchResult) -> None:
+    assert a.columns == b.columns
+    for x, y in zip(fields(a), fields(b), strict=True):
+        assert x.shape == y.shape and np.array_equal(x, y, equal_nan=True)
+
+
+def _inputs(n: int) -> dict[str, object]:
+    rng = np.random.default_rng(21)
+    plant = pendulum.PendulumParams().as_array() * rng.uniform(0.8, 1.2, (n, 4))
+    return {
+        "x0": rng.normal(0.0, 0.1, (n, 2)),
+        "K": K,
+        "plant": plant,
+        "t_final": 1.0,
+        "tau_max": rng.uniform(0.005, 0.05, n),
+        "noise_std": rng.uniform(0.0, 0.02, (n, 2)),
+        "seed": 77,
+    }
+
+
+@pytest.mark.parametrize("chunk_size", [7, None])
+def test_the_cluster_run_is_bitwise_the_local_run(client, chunk_size):
+    kw = _inputs(45)
+    local = pendulum.simulate_batch(**kw, record_every=25)  # type: ignore[arg-type]
+    reports: list[tuple[int, int]] = []
+    remote = pendulum.simulate_batch(
+        **kw,  # type: ignore[arg-type]
+        record_every=25,
+        client=client,
+        chunk_size=chunk_size,
+        progress=lambda done, total: reports.append((done, total)),
+    )
+    assert_bitwise(local, remote)
+    total = 45 * 1000
+    assert reports[-1] == (total, total) and all(t == total for _, t in reports)
+    assert [d for d, _ in reports] == sorted(d for d, _ in reports)
+    if chunk_size == 7:
+        assert len(reports) == 7  # one report per chunk of 7 (the last is the final one)
+
+
+def test_an_offset_and_sampled_data_on_the_cluster(client):
+    kw = _inputs(20)
+    local = pendulum.simulate_batch(**kw, control_period=0.01, trajectory_offset=1000)  # type: ignore[arg-type]
+    remote = pendulum.simulate_batch(
+        **kw,
+        control_period=0.01,
+        trajectory_offset=1000,
+        client=client,
+        chunk_size=6,  # type: ignore[arg-type]
+    )
+    assert_bitwise(local, remote)
+
+
+def test_a_mechanism_batch_on_the_cluster(client):
+    arm = pendulum.mechanism("arm2")
+    gains = arm.lq_gains(20.0, 20.0, 1.0)
+    kw = {"K": gains, "n": 11, "t_final": 0.5, "tau_max": (0.05, 0.02), "noise_std": (0.01, 0.02), "seed": 3}
+    local = arm.simulate_batch(**kw, record_every=10)  # type: ignore[arg-type]
+    remote = arm.simulate_batch(**kw, record_every=10, client=client, chunk_size=4)  # type: ignore[arg-type]
+    assert_bitwise(local, remote)
+
+
+def test_refusals_come_before_anything_is_sent(client, monkeypatch):
+    with pytest.raises(ValueError, match="threads is for the local run"):
+        pendulum.simulate_batch(K=K, n=2, t_final=0.1, client=client, threads=2)
+    with pytest.raises(ValueError, match="chunk_size must be >= 1"):
+        pendulum.simulate_batch(K=K, n=2, t_final=0.1, client=client, chunk_size=0)
+    with pytest.raises(ValueError, match="chunk_size is for a run on a client"):
+        pendulum.simulate_batch(K=K, n=2, t_final=0.1, chunk_size=2)
+    with pytest.raises(ValueError, match="client must be a dask.distributed.Client"):
+        pendulum.simulate_batch(K=K, n=2, t_final=0.1, client="tcp://127.0.0.1:1")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="outside RK4's stability region"):
+        pendulum.simulate_batch(K=K, n=2, t_final=1.6, dt=0.8, client=client)
+    monkeypatch.setattr(pd, "MAX_GATHER_BYTES", 10_000)
+    with pytest.raises(ValueError, match="to gather from the cluster"):
+        pendulum.simulate_batch(K=K, n=20, t_final=1.0, record_every=1, client=client)
+
+
+def test_ctrl_c_cancels_the_chunks(client):
+    def interrupt(done: int, total: int) -> None:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        pendulum.simulate_batch(K=K, n=4000, t_final=2.0, client=client, chunk_size=100, progress=interrupt)
+    deadline = time.monotonic() + 10.0
+    while (
+        client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks))
+        and time.monotonic() < deadline
+    ):
+        time.sleep(0.05)
+    assert client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)) == 0
+
+
+def test_a_running_chunk_stops_when_its_run_is_cancelled(client, monkeypatch):
+    monkeypatch.setattr(pd, "CANCEL_POLL_SECONDS", 0.0)
+    name = "pendulum-cancel-test"
+    watch = pd._cancel_watch(name)
+    watch(1, 10)  # not set: goes on
+    distributed.Event(name, client=client).set()
+    with pytest.raises(pd.ChunkCancelled):
+        watch(2, 10)
+    distributed.Event(name, client=client).clear()
+
+
+def test_the_cli_runs_simulate_on_a_scheduler(client, capsys):
+    argv = ["simulate", "--t-final", "1", "--tau-max", "0.01", "--noise-std", "0.01", "0.02", "--json", "-"]
+    assert main(argv) == 0
+    local = json.loads(capsys.readouterr().out)
+    assert main([*argv, "--scheduler", client.scheduler.address]) == 0
+    assert json.loads(capsys.readouterr().out) == local
+
+
+def test_the_cli_refuses_an_unreachable_scheduler(capsys, monkeypatch):
+    monkeypatch.setattr(pd, "CONNECT_TIMEOUT", 0.5)
+    assert main(["simulate", "--t-final", "0.1", "--scheduler", "tcp://127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot reach the Dask scheduler" in err
+
+
+def test_chunks_cover_the_batch_in_order():
+    assert pd.chunks(10, 2, 3) == [(0, 3), (3, 6), (6, 9), (9, 10)]
+    assert pd.chunks(10**6, 2) == [(i, i + 125_000) for i in range(0, 10**6, 125_000)]
+    assert pd.chunks(100, 8) == [(0, 100)]  # at least MIN_CHUNK, at most N
