@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -179,17 +181,29 @@ def test_saturation_is_never_exceeded_per_trajectory():
 
 
 def test_a_limit_that_never_binds_is_bitwise_no_limit():
-    arm = pendulum.mechanism("arm2")
+    """Continuous control: a lane within its limit keeps the fused closed_loop, bit for bit, on
+    every model. Sampled-data control: the torque of a lane with effects is a scalar evaluation of
+    tracking_control, and the plain loop's is the compiler's inlined _lanes call; the two agree bit
+    for bit where that call uses the scalar sin (the pendulum, arm3) and to an ulp where GCC gave it
+    the SIMD sin (arm2 in the baseline build): within 1e-15 then."""
     for period in (None, 0.01):
         plain = pendulum.simulate_batch(K=K, n=6, record_every=7, control_period=period)
         huge = pendulum.simulate_batch(K=K, n=6, record_every=7, control_period=period, tau_max=1e300)
         assert_bitwise(plain, huge)
-        gains = arm.lq_gains(20.0, 20.0, 1.0)
-        plain = arm.simulate_batch(K=gains, n=5, record_every=9, t_final=2.0, control_period=period)
-        huge = arm.simulate_batch(
-            K=gains, n=5, record_every=9, t_final=2.0, control_period=period, tau_max=1e300
-        )
-        assert_bitwise(plain, huge)
+        for name in ("arm2", "arm3"):
+            arm = pendulum.mechanism(name)
+            gains = arm.lq_gains(20.0, 20.0, 1.0)
+            kw = {"K": gains, "n": 5, "record_every": 9, "t_final": 2.0, "control_period": period}
+            plain = arm.simulate_batch(**kw)  # type: ignore[arg-type]
+            huge = arm.simulate_batch(**kw, tau_max=1e300)  # type: ignore[arg-type]
+            if period is None or name == "arm3":
+                assert_bitwise(plain, huge)
+            else:
+                assert np.array_equal(plain.diverged, huge.diverged)
+                for a, b in zip(batch_fields(plain)[:4], batch_fields(huge)[:4]):
+                    assert np.abs(a - b).max() <= 1e-15
+                assert plain.trajectories is not None and huge.trajectories is not None
+                assert np.abs(plain.trajectories - huge.trajectories).max() <= 1e-15
 
 
 def test_saturation_limits_an_open_loop_torque():
@@ -447,3 +461,22 @@ def test_cli_bad_flags_are_one_line_and_exit_2(capsys, argv, message):
     assert main(["simulate", "--t-final", "0.1", *argv]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and message in err and err.startswith("pendulum")
+
+
+def test_the_driver_leaves_the_floating_point_state_clean():
+    """GCC once vectorised the driver's int lane flags with MMX registers and left the x87 state
+    dirty (no emms): the first LAPACK call after a saturated arm run then failed ("Eigenvalues did
+    not converge"). A fresh interpreter, so that this run is the first use of LAPACK."""
+    code = (
+        "import numpy as np, pendulum\n"
+        "for name in pendulum.mechanisms():\n"
+        "    arm = pendulum.mechanism(name)\n"
+        "    gains = arm.lq_gains(20.0, 20.0, 1.0)\n"
+        "    for period in (None, 0.005):\n"
+        "        arm.simulate_batch(K=gains, n=5, t_final=0.05, tau_max=1e-3, noise_std=(0.01, 0.02),\n"
+        "                           control_period=period)\n"
+        "print(np.linalg.eigvals(np.array([[0.0, 1.0], [-2.0, -3.0]])).tolist())\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert sorted(json.loads(out.stdout)) == [-2.0, -1.0]
