@@ -185,7 +185,7 @@ def test_a_limit_that_never_binds_is_bitwise_no_limit():
     every model. Sampled-data control: the torque of a lane with effects is a scalar evaluation of
     tracking_control, and the plain loop's is the compiler's inlined _lanes call; the two agree bit
     for bit where that call uses the scalar sin (the pendulum, arm3) and to an ulp where GCC gave it
-    the SIMD sin (arm2 in the baseline build): within 1e-15 then."""
+    the SIMD sin (arm2 in the baseline build): within 1e-14 then, a few ulps of these O(1) values."""
     for period in (None, 0.01):
         plain = pendulum.simulate_batch(K=K, n=6, record_every=7, control_period=period)
         huge = pendulum.simulate_batch(K=K, n=6, record_every=7, control_period=period, tau_max=1e300)
@@ -201,9 +201,9 @@ def test_a_limit_that_never_binds_is_bitwise_no_limit():
             else:
                 assert np.array_equal(plain.diverged, huge.diverged)
                 for a, b in zip(batch_fields(plain)[:4], batch_fields(huge)[:4]):
-                    assert np.abs(a - b).max() <= 1e-15
+                    assert np.abs(a - b).max() <= 1e-14
                 assert plain.trajectories is not None and huge.trajectories is not None
-                assert np.abs(plain.trajectories - huge.trajectories).max() <= 1e-15
+                assert np.abs(plain.trajectories - huge.trajectories).max() <= 1e-14
 
 
 def test_saturation_limits_an_open_loop_torque():

@@ -98,9 +98,13 @@ long sim_record_count(const sim_config *cfg);
  * integrates the true x, and every error and metric is of the true x. Continuous control draws n
  * once per step, at step k, and holds it over the step's four RK4 stages; sampled-data control
  * draws it at each sample. A lane whose std row is all zero measures x exactly, and a torque
- * within its limit is not touched: such a lane runs the fused closed_loop of the plain loop and
- * its result is bitwise the one without saturation or noise. Otherwise each stage evaluates
- * tracking_control on the measurement, clips it to the limit and calls the plant's xdot. */
+ * within its limit is not touched. In continuous control such a lane runs the fused closed_loop
+ * of the plain loop, and its result is bitwise the one without saturation or noise; otherwise
+ * each stage evaluates tracking_control on the measurement, clips it and calls the plant's xdot.
+ * In sampled-data control the torque comes from the scalar point function of tracking_control:
+ * bitwise the plain loop's where the compiler evaluates that loop's call with the scalar sin (the
+ * pendulum, arm3), to an ulp where it uses the SIMD sin (arm2). Inputs that are all none (no
+ * limit anywhere, zero std everywhere) are passed as NULL by the runtime: the plain loop. */
 long sim_run_batch(const sim_config *cfg, const sim_inputs *in, long first, long count,
                    double *records, double *summaries, const sim_control *ctl);
 
