@@ -700,20 +700,24 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     nx, ny = (positive_int(f"--n {axis}", value, MAX_AXIS) for axis, value in zip(("NX", "NY"), args.n))
     xs = ratio_axis(args.x, args.x_range, nx, "--x-range")
     ys = ratio_axis(args.y, args.y_range, ny, "--y-range")
-    result = robustness_map(
-        controller.K,
-        x=args.x,
-        y=args.y,
-        x_ratios=xs,
-        y_ratios=ys,
-        plant=plant,
-        t_final=args.t_final,
-        dt=args.dt,
-        metric_after=args.metric_after,
-        tolerance=args.tolerance,
-        threads=args.threads,
-        progress=Progress(sys.stderr, f"robustness map ({nx} x {ny})"),
-    )
+    from pendulum.distributed import scheduler_client
+
+    with scheduler_client(args.scheduler) as client:
+        result = robustness_map(
+            controller.K,
+            x=args.x,
+            y=args.y,
+            x_ratios=xs,
+            y_ratios=ys,
+            plant=plant,
+            t_final=args.t_final,
+            dt=args.dt,
+            metric_after=args.metric_after,
+            tolerance=args.tolerance,
+            threads=args.threads,
+            progress=Progress(sys.stderr, f"robustness map ({nx} x {ny})"),
+            client=client,
+        )
     figures.save(robustness_figure(result, f"{controller.describe()}: rms tracking error"), args.out)
     written = [args.out]
     if args.data is not None:
@@ -789,6 +793,7 @@ def _add_robustness(commands: Any) -> None:
         "(default the reference's amplitude)",
     )
     run.add_argument("--threads", type=int, metavar="N", help="worker threads (default: all cores)")
+    _add_scheduler(run)
     out = rob.add_argument_group("output")
     out.add_argument(
         "--out",
@@ -857,21 +862,25 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
         raise ValueError(f"--out must be a folder, but {str(existing)!r} is a file")
     if not os.access(existing, os.W_OK):  # before the run, not after it
         raise ValueError(f"cannot write {str(out)!r}: {str(existing)!r} is not writable")
-    result = monte_carlo(
-        args.n,
-        dists,
-        seed=args.seed,
-        model=model.name,
-        controller=ctrl,
-        x0=None if args.x0 is None else _x0(args.x0, model.dof),
-        t_final=args.t_final,
-        dt=args.dt,
-        settle_time=args.settle_time,
-        lost_threshold=args.lost_threshold,
-        threads=args.threads,
-        progress=Progress(sys.stderr, "monte carlo"),
-        **gains,
-    )
+    from pendulum.distributed import scheduler_client
+
+    with scheduler_client(args.scheduler) as client:
+        result = monte_carlo(
+            args.n,
+            dists,
+            seed=args.seed,
+            model=model.name,
+            controller=ctrl,
+            x0=None if args.x0 is None else _x0(args.x0, model.dof),
+            t_final=args.t_final,
+            dt=args.dt,
+            settle_time=args.settle_time,
+            lost_threshold=args.lost_threshold,
+            threads=args.threads,
+            progress=Progress(sys.stderr, "monte carlo"),
+            client=client,
+            **gains,
+        )
     out.mkdir(parents=True, exist_ok=True)
     data = result.to_dict()
     written = [out / "montecarlo.json", out / "montecarlo.png"]
@@ -965,6 +974,7 @@ def _add_montecarlo(commands: Any) -> None:
         help=f"max |e| after --settle-time above this: lost tracking (default {montecarlo.LOST_THRESHOLD:g})",
     )
     run.add_argument("--threads", type=int, metavar="T", help="worker threads (default: all cores)")
+    _add_scheduler(run)
     out = mc.add_argument_group("output")
     out.add_argument(
         "--out", default="out", metavar="DIR", help="output folder, created if missing (default out)"

@@ -31,7 +31,7 @@ import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -44,6 +44,9 @@ from pendulum.control import DEFAULT_WEIGHTS
 from pendulum.mechanism import mechanism, mechanisms
 from pendulum.model import gains_array
 from pendulum.reference import PAPER_REFERENCE
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 Array = NDArray[np.float64]
 #: Summaries of 10^7 samples are ~1 GiB with their inputs and take ~20 min on 2 cores (T = 5 s).
@@ -374,7 +377,7 @@ def monte_carlo(
     lost_threshold: float = LOST_THRESHOLD,
     threads: int | None = None,
     progress: _engine.Progress | None = None,
-    client: object | None = None,
+    client: Client | None = None,
 ) -> MonteCarloResult:
     """Simulate n plant parameter sets drawn from ``distributions`` under one fixed controller.
 
@@ -394,7 +397,8 @@ def monte_carlo(
         settle_time, lost_threshold: a sample lost tracking when it diverged or its max |e| over
             t >= settle_time (default t_final / 2) is above lost_threshold (default 0.05 rad).
         threads, progress: as for :func:`pendulum.simulate_batch` (progress in trajectory-steps).
-        client: a dask.distributed Client, passed on to the batch engine when given.
+        client: a dask.distributed Client: the samples run on its cluster (simulate_batch's
+            client=), bit for bit the same results as locally.
 
     Every argument is checked before anything is drawn or allocated; Ctrl-C stops the run.
     """
@@ -418,7 +422,6 @@ def monte_carlo(
     threshold = scalar_with_rule("lost_threshold", lost_threshold, "positive")
     grid = _engine.time_grid(t_final, dt, None, None, settle)
     _engine.check_size(count, grid, tabulated=False, shape=_engine.layout(name))
-    extra: dict[str, object] = {} if client is None else {"client": client}
 
     samples = _draw(name, count, root, dists)
     nominal = dict(mech.defaults)
@@ -429,7 +432,7 @@ def monte_carlo(
         "threads": threads,
         "n": count,
         "progress": progress,
-        **extra,
+        "client": client,
     }
     batch: BatchResult
     if name == PAPER_MODEL:

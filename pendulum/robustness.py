@@ -35,7 +35,8 @@ from pendulum.batch import simulate_batch
 from pendulum.model import ParamsLike, gains_array, params_array
 from pendulum.reference import PAPER_REFERENCE, Sinusoid
 
-if TYPE_CHECKING:  # matplotlib is imported by the figure, not with pendulum
+if TYPE_CHECKING:  # matplotlib is imported by the figure, dask by a run on a cluster
+    from distributed import Client
     from matplotlib.figure import Figure
 
 Array = NDArray[np.float64]
@@ -213,6 +214,7 @@ def robustness_map(
     tolerance: float | None = None,
     threads: int | None = None,
     progress: _engine.Progress | None = None,
+    client: Client | None = None,
 ) -> RobustnessMap:
     """Simulate the loop with gains ``K`` = [K1, K2] at every (x ratio, y ratio) of the grid.
 
@@ -220,7 +222,8 @@ def robustness_map(
         x, y: the two parameters (distinct, of m, L, g, b) whose controller's values are scaled.
         x_ratios, y_ratios: the ratios p^/p of each axis (default: DEFAULT_RANGES with 256 points).
         plant: the plant (default the paper's); the controller's model is the plant scaled.
-        x0, reference, t_final, dt, metric_after, threads, progress: as for simulate_batch.
+        x0, reference, t_final, dt, metric_after, threads, progress, client: as for
+            simulate_batch (client: the points run on that Dask cluster, bit for bit the same).
         tolerance: lost tracking above this max |e| after metric_after [rad], > 0; default the
             reference's amplitude (which must then be nonzero).
     """
@@ -270,6 +273,7 @@ def robustness_map(
         metric_after=metric_after,
         threads=threads,
         progress=progress,
+        client=client,
     )
     shape = rx.shape
     diverged = batch.diverged.reshape(shape)

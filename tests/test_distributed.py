@@ -168,3 +168,19 @@ def test_chunks_cover_the_batch_in_order():
     assert pd.chunks(10, 2, 3) == [(0, 3), (3, 6), (6, 9), (9, 10)]
     assert pd.chunks(10**6, 2) == [(i, i + 125_000) for i in range(0, 10**6, 125_000)]
     assert pd.chunks(100, 8) == [(0, 100)]  # at least MIN_CHUNK, at most N
+
+
+def test_monte_carlo_and_the_robustness_map_on_the_cluster(client) -> None:
+    """The studies built on the batch engine take the same client, with the same results."""
+    from pendulum.robustness import robustness_map
+
+    spread = {"m": "uniform:0.08:0.12", "b": "normal:5e-3:1e-3"}
+    local = pendulum.monte_carlo(3000, spread, seed=4, t_final=0.5, threads=2)
+    remote = pendulum.monte_carlo(3000, spread, seed=4, t_final=0.5, client=client)
+    for name in ("rms_error", "max_abs_torque", "max_abs_error_after", "lost"):
+        assert np.array_equal(getattr(local, name), getattr(remote, name), equal_nan=True), name
+    ratios = {"x_ratios": np.linspace(0.9, 1.2, 40), "y_ratios": np.linspace(0.0, 4.0, 30)}
+    here = robustness_map(K, t_final=1.0, **ratios)
+    there = robustness_map(K, t_final=1.0, client=client, **ratios)
+    assert np.array_equal(here.rms_error, there.rms_error, equal_nan=True)
+    assert np.array_equal(here.diverged, there.diverged)

@@ -274,25 +274,6 @@ def test_the_figure_stacks_the_samples_that_kept_and_lost_tracking() -> None:
         assert (lost.values - lost.baseline).sum() == np.count_nonzero(kept & result.lost)
 
 
-# ----------------------------------------------------------------------------- the client hook
-
-
-def test_a_client_is_passed_to_the_batch_engine_only_when_given(monkeypatch: pytest.MonkeyPatch) -> None:
-    seen: list[dict[str, Any]] = []
-    real = montecarlo.simulate_batch
-
-    def spy(*args: Any, **kwargs: Any) -> pendulum.BatchResult:
-        seen.append(dict(kwargs))
-        kwargs.pop("client", None)
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(montecarlo, "simulate_batch", spy)
-    marker = object()
-    monte_carlo(2, t_final=0.1)
-    monte_carlo(2, t_final=0.1, client=marker)
-    assert "client" not in seen[0] and seen[1]["client"] is marker
-
-
 # ----------------------------------------------------------------------------- validation
 
 
