@@ -70,6 +70,7 @@ def layout(model: str = PAPER_MODEL) -> Layout:
             "max_abs_torque",
             "diverged",
             "diverged_time",
+            "rms_torque",
         ),
     )
 
@@ -632,6 +633,7 @@ def execute(
         diverged = shape.summary_columns.index("diverged")
         summaries[unstable, :diverged] = np.nan
         summaries[unstable, diverged] = 1.0
+        summaries[unstable, shape.summary_columns.index("rms_torque")] = np.nan
         if records is not None:
             records[unstable] = np.nan
     return RunOutput(summaries, records, grid.record_times(), unstable)
@@ -945,6 +947,8 @@ def run_user_controller(
             summaries[0, nx + 1] = float(np.max(np.abs(e[grid.metric_from_step :]), initial=0.0))
             summaries[0, nx + 2] = float(np.max(np.abs(torques)))
             summaries[0, nx + 3] = 0.0
+            tau2 = np.einsum("ij,ij->i", torques, torques)
+            summaries[0, nx + 5] = math.sqrt((float(np.sum(tau2)) - 0.5 * (tau2[0] + tau2[-1])) / n)
         else:  # e^2 overflowed within the bound: divergence, as in the C driver
             died = float(np.argmax(~np.isfinite(np.cumsum(e2)))) * h
     if not math.isnan(died):

@@ -34,6 +34,7 @@ class BatchResult:
     rms_error: Array  # (N,) sqrt((1/T) int e^2 dt), trapezoid rule on the step grid
     max_abs_error_after: Array  # (N,)
     max_abs_torque: Array  # (N,)
+    rms_torque: Array  # (N,) sqrt((1/T) int |tau|^2 dt), trapezoid rule on the step grid
     diverged: NDArray[np.bool_]  # (N,) left the bound, a metric overflowed, or unstable_step
     diverged_time: Array  # (N,) when the state left the bound or a metric overflowed; else NaN
     t: Array  # (S,) recorded times, empty when summary only
@@ -244,6 +245,7 @@ def run_rows(
         rms_error=summary[:, nx],
         max_abs_error_after=summary[:, nx + 1],
         max_abs_torque=summary[:, nx + 2],
+        rms_torque=summary[:, nx + 5],
         diverged=summary[:, nx + 3] != 0,
         diverged_time=summary[:, nx + 4],
         t=run.t,

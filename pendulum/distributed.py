@@ -150,6 +150,7 @@ def _concatenate(parts: list[BatchResult]) -> BatchResult:
         rms_error=join("rms_error"),
         max_abs_error_after=join("max_abs_error_after"),
         max_abs_torque=join("max_abs_torque"),
+        rms_torque=join("rms_torque"),
         diverged=join("diverged"),
         diverged_time=join("diverged_time"),
         trajectories=None if first.trajectories is None else join("trajectories"),

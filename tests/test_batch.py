@@ -126,3 +126,30 @@ def test_non_contiguous_and_integer_inputs_are_copied_correctly():
     batch = pendulum.simulate_batch(x0, K=np.array([[4, 5]] * 4), t_final=0.5)
     assert np.array_equal(batch.final_state[0], batch.final_state[2])
     assert not np.array_equal(batch.final_state[0], batch.final_state[1])
+
+
+@pytest.mark.parametrize("model", ["pendulum", "arm2"])
+def test_rms_torque_is_the_trapezoid_rule_over_the_recorded_torque(model: str) -> None:
+    """rms_torque = sqrt((1/T) int |tau|^2 dt) by the trapezoid rule on the step grid: the torque
+    cost of the tuning issue from summaries alone, checked against the recorded steps."""
+    mech = pendulum.mechanism(model)
+    n = mech.dof
+    rng = np.random.default_rng(5)
+    x0 = rng.normal(0.0, 0.2, (3, 2 * n))
+    batch = mech.simulate_batch(
+        x0, K=np.tile(pendulum.lq_gains(20.0, 20.0, 1.0), (n, 1)), t_final=2.0, record_every=1
+    )
+    assert batch.trajectories is not None
+    u = [i for i, c in enumerate(batch.columns) if c.startswith("tau")]
+    tau2 = np.sum(batch.trajectories[:, :, u] ** 2, axis=2)
+    by_hand = np.sqrt(np.trapezoid(tau2, batch.t, axis=1) / batch.t[-1])
+    assert np.all(by_hand > 1e-3)
+    np.testing.assert_allclose(batch.rms_torque, by_hand, rtol=1e-13, atol=0)
+    # and max |tau| bounds it, as it must
+    assert np.all(batch.rms_torque <= batch.max_abs_torque * np.sqrt(n))
+
+
+def test_rms_torque_is_nan_where_the_run_is_not_a_result() -> None:
+    batch = pendulum.simulate_batch(K=[[4.47, 5.38], [1e9, 1e9]], t_final=0.5, dt=1e-3)
+    assert batch.unstable_step.tolist() == [False, True]
+    assert np.isfinite(batch.rms_torque[0]) and np.isnan(batch.rms_torque[1])

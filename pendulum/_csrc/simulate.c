@@ -31,7 +31,7 @@
 #define NX SIM_CONSTS(NX) /* state [q, dq/dt], 2 NQ */
 #define NU SIM_NU       /* inputs */
 #define RECORD_SIZE (NX + NU + NX + NQ) /* x, u, x_ref, a_ref */
-#define SUMMARY_SIZE (NX + 5)           /* x final, rms e, max |e| after, max |u|, diverged, time */
+#define SUMMARY_SIZE (NX + 6) /* x final, rms e, max |e| after, max |u|, diverged, time, rms u */
 #define LOOP_CONSTS SIM_CONSTS(CLOSED_LOOP_PREPARE_CONSTS_SIZE)
 #define CONTROL_CONSTS SIM_CONSTS(TRACKING_CONTROL_PREPARE_CONSTS_SIZE)
 #define PLANT_CONSTS SIM_CONSTS(XDOT_PREPARE_CONSTS_SIZE)

@@ -19,8 +19,9 @@
 /* The driver is compiled once per model (see simulate.c); for a model of NQ coordinates and NU
  * inputs, one recorded sample is x [2 NQ], u [NU], x_ref [2 NQ], a_ref [NQ] (the pendulum's:
  * theta, dtheta, tau, theta_d, dtheta_d, ddtheta_d) and one summary is the final x [2 NQ],
- * rms_error, max_abs_error_after, max_abs_torque, diverged (0/1), diverged_time (NaN if not);
- * errors are e = q_d - q over all joints (rms of its norm, max of its entries). */
+ * rms_error, max_abs_error_after, max_abs_torque, diverged (0/1), diverged_time (NaN if not),
+ * rms_torque; errors are e = q_d - q over all joints (rms of its norm, max of its entries), and
+ * rms_torque is the rms of the applied torque's norm (the torque cost of the tuning issue). */
 int sim_record_size(void);
 int sim_summary_size(void);
 int sim_dof(void); /* NQ */

@@ -25,7 +25,7 @@ static long BLOCK_NAME(const sim_config *cfg, const sim_inputs *in, long first, 
     ref_lanes r0, rh, r1;
     double x[NX * LANES], xs[NX * LANES], k1[NX * LANES], k2[NX * LANES], k3[NX * LANES], k4[NX * LANES];
     double tau[NU * LANES], held[NU * LANES], unused[NU * LANES];
-    double sum_e2[LANES], max_e[LANES], max_tau[LANES], died_at[LANES];
+    double sum_e2[LANES], sum_tau2[LANES], max_e[LANES], max_tau[LANES], died_at[LANES];
     int alive[LANES];
     long k, recorded = 0, n_diverged = 0;
     int i, j, live = count;
@@ -66,7 +66,7 @@ static long BLOCK_NAME(const sim_config *cfg, const sim_inputs *in, long first, 
             fx.key[j] = noise_key(in->seed, in->trajectory_offset + t);
         }
 #endif
-        sum_e2[j] = max_e[j] = max_tau[j] = 0.0;
+        sum_e2[j] = sum_tau2[j] = max_e[j] = max_tau[j] = 0.0;
         alive[j] = 1;
         died_at[j] = NAN;
     }
@@ -123,7 +123,7 @@ static long BLOCK_NAME(const sim_config *cfg, const sim_inputs *in, long first, 
             for (j = 0; j < NU * LANES; ++j) tau[j] = held[j];
         }
         for (j = 0; j < count; ++j) {
-            double e2 = 0.0;
+            double e2 = 0.0, tau2 = 0.0;
             int finite_tau = 1;
             if (!alive[j]) continue;
             /* e = q_d - q summed over the joints: e^2 is its squared norm, |e| its largest entry */
@@ -134,13 +134,15 @@ static long BLOCK_NAME(const sim_config *cfg, const sim_inputs *in, long first, 
             }
             for (i = 0; i < NU; ++i) {
                 const double magnitude = fabs(tau[i * LANES + j]);
+                tau2 += magnitude * magnitude;
                 if (magnitude > max_tau[j]) max_tau[j] = magnitude;
                 if (!(magnitude <= DBL_MAX)) finite_tau = 0;
             }
             sum_e2[j] += weight * e2;
+            sum_tau2[j] += weight * tau2;
             /* a state within the bound can still overflow e^2 or tau: no metric may be inf or NaN.
                A finite sum keeps every summary finite: sqrt(sum / n) <= max |e| */
-            if (!(sum_e2[j] <= DBL_MAX && finite_tau)) {
+            if (!(sum_e2[j] <= DBL_MAX && sum_tau2[j] <= DBL_MAX && finite_tau)) {
                 alive[j] = 0;
                 died_at[j] = (double)k * h;
                 --live;
@@ -213,10 +215,12 @@ static long BLOCK_NAME(const sim_config *cfg, const sim_inputs *in, long first, 
             s[NX + 2] = max_tau[j];
             s[NX + 3] = 0.0;
             s[NX + 4] = NAN;
+            s[NX + 5] = sqrt(sum_tau2[j] / (double)n);
         } else {
             for (i = 0; i < NX + 3; ++i) s[i] = NAN;
             s[NX + 3] = 1.0;
             s[NX + 4] = died_at[j];
+            s[NX + 5] = NAN;
             ++n_diverged;
         }
     }
