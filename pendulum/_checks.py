@@ -168,3 +168,17 @@ def positive_int(name: str, value: Any, maximum: int | None = None) -> int:
     if number > limit:
         raise ValueError(f"{name} must be <= {limit}, got {shown(number)}")
     return number
+
+
+def low_high(name: str, bounds: ArrayLike, *, equal: bool = False) -> tuple[float, float]:
+    """``bounds`` as (low, high) of finite floats with low < high (low <= high when ``equal``), and a
+    width high - low that is a finite float too (a grid spacing must be)."""
+    values = finite_array(name, bounds)
+    if values.shape != (2,):
+        raise ValueError(f"{name} must be (low, high), got shape {values.shape}")
+    lo, hi = float(values[0]), float(values[1])
+    if not (lo <= hi if equal else lo < hi):
+        raise ValueError(f"{name} must be (low, high) with low {'<=' if equal else '<'} high, got ({lo:g}, {hi:g})")
+    if not math.isfinite(hi - lo):
+        raise ValueError(f"{name} must have a finite width high - low, got ({lo:g}, {hi:g})")
+    return lo, hi

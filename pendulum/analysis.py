@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum._checks import finite_array, finite_scalar, positive_int, shown
+from pendulum._checks import finite_array, finite_scalar, low_high, positive_int, shown
+from pendulum.backends import evaluate, get_backend
 from pendulum.model import ParamsLike, gains_array, model, params_array
 
 #: The largest |k| of an equilibrium (k pi, 0). The double theta = k * pi misses k pi by up to
@@ -160,18 +161,27 @@ def mismatched_loop(K: ArrayLike, plant: ParamsLike = None, controller: ParamsLi
         raise ValueError(
             f"K, plant and controller must each be a single set, not a batch (got {A.shape[:-2]})"
         )
-    trace = float(A[0, 0] + A[1, 1])
-    determinant = float(A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])
-    # the roots of s^2 - T s + D are the generated, cancellation-free ones of eq. (19) with
-    # K1 = D, K2 = -T: one piece of code for the roots of a monic quadratic
-    roots = model().error_eigenvalues([determinant, -trace])
+    # the derived a1, a0 (equations.md, M.a1, M.a0) rather than A's trace and determinant: the
+    # same polynomial, without the cancellation of a product difference of A's entries
+    (coefficients,) = evaluate(
+        get_backend("c"),
+        "mismatch_coefficients",
+        gains_array(K),
+        params_array(plant, "plant"),
+        params_array(controller, "controller"),
+    )
+    a1, a0 = float(coefficients[0]), float(coefficients[1])
+    trace, determinant = -a1 + 0.0, a0  # + 0.0: a1 = 0 gives trace 0.0, not -0.0
+    # the roots of s^2 + a1 s + a0 are the generated, cancellation-free ones of eq. (19) with
+    # K1 = a0, K2 = a1: one piece of code for the roots of a monic quadratic
+    roots = model().error_eigenvalues([a0, a1])
     return LinearisedLoop(
         A,
         trace,
         determinant,
         (complex(roots[0]), complex(roots[1])),
         classify(trace, determinant),
-        trace < 0 < determinant,
+        a1 > 0 and a0 > 0,
     )
 
 
@@ -198,19 +208,6 @@ class PhasePortrait:
         return self.ddtheta
 
 
-def _axis_range(name: str, bounds: ArrayLike) -> tuple[float, float]:
-    """(low, high), low < high, with a width that is a finite float (the grid spacing must be)."""
-    values = finite_array(name, bounds)
-    if values.shape != (2,):
-        raise ValueError(f"{name} must be (low, high), got shape {values.shape}")
-    lo, hi = float(values[0]), float(values[1])
-    if not lo < hi:
-        raise ValueError(f"{name} must be (low, high) with low < high, got ({lo:g}, {hi:g})")
-    if not np.isfinite(hi - lo):
-        raise ValueError(f"{name} must have a finite width high - low, got ({lo:g}, {hi:g})")
-    return lo, hi
-
-
 def phase_portrait(
     params: ParamsLike = None,
     theta_range: tuple[float, float] = (-2 * np.pi, 2 * np.pi),
@@ -234,7 +231,7 @@ def phase_portrait(
     if positive_int("n", n, maximum=2000) < 2:
         raise ValueError(f"n must be >= 2, got {n}")
     axes = [
-        _axis_range(name, bounds)
+        low_high(name, bounds)
         for name, bounds in (("theta_range", theta_range), (dtheta_name, dtheta_range))
     ]
     th, dth = np.meshgrid(*(np.linspace(lo, hi, n) for lo, hi in axes))

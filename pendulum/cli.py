@@ -692,9 +692,13 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
     from pendulum._checks import positive_int
     from pendulum.robustness import MAX_AXIS, data_format, ratio_axis, robustness_figure, robustness_map
 
+    from pendulum._outputs import check_file
+
     figures.figure_format(args.out)  # every output is checked before the run
+    outputs = [check_file("--out", args.out)]
     if args.data is not None:
         data_format(args.data)
+        outputs.append(check_file("--data", args.data))
     plant = _params(args, "", "plant")
     controller = _controller(args, plant) or Controller.lq(*DEFAULT_WEIGHTS, plant)
     nx, ny = (positive_int(f"--n {axis}", value, MAX_AXIS) for axis, value in zip(("NX", "NY"), args.n))
@@ -718,6 +722,8 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
             progress=Progress(sys.stderr, f"robustness map ({nx} x {ny})"),
             client=client,
         )
+    for output in outputs:  # check_file allows a folder that does not exist yet
+        output.parent.mkdir(parents=True, exist_ok=True)
     figures.save(robustness_figure(result, f"{controller.describe()}: rms tracking error"), args.out)
     written = [args.out]
     if args.data is not None:

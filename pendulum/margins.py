@@ -12,7 +12,11 @@ with zero reference, is asymptotically stable. With an exact model (r = 1) it is
   ``closed_loop_jacobian`` at rest, bracketed on a grid of ``GRID_PER_DECADE`` ratios per decade
   outward from 1 and then bisected, within ``ratio_range`` (default 1e-3 .. 1e3). A window of
   instability narrower than the grid spacing can be missed; an end not found within the range is
-  reported at the range's limit and flagged.
+  reported at the range's limit and flagged (``text()`` shows it as "≥ 1000 (search limit)").
+  An eigenvalue counts as unstable when its real part exceeds ``STABILITY_RTOL`` times the
+  largest eigenvalue magnitude: the computed real parts are only that accurate, so a plain
+  ``>= 0`` would call the loop of K = [1e300, 1e300] (eigenvalues about -1 and -1e300) or of
+  K = [1e-300, 1e-300] (real parts -5e-301 beside |lambda| = 1e-150) unstable.
 
 Conventions: an unbounded upper end is None (JSON null). Ratios are >= 0; a lower end of 0 means
 every smaller positive ratio is stable too; ``lower_open`` says whether 0 itself is included, which
@@ -20,20 +24,21 @@ it can be only for a parameter that may be 0 (friction b: a controller that igno
 An end at a root of a1 or a0 (or where an eigenvalue crosses the imaginary axis) is open: there
 the loop is only marginally stable. A plant parameter of 0 (b = 0) has no ratio: its entry is None.
 The stable set may have further pieces away from r = 1 (for L^/L: stable again beyond the larger
-root of a0 = K1 r^2 - (g/L) r + g/L); only the piece containing 1 is a margin.
+root of a0 = K1 r^2 - (g/L) r + g/L): the derived method gives every piece (``pieces``), of which
+the one containing 1 (``intervals``) is the margin; the numeric method finds that piece only.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum._checks import finite_array, finite_scalar
+from pendulum._checks import finite_array, finite_scalar, low_high
 from pendulum.backends import PAPER_MODEL, evaluate, get_backend, metadata
 from pendulum.mechanism import Mechanism
 from pendulum.model import ParamsLike, gains_array, params_array
@@ -45,6 +50,8 @@ RATIO_RANGE = (1e-3, 1e3)
 GRID_PER_DECADE = 100
 #: Bisection stops when the bracket's ends differ by this relative amount.
 BISECTION_RTOL = 1e-13
+#: The numeric method: unstable when max Re(lambda) > STABILITY_RTOL * max |lambda| (see above).
+STABILITY_RTOL = 1e-12
 METHODS = ("derived", "numeric")
 
 
@@ -72,11 +79,21 @@ class RatioInterval:
         return [self.lower, self.upper]
 
     def text(self) -> str:
-        """ "(0, 1.0734)", "[0, 3.4208)", "(0, inf)": the interval in the usual notation."""
-        upper = "inf" if self.upper is None else f"{self.upper:.6g}"
-        left = "(" if self.lower_open else "["
-        right = ")" if self.upper_open or self.upper is None else "]"
-        return f"{left}{self.lower:.6g}, {upper}{right}"
+        """ "(0, 1.0734)", "[0, 3.4208)", "(0, inf)": the interval in the usual notation; an end the
+        numeric search did not find shows as the limit it reached: "(≤ 0.001 (search limit), 1.07)"."""
+        if self.lower_is_search_limit:
+            lower = f"≤ {self.lower:.6g} (search limit)"
+        else:
+            lower = f"{self.lower:.6g}"
+        if self.upper is None:
+            upper = "inf"
+        elif self.upper_is_search_limit:
+            upper = f"≥ {self.upper:.6g} (search limit)"
+        else:
+            upper = f"{self.upper:.6g}"
+        left = "(" if self.lower_open or self.lower_is_search_limit else "["
+        right = ")" if self.upper_open or self.upper is None or self.upper_is_search_limit else "]"
+        return f"{left}{lower}, {upper}{right}"
 
 
 @dataclass(frozen=True)
@@ -89,6 +106,8 @@ class StabilityMargins:
     method: str  # "derived" or "numeric"
     intervals: dict[str, RatioInterval | None]  # None: the plant's value is 0, no ratio
     ratio_range: tuple[float, float] | None = None  # searched (numeric method)
+    # every stable piece, in increasing order (derived); the numeric method: the interval alone
+    pieces: dict[str, tuple[RatioInterval, ...] | None] = field(default_factory=dict)
 
     def __getitem__(self, parameter: str) -> RatioInterval | None:
         if parameter not in self.intervals:
@@ -107,6 +126,10 @@ class StabilityMargins:
             "open": {
                 name: None if iv is None else [iv.lower_open, iv.upper_open]
                 for name, iv in self.intervals.items()
+            },
+            "pieces": {
+                name: None if parts is None else [iv.as_list() for iv in parts]
+                for name, parts in self.pieces.items()
             },
         }
 
@@ -144,15 +167,17 @@ def stability_margins(
     plant_dict = {name: float(v) for name, v in zip(names, p)}
     if chosen == "derived":
         (rows,) = evaluate(get_backend("c", mech.name), "mismatch_ratio_polynomials", gains.ravel(), p)
-        intervals = {
-            name: None if p[j] == 0 else _derived_interval(name, rows[j], rules[name] == "nonnegative")
+        pieces = {
+            name: None if p[j] == 0 else _derived_pieces(name, rows[j], rules[name] == "nonnegative")
             for j, name in enumerate(names)
         }
-        return StabilityMargins(mech.name, gains, plant_dict, chosen, intervals)
+        intervals = {name: None if parts is None else _containing_one(parts) for name, parts in pieces.items()}
+        return StabilityMargins(mech.name, gains, plant_dict, chosen, intervals, None, pieces)
     lo, hi = _ratio_range(ratio_range)
     loop = _RestLoop(mech, gains, p)
     intervals = {name: None if p[j] == 0 else loop.interval(j, name, lo, hi) for j, name in enumerate(names)}
-    return StabilityMargins(mech.name, gains, plant_dict, chosen, intervals, (lo, hi))
+    found = {name: None if iv is None else (iv,) for name, iv in intervals.items()}
+    return StabilityMargins(mech.name, gains, plant_dict, chosen, intervals, (lo, hi), found)
 
 
 def _gains(mech: Mechanism, K: ArrayLike) -> Array:
@@ -184,10 +209,7 @@ def _plant(mech: Mechanism, plant: object) -> Array:
 
 
 def _ratio_range(value: tuple[float, float]) -> tuple[float, float]:
-    bounds = finite_array("ratio_range", value)
-    if bounds.shape != (2,):
-        raise ValueError(f"ratio_range must be (low, high), got shape {bounds.shape}")
-    lo, hi = float(bounds[0]), float(bounds[1])
+    lo, hi = low_high("ratio_range", value)
     if not 0 < lo < 1 < hi:
         raise ValueError(f"ratio_range must satisfy 0 < low < 1 < high, got ({lo:g}, {hi:g})")
     return lo, hi
@@ -209,18 +231,36 @@ def positive_roots(c0: float, c1: float, c2: float) -> list[float]:
     return sorted(r for r in roots if r > 0)
 
 
-def _derived_interval(name: str, row: Array, may_be_zero: bool) -> RatioInterval:
-    """The piece containing r = 1 of {r > 0: a1(r) > 0 and a0(r) > 0}; row = a1's then a0's
+def _derived_pieces(name: str, row: Array, may_be_zero: bool) -> tuple[RatioInterval, ...]:
+    """Every piece of {r > 0: a1(r) > 0 and a0(r) > 0}, in increasing order; row = a1's then a0's
     coefficients of r^0, r^1, r^2 (the generated mismatch_ratio_polynomials)."""
     a1, a0 = row[:3], row[3:]
-    ends = positive_roots(*a1) + positive_roots(*a0)
-    below = [r for r in ends if r < 1]
-    above = [r for r in ends if r > 1]
-    lower = max(below, default=0.0)
-    upper = min(above, default=None)
-    # r = 0 belongs when the parameter may be 0 and both coefficients are strictly positive there
-    zero_in = lower == 0 and may_be_zero and a1[0] > 0 and a0[0] > 0
-    return RatioInterval(name, float(lower), None if upper is None else float(upper), not zero_in, True)
+    ends = sorted(set(positive_roots(*a1) + positive_roots(*a0)))
+    pieces = []
+    # between two consecutive roots neither coefficient changes sign: one point tells the piece
+    for lower, upper in zip([0.0, *ends], [*ends, None]):
+        r = 2.0 * lower + 1.0 if upper is None else 0.5 * (lower + upper)
+        if _value(a1, r) > 0 and _value(a0, r) > 0:
+            # r = 0 belongs when the parameter may be 0 and both coefficients are positive there
+            zero_in = lower == 0 and may_be_zero and a1[0] > 0 and a0[0] > 0
+            pieces.append(RatioInterval(name, float(lower), upper, not zero_in, True))
+    return tuple(pieces)
+
+
+def _value(c: Array, r: float) -> float:
+    return float(c[0] + r * (c[1] + r * c[2]))
+
+
+def _containing_one(pieces: tuple[RatioInterval, ...]) -> RatioInterval:
+    """The margin: the piece with r = 1 (the exact model, stable by eq. (19)), or, when a root
+    rounds to 1 itself (K1 = 1e-300: m^/m < 1 + 1.5e-302), the piece that ends there."""
+    for piece in pieces:
+        if 1.0 in piece:
+            return piece
+    for piece in pieces:
+        if piece.lower <= 1 and (piece.upper is None or 1 <= piece.upper):
+            return piece
+    raise ValueError("the loop with the exact model is not stable: check K")  # pragma: no cover
 
 
 # ----------------------------------------------------------------------------- numeric (any mechanism)
@@ -236,20 +276,23 @@ class _RestLoop:
         self._zeros = (np.zeros(2 * n), np.zeros(2 * n), np.zeros(n))
         self._K, self._plant = gains.ravel(), plant
 
-    def max_real(self, j: int, ratios: Array) -> Array:
+    def unstable(self, j: int, ratios: Array) -> NDArray[np.bool_]:
+        """Per ratio: an eigenvalue's real part above STABILITY_RTOL times the largest |lambda|."""
         ctrl = np.tile(self._plant, (len(ratios), 1))
         ctrl[:, j] *= ratios
         (A,) = evaluate(self._backend, "closed_loop_jacobian", *self._zeros, self._K, self._plant, ctrl)
         if not np.all(np.isfinite(A)):
             raise ValueError("closed_loop_jacobian: the result is not finite for these inputs (overflow)")
-        return np.asarray(np.linalg.eigvals(A).real.max(axis=-1), dtype=np.float64)
+        eigenvalues = np.linalg.eigvals(A)
+        scale = np.abs(eigenvalues).max(axis=-1)
+        return np.asarray(eigenvalues.real.max(axis=-1) > STABILITY_RTOL * scale)
 
     def _end(self, j: int, limit: float) -> tuple[float, bool]:
         """The first ratio from 1 toward ``limit`` where the loop stops being stable (bisected), or
         (limit, True) when it is stable all the way."""
         points = max(2, math.ceil(GRID_PER_DECADE * abs(math.log10(limit))) + 1)
         grid = np.geomspace(1.0, limit, points)
-        unstable = np.flatnonzero(self.max_real(j, grid) >= 0)
+        unstable = np.flatnonzero(self.unstable(j, grid))
         if unstable.size == 0:
             return limit, True
         inside, outside = float(grid[unstable[0] - 1]), float(grid[unstable[0]])
@@ -257,14 +300,14 @@ class _RestLoop:
             middle = math.sqrt(inside * outside)
             if middle in (inside, outside):
                 break
-            if self.max_real(j, np.array([middle]))[0] >= 0:
+            if self.unstable(j, np.array([middle]))[0]:
                 outside = middle
             else:
                 inside = middle
         return 0.5 * (inside + outside), False
 
     def interval(self, j: int, name: str, lo: float, hi: float) -> RatioInterval:
-        if self.max_real(j, np.array([1.0]))[0] >= 0:  # pragma: no cover - eq. (19) with K > 0
+        if self.unstable(j, np.array([1.0]))[0]:  # pragma: no cover - eq. (19) with K > 0
             raise ValueError("the loop with the exact model is not stable: check K")
         lower, lower_limit = self._end(j, lo)
         upper, upper_limit = self._end(j, hi)

@@ -8,14 +8,17 @@
                     "rms_error", "max_abs_error_after_5s", "overshoot", "max_abs_torque",
                     "theta_final"}, ..],
      "discrepancies": [str, ..],
-     "robustness": [{"Q1", "Q2", "R", "K", "m": [lo, hi], "L": [[lo, hi]], "b": [lo, hi], "g": [lo, hi],
-                     "open": {name: [lower open, upper open]}}, ..],
+     "robustness": [{"Q1", "Q2", "R", "K", "m": [lo, hi], "L": [[lo, hi], ..], "b": [lo, hi],
+                     "g": [lo, hi], "open": {name: [lower open, upper open] (the same shape)}}, ..],
      "tuning": {"front": [{"w", "Q1/R", "Q2/R", "K", "J", "tracking_cost", "torque_cost", ..}, ..],
                 "paper_sets": [..], ..}}  (see pendulum.tuning_report)
 
 "robustness" has one row per gain set: for each parameter alone, the interval of the ratio p^/p
 (controller's over plant's) over which the mismatched loop linearised at rest is asymptotically
-stable (pendulum.stability_margins; null for an unbounded end; "L" one interval per link).
+stable (pendulum.stability_margins; null for an unbounded end). "L" lists every stable piece of
+the ratio, in increasing order (for the paper's sets: the margin around 1 and a second piece far
+above it), and so does any other parameter whose stable set has several pieces; "open" has the
+shape of the intervals (a pair per piece where there are pieces).
 
 The keys "omega" and "omega_final" are this schema's and stay; each has its model-vocabulary twin
 alongside ("dtheta", "dtheta_final": the same number), as the rest of the package names it.
@@ -139,7 +142,8 @@ def build_report(
 def robustness_entry(gain_set: paper.GainSet) -> dict[str, Any]:
     """One ``robustness`` row: the stable ratio interval of each parameter alone (derived)."""
     margins = stability_margins(gain_set.gains(), paper.PARAMS)
-    intervals = {name: iv for name, iv in margins.intervals.items() if iv is not None}
+    pieces = {name: parts for name, parts in margins.pieces.items() if parts is not None}
+    listed = {name for name, parts in pieces.items() if name == "L" or len(parts) > 1}
     entry: dict[str, Any] = {
         "Q1": gain_set.Q1,
         "Q2": gain_set.Q2,
@@ -147,8 +151,16 @@ def robustness_entry(gain_set: paper.GainSet) -> dict[str, Any]:
         "K": margins.K.tolist(),
         "label": gain_set.label(),
         "method": margins.method,
-        **{name: [iv.as_list()] if name == "L" else iv.as_list() for name, iv in intervals.items()},
-        "open": {name: [iv.lower_open, iv.upper_open] for name, iv in intervals.items()},
+        **{
+            name: [iv.as_list() for iv in parts] if name in listed else parts[0].as_list()
+            for name, parts in pieces.items()
+        },
+        "open": {
+            name: [[iv.lower_open, iv.upper_open] for iv in parts]
+            if name in listed
+            else [parts[0].lower_open, parts[0].upper_open]
+            for name, parts in pieces.items()
+        },
     }
     return entry
 
@@ -157,9 +169,22 @@ def robustness_entry(gain_set: paper.GainSet) -> dict[str, Any]:
 ISSUE_EXAMPLE_MASS_RATIO = 1.2
 
 
+def _pieces(row: dict[str, Any], name: str) -> list[RatioInterval]:
+    """A row's stable pieces of ``name``, one or several (see the schema)."""
+    value, opens = row[name], row["open"][name]
+    if not isinstance(value[0], list):
+        value, opens = [value], [opens]
+    return [RatioInterval(name, lower, upper, *o) for (lower, upper), o in zip(value, opens)]
+
+
+def _margin(row: dict[str, Any], name: str) -> RatioInterval:
+    """The piece containing 1 (the exact model)."""
+    return next(iv for iv in _pieces(row, name) if 1.0 in iv)
+
+
 def _bounds(row: dict[str, Any], name: str) -> tuple[float, float | None]:
-    lower, upper = row[name][0] if name == "L" else row[name]
-    return lower, upper
+    margin = _margin(row, name)
+    return margin.lower, margin.upper
 
 
 def _percent_words(row: dict[str, Any], name: str) -> str:
@@ -181,8 +206,7 @@ def _robustness_lines(report: dict[str, Any]) -> list[str]:
     names = [name for name in ("m", "L", "b", "g") if name in rows[0]]
 
     def shown(row: dict[str, Any], name: str) -> str:
-        lower, upper = _bounds(row, name)
-        return RatioInterval(name, lower, upper, *row["open"][name]).text()
+        return " ∪ ".join(iv.text() for iv in _pieces(row, name))
 
     lines = [
         "## Robustness to model error (linearised at rest)",
@@ -201,6 +225,17 @@ def _robustness_lines(report: dict[str, Any]) -> list[str]:
     for number, row in enumerate(rows, 1):
         words = "; ".join(_percent_words(row, n) for n in names)
         lines.append(f"- Set {number} ({row['label']}) stays stable with {words}.")
+        for name in names:
+            far = [iv for iv in _pieces(row, name) if 1.0 not in iv]
+            if far:
+                where = " and ".join(
+                    f"{name}^/{name} > {iv.lower:.4g}" if iv.upper is None else f"{name}^/{name} in {iv.text()}"
+                    for iv in far
+                )
+                lines.append(
+                    f"  It is stable again, at rest, for {where}: a piece cut off from the exact model by "
+                    "unstable ratios, so not a margin (a model that wrong is no design)."
+                )
     mass = ", ".join(
         f"by {100 * (upper - 1):.3g} % or more with set {i}"
         for i, row in enumerate(rows, 1)

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine
-from pendulum._checks import finite_array, positive_int, scalar_with_rule
+from pendulum._checks import finite_array, low_high, positive_int, scalar_with_rule
 from pendulum._generated.metadata import PARAMETERS
 from pendulum.backends import evaluate, get_backend
 from pendulum.batch import simulate_batch
@@ -166,30 +166,28 @@ def parameter_name(name: object, what: str) -> str:
 def ratio_axis(
     name: str, bounds: ArrayLike | None = None, n: int = DEFAULT_SIZE[0], what: str = "ratios"
 ) -> Array:
-    """``n`` evenly spaced ratios p^/p over ``bounds`` (default DEFAULT_RANGES[name]); each ratio
-    must be > 0, or >= 0 for a parameter that may be 0 (b)."""
+    """``n`` evenly spaced ratios p^/p over ``bounds`` = (low, high), low < high (default
+    DEFAULT_RANGES[name]); one point (n = 1) needs low == high, and is ratio 1 (the exact model)
+    by default. Each ratio must be > 0, or >= 0 for a parameter that may be 0 (b)."""
     count = positive_int(f"{what}: n", n, MAX_AXIS)
-    lo, hi = DEFAULT_RANGES[name] if bounds is None else _bounds(what, bounds)
-    if count == 1 and lo != hi:
-        raise ValueError(f"{what}: one point needs low == high, got ({lo:g}, {hi:g})")
+    if bounds is None:
+        lo, hi = (1.0, 1.0) if count == 1 else DEFAULT_RANGES[name]
+    elif count == 1:
+        lo, hi = low_high(what, bounds, equal=True)
+        if lo != hi:
+            raise ValueError(f"{what}: one point needs low == high (the ratio itself), got ({lo:g}, {hi:g})")
+    else:  # low == high would give n copies of one point
+        lo, hi = low_high(what, bounds)
     axis = np.linspace(lo, hi, count)
     return _check_ratios(name, axis, what)
-
-
-def _bounds(what: str, bounds: ArrayLike) -> tuple[float, float]:
-    values = finite_array(what, bounds)
-    if values.shape != (2,):
-        raise ValueError(f"{what} must be (low, high), got shape {values.shape}")
-    lo, hi = float(values[0]), float(values[1])
-    if lo > hi:
-        raise ValueError(f"{what} must be (low, high) with low <= high, got ({lo:g}, {hi:g})")
-    return lo, hi
 
 
 def _check_ratios(name: str, ratios: ArrayLike, what: str) -> Array:
     axis = finite_array(what, ratios)
     if axis.ndim != 1 or axis.size == 0 or axis.size > MAX_AXIS:
         raise ValueError(f"{what} must be a 1-D sequence of 1 .. {MAX_AXIS} ratios, got shape {axis.shape}")
+    if not np.all(np.diff(axis) > 0):  # a repeated point is a wasted run; the figure needs order
+        raise ValueError(f"{what} must be strictly increasing, got {axis.tolist()[:6]}")
     rule = _RULES[name]
     if not np.all(axis > 0 if rule == "positive" else axis >= 0):
         raise ValueError(
@@ -246,6 +244,12 @@ def robustness_map(
     p = params_array(plant, "plant")
     if p.shape != (len(NAMES),):
         raise ValueError(f"plant must be one parameter set, got shape {p.shape}")
+    for axis, name in (("x", x_name), ("y", y_name)):
+        if p[NAMES.index(name)] == 0:  # p^ = r * 0 = 0 for every r: the axis would show one model
+            raise ValueError(
+                f"{axis}: the plant's {name} is 0, so the ratio {name}^/{name} has no meaning; "
+                f"choose another parameter for {axis} or a plant {name} > 0"
+            )
     if not isinstance(reference, Sinusoid):
         raise ValueError(f"reference must be a Sinusoid, got {type(reference).__name__}")
     if tolerance is None and reference.amplitude == 0:
@@ -306,12 +310,18 @@ def robustness_map(
 
 
 def boundary_coefficients(
-    result: RobustnessMap, points: int = BOUNDARY_POINTS
+    result: RobustnessMap,
+    points: int = BOUNDARY_POINTS,
+    span: tuple[tuple[float, float], tuple[float, float]] | None = None,
 ) -> tuple[Array, Array, Array, Array]:
-    """(x ratios, y ratios, a1, a0) on a fine grid over the map's span: the derived curves
-    a1 = 0 and a0 = 0 are their zero contours."""
-    xs = np.linspace(result.x_ratios.min(), result.x_ratios.max(), points)
-    ys = np.linspace(result.y_ratios.min(), result.y_ratios.max(), points)
+    """(x ratios, y ratios, a1, a0) on a fine grid over the map's span (or ``span`` = ((x low,
+    x high), (y low, y high))): the derived curves a1 = 0 and a0 = 0 are their zero contours."""
+    (x_lo, x_hi), (y_lo, y_hi) = span or (
+        (result.x_ratios.min(), result.x_ratios.max()),
+        (result.y_ratios.min(), result.y_ratios.max()),
+    )
+    xs = np.linspace(x_lo, x_hi, points)
+    ys = np.linspace(y_lo, y_hi, points)
     rx, ry = np.meshgrid(xs, ys)
     p = np.array([result.plant[name] for name in NAMES])
     controller = np.tile(p, (rx.size, 1))
@@ -321,19 +331,30 @@ def boundary_coefficients(
     return xs, ys, coefficients[:, 0].reshape(rx.shape), coefficients[:, 1].reshape(rx.shape)
 
 
+def _cell_edges(values: Array) -> Array:
+    """The edges of the cells centred on sorted ``values``: halfway between neighbours, as far out
+    at the ends, never below ratio 0; a single value gets a cell of width 0.1 (a ratio's tenth)."""
+    if values.size == 1:
+        edges = np.array([values[0] - 0.05, values[0] + 0.05])
+    else:
+        middle = 0.5 * (values[1:] + values[:-1])
+        edges = np.concatenate(([2 * values[0] - middle[0]], middle, [2 * values[-1] - middle[-1]]))
+    return np.maximum(edges, 0.0)
+
+
 def robustness_figure(result: RobustnessMap, title: str = "") -> Figure:
     """The map: rms tracking error (log colour scale), diverged points black, lost tracking
     hatched, and the derived boundary a0 = 0 (red) and a1 = 0 (orange, dashed) over it."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.colors import ListedColormap, LogNorm
-    from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
-    fig = Figure(figsize=(7.5, 6.0), layout="constrained")
-    FigureCanvasAgg(fig)
-    ax = fig.subplots()
+    from pendulum.figures import _new_figure
+
+    fig, (ax,) = _new_figure(7.5, 6.0)
     xs, ys = result.x_ratios, result.y_ratios
+    # explicit cell edges: matplotlib's shading="nearest" draws nothing for an axis of one point
+    x_edges, y_edges = _cell_edges(xs), _cell_edges(ys)
     rms = result.rms_error
     finite = rms[np.isfinite(rms) & (rms > 0)]
     # beyond a revolution the colour says nothing more: a spinning pendulum's rms only grows
@@ -342,12 +363,12 @@ def robustness_figure(result: RobustnessMap, title: str = "") -> Figure:
     if not vmin < vmax:
         vmin, vmax = vmax / 10, vmax
     mesh = ax.pcolormesh(
-        xs,
-        ys,
+        x_edges,
+        y_edges,
         np.ma.masked_invalid(np.clip(rms, vmin, vmax)),
         norm=LogNorm(vmin, vmax),
         cmap="viridis",
-        shading="nearest",
+        shading="flat",
     )
     fig.colorbar(
         mesh,
@@ -357,18 +378,19 @@ def robustness_figure(result: RobustnessMap, title: str = "") -> Figure:
     )
     if result.diverged.any():
         ax.pcolormesh(
-            xs,
-            ys,
+            x_edges,
+            y_edges,
             np.ma.masked_where(~result.diverged, np.ones(rms.shape)),
             cmap=ListedColormap(["black"]),
-            shading="nearest",
+            shading="flat",
         )
     if result.lost_tracking.any() and len(xs) > 1 and len(ys) > 1:
         ax.contourf(
             xs, ys, result.lost_tracking.astype(float), levels=[0.5, 1.5], colors="none", hatches=["///"]
         )
         ax.contour(xs, ys, result.lost_tracking.astype(float), levels=[0.5], colors="white", linewidths=0.8)
-    fx, fy, a1, a0 = boundary_coefficients(result)
+    span = ((float(x_edges[0]), float(x_edges[-1])), (float(y_edges[0]), float(y_edges[-1])))
+    fx, fy, a1, a0 = boundary_coefficients(result, span=span)
     after, tolerance = result.scenario["metric_after"], result.scenario["tolerance"]
     handles: list[Any] = [
         Patch(color="black", label="diverged"),
@@ -397,10 +419,8 @@ def robustness_figure(result: RobustnessMap, title: str = "") -> Figure:
     x_name, y_name = result.x_parameter, result.y_parameter
     ax.set_xlabel(f"{x_name}^/{x_name} (controller's {x_name} over the plant's)")
     ax.set_ylabel(f"{y_name}^/{y_name} (controller's {y_name} over the plant's)")
-    if xs.min() < xs.max():
-        ax.set_xlim(xs.min(), xs.max())
-    if ys.min() < ys.max():
-        ax.set_ylim(ys.min(), ys.max())
+    ax.set_xlim(*span[0])
+    ax.set_ylim(*span[1])
     K1, K2 = result.K
     ax.set_title(
         title or f"K = [{K1:.4f}, {K2:.4f}]: rms tracking error over {result.scenario['t_final']:g} s"

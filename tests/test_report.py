@@ -253,9 +253,10 @@ def test_report_md_tables(reproduced: tuple[Path, dict[str, Any], list[str]]) ->
 
 
 def test_robustness_section_schema_and_values(report: dict[str, Any]) -> None:
-    """One row per gain set: {"m": [lo, hi], "L": [[lo, hi]], "b": [lo, hi]} of p^/p, null for an
+    """One row per gain set: {"m": [lo, hi], "L": [[lo, hi], ..], "b": [lo, hi]} of p^/p, null for an
     unbounded end; the ends by hand: m^/m < (g/L)/(g/L - K1), b^/b < 1 + K2 m L^2/b, L^/L below the
-    smaller root of K1 r^2 - (g/L) r + g/L, every lower end 0 (b's included: b^ = 0 is stable)."""
+    smaller root of K1 r^2 - (g/L) r + g/L and again above its larger root (a second piece), every
+    lower end of a margin 0 (b's included: b^ = 0 is stable)."""
     rows = report["robustness"]
     assert len(rows) == len(report["gain_sets"]) == 2
     m, L, g, b = 0.1, 0.15, 9.81, 5e-3
@@ -267,12 +268,16 @@ def test_robustness_section_schema_and_values(report: dict[str, Any]) -> None:
             gains["R"],
         )
         K1, K2 = row["K"]
-        assert len(row["m"]) == 2 and len(row["b"]) == 2 and len(row["L"]) == 1 and len(row["L"][0]) == 2
+        assert len(row["m"]) == 2 and len(row["b"]) == 2 and len(row["L"]) == 2
+        assert all(len(piece) == 2 for piece in row["L"])
         assert row["m"][0] == row["L"][0][0] == row["b"][0] == 0
         assert row["m"][1] == pytest.approx(w / (w - K1), rel=1e-13)
         assert row["b"][1] == pytest.approx(1 + K2 * m * L**2 / b, rel=1e-13)
-        assert row["L"][0][1] == pytest.approx((w - math.sqrt(w * w - 4 * K1 * w)) / (2 * K1), rel=1e-12)
+        root = math.sqrt(w * w - 4 * K1 * w)
+        assert row["L"][0][1] == pytest.approx((w - root) / (2 * K1), rel=1e-12)
+        assert row["L"][1][0] == pytest.approx((w + root) / (2 * K1), rel=1e-12) and row["L"][1][1] is None
         assert row["open"]["m"] == [True, True] and row["open"]["b"] == [False, True]
+        assert row["open"]["L"] == [[True, True], [True, True]]
     # the issue's example: set 1 with m^ = 1.2 m is outside
     assert rows[0]["m"][1] < 1.2 and rows[1]["m"][1] < rows[0]["m"][1]
 
@@ -284,6 +289,8 @@ def test_report_md_says_what_the_margins_mean(reproduced: tuple[Path, dict[str, 
     assert "m^ any amount too small and less than 7.34 % too large" in text
     assert "by 7.34 % or more with set 1, by 1.09 % or more with set 2" in text
     assert "m^ = 1.2 m with set 1, lies outside" in text
+    # set 1's second piece of L^/L: above the larger root of 4.472 r^2 - 65.4 r + 65.4, 13.55
+    assert "It is stable again, at rest, for L^/L > 13.55" in text
 
 
 # ----------------------------------------------------------------------------- tuning section
