@@ -178,7 +178,9 @@ def low_high(name: str, bounds: ArrayLike, *, equal: bool = False) -> tuple[floa
         raise ValueError(f"{name} must be (low, high), got shape {values.shape}")
     lo, hi = float(values[0]), float(values[1])
     if not (lo <= hi if equal else lo < hi):
-        raise ValueError(f"{name} must be (low, high) with low {'<=' if equal else '<'} high, got ({lo:g}, {hi:g})")
+        raise ValueError(
+            f"{name} must be (low, high) with low {'<=' if equal else '<'} high, got ({lo:g}, {hi:g})"
+        )
     if not math.isfinite(hi - lo):
         raise ValueError(f"{name} must have a finite width high - low, got ({lo:g}, {hi:g})")
     return lo, hi

@@ -231,8 +231,7 @@ def phase_portrait(
     if positive_int("n", n, maximum=2000) < 2:
         raise ValueError(f"n must be >= 2, got {n}")
     axes = [
-        low_high(name, bounds)
-        for name, bounds in (("theta_range", theta_range), (dtheta_name, dtheta_range))
+        low_high(name, bounds) for name, bounds in (("theta_range", theta_range), (dtheta_name, dtheta_range))
     ]
     th, dth = np.meshgrid(*(np.linspace(lo, hi, n) for lo, hi in axes))
     field = model().f(np.stack([th, dth], axis=-1), params_array(params))

@@ -690,9 +690,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
     from pendulum._checks import positive_int
-    from pendulum.robustness import MAX_AXIS, data_format, ratio_axis, robustness_figure, robustness_map
-
     from pendulum._outputs import check_file
+    from pendulum.robustness import MAX_AXIS, data_format, ratio_axis, robustness_figure, robustness_map
 
     figures.figure_format(args.out)  # every output is checked before the run
     outputs = [check_file("--out", args.out)]

@@ -16,7 +16,10 @@ with zero reference, is asymptotically stable. With an exact model (r = 1) it is
   An eigenvalue counts as unstable when its real part exceeds ``STABILITY_RTOL`` times the
   largest eigenvalue magnitude: the computed real parts are only that accurate, so a plain
   ``>= 0`` would call the loop of K = [1e300, 1e300] (eigenvalues about -1 and -1e300) or of
-  K = [1e-300, 1e-300] (real parts -5e-301 beside |lambda| = 1e-150) unstable.
+  K = [1e-300, 1e-300] (real parts -5e-301 beside |lambda| = 1e-150) unstable. The price: in a
+  loop whose eigenvalues spread over more than ~1/STABILITY_RTOL (K2^2 >> K1, e.g. K = [1e-8,
+  1e8]) a slow eigenvalue crossing into the right half-plane is below that resolution, and the
+  end found lies beyond the true one; the derived method has no such limit.
 
 Conventions: an unbounded upper end is None (JSON null). Ratios are >= 0; a lower end of 0 means
 every smaller positive ratio is stable too; ``lower_open`` says whether 0 itself is included, which
@@ -81,10 +84,7 @@ class RatioInterval:
     def text(self) -> str:
         """ "(0, 1.0734)", "[0, 3.4208)", "(0, inf)": the interval in the usual notation; an end the
         numeric search did not find shows as the limit it reached: "(≤ 0.001 (search limit), 1.07)"."""
-        if self.lower_is_search_limit:
-            lower = f"≤ {self.lower:.6g} (search limit)"
-        else:
-            lower = f"{self.lower:.6g}"
+        lower = f"≤ {self.lower:.6g} (search limit)" if self.lower_is_search_limit else f"{self.lower:.6g}"
         if self.upper is None:
             upper = "inf"
         elif self.upper_is_search_limit:
@@ -171,12 +171,16 @@ def stability_margins(
             name: None if p[j] == 0 else _derived_pieces(name, rows[j], rules[name] == "nonnegative")
             for j, name in enumerate(names)
         }
-        intervals = {name: None if parts is None else _containing_one(parts) for name, parts in pieces.items()}
+        intervals = {
+            name: None if parts is None else _containing_one(parts) for name, parts in pieces.items()
+        }
         return StabilityMargins(mech.name, gains, plant_dict, chosen, intervals, None, pieces)
     lo, hi = _ratio_range(ratio_range)
     loop = _RestLoop(mech, gains, p)
     intervals = {name: None if p[j] == 0 else loop.interval(j, name, lo, hi) for j, name in enumerate(names)}
-    found = {name: None if iv is None else (iv,) for name, iv in intervals.items()}
+    found: dict[str, tuple[RatioInterval, ...] | None] = {
+        name: None if iv is None else (iv,) for name, iv in intervals.items()
+    }
     return StabilityMargins(mech.name, gains, plant_dict, chosen, intervals, (lo, hi), found)
 
 
@@ -243,7 +247,8 @@ def _derived_pieces(name: str, row: Array, may_be_zero: bool) -> tuple[RatioInte
         if _value(a1, r) > 0 and _value(a0, r) > 0:
             # r = 0 belongs when the parameter may be 0 and both coefficients are positive there
             zero_in = lower == 0 and may_be_zero and a1[0] > 0 and a0[0] > 0
-            pieces.append(RatioInterval(name, float(lower), upper, not zero_in, True))
+            end = None if upper is None else float(upper)
+            pieces.append(RatioInterval(name, float(lower), end, not zero_in, True))
     return tuple(pieces)
 
 
@@ -258,7 +263,7 @@ def _containing_one(pieces: tuple[RatioInterval, ...]) -> RatioInterval:
         if 1.0 in piece:
             return piece
     for piece in pieces:
-        if piece.lower <= 1 and (piece.upper is None or 1 <= piece.upper):
+        if piece.lower <= 1 and (piece.upper is None or piece.upper >= 1):
             return piece
     raise ValueError("the loop with the exact model is not stable: check K")  # pragma: no cover
 

@@ -229,12 +229,14 @@ def _robustness_lines(report: dict[str, Any]) -> list[str]:
             far = [iv for iv in _pieces(row, name) if 1.0 not in iv]
             if far:
                 where = " and ".join(
-                    f"{name}^/{name} > {iv.lower:.4g}" if iv.upper is None else f"{name}^/{name} in {iv.text()}"
+                    f"{name}^/{name} > {iv.lower:.4g}"
+                    if iv.upper is None
+                    else f"{name}^/{name} in {iv.text()}"
                     for iv in far
                 )
                 lines.append(
                     f"  It is stable again, at rest, for {where}: a piece cut off from the exact model by "
-                    "unstable ratios, so not a margin (a model that wrong is no design)."
+                    "unstable ratios, so not a margin."
                 )
     mass = ", ".join(
         f"by {100 * (upper - 1):.3g} % or more with set {i}"

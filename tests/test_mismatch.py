@@ -291,6 +291,75 @@ def test_derived_against_numeric_bisection() -> None:
                 assert n.lower == pytest.approx(d.lower, rel=1e-9)
 
 
+@pytest.mark.parametrize("K", [(1e300, 1e300), (1e-300, 1e-300), (1e4, 1.0), (1e-8, 1e-8), (1e8, 1e8)])
+def test_numeric_margins_of_extreme_gains(K: tuple[float, float]) -> None:
+    """Valid gains far from 1 are not called unstable at r = 1 by rounding in the eigenvalues
+    (K = 1e300: eigenvalues -1 and -1e300; K = 1e-300: real parts -5e-301 beside |lambda| = 1e-150),
+    and the numeric ends agree with the derived ones."""
+    derived = stability_margins(K)
+    numeric = stability_margins(K, method="numeric")
+    for name in ("m", "L", "g", "b"):
+        d, n = derived[name], numeric[name]
+        assert d is not None and n is not None and 1.0 in n
+        if d.upper is None or d.upper > 1e3:
+            assert n.upper == 1e3 and n.upper_is_search_limit
+        else:
+            assert n.upper == pytest.approx(d.upper, rel=1e-9) and not n.upper_is_search_limit
+
+
+def test_a_root_that_rounds_to_one() -> None:
+    """K1 = 1e-300: the m^/m margin ends at 1 + 1.5e-302, which rounds to 1; the margin is still
+    the piece below it, not the whole axis."""
+    margins = stability_margins([1e-300, 1e-300])
+    assert margins["m"] == RatioInterval("m", 0.0, 1.0, True, True)
+    assert margins["b"] == RatioInterval("b", 0.0, 1.0, False, True)
+
+
+def test_every_stable_piece_of_L() -> None:
+    """a0 = K1 r^2 - (g/L) r + g/L: for set 1 (g/L > 4 K1) stable below its smaller root and again
+    above its larger (13.54); checked against the eigenvalues of closed_loop_jacobian (another
+    route) inside each piece, in the gap between them and just outside their ends."""
+    K1, _ = SET1
+    w = PAPER_P[2] / PAPER_P[1]
+    root = math.sqrt(w * w - 4 * K1 * w)
+    margins = stability_margins(SET1)
+    low, high = margins.pieces["L"]  # type: ignore[misc]
+    assert margins["L"] is low and low.lower == 0.0 and high.upper is None
+    assert low.upper == pytest.approx((w - root) / (2 * K1), rel=1e-13)
+    assert high.lower == pytest.approx((w + root) / (2 * K1), rel=1e-13) and high.lower == pytest.approx(
+        13.544, abs=1e-3
+    )
+    assert margins.as_dict()["pieces"]["L"] == [[0.0, low.upper], [high.lower, None]]
+    for name in ("m", "g", "b"):
+        assert margins.pieces[name] == (margins[name],)
+
+    def max_real(r: float) -> float:
+        (A,) = evaluate(
+            get_backend("c"),
+            "closed_loop_jacobian",
+            np.zeros(2),
+            np.zeros(2),
+            np.zeros(1),
+            np.array(SET1),
+            PAPER_P,
+            PAPER_P * [1, r, 1, 1],
+        )
+        return float(np.linalg.eigvals(A).real.max())
+
+    assert low.upper is not None
+    for r in (0.5 * low.upper, low.upper * (1 - 1e-6), high.lower * (1 + 1e-6), 2 * high.lower, 1e3):
+        assert max_real(r) < 0
+    for r in (low.upper * (1 + 1e-6), 0.5 * (low.upper + high.lower), high.lower * (1 - 1e-6)):
+        assert max_real(r) > 0
+    # a set with g/L < 4 K1: a0 > 0 for every r, one piece
+    assert len(stability_margins([20.0, 5.0]).pieces["L"]) == 1  # type: ignore[arg-type]
+
+
+def test_numeric_pieces_are_the_margin_alone() -> None:
+    margins = stability_margins(SET1, method="numeric")
+    assert all(margins.pieces[n] == (margins[n],) for n in ("m", "L", "g", "b"))
+
+
 def test_zero_friction_has_no_ratio() -> None:
     margins = stability_margins(SET1, pendulum.PendulumParams(b=0.0))
     assert margins["b"] is None and margins["m"] is not None
@@ -353,6 +422,10 @@ def test_interval_membership_and_text() -> None:
     unbounded = RatioInterval("m", 0.0, None, True, True)
     assert 0.0 not in unbounded and 1e300 in unbounded and unbounded.text() == "(0, inf)"
     assert unbounded.as_list() == [0.0, None]
+    # ends the numeric search did not reach are not shown as ends
+    limits = RatioInterval("m", 1e-3, 1e3, False, False, True, True)
+    assert limits.text() == "(≤ 0.001 (search limit), ≥ 1000 (search limit))"
+    assert RatioInterval("m", 1e-3, 1.5, False, True, True, False).text() == "(≤ 0.001 (search limit), 1.5)"
 
 
 @pytest.mark.parametrize(
@@ -365,6 +438,8 @@ def test_interval_membership_and_text() -> None:
         ({"K": [1.0, 2.0], "model": "arm9"}, "mechanism must be one of"),
         ({"K": [[1.0, 2.0]], "model": "arm2"}, "K must have shape (2, 2)"),
         ({"K": [1.0, 2.0], "method": "numeric", "ratio_range": (2.0, 10.0)}, "0 < low < 1 < high"),
+        ({"K": [1.0, 2.0], "method": "numeric", "ratio_range": (2.0, 1.0)}, "with low < high"),
+        ({"K": [1.0, 2.0], "method": "numeric", "ratio_range": (1.0,)}, "must be (low, high)"),
         ({"K": [1.0, 2.0], "plant": [0.1, 0.15, 9.81, -1.0]}, "plant: b must be >= 0"),
         ({"K": [1.0, 2.0], "plant": {"mass": 1.0}}, "has no parameters ['mass']"),
     ],

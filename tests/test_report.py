@@ -289,8 +289,9 @@ def test_report_md_says_what_the_margins_mean(reproduced: tuple[Path, dict[str, 
     assert "m^ any amount too small and less than 7.34 % too large" in text
     assert "by 7.34 % or more with set 1, by 1.09 % or more with set 2" in text
     assert "m^ = 1.2 m with set 1, lies outside" in text
-    # set 1's second piece of L^/L: above the larger root of 4.472 r^2 - 65.4 r + 65.4, 13.55
-    assert "It is stable again, at rest, for L^/L > 13.55" in text
+    # the second piece of L^/L: above the larger root of K1 r^2 - (g/L) r + g/L (13.544 for set 1)
+    assert "It is stable again, at rest, for L^/L > 13.54: a piece cut off from the exact model" in text
+    assert "| (0, 1.07972) ∪ (13.5442, inf) |" in text
 
 
 # ----------------------------------------------------------------------------- tuning section

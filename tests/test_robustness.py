@@ -3,6 +3,7 @@ single simulations, its outputs and the ``pendulum robustness`` command."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -125,6 +126,10 @@ def test_outputs(tmp_path: Path) -> None:
         ({"reference": pendulum.Sinusoid(0.0, 1.0)}, "give one for a reference of amplitude 0"),
         ({"tolerance": 0.0}, "tolerance must be > 0"),
         ({"dt": 0.0}, "dt must be > 0"),
+        ({"x_ratios": [1.0, 1.0]}, "x_ratios must be strictly increasing"),
+        ({"y_ratios": [2.0, 1.0]}, "y_ratios must be strictly increasing"),
+        ({"plant": [0.1, 0.15, 9.81, 0.0]}, "y: the plant's b is 0, so the ratio b^/b has no meaning"),
+        ({"x": "b", "y": "m", "plant": [0.1, 0.15, 9.81, 0.0]}, "x: the plant's b is 0"),
     ],
 )
 def test_map_validation(kwargs: dict[str, object], message: str) -> None:
@@ -138,8 +143,44 @@ def test_ratio_axis() -> None:
     assert ratio_axis("m", (2.0, 2.0), 1).tolist() == [2.0]
     with pytest.raises(ValueError, match="n must be <= 2048"):
         ratio_axis("m", None, 5000)
-    with pytest.raises(ValueError, match="low <= high"):
+    with pytest.raises(ValueError, match="low < high"):
         ratio_axis("m", (2.0, 1.0), 3)
+    # one point: the exact model by default; a range must then be that point
+    assert ratio_axis("m", None, 1).tolist() == [1.0] and ratio_axis("b", None, 1).tolist() == [1.0]
+    with pytest.raises(ValueError, match=r"one point needs low == high .*\(0.5, 1.5\)"):
+        ratio_axis("m", (0.5, 1.5), 1)
+    with pytest.raises(ValueError, match="low <= high"):
+        ratio_axis("m", (2.0, 1.0), 1)
+    # several points over an empty range would be copies of one point
+    with pytest.raises(ValueError, match=r"ratios must be \(low, high\) with low < high, got \(0.5, 0.5\)"):
+        ratio_axis("m", (0.5, 0.5), 2)
+
+
+def black_fraction(fig: object) -> float:
+    """The fraction of the figure's pixels that are black (the diverged patch)."""
+    canvas = fig.canvas  # type: ignore[attr-defined]
+    canvas.draw()
+    rgba = np.asarray(canvas.buffer_rgba())
+    return float(np.mean(np.all(rgba[..., :3] == 0, axis=-1)))
+
+
+@pytest.mark.parametrize(("xs", "ys"), [([1.0], [1.0]), ([0.5, 1.5], [1.0]), ([0.5, 1.0, 1.5], [0.0, 2.0])])
+def test_a_map_whose_points_all_diverged_is_drawn_black(xs: list[float], ys: list[float]) -> None:
+    """Every point diverged (set by hand: the engine refuses a dt that would do it): the plot is a
+    black patch, also for an axis of one point, where matplotlib's "nearest" cells are empty."""
+    result = robustness_map(SET1, x_ratios=xs, y_ratios=ys, t_final=0.01)
+    shape = result.diverged.shape
+    nan = np.full(shape, np.nan)
+    diverged = dataclasses.replace(
+        result,
+        diverged=np.ones(shape, dtype=bool),
+        rms_error=nan,
+        max_abs_error_after=nan,
+        lost_tracking=np.zeros(shape, dtype=bool),
+    )
+    # the axes fill about half the figure; the legend's swatch alone is < 0.5 %
+    assert black_fraction(robustness_figure(diverged)) > 0.3
+    assert black_fraction(robustness_figure(result)) < 0.01
 
 
 # ----------------------------------------------------------------------------- the command
@@ -184,6 +225,9 @@ def test_command_writes_the_map(tmp_path: Path, capsys: pytest.CaptureFixture[st
         (["--K", "1", "2", "--Q1", "3"], "argument --K: not allowed with --Q1/--Q2/--R"),
         (["--x", "q"], "argument --x: invalid choice"),
         (["--m", "-1"], "plant: m must be > 0"),
+        (["--b", "0"], "y: the plant's b is 0, so the ratio b^/b has no meaning"),
+        (["--x-range", "0.5", "0.5", "--y-range", "8", "8"], "--x-range must be (low, high) with low < high"),
+        (["--n", "1", "1", "--x-range", "0.5", "1.5"], "--x-range: one point needs low == high"),
     ],
 )
 def test_command_user_errors(
@@ -199,6 +243,32 @@ def test_command_user_errors(
     assert code == 2 and out == "" and err.count("\n") == 1 and err.startswith("pendulum: error: ")
     assert message in err and "Traceback" not in err
     assert not list(tmp_path.iterdir())
+
+
+def test_command_one_point_is_the_exact_model(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    png = tmp_path / "new" / "folder" / "map.png"  # a folder that does not exist yet is made
+    code = main(["robustness", "--K", "4.47", "5.38", "--n", "1", "1", "--t-final", "0.1", "--out", str(png)])
+    out, err = capsys.readouterr()
+    assert code == 0 and err.count("\n") <= 1  # the progress line at most
+    assert "1 x 1 map of m^/m in [1, 1] and b^/b in [1, 1]" in out and png_size(png)[0] > 500
+
+
+@pytest.mark.parametrize("option", ["--out", "--data"])
+def test_command_checks_every_output_before_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], option: str
+) -> None:
+    """An output under a file (not a folder) fails at once: no run, and no figure written before
+    the data path fails."""
+    blocker = tmp_path / "file"
+    blocker.write_text("", encoding="utf-8")
+    bad = str(blocker / ("x.png" if option == "--out" else "x.json"))
+    outputs = {"--out": str(tmp_path / "map.png"), "--data": str(tmp_path / "map.json"), option: bad}
+    argv = ["robustness", "--K", "4.47", "5.38", "--n", "2048", "2048", "--t-final", "10"]
+    code = main([*argv, "--out", outputs["--out"], "--data", outputs["--data"]])  # 4e6 runs if not refused
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "must be a folder, but" in err and str(blocker) in err and option in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
 def test_command_help(capsys: pytest.CaptureFixture[str]) -> None:
