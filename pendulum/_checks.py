@@ -168,3 +168,21 @@ def positive_int(name: str, value: Any, maximum: int | None = None) -> int:
     if number > limit:
         raise ValueError(f"{name} must be <= {limit}, got {shown(number)}")
     return number
+
+
+def gains_rows(value: Any, n: int, name: str = "K") -> NDArray[np.float64]:
+    """Per-joint gains as a new (n, 2) array, a row [K1_i, K2_i] per joint ((2,) is read as (1, 2)
+    for a pendulum); every K1_i and K2_i > 0, which makes each joint's error dynamics (eq. (18))
+    asymptotically stable (eq. (19))."""
+    gains = finite_array(name, value)
+    shapes = ((n, 2), (2,)) if n == 1 else ((n, 2),)
+    if gains.shape not in shapes:
+        alternative = " or (2,)" if n == 1 else ""
+        raise ValueError(
+            f"{name} must have shape ({n}, 2){alternative}: a row [K1_i, K2_i] per joint, got {gains.shape}"
+        )
+    if not (gains > 0).all():
+        raise ValueError(
+            f"{name}: every K1_i and K2_i must be > 0 (eq. (19): otherwise not asymptotically stable)"
+        )
+    return np.array(gains, dtype=np.float64).reshape(n, 2)

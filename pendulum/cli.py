@@ -1,23 +1,29 @@
-"""The ``pendulum`` command: reproduce the paper, simulate, analyse, draw the phase portrait, tune.
+"""The ``pendulum`` command: reproduce the paper, simulate, analyse, draw the phase portrait, tune,
+map the robustness to model error (``robustness``) and run a Monte Carlo over plant parameters
+(``montecarlo``).
 
 Bad input (a rule broken, a bad number, an unknown extension, a diverging run, an unwritable
 path, a command line argparse refuses) prints one line ``pendulum: error: ...`` on stderr and
 exits with 2, without a traceback; Ctrl-C prints ``pendulum: interrupted`` and exits with 130.
+Matplotlib is imported when a figure is first drawn, inside ``main``: a Ctrl-C while it loads is
+an interruption too, not a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import re
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any, NoReturn, TextIO
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, NoReturn, TextIO, TypeVar
 
 import numpy as np
 
-from pendulum import figures, paper
+from pendulum import paper
 from pendulum._engine import METRIC_AFTER
 from pendulum._generated.metadata import PARAMETERS
 from pendulum.analysis import (
@@ -31,8 +37,29 @@ from pendulum.control import Controller
 from pendulum.mechanism import Mechanism, mechanism, mechanisms
 from pendulum.params import PendulumParams
 from pendulum.reference import Sinusoid
-from pendulum.report import reproduce
 from pendulum.simulate import SimulationDiverged, SimulationResult, simulate
+
+
+def _lazy_module(name: str) -> ModuleType:
+    """The module ``name``, executed on its first attribute access (the standard library's
+    LazyLoader): ``pendulum.figures`` imports matplotlib, ~0.3 s, that only figures need."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.find_spec(name)
+    assert spec is not None and spec.loader is not None
+    spec.loader = importlib.util.LazyLoader(spec.loader)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    package, _, attribute = name.rpartition(".")
+    setattr(sys.modules[package], attribute, module)  # as an import would
+    spec.loader.exec_module(module)
+    return module
+
+
+if TYPE_CHECKING:
+    from pendulum import figures
+else:
+    figures = _lazy_module("pendulum.figures")
 
 PROG = "pendulum"
 EXIT_USAGE = 2
@@ -58,10 +85,12 @@ class UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse with negative numbers as option values and usage errors as one line (the usage
-    block is for --help); the subcommand parsers are of this class too."""
+    """argparse with negative numbers as option values, usage errors as one line (the usage
+    block is for --help) and no abbreviations (``--m`` is not read as ``--model`` where there is no
+    --m); the subcommand parsers are of this class too."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
         super().__init__(*args, **kwargs)
         # argparse reads an argument matching this as a value, as long as no option of the
         # parser looks like a negative number (none does)
@@ -107,17 +136,28 @@ def _add_gains(parser: argparse.ArgumentParser, optional: bool) -> None:
     group.add_argument("--K", type=float, nargs=2, metavar=("K1", "K2"), help="gains of eq. (17), both > 0")
 
 
-def _controller(args: argparse.Namespace, params: PendulumParams) -> Controller | None:
-    """The controller the gain options ask for; None when no gain option is given."""
+def _gain_options(
+    args: argparse.Namespace,
+) -> tuple[tuple[float, float] | None, tuple[float, float, float] | None]:
+    """(K, None) for --K K1 K2, (None, (Q1, Q2, R)) for any of --Q1/--Q2/--R, a missing weight
+    section IV's first set; (None, None) without a gain option. --K with a weight is a usage error."""
     weights = (args.Q1, args.Q2, args.R)
     if args.K is not None:
         if any(w is not None for w in weights):
             args.parser.error("argument --K: not allowed with --Q1/--Q2/--R")
-        return Controller((args.K[0], args.K[1]), params)
+        return (args.K[0], args.K[1]), None
     if all(w is None for w in weights):
-        return None
+        return None, None
     q1, q2, r = (default if w is None else w for w, default in zip(weights, DEFAULT_WEIGHTS))
-    return Controller.lq(q1, q2, r, params)
+    return None, (q1, q2, r)
+
+
+def _controller(args: argparse.Namespace, params: PendulumParams) -> Controller | None:
+    """The controller the gain options ask for; None when no gain option is given."""
+    K, weights = _gain_options(args)
+    if K is not None:
+        return Controller(K, params)
+    return None if weights is None else Controller.lq(*weights, params)
 
 
 def _open_output(path: str) -> TextIO:
@@ -141,6 +181,8 @@ def _weights(controller: Controller) -> dict[str, float] | None:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from pendulum.report import reproduce
+
     reproduce(args.out, x0=tuple(args.x0), t_final=args.t_final, dt=args.dt, formats=args.formats)
     return 0
 
@@ -416,18 +458,41 @@ def _x0(values: Sequence[float], dof: int) -> tuple[float, ...]:
     return tuple(values)
 
 
-def _assignments(option: str, items: Sequence[str] | None, names: Sequence[str]) -> dict[str, float]:
-    """``--param m1=0.2`` items as {name: value}; the name must be one of the model's."""
-    values: dict[str, float] = {}
+_Value = TypeVar("_Value")
+
+
+def _number(option: str, name: str, text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{option} {name}: {text!r} is not a number") from None
+
+
+def _name_values(
+    option: str,
+    items: Sequence[str] | None,
+    names: Sequence[str],
+    value: Callable[[str, str, str], _Value],
+    metavar: str,
+) -> dict[str, _Value]:
+    """``--param m1=0.2`` items (every NAME=VALUE option) as {name: value(option, name, text)};
+    each name one of the model's, and given once (the last of two would silently win)."""
+    values: dict[str, _Value] = {}
     for item in items or ():
         name, sep, text = item.partition("=")
         if not sep or name not in names:
-            raise ValueError(f"{option} takes NAME=VALUE with NAME one of {', '.join(names)}, got {item!r}")
-        try:
-            values[name] = float(text)
-        except ValueError:
-            raise ValueError(f"{option} {name}: {text!r} is not a number") from None
+            raise ValueError(
+                f"{option} takes NAME={metavar} with NAME one of {', '.join(names)}, got {item!r}"
+            )
+        if name in values:
+            raise ValueError(f"{option} {name} is given twice")
+        values[name] = value(option, name, text)
     return values
+
+
+def _assignments(option: str, items: Sequence[str] | None, names: Sequence[str]) -> dict[str, float]:
+    """``--param m1=0.2`` items as {name: number} (see _name_values)."""
+    return _name_values(option, items, names, _number, "VALUE")
 
 
 def _refuse_generic_params(args: argparse.Namespace) -> None:
@@ -452,13 +517,10 @@ def _refuse_pendulum_options(args: argparse.Namespace, model: Mechanism) -> None
 
 def _mechanism_gains(args: argparse.Namespace, model: Mechanism) -> Any:
     """K (n, 2): --K K1 K2 on every joint, or eq. (16) of --Q1/--Q2/--R on every joint."""
-    weights = (args.Q1, args.Q2, args.R)
-    if args.K is not None:
-        if any(w is not None for w in weights):
-            args.parser.error("argument --K: not allowed with --Q1/--Q2/--R")
-        return np.array([list(args.K)] * model.dof)
-    q1, q2, r = (default if w is None else w for w, default in zip(weights, DEFAULT_WEIGHTS))
-    return model.lq_gains(q1, q2, r)
+    K, weights = _gain_options(args)
+    if K is not None:
+        return np.array([list(K)] * model.dof)
+    return model.lq_gains(*(weights or DEFAULT_WEIGHTS))
 
 
 def _simulate_mechanism(args: argparse.Namespace) -> int:
@@ -567,7 +629,7 @@ def _analyze_mechanism(args: argparse.Namespace) -> int:
         ],
     }
     gains = None
-    if any(v is not None for v in (args.K, args.Q1, args.Q2, args.R)):
+    if _gain_options(args) != (None, None):
         gains = _mechanism_gains(args, model)
         data["closed_loop"] = {
             "K": gains.tolist(),
@@ -823,45 +885,22 @@ def _sample_count(text: str) -> int:
     return int(value)
 
 
-def _distribution_options(items: Sequence[str] | None, names: Sequence[str]) -> dict[str, str]:
-    """--param NAME=DIST items as {name: dist}; each name once, and one of the model's."""
-    given: dict[str, str] = {}
-    for item in items or ():
-        name, sep, text = item.partition("=")
-        if not sep or name not in names:
-            raise ValueError(f"--param takes NAME=DIST with NAME one of {', '.join(names)}, got {item!r}")
-        if name in given:
-            raise ValueError(f"--param {name} is given twice")
-        given[name] = text
-    return given
-
-
 def _cmd_montecarlo(args: argparse.Namespace) -> int:
-    import os
-    from pathlib import Path
+    from pendulum._outputs import check_folder
+    from pendulum.montecarlo import Distribution, monte_carlo, parse_distribution
 
-    from pendulum.montecarlo import monte_carlo, parse_distribution
+    def distribution(option: str, name: str, text: str) -> Distribution:
+        return parse_distribution(text, f"{option} {name}")
 
     model = mechanism(args.model)
-    dists = {
-        name: parse_distribution(text, f"--param {name}")
-        for name, text in _distribution_options(args.param, model.parameter_names).items()
-    }
-    ctrl = _assignments("--ctrl-param", args.ctrl_param, model.parameter_names)
-    weights = (args.Q1, args.Q2, args.R)
-    gains: dict[str, Any] = {}
-    if args.K is not None:
-        if any(w is not None for w in weights):
-            args.parser.error("argument --K: not allowed with --Q1/--Q2/--R")
-        gains["K"] = [list(args.K)] * model.dof
-    else:
-        gains["weights"] = tuple(d if w is None else w for w, d in zip(weights, DEFAULT_WEIGHTS))
-    out = Path(args.out)
-    existing = next(path for path in (out, *out.parents) if path.exists())  # "." at worst
-    if not existing.is_dir():
-        raise ValueError(f"--out must be a folder, but {str(existing)!r} is a file")
-    if not os.access(existing, os.W_OK):  # before the run, not after it
-        raise ValueError(f"cannot write {str(out)!r}: {str(existing)!r} is not writable")
+    names = model.parameter_names
+    dists = _name_values("--param", args.param, names, distribution, "DIST")
+    ctrl = _assignments("--ctrl-param", args.ctrl_param, names)
+    fixed, weights = _gain_options(args)
+    gains: dict[str, Any] = (
+        {"K": [list(fixed)] * model.dof} if fixed is not None else {"weights": weights or DEFAULT_WEIGHTS}
+    )
+    out = check_folder("--out", args.out)  # before the run, not after it
     from pendulum.distributed import scheduler_client
 
     with scheduler_client(args.scheduler) as client:
@@ -874,8 +913,8 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
             x0=None if args.x0 is None else _x0(args.x0, model.dof),
             t_final=args.t_final,
             dt=args.dt,
-            settle_time=args.settle_time,
-            lost_threshold=args.lost_threshold,
+            metric_after=args.metric_after,
+            tolerance=args.tolerance,
             threads=args.threads,
             progress=Progress(sys.stderr, "monte carlo"),
             client=client,
@@ -907,7 +946,7 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     print(
         f"  lost tracking: {result.fraction_lost:.2%} ({counts['lost']} of {counts['samples']}: "
         f"{counts['diverged']} diverged, {counts['lost'] - counts['diverged']} with max |e| after "
-        f"{result.settle_time:g} s > {result.lost_threshold:g} rad)"
+        f"{result.metric_after:g} s > {result.tolerance:g} rad)"
     )
     print(f"wrote {', '.join(str(path) for path in written)}")
     return 0
@@ -923,8 +962,8 @@ def _add_montecarlo(commands: Any) -> None:
         "a normal is truncated to the parameter's physical range by rejection; parameters not given stay "
         "nominal), simulate each under one controller whose model is nominal (or --ctrl-param) on the "
         "paper's scenario (x0 = 0, its reference, 5 s), and write the distributions of the rms error, "
-        "max |tau| and the fraction that lost tracking (diverged, or max |e| after --settle-time above "
-        "--lost-threshold) to DIR/montecarlo.json and DIR/montecarlo.png.",
+        "max |tau| and the fraction that lost tracking (diverged, or max |e| after --metric-after above "
+        "--tolerance) to DIR/montecarlo.json and DIR/montecarlo.png.",
     )
     mc.add_argument(
         "--n",
@@ -961,17 +1000,18 @@ def _add_montecarlo(commands: Any) -> None:
         "--dt", type=float, default=montecarlo.DT, metavar="S", help="RK4 step [s] (default 0.001)"
     )
     run.add_argument(
-        "--settle-time",
+        "--metric-after",
         type=float,
         metavar="S",
         help="max |e| counts from this time [s] (default --t-final / 2)",
     )
     run.add_argument(
-        "--lost-threshold",
+        "--tolerance",
         type=float,
-        default=montecarlo.LOST_THRESHOLD,
+        default=montecarlo.TOLERANCE,
         metavar="RAD",
-        help=f"max |e| after --settle-time above this: lost tracking (default {montecarlo.LOST_THRESHOLD:g})",
+        help="lost tracking: max |e| after --metric-after above this [rad] (default "
+        f"{montecarlo.TOLERANCE:g}, half the reference's amplitude)",
     )
     run.add_argument("--threads", type=int, metavar="T", help="worker threads (default: all cores)")
     _add_scheduler(run)
@@ -987,11 +1027,13 @@ def _add_montecarlo(commands: Any) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``pendulum`` argument parser with its five subcommands."""
+    """The ``pendulum`` argument parser with its subcommands: reproduce, simulate, analyze,
+    phase-portrait, tune, robustness and montecarlo."""
     parser = _Parser(
         prog=PROG,
         description="LQ computed-torque control of an actuated pendulum with friction: reproduce the "
-        "paper's section IV, simulate the closed loop, analyse equilibria, draw the phase portrait.",
+        "paper's section IV, simulate the closed loop, analyse equilibria, draw the phase portrait, tune "
+        "the LQ weights, map the robustness to model error, run a Monte Carlo over plant parameters.",
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -1188,9 +1230,9 @@ def _message(error: BaseException) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``pendulum`` command; returns the exit code (0 ok, 2 bad input, 130 interrupted)."""
-    parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        # in the try: building the parser loads matplotlib (figures.FORMATS), which Ctrl-C may interrupt
+        args = build_parser().parse_args(argv)
         command: Command = args.run
         return command(args)
     except SystemExit as exit_:  # argparse: --help

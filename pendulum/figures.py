@@ -326,7 +326,7 @@ LOG_AXIS_SPAN = 30.0
 _MONTE_CARLO_PANELS = (
     ("rms_error", r"rms error $\sqrt{(1/T)\int e^2 dt}$ [rad]"),
     ("max_abs_torque", r"max $|\tau|$ [N·m]"),
-    ("max_abs_error_after", r"max $|e|$ after the settle time [rad]"),
+    ("max_abs_error_after", r"max $|e|$ after metric_after [rad]"),
 )
 
 
@@ -345,7 +345,7 @@ def _histogram_edges(values: np.ndarray, marked: float | None = None) -> tuple[n
 
 
 def montecarlo_figure(result: MonteCarloResult) -> Figure:
-    """Histograms of the rms error, max |tau| and max |e| after the settle time of a Monte Carlo
+    """Histograms of the rms error, max |tau| and max |e| after metric_after of a Monte Carlo
     run, samples that kept tracking and those that lost it stacked; the median and the 95th
     percentile dashed, the loss threshold on the last panel. Diverged samples have no metrics:
     the title counts them."""
@@ -359,7 +359,7 @@ def montecarlo_figure(result: MonteCarloResult) -> Figure:
             ax.text(0.5, 0.5, "every sample diverged", ha="center", va="center", transform=ax.transAxes)
             ax.set_xlabel(label)
             continue
-        threshold = result.lost_threshold if name == "max_abs_error_after" else None
+        threshold = result.tolerance if name == "max_abs_error_after" else None
         edges, log = _histogram_edges(values[kept], threshold)
         tracking, _ = np.histogram(values[kept & ~result.lost], edges)
         lost, _ = np.histogram(values[kept & result.lost], edges)
@@ -371,7 +371,7 @@ def montecarlo_figure(result: MonteCarloResult) -> Figure:
         ax.axvline(p50, color="black", linestyle="--", linewidth=1.0, label=f"median {p50:.3g}")
         ax.axvline(p95, color="grey", linestyle="--", linewidth=1.0, label=f"95th percentile {p95:.3g}")
         if threshold is not None:
-            ax.axvline(threshold, color="tab:red", linewidth=1.2, label="loss threshold")
+            ax.axvline(threshold, color="tab:red", linewidth=1.2, label=f"tolerance {threshold:g}")
         if log:
             ax.set_xscale("log")
         ax.set_xlabel(label)
@@ -382,7 +382,7 @@ def montecarlo_figure(result: MonteCarloResult) -> Figure:
     fig.suptitle(
         f"Monte Carlo, {result.model}: N = {len(result)}, seed {result.seed}; varied: {varied}\n"
         f"lost tracking {result.fraction_lost:.1%} ({np.count_nonzero(result.diverged)} diverged; "
-        f"max |e| after {result.settle_time:g} s > {result.lost_threshold:g} rad)",
+        f"max |e| after {result.metric_after:g} s > {result.tolerance:g} rad)",
         fontsize="medium",
     )
     return fig

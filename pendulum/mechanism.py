@@ -80,6 +80,11 @@ class Mechanism:
         return f"Mechanism({self.name!r}, backend={self._backend.name!r})"
 
     @property
+    def rules(self) -> dict[str, str]:
+        """Each parameter's rule, name -> "positive" (> 0) or "nonnegative" (>= 0), in parameter order."""
+        return dict(self._rules)
+
+    @property
     def casadi(self) -> CasadiModel:
         """The generated ``casadi.Function`` objects and the steps built from them."""
         from pendulum.casadi_functions import casadi_model

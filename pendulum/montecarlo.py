@@ -16,12 +16,14 @@ parameter list, so varying a second parameter leaves the first one's samples unc
   rejection: a draw that breaks the parameter's rule is drawn again (no clipping, so no mass piles
   up at the bound). MEAN must obey the rule, so at least half the draws are kept.
 
-Lost tracking: a sample loses tracking when it diverged (left the engine's bound, a metric
-overflowed, or its dt is outside RK4's stability region for its plant: no result is returned for
-it) or when max |e| over t >= settle_time exceeds lost_threshold. Defaults: settle_time = T / 2
-(2.5 s of the 5 s horizon), lost_threshold = 0.05 rad, half the amplitude of the paper's reference:
-an error that large is no longer tracking it. With the exact model, the max |e| after 2.5 s is 0.010 rad
-with gain set 1 and 0.030 rad with set 2.
+Lost tracking, in the words of the batch engine and of :func:`pendulum.robustness_map`: a sample
+loses tracking when it diverged (left the engine's bound, a metric overflowed, or its dt is outside
+RK4's stability region for its plant: no result is returned for it) or when max |e| over
+t >= metric_after exceeds tolerance. The defaults differ from the robustness map's (min(5 s, T) and
+the reference's amplitude, 0.1 rad), for this scenario: metric_after = T / 2 (2.5 s of the 5 s
+horizon; min(5 s, T) would leave only the last step), tolerance = 0.05 rad, half the amplitude of
+the paper's reference: an error that large is no longer tracking it. With the exact model, the
+max |e| after 2.5 s is 0.010 rad with gain set 1 and 0.030 rad with set 2.
 """
 
 from __future__ import annotations
@@ -37,12 +39,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine
-from pendulum._checks import RULES, finite_array, finite_scalar, positive_int, scalar_with_rule, shown
-from pendulum.backends import PAPER_MODEL, metadata
+from pendulum._checks import (
+    RULES,
+    finite_array,
+    finite_scalar,
+    gains_rows,
+    positive_int,
+    scalar_with_rule,
+    shown,
+)
+from pendulum.backends import PAPER_MODEL
 from pendulum.batch import BatchResult, simulate_batch
 from pendulum.control import DEFAULT_WEIGHTS
 from pendulum.mechanism import mechanism, mechanisms
-from pendulum.model import gains_array
 from pendulum.reference import PAPER_REFERENCE
 
 if TYPE_CHECKING:
@@ -55,11 +64,14 @@ MAX_SEED = 2**64 - 1
 #: The issue's horizon; x0 = 0, the paper's reference and dt = 1 ms are the paper's scenario.
 T_FINAL = 5.0
 DT = 1e-3
-LOST_THRESHOLD = 0.05  # rad: half the amplitude of the paper's reference
+TOLERANCE = 0.05  # rad: half the amplitude of the paper's reference
 PERCENTILES = (5, 50, 95, 99)
 #: A normal's mean obeys the rule, so a draw is kept with probability >= 1/2: 10^7 samples need
 #: ~25 rounds, and 200 are reached with probability below 10^7 / 2^200.
 MAX_REJECTION_ROUNDS = 200
+#: A normal's draws are refused unless mean +- this many std is finite: a standard normal beyond
+#: it has probability 1.5e-23, so no draw overflows (rejection would silently truncate there).
+NORMAL_REACH = 10.0
 SCHEMA = "pendulum.montecarlo/1"
 #: The metrics summarised and drawn, with their units.
 METRICS = {"rms_error": "rad", "max_abs_torque": "N*m", "max_abs_error_after": "rad"}
@@ -67,11 +79,12 @@ METRICS = {"rms_error": "rad", "max_abs_torque": "N*m", "max_abs_error_after": "
 
 def _physical(values: Array, rule: str) -> NDArray[np.bool_]:
     """Where ``values`` obey a parameter's rule ("positive", "nonnegative"); finite in any case."""
+    finite = np.isfinite(values)  # a normal's draw may overflow to inf
     if rule == "positive":
-        return values > 0  # NaN fails, and +inf is refused below by isfinite
+        return finite & (values > 0)
     if rule == "nonnegative":
-        return (values >= 0) & np.isfinite(values)
-    return np.isfinite(values)  # pragma: no cover - every generated parameter has one of the rules
+        return finite & (values >= 0)
+    return finite  # pragma: no cover - every generated parameter has one of the rules
 
 
 @dataclass(frozen=True)
@@ -113,8 +126,14 @@ class Normal:
     std: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "mean", finite_scalar("mean", self.mean))
-        object.__setattr__(self, "std", scalar_with_rule("std", self.std, "nonnegative"))
+        mean, std = finite_scalar("mean", self.mean), scalar_with_rule("std", self.std, "nonnegative")
+        if not math.isfinite(abs(mean) + NORMAL_REACH * std):
+            raise ValueError(
+                f"normal: |mean| + {NORMAL_REACH:g} std must be finite (<= 1.8e308) so that no draw "
+                f"overflows, got mean = {mean:g}, std = {std:g}"
+            )
+        object.__setattr__(self, "mean", mean)
+        object.__setattr__(self, "std", std)
 
     def check(self, name: str, rule: str) -> None:
         if not _physical(np.array(self.mean), rule):
@@ -176,15 +195,11 @@ def _seed(value: Any) -> int:
     return int(value)
 
 
-def _rules(model: str) -> dict[str, str]:
-    return {row[0]: row[3] for row in metadata(model).PARAMETERS}
-
-
 def _distributions(model: str, value: Mapping[str, DistributionLike] | None) -> dict[str, Distribution]:
     """The varied parameters in the model's order, each distribution parsed and checked against its rule."""
     if value is None:
         return {}
-    rules = _rules(model)
+    rules = mechanism(model).rules
     if not isinstance(value, Mapping):
         raise ValueError(f"distributions must be a mapping of parameter names {list(rules)} to distributions")
     unknown = [k for k in value if k not in rules]
@@ -217,7 +232,7 @@ def sample_parameters(
 
 
 def _draw(model: str, n: int, seed: int, dists: Mapping[str, Distribution]) -> dict[str, Array]:
-    rules = _rules(model)
+    rules = mechanism(model).rules
     index = {name: i for i, name in enumerate(rules)}
     samples = {}
     for name, dist in dists.items():
@@ -233,16 +248,28 @@ def _model_name(model: object) -> str:
 
 
 def statistics(values: Array) -> dict[str, Any]:
-    """count, mean, std (ddof 1; None below 2), min, max and percentiles of the finite values."""
+    """count, mean, std (ddof 1; None below 2), min, max and percentiles of the finite values.
+
+    The mean and std are computed on the values scaled by a power of two near their largest
+    magnitude, so that a sum of values up to 1.8e308 does not overflow; the scaling is exact, so
+    for ordinary values they are bit for bit those of the unscaled formulas (values below 2^-1074
+    times the largest, which it flushes to 0, change neither by a rounding). Each is finite: the
+    std of values of one sign is below the largest of them. The percentiles interpolate between
+    two values, which for values of one sign cannot overflow.
+    """
     finite = values[np.isfinite(values)]
     if finite.size == 0:
         return {"count": 0, "mean": None, "std": None, "min": None, "max": None,
                 "percentiles": {str(p): None for p in PERCENTILES}}  # fmt: skip
+    largest = float(np.max(np.abs(finite)))
+    scale = math.ldexp(1.0, math.frexp(largest)[1] - 1) if largest > 0 else 1.0  # <= largest
+    with np.errstate(under="ignore"):
+        scaled = finite / scale  # in [-2, 2]
     points = np.percentile(finite, PERCENTILES)
     return {
         "count": int(finite.size),
-        "mean": float(np.mean(finite)),
-        "std": float(np.std(finite, ddof=1)) if finite.size > 1 else None,
+        "mean": float(np.mean(scaled)) * scale,
+        "std": float(np.std(scaled, ddof=1)) * scale if finite.size > 1 else None,
         "min": float(finite.min()),
         "max": float(finite.max()),
         "percentiles": {str(p): float(v) for p, v in zip(PERCENTILES, points)},
@@ -263,13 +290,13 @@ class MonteCarloResult:
     samples: dict[str, Array]  # (N,) of each varied parameter
     rms_error: Array  # (N,) rad; NaN where diverged
     max_abs_torque: Array  # (N,) N*m; NaN where diverged
-    max_abs_error_after: Array  # (N,) rad, max |e| over t >= settle_time; NaN where diverged
+    max_abs_error_after: Array  # (N,) rad, max |e| over t >= metric_after; NaN where diverged
     diverged: NDArray[np.bool_]  # (N,) includes unstable_step
     unstable_step: NDArray[np.bool_]  # (N,) dt outside RK4's stability region for this sample
-    lost: NDArray[np.bool_]  # (N,) diverged, or max_abs_error_after > lost_threshold
+    lost: NDArray[np.bool_]  # (N,) diverged, or max_abs_error_after > tolerance
     scenario: dict[str, object]  # x0, reference, t_final, dt
-    settle_time: float  # s: max_abs_error_after counts from the first step at or after it
-    lost_threshold: float  # rad
+    metric_after: float  # s: max_abs_error_after counts from the first step at or after it
+    tolerance: float  # rad
 
     def __len__(self) -> int:
         return int(self.lost.size)
@@ -306,9 +333,9 @@ class MonteCarloResult:
             "scenario": self.scenario,
             "lost_tracking": {
                 "definition": "diverged (left the bound, a metric overflowed, or dt outside RK4's "
-                "stability region), or max |e| over t >= settle_time above threshold",
-                "settle_time": self.settle_time,
-                "threshold": self.lost_threshold,
+                "stability region), or max |e| over t >= metric_after above tolerance",
+                "metric_after": self.metric_after,
+                "tolerance": self.tolerance,
             },
             "counts": {
                 "samples": n,
@@ -346,13 +373,7 @@ def _gains(model: str, dof: int, K: ArrayLike | None, weights: Any) -> tuple[Arr
     if K is not None:
         if weights is not None:
             raise ValueError("give K or weights (Q1, Q2, R), not both")
-        gains = gains_array(K)
-        if gains.shape not in ((dof, 2), (2,) if dof == 1 else (dof, 2)):
-            raise ValueError(
-                f"K must have shape ({dof}, 2){' or (2,)' if dof == 1 else ''}: one fixed controller, "
-                f"a row [K1_i, K2_i] per joint, got {gains.shape}"
-            )
-        return gains.reshape(dof, 2).copy(), None
+        return gains_rows(K, dof), None
     chosen = DEFAULT_WEIGHTS if weights is None else weights
     if not isinstance(chosen, (tuple, list)) or len(chosen) != 3:
         raise ValueError(f"weights must be (Q1, Q2, R), got {shown(weights)}")
@@ -373,8 +394,8 @@ def monte_carlo(
     x0: ArrayLike | None = None,
     t_final: float = T_FINAL,
     dt: float = DT,
-    settle_time: float | None = None,
-    lost_threshold: float = LOST_THRESHOLD,
+    metric_after: float | None = None,
+    tolerance: float = TOLERANCE,
     threads: int | None = None,
     progress: _engine.Progress | None = None,
     client: Client | None = None,
@@ -394,8 +415,8 @@ def monte_carlo(
         controller: the controller's model of the plant, parameter name -> value; default nominal.
         x0: the initial state, default rest; the reference is the paper's on every joint.
         t_final, dt: horizon and RK4 step [s], default 5 s and 1 ms.
-        settle_time, lost_threshold: a sample lost tracking when it diverged or its max |e| over
-            t >= settle_time (default t_final / 2) is above lost_threshold (default 0.05 rad).
+        metric_after, tolerance: a sample lost tracking when it diverged or its max |e| over
+            t >= metric_after (default t_final / 2) is above tolerance (default 0.05 rad).
         threads, progress: as for :func:`pendulum.simulate_batch` (progress in trajectory-steps).
         client: a dask.distributed Client: the samples run on its cluster (simulate_batch's
             client=), bit for bit the same results as locally.
@@ -416,11 +437,11 @@ def monte_carlo(
     if start.ndim != 1:
         raise ValueError(f"x0 must have shape ({nx},): every sample starts from one state, got {start.shape}")
     t_final = finite_scalar("t_final", t_final)
-    settle = t_final / 2 if settle_time is None else finite_scalar("settle_time", settle_time)
-    if not 0 <= settle <= t_final:
-        raise ValueError(f"settle_time must be in [0, t_final = {t_final:g}], got {settle:g}")
-    threshold = scalar_with_rule("lost_threshold", lost_threshold, "positive")
-    grid = _engine.time_grid(t_final, dt, None, None, settle)
+    after = t_final / 2 if metric_after is None else finite_scalar("metric_after", metric_after)
+    if not 0 <= after <= t_final:
+        raise ValueError(f"metric_after must be in [0, t_final = {t_final:g}], got {after:g}")
+    threshold = scalar_with_rule("tolerance", tolerance, "positive")
+    grid = _engine.time_grid(t_final, dt, None, None, after)
     _engine.check_size(count, grid, tabulated=False, shape=_engine.layout(name))
 
     samples = _draw(name, count, root, dists)
@@ -428,7 +449,7 @@ def monte_carlo(
     common: dict[str, Any] = {
         "t_final": t_final,
         "dt": dt,
-        "metric_after": settle,
+        "metric_after": after,
         "threads": threads,
         "n": count,
         "progress": progress,
@@ -472,6 +493,6 @@ def monte_carlo(
             "t_final": grid.t_final,
             "dt": grid.dt,
         },
-        settle_time=grid.metric_from_step * grid.dt,
-        lost_threshold=threshold,
+        metric_after=grid.metric_from_step * grid.dt,
+        tolerance=threshold,
     )

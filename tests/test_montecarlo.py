@@ -7,6 +7,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import warnings
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +46,7 @@ def _bytes(result: montecarlo.MonteCarloResult) -> list[bytes]:
 
 
 def _nominal_batch(**kwargs: Any) -> pendulum.BatchResult:
-    """The paper's scenario of the Monte Carlo (x0 = 0, 5 s, settle 2.5 s) straight on the batch engine."""
+    """The paper's scenario of the Monte Carlo (x0 = 0, 5 s, metric_after 2.5 s) straight on the batch engine."""
     return pendulum.simulate_batch(K=K_SET1, t_final=5.0, dt=1e-3, metric_after=2.5, **kwargs)
 
 
@@ -179,10 +181,10 @@ def test_a_plant_far_heavier_than_the_controller_believes_loses_tracking() -> No
     """m 3-4 x the controller's 0.1 kg: gravity is under-compensated and the gains act 3-4 x weaker."""
     result = monte_carlo(50, {"m": "uniform:0.3:0.4"})
     assert result.lost.all() and not result.diverged.any() and result.fraction_lost == 1.0
-    assert np.all(result.max_abs_error_after > montecarlo.LOST_THRESHOLD)
+    assert np.all(result.max_abs_error_after > montecarlo.TOLERANCE)
 
 
-def test_lost_is_diverged_or_a_large_error_after_the_settle_time() -> None:
+def test_lost_is_diverged_or_a_large_error_after_metric_after() -> None:
     """Masses down to 1e-4 kg: below ~2.2e-4 kg, dt = 1 ms is outside RK4's stability region for the
     loop (its fast pole is ~ -(m_hat / m) K2, and dt |pole| above 90 % of RK4's 2.785); those
     samples are flagged, never given metrics."""
@@ -191,19 +193,19 @@ def test_lost_is_diverged_or_a_large_error_after_the_settle_time() -> None:
     assert 0 < unstable.sum() < 100 and np.array_equal(result.diverged, unstable)
     assert result.samples["m"][unstable].max() < result.samples["m"][~unstable].min()
     assert np.isnan(result.rms_error[unstable]).all() and np.isfinite(result.rms_error[~unstable]).all()
-    expected = result.diverged | (np.nan_to_num(result.max_abs_error_after) > result.lost_threshold)
+    expected = result.diverged | (np.nan_to_num(result.max_abs_error_after) > result.tolerance)
     assert np.array_equal(result.lost, expected)
     data = result.to_dict()
     assert data["counts"]["diverged"] == data["counts"]["unstable_step"] == int(unstable.sum())
     assert data["metrics"]["rms_error"]["count"] == 100 - int(unstable.sum())
-    # the threshold decides: raised above every error, only the diverged are lost
-    lenient = monte_carlo(100, {"m": "uniform:1e-4:1e-3"}, seed=1, lost_threshold=10.0)
+    # the tolerance decides: raised above every error, only the diverged are lost
+    lenient = monte_carlo(100, {"m": "uniform:1e-4:1e-3"}, seed=1, tolerance=10.0)
     assert np.array_equal(lenient.lost, unstable)
 
 
-def test_the_settle_time_defaults_to_half_the_horizon() -> None:
+def test_metric_after_defaults_to_half_the_horizon() -> None:
     result = monte_carlo(2, t_final=2.0)
-    assert result.settle_time == 1.0
+    assert result.metric_after == 1.0 and result.tolerance == 0.05
     direct = pendulum.simulate_batch(K=K_SET1, t_final=2.0, metric_after=1.0)
     assert result.max_abs_error_after[0] == direct.max_abs_error_after[0]
 
@@ -227,7 +229,7 @@ def test_the_json_summary(tmp_path: Path) -> None:
         "model": data["nominal"],
     }
     assert data["scenario"]["x0"] == [0.0, 0.0] and data["scenario"]["t_final"] == 5.0
-    assert data["lost_tracking"]["settle_time"] == 2.5 and data["lost_tracking"]["threshold"] == 0.05
+    assert data["lost_tracking"]["metric_after"] == 2.5 and data["lost_tracking"]["tolerance"] == 0.05
     assert data["fraction_lost"] == result.lost.mean() == data["counts"]["lost"] / 200
     for name in montecarlo.METRICS:
         entry = data["metrics"][name]
@@ -243,6 +245,71 @@ def test_the_json_summary(tmp_path: Path) -> None:
     with np.load(path) as saved:
         assert saved["param_m"].tobytes() == result.samples["m"].tobytes()
         assert saved["lost"].tobytes() == result.lost.tobytes() and int(saved["seed"]) == 4
+
+
+def _refuse_constant(name: str) -> None:
+    raise AssertionError(f"{name} in the JSON")
+
+
+def test_statistics_near_the_largest_float_are_finite_and_exact() -> None:
+    """Values up to 1.7e308: the sums of the textbook formulas overflow to inf (and warn); the
+    scaled ones match exact rational arithmetic."""
+    values = np.array([1.7e308, 1.6e308, 0.0, 1e-300, 9e307, 1.75e308])
+    with np.errstate(over="raise", invalid="raise"):
+        summary = montecarlo.statistics(values)
+    exact = [Fraction(v) for v in values.tolist()]
+    mean = sum(exact) / len(exact)
+    variance = sum((v - mean) ** 2 for v in exact) / (len(exact) - 1)
+    std = math.sqrt(variance / Fraction(2) ** 2046) * 2.0**1023  # variance ~ 1e616 is no float
+    assert summary["mean"] == pytest.approx(float(mean), rel=1e-15)
+    assert summary["std"] == pytest.approx(std, rel=1e-15)
+    assert (summary["min"], summary["max"]) == (0.0, 1.75e308)
+    points = np.percentile(values, montecarlo.PERCENTILES)  # no sum: finite unscaled
+    assert list(summary["percentiles"].values()) == points.tolist()
+
+
+def test_statistics_of_ordinary_values_are_the_plain_formulas_bit_for_bit() -> None:
+    values = np.random.default_rng(3).lognormal(-3.0, 2.0, 1001)
+    summary = montecarlo.statistics(values)
+    assert summary["mean"] == float(np.mean(values)) and summary["std"] == float(np.std(values, ddof=1))
+    assert list(summary["percentiles"].values()) == np.percentile(values, montecarlo.PERCENTILES).tolist()
+
+
+def test_huge_uniform_bounds_give_a_finite_summary(tmp_path: Path, capsys: Captured) -> None:
+    """m ~ uniform(1e-300, 1e308): the draws are finite, so must their statistics be, without a
+    warning (the command used to fail after the run on an inf in the JSON)."""
+    out = tmp_path / "mc"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        code = main(["montecarlo", "--n", "10", "--param", "m=uniform:1e-300:1e308", "--out", str(out)])
+    assert code == 0 and capsys.readouterr().err == ""
+    data = json.loads((out / "montecarlo.json").read_text(), parse_constant=_refuse_constant)
+    m = sample_parameters(10, {"m": "uniform:1e-300:1e308"})["m"]
+    assert data["parameter_samples"]["m"]["mean"] == pytest.approx(
+        float(sum(Fraction(v) for v in m.tolist()) / 10), rel=1e-15
+    )
+
+
+def test_a_normal_whose_draws_could_overflow_is_refused() -> None:
+    """10 std from the mean must be a float: beyond, a draw could be inf (the command refuses it
+    before the run, test_the_command_refuses_bad_input_in_one_line)."""
+    assert Normal(1e307, 1.6e307).std == 1.6e307  # |mean| + 10 std = 1.7e308
+    with pytest.raises(ValueError, match=r"normal: \|mean\| \+ 10 std must be finite"):
+        Normal(1e307, 1.7e307)  # 1.8e308
+
+
+def test_the_rules_are_the_mechanisms() -> None:
+    """Mechanism.rules, which the draws obey, from the generated metadata; a copy."""
+    rules = pendulum.mechanism("arm2").rules
+    assert rules == {
+        "m1": "positive", "m2": "positive", "L1": "positive", "L2": "positive",
+        "b1": "nonnegative", "b2": "nonnegative", "g": "positive",
+    }  # fmt: skip
+    rules["b1"] = "positive"
+    assert pendulum.mechanism("arm2").rules["b1"] == "nonnegative"
+    assert sample_parameters(200, {"b1": "normal:0:1e-3"}, model="arm2")["b1"].min() >= 0
+    with pytest.raises(ValueError, match=r"lo must be > 0 \(L2 is positive\)"):
+        sample_parameters(2, {"L2": "uniform:0:1"}, model="arm2")
 
 
 def test_statistics_of_no_finite_value() -> None:
@@ -304,7 +371,10 @@ def test_the_figure_stacks_the_samples_that_kept_and_lost_tracking() -> None:
         ({"model": "arm9"}, "model must be one of"),
         ({"K": [1.0, 2.0], "weights": (1, 1, 1)}, "give K or weights"),
         ({"K": [[1.0, 2.0], [1.0, 2.0]]}, "K must have shape (1, 2) or (2,)"),
-        ({"K": [0.0, 2.0]}, "K1 and K2 must be > 0"),
+        ({"K": [0.0, 2.0]}, "K: every K1_i and K2_i must be > 0"),
+        ({"K": [[1.0, 2.0]] * 3, "model": "arm2"}, "K must have shape (2, 2): a row [K1_i, K2_i] per joint"),
+        ({"distributions": {"m": "normal:0.1:1e308"}}, "|mean| + 10 std must be finite"),
+        ({"distributions": {"b": "normal:-1e308:1e307"}}, "|mean| + 10 std must be finite"),
         ({"K": [True, 2.0]}, "bool"),
         ({"weights": (0, 1, 1)}, "Q1 must be > 0"),
         ({"weights": (1, 1)}, "weights must be (Q1, Q2, R)"),
@@ -313,10 +383,10 @@ def test_the_figure_stacks_the_samples_that_kept_and_lost_tracking() -> None:
         ({"x0": [0.0, 0.0, 0.0]}, "x0 must have last dimension 2"),
         ({"t_final": math.nan}, "t_final must be finite"),
         ({"dt": 0.3}, "t_final must be a whole multiple of dt"),
-        ({"settle_time": 6.0}, "settle_time must be in [0, t_final = 5]"),
-        ({"settle_time": math.inf}, "settle_time must be finite"),
-        ({"lost_threshold": 0.0}, "lost_threshold must be > 0"),
-        ({"lost_threshold": False}, "lost_threshold must be a real number"),
+        ({"metric_after": 6.0}, "metric_after must be in [0, t_final = 5]"),
+        ({"metric_after": math.inf}, "metric_after must be finite"),
+        ({"tolerance": 0.0}, "tolerance must be > 0"),
+        ({"tolerance": False}, "tolerance must be a real number"),
         ({"threads": 0}, "threads must be >= 1"),
         ({"n": 10**7, "t_final": 100.0}, "trajectory-steps"),
     ],
@@ -416,7 +486,9 @@ def test_the_command_end_to_end(tmp_path: Path, capsys: Captured) -> None:
         (["--n", "3", "--param", "m=uniform:True:2"], "'True' is not a number"),
         (["--n", "3", "--seed", "-2"], "seed must be in"),
         (["--n", "3", "--K", "1", "2", "--R", "2"], "--K: not allowed with --Q1/--Q2/--R"),
-        (["--n", "3", "--settle-time", "-1"], "settle_time must be in"),
+        (["--n", "3", "--metric-after", "-1"], "metric_after must be in"),
+        (["--n", "3", "--param", "m=normal:0.1:1e308"], "--param m: normal: |mean| + 10 std must be finite"),
+        (["--n", "3", "--ctrl-param", "m=0.1", "--ctrl-param", "m=0.2"], "--ctrl-param m is given twice"),
         (["--n", "3", "--model", "arm2", "--x0", "0", "0"], "--x0 takes 4 values"),
     ],
 )
@@ -435,8 +507,8 @@ def test_the_command_has_help(capsys: Captured) -> None:
     for text in (
         "--param NAME=DIST",
         "uniform:LO:HI",
-        "--settle-time",
-        "--lost-threshold",
+        "--metric-after",
+        "--tolerance",
         "--npz",
         "--K K1 K2",
     ):
