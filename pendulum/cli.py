@@ -1,6 +1,6 @@
-"""The ``pendulum`` command: reproduce the paper, simulate, analyse, draw the phase portrait, tune,
-map the robustness to model error (``robustness``) and run a Monte Carlo over plant parameters
-(``montecarlo``).
+"""The ``pendulum`` command: ``reproduce`` the paper, ``simulate``, ``analyze``, draw the
+``phase-portrait``, ``tune`` the LQ weights, map the ``robustness`` to model error and run a
+Monte Carlo over plant parameters (``montecarlo``).
 
 Bad input (a rule broken, a bad number, an unknown extension, a diverging run, an unwritable
 path, a command line argparse refuses) prints one line ``pendulum: error: ...`` on stderr and
@@ -1027,8 +1027,8 @@ def _add_montecarlo(commands: Any) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``pendulum`` argument parser with its subcommands: reproduce, simulate, analyze,
-    phase-portrait, tune, robustness and montecarlo."""
+    """The ``pendulum`` argument parser with its subcommands ``reproduce``, ``simulate``,
+    ``analyze``, ``phase-portrait``, ``tune``, ``robustness`` and ``montecarlo``."""
     parser = _Parser(
         prog=PROG,
         description="LQ computed-torque control of an actuated pendulum with friction: reproduce the "

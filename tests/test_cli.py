@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import json
@@ -42,7 +43,7 @@ def assert_user_error(capsys: Captured, argv: list[str], message: str) -> str:
 @pytest.mark.parametrize(
     ("argv", "expected"),
     [
-        ([], ["reproduce", "simulate", "analyze", "phase-portrait"]),
+        ([], ["reproduce", "simulate", "analyze", "phase-portrait", "tune", "robustness", "montecarlo"]),
         (["reproduce"], ["--out DIR", "--x0 THETA DTHETA", "--t-final", "--dt"]),
         (["simulate"], ["--ctrl-m", "--K K1 K2", "--Q1", "ANGULAR frequency [rad/s], not Hz", "--plot FILE"]),
         (["analyze"], ["--k-min", "--k-max", "--Q1", "--json"]),
@@ -63,6 +64,77 @@ def test_no_command_is_a_usage_error(capsys: Captured) -> None:
 
 def test_unknown_command(capsys: Captured) -> None:
     assert_user_error(capsys, ["fly"], "invalid choice: 'fly'")
+
+
+def test_the_docstrings_name_every_command() -> None:
+    parser = cli.build_parser()
+    (commands,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert len(commands.choices) == 7
+    for name in commands.choices:
+        assert f"``{name}``" in (cli.__doc__ or "") and f"``{name}``" in (cli.build_parser.__doc__ or "")
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        # --m is no option of montecarlo: it used to be read as --model
+        (["montecarlo", "--n", "10", "--m", "0.2"], "unrecognized arguments: --m 0.2"),
+        (["simulate", "--t-fin", "2"], "unrecognized arguments: --t-fin 2"),
+        (["robustness", "--tol", "0.2"], "unrecognized arguments: --tol 0.2"),
+    ],
+)
+def test_options_are_not_abbreviated(capsys: Captured, argv: list[str], message: str) -> None:
+    assert_user_error(capsys, argv, message)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--model", "arm2", "--param", "m1=0.2", "--param", "m1=0.3"],
+        ["simulate", "--model", "arm2", "--ctrl-param", "m1=0.2", "--ctrl-param", "m1=0.2"],
+        ["analyze", "--model", "arm2", "--param", "m1=0.2", "--param", "m1=0.3"],
+        ["tune", "--torque-weight", "1", "--plant", "m=0.1,m=0.2"],
+        ["montecarlo", "--n", "2", "--param", "m=uniform:1:2", "--param", "m=normal:1:0"],
+    ],
+)
+def test_a_name_given_twice_is_refused(capsys: Captured, argv: list[str]) -> None:
+    """Every NAME=VALUE option: the last of two values would silently win."""
+    assert_user_error(capsys, argv, "m1 is given twice" if "arm2" in argv else "m is given twice")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate"],
+        ["simulate", "--model", "arm2"],
+        ["analyze"],
+        ["analyze", "--model", "arm2"],
+        ["robustness"],
+        ["montecarlo", "--n", "2"],
+    ],
+)
+def test_k_with_a_weight_is_refused_by_every_command(capsys: Captured, argv: list[str]) -> None:
+    assert_user_error(
+        capsys, [*argv, "--K", "1", "2", "--Q2", "3"], "argument --K: not allowed with --Q1/--Q2/--R"
+    )
+
+
+def test_importing_the_cli_does_not_load_matplotlib() -> None:
+    """matplotlib loads in main (in its try) when a figure is drawn, so that a Ctrl-C while it
+    loads is 'interrupted', exit 130, not a traceback: an import of matplotlib interrupted here."""
+    code = (
+        "import sys\n"
+        "class Interrupt:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'matplotlib':\n"
+        "            raise KeyboardInterrupt\n"
+        "sys.meta_path.insert(0, Interrupt())\n"
+        "from pendulum.cli import main\n"
+        "assert 'matplotlib' not in sys.modules\n"
+        "sys.exit(main(['phase-portrait', '--out', 'never.png']))\n"
+    )
+    run_ = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert (run_.returncode, run_.stdout, run_.stderr) == (130, "", "pendulum: interrupted\n")
 
 
 # ----------------------------------------------------------------------------- simulate

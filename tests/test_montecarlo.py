@@ -46,7 +46,7 @@ def _bytes(result: montecarlo.MonteCarloResult) -> list[bytes]:
 
 
 def _nominal_batch(**kwargs: Any) -> pendulum.BatchResult:
-    """The paper's scenario of the Monte Carlo (x0 = 0, 5 s, metric_after 2.5 s) straight on the batch engine."""
+    """The paper's scenario of the Monte Carlo (x0 = 0, 5 s, metric_after 2.5 s) on the batch engine."""
     return pendulum.simulate_batch(K=K_SET1, t_final=5.0, dt=1e-3, metric_after=2.5, **kwargs)
 
 
