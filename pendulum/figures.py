@@ -326,7 +326,7 @@ LOG_AXIS_SPAN = 30.0
 _MONTE_CARLO_PANELS = (
     ("rms_error", r"rms error $\sqrt{(1/T)\int e^2 dt}$ [rad]"),
     ("max_abs_torque", r"max $|\tau|$ [N·m]"),
-    ("max_abs_error_after", r"max $|e|$ after metric_after [rad]"),
+    ("max_abs_error_after", r"max $|e|$ for $t \geq$ metric_after = METRIC_AFTER s [rad]"),
 )
 
 
@@ -353,7 +353,8 @@ def montecarlo_figure(result: MonteCarloResult) -> Figure:
     FigureCanvasAgg(fig)
     axes = fig.subplots(len(_MONTE_CARLO_PANELS), 1)
     kept = ~result.diverged
-    for ax, (name, label) in zip(axes, _MONTE_CARLO_PANELS):
+    for ax, (name, text) in zip(axes, _MONTE_CARLO_PANELS):
+        label = text.replace("METRIC_AFTER", f"{result.metric_after:g}")
         values = result.metric(name)
         if not kept.any():
             ax.text(0.5, 0.5, "every sample diverged", ha="center", va="center", transform=ax.transAxes)
