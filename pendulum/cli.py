@@ -33,7 +33,7 @@ from pendulum.analysis import (
     equilibria,
     mismatched_loop,
 )
-from pendulum.control import Controller
+from pendulum.control import DEFAULT_WEIGHTS, Controller  # section IV's first gain set
 from pendulum.mechanism import Mechanism, mechanism, mechanisms
 from pendulum.params import PendulumParams
 from pendulum.reference import Sinusoid
@@ -70,7 +70,6 @@ MAX_EQUILIBRIA = 10_000
 SETTLED_FRACTION = 0.05
 #: Show progress for runs of more steps than this (~2 s at the ~200 ns per step of bench/results.json).
 PROGRESS_MIN_STEPS = 10**7
-DEFAULT_WEIGHTS = (20.0, 20.0, 1.0)  # section IV's first gain set
 _PARAM_HELP = {name: (unit, default, meaning) for name, unit, default, _, meaning in PARAMETERS}
 
 Command = Callable[[argparse.Namespace], int]
