@@ -41,10 +41,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum._checks import finite_array, finite_scalar, low_high
+from pendulum._checks import finite_scalar, gains_rows, low_high
 from pendulum.backends import PAPER_MODEL, evaluate, get_backend, metadata
 from pendulum.mechanism import Mechanism
-from pendulum.model import ParamsLike, gains_array, params_array
+from pendulum.model import ParamsLike, params_array
 
 Array = NDArray[np.float64]
 #: The default search range of the numeric method, in r = p^/p.
@@ -185,21 +185,9 @@ def stability_margins(
 
 
 def _gains(mech: Mechanism, K: ArrayLike) -> Array:
-    if mech.dof == 1:
-        gains = gains_array(K)
-        if gains.shape == (1, 2):
-            gains = gains[0]
-        if gains.shape != (2,):
-            raise ValueError(f"K must be [K1, K2], got shape {gains.shape}")
-        return np.array(gains, dtype=np.float64)
-    gains = finite_array("K", K)
-    if gains.shape != (mech.dof, 2):
-        raise ValueError(
-            f"K must have shape ({mech.dof}, 2): a row [K1_i, K2_i] per joint, got {gains.shape}"
-        )
-    if not np.all(gains > 0):
-        raise ValueError("K: every K1_i and K2_i must be > 0 (eq. (19): otherwise not asymptotically stable)")
-    return np.array(gains, dtype=np.float64)
+    """(2,) gains of the pendulum, (n, 2) of an arm."""
+    rows = gains_rows(K, mech.dof)
+    return rows[0] if mech.dof == 1 else rows
 
 
 def _plant(mech: Mechanism, plant: object) -> Array:

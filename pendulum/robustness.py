@@ -28,11 +28,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine
-from pendulum._checks import finite_array, low_high, positive_int, scalar_with_rule
+from pendulum._checks import finite_array, gains_rows, low_high, positive_int, scalar_with_rule
 from pendulum._generated.metadata import PARAMETERS
 from pendulum.backends import evaluate, get_backend
 from pendulum.batch import simulate_batch
-from pendulum.model import ParamsLike, gains_array, params_array
+from pendulum.model import ParamsLike, params_array
 from pendulum.reference import PAPER_REFERENCE, Sinusoid
 
 if TYPE_CHECKING:  # matplotlib is imported by the figure, dask by a run on a cluster
@@ -238,9 +238,7 @@ def robustness_map(
         if y_ratios is None
         else _check_ratios(y_name, y_ratios, "y_ratios")
     )
-    gains = gains_array(K)
-    if gains.shape != (2,):
-        raise ValueError(f"K must be [K1, K2], got shape {gains.shape}")
+    gains = gains_rows(K, 1)[0]
     p = params_array(plant, "plant")
     if p.shape != (len(NAMES),):
         raise ValueError(f"plant must be one parameter set, got shape {p.shape}")

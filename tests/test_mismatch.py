@@ -431,8 +431,8 @@ def test_interval_membership_and_text() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"K": [1.0]}, "K must have last dimension 2"),
-        ({"K": [1.0, -1.0]}, "K1 and K2 must be > 0"),
+        ({"K": [1.0]}, "K must have shape (1, 2) or (2,)"),
+        ({"K": [1.0, -1.0]}, "every K1_i and K2_i must be > 0"),
         ({"K": [1.0, 2.0], "method": "exact"}, "method must be one of"),
         ({"K": [[1.0, 2.0], [1.0, 2.0]], "model": "arm2", "method": "derived"}, "needs one coordinate"),
         ({"K": [1.0, 2.0], "model": "arm9"}, "mechanism must be one of"),
