@@ -66,6 +66,7 @@ MAX_FRONT_POINTS = 200
 FRONT_WEIGHTS: tuple[float, ...] = tuple(float(10.0 ** (k / 4 - 1)) for k in range(17))
 _R = 1.0  # fixed: K depends on Q1/R and Q2/R only
 _RECORD_BYTES = 2**26  # trajectories recorded per C batch of scenario_cost, by their size
+_CHUNK = 1000  # steps of a rollout's inner loop (see _repeated)
 _ACTIVE = 1e-6  # a bound's multiplier, relative to J, above which it counts as active
 
 
@@ -369,7 +370,7 @@ def _build_rollouts(model: str, dt: float, steps: int) -> _Rollouts:
     cm = mechanism(model).casadi
     n, nx = cm.dof, 2 * cm.dof
     step, reference = cm.rk4_step(dt), cm["reference_sinusoid"]
-    x, t = ca.SX.sym("x", nx), ca.SX.sym("t")
+    x = ca.SX.sym("x", nx)
     K, p_plant, p_ctrl = (
         ca.SX.sym("K", nx),
         ca.SX.sym("p_plant", cm.n_params),
@@ -377,37 +378,39 @@ def _build_rollouts(model: str, dt: float, steps: int) -> _Rollouts:
     )
     ref, S = ca.SX.sym("ref", 4 * n), ca.SX.sym("S", nx, nx)
     fixed = [K, p_plant, p_ctrl, ref]
-    x_next, u = step(x, t, *fixed)
-    x_ref, _ = reference(t, ref)
+    # the step index k is carried as a state (t = k dt inside the step, the C driver's times,
+    # exact: k is a whole float): the code holds no table of times and its size does not grow
+    # with the number of steps
+    k = ca.SX.sym("k")
+    x_next, u = step(x, k * dt, *fixed)
+    x_ref, _ = reference(k * dt, ref)
     f = ca.vertcat(ca.sumsqr(x_ref[:n] - x[:n]), ca.sumsqr(u))  # e^2 and tau^2 at (x, t)
     df = ca.jacobian(f, x) @ S + ca.jacobian(f, K)
     S_next = ca.jacobian(x_next, x) @ S + ca.jacobian(x_next, K)
     sums, dsums = ca.SX.sym("sums", 2), ca.SX.sym("dsums", 2 * nx)
-    point = ca.Function("point", [x, t, *fixed], [f])
-    dpoint = ca.Function("dpoint", [x, S, t, *fixed], [f, df])
-    plain = ca.Function("plain", [ca.vertcat(x, sums), t, *fixed], [ca.vertcat(x_next, sums + f)])
-    carried = ca.vertcat(x, ca.vec(S), sums, dsums)
+    point = ca.Function("point", [x, k, *fixed], [f])
+    dpoint = ca.Function("dpoint", [x, S, k, *fixed], [f, df])
+    plain = ca.Function("plain", [ca.vertcat(x, sums, k), *fixed], [ca.vertcat(x_next, sums + f, k + 1)])
+    carried = ca.vertcat(x, ca.vec(S), sums, dsums, k)
     sensitive = ca.Function(
-        "sensitive", [carried, t, *fixed], [ca.vertcat(x_next, ca.vec(S_next), sums + f, dsums + ca.vec(df))]
+        "sensitive", [carried, *fixed], [ca.vertcat(x_next, ca.vec(S_next), sums + f, dsums + ca.vec(df), k + 1)]
     )
 
     mx = {"K": ca.MX.sym("K", nx), "x0": ca.MX.sym("x0", nx)}
     mx |= {"p_plant": ca.MX.sym("p_plant", cm.n_params), "p_ctrl": ca.MX.sym("p_ctrl", cm.n_params)}
     mx["ref"] = ca.MX.sym("ref", 4 * n)
     given = [mx["K"], mx["p_plant"], mx["p_ctrl"], mx["ref"]]
-    times = ca.DM(range(steps)).T * dt  # k dt, the C driver's times
-    end = steps * dt
-    last = plain.mapaccum("plain_all", steps)(ca.vertcat(mx["x0"], 0.0, 0.0), times, *given)[:, -1]
-    f_0, f_n = point(mx["x0"], 0.0, *given), point(last[:nx], end, *given)
-    costs = (last[nx:] + 0.5 * (f_n - f_0)) / steps
+    last = _repeated(plain, steps, ca.vertcat(mx["x0"], 0.0, 0.0, 0.0), given)
+    f_0, f_n = point(mx["x0"], 0.0, *given), point(last[:nx], steps, *given)
+    costs = (last[nx : nx + 2] + 0.5 * (f_n - f_0)) / steps
     zero_S = ca.DM.zeros(nx, nx)
-    start = ca.vertcat(mx["x0"], ca.vec(zero_S), ca.DM.zeros(2 + 2 * nx))
-    last = sensitive.mapaccum("sensitive_all", steps)(start, times, *given)[:, -1]
+    start = ca.vertcat(mx["x0"], ca.vec(zero_S), ca.DM.zeros(2 + 2 * nx + 1))
+    last = _repeated(sensitive, steps, start, given)
     x_n, S_n = last[:nx], ca.reshape(last[nx : nx + nx * nx], nx, nx)
     f_0, df_0 = dpoint(mx["x0"], zero_S, 0.0, *given)
-    f_n, df_n = dpoint(x_n, S_n, end, *given)
+    f_n, df_n = dpoint(x_n, S_n, steps, *given)
     offset = nx + nx * nx
-    d_costs = (ca.reshape(last[offset + 2 :], 2, nx) + 0.5 * (df_n - df_0)) / steps
+    d_costs = (ca.reshape(last[offset + 2 : offset + 2 + 2 * nx], 2, nx) + 0.5 * (df_n - df_0)) / steps
     s_costs = (last[offset : offset + 2] + 0.5 * (f_n - f_0)) / steps
     names = list(mx)
 
@@ -417,6 +420,23 @@ def _build_rollouts(model: str, dt: float, steps: int) -> _Rollouts:
         ca.Function("tuning_sensitivities", inputs, [s_costs, d_costs], names, ["costs", "jac"]),
         compiled=False,
     )
+
+
+def _repeated(step: ca.Function, steps: int, state: ca.MX, given: list[ca.MX]) -> ca.MX:
+    """The state after ``steps`` applications of ``step(state, *given)``, in chunks of _CHUNK:
+    a ``mapaccum`` returns every intermediate state and broadcasts ``given`` to one column per
+    step, so one over all the steps costs memory (and code: its broadcast) in proportion to them;
+    chunked, it holds _CHUNK + steps / _CHUNK states."""
+    chunks, rest = divmod(steps, _CHUNK)
+    if chunks:
+        inner = ca.MX.sym("state", state.shape[0])
+        args = [ca.MX.sym(f"given{i}", g.shape[0]) for i, g in enumerate(given)]
+        last = step.mapaccum(f"{step.name()}_chunk", _CHUNK)(inner, *args)[:, -1]
+        chunk = ca.Function(f"{step.name()}_chunk_last", [inner, *args], [last])
+        state = chunk.mapaccum(f"{step.name()}_chunks", chunks)(state, *given)[:, -1]
+    if rest:
+        state = step.mapaccum(f"{step.name()}_rest", rest)(state, *given)[:, -1]
+    return state
 
 
 class _Problem:
