@@ -649,11 +649,15 @@ def _plant_text(values: Sequence[float]) -> str:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from pendulum.tuning import torque_weight_value, tune_weights
+    from pendulum.tuning import TuningFailed, torque_weight_value, tune_weights
 
     w = torque_weight_value(args.torque_weight)
     plants = _tune_plants(args)
-    result = tune_weights(w, model=args.model, t_final=args.t_final, dt=args.dt, plants=plants)
+    try:
+        result = tune_weights(w, model=args.model, t_final=args.t_final, dt=args.dt, plants=plants)
+    except TuningFailed as failure:  # not a usage error: 1, the run's failure
+        print(f"{PROG}: error: {failure}", file=sys.stderr)
+        return 1
     s = result.scenario
     robust = len(s.plants) > 1
     plant_text = (

@@ -60,12 +60,20 @@ MAX_STEP_GAIN = 1.0
 A_BOUNDS = (1e-8, 1e8)
 M_BOUNDS = (1.0, 1e4)
 MAX_PLANTS = 64
+#: The tuning horizon's cap, T / dt: ~15 s and ~110 MB for one tuning at 10^6 steps (IPOPT's
+#: ~15 iterations, each a rollout of the states and their sensitivities).
+MAX_TUNING_STEPS = 10**6
+#: The compiled rollouts kept on disk (one per model, dt, step count): the newest are kept.
+MAX_CACHED_LIBRARIES = 16
 MAX_FRONT_POINTS = 200
 #: The Pareto sweep of ``pendulum reproduce``: 17 log-spaced w in [1e-1, 1e3] (4 a decade, so that
 #: 1, 10 and 100 are on it).
 FRONT_WEIGHTS: tuple[float, ...] = tuple(float(10.0 ** (k / 4 - 1)) for k in range(17))
+#: IPOPT's return statuses that are an optimum; any other is a failure (:class:`TuningFailed`).
+CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _R = 1.0  # fixed: K depends on Q1/R and Q2/R only
 _RECORD_BYTES = 2**26  # trajectories recorded per C batch of scenario_cost, by their size
+_SCALE_FROM = 1e3  # the w from which IPOPT minimises J / w (see _Problem)
 _CHUNK = 1000  # steps of a rollout's inner loop (see _repeated)
 _ACTIVE = 1e-6  # a bound's multiplier, relative to J, above which it counts as active
 
@@ -141,6 +149,12 @@ class TuningResult:
     active_bounds: tuple[str, ...]  # e.g. "joint 1: K2 dt <= 1": the bounds the optimum is on
 
     @property
+    def converged(self) -> bool:
+        """IPOPT's status is one of CONVERGED_STATUSES (tune_weights and pareto_front return
+        only such results; a :class:`TuningFailed` holds the other ones)."""
+        return self.status in CONVERGED_STATUSES
+
+    @property
     def Q1(self) -> tuple[float, ...]:  # noqa: N802 - the paper's symbol
         return self.optimum.Q1
 
@@ -181,10 +195,25 @@ class TuningResult:
             "iterations": self.iterations,
             "seconds": self.seconds,
             "status": self.status,
+            "converged": self.converged,
             "active_bounds": list(self.active_bounds),
             "step_bound_active": self.step_bound_active,
             "scenario": self.scenario.as_dict(),
         }
+
+
+class TuningFailed(RuntimeError):
+    """IPOPT stopped without an optimum; ``result`` holds its last iterate (``converged`` False)."""
+
+    def __init__(self, result: TuningResult) -> None:
+        self.result = result
+        k = "; ".join(f"{k1:.4g}, {k2:.4g}" for k1, k2 in result.K)
+        super().__init__(
+            f"the tuning for w = {result.torque_weight:g} did not converge: IPOPT {result.status} after "
+            f"{result.iterations} iterations, at K = [{k}], J = {result.J:.6g} (not an optimum). J is not "
+            "convex in the gains (a plant far from the controller's model makes it so): another start "
+            "(start=, a (Q1/R, Q2/R) pair) can converge"
+        )
 
 
 def torque_weight_value(value: Any) -> float:
@@ -217,6 +246,11 @@ def scenario(
     mech = mechanism(model)
     n = mech.dof
     grid = _engine.time_grid(t_final, dt, None, 1, 0.0)
+    if grid.n_steps > MAX_TUNING_STEPS:
+        raise ValueError(
+            f"t_final / dt must be <= {MAX_TUNING_STEPS} steps for tuning, got {grid.n_steps}: "
+            "a larger dt or a shorter t_final"
+        )
     start = np.zeros(2 * n) if x0 is None else finite_array("x0", x0, 2 * n)
     if start.shape != (2 * n,):
         raise ValueError(f"x0 must have shape ({2 * n},), got {start.shape}")
@@ -309,7 +343,25 @@ def _compiled_library(functions: Callable[[], Sequence[ca.Function]], key: str, 
             os.replace(built, target)  # atomic: a concurrent process sees all of it or nothing
     except (OSError, subprocess.SubprocessError, RuntimeError):
         return None
+    _trim_cache(target.parent)
     return target
+
+
+def _trim_cache(folder: Path) -> None:
+    """Keep the MAX_CACHED_LIBRARIES newest libraries (by the time they were compiled)."""
+
+    def stamp(path: Path) -> float:
+        try:
+            return path.stat().st_mtime
+        except OSError:  # removed meanwhile by another process
+            return math.inf
+
+    libraries = sorted(folder.glob("*.so"), key=stamp, reverse=True)
+    for old in libraries[MAX_CACHED_LIBRARIES:]:
+        try:
+            old.unlink()
+        except OSError:  # another process has removed it or is the owner: no harm
+            pass
 
 
 @dataclass(frozen=True)
@@ -467,17 +519,20 @@ class _Problem:
         )
         self.each_plant = ca.Function("tuning_each_plant", [K], [each])
         self.compiled = r.compiled
-        z, w = ca.MX.sym("z", 2 * self.n), ca.MX.sym("w")
+        # f = J / s(w), as [1, w] / s (:func:`_scaled`): the same minimiser; J itself up to
+        # w = _SCALE_FROM (IPOPT's settings are those of the sweep 0.1 .. 1e3), then sized as
+        # there (with J itself IPOPT fails in its step at w = 1e300, J ~ 1e296)
+        z, weights = ca.MX.sym("z", 2 * self.n), ca.MX.sym("w", 2)
         gains = cm["lq_gains"](self.weights(z))
         tracking, torque = self.J(gains)
-        nlp = {"x": z, "p": w, "f": tracking + w * torque, "g": gains[1::2] * s.dt}
+        nlp = {"x": z, "p": weights, "f": weights[0] * tracking + weights[1] * torque, "g": gains[1::2] * s.dt}
         options: dict[str, Any] = {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",  # no banner
             "print_time": False,
             "ipopt.tol": 1e-12,
             "ipopt.acceptable_tol": 1e-10,
-            "ipopt.max_iter": 1000,
+            "ipopt.max_iter": 300,  # 5 .. 30 when it converges
             "ipopt.hessian_approximation": "limited-memory",
             # a trial step to huge gains can blow the rollout up: IPOPT then shortens the step
             "show_eval_warnings": False,
@@ -651,7 +706,11 @@ def _tune(
     """The optimum from z_start (warm, with a previous solution's ``multipliers``), and its own."""
     n = problem.n
     solver = problem.solver if multipliers is None else problem.warm_solver
-    solution = solver(x0=z_start, p=w, **problem.bounds(), **(multipliers or {}))
+    warm = {}
+    if multipliers is not None:  # they scale with f = J / s(w)
+        ratio = multipliers["scale"] / _scale(w)
+        warm = {"lam_x0": multipliers["lam_x0"] * ratio, "lam_g0": multipliers["lam_g0"] * ratio}
+    solution = solver(x0=z_start, p=_scaled(w), **problem.bounds(), **warm)
     stats = solver.stats()
     z_opt = np.asarray(solution["x"], dtype=np.float64).ravel()
     z_opt[n:] = np.maximum(z_opt[n:], 0.0)
@@ -668,7 +727,51 @@ def _tune(
             np.asarray(solution["lam_x"]).ravel(), np.asarray(solution["lam_g"]).ravel(), float(solution["f"])
         ),
     )
-    return result, {"lam_x0": solution["lam_x"], "lam_g0": solution["lam_g"]}
+    return result, {"lam_x0": solution["lam_x"], "lam_g0": solution["lam_g"], "scale": _scale(w)}
+
+
+def _scale(w: float) -> float:
+    return max(1.0, w / _SCALE_FROM)
+
+
+def _scaled(w: float) -> Array:
+    """[1, w] / s(w): J itself up to w = _SCALE_FROM, J _SCALE_FROM / w above (no overflow)."""
+    s = _scale(w)
+    return np.array([1.0 / s, w / s if s == 1.0 else _SCALE_FROM])
+
+
+def _solved(
+    problem: _Problem, w: float, z_start: Array, begin: float, multipliers: dict[str, Any] | None = None
+) -> tuple[TuningResult, dict[str, Any]]:
+    """:func:`_tune`, and when IPOPT stalls (J is not convex in the gains: with a plant far from
+    the controller's model L-BFGS can wander on a ridge for hundreds of iterations), once more
+    from the best point of a coarse grid (:func:`_grid_start`); the iterations are summed."""
+    result, found = _tune(problem, w, z_start, begin, multipliers)
+    if result.converged:
+        return result, found
+    again, found_again = _tune(problem, w, _grid_start(problem, w), begin)
+    if again.converged or again.J < result.J:
+        return replace(again, iterations=result.iterations + again.iterations), found_again
+    return replace(result, seconds=again.seconds), found
+
+
+def _grid_start(problem: _Problem, w: float) -> Array:
+    """z of the best of the same gains on every joint over a grid: K1 = 10^-1 .. 10^4 (16
+    log-spaced), K2 = m sqrt(2 K1) with m = 1 .. 10 (6 log-spaced), K2 dt <= MAX_STEP_GAIN; J by
+    the CasADi rollout (~0.1 s on the paper's scenario)."""
+    n, dt = problem.n, problem.scenario.dt
+    best, z = math.inf, _start(None, n)
+    for k1 in np.logspace(-1.0, 4.0, 16):
+        for m in np.logspace(0.0, 1.0, 6):
+            k2 = m * math.sqrt(2.0 * k1)
+            if k2 * dt > MAX_STEP_GAIN:
+                continue
+            each = np.asarray(problem.each_plant(np.tile([k1, k2], n)), dtype=np.float64).reshape(2, -1)
+            J = float(each[0].mean() + w * each[1].mean())
+            if J < best:  # NaN (a blown-up run) never is
+                best, z = J, np.concatenate([np.full(n, 2.0 * math.log(k1)), np.full(n, math.log(m))])
+    lo, hi = _problem_bounds(n)
+    return np.clip(z, lo, hi)
 
 
 def tune_weights(
@@ -694,6 +797,11 @@ def tune_weights(
             names to values, missing names nominal), the controller's model staying ``controller``.
         start: (Q1/R, Q2/R) on every joint, or a weight set (a result's ``optimum``), to start
             from; default the paper's first set (20, 20).
+
+    Raises:
+        ValueError: a bad argument (w must be finite and > 0; T / dt <= MAX_TUNING_STEPS).
+        TuningFailed: IPOPT stopped on a status not in CONVERGED_STATUSES (its last iterate is
+            the exception's ``result``): a non-optimum is never returned as the optimum.
     """
     begin = time.perf_counter()
     w = torque_weight_value(torque_weight)
@@ -708,7 +816,10 @@ def tune_weights(
         controller=controller,
     )
     problem = _problem(s)
-    return _tune(problem, w, _start(start, problem.n), begin)[0]
+    result = _solved(problem, w, _start(start, problem.n), begin)[0]
+    if not result.converged:
+        raise TuningFailed(result)
+    return result
 
 
 def pareto_front(
@@ -747,12 +858,16 @@ def pareto_front(
     results: list[TuningResult] = []
     z, multipliers = _start(None, problem.n), None
     for w in weights:
-        result, multipliers = _tune(problem, w, z, time.perf_counter(), multipliers)
+        result, multipliers = _solved(problem, w, z, time.perf_counter(), multipliers)
         results.append(result)
         z = _start(result.optimum, problem.n)
         if progress is not None:
             progress(len(results), len(weights), result)
-    return tuple(_repaired(problem, results))
+    front = _repaired(problem, results)
+    for result in front:
+        if not result.converged:
+            raise TuningFailed(result)
+    return tuple(front)
 
 
 def _repaired(problem: _Problem, results: list[TuningResult]) -> list[TuningResult]:
