@@ -35,10 +35,13 @@ import importlib.util
 import math
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
+import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, replace
 from functools import cache
 from pathlib import Path
@@ -358,10 +361,8 @@ def _trim_cache(folder: Path) -> None:
 
     libraries = sorted(folder.glob("*.so"), key=stamp, reverse=True)
     for old in libraries[MAX_CACHED_LIBRARIES:]:
-        try:
+        with suppress(OSError):  # another process has removed it, or owns it: no harm
             old.unlink()
-        except OSError:  # another process has removed it or is the owner: no harm
-            pass
 
 
 @dataclass(frozen=True)
@@ -444,9 +445,8 @@ def _build_rollouts(model: str, dt: float, steps: int) -> _Rollouts:
     dpoint = ca.Function("dpoint", [x, S, k, *fixed], [f, df])
     plain = ca.Function("plain", [ca.vertcat(x, sums, k), *fixed], [ca.vertcat(x_next, sums + f, k + 1)])
     carried = ca.vertcat(x, ca.vec(S), sums, dsums, k)
-    sensitive = ca.Function(
-        "sensitive", [carried, *fixed], [ca.vertcat(x_next, ca.vec(S_next), sums + f, dsums + ca.vec(df), k + 1)]
-    )
+    carried_next = ca.vertcat(x_next, ca.vec(S_next), sums + f, dsums + ca.vec(df), k + 1)
+    sensitive = ca.Function("sensitive", [carried, *fixed], [carried_next])
 
     mx = {"K": ca.MX.sym("K", nx), "x0": ca.MX.sym("x0", nx)}
     mx |= {"p_plant": ca.MX.sym("p_plant", cm.n_params), "p_ctrl": ca.MX.sym("p_ctrl", cm.n_params)}
@@ -491,6 +491,60 @@ def _repeated(step: ca.Function, steps: int, state: ca.MX, given: list[ca.MX]) -
     return state
 
 
+class _Interrupt(ca.Callback):  # type: ignore[misc]  # CasADi has no type hints
+    """IPOPT's iteration callback: returns 1 (IPOPT stops: User_Requested_Stop) once ``_STOP`` is
+    set, by the SIGINT handler :func:`_interruptible` installs."""
+
+    def __init__(self, nx: int, ng: int, n_p: int) -> None:
+        ca.Callback.__init__(self)
+        self.sizes = {"x": nx, "f": 1, "g": ng, "lam_x": nx, "lam_g": ng, "lam_p": n_p}
+        self.construct("tuning_interrupt", {})
+
+    def get_n_in(self) -> int:
+        return int(ca.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return str(ca.nlpsol_out(i))
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self.sizes[ca.nlpsol_out(i)], 1)
+
+    def eval(self, arg: Sequence[Any]) -> list[Any]:
+        return [1 if _STOP.is_set() else 0]
+
+
+_STOP = threading.Event()  # set by Ctrl-C inside :func:`_interruptible`
+
+
+@contextmanager
+def _interruptible() -> Iterator[None]:
+    """Ctrl-C inside: KeyboardInterrupt, raised at the end of the current function evaluation
+    (IPOPT stops at its next iteration, :class:`_Interrupt`): CasADi's calls would otherwise
+    swallow it. Off the main thread (no signal handler there) a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _STOP.clear()
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: _STOP.set())
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    _check_interrupt()
+
+
+def _check_interrupt() -> None:
+    if _STOP.is_set():
+        _STOP.clear()
+        raise KeyboardInterrupt
+
+
 class _Problem:
     """J(K) of one scenario (mean over its plants), its exact Jacobian, and the IPOPT solver."""
 
@@ -525,7 +579,8 @@ class _Problem:
         z, weights = ca.MX.sym("z", 2 * self.n), ca.MX.sym("w", 2)
         gains = cm["lq_gains"](self.weights(z))
         tracking, torque = self.J(gains)
-        nlp = {"x": z, "p": weights, "f": weights[0] * tracking + weights[1] * torque, "g": gains[1::2] * s.dt}
+        f = weights[0] * tracking + weights[1] * torque
+        nlp = {"x": z, "p": weights, "f": f, "g": gains[1::2] * s.dt}
         options: dict[str, Any] = {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",  # no banner
@@ -537,6 +592,9 @@ class _Problem:
             # a trial step to huge gains can blow the rollout up: IPOPT then shortens the step
             "show_eval_warnings": False,
         }
+        # IPOPT runs in C, deaf to Ctrl-C: this callback, called at every iteration, stops it
+        self.interrupt = _Interrupt(2 * self.n, self.n, 2)
+        options["iteration_callback"] = self.interrupt
         self.solver = ca.nlpsol("tune", "ipopt", nlp, options)
         # from a neighbouring optimum and its multipliers (a sweep): a barrier this small and
         # bounds pushed this little keep IPOPT near it; this halves the iterations of a sweep
@@ -711,6 +769,7 @@ def _tune(
         ratio = multipliers["scale"] / _scale(w)
         warm = {"lam_x0": multipliers["lam_x0"] * ratio, "lam_g0": multipliers["lam_g0"] * ratio}
     solution = solver(x0=z_start, p=_scaled(w), **problem.bounds(), **warm)
+    _check_interrupt()
     stats = solver.stats()
     z_opt = np.asarray(solution["x"], dtype=np.float64).ravel()
     z_opt[n:] = np.maximum(z_opt[n:], 0.0)
@@ -768,7 +827,7 @@ def _grid_start(problem: _Problem, w: float) -> Array:
                 continue
             each = np.asarray(problem.each_plant(np.tile([k1, k2], n)), dtype=np.float64).reshape(2, -1)
             J = float(each[0].mean() + w * each[1].mean())
-            if J < best:  # NaN (a blown-up run) never is
+            if best > J:  # NaN (a blown-up run) never is lower
                 best, z = J, np.concatenate([np.full(n, 2.0 * math.log(k1)), np.full(n, math.log(m))])
     lo, hi = _problem_bounds(n)
     return np.clip(z, lo, hi)
@@ -805,6 +864,23 @@ def tune_weights(
     """
     begin = time.perf_counter()
     w = torque_weight_value(torque_weight)
+    with _interruptible():
+        return _tune_weights(w, model, x0, reference, t_final, dt, plant, plants, controller, start, begin)
+
+
+def _tune_weights(
+    w: float,
+    model: str,
+    x0: ArrayLike | None,
+    reference: ArrayLike | None,
+    t_final: float,
+    dt: float,
+    plant: Mapping[str, Any] | None,
+    plants: Sequence[Mapping[str, Any]] | None,
+    controller: Mapping[str, Any] | None,
+    start: tuple[float, float] | WeightCost | None,
+    begin: float,
+) -> TuningResult:
     s = scenario(
         model,
         x0=x0,
@@ -854,7 +930,13 @@ def pareto_front(
         plants=plants,
         controller=controller,
     )
-    problem = _problem(s)
+    with _interruptible():
+        return _front(_problem(s), weights, progress)
+
+
+def _front(
+    problem: _Problem, weights: list[float], progress: Callable[[int, int, TuningResult], None] | None
+) -> tuple[TuningResult, ...]:
     results: list[TuningResult] = []
     z, multipliers = _start(None, problem.n), None
     for w in weights:
