@@ -809,9 +809,10 @@ def _solved(
     if result.converged:
         return result, found
     again, found_again = _tune(problem, w, _grid_start(problem, w), begin)
+    iterations = result.iterations + again.iterations
     if again.converged or again.J < result.J:
-        return replace(again, iterations=result.iterations + again.iterations), found_again
-    return replace(result, seconds=again.seconds), found
+        return replace(again, iterations=iterations), found_again
+    return replace(result, seconds=again.seconds, iterations=iterations), found
 
 
 def _grid_start(problem: _Problem, w: float) -> Array:

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
 from fractions import Fraction
 from pathlib import Path
 
@@ -14,11 +16,15 @@ import numpy as np
 import pytest
 
 import pendulum
+from pendulum import tuning
 from pendulum.cli import main
 from pendulum.tuning import (
+    _CHUNK,
     A_BOUNDS,
     MAX_STEP_GAIN,
+    MAX_TUNING_STEPS,
     Scenario,
+    TuningFailed,
     _build_rollouts,
     _compiler,
     _load_rollouts,
@@ -398,3 +404,151 @@ def test_unwritable_cache_falls_back_to_the_vm(tmp_path: Path, monkeypatch: pyte
 def test_scenario_cost_bad_input(K: object, w: float, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         scenario_cost(K, scenario(**SHORT), w)  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------------------- long horizons
+
+
+def test_horizon_capped_before_anything_is_built(monkeypatch: pytest.MonkeyPatch) -> None:
+    def refuse(*args: object) -> None:
+        raise AssertionError("built before the check")
+
+    monkeypatch.setattr(tuning, "_rollouts", refuse)
+    with pytest.raises(ValueError, match=r"t_final / dt must be <= 1000000 steps for tuning, got 1000001"):
+        tune_weights(10.0, t_final=1000.001, dt=1e-3)
+    with pytest.raises(ValueError, match="1000000 steps"):
+        pareto_front([1.0], t_final=1e4, dt=1e-3)
+    assert scenario(t_final=1000.0, dt=1e-3).n_steps == MAX_TUNING_STEPS  # the cap itself is allowed
+
+
+def test_cli_long_horizon_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["tune", "--torque-weight", "10", "--t-final", "10000"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pendulum: error: t_final / dt must be <= 1000000") and err.count("\n") == 1
+
+
+def _source_size(steps: int, folder: Path) -> int:
+    r = _build_rollouts("pendulum", 1e-3, steps)
+    generator = ca.CodeGenerator(f"r{steps}.c")
+    generator.add(r.costs)
+    generator.add(r.sensitivities)
+    generator.generate(str(folder) + "/")
+    return (folder / f"r{steps}.c").stat().st_size
+
+
+def test_code_size_does_not_grow_with_the_steps(tmp_path: Path) -> None:
+    """No table of times, no broadcast per step: the C of 10^6 steps is within 3x of 200 steps'
+    (~60 kB; a table of 10^6 times alone was ~20 MB)."""
+    small, large = _source_size(200, tmp_path), _source_size(MAX_TUNING_STEPS, tmp_path)
+    assert large < 3 * small
+
+
+def test_chunked_rollout_equals_the_C_simulation() -> None:
+    """2500 steps: two chunks of 1000 and a rest of 500 (the step index carried across them)."""
+    s = scenario(t_final=2.5, dt=1e-3)
+    assert s.n_steps // _CHUNK == 2 and s.n_steps % _CHUNK == 500
+    problem = _problem(s)
+    for K in ([6.0, 4.0], [20.0, 7.0]):
+        tracking, torque = (float(v) for v in problem.J(np.array(K)))
+        J, c_tracking, c_torque = scenario_cost(np.array([K]), s, 10.0)
+        assert abs(tracking - c_tracking[0]) <= 1e-12 * c_tracking[0]
+        assert abs(torque - c_torque[0]) <= 1e-12 * c_torque[0]
+
+
+def test_disk_cache_keeps_the_newest(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(tuning, "MAX_CACHED_LIBRARIES", 3)
+    for i in range(5):
+        library = tmp_path / f"pendulum_{i}.so"
+        library.write_bytes(b"")
+        os.utime(library, (1000.0 + i, 1000.0 + i))
+    (tmp_path / "other.txt").write_text("kept")
+    tuning._trim_cache(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "other.txt",
+        "pendulum_2.so",
+        "pendulum_3.so",
+        "pendulum_4.so",
+    ]
+
+
+# ----------------------------------------------------------------------------- convergence
+
+
+def test_huge_torque_weight_converges() -> None:
+    """J / w above w = 1e3: at w = 1e300 (J ~ 1e296) IPOPT converges, to the gains of least
+    torque, those of w = 1e12 (tracking / w negligible at both)."""
+    huge, large = tune_weights(1e300, **SHORT), tune_weights(1e12, **SHORT)
+    assert huge.converged and large.converged and huge.as_dict()["converged"] is True
+    assert huge.K[0] == pytest.approx(large.K[0], rel=1e-6)
+    assert huge.torque_cost <= large.torque_cost * (1 + 1e-9)
+
+
+def test_stalled_ipopt_is_retried_from_a_grid() -> None:
+    """Plant m = 0.2, twice the controller's model: the loop is stable for every gain (the error
+    dynamics are the nominal ones scaled by 1/2), J has a minimum, but from the paper's start
+    L-BFGS stalls (300 iterations); the retry from the grid's best converges, no worse than the
+    grid of test_optimum_no_worse_than_a_grid."""
+    s = scenario(plant={"m": 0.2}, **SHORT)
+    first, _ = tuning._tune(_problem(s), 10.0, tuning._start(None, 1), 0.0)
+    assert not first.converged and first.status == "Maximum_Iterations_Exceeded"
+    r = tune_weights(10.0, plant={"m": 0.2}, **SHORT)
+    assert r.converged and r.iterations > 300
+    K1, margin = np.meshgrid(np.logspace(-1, 4, 30), np.logspace(0, 1, 30), indexing="ij")
+    K2 = margin * np.sqrt(2 * K1)
+    keep = K2 * SHORT["dt"] <= MAX_STEP_GAIN
+    J, _, _ = scenario_cost(np.stack([K1[keep], K2[keep]], axis=-1).reshape(-1, 1, 2), s, 10.0)
+    assert J.min() * (1 + 1e-12) >= r.J
+
+
+def _no_retry(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(tuning, "_grid_start", lambda problem, w: tuning._start(None, problem.n))
+
+
+def test_no_optimum_raises(monkeypatch: pytest.MonkeyPatch) -> None:
+    _no_retry(monkeypatch)
+    with pytest.raises(TuningFailed, match="did not converge: IPOPT Maximum_Iterations_Exceeded") as info:
+        tune_weights(10.0, plant={"m": 0.2}, **SHORT)
+    assert not info.value.result.converged and info.value.result.iterations == 600
+    with pytest.raises(TuningFailed, match="w = 10 did not converge"):
+        pareto_front([10.0], plant={"m": 0.2}, **SHORT)
+
+
+def test_cli_no_optimum_exit_1(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    _no_retry(monkeypatch)
+    assert main(["tune", "--torque-weight", "10", "--t-final", "2", "--dt", "0.01", "--plant", "m=0.2"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("pendulum: error: the tuning for w = 10 did not converge")
+    assert captured.err.count("\n") == 1
+
+
+# ----------------------------------------------------------------------------- Ctrl-C
+
+
+def _interrupted_on_build(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C (a real SIGINT to this process) as soon as the problem is built: IPOPT then stops
+    at its first iteration."""
+    built = tuning._problem
+
+    def build_then_interrupt(s: Scenario) -> tuning._Problem:
+        problem = built(s)
+        os.kill(os.getpid(), signal.SIGINT)
+        return problem
+
+    monkeypatch.setattr(tuning, "_problem", build_then_interrupt)
+
+
+def test_ctrl_c_stops_ipopt(monkeypatch: pytest.MonkeyPatch) -> None:
+    _interrupted_on_build(monkeypatch)
+    with pytest.raises(KeyboardInterrupt):
+        tune_weights(10.0, **SHORT)
+    assert _problem(scenario(**SHORT)).solver.stats()["return_status"] == "User_Requested_Stop"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler restored
+    with pytest.raises(KeyboardInterrupt):
+        pareto_front([1.0, 10.0], **SHORT)
+
+
+def test_cli_ctrl_c_exit_130(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    _interrupted_on_build(monkeypatch)
+    assert main(["tune", "--torque-weight", "10", "--t-final", "2", "--dt", "0.01"]) == 130
+    assert capsys.readouterr().err == "pendulum: interrupted\n"
