@@ -653,11 +653,28 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     w = torque_weight_value(args.torque_weight)
     plants = _tune_plants(args)
+    # a line on a terminal when the tuning is long (10^5 steps and more: ~1.5 s and up)
+    shown = sys.stderr.isatty() and args.t_final >= 1e5 * args.dt
+
+    def progress(done: int) -> None:
+        sys.stderr.write(f"\rtune: IPOPT iteration {done}")
+        sys.stderr.flush()
+
     try:
-        result = tune_weights(w, model=args.model, t_final=args.t_final, dt=args.dt, plants=plants)
+        result = tune_weights(
+            w,
+            model=args.model,
+            t_final=args.t_final,
+            dt=args.dt,
+            plants=plants,
+            progress=progress if shown else None,
+        )
     except TuningFailed as failure:  # not a usage error: 1, the run's failure
         print(f"{PROG}: error: {failure}", file=sys.stderr)
         return 1
+    finally:
+        if shown:
+            sys.stderr.write("\r" + " " * 40 + "\r")
     s = result.scenario
     robust = len(s.plants) > 1
     plant_text = (

@@ -493,11 +493,12 @@ def _repeated(step: ca.Function, steps: int, state: ca.MX, given: list[ca.MX]) -
 
 class _Interrupt(ca.Callback):  # type: ignore[misc]  # CasADi has no type hints
     """IPOPT's iteration callback: returns 1 (IPOPT stops: User_Requested_Stop) once ``_STOP`` is
-    set, by the SIGINT handler :func:`_interruptible` installs."""
+    set, by the SIGINT handler :func:`_interruptible` installs; calls ``on_iteration`` first."""
 
     def __init__(self, nx: int, ng: int, n_p: int) -> None:
         ca.Callback.__init__(self)
         self.sizes = {"x": nx, "f": 1, "g": ng, "lam_x": nx, "lam_g": ng, "lam_p": n_p}
+        self.on_iteration: Callable[[], None] | None = None
         self.construct("tuning_interrupt", {})
 
     def get_n_in(self) -> int:
@@ -516,6 +517,8 @@ class _Interrupt(ca.Callback):  # type: ignore[misc]  # CasADi has no type hints
         return ca.Sparsity.dense(self.sizes[ca.nlpsol_out(i)], 1)
 
     def eval(self, arg: Sequence[Any]) -> list[Any]:
+        if self.on_iteration is not None:
+            self.on_iteration()
         return [1 if _STOP.is_set() else 0]
 
 
@@ -846,6 +849,7 @@ def tune_weights(
     plants: Sequence[Mapping[str, Any]] | None = None,
     controller: Mapping[str, Any] | None = None,
     start: tuple[float, float] | WeightCost | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> TuningResult:
     """The weights Q1/R, Q2/R per joint (R = 1) minimising J(w) on the scenario, by IPOPT.
 
@@ -857,6 +861,8 @@ def tune_weights(
             names to values, missing names nominal), the controller's model staying ``controller``.
         start: (Q1/R, Q2/R) on every joint, or a weight set (a result's ``optimum``), to start
             from; default the paper's first set (20, 20).
+        progress: called with the number of IPOPT iterations done, after each (a retry from
+            the grid counts on).
 
     Raises:
         ValueError: a bad argument (w must be finite and > 0; T / dt <= MAX_TUNING_STEPS).
@@ -866,7 +872,9 @@ def tune_weights(
     begin = time.perf_counter()
     w = torque_weight_value(torque_weight)
     with _interruptible():
-        return _tune_weights(w, model, x0, reference, t_final, dt, plant, plants, controller, start, begin)
+        return _tune_weights(
+            w, model, x0, reference, t_final, dt, plant, plants, controller, start, begin, progress
+        )
 
 
 def _tune_weights(
@@ -881,6 +889,7 @@ def _tune_weights(
     controller: Mapping[str, Any] | None,
     start: tuple[float, float] | WeightCost | None,
     begin: float,
+    progress: Callable[[int], None] | None,
 ) -> TuningResult:
     s = scenario(
         model,
@@ -893,7 +902,19 @@ def _tune_weights(
         controller=controller,
     )
     problem = _problem(s)
-    result = _solved(problem, w, _start(start, problem.n), begin)[0]
+    done = 0
+
+    def iteration() -> None:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done)
+
+    problem.interrupt.on_iteration = iteration
+    try:
+        result = _solved(problem, w, _start(start, problem.n), begin)[0]
+    finally:
+        problem.interrupt.on_iteration = None
     if not result.converged:
         raise TuningFailed(result)
     return result

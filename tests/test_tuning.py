@@ -552,3 +552,9 @@ def test_cli_ctrl_c_exit_130(capsys: pytest.CaptureFixture[str], monkeypatch: py
     _interrupted_on_build(monkeypatch)
     assert main(["tune", "--torque-weight", "10", "--t-final", "2", "--dt", "0.01"]) == 130
     assert capsys.readouterr().err == "pendulum: interrupted\n"
+
+
+def test_progress_counts_the_iterations() -> None:
+    calls: list[int] = []
+    r = tune_weights(10.0, progress=calls.append, **SHORT)
+    assert calls == list(range(1, len(calls) + 1)) and len(calls) >= r.iterations
