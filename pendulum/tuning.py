@@ -18,11 +18,22 @@ functions only) accumulated by ``mapaccum``. Its gradient is exact and comes fro
 sensitivities S = dx/dK carried along the same rollout (one pass of 2n + 2n (2n) states: a third
 of the cost of CasADi's reverse mode through 10^4 steps), given to CasADi as the custom Jacobian
 of J(K). The Hessian is IPOPT's L-BFGS approximation (an exact one through the rollout costs
-more than the iterations it saves). When a C compiler is found, both rollouts are generated as
-C by CasADi, compiled (-O1) once per machine, model, dt and step count, and kept in a cache
-folder (:func:`_cache_dir`; ~1 s the first time, then ~1.5 ms a rollout against ~10 ms in CasADi's
-virtual machine); without a compiler, with an unwritable cache, or with
-``PENDULUM_TUNING_JIT=0``, they run in the virtual machine, with the same results to rounding.
+more than the iterations it saves). The step index is a state of the rollout (t = k dt) and the
+steps run in chunks (:func:`_repeated`), so code and memory do not grow with the horizon, capped
+at ``MAX_TUNING_STEPS`` (10^6: ~15 s and ~110 MB a tuning). When a C compiler is found, both
+rollouts are generated as C by CasADi, compiled (-O1) once per machine, model, dt and step count,
+and kept in a cache folder (:func:`_cache_dir`, its ``MAX_CACHED_LIBRARIES`` newest; ~1 s the
+first time, then ~1.5 ms a rollout of 10^4 steps against ~10 ms in CasADi's virtual machine);
+without a compiler, with an unwritable cache, or with ``PENDULUM_TUNING_JIT=0``, they run in the
+virtual machine, with the same results to rounding.
+
+Only an optimum is returned: an IPOPT status outside ``CONVERGED_STATUSES`` is retried once from
+the best point of a coarse grid (J is not convex in the gains: with the plant's mass twice the
+controller's model, L-BFGS stalls from the paper's start though the loop is stable for every gain
+and J has its minimum), and then raises :class:`TuningFailed` (``pendulum tune``: one line, exit
+1). IPOPT minimises J itself up to w = 1e3 and J 1e3 / w above (any finite w > 0 works). Ctrl-C
+stops IPOPT at its next iteration (an iteration callback; CasADi would swallow it otherwise) and
+raises KeyboardInterrupt.
 
 :func:`scenario_cost` re-computes J, its two terms, from C simulations (the batch engine, every
 step recorded) for any gains: the check of the CasADi value and the engine of the grid search.
