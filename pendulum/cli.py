@@ -1166,7 +1166,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Minimise J = (1/T) int e^2 dt + w (1/T) int tau^2 dt over Q1/R and Q2/R per joint "
         "(R = 1: K depends on the ratios only) by IPOPT with exact gradients through the CasADi rollout, "
         "on x0 = 0, the paper's reference and the nominal model; print the optimum and the paper's two "
-        "gain sets on the same scenario.",
+        "gain sets on the same scenario. T / dt is at most 10^6 steps; exit code 1 when IPOPT finds no "
+        "optimum.",
     )
     tune.add_argument(
         "--torque-weight", required=True, type=float, metavar="W", help="w > 0, the weight of the torque term"
