@@ -840,6 +840,7 @@ def _grid_start(problem: _Problem, w: float) -> Array:
             k2 = m * math.sqrt(2.0 * k1)
             if k2 * dt > MAX_STEP_GAIN:
                 continue
+            _check_interrupt()  # up to 96 rollouts: ~15 s at 10^6 steps
             each = np.asarray(problem.each_plant(np.tile([k1, k2], n)), dtype=np.float64).reshape(2, -1)
             J = float(each[0].mean() + w * each[1].mean())
             if best > J:  # NaN (a blown-up run) never is lower
