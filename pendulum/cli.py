@@ -710,11 +710,32 @@ def _plant_text(values: Sequence[float]) -> str:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from pendulum.tuning import torque_weight_value, tune_weights
+    from pendulum.tuning import TuningFailed, torque_weight_value, tune_weights
 
     w = torque_weight_value(args.torque_weight)
     plants = _tune_plants(args)
-    result = tune_weights(w, model=args.model, t_final=args.t_final, dt=args.dt, plants=plants)
+    # a line on a terminal when the tuning is long (10^5 steps and more: ~1.5 s and up)
+    shown = sys.stderr.isatty() and args.t_final >= 1e5 * args.dt
+
+    def progress(done: int) -> None:
+        sys.stderr.write(f"\rtune: IPOPT iteration {done}")
+        sys.stderr.flush()
+
+    try:
+        result = tune_weights(
+            w,
+            model=args.model,
+            t_final=args.t_final,
+            dt=args.dt,
+            plants=plants,
+            progress=progress if shown else None,
+        )
+    except TuningFailed as failure:  # not a usage error: 1, the run's failure
+        print(f"{PROG}: error: {failure}", file=sys.stderr)
+        return 1
+    finally:
+        if shown:
+            sys.stderr.write("\r" + " " * 40 + "\r")
     s = result.scenario
     robust = len(s.plants) > 1
     plant_text = (
@@ -1191,7 +1212,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Minimise J = (1/T) int e^2 dt + w (1/T) int tau^2 dt over Q1/R and Q2/R per joint "
         "(R = 1: K depends on the ratios only) by IPOPT with exact gradients through the CasADi rollout, "
         "on x0 = 0, the paper's reference and the nominal model; print the optimum and the paper's two "
-        "gain sets on the same scenario.",
+        "gain sets on the same scenario. T / dt is at most 10^6 steps; exit code 1 when IPOPT finds no "
+        "optimum.",
     )
     tune.add_argument(
         "--torque-weight", required=True, type=float, metavar="W", help="w > 0, the weight of the torque term"

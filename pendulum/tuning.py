@@ -18,11 +18,22 @@ functions only) accumulated by ``mapaccum``. Its gradient is exact and comes fro
 sensitivities S = dx/dK carried along the same rollout (one pass of 2n + 2n (2n) states: a third
 of the cost of CasADi's reverse mode through 10^4 steps), given to CasADi as the custom Jacobian
 of J(K). The Hessian is IPOPT's L-BFGS approximation (an exact one through the rollout costs
-more than the iterations it saves). When a C compiler is found, both rollouts are generated as
-C by CasADi, compiled (-O1) once per machine, model, dt and step count, and kept in a cache
-folder (:func:`_cache_dir`; ~1 s the first time, then ~1.5 ms a rollout against ~10 ms in CasADi's
-virtual machine); without a compiler, with an unwritable cache, or with
-``PENDULUM_TUNING_JIT=0``, they run in the virtual machine, with the same results to rounding.
+more than the iterations it saves). The step index is a state of the rollout (t = k dt) and the
+steps run in chunks (:func:`_repeated`), so code and memory do not grow with the horizon, capped
+at ``MAX_TUNING_STEPS`` (10^6: ~15 s and ~110 MB a tuning). When a C compiler is found, both
+rollouts are generated as C by CasADi, compiled (-O1) once per machine, model, dt and step count,
+and kept in a cache folder (:func:`_cache_dir`, its ``MAX_CACHED_LIBRARIES`` newest; ~1 s the
+first time, then ~1.5 ms a rollout of 10^4 steps against ~10 ms in CasADi's virtual machine);
+without a compiler, with an unwritable cache, or with ``PENDULUM_TUNING_JIT=0``, they run in the
+virtual machine, with the same results to rounding.
+
+Only an optimum is returned: an IPOPT status outside ``CONVERGED_STATUSES`` is retried once from
+the best point of a coarse grid (J is not convex in the gains: with the plant's mass twice the
+controller's model, L-BFGS stalls from the paper's start though the loop is stable for every gain
+and J has its minimum), and then raises :class:`TuningFailed` (``pendulum tune``: one line, exit
+1). IPOPT minimises J itself up to w = 1e3 and J 1e3 / w above (any finite w > 0 works). Ctrl-C
+stops IPOPT at its next iteration (an iteration callback; CasADi would swallow it otherwise) and
+raises KeyboardInterrupt.
 
 :func:`scenario_cost` re-computes J, its two terms, from C simulations (the batch engine, every
 step recorded) for any gains: the check of the CasADi value and the engine of the grid search.
@@ -35,10 +46,13 @@ import importlib.util
 import math
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
+import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, replace
 from functools import cache
 from pathlib import Path
@@ -60,12 +74,21 @@ MAX_STEP_GAIN = 1.0
 A_BOUNDS = (1e-8, 1e8)
 M_BOUNDS = (1.0, 1e4)
 MAX_PLANTS = 64
+#: The tuning horizon's cap, T / dt: ~15 s and ~110 MB for one tuning at 10^6 steps (IPOPT's
+#: ~15 iterations, each a rollout of the states and their sensitivities).
+MAX_TUNING_STEPS = 10**6
+#: The compiled rollouts kept on disk (one per model, dt, step count): the newest are kept.
+MAX_CACHED_LIBRARIES = 16
 MAX_FRONT_POINTS = 200
 #: The Pareto sweep of ``pendulum reproduce``: 17 log-spaced w in [1e-1, 1e3] (4 a decade, so that
 #: 1, 10 and 100 are on it).
 FRONT_WEIGHTS: tuple[float, ...] = tuple(float(10.0 ** (k / 4 - 1)) for k in range(17))
+#: IPOPT's return statuses that are an optimum; any other is a failure (:class:`TuningFailed`).
+CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _R = 1.0  # fixed: K depends on Q1/R and Q2/R only
 _RECORD_BYTES = 2**26  # trajectories recorded per C batch of scenario_cost, by their size
+_SCALE_FROM = 1e3  # the w from which IPOPT minimises J / w (see _Problem)
+_CHUNK = 1000  # steps of a rollout's inner loop (see _repeated)
 _ACTIVE = 1e-6  # a bound's multiplier, relative to J, above which it counts as active
 
 
@@ -140,6 +163,12 @@ class TuningResult:
     active_bounds: tuple[str, ...]  # e.g. "joint 1: K2 dt <= 1": the bounds the optimum is on
 
     @property
+    def converged(self) -> bool:
+        """IPOPT's status is one of CONVERGED_STATUSES (tune_weights and pareto_front return
+        only such results; a :class:`TuningFailed` holds the other ones)."""
+        return self.status in CONVERGED_STATUSES
+
+    @property
     def Q1(self) -> tuple[float, ...]:  # noqa: N802 - the paper's symbol
         return self.optimum.Q1
 
@@ -180,10 +209,25 @@ class TuningResult:
             "iterations": self.iterations,
             "seconds": self.seconds,
             "status": self.status,
+            "converged": self.converged,
             "active_bounds": list(self.active_bounds),
             "step_bound_active": self.step_bound_active,
             "scenario": self.scenario.as_dict(),
         }
+
+
+class TuningFailed(RuntimeError):
+    """IPOPT stopped without an optimum; ``result`` holds its last iterate (``converged`` False)."""
+
+    def __init__(self, result: TuningResult) -> None:
+        self.result = result
+        k = "; ".join(f"{k1:.4g}, {k2:.4g}" for k1, k2 in result.K)
+        super().__init__(
+            f"the tuning for w = {result.torque_weight:g} did not converge: IPOPT {result.status} after "
+            f"{result.iterations} iterations, at K = [{k}], J = {result.J:.6g} (not an optimum). J is not "
+            "convex in the gains (a plant far from the controller's model makes it so): another start "
+            "(start=, a (Q1/R, Q2/R) pair) can converge"
+        )
 
 
 def torque_weight_value(value: Any) -> float:
@@ -216,6 +260,11 @@ def scenario(
     mech = mechanism(model)
     n = mech.dof
     grid = _engine.time_grid(t_final, dt, None, 1, 0.0)
+    if grid.n_steps > MAX_TUNING_STEPS:
+        raise ValueError(
+            f"t_final / dt must be <= {MAX_TUNING_STEPS} steps for tuning, got {grid.n_steps}: "
+            "a larger dt or a shorter t_final"
+        )
     start = np.zeros(2 * n) if x0 is None else finite_array("x0", x0, 2 * n)
     if start.shape != (2 * n,):
         raise ValueError(f"x0 must have shape ({2 * n},), got {start.shape}")
@@ -308,7 +357,23 @@ def _compiled_library(functions: Callable[[], Sequence[ca.Function]], key: str, 
             os.replace(built, target)  # atomic: a concurrent process sees all of it or nothing
     except (OSError, subprocess.SubprocessError, RuntimeError):
         return None
+    _trim_cache(target.parent)
     return target
+
+
+def _trim_cache(folder: Path) -> None:
+    """Keep the MAX_CACHED_LIBRARIES newest libraries (by the time they were compiled)."""
+
+    def stamp(path: Path) -> float:
+        try:
+            return path.stat().st_mtime
+        except OSError:  # removed meanwhile by another process
+            return math.inf
+
+    libraries = sorted(folder.glob("*.so"), key=stamp, reverse=True)
+    for old in libraries[MAX_CACHED_LIBRARIES:]:
+        with suppress(OSError):  # another process has removed it, or owns it: no harm
+            old.unlink()
 
 
 @dataclass(frozen=True)
@@ -369,7 +434,7 @@ def _build_rollouts(model: str, dt: float, steps: int) -> _Rollouts:
     cm = mechanism(model).casadi
     n, nx = cm.dof, 2 * cm.dof
     step, reference = cm.rk4_step(dt), cm["reference_sinusoid"]
-    x, t = ca.SX.sym("x", nx), ca.SX.sym("t")
+    x = ca.SX.sym("x", nx)
     K, p_plant, p_ctrl = (
         ca.SX.sym("K", nx),
         ca.SX.sym("p_plant", cm.n_params),
@@ -377,37 +442,38 @@ def _build_rollouts(model: str, dt: float, steps: int) -> _Rollouts:
     )
     ref, S = ca.SX.sym("ref", 4 * n), ca.SX.sym("S", nx, nx)
     fixed = [K, p_plant, p_ctrl, ref]
-    x_next, u = step(x, t, *fixed)
-    x_ref, _ = reference(t, ref)
+    # the step index k is carried as a state (t = k dt inside the step, the C driver's times,
+    # exact: k is a whole float): the code holds no table of times and its size does not grow
+    # with the number of steps
+    k = ca.SX.sym("k")
+    x_next, u = step(x, k * dt, *fixed)
+    x_ref, _ = reference(k * dt, ref)
     f = ca.vertcat(ca.sumsqr(x_ref[:n] - x[:n]), ca.sumsqr(u))  # e^2 and tau^2 at (x, t)
     df = ca.jacobian(f, x) @ S + ca.jacobian(f, K)
     S_next = ca.jacobian(x_next, x) @ S + ca.jacobian(x_next, K)
     sums, dsums = ca.SX.sym("sums", 2), ca.SX.sym("dsums", 2 * nx)
-    point = ca.Function("point", [x, t, *fixed], [f])
-    dpoint = ca.Function("dpoint", [x, S, t, *fixed], [f, df])
-    plain = ca.Function("plain", [ca.vertcat(x, sums), t, *fixed], [ca.vertcat(x_next, sums + f)])
-    carried = ca.vertcat(x, ca.vec(S), sums, dsums)
-    sensitive = ca.Function(
-        "sensitive", [carried, t, *fixed], [ca.vertcat(x_next, ca.vec(S_next), sums + f, dsums + ca.vec(df))]
-    )
+    point = ca.Function("point", [x, k, *fixed], [f])
+    dpoint = ca.Function("dpoint", [x, S, k, *fixed], [f, df])
+    plain = ca.Function("plain", [ca.vertcat(x, sums, k), *fixed], [ca.vertcat(x_next, sums + f, k + 1)])
+    carried = ca.vertcat(x, ca.vec(S), sums, dsums, k)
+    carried_next = ca.vertcat(x_next, ca.vec(S_next), sums + f, dsums + ca.vec(df), k + 1)
+    sensitive = ca.Function("sensitive", [carried, *fixed], [carried_next])
 
     mx = {"K": ca.MX.sym("K", nx), "x0": ca.MX.sym("x0", nx)}
     mx |= {"p_plant": ca.MX.sym("p_plant", cm.n_params), "p_ctrl": ca.MX.sym("p_ctrl", cm.n_params)}
     mx["ref"] = ca.MX.sym("ref", 4 * n)
     given = [mx["K"], mx["p_plant"], mx["p_ctrl"], mx["ref"]]
-    times = ca.DM(range(steps)).T * dt  # k dt, the C driver's times
-    end = steps * dt
-    last = plain.mapaccum("plain_all", steps)(ca.vertcat(mx["x0"], 0.0, 0.0), times, *given)[:, -1]
-    f_0, f_n = point(mx["x0"], 0.0, *given), point(last[:nx], end, *given)
-    costs = (last[nx:] + 0.5 * (f_n - f_0)) / steps
+    last = _repeated(plain, steps, ca.vertcat(mx["x0"], 0.0, 0.0, 0.0), given)
+    f_0, f_n = point(mx["x0"], 0.0, *given), point(last[:nx], steps, *given)
+    costs = (last[nx : nx + 2] + 0.5 * (f_n - f_0)) / steps
     zero_S = ca.DM.zeros(nx, nx)
-    start = ca.vertcat(mx["x0"], ca.vec(zero_S), ca.DM.zeros(2 + 2 * nx))
-    last = sensitive.mapaccum("sensitive_all", steps)(start, times, *given)[:, -1]
+    start = ca.vertcat(mx["x0"], ca.vec(zero_S), ca.DM.zeros(2 + 2 * nx + 1))
+    last = _repeated(sensitive, steps, start, given)
     x_n, S_n = last[:nx], ca.reshape(last[nx : nx + nx * nx], nx, nx)
     f_0, df_0 = dpoint(mx["x0"], zero_S, 0.0, *given)
-    f_n, df_n = dpoint(x_n, S_n, end, *given)
+    f_n, df_n = dpoint(x_n, S_n, steps, *given)
     offset = nx + nx * nx
-    d_costs = (ca.reshape(last[offset + 2 :], 2, nx) + 0.5 * (df_n - df_0)) / steps
+    d_costs = (ca.reshape(last[offset + 2 : offset + 2 + 2 * nx], 2, nx) + 0.5 * (df_n - df_0)) / steps
     s_costs = (last[offset : offset + 2] + 0.5 * (f_n - f_0)) / steps
     names = list(mx)
 
@@ -417,6 +483,80 @@ def _build_rollouts(model: str, dt: float, steps: int) -> _Rollouts:
         ca.Function("tuning_sensitivities", inputs, [s_costs, d_costs], names, ["costs", "jac"]),
         compiled=False,
     )
+
+
+def _repeated(step: ca.Function, steps: int, state: ca.MX, given: list[ca.MX]) -> ca.MX:
+    """The state after ``steps`` applications of ``step(state, *given)``, in chunks of _CHUNK:
+    a ``mapaccum`` returns every intermediate state and broadcasts ``given`` to one column per
+    step, so one over all the steps costs memory (and code: its broadcast) in proportion to them;
+    chunked, it holds _CHUNK + steps / _CHUNK states."""
+    chunks, rest = divmod(steps, _CHUNK)
+    if chunks:
+        inner = ca.MX.sym("state", state.shape[0])
+        args = [ca.MX.sym(f"given{i}", g.shape[0]) for i, g in enumerate(given)]
+        last = step.mapaccum(f"{step.name()}_chunk", _CHUNK)(inner, *args)[:, -1]
+        chunk = ca.Function(f"{step.name()}_chunk_last", [inner, *args], [last])
+        state = chunk.mapaccum(f"{step.name()}_chunks", chunks)(state, *given)[:, -1]
+    if rest:
+        state = step.mapaccum(f"{step.name()}_rest", rest)(state, *given)[:, -1]
+    return state
+
+
+class _Interrupt(ca.Callback):  # type: ignore[misc]  # CasADi has no type hints
+    """IPOPT's iteration callback: returns 1 (IPOPT stops: User_Requested_Stop) once ``_STOP`` is
+    set, by the SIGINT handler :func:`_interruptible` installs; calls ``on_iteration`` first."""
+
+    def __init__(self, nx: int, ng: int, n_p: int) -> None:
+        ca.Callback.__init__(self)
+        self.sizes = {"x": nx, "f": 1, "g": ng, "lam_x": nx, "lam_g": ng, "lam_p": n_p}
+        self.on_iteration: Callable[[], None] | None = None
+        self.construct("tuning_interrupt", {})
+
+    def get_n_in(self) -> int:
+        return int(ca.nlpsol_n_out())
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return str(ca.nlpsol_out(i))
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self.sizes[ca.nlpsol_out(i)], 1)
+
+    def eval(self, arg: Sequence[Any]) -> list[Any]:
+        if self.on_iteration is not None:
+            self.on_iteration()
+        return [1 if _STOP.is_set() else 0]
+
+
+_STOP = threading.Event()  # set by Ctrl-C inside :func:`_interruptible`
+
+
+@contextmanager
+def _interruptible() -> Iterator[None]:
+    """Ctrl-C inside: KeyboardInterrupt, raised at the end of the current function evaluation
+    (IPOPT stops at its next iteration, :class:`_Interrupt`): CasADi's calls would otherwise
+    swallow it. Off the main thread (no signal handler there) a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _STOP.clear()
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: _STOP.set())
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    _check_interrupt()
+
+
+def _check_interrupt() -> None:
+    if _STOP.is_set():
+        _STOP.clear()
+        raise KeyboardInterrupt
 
 
 class _Problem:
@@ -447,21 +587,28 @@ class _Problem:
         )
         self.each_plant = ca.Function("tuning_each_plant", [K], [each])
         self.compiled = r.compiled
-        z, w = ca.MX.sym("z", 2 * self.n), ca.MX.sym("w")
+        # f = J / s(w), as [1, w] / s (:func:`_scaled`): the same minimiser; J itself up to
+        # w = _SCALE_FROM (IPOPT's settings are those of the sweep 0.1 .. 1e3), then sized as
+        # there (with J itself IPOPT fails in its step at w = 1e300, J ~ 1e296)
+        z, weights = ca.MX.sym("z", 2 * self.n), ca.MX.sym("w", 2)
         gains = cm["lq_gains"](self.weights(z))
         tracking, torque = self.J(gains)
-        nlp = {"x": z, "p": w, "f": tracking + w * torque, "g": gains[1::2] * s.dt}
+        f = weights[0] * tracking + weights[1] * torque
+        nlp = {"x": z, "p": weights, "f": f, "g": gains[1::2] * s.dt}
         options: dict[str, Any] = {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",  # no banner
             "print_time": False,
             "ipopt.tol": 1e-12,
             "ipopt.acceptable_tol": 1e-10,
-            "ipopt.max_iter": 1000,
+            "ipopt.max_iter": 300,  # 5 .. 30 when it converges
             "ipopt.hessian_approximation": "limited-memory",
             # a trial step to huge gains can blow the rollout up: IPOPT then shortens the step
             "show_eval_warnings": False,
         }
+        # IPOPT runs in C, deaf to Ctrl-C: this callback, called at every iteration, stops it
+        self.interrupt = _Interrupt(2 * self.n, self.n, 2)
+        options["iteration_callback"] = self.interrupt
         self.solver = ca.nlpsol("tune", "ipopt", nlp, options)
         # from a neighbouring optimum and its multipliers (a sweep): a barrier this small and
         # bounds pushed this little keep IPOPT near it; this halves the iterations of a sweep
@@ -631,7 +778,12 @@ def _tune(
     """The optimum from z_start (warm, with a previous solution's ``multipliers``), and its own."""
     n = problem.n
     solver = problem.solver if multipliers is None else problem.warm_solver
-    solution = solver(x0=z_start, p=w, **problem.bounds(), **(multipliers or {}))
+    warm = {}
+    if multipliers is not None:  # they scale with f = J / s(w)
+        ratio = multipliers["scale"] / _scale(w)
+        warm = {"lam_x0": multipliers["lam_x0"] * ratio, "lam_g0": multipliers["lam_g0"] * ratio}
+    solution = solver(x0=z_start, p=_scaled(w), **problem.bounds(), **warm)
+    _check_interrupt()
     stats = solver.stats()
     z_opt = np.asarray(solution["x"], dtype=np.float64).ravel()
     z_opt[n:] = np.maximum(z_opt[n:], 0.0)
@@ -648,7 +800,53 @@ def _tune(
             np.asarray(solution["lam_x"]).ravel(), np.asarray(solution["lam_g"]).ravel(), float(solution["f"])
         ),
     )
-    return result, {"lam_x0": solution["lam_x"], "lam_g0": solution["lam_g"]}
+    return result, {"lam_x0": solution["lam_x"], "lam_g0": solution["lam_g"], "scale": _scale(w)}
+
+
+def _scale(w: float) -> float:
+    return max(1.0, w / _SCALE_FROM)
+
+
+def _scaled(w: float) -> Array:
+    """[1, w] / s(w): J itself up to w = _SCALE_FROM, J _SCALE_FROM / w above (no overflow)."""
+    s = _scale(w)
+    return np.array([1.0 / s, w / s if s == 1.0 else _SCALE_FROM])
+
+
+def _solved(
+    problem: _Problem, w: float, z_start: Array, begin: float, multipliers: dict[str, Any] | None = None
+) -> tuple[TuningResult, dict[str, Any]]:
+    """:func:`_tune`, and when IPOPT stalls (J is not convex in the gains: with a plant far from
+    the controller's model L-BFGS can wander on a ridge for hundreds of iterations), once more
+    from the best point of a coarse grid (:func:`_grid_start`); the iterations are summed."""
+    result, found = _tune(problem, w, z_start, begin, multipliers)
+    if result.converged:
+        return result, found
+    again, found_again = _tune(problem, w, _grid_start(problem, w), begin)
+    iterations = result.iterations + again.iterations
+    if again.converged or again.J < result.J:
+        return replace(again, iterations=iterations), found_again
+    return replace(result, seconds=again.seconds, iterations=iterations), found
+
+
+def _grid_start(problem: _Problem, w: float) -> Array:
+    """z of the best of the same gains on every joint over a grid: K1 = 10^-1 .. 10^4 (16
+    log-spaced), K2 = m sqrt(2 K1) with m = 1 .. 10 (6 log-spaced), K2 dt <= MAX_STEP_GAIN; J by
+    the CasADi rollout (~0.1 s on the paper's scenario)."""
+    n, dt = problem.n, problem.scenario.dt
+    best, z = math.inf, _start(None, n)
+    for k1 in np.logspace(-1.0, 4.0, 16):
+        for m in np.logspace(0.0, 1.0, 6):
+            k2 = m * math.sqrt(2.0 * k1)
+            if k2 * dt > MAX_STEP_GAIN:
+                continue
+            _check_interrupt()  # up to 96 rollouts: ~15 s at 10^6 steps
+            each = np.asarray(problem.each_plant(np.tile([k1, k2], n)), dtype=np.float64).reshape(2, -1)
+            J = float(each[0].mean() + w * each[1].mean())
+            if best > J:  # NaN (a blown-up run) never is lower
+                best, z = J, np.concatenate([np.full(n, 2.0 * math.log(k1)), np.full(n, math.log(m))])
+    lo, hi = _problem_bounds(n)
+    return np.clip(z, lo, hi)
 
 
 def tune_weights(
@@ -663,6 +861,7 @@ def tune_weights(
     plants: Sequence[Mapping[str, Any]] | None = None,
     controller: Mapping[str, Any] | None = None,
     start: tuple[float, float] | WeightCost | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> TuningResult:
     """The weights Q1/R, Q2/R per joint (R = 1) minimising J(w) on the scenario, by IPOPT.
 
@@ -674,9 +873,36 @@ def tune_weights(
             names to values, missing names nominal), the controller's model staying ``controller``.
         start: (Q1/R, Q2/R) on every joint, or a weight set (a result's ``optimum``), to start
             from; default the paper's first set (20, 20).
+        progress: called with the number of IPOPT iterations done, after each (a retry from
+            the grid counts on).
+
+    Raises:
+        ValueError: a bad argument (w must be finite and > 0; T / dt <= MAX_TUNING_STEPS).
+        TuningFailed: IPOPT stopped on a status not in CONVERGED_STATUSES (its last iterate is
+            the exception's ``result``): a non-optimum is never returned as the optimum.
     """
     begin = time.perf_counter()
     w = torque_weight_value(torque_weight)
+    with _interruptible():
+        return _tune_weights(
+            w, model, x0, reference, t_final, dt, plant, plants, controller, start, begin, progress
+        )
+
+
+def _tune_weights(
+    w: float,
+    model: str,
+    x0: ArrayLike | None,
+    reference: ArrayLike | None,
+    t_final: float,
+    dt: float,
+    plant: Mapping[str, Any] | None,
+    plants: Sequence[Mapping[str, Any]] | None,
+    controller: Mapping[str, Any] | None,
+    start: tuple[float, float] | WeightCost | None,
+    begin: float,
+    progress: Callable[[int], None] | None,
+) -> TuningResult:
     s = scenario(
         model,
         x0=x0,
@@ -688,7 +914,22 @@ def tune_weights(
         controller=controller,
     )
     problem = _problem(s)
-    return _tune(problem, w, _start(start, problem.n), begin)[0]
+    done = 0
+
+    def iteration() -> None:
+        nonlocal done
+        done += 1
+        if progress is not None:
+            progress(done)
+
+    problem.interrupt.on_iteration = iteration
+    try:
+        result = _solved(problem, w, _start(start, problem.n), begin)[0]
+    finally:
+        problem.interrupt.on_iteration = None
+    if not result.converged:
+        raise TuningFailed(result)
+    return result
 
 
 def pareto_front(
@@ -723,16 +964,26 @@ def pareto_front(
         plants=plants,
         controller=controller,
     )
-    problem = _problem(s)
+    with _interruptible():
+        return _front(_problem(s), weights, progress)
+
+
+def _front(
+    problem: _Problem, weights: list[float], progress: Callable[[int, int, TuningResult], None] | None
+) -> tuple[TuningResult, ...]:
     results: list[TuningResult] = []
     z, multipliers = _start(None, problem.n), None
     for w in weights:
-        result, multipliers = _tune(problem, w, z, time.perf_counter(), multipliers)
+        result, multipliers = _solved(problem, w, z, time.perf_counter(), multipliers)
         results.append(result)
         z = _start(result.optimum, problem.n)
         if progress is not None:
             progress(len(results), len(weights), result)
-    return tuple(_repaired(problem, results))
+    front = _repaired(problem, results)
+    for result in front:
+        if not result.converged:
+            raise TuningFailed(result)
+    return tuple(front)
 
 
 def _repaired(problem: _Problem, results: list[TuningResult]) -> list[TuningResult]:
