@@ -9,8 +9,9 @@ Workload: the paper's scenario (x0 = 0, T = 10 s, dt = 1 ms, its reference, nomi
   compiler and without (``PENDULUM_TUNING_JIT=0``): what ``pendulum tune`` pays;
 - a 20-point Pareto front (20 log-spaced w in [1e-1, 1e3], warm-started), the problem built;
 - the grid check: 10^4 gain pairs (100 x 100: K1 log-spaced in [1e-1, 1e4], K2 = m sqrt(2 K1),
-  m log-spaced in [1, 10]) through ``scenario_cost`` on the batch engine (every step recorded,
-  both threads), against the same 10^4 runs summary-only (the engine's floor).
+  m log-spaced in [1, 10]) through ``scenario_cost`` on the batch engine (both threads; the costs
+  from the summaries' rms_error and rms_torque), against the same 10^4 runs by simulate_batch
+  (the engine's floor: what scenario_cost adds).
 """
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ from pendulum.params import PendulumParams
 from pendulum.reference import PAPER_REFERENCE, CallableReference, SampledReference, Sinusoid
 from pendulum.robustness import RobustnessMap, robustness_map
 from pendulum.simulate import SampledTorque, SimulationDiverged, SimulationResult, simulate
-from pendulum.tuning import TuningResult, tune_weights
+from pendulum.tuning import TuningFailed, TuningResult, tune_weights
 
 __all__ = [
     "PAPER_REFERENCE",
@@ -47,6 +47,7 @@ __all__ = [
     "SimulationResult",
     "Sinusoid",
     "StabilityMargins",
+    "TuningFailed",
     "TuningResult",
     "classify",
     "closed_loop_eigenvalues",

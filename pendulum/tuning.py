@@ -86,7 +86,6 @@ FRONT_WEIGHTS: tuple[float, ...] = tuple(float(10.0 ** (k / 4 - 1)) for k in ran
 #: IPOPT's return statuses that are an optimum; any other is a failure (:class:`TuningFailed`).
 CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _R = 1.0  # fixed: K depends on Q1/R and Q2/R only
-_RECORD_BYTES = 2**26  # trajectories recorded per C batch of scenario_cost, by their size
 _SCALE_FROM = 1e3  # the w from which IPOPT minimises J / w (see _Problem)
 _CHUNK = 1000  # steps of a rollout's inner loop (see _repeated)
 _ACTIVE = 1e-6  # a bound's multiplier, relative to J, above which it counts as active
@@ -685,10 +684,11 @@ def _problem(s: Scenario) -> _Problem:
 
 
 def scenario_cost(K: ArrayLike, s: Scenario, torque_weight: float) -> tuple[Array, Array, Array]:
-    """J, tracking and torque terms (means over the scenario's plants) from C simulations, every
-    step recorded, for gains K of shape (n, 2) or (G, n, 2): the trapezoid rule over the recorded
-    e = q_d - q and tau, summed over joints. Each gain set runs on every plant; the G x P runs go
-    to the batch engine in as few calls as fit ``_RECORD_BYTES`` of records (one for a few)."""
+    """J, tracking and torque terms (means over the scenario's plants) from C simulations, for gains
+    K of shape (n, 2) or (G, n, 2), NaN where a run diverged: the tracking term is rms_error^2 and
+    the torque term rms_torque^2 of the batch summaries, the trapezoid rule on the step grid of
+    |e|^2 = sum over joints of (q_d - q)^2 and of |tau|^2, so nothing is recorded. Each gain set
+    runs on every plant, all G x P runs in one batch call."""
     w = torque_weight_value(torque_weight)
     mech = mechanism(s.model)
     n, count = mech.dof, len(s.plants)
@@ -696,18 +696,6 @@ def scenario_cost(K: ArrayLike, s: Scenario, torque_weight: float) -> tuple[Arra
     if values.ndim not in (2, 3) or values.shape[-2:] != (n, 2) or values.size == 0:
         raise ValueError(f"K must have shape ({n}, 2) or (G, {n}, 2), got {values.shape}")
     gains = values.reshape(-1, n, 2)
-    columns = len(_engine.layout(s.model).record_columns)
-    per_run = (s.n_steps + 1) * columns * 8
-    chunk = max(1, _RECORD_BYTES // (per_run * count))  # gain sets per call
-    parts = [_recorded_costs(mech, gains[i : i + chunk], s) for i in range(0, len(gains), chunk)]
-    tracking = np.concatenate([p[0] for p in parts]).reshape(-1, count).mean(axis=1)
-    torque = np.concatenate([p[1] for p in parts]).reshape(-1, count).mean(axis=1)
-    return tracking + w * torque, tracking, torque
-
-
-def _recorded_costs(mech: Mechanism, gains: Array, s: Scenario) -> tuple[Array, Array]:
-    """Tracking and torque terms of every (gain set, plant) pair, gain-major, NaN where diverged."""
-    n, count = mech.dof, len(s.plants)
     plants = np.tile(np.array(s.plants), (len(gains), 1))
     result = mech.simulate_batch(
         np.array(s.x0),
@@ -717,25 +705,10 @@ def _recorded_costs(mech: Mechanism, gains: Array, s: Scenario) -> tuple[Array, 
         reference=np.array(s.reference),
         t_final=s.t_final,
         dt=s.dt,
-        record_every=1,
     )
-    assert result.trajectories is not None
-    traj = result.trajectories
-    column = {name: i for i, name in enumerate(result.columns)}
-    steps = traj.shape[1] - 1
-    tracking, torque = np.zeros(len(traj)), np.zeros(len(traj))
-    # column by column, each sum of squares in one pass (einsum): the records are the big array
-    for name in mech.state_names[:n]:
-        e = traj[:, :, column[f"{name}_d"]] - traj[:, :, column[name]]
-        tracking += np.einsum("ij,ij->i", e, e) - 0.5 * (e[:, 0] ** 2 + e[:, -1] ** 2)
-    for name in mech.input_names:
-        u = traj[:, :, column[name]]
-        torque += np.einsum("ij,ij->i", u, u) - 0.5 * (u[:, 0] ** 2 + u[:, -1] ** 2)
-    tracking /= steps
-    torque /= steps
-    tracking[result.diverged] = np.nan
-    torque[result.diverged] = np.nan
-    return tracking, torque
+    tracking = (result.rms_error**2).reshape(-1, count).mean(axis=1)
+    torque = (result.rms_torque**2).reshape(-1, count).mean(axis=1)
+    return tracking + w * torque, tracking, torque
 
 
 # ----------------------------------------------------------------------------- tuning
