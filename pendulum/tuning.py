@@ -64,7 +64,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pendulum import _engine, casadi_functions
 from pendulum._checks import finite_array, finite_scalar, positive_int
-from pendulum.mechanism import Mechanism, mechanism
+from pendulum.mechanism import mechanism
 from pendulum.paper import GAIN_SETS
 
 Array = NDArray[np.float64]
