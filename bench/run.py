@@ -1,6 +1,6 @@
 """`make bench`: the project's engines against the engines a user would otherwise pick.
 
-    python bench/run.py                 # about 5 minutes on 2 cores
+    python bench/run.py                 # about 10 minutes on 2 cores (not the robustness map)
     python bench/run.py --quick         # smaller N and fewer repeats, to try the script
     python bench/run.py --only points   # the point API alone (bench/points.py), ~10 s
     python bench/run.py --only arms     # the planar arms alone, about 1 minute on 2 cores
