@@ -144,6 +144,42 @@ def simulate_batch(
         rows["reference"] = _rows("reference", sinusoids, 4)
     tabulated = reference if sinusoids is None else None
     fx = check_effects(tau_max, noise_std, seed, dof=1, inputs=1)
+    return run_batch(
+        PAPER_MODEL,
+        rows,
+        tabulated,  # type: ignore[arg-type]
+        grid,
+        n=n,
+        threads=threads,
+        divergence_bound=divergence_bound,
+        progress=progress,
+        torque=source,
+        effects=fx,
+        trajectory_offset=trajectory_offset,
+        client=client,
+        chunk_size=chunk_size,
+    )
+
+
+def run_batch(
+    model: str,
+    rows: dict[str, Array],
+    tabulated: Reference | None,
+    grid: _engine.TimeGrid,
+    *,
+    n: int | None,
+    threads: int | None,
+    divergence_bound: float,
+    progress: _engine.Progress | None,
+    torque: _engine.TorqueSource | None,
+    effects: Effects,
+    trajectory_offset: int,
+    client: Client | None,
+    chunk_size: int | None,
+) -> BatchResult:
+    """Validated rows of ``model`` on local threads (:func:`run_rows`), or on the cluster of
+    ``client`` in chunks (:func:`pendulum.distributed.run_distributed`): the one choice of every
+    batch front end."""
     if client is not None:
         from pendulum.distributed import run_distributed
 
@@ -151,31 +187,31 @@ def simulate_batch(
             raise ValueError("threads is for the local run: with a client the cluster's worker threads run")
         return run_distributed(
             client,
-            PAPER_MODEL,
+            model,
             rows,
-            tabulated,  # type: ignore[arg-type]
+            tabulated,
             grid,
             n=n,
             divergence_bound=divergence_bound,
             progress=progress,
-            torque=source,
-            effects=fx,
+            torque=torque,
+            effects=effects,
             trajectory_offset=trajectory_offset,
             chunk_size=chunk_size,
         )
     if chunk_size is not None:
         raise ValueError("chunk_size is for a run on a client (client=...)")
     return run_rows(
-        PAPER_MODEL,
+        model,
         rows,
-        tabulated,  # type: ignore[arg-type]
+        tabulated,
         grid,
         n,
         threads,
         divergence_bound,
         progress,
-        source,
-        effects=fx,
+        torque,
+        effects=effects,
         trajectory_offset=trajectory_offset,
     )
 

@@ -18,7 +18,7 @@ from pendulum import _engine, _generated
 from pendulum._checks import check_rule, finite_array, positive_int
 from pendulum._saturation_noise import check_effects
 from pendulum.backends import BACKENDS, evaluate, get_backend, metadata
-from pendulum.batch import BatchResult, _rows, run_rows
+from pendulum.batch import BatchResult, _rows, run_batch
 from pendulum.reference import PAPER_REFERENCE
 from pendulum.simulate import SimulationDiverged
 
@@ -316,41 +316,20 @@ class Mechanism:
             "reference": self._references(reference),
         }
         fx = check_effects(tau_max, noise_std, seed, self.dof, len(self.input_names))
-        if client is not None:
-            from pendulum.distributed import run_distributed
-
-            if threads is not None:
-                raise ValueError(
-                    "threads is for the local run: with a client the cluster's worker threads run"
-                )
-            return run_distributed(
-                client,
-                self.name,
-                rows,
-                None,
-                grid,
-                n=n,
-                divergence_bound=divergence_bound,
-                progress=progress,
-                torque=source,
-                effects=fx,
-                trajectory_offset=trajectory_offset,
-                chunk_size=chunk_size,
-            )
-        if chunk_size is not None:
-            raise ValueError("chunk_size is for a run on a client (client=...)")
-        return run_rows(
+        return run_batch(
             self.name,
             rows,
             None,
             grid,
-            n,
-            threads,
-            divergence_bound,
-            progress,
-            source,
+            n=n,
+            threads=threads,
+            divergence_bound=divergence_bound,
+            progress=progress,
+            torque=source,
             effects=fx,
             trajectory_offset=trajectory_offset,
+            client=client,
+            chunk_size=chunk_size,
         )
 
     @staticmethod
