@@ -13,9 +13,9 @@ import time
 import numpy as np
 
 import pendulum
-from pendulum.backends import evaluate, get_backend
-from pendulum.identification import identify, structure
-from pendulum.measured_data import checked_run
+from pendulum.core.backends import evaluate, get_backend
+from pendulum.studies.identification import identify, structure
+from pendulum.studies.measured_data import checked_run
 
 MODEL, SAMPLES, DT, ROUNDS = "double_pendulum", 1_000_000, 0.002, 3
 FIXED = {"l1": 0.3, "l2": 0.2, "gr": 6.0, "g": 9.81}

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import pendulum
-from pendulum.backends import native
+from pendulum.core.backends import native
 
 N_POINTS = 100_000
 N_LOOP = 2_000  # points of the cffi_loop baseline

@@ -58,7 +58,7 @@ import tuning as tuning_bench  # noqa: E402
 
 import baselines as bl  # noqa: E402
 import pendulum  # noqa: E402
-from pendulum._engine import build_info  # noqa: E402
+from pendulum.core._engine import build_info  # noqa: E402
 
 K_SET1 = pendulum.lq_gains(20.0, 20.0, 1.0)
 T_FINAL = 10.0
@@ -428,7 +428,7 @@ def run_arms(repeats: int, point_rounds: int, n: int) -> dict[str, object]:
 def run_robustness(repeats: int, quick: bool) -> dict[str, object]:
     """The 256 x 256 map of ``pendulum robustness`` (m^/m x b^/b, 10 s, dt = 1e-3) against a plain
     simulate_batch of as many exact-model trajectories, timed round-robin in this process."""
-    from pendulum.robustness import robustness_map
+    from pendulum.studies.robustness import robustness_map
 
     size = 64 if quick else 256
     n = size * size

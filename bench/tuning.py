@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 import points
 
-from pendulum import tuning
+from pendulum.studies import tuning
 
 W = 10.0
 FRONT = tuple(float(w) for w in np.logspace(-1, 3, 20))

@@ -2,16 +2,22 @@
 
 The functions here call C and CasADi code printed by ``make derive`` from the symbolic
 derivation in ``derive/``; see ``generated/pendulum/equations.md`` for every equation.
-The figures and animations are in :mod:`pendulum.figures`, imported on first use (it imports
+The figures and animations are in :mod:`pendulum.paper.figures`, imported on first use (it imports
 matplotlib, which ``import pendulum`` does not).
 """
 
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from pendulum._saturation_noise import measurement_noise
 from pendulum._version import __version__
-from pendulum.analysis import (
+from pendulum.core._saturation_noise import measurement_noise
+from pendulum.core.batch import BatchResult, simulate_batch
+from pendulum.core.mechanism import Mechanism, RestConfiguration, mechanism, mechanisms
+from pendulum.core.parameter_files import load_parameters, save_parameters
+from pendulum.core.reference import PAPER_REFERENCE, CallableReference, SampledReference, Sinusoid
+from pendulum.core.state_feedback import LQRController, SwitchedController, TVLQRController
+from pendulum.core.user_model import CompilerNotFound, load_mechanism
+from pendulum.paper.analysis import (
     Equilibrium,
     PhasePortrait,
     classify,
@@ -21,36 +27,30 @@ from pendulum.analysis import (
     equilibria,
     phase_portrait,
 )
-from pendulum.batch import BatchResult, simulate_batch
-from pendulum.control import Controller, lq_gains
-from pendulum.identification import Identification, identify
-from pendulum.margins import RatioInterval, StabilityMargins, stability_margins
-from pendulum.mechanism import Mechanism, RestConfiguration, mechanism, mechanisms
-from pendulum.model import Model, model
-from pendulum.montecarlo import MonteCarloResult, monte_carlo
-from pendulum.parameter_files import load_parameters, save_parameters
-from pendulum.params import PendulumParams
-from pendulum.reference import PAPER_REFERENCE, CallableReference, SampledReference, Sinusoid
-from pendulum.robustness import RobustnessMap, robustness_map
-from pendulum.simulate import SampledTorque, SimulationDiverged, SimulationResult, simulate
-from pendulum.state_feedback import LQRController, SwitchedController, TVLQRController
-from pendulum.swing_up import SwingUpController, simulate_controller, swingup_controller
-from pendulum.tuning import TuningFailed, TuningResult, tune_weights
-from pendulum.user_model import CompilerNotFound, load_mechanism
+from pendulum.paper.control import Controller, lq_gains
+from pendulum.paper.model import Model, model
+from pendulum.paper.params import PendulumParams
+from pendulum.paper.simulate import SampledTorque, SimulationDiverged, SimulationResult, simulate
+from pendulum.studies.identification import Identification, identify
+from pendulum.studies.margins import RatioInterval, StabilityMargins, stability_margins
+from pendulum.studies.montecarlo import MonteCarloResult, monte_carlo
+from pendulum.studies.robustness import RobustnessMap, robustness_map
+from pendulum.studies.swing_up import SwingUpController, simulate_controller, swingup_controller
+from pendulum.studies.tuning import TuningFailed, TuningResult, tune_weights
 
 if TYPE_CHECKING:
-    from pendulum import control_export as control_export
-    from pendulum import figures as figures
+    from pendulum.core import control_export as control_export
+    from pendulum.paper import figures as figures
 
-#: submodules imported when first asked for, not with the package: ``pendulum.figures`` imports
-#: matplotlib (~0.3 s), and ``pendulum.control_export`` is not needed by ``import pendulum`` either
+#: submodules imported when first asked for, not with the package: ``pendulum.paper.figures`` imports
+#: matplotlib (~0.3 s), and ``pendulum.core.control_export`` is not needed by ``import pendulum`` either
 #: (its python-control systems are imported only when one is built).
-_LAZY_SUBMODULES = ("control_export", "figures")
+_LAZY_SUBMODULES = {"control_export": "pendulum.core.control_export", "figures": "pendulum.paper.figures"}
 
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY_SUBMODULES:
-        return importlib.import_module(f"pendulum.{name}")
+        return importlib.import_module(_LAZY_SUBMODULES[name])
     raise AttributeError(f"module 'pendulum' has no attribute {name!r}")
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum.analysis import MAX_EQUILIBRIUM_INDEX, mismatched_loop
+from pendulum.paper.analysis import MAX_EQUILIBRIUM_INDEX, mismatched_loop
 
 mpmath.mp.dps = 50
 P = pendulum.PendulumParams()

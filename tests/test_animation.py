@@ -11,8 +11,8 @@ import pytest
 from PIL import Image
 
 import pendulum
-from pendulum import animation, figures
 from pendulum.cli import main
+from pendulum.paper import animation, figures
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ import subprocess
 from pathlib import Path
 
 import pendulum
-from pendulum.backends import metadata
+from pendulum.core.backends import metadata
 
 SCRIPT = Path(__file__).resolve().parent / "asan_ctrl_c.sh"
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum import benchmark_scores as bs
+from pendulum.studies import benchmark_scores as bs
 
 L1, L2 = 0.2, 0.3
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum.casadi_functions import CasadiModel, casadi_model
+from pendulum.core.casadi_functions import CasadiModel, casadi_model
 
 # the models the paper's computed-torque LQ applies to (not the underactuated acrobot, pendubot)
 COMPUTED_TORQUE_MODELS = [n for n in pendulum.mechanisms() if not pendulum.mechanism(n).unactuated_joints]

@@ -13,7 +13,7 @@ import pytest
 import sympy as sp
 
 import pendulum
-from pendulum.control_export import brunovsky, linearisation, lqr, riccati_solution, to_statespace
+from pendulum.core.control_export import brunovsky, linearisation, lqr, riccati_solution, to_statespace
 
 # the models the paper's computed-torque LQ applies to (not the underactuated acrobot, pendubot)
 COMPUTED_TORQUE_MODELS = [n for n in pendulum.mechanisms() if not pendulum.mechanism(n).unactuated_joints]

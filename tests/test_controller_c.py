@@ -32,8 +32,8 @@ import pytest
 from derive.emit_controller import NEEDED, has_controller
 from derive.models import registry
 from pendulum import mechanism
-from pendulum.control import DEFAULT_WEIGHTS
-from pendulum.reference import PAPER_REFERENCE
+from pendulum.core.reference import PAPER_REFERENCE
+from pendulum.paper.control import DEFAULT_WEIGHTS
 
 ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum import distributed as pd
 from pendulum.cli import main
+from pendulum.core import distributed as pd
 
 distributed = pytest.importorskip("distributed")
 
@@ -174,7 +174,7 @@ def test_chunks_cover_the_batch_in_order():
 
 def test_monte_carlo_and_the_robustness_map_on_the_cluster(client) -> None:
     """The studies built on the batch engine take the same client, with the same results."""
-    from pendulum.robustness import robustness_map
+    from pendulum.studies.robustness import robustness_map
 
     spread = {"m": "uniform:0.08:0.12", "b": "normal:5e-3:1e-3"}
     local = pendulum.monte_carlo(3000, spread, seed=4, t_final=0.5, threads=2)
@@ -194,7 +194,7 @@ def test_monte_carlo_and_the_robustness_map_on_the_cluster(client) -> None:
 def test_a_closed_client_is_refused_by_every_front_end(client) -> None:
     """A closed Client was an AttributeError ('NoneType' object has no attribute 'ncores') from
     deep in dask; it is refused first, by name, as is anything that is not a Client."""
-    from pendulum.robustness import robustness_map
+    from pendulum.studies.robustness import robustness_map
 
     closed = distributed.Client(client.scheduler.address)
     closed.close()

@@ -61,5 +61,5 @@ def test_the_api_page_names_each_public_object_where_it_is_defined(hooks):
         module, _, attribute = path.rpartition(".")
         assert getattr(importlib.import_module(module), attribute) is getattr(pendulum, name), name
     # pendulum.simulate is also a module: the reference must document the function
-    assert names["simulate"] == "pendulum.simulate.simulate"
-    assert "::: pendulum.simulate.simulate\n" in hooks._api_page()
+    assert names["simulate"] == "pendulum.paper.simulate.simulate"
+    assert "::: pendulum.paper.simulate.simulate\n" in hooks._api_page()

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum import _engine
+from pendulum.core import _engine
 
 ROOT = Path(__file__).resolve().parents[1]
 K_SET1 = pendulum.lq_gains(20, 20, 1)  # eigenvalues -1.0275, -4.3525 (eq. (19))
@@ -244,7 +244,7 @@ def test_a_table_within_the_budget_is_built_in_pieces_equal_to_one_piece():
     t = np.linspace(0.0, 3.0, 301)
     sampled = pendulum.SampledReference(t, np.cos(t), -np.sin(t), -np.cos(t))
     n_steps = 150_000  # 300_001 rows: more than one chunk
-    table = pendulum.reference.half_step_table(sampled, 2e-5, n_steps)
+    table = pendulum.core.reference.half_step_table(sampled, 2e-5, n_steps)
     whole = np.stack(sampled.sample(0.5 * 2e-5 * np.arange(2 * n_steps + 1)), axis=-1)
     assert np.array_equal(table, whole)
 

@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pendulum import export_c, mechanism
+from pendulum import mechanism
 from pendulum.cli import main
-from pendulum.control import DEFAULT_WEIGHTS
+from pendulum.core import export_c
+from pendulum.paper.control import DEFAULT_WEIGHTS
 
 Captured = pytest.CaptureFixture[str]
 FILES = sorted(export_c.GENERATED_FILES + export_c.WRITTEN_FILES)

@@ -1,4 +1,4 @@
-"""pendulum.figures as a public API: every figure draws into the Axes it is given, returns the
+"""pendulum.paper.figures as a public API: every figure draws into the Axes it is given, returns the
 Figure that holds them, writes nothing, and the module loads only when first used."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 import pendulum
-from pendulum import figures
+from pendulum.paper import figures
 
 
 @pytest.fixture(scope="module")
@@ -32,8 +32,8 @@ def _grid(rows: int, cols: int) -> tuple[Figure, list]:
 def test_import_pendulum_leaves_matplotlib_out_until_figures_is_used():
     code = (
         "import sys, pendulum\n"
-        "assert 'matplotlib' not in sys.modules and 'pendulum.figures' not in sys.modules\n"
-        "assert callable(pendulum.figures.animate) and 'matplotlib' in sys.modules\n"
+        "assert 'matplotlib' not in sys.modules and 'pendulum.paper.figures' not in sys.modules\n"
+        "assert callable(pendulum.paper.figures.animate) and 'matplotlib' in sys.modules\n"
         "try:\n    pendulum.no_such_name\nexcept AttributeError as e:\n    print(e)\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

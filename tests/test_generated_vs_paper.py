@@ -13,7 +13,7 @@ import paper_formulas as paper
 import pendulum
 from derive.pipeline import INNER_LOOP
 from pendulum._generated.metadata import SIGNATURES, SLOTS
-from pendulum.backends import evaluate
+from pendulum.core.backends import evaluate
 
 RTOL = 1e-12
 

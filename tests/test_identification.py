@@ -11,10 +11,10 @@ import pytest
 
 import pendulum
 from pendulum import _generated
-from pendulum.backends import evaluate, get_backend, metadata
 from pendulum.cli import main
-from pendulum.identification import identify, structure
-from pendulum.measured_data import MeasuredRun, checked_run, read_run
+from pendulum.core.backends import evaluate, get_backend, metadata
+from pendulum.studies.identification import identify, structure
+from pendulum.studies.measured_data import MeasuredRun, checked_run, read_run
 
 # the rig's measured runs: in the project's shared folder beside the checkout (CI lays it there too)
 MEASURED = Path(__file__).resolve().parents[2] / "shared" / "rigs" / "double_pendulum" / "measured"

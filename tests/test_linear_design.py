@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum import linear_design
+from pendulum.core import linear_design
 
 control = pytest.importorskip("control")
 
@@ -281,7 +281,7 @@ def test_a_batch_flags_the_trajectories_whose_period_is_unstable() -> None:
 def test_control_export_is_reachable_without_importing_python_control() -> None:
     code = (
         "import sys, pendulum\n"
-        "assert 'control' not in sys.modules and 'pendulum.control_export' not in sys.modules\n"
+        "assert 'control' not in sys.modules and 'pendulum.core.control_export' not in sys.modules\n"
         "ce = pendulum.control_export\n"
         "assert 'control' not in sys.modules\n"
         "sys_ = ce.to_statespace('arm2', [3.141592653589793, 0.0, 0.0, 0.0])\n"

@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum.backends import evaluate, get_backend
-from pendulum.margins import RatioInterval, positive_roots, stability_margins
+from pendulum.core.backends import evaluate, get_backend
+from pendulum.studies.margins import RatioInterval, positive_roots, stability_margins
 
 PAPER_P = np.array([0.1, 0.15, 9.81, 5e-3])
 SET1 = (math.sqrt(20.0), math.sqrt(2 * math.sqrt(20.0) + 20.0))
@@ -228,7 +228,8 @@ def test_issue_example_is_unstable() -> None:
     )
     assert a[0] > 0 > a[1]
     assert (
-        pendulum.analysis.mismatched_loop([4.47, 5.38], None, pendulum.PendulumParams(m=0.12)).stable is False
+        pendulum.paper.analysis.mismatched_loop([4.47, 5.38], None, pendulum.PendulumParams(m=0.12)).stable
+        is False
     )
 
 

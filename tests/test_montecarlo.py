@@ -20,9 +20,10 @@ from scipy import stats
 
 import pendulum
 from images import png_size
-from pendulum import figures, montecarlo
 from pendulum.cli import main
-from pendulum.montecarlo import Normal, Uniform, monte_carlo, parse_distribution, sample_parameters
+from pendulum.paper import figures
+from pendulum.studies import montecarlo
+from pendulum.studies.montecarlo import Normal, Uniform, monte_carlo, parse_distribution, sample_parameters
 
 Captured = pytest.CaptureFixture[str]
 K_SET1 = pendulum.lq_gains(20.0, 20.0, 1.0)

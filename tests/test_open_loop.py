@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum import _engine
-from pendulum.backends import evaluate, get_backend
-from pendulum.control import Controller
-from pendulum.params import PendulumParams
-from pendulum.simulate import SampledTorque, simulate
+from pendulum.core import _engine
+from pendulum.core.backends import evaluate, get_backend
+from pendulum.paper.control import Controller
+from pendulum.paper.params import PendulumParams
+from pendulum.paper.simulate import SampledTorque, simulate
 
 T, DT = 2.0, 1e-3
 N = round(T / DT)

@@ -25,10 +25,11 @@ from typing import Any
 
 import pytest
 
-from pendulum import _outputs, figures, report
-from pendulum._outputs import atomic_write, replaced_set, write_text
 from pendulum.cli import main
-from pendulum.simulate import simulate
+from pendulum.core import _outputs
+from pendulum.core._outputs import atomic_write, replaced_set, write_text
+from pendulum.paper import figures, report
+from pendulum.paper.simulate import simulate
 
 Captured = pytest.CaptureFixture[str]
 ENOSPC_TEXT = os.strerror(errno.ENOSPC)  # "No space left on device"
@@ -170,8 +171,8 @@ def test_atomic_write_refuses_what_open_refuses(tmp_path: Path) -> None:
 
 
 def test_the_api_writers_leave_no_partial_file(tmp_path: Path, full_disk: Callable[..., None]) -> None:
-    from pendulum.montecarlo import monte_carlo, parse_distribution
-    from pendulum.robustness import robustness_map
+    from pendulum.studies.montecarlo import monte_carlo, parse_distribution
+    from pendulum.studies.robustness import robustness_map
 
     result = simulate(t_final=0.5)
     (tmp_path / "run.csv").write_text("old")
@@ -392,8 +393,9 @@ _CHILD = textwrap.dedent(
     """
     import sys, time
     from pathlib import Path
-    from pendulum import cli, figures, tuning_report
-
+    from pendulum import cli
+    from pendulum.paper import figures
+    from pendulum.studies import tuning_report
     marker, out = Path(sys.argv[1]), sys.argv[2]
     section = tuning_report.tuning_section
     # one tuning instead of the front's 17: this test is about the files
@@ -470,7 +472,7 @@ def test_a_stopped_first_reproduce_leaves_no_folder(tmp_path: Path) -> None:
 def test_reproduce_keeps_the_other_files_of_its_folder(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from pendulum import tuning_report
+    from pendulum.studies import tuning_report
 
     section = tuning_report.tuning_section
     monkeypatch.setattr(

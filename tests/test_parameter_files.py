@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum import load_parameters, parameter_files, save_parameters
+from pendulum import load_parameters, save_parameters
 from pendulum.cli import main
+from pendulum.core import parameter_files
 from rig_reference import MODEL_1_0
 
 Captured = pytest.CaptureFixture[str]

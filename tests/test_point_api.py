@@ -15,8 +15,8 @@ import pytest
 
 import pendulum
 from pendulum._generated.metadata import SIGNATURES
-from pendulum.backends import MAX_EVALUATE_BYTES, evaluate, function_info, plan
-from pendulum.model import params_array
+from pendulum.core.backends import MAX_EVALUATE_BYTES, evaluate, function_info, plan
+from pendulum.paper.model import params_array
 
 PAPER_P = np.array([0.1, 0.15, 9.81, 5e-3])
 

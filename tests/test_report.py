@@ -1,4 +1,4 @@
-"""`pendulum.report.reproduce`: the paper's section IV reproduced, checked against closed forms.
+"""`pendulum.paper.report.reproduce`: the paper's section IV reproduced, checked against closed forms.
 
 With the controller's model equal to the plant, computed torque (eq. (12)) cancels the
 nonlinearity exactly, so the error obeys the linear eq. (18) from e(0) = 0.1 rad, de/dt(0) = 0
@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 from images import png_size
-from pendulum import paper
-from pendulum.analysis import closed_loop_eigenvalues
-from pendulum.report import build_report, reproduce
-from pendulum.simulate import simulate
-from pendulum.tuning import FRONT_WEIGHTS, scenario, scenario_cost
+from pendulum.paper import section4 as paper
+from pendulum.paper.analysis import closed_loop_eigenvalues
+from pendulum.paper.report import build_report, reproduce
+from pendulum.paper.simulate import simulate
+from pendulum.studies.tuning import FRONT_WEIGHTS, scenario, scenario_cost
 
 FIGURES = (
     "fig2_phase_portrait",

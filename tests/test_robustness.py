@@ -12,9 +12,9 @@ import pytest
 
 import pendulum
 from images import png_size
-from pendulum import figures
 from pendulum.cli import main
-from pendulum.robustness import ratio_axis, robustness_figure, robustness_map
+from pendulum.paper import figures
+from pendulum.studies.robustness import ratio_axis, robustness_figure, robustness_map
 
 PAPER_P = np.array([0.1, 0.15, 9.81, 5e-3])
 SET1 = pendulum.lq_gains(20.0, 20.0, 1.0)

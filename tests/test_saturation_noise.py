@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum.backends import evaluate, get_backend
 from pendulum.cli import main
-from pendulum.reference import PAPER_REFERENCE
+from pendulum.core.backends import evaluate, get_backend
+from pendulum.core.reference import PAPER_REFERENCE
 
 K = pendulum.lq_gains(20.0, 20.0, 1.0)
 P = pendulum.PendulumParams().as_array()

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum.backends import native
-from pendulum.state_feedback import Feedback, feedback_rows
+from pendulum.core.backends import native
+from pendulum.core.state_feedback import Feedback, feedback_rows
 
 PI = 3.141592653589793
 TWO_PI = 6.283185307179586

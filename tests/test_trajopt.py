@@ -9,10 +9,15 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum import benchmark_scores as bs
-from pendulum.linear_design import state_difference
-from pendulum.swing_up import SwingUpController, joint_torques, simulate_controller, swingup_controller
-from pendulum.trajopt import SwingUpCost, SwingUpTrajectory, optimise_swingup, tvlqr
+from pendulum.core.linear_design import state_difference
+from pendulum.studies import benchmark_scores as bs
+from pendulum.studies.swing_up import (
+    SwingUpController,
+    joint_torques,
+    simulate_controller,
+    swingup_controller,
+)
+from pendulum.studies.trajopt import SwingUpCost, SwingUpTrajectory, optimise_swingup, tvlqr
 
 MODEL_1_1 = {"Ir": 0.0, "b1": 0.0, "b2": 0.0, "cf1": 0.0, "cf2": 0.0}
 GOAL = np.array([math.pi, 0.0, 0.0, 0.0])

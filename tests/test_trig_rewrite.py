@@ -20,7 +20,7 @@ import sympy as sp
 
 import pendulum
 from derive.trig_sums import sums_of_angles
-from pendulum import _engine
+from pendulum.core import _engine
 
 ROOT = Path(__file__).resolve().parent.parent
 q1, q2, q3, q4, w, t, phi = sp.symbols("q1 q2 q3 q4 w t phi", real=True)

@@ -1,4 +1,4 @@
-"""Tuning the LQ weights (pendulum.tuning): the CasADi J against a C simulation, a grid search on
+"""Tuning the LQ weights (pendulum.studies.tuning): the CasADi J against a C simulation, a grid search on
 the batch engine, the trade-off, the CLI and bad input. A short scenario keeps it fast:
 T = 2 s, dt = 1e-2 (the paper's reference, x0 = 0, nominal model)."""
 
@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum import tuning
 from pendulum.cli import main
-from pendulum.tuning import (
+from pendulum.studies import tuning
+from pendulum.studies.tuning import (
     _CHUNK,
     A_BOUNDS,
     MAX_STEP_GAIN,

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum import tuning
 from pendulum.cli import main as cli_main
+from pendulum.studies import tuning
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "docs" / "examples" / "my_pendulum.py"

@@ -140,7 +140,7 @@ def test_classify_and_eigen_class_refuse_what_they_cannot_classify():
 
 def test_a_stale_extension_is_refused(monkeypatch):
     """Metadata from one derive and C compiled from another must not be mixed."""
-    from pendulum import backends
+    from pendulum.core import backends
 
     monkeypatch.setattr(backends.metadata("pendulum"), "MODEL_ID", -1)
     backends.native.cache_clear()
@@ -154,7 +154,7 @@ def test_a_stale_extension_is_refused(monkeypatch):
 
 
 def test_build_info_reports_the_compiled_features():
-    from pendulum._engine import build_info
+    from pendulum.core._engine import build_info
 
     info = build_info()
     assert set(info) == {"vector_math", "native_isa", "lanes"} and info["lanes"] in (1, 2, 4, 8)

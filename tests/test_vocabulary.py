@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 import pendulum
-from pendulum import cli, figures, paper
-from pendulum._engine import RECORD_COLUMNS
+from pendulum import cli
+from pendulum.core._engine import RECORD_COLUMNS
+from pendulum.paper import figures
+from pendulum.paper import section4 as paper
 
 
 def test_the_result_columns_are_the_records_names() -> None:
@@ -65,7 +67,7 @@ def test_the_omega_range_option_is_an_alias(capsys: pytest.CaptureFixture[str], 
 
 
 def test_report_json_keeps_its_schema_keys_next_to_the_new_ones() -> None:
-    from pendulum.report import _equilibrium_entry, gain_set_entry
+    from pendulum.paper.report import _equilibrium_entry, gain_set_entry
 
     (eq,) = pendulum.equilibria(ks=(1,))
     entry = _equilibrium_entry(eq)

@@ -7,7 +7,7 @@ written twice and the site cannot drift from them.
 - docs/notebooks/*.py (jupytext percent format): one page each, its Markdown cells as text and
   its code cells as code (the tests execute the notebooks; the site shows them unexecuted);
 - the API reference: one mkdocstrings entry per name of ``pendulum.__all__`` (read from
-  pendulum/__init__.py, not imported), and the module ``pendulum.figures``;
+  pendulum/__init__.py, not imported), and the module ``pendulum.paper.figures``;
 - CHANGELOG.md.
 
 Links in the README to files the site has are rewritten to their pages (``docs/x.png`` to
@@ -95,7 +95,7 @@ def _relink(text: str) -> str:
 def _public_names() -> list[tuple[str, str]]:
     """``pendulum.__all__`` with the module each name is imported from, read from the source:
     ``pendulum.simulate`` is both a function and a module, so the reference names the function
-    by where it is defined (``pendulum.simulate.simulate``)."""
+    by where it is defined (``pendulum.paper.simulate.simulate``)."""
     tree = ast.parse((ROOT / "pendulum" / "__init__.py").read_text(encoding="utf-8"))
     origin: dict[str, str] = {}
     names: list[str] | None = None
@@ -114,7 +114,7 @@ def _api_page() -> str:
         "# API reference",
         "",
         "Every public name of `pendulum` (its `__all__`), from the docstrings. The figures and "
-        "animations are in [`pendulum.figures`](figures.md).",
+        "animations are in [`pendulum.paper.figures`](figures.md).",
         "",
     ]
     for name, path in _public_names():
@@ -134,9 +134,9 @@ def _api_page() -> str:
 def _figures_page() -> str:
     return "\n".join(
         [
-            "# `pendulum.figures`",
+            "# `pendulum.paper.figures`",
             "",
-            "::: pendulum.figures",
+            "::: pendulum.paper.figures",
             "    options:",
             "      show_root_heading: false",
             "      members_order: source",
@@ -189,7 +189,7 @@ def pages() -> list[Page]:
         title = next((line[2:] for line in text.splitlines() if line.startswith("# ")), script.stem)
         made.append(Page(f"notebooks/{script.stem}.md", f"Notebook: {title}", text))
     made.append(Page("api.md", "API reference", _api_page()))
-    made.append(Page("figures.md", "pendulum.figures", _figures_page()))
+    made.append(Page("figures.md", "pendulum.paper.figures", _figures_page()))
     for model in _models():
         text = (ROOT / "generated" / model / "equations.md").read_text(encoding="utf-8")
         made.append(Page(f"equations/{model}.md", model, text))
@@ -217,7 +217,7 @@ def on_config(config: Any) -> Any:
                 if p.path.startswith("notebooks/")
             ]
         },
-        {"API reference": [{"pendulum": "api.md"}, {"pendulum.figures": "figures.md"}]},
+        {"API reference": [{"pendulum": "api.md"}, {"pendulum.paper.figures": "figures.md"}]},
         {"Derived equations": [{p.title: p.path} for p in _PAGES if p.path.startswith("equations/")]},
         {"Changelog": "changelog.md"},
     ]

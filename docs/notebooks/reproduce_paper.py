@@ -26,7 +26,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import pendulum
-from pendulum import figures
+from pendulum.paper import figures
 
 params = pendulum.PendulumParams()  # the paper's m, L, g, b (section II.B)
 print(params)
@@ -85,7 +85,7 @@ assert runs[0][1].overshoot() == 0.0 and 0.5 < runs[1][1].overshoot() < 2.0
 # %% [markdown]
 # ## Fig. 4 and the torque, in subplots of our own
 #
-# Every function of `pendulum.figures` takes `ax=` (or `axes=` for those of several panels), so
+# Every function of `pendulum.paper.figures` takes `ax=` (or `axes=` for those of several panels), so
 # the paper's figures can go into any layout:
 
 # %%

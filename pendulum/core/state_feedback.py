@@ -1,0 +1,239 @@
+"""Full-state feedback controllers run by the C driver, for any model (actuated or not).
+
+Each is a small description, given as ``controller=`` of :meth:`pendulum.Mechanism.simulate` and
+:meth:`~pendulum.Mechanism.simulate_batch`; the driver (``pendulum/_csrc/simulate_general.h``)
+evaluates it over the plant's generated dynamics, with every effect of the batch engine. With dx
+the measured state minus the reference, each angle's difference wrapped into (-pi, pi]:
+
+- :class:`LQRController`: u = sat(u_eq - K dx) about an equilibrium x_eq;
+- :class:`TVLQRController`: u = sat(u_ref(t) - K(t) dx) along tables linearly interpolated in t
+  (the first knot held before it, the last after it, or the ``final`` LQR after it);
+- :class:`SwitchedController`: a TVLQR swing-up that hands over to an LQR when
+  dx' S dx < rho about x_eq (back when it exceeds ``rho_out``; latched by default).
+
+The law is chosen at each control update (each step start in continuous control, each sample
+with ``control_period``) and kept to the next.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pendulum.core._checks import finite_array, one_row, strictly_increasing
+
+Array = NDArray[np.float64]
+
+
+def _wrap_mask(wrap: object, dof: int) -> NDArray[np.int64]:
+    if isinstance(wrap, (bool, np.bool_)):
+        return np.full(dof, int(bool(wrap)), dtype=np.int64)
+    mask = np.asarray(wrap)
+    if mask.shape != (dof,) or mask.dtype.kind not in "bui":
+        raise ValueError(f"wrap must be True, False or {dof} booleans (one per coordinate), got {wrap!r}")
+    return mask.astype(bool).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class LQRController:
+    """u = sat(u_eq - K (x (-) x_eq)): ``K`` (NU, 2 NQ) or (N, NU, 2 NQ) per trajectory, ``x_eq``
+    (2 NQ,) or (N, 2 NQ), ``u_eq`` (NU,) or (N, NU), default 0 (an equilibrium at rest with no
+    torque); ``wrap``: which coordinates are angles (True: all)."""
+
+    K: ArrayLike
+    x_eq: ArrayLike
+    u_eq: ArrayLike | None = None
+    wrap: object = True
+
+
+@dataclass(frozen=True)
+class TVLQRController:
+    """u = sat(u_ref(t) - K(t) (x (-) x_ref(t))) from knots ``t`` (T,) strictly increasing,
+    ``x_ref`` (T, 2 NQ), ``u_ref`` (T, NU) (or (T,) with one input), ``K`` (T, NU, 2 NQ), linearly
+    interpolated in t; shared by every trajectory. After t[-1]: the last knot, or ``final``."""
+
+    t: ArrayLike
+    x_ref: ArrayLike
+    u_ref: ArrayLike
+    K: ArrayLike
+    final: LQRController | None = None
+    wrap: object = True
+
+
+@dataclass(frozen=True)
+class SwitchedController:
+    """``swing_up`` (a TVLQR) until V = (x (-) x_eq)' S (x (-) x_eq) < ``rho`` about the
+    ``stabilise`` LQR's x_eq, then that LQR; back to the swing-up when V > ``rho_out`` (>= rho;
+    None: never, the switch latches). ``S`` (2 NQ, 2 NQ) or (N, 2 NQ, 2 NQ)."""
+
+    swing_up: TVLQRController
+    stabilise: LQRController
+    S: ArrayLike
+    rho: float
+    rho_out: float | None = None
+
+
+StateFeedback = LQRController | TVLQRController | SwitchedController
+
+
+@dataclass(frozen=True)
+class Feedback:
+    """A controller as the driver's rows (``sim_feedback`` of simulate.h); one row broadcasts."""
+
+    lqr: Array | None  # (R, 2 NQ + NU + NU 2 NQ)
+    table: Array | None  # (R, knots (1 + 2 NQ + NU + NU 2 NQ))
+    knots: int
+    S: Array | None  # (R, (2 NQ)^2)
+    rho: float = 0.0
+    rho_out: float = math.inf
+    lqr_after_table: bool = False
+    wrap: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def arrays(self) -> dict[str, Array]:
+        return {
+            name: a for name, a in (("lqr", self.lqr), ("table", self.table), ("S", self.S)) if a is not None
+        }
+
+    def rows(self, piece: slice) -> Feedback:
+        """The rows of trajectories ``piece`` (one row stays one row)."""
+
+        def cut(a: Array | None) -> Array | None:
+            return a if a is None or len(a) == 1 else a[piece]
+
+        return Feedback(
+            cut(self.lqr),
+            cut(self.table),
+            self.knots,
+            cut(self.S),
+            self.rho,
+            self.rho_out,
+            self.lqr_after_table,
+            self.wrap,
+        )
+
+    def one_rows(self) -> Feedback:
+        def first(a: Array | None) -> Array | None:
+            return None if a is None else one_row(a)
+
+        return Feedback(
+            first(self.lqr),
+            first(self.table),
+            self.knots,
+            first(self.S),
+            self.rho,
+            self.rho_out,
+            self.lqr_after_table,
+            self.wrap,
+        )
+
+
+def _per_trajectory(name: str, value: ArrayLike, shape: tuple[int, ...]) -> Array:
+    """``value`` of ``shape`` or (N, *shape), as rows (R, prod(shape))."""
+    array = finite_array(name, value)
+    if array.shape == shape:
+        return array.reshape(1, -1)
+    if array.ndim == len(shape) + 1 and array.shape[1:] == shape and array.shape[0] >= 1:
+        return array.reshape(len(array), -1)
+    raise ValueError(f"{name} must have shape {shape} or (N, *{shape}), got {array.shape}")
+
+
+def _lqr_rows(c: LQRController, nq: int, nu: int, name: str) -> Array:
+    nx = 2 * nq
+    K = finite_array(f"{name}.K", c.K)
+    if nu == 1 and K.shape[-1:] == (nx,) and K.ndim in (1, 2) and K.shape != (1, nx):
+        K = K.reshape(-1, 1, nx) if K.ndim == 2 else K.reshape(1, nx)
+    K_rows = _per_trajectory(f"{name}.K", K, (nu, nx))
+    x_rows = _per_trajectory(f"{name}.x_eq", c.x_eq, (nx,))
+    u_rows = _per_trajectory(f"{name}.u_eq", np.zeros(nu) if c.u_eq is None else c.u_eq, (nu,))
+    count = {len(a) for a in (K_rows, x_rows, u_rows)} - {1}
+    if len(count) > 1:
+        raise ValueError(f"{name}: K, x_eq and u_eq have different numbers of rows {sorted(count)}")
+    rows = max(len(K_rows), len(x_rows), len(u_rows))
+    return np.ascontiguousarray(
+        np.concatenate([np.broadcast_to(a, (rows, a.shape[1])) for a in (x_rows, u_rows, K_rows)], axis=1)
+    )
+
+
+def _table_rows(c: TVLQRController, nq: int, nu: int, name: str) -> tuple[Array, int]:
+    nx = 2 * nq
+    t = finite_array(f"{name}.t", c.t)
+    if t.ndim != 1 or t.size == 0 or not strictly_increasing(t):
+        raise ValueError(f"{name}.t must be a non-empty, strictly increasing 1-D array of times")
+    knots = t.size
+    x = finite_array(f"{name}.x_ref", c.x_ref)
+    u = finite_array(f"{name}.u_ref", c.u_ref)
+    K = finite_array(f"{name}.K", c.K)
+    if nu == 1 and u.shape == (knots,):
+        u = u.reshape(knots, 1)
+    if nu == 1 and K.shape == (knots, nx):
+        K = K.reshape(knots, 1, nx)
+    for label, array, want in (
+        ("x_ref", x, (knots, nx)),
+        ("u_ref", u, (knots, nu)),
+        ("K", K, (knots, nu, nx)),
+    ):
+        if array.shape != want:
+            raise ValueError(f"{name}.{label} must have shape {want}, a row per knot of t, got {array.shape}")
+    table = np.concatenate([t[:, None], x, u, K.reshape(knots, nu * nx)], axis=1)
+    return np.ascontiguousarray(table.reshape(1, -1)), knots
+
+
+def feedback_rows(controller: StateFeedback, nq: int, nu: int) -> Feedback:
+    """The validated driver rows of a controller for a model of ``nq`` coordinates, ``nu`` inputs."""
+    nx = 2 * nq
+    if isinstance(controller, LQRController):
+        return Feedback(
+            _lqr_rows(controller, nq, nu, "LQRController"),
+            None,
+            0,
+            None,
+            wrap=_wrap_mask(controller.wrap, nq),
+        )
+    if isinstance(controller, TVLQRController):
+        table, knots = _table_rows(controller, nq, nu, "TVLQRController")
+        lqr = (
+            None if controller.final is None else _lqr_rows(controller.final, nq, nu, "TVLQRController.final")
+        )
+        return Feedback(
+            lqr, table, knots, None, lqr_after_table=lqr is not None, wrap=_wrap_mask(controller.wrap, nq)
+        )
+    if isinstance(controller, SwitchedController):
+        if not isinstance(controller.swing_up, TVLQRController) or not isinstance(
+            controller.stabilise, LQRController
+        ):
+            raise ValueError(
+                "SwitchedController: swing_up must be a TVLQRController, stabilise an LQRController"
+            )
+        table, knots = _table_rows(controller.swing_up, nq, nu, "SwitchedController.swing_up")
+        lqr = _lqr_rows(controller.stabilise, nq, nu, "SwitchedController.stabilise")
+        S = _per_trajectory("SwitchedController.S", controller.S, (nx, nx))
+        rho = float(finite_array("SwitchedController.rho", controller.rho))
+        if not rho > 0 or np.ndim(controller.rho) != 0:
+            raise ValueError(f"SwitchedController.rho must be a scalar > 0, got {controller.rho!r}")
+        rho_out = (
+            math.inf
+            if controller.rho_out is None
+            else float(finite_array("SwitchedController.rho_out", controller.rho_out))
+        )
+        if not rho_out >= rho:
+            raise ValueError(f"SwitchedController.rho_out must be >= rho = {rho:g}, got {rho_out:g}")
+        if controller.swing_up.final is not None:
+            raise ValueError(
+                "SwitchedController: the swing-up's final LQR is the stabilise one: give final=None"
+            )
+        return Feedback(
+            lqr,
+            table,
+            knots,
+            np.ascontiguousarray(S),
+            rho,
+            rho_out,
+            wrap=_wrap_mask(controller.swing_up.wrap, nq),
+        )
+    raise ValueError(
+        "controller must be a mapping of the controller model's parameters, or an LQRController, "
+        f"TVLQRController or SwitchedController, got {type(controller).__name__}"
+    )

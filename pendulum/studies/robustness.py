@@ -1,0 +1,448 @@
+"""Robustness maps: the closed loop simulated over a grid of two model-error ratios.
+
+Each point of the map is one trajectory of :func:`pendulum.simulate_batch` whose controller
+believes p^_x = r_x p_x and p^_y = r_y p_y (every other parameter exact) while the plant is p,
+over the paper's scenario by default (x0 = 0, T = 10 s, dt = 1 ms, theta_d = 0.1 cos(pi t / 2)).
+Beside the simulated metrics each point carries the derived a1 and a0 of the loop linearised at
+rest (``equations.md``, M.a1, M.a0), so the map shows the derived stability boundary
+(a1 = 0 and a0 = 0) over what the simulation did.
+
+Criteria, per point:
+- diverged: the engine flagged the run (the state left the divergence bound, a metric overflowed,
+  or dt is outside RK4's stability region for that loop); its metrics are NaN, never a result;
+- lost tracking: not diverged, but max |e| from ``metric_after`` on exceeds ``tolerance``,
+  by default the reference's amplitude (0.1 rad for the paper's): the loop then tracks no better
+  than a pendulum left hanging at the reference's offset would. A tighter band is a choice: with
+  5e-3 rad (5 % of the amplitude) almost every mismatch of a few percent loses tracking, since
+  the error the mismatch drives grows with |1 - r| long before the loop goes unstable.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pendulum._generated.metadata import PARAMETERS
+from pendulum.core import _engine
+from pendulum.core._checks import finite_array, gains_rows, low_high, positive_int, scalar_with_rule
+from pendulum.core._outputs import atomic_write, write_text
+from pendulum.core.backends import evaluate, get_backend
+from pendulum.core.batch import simulate_batch
+from pendulum.core.reference import PAPER_REFERENCE, Sinusoid
+from pendulum.paper.model import ParamsLike, params_array
+
+if TYPE_CHECKING:  # matplotlib is imported by the figure, dask by a run on a cluster
+    from distributed import Client
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+Array = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+NAMES: tuple[str, ...] = tuple(row[0] for row in PARAMETERS)
+_RULES = {row[0]: row[3] for row in PARAMETERS}
+#: Default axes: ratios p^/p of each parameter (the friction axis may start at 0: b^ = 0 ignores it).
+DEFAULT_RANGES: dict[str, tuple[float, float]] = {
+    "m": (0.5, 1.5),
+    "L": (0.5, 1.5),
+    "g": (0.5, 1.5),
+    "b": (0.0, 5.0),
+}
+DEFAULT_SIZE = (256, 256)
+#: At most this many points along an axis (2048^2 = 4.2e6 trajectories, ~0.5 GiB of rows and results).
+MAX_AXIS = 2048
+#: The top of the colour scale [rad]: one revolution.
+COLOUR_CAP = 2 * np.pi
+#: The fine grid of the derived boundary curves, per axis.
+BOUNDARY_POINTS = 512
+
+
+@dataclass(frozen=True)
+class RobustnessMap:
+    """A simulated map over (x ratio, y ratio); every 2-D array is (len(y_ratios), len(x_ratios))."""
+
+    x_parameter: str
+    y_parameter: str
+    x_ratios: Array
+    y_ratios: Array
+    K: Array  # (2,)
+    plant: dict[str, float]
+    rms_error: Array  # sqrt((1/T) int e^2 dt) [rad]; NaN where diverged
+    max_abs_error_after: Array  # [rad]; NaN where diverged
+    diverged: BoolArray
+    lost_tracking: BoolArray  # not diverged, max |e| after metric_after > tolerance
+    a1: Array  # derived, the loop linearised at rest: stable iff a1 > 0 and a0 > 0
+    a0: Array
+    scenario: dict[str, Any]  # x0, reference, t_final, dt, metric_after, tolerance
+
+    @property
+    def derived_stable(self) -> BoolArray:
+        """Routh–Hurwitz on the derived coefficients: the loop at rest is asymptotically stable."""
+        return (self.a1 > 0) & (self.a0 > 0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready; NaN metrics of diverged points become null."""
+
+        def grid(values: Array) -> list[list[float | None]]:
+            return [[None if not np.isfinite(v) else float(v) for v in row] for row in values]
+
+        return {
+            "x_parameter": self.x_parameter,
+            "y_parameter": self.y_parameter,
+            "x_ratios": self.x_ratios.tolist(),
+            "y_ratios": self.y_ratios.tolist(),
+            "K": self.K.tolist(),
+            "plant": self.plant,
+            "scenario": self.scenario,
+            "criteria": {
+                "diverged": "the engine flagged the run (state beyond the divergence bound, a metric "
+                "overflowed, or dt outside RK4's stability region); metrics null",
+                "lost_tracking": "not diverged and max |e| from metric_after on > tolerance",
+                "derived_stable": "a1 > 0 and a0 > 0 (the loop linearised at rest, Routh-Hurwitz)",
+            },
+            "rms_error": grid(self.rms_error),
+            "max_abs_error_after": grid(self.max_abs_error_after),
+            "diverged": self.diverged.tolist(),
+            "lost_tracking": self.lost_tracking.tolist(),
+            "derived_stable": self.derived_stable.tolist(),
+            "a1": self.a1.tolist(),
+            "a0": self.a0.tolist(),
+        }
+
+    def save(self, path: str | Path) -> Path:
+        """Write the data as .json or .npz (chosen by the extension), replacing ``path`` only once the
+        whole file is written (a full disk leaves the old file, or none, and an OSError naming it)."""
+        target = Path(path)
+        suffix = target.suffix.lower()
+        if suffix == ".json":
+            write_text(target, json.dumps(self.to_dict(), allow_nan=False) + "\n")
+        elif suffix == ".npz":
+            with atomic_write(target, "wb") as handle:
+                np.savez_compressed(
+                    handle,
+                    x_ratios=self.x_ratios,
+                    y_ratios=self.y_ratios,
+                    K=self.K,
+                    rms_error=self.rms_error,
+                    max_abs_error_after=self.max_abs_error_after,
+                    diverged=self.diverged,
+                    lost_tracking=self.lost_tracking,
+                    derived_stable=self.derived_stable,
+                    a1=self.a1,
+                    a0=self.a0,
+                    meta=np.array(
+                        json.dumps(
+                            {
+                                "x_parameter": self.x_parameter,
+                                "y_parameter": self.y_parameter,
+                                "plant": self.plant,
+                                "scenario": self.scenario,
+                            }
+                        )
+                    ),
+                )
+        else:
+            raise ValueError(
+                f"unknown data extension {suffix or '(none)'!r} in {str(path)!r}: use .json or .npz"
+            )
+        return target
+
+
+def data_format(path: str | Path) -> str:
+    """ "json" or "npz" for ``path``; ValueError for any other extension (checked before a run)."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in (".json", ".npz"):
+        raise ValueError(f"unknown data extension {suffix or '(none)'!r} in {str(path)!r}: use .json or .npz")
+    return suffix[1:]
+
+
+def parameter_name(name: object, what: str) -> str:
+    if not isinstance(name, str) or name not in NAMES:
+        raise ValueError(f"{what} must be one of the parameters {list(NAMES)}, got {name!r}")
+    return name
+
+
+def ratio_axis(
+    name: str, bounds: ArrayLike | None = None, n: int = DEFAULT_SIZE[0], what: str = "ratios"
+) -> Array:
+    """``n`` evenly spaced ratios p^/p over ``bounds`` = (low, high), low < high (default
+    DEFAULT_RANGES[name]); one point (n = 1) needs low == high, and is ratio 1 (the exact model)
+    by default. Each ratio must be > 0, or >= 0 for a parameter that may be 0 (b)."""
+    count = positive_int(f"{what}: n", n, MAX_AXIS)
+    if bounds is None:
+        lo, hi = (1.0, 1.0) if count == 1 else DEFAULT_RANGES[name]
+    elif count == 1:
+        lo, hi = low_high(what, bounds, equal=True)
+        if lo != hi:
+            raise ValueError(f"{what}: one point needs low == high (the ratio itself), got ({lo:g}, {hi:g})")
+    else:  # low == high would give n copies of one point
+        lo, hi = low_high(what, bounds)
+    axis = np.linspace(lo, hi, count)
+    return _check_ratios(name, axis, what)
+
+
+def _check_ratios(name: str, ratios: ArrayLike, what: str) -> Array:
+    axis = finite_array(what, ratios)
+    if axis.ndim != 1 or axis.size == 0 or axis.size > MAX_AXIS:
+        raise ValueError(f"{what} must be a 1-D sequence of 1 .. {MAX_AXIS} ratios, got shape {axis.shape}")
+    if not np.all(np.diff(axis) > 0):  # a repeated point is a wasted run; the figure needs order
+        raise ValueError(f"{what} must be strictly increasing, got {axis.tolist()[:6]}")
+    rule = _RULES[name]
+    if not np.all(axis > 0 if rule == "positive" else axis >= 0):
+        raise ValueError(
+            f"{what}: the ratios {name}^/{name} must be {'> 0' if rule == 'positive' else '>= 0'}"
+        )
+    return np.array(axis, dtype=np.float64)
+
+
+def robustness_map(
+    K: ArrayLike,
+    *,
+    x: str = "m",
+    y: str = "b",
+    x_ratios: ArrayLike | None = None,
+    y_ratios: ArrayLike | None = None,
+    plant: ParamsLike = None,
+    x0: ArrayLike = (0.0, 0.0),
+    reference: Sinusoid = PAPER_REFERENCE,
+    t_final: float = 10.0,
+    dt: float = 1e-3,
+    metric_after: float | None = None,
+    tolerance: float | None = None,
+    threads: int | None = None,
+    progress: _engine.Progress | None = None,
+    client: Client | None = None,
+) -> RobustnessMap:
+    """Simulate the loop with gains ``K`` = [K1, K2] at every (x ratio, y ratio) of the grid.
+
+    Args:
+        x, y: the two parameters (distinct, of m, L, g, b) whose controller's values are scaled.
+        x_ratios, y_ratios: the ratios p^/p of each axis (default: DEFAULT_RANGES with 256 points).
+        plant: the plant (default the paper's); the controller's model is the plant scaled.
+        x0, reference, t_final, dt, metric_after, threads, progress, client: as for
+            simulate_batch (client: the points run on that Dask cluster, bit for bit the same).
+        tolerance: lost tracking above this max |e| after metric_after [rad], > 0; default the
+            reference's amplitude (which must then be nonzero).
+    """
+    x_name, y_name = parameter_name(x, "x"), parameter_name(y, "y")
+    if x_name == y_name:
+        raise ValueError(f"x and y must be two different parameters, got {x_name!r} twice")
+    xs = (
+        ratio_axis(x_name, what="x_ratios")
+        if x_ratios is None
+        else _check_ratios(x_name, x_ratios, "x_ratios")
+    )
+    ys = (
+        ratio_axis(y_name, what="y_ratios")
+        if y_ratios is None
+        else _check_ratios(y_name, y_ratios, "y_ratios")
+    )
+    gains = gains_rows(K, 1)[0]
+    p = params_array(plant, "plant")
+    if p.shape != (len(NAMES),):
+        raise ValueError(f"plant must be one parameter set, got shape {p.shape}")
+    for axis, name in (("x", x_name), ("y", y_name)):
+        if p[NAMES.index(name)] == 0:  # p^ = r * 0 = 0 for every r: the axis would show one model
+            raise ValueError(
+                f"{axis}: the plant's {name} is 0, so the ratio {name}^/{name} has no meaning; "
+                f"choose another parameter for {axis} or a plant {name} > 0"
+            )
+    if not isinstance(reference, Sinusoid):
+        raise ValueError(f"reference must be a Sinusoid, got {type(reference).__name__}")
+    if tolerance is None and reference.amplitude == 0:
+        raise ValueError("tolerance: give one for a reference of amplitude 0 (the default is the amplitude)")
+    tol = scalar_with_rule(
+        "tolerance", abs(reference.amplitude) if tolerance is None else tolerance, "positive"
+    )
+    grid = _engine.time_grid(t_final, dt, None, None, metric_after)
+    _engine.check_size(xs.size * ys.size, grid, False)  # the batch's bounds, before any allocation
+    after = grid.metric_from_step * grid.dt
+
+    rx, ry = np.meshgrid(xs, ys)  # (ny, nx): row iy, column ix
+    controller = np.tile(p, (rx.size, 1))
+    controller[:, NAMES.index(x_name)] *= rx.ravel()
+    controller[:, NAMES.index(y_name)] *= ry.ravel()
+    (coefficients,) = evaluate(get_backend("c"), "mismatch_coefficients", gains, p, controller)
+    batch = simulate_batch(
+        x0,
+        K=gains,
+        plant=p,
+        controller=controller,
+        reference=reference,
+        t_final=t_final,
+        dt=dt,
+        metric_after=metric_after,
+        threads=threads,
+        progress=progress,
+        client=client,
+    )
+    shape = rx.shape
+    diverged = batch.diverged.reshape(shape)
+    after_max = batch.max_abs_error_after.reshape(shape)
+    start = finite_array("x0", x0, 2)
+    return RobustnessMap(
+        x_name,
+        y_name,
+        xs,
+        ys,
+        np.array(gains, dtype=np.float64),
+        {name: float(v) for name, v in zip(NAMES, p)},
+        np.where(diverged, np.nan, batch.rms_error.reshape(shape)),
+        np.where(diverged, np.nan, after_max),
+        diverged,
+        ~diverged & (after_max > tol),
+        coefficients[:, 0].reshape(shape),
+        coefficients[:, 1].reshape(shape),
+        {
+            "x0": [float(v) for v in start],
+            "reference": dict(
+                zip(("amplitude", "angular_frequency", "phase", "offset"), reference.as_array().tolist())
+            ),
+            "t_final": float(t_final),
+            "dt": float(dt),
+            "metric_after": float(after),
+            "tolerance": tol,
+        },
+    )
+
+
+def boundary_coefficients(
+    result: RobustnessMap,
+    points: int = BOUNDARY_POINTS,
+    span: tuple[tuple[float, float], tuple[float, float]] | None = None,
+) -> tuple[Array, Array, Array, Array]:
+    """(x ratios, y ratios, a1, a0) on a fine grid over the map's span (or ``span`` = ((x low,
+    x high), (y low, y high))): the derived curves a1 = 0 and a0 = 0 are their zero contours."""
+    (x_lo, x_hi), (y_lo, y_hi) = span or (
+        (result.x_ratios.min(), result.x_ratios.max()),
+        (result.y_ratios.min(), result.y_ratios.max()),
+    )
+    xs = np.linspace(x_lo, x_hi, points)
+    ys = np.linspace(y_lo, y_hi, points)
+    rx, ry = np.meshgrid(xs, ys)
+    p = np.array([result.plant[name] for name in NAMES])
+    controller = np.tile(p, (rx.size, 1))
+    controller[:, NAMES.index(result.x_parameter)] *= rx.ravel()
+    controller[:, NAMES.index(result.y_parameter)] *= ry.ravel()
+    (coefficients,) = evaluate(get_backend("c"), "mismatch_coefficients", result.K, p, controller)
+    return xs, ys, coefficients[:, 0].reshape(rx.shape), coefficients[:, 1].reshape(rx.shape)
+
+
+def _cell_edges(values: Array) -> Array:
+    """The edges of the cells centred on sorted ``values``: halfway between neighbours, as far out
+    at the ends, never below ratio 0; a single value gets a cell of width 0.1 (a ratio's tenth)."""
+    if values.size == 1:
+        edges = np.array([values[0] - 0.05, values[0] + 0.05])
+    else:
+        middle = 0.5 * (values[1:] + values[:-1])
+        edges = np.concatenate(([2 * values[0] - middle[0]], middle, [2 * values[-1] - middle[-1]]))
+    return np.maximum(edges, 0.0)
+
+
+def robustness_figure(result: RobustnessMap, title: str = "", *, ax: Axes | None = None) -> Figure:
+    """The map: rms tracking error (log colour scale), diverged points black, lost tracking
+    hatched, and the derived boundary a0 = 0 (red) and a1 = 0 (orange, dashed) over it.
+
+    Parameters
+    ----------
+    result : RobustnessMap
+        From :func:`pendulum.robustness_map`.
+    title : str
+        The title (default: the gains and the horizon).
+    ax : matplotlib.axes.Axes, optional
+        Draw into this Axes (default: a new Figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The Figure that holds the drawing.
+    """
+    from matplotlib.colors import ListedColormap, LogNorm
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    from pendulum.paper.figures import _axes_of
+
+    fig, ax, own = _axes_of(ax, 7.5, 6.0)
+    xs, ys = result.x_ratios, result.y_ratios
+    # explicit cell edges: matplotlib's shading="nearest" draws nothing for an axis of one point
+    x_edges, y_edges = _cell_edges(xs), _cell_edges(ys)
+    rms = result.rms_error
+    finite = rms[np.isfinite(rms) & (rms > 0)]
+    # beyond a revolution the colour says nothing more: a spinning pendulum's rms only grows
+    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (1e-6, 1.0)
+    vmax = min(vmax, COLOUR_CAP)
+    if not vmin < vmax:
+        vmin, vmax = vmax / 10, vmax
+    mesh = ax.pcolormesh(
+        x_edges,
+        y_edges,
+        np.ma.masked_invalid(np.clip(rms, vmin, vmax)),
+        norm=LogNorm(vmin, vmax),
+        cmap="viridis",
+        shading="flat",
+    )
+    fig.colorbar(
+        mesh,
+        ax=ax,
+        label="rms tracking error [rad]",
+        extend="max" if finite.max(initial=0) > vmax else "neither",
+    )
+    if result.diverged.any():
+        ax.pcolormesh(
+            x_edges,
+            y_edges,
+            np.ma.masked_where(~result.diverged, np.ones(rms.shape)),
+            cmap=ListedColormap(["black"]),
+            shading="flat",
+        )
+    if result.lost_tracking.any() and len(xs) > 1 and len(ys) > 1:
+        ax.contourf(
+            xs, ys, result.lost_tracking.astype(float), levels=[0.5, 1.5], colors="none", hatches=["///"]
+        )
+        ax.contour(xs, ys, result.lost_tracking.astype(float), levels=[0.5], colors="white", linewidths=0.8)
+    span = ((float(x_edges[0]), float(x_edges[-1])), (float(y_edges[0]), float(y_edges[-1])))
+    fx, fy, a1, a0 = boundary_coefficients(result, span=span)
+    after, tolerance = result.scenario["metric_after"], result.scenario["tolerance"]
+    handles: list[Any] = [
+        Patch(color="black", label="diverged"),
+        Patch(
+            fill=False, hatch="///", label=f"lost tracking (max |e| after {after:g} s > {tolerance:g} rad)"
+        ),
+    ]
+    for name, values, colour in (("a0", a0, "tab:red"), ("a1", a1, "tab:orange")):
+        style: Literal["solid", "dashed"] = "solid" if name == "a0" else "dashed"
+        if values.min() < 0 < values.max():
+            ax.contour(fx, fy, values, levels=[0.0], colors=colour, linestyles=style, linewidths=1.6)
+        handles.append(Line2D([], [], color=colour, linestyle=style, label=f"derived boundary {name} = 0"))
+    ax.plot([1.0], [1.0], marker="*", color="white", markeredgecolor="black", markersize=12, linestyle="none")
+    handles.append(
+        Line2D(
+            [],
+            [],
+            marker="*",
+            color="white",
+            markeredgecolor="black",
+            linestyle="none",
+            markersize=10,
+            label="exact model",
+        )
+    )
+    x_name, y_name = result.x_parameter, result.y_parameter
+    ax.set_xlabel(f"{x_name}^/{x_name} (controller's {x_name} over the plant's)")
+    ax.set_ylabel(f"{y_name}^/{y_name} (controller's {y_name} over the plant's)")
+    ax.set_xlim(*span[0])
+    ax.set_ylim(*span[1])
+    K1, K2 = result.K
+    ax.set_title(
+        title or f"K = [{K1:.4f}, {K2:.4f}]: rms tracking error over {result.scenario['t_final']:g} s"
+    )
+    if own:
+        fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize="small")
+    else:
+        ax.legend(handles=handles, fontsize="small", framealpha=0.9)
+    return fig
