@@ -121,13 +121,17 @@ def test_bad_step_counts_are_refused(n_steps: object) -> None:
         casadi_model("pendulum").open_loop_step(1e-3, n_steps)  # type: ignore[arg-type]
 
 
-def test_unknown_names_are_refused() -> None:
-    with pytest.raises(ValueError, match="mechanism must be one of"):
+def test_unknown_names_are_key_errors_listing_the_known_ones() -> None:
+    with pytest.raises(KeyError, match="mechanism must be one of"):
         casadi_model("arm9")
-    with pytest.raises(ValueError, match="mechanism must be one of"):
+    with pytest.raises(KeyError, match="mechanism must be one of"):
         casadi_model(["pendulum"])  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="function must be one of"):
+    with pytest.raises(KeyError) as error:
         casadi_model("pendulum")["xdott"]
+    known = sorted(casadi_model("pendulum").functions)
+    assert str(error.value) == f"function must be one of {known}, got 'xdott'"
+    with pytest.raises(KeyError, match="function must be one of"):
+        pendulum.mechanism("arm2").casadi["nope"]
 
 
 def test_steps_are_built_once() -> None:

@@ -95,7 +95,7 @@ def test_lqr_refuses_bad_weights() -> None:
         lqr(1, 1, -1)
     with pytest.raises(ValueError, match="Q2 must be a scalar or 2 per-joint weights"):
         lqr(1, [1, 2, 3], 1, model="arm2")
-    with pytest.raises(ValueError, match="mechanism must be one of"):
+    with pytest.raises(KeyError, match="mechanism must be one of"):
         riccati_solution(1, 1, 1, model="arm9")
 
 

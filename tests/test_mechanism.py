@@ -68,8 +68,6 @@ def test_per_joint_gains_are_eq_16_for_each_joint() -> None:
 @pytest.mark.parametrize(
     ("call", "message"),
     [
-        (lambda: pendulum.mechanism("arm9"), "mechanism must be one of"),
-        (lambda: pendulum.mechanism(["arm2"]), "mechanism must be one of"),
         (lambda: pendulum.mechanism("arm2", "fortran"), "backend must be one of"),
         (lambda: pendulum.mechanism("arm2").lq_gains(np.eye(2), [1, 1], [1, 1]), "not a matrix"),
         (lambda: pendulum.mechanism("arm2").lq_gains([1, 1, 1], [1, 1], [1, 1]), "Q1 must be a scalar or 2"),
@@ -88,3 +86,12 @@ def test_per_joint_gains_are_eq_16_for_each_joint() -> None:
 def test_bad_input_names_the_argument(call, message: str) -> None:
     with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
         call()
+
+
+@pytest.mark.parametrize("name", ["arm9", ["arm2"]])
+def test_an_unknown_mechanism_is_a_key_error_listing_the_models(name: object) -> None:
+    with pytest.raises(KeyError) as error:
+        pendulum.mechanism(name)  # type: ignore[arg-type]
+    assert not isinstance(error.value, ValueError)
+    # readable: not the quoted repr a plain KeyError's str() gives
+    assert str(error.value) == f"mechanism must be one of {pendulum.mechanisms()}, got {name!r}"

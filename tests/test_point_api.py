@@ -146,7 +146,7 @@ def test_size_bound_counts_broadcast_copies_of_inputs():
         pendulum.model("c").xdot(np.zeros((side, 1, 2)), np.zeros((1, side)))
     # the same points with x given per point (a zero-stride view: no memory) and u shared need
     # only the outputs, and pass x and u by stride
-    info = function_info("xdot")
+    info = function_info("xdot", "pendulum")
     shapes = [(side, side, 2), (1, 1), (4,)]
     work = plan(info, info.input_names, shapes)
     assert work.count == side * side and work.copied == (False, False, False)
@@ -181,5 +181,5 @@ def test_evaluate_checks_arity_and_last_dimensions():
         evaluate(c, "xdot", np.zeros(2), np.zeros(1))
     with pytest.raises(ValueError, match=r"p must have last dimension 4, got shape \(3,\)"):
         evaluate(c, "xdot", np.zeros(2), np.zeros(1), np.zeros(3))
-    with pytest.raises(ValueError, match="function must be one of the generated functions"):
+    with pytest.raises(KeyError, match=r"function must be one of \[.*'xdot'.*\], got 'nope'"):
         evaluate(c, "nope", np.zeros(2))

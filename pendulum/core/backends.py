@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cache
 from types import ModuleType
@@ -19,9 +20,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pendulum import _generated
-
-#: The model the paper's API (``pendulum.model``) evaluates; ``pendulum.mechanism`` takes any.
-PAPER_MODEL = "pendulum"
 
 Array = NDArray[np.float64]
 BACKENDS = ("c", "casadi")
@@ -42,19 +40,51 @@ class FunctionInfo:
     output_tails: tuple[tuple[int, ...], ...]  # each output's trailing shape, (rows,) or (rows, cols)
 
 
-@cache
-def metadata(model: str = PAPER_MODEL) -> ModuleType:
-    """The generated metadata of ``model``."""
-    return importlib.import_module(f"pendulum._generated.{model}.metadata")
+class UnknownName(KeyError):
+    """A name looked up among known ones (a model, a generated function) and not found.
+
+    A KeyError, as for any lookup by name, whose message reads as written: ``str()`` of a plain
+    KeyError shows the repr of its message, quotes and escapes included.
+
+    Parameters
+    ----------
+    kind : str
+        What was looked up, e.g. ``"model"`` or ``"function"``.
+    name : object
+        The name given.
+    known : iterable of str
+        The names that exist, listed in the message.
+    """
+
+    def __init__(self, kind: str, name: object, known: Iterable[str]) -> None:
+        self.kind, self.name, self.known = kind, name, sorted(known)
+        super().__init__(f"{kind} must be one of {self.known}, got {name!r}")
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def check_model(model: object, kind: str = "model") -> str:
+    """``model`` if it names a generated model (installed, or loaded by
+    :func:`pendulum.load_mechanism`), else an :class:`UnknownName` listing them, the argument
+    called ``kind`` in the message."""
+    known = _generated.models()
+    if not isinstance(model, str) or model not in known:
+        raise UnknownName(kind, model, known)
+    return model
 
 
 @cache
-def function_info(function: str, model: str = PAPER_MODEL) -> FunctionInfo:
+def metadata(model: str) -> ModuleType:
+    """The generated metadata of ``model``; an :class:`UnknownName` for a model that does not exist."""
+    return importlib.import_module(f"pendulum._generated.{check_model(model)}.metadata")
+
+
+@cache
+def function_info(function: str, model: str) -> FunctionInfo:
     signatures = metadata(model).SIGNATURES
     if function not in signatures:
-        raise ValueError(
-            f"function must be one of the generated functions {sorted(signatures)}, got {function!r}"
-        )
+        raise UnknownName("function", function, signatures)
     sig = signatures[function]
     return FunctionInfo(
         name=function,
@@ -97,7 +127,7 @@ class CBackend:
 
     name = "c"
 
-    def __init__(self, model: str = PAPER_MODEL) -> None:
+    def __init__(self, model: str) -> None:
         self.model = model
         self._ffi, self._lib = native(model)
         self._prefix = metadata(model).C_PREFIX
@@ -126,7 +156,7 @@ class CasadiBackend:
 
     name = "casadi"
 
-    def __init__(self, model: str = PAPER_MODEL) -> None:
+    def __init__(self, model: str) -> None:
         self.model = model
         self._functions = importlib.import_module(f"pendulum._generated.{model}.casadi_model").FUNCTIONS
         self._maps: dict[tuple[str, int], Any] = {}
@@ -155,15 +185,16 @@ class CasadiBackend:
 
 
 @cache
-def native(model: str = PAPER_MODEL) -> tuple[Any, Any]:
+def native(model: str) -> tuple[Any, Any]:
     """The compiled extension's (ffi, lib) of ``model``, its generated functions and the RK4 driver,
-    checked to come from the same derive as the metadata."""
+    checked to come from the same derive as the metadata. The package's default model's extension
+    is ``pendulum._native``, every other's ``pendulum._native_<model>``."""
     user = _generated.loaded(model)  # a user's derived folder: compiled into the cache on first use
     if user is not None:
         module = user.native()
     else:
         module = importlib.import_module(
-            "pendulum._native" if model == PAPER_MODEL else f"pendulum._native_{model}"
+            "pendulum._native" if model == _generated.DEFAULT_MODEL else f"pendulum._native_{model}"
         )
     ffi, lib = module.ffi, module.lib
     meta = metadata(model)
@@ -186,7 +217,7 @@ def check_backend(name: object) -> str:
     return name
 
 
-def get_backend(name: object, model: str = PAPER_MODEL) -> Backend:
+def get_backend(name: object, model: str) -> Backend:
     """The backend called ``name`` ("c" or "casadi") of ``model``."""
     return _backend(check_backend(name), model)
 

@@ -24,8 +24,8 @@ from typing import Any
 
 import casadi as ca
 
-from pendulum import _generated
 from pendulum.core._checks import finite_scalar, positive_int
+from pendulum.core.backends import UnknownName, check_model
 
 #: The most steps a rollout or sub-steps an open-loop step unrolls: the graph grows with both.
 MAX_ROLLOUT_STEPS = 10**6
@@ -54,8 +54,7 @@ class CasadiModel:
     """The generated CasADi functions of one model (see :func:`pendulum.mechanisms`)."""
 
     def __init__(self, name: str) -> None:
-        if not isinstance(name, str) or name not in _generated.models():
-            raise ValueError(f"mechanism must be one of {sorted(_generated.models())}, got {name!r}")
+        check_model(name, "mechanism")  # a KeyError (UnknownName) listing the models
         module = importlib.import_module(f"pendulum._generated.{name}.casadi_model")
         meta = importlib.import_module(f"pendulum._generated.{name}.metadata")
         self.name: str = name
@@ -69,7 +68,7 @@ class CasadiModel:
 
     def __getitem__(self, function: str) -> ca.Function:
         if function not in self.functions:
-            raise ValueError(f"function must be one of {sorted(self.functions)}, got {function!r}")
+            raise UnknownName("function", function, self.functions)
         return self.functions[function]
 
     def _built(self, key: tuple[str, float, int], build: Callable[[], ca.Function]) -> ca.Function:
@@ -184,10 +183,14 @@ class CasadiModel:
 
 
 def casadi_model(name: str) -> CasadiModel:
-    """The generated CasADi functions of the model ``name``, one object per model."""
-    if not isinstance(name, str) or name not in _generated.models():
-        raise ValueError(f"mechanism must be one of {sorted(_generated.models())}, got {name!r}")
-    return _casadi_model(name)
+    """The generated CasADi functions of the model ``name``, one object per model.
+
+    Raises
+    ------
+    UnknownName
+        A KeyError listing the models, when ``name`` is not one.
+    """
+    return _casadi_model(check_model(name, "mechanism"))
 
 
 @cache

@@ -19,7 +19,7 @@ from pendulum import _generated
 from pendulum.core import _engine, linear_design
 from pendulum.core._checks import check_rule, distinct, finite_array, positive_int
 from pendulum.core._saturation_noise import check_disturbances, check_effects
-from pendulum.core.backends import BACKENDS, check_points, evaluate, get_backend, metadata
+from pendulum.core.backends import BACKENDS, check_model, check_points, evaluate, get_backend, metadata
 from pendulum.core.batch import BatchResult, _rows, check_trajectories, run_batch
 from pendulum.core.reference import PAPER_REFERENCE
 from pendulum.core.state_feedback import (
@@ -106,8 +106,7 @@ class Mechanism:
     """The generated functions of one model on the "c" (default) or "casadi" backend."""
 
     def __init__(self, name: str, backend: str = "c") -> None:
-        if not isinstance(name, str) or name not in _generated.models():
-            raise ValueError(f"mechanism must be one of {mechanisms()}, got {name!r}")
+        check_model(name, "mechanism")  # a KeyError (UnknownName) listing the models
         if not isinstance(backend, str) or backend not in BACKENDS:
             raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
         meta = metadata(name)
