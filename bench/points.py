@@ -89,7 +89,7 @@ def _math_closed_loop(
 
 def _cffi_loop(function: str, inputs: list[np.ndarray], out_sizes: list[int]) -> Callable[[], object]:
     """One cffi call of the plain generated function per point, as model("c") did before."""
-    ffi, lib = native()
+    ffi, lib = native("pendulum")
     fn = getattr(lib, f"pendulum_{function}")
     count = inputs[0].shape[0]
 
@@ -107,7 +107,7 @@ def _cffi_loop(function: str, inputs: list[np.ndarray], out_sizes: list[int]) ->
 
 def _floor(function: str, inputs: list[np.ndarray], out_sizes: list[int]) -> Callable[[], object]:
     """The _points function on buffers made once: no validation, no allocation."""
-    ffi, lib = native()
+    ffi, lib = native("pendulum")
     fn = getattr(lib, f"pendulum_{function}_points")
     count = max(a.shape[0] for a in inputs)
     outputs = [np.empty((count, s)) for s in out_sizes]

@@ -64,7 +64,7 @@ def test_open_loop_metrics_and_record_every() -> None:
 
 
 def _lq_law(controller: Controller):  # type: ignore[no-untyped-def]
-    backend = get_backend("c")
+    backend = get_backend("c", "pendulum")
     K = np.asarray(controller.gains, dtype=np.float64)
     p = controller.params.as_array()
 

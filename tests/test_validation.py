@@ -146,11 +146,11 @@ def test_a_stale_extension_is_refused(monkeypatch):
     backends.native.cache_clear()
     try:
         with pytest.raises(ImportError, match="rebuild it with `make`"):
-            backends.native()
+            backends.native("pendulum")
     finally:
         monkeypatch.undo()
         backends.native.cache_clear()
-    assert backends.native()[1] is not None
+    assert backends.native("pendulum")[1] is not None
 
 
 def test_build_info_reports_the_compiled_features():

@@ -33,6 +33,12 @@ class Loaded:
 
 _LOADED: dict[str, Loaded] = {}
 
+#: The model the package is built around: ``pendulum._native`` is its extension (every other
+#: model's is ``pendulum._native_<model>``), ``pendulum._generated.metadata`` is its metadata, and
+#: the studies that take ``model=`` default to it. Named here once, so that the generic layers
+#: (``pendulum.core``, ``pendulum.studies``) never spell it.
+DEFAULT_MODEL = "pendulum"
+
 
 def installed() -> list[str]:
     """The models whose generated modules came with the package, by name."""

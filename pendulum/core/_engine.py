@@ -24,10 +24,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pendulum._generated import DEFAULT_MODEL
 from pendulum.core import linear_design
 from pendulum.core._checks import finite_array, finite_scalar, positive_int, strictly_increasing
 from pendulum.core._saturation_noise import NO_EFFECTS, Effects
-from pendulum.core.backends import PAPER_MODEL, evaluate, get_backend, metadata, native
+from pendulum.core.backends import evaluate, get_backend, metadata, native
 from pendulum.core.reference import Reference, half_step_table
 from pendulum.core.state_feedback import Feedback
 
@@ -54,7 +55,7 @@ class Layout:
 
 
 @cache
-def layout(model: str = PAPER_MODEL) -> Layout:
+def layout(model: str = DEFAULT_MODEL) -> Layout:
     meta = metadata(model)
     slots = meta.SLOTS
     x = tuple(slots["x"])
@@ -681,7 +682,7 @@ class RunSpec:
     sinusoids: Array | None  # (n or 1, 4 NQ) sinusoid rows evaluated in C, or None with reference
     reference: Reference | None  # tabulated on the half-step grid when sinusoids is None
     count: int
-    model: str = PAPER_MODEL
+    model: str = DEFAULT_MODEL
     #: open loop: the torque, tabulated on the step grid once the run is sized (K, p_ctrl unused)
     torque: TorqueSource | None = None
     #: torque saturation and measurement noise (pendulum/core/_saturation_noise.py); none by default
@@ -767,7 +768,7 @@ def execute(
 
 def build_info() -> dict[str, int]:
     """How the extension was compiled: SIMD sin/cos (libmvec), the build machine's instruction set."""
-    _, lib = native()
+    _, lib = native(DEFAULT_MODEL)
     features = lib.sim_build_features()
     return {
         "vector_math": bool(features & lib.SIM_FEATURE_VECTOR_MATH),

@@ -16,8 +16,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pendulum._generated import DEFAULT_MODEL
 from pendulum.core._checks import _holds_a_bool, check_rule, distinct, finite_array, one_row, shown
-from pendulum.core.backends import PAPER_MODEL, metadata, native
+from pendulum.core.backends import metadata, native
 
 Array = NDArray[np.float64]
 SEED_MAX = 2**64 - 1  # the driver's seed is an unsigned 64-bit word
@@ -215,7 +216,7 @@ def measurement_noise(
     steps: ArrayLike,
     trajectory: int = 0,
     seed: int = 0,
-    model: str = PAPER_MODEL,
+    model: str = DEFAULT_MODEL,
 ) -> Array:
     """The standard normal draws z (S, 2 NQ) of the measurement noise at step indices ``steps``.
 

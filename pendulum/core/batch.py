@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pendulum._generated import DEFAULT_MODEL
 from pendulum.core import _engine
 from pendulum.core._checks import finite_array, one_row, positive_int
 from pendulum.core._saturation_noise import NO_EFFECTS, Effects, check_effects, check_offset
-from pendulum.core.backends import PAPER_MODEL
 from pendulum.core.reference import PAPER_REFERENCE, Reference, sinusoid_rows
 from pendulum.core.state_feedback import Feedback
 from pendulum.paper.model import ParamsLike, gains_array, params_array
@@ -147,7 +147,7 @@ def simulate_batch(
     tabulated = reference if sinusoids is None else None
     fx = check_effects(tau_max, noise_std, seed, dof=1, inputs=1)
     return run_batch(
-        PAPER_MODEL,
+        DEFAULT_MODEL,
         rows,
         tabulated,  # type: ignore[arg-type]
         grid,

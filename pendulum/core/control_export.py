@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pendulum._generated import DEFAULT_MODEL
 from pendulum.core._checks import finite_array
 from pendulum.core.backends import evaluate, get_backend
 from pendulum.core.linear_design import double_integrator, state_difference
@@ -39,7 +40,7 @@ Array = NDArray[np.float64]
 ParamsMapping = Mapping[str, ArrayLike] | None
 
 
-def brunovsky(model: str = "pendulum") -> tuple[Array, Array]:
+def brunovsky(model: str = DEFAULT_MODEL) -> tuple[Array, Array]:
     """(A, B) of the computed-torque linear system x' = A x + B v, eq. (13), for x = [q, qd]:
     A = [[0, I], [0, 0]], B = [[0], [I]] with n x n blocks."""
     return double_integrator(mechanism(model).dof)
@@ -78,7 +79,7 @@ def _is_sequence(value: Any) -> bool:
 
 
 def linearisation(
-    model: str = "pendulum",
+    model: str = DEFAULT_MODEL,
     x_eq: Any = 0,
     params: ParamsMapping = None,
     u_eq: ArrayLike | None = None,
@@ -94,7 +95,7 @@ def linearisation(
 
 
 def to_statespace(
-    model: str = "pendulum",
+    model: str = DEFAULT_MODEL,
     x_eq: Any = 0,
     params: ParamsMapping = None,
     u_eq: ArrayLike | None = None,
@@ -129,7 +130,7 @@ def to_statespace(
 
 
 def to_nlsys(
-    model: str = "pendulum",
+    model: str = DEFAULT_MODEL,
     *,
     closed_loop: bool = False,
     K: ArrayLike | None = None,
@@ -242,7 +243,7 @@ def to_nlsys(
     )
 
 
-def riccati_solution(Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike, model: str = "pendulum") -> Array:
+def riccati_solution(Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike, model: str = DEFAULT_MODEL) -> Array:
     """P (2n, 2n) solving A'P + PA - P B R^-1 B'P + Q = 0 for the Brunovsky (A, B), eq. (13).
 
     Per joint (a double integrator, Q = diag(Q1, Q2)) the equation's entries read
@@ -260,7 +261,7 @@ def riccati_solution(Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike, model: str = "p
 
 
 def lqr(
-    Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike, model: str = "pendulum"
+    Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike, model: str = DEFAULT_MODEL
 ) -> tuple[Array, Array, NDArray[np.complex128]]:
     """(K, P, E) in ``control.lqr``'s convention for the Brunovsky system of ``model`` (eq. (13))
     with Q = diag(Q1, Q2) and R = diag(R) (scalars or per-joint weights; Q1 > 0, Q2 >= 0, R > 0).

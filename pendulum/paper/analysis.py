@@ -164,7 +164,7 @@ def mismatched_loop(K: ArrayLike, plant: ParamsLike = None, controller: ParamsLi
     # the derived a1, a0 (equations.md, M.a1, M.a0) rather than A's trace and determinant: the
     # same polynomial, without the cancellation of a product difference of A's entries
     (coefficients,) = evaluate(
-        get_backend("c"),
+        get_backend("c", "pendulum"),
         "mismatch_coefficients",
         gains_array(K),
         params_array(plant, "plant"),

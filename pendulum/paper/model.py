@@ -91,7 +91,7 @@ class Model:
     """Every generated function of the pendulum, on the "c" (default) or "casadi" backend."""
 
     def __init__(self, backend: str = "c") -> None:
-        self.backend: Backend = get_backend(backend)
+        self.backend: Backend = get_backend(backend, "pendulum")
 
     def _eval(self, function: str, **inputs: Array) -> list[Array]:
         """``function`` of the validated ``inputs``, given in its argument order under the names
