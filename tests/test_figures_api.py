@@ -33,7 +33,7 @@ def test_import_pendulum_leaves_matplotlib_out_until_figures_is_used():
     code = (
         "import sys, pendulum\n"
         "assert 'matplotlib' not in sys.modules and 'pendulum.paper.figures' not in sys.modules\n"
-        "assert callable(pendulum.paper.figures.animate) and 'matplotlib' in sys.modules\n"
+        "assert callable(pendulum.figures.animate) and 'matplotlib' in sys.modules\n"
         "try:\n    pendulum.no_such_name\nexcept AttributeError as e:\n    print(e)\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

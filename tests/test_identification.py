@@ -201,3 +201,29 @@ def test_the_rig_runs_predict_each_other(tmp_path: Path, capsys: pytest.CaptureF
     assert params["l1"] == 0.3 and params["I2"] >= params["m2"] * params["r2"] ** 2
     capsys.readouterr()
     assert main(["simulate", "--model", "double_pendulum", "--params", str(out / "parameters.yaml")]) == 0
+
+
+@pytest.mark.parametrize("model", MODELS_WITH_REGRESSOR)
+def test_the_repr_is_compact_for_every_model(model: str) -> None:
+    params = pendulum.mechanism(model).defaults
+    result = identify([_synthetic(model, params, 0, duration=2.0)], model=model)
+    text = repr(result)
+    assert len(text) <= 200, text
+    assert text.startswith(f"Identification({model!r}, samples={result.samples}, files=1, condition_number=")
+
+
+def test_the_figures_are_the_presentations_and_written_with_the_set(tmp_path: Path) -> None:
+    from pendulum.paper import figures
+    from pendulum.studies import identification
+
+    assert not hasattr(identification, "_figures")  # studies compute; the presentation draws
+    model = MODELS_WITH_REGRESSOR[0]
+    result = identify([_synthetic(model, pendulum.mechanism(model).defaults, 1, duration=2.0)], model=model)
+    bare = identification.write_identification(result, tmp_path / "bare")
+    assert [p.name for p in bare] == ["identification.json", "parameters.yaml"]
+    files = figures.identification_files(result)
+    assert sorted(files) == sorted(identification.OUTPUT_FILES[2:])
+    written = identification.write_identification(result, tmp_path / "full", files=files)
+    assert [p.name for p in written] == list(identification.OUTPUT_FILES)
+    with pytest.raises(ValueError, match=r"files: \['notes.txt'\] are not figures of the set"):
+        identification.write_identification(result, tmp_path / "x", files={"notes.txt": lambda path: None})

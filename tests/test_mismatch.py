@@ -52,7 +52,7 @@ def hand_coefficients(K: np.ndarray, plant: np.ndarray, ctrl: np.ndarray) -> tup
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_coefficients_are_the_hand_typed_formula(backend: str) -> None:
     K, plant, ctrl = sample(500, 1)
-    (a,) = evaluate(get_backend(backend), "mismatch_coefficients", K, plant, ctrl)
+    (a,) = evaluate(get_backend(backend, "pendulum"), "mismatch_coefficients", K, plant, ctrl)
     a1, a0 = hand_coefficients(K, plant, ctrl)
     scale1 = (ctrl[:, 0] * ctrl[:, 1] ** 2 * K[:, 1] + plant[:, 3] + ctrl[:, 3]) / (
         plant[:, 0] * plant[:, 1] ** 2
@@ -68,7 +68,7 @@ def test_brief_form_with_the_controller_knowing_g() -> None:
     """With g^ = g: a0 = (m^ L^^2 K1 + g (m L - m^ L^)) / (m L^2), as the issue writes it."""
     K, plant, ctrl = sample(200, 2)
     ctrl[:, 2] = plant[:, 2]
-    (a,) = evaluate(get_backend("c"), "mismatch_coefficients", K, plant, ctrl)
+    (a,) = evaluate(get_backend("c", "pendulum"), "mismatch_coefficients", K, plant, ctrl)
     m, L, g, _ = plant.T
     mh, Lh = ctrl[:, 0], ctrl[:, 1]
     a0 = (mh * Lh**2 * K[:, 0] + g * (m * L - mh * Lh)) / (m * L**2)
@@ -79,7 +79,7 @@ def test_brief_form_with_the_controller_knowing_g() -> None:
 def numeric_rest_jacobian(K: np.ndarray, plant: np.ndarray, ctrl: np.ndarray, h: float = 1e-6) -> np.ndarray:
     """d xdot / d x at x = 0 of the generated closed_loop (what the simulator integrates), zero
     reference, by central differences: (N, 2, 2)."""
-    backend = get_backend("c")
+    backend = get_backend("c", "pendulum")
     n = len(K)
     columns = []
     for k in range(2):
@@ -95,7 +95,7 @@ def test_coefficients_against_the_simulated_loop_and_numpy() -> None:
     """Independent route: the characteristic polynomial (np.poly) and the eigenvalues
     (np.linalg.eigvals) of a finite-difference Jacobian of the generated closed loop at rest."""
     K, plant, ctrl = sample(300, 3)
-    (a,) = evaluate(get_backend("c"), "mismatch_coefficients", K, plant, ctrl)
+    (a,) = evaluate(get_backend("c", "pendulum"), "mismatch_coefficients", K, plant, ctrl)
     J = numeric_rest_jacobian(K, plant, ctrl)
     poly = np.array([np.poly(j) for j in J])  # [1, a1, a0]
     scale = np.abs(J).max(axis=(1, 2))
@@ -112,7 +112,7 @@ def test_coefficients_against_the_simulated_loop_and_numpy() -> None:
 def test_mismatch_rest_is_the_second_order_form() -> None:
     """M0 = m L^2, S = m^ L^^2 K1 + m g L - m^ g^ L^, D = m^ L^^2 K2 + b - b^ (typed by hand)."""
     K, plant, ctrl = sample(200, 4)
-    M0, S, D = evaluate(get_backend("c"), "mismatch_rest", K, plant, ctrl)
+    M0, S, D = evaluate(get_backend("c", "pendulum"), "mismatch_rest", K, plant, ctrl)
     m, L, g, b = plant.T
     mh, Lh, gh, bh = ctrl.T
     assert np.allclose(M0[:, 0], m * L**2, rtol=1e-15, atol=0)
@@ -141,7 +141,7 @@ def test_ratio_polynomials(backend: str) -> None:
     mismatch_coefficients with that one parameter scaled."""
     K, plant, _ = sample(100, 5)
     rng = np.random.default_rng(6)
-    (rows,) = evaluate(get_backend(backend), "mismatch_ratio_polynomials", K, plant)
+    (rows,) = evaluate(get_backend(backend, "pendulum"), "mismatch_ratio_polynomials", K, plant)
     for k, p, row in zip(K, plant, rows):
         expected = hand_ratio_polynomials(k, p)
         assert np.allclose(row, expected, rtol=1e-13, atol=1e-13 * np.abs(expected).max())
@@ -149,7 +149,7 @@ def test_ratio_polynomials(backend: str) -> None:
             r = rng.uniform(0.2, 5.0)
             ctrl = p.copy()
             ctrl[j] *= r
-            (a,) = evaluate(get_backend(backend), "mismatch_coefficients", k, p, ctrl)
+            (a,) = evaluate(get_backend(backend, "pendulum"), "mismatch_coefficients", k, p, ctrl)
             powers = np.array([1.0, r, r * r])
             from_poly = np.array([row[j, :3] @ powers, row[j, 3:] @ powers])
             scale = np.abs(row[j]).max() * r * r
@@ -224,7 +224,11 @@ def test_issue_example_is_unstable() -> None:
     margins = stability_margins([4.47, 5.38])
     assert 1.2 not in margins["m"]  # type: ignore[operator]
     (a,) = evaluate(
-        get_backend("c"), "mismatch_coefficients", np.array([4.47, 5.38]), PAPER_P, PAPER_P * [1.2, 1, 1, 1]
+        get_backend("c", "pendulum"),
+        "mismatch_coefficients",
+        np.array([4.47, 5.38]),
+        PAPER_P,
+        PAPER_P * [1.2, 1, 1, 1],
     )
     assert a[0] > 0 > a[1]
     assert (
@@ -336,7 +340,7 @@ def test_every_stable_piece_of_L() -> None:
 
     def max_real(r: float) -> float:
         (A,) = evaluate(
-            get_backend("c"),
+            get_backend("c", "pendulum"),
             "closed_loop_jacobian",
             np.zeros(2),
             np.zeros(2),
@@ -436,7 +440,6 @@ def test_interval_membership_and_text() -> None:
         ({"K": [1.0, -1.0]}, "every K1_i and K2_i must be > 0"),
         ({"K": [1.0, 2.0], "method": "exact"}, "method must be one of"),
         ({"K": [[1.0, 2.0], [1.0, 2.0]], "model": "arm2", "method": "derived"}, "needs one coordinate"),
-        ({"K": [1.0, 2.0], "model": "arm9"}, "mechanism must be one of"),
         ({"K": [[1.0, 2.0]], "model": "arm2"}, "K must have shape (2, 2)"),
         ({"K": [1.0, 2.0], "method": "numeric", "ratio_range": (2.0, 10.0)}, "0 < low < 1 < high"),
         ({"K": [1.0, 2.0], "method": "numeric", "ratio_range": (2.0, 1.0)}, "with low < high"),
@@ -449,3 +452,47 @@ def test_margins_validation(kwargs: dict[str, object], message: str) -> None:
     with pytest.raises(ValueError, match=None) as error:
         stability_margins(**kwargs)  # type: ignore[arg-type]
     assert message in str(error.value)
+
+
+# ----------------------------------------------------------------------------- one API for every model
+
+COMPUTED_TORQUE_MODELS = [m for m in pendulum.mechanisms() if not pendulum.mechanism(m).unactuated_joints]
+
+
+@pytest.mark.parametrize("model", COMPUTED_TORQUE_MODELS)
+def test_the_repr_is_compact_for_every_model(model: str) -> None:
+    mech = pendulum.mechanism(model)
+    K = mech.lq_gains(20.0, 20.0, 1.0)
+    margins = stability_margins(K, model=model, method="numeric" if mech.dof > 1 else None)
+    text = repr(margins)
+    assert len(text) <= 200, text
+    assert text.startswith(f"StabilityMargins({model!r}, method=")
+    first = mech.parameter_names[0]
+    assert f"{first}=" in text  # the intervals themselves, as many as fit
+
+
+def test_a_parameter_set_with_as_dict_is_read_by_the_models_rules() -> None:
+    """The paper's PendulumParams goes the generic way (as_dict), like any parameter object."""
+
+    class Params:
+        def as_dict(self) -> dict[str, float]:
+            return {"m": 0.2, "b": 0.0}
+
+    K = pendulum.lq_gains(20.0, 20.0, 1.0)
+    paper = pendulum.PendulumParams(m=0.2, b=0.0)
+    by_object = stability_margins(K, Params())
+    assert stability_margins(K, paper).intervals == by_object.intervals
+    assert stability_margins(K, {"m": 0.2, "b": 0.0}).intervals == by_object.intervals
+    assert stability_margins(K, [0.2, 0.15, 9.81, 0.0]).intervals == by_object.intervals
+    with pytest.raises(ValueError, match="plant must have last dimension 4"):
+        stability_margins(K, [0.2, 0.15, 9.81])
+
+
+def test_unknown_names_are_key_errors() -> None:
+    K = pendulum.lq_gains(20.0, 20.0, 1.0)
+    with pytest.raises(KeyError) as error:
+        stability_margins(K, model="arm9")
+    assert str(error.value) == f"mechanism must be one of {pendulum.mechanisms()}, got 'arm9'"
+    with pytest.raises(KeyError) as error:
+        stability_margins(K)["mass"]
+    assert str(error.value) == "pendulum: parameter must be one of ['L', 'b', 'g', 'm'], got 'mass'"

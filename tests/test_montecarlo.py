@@ -369,16 +369,15 @@ def test_the_figure_stacks_the_samples_that_kept_and_lost_tracking() -> None:
         ({"distributions": {"m": "uniform:a:2"}}, "'a' is not a number"),
         ({"distributions": {"m": 0.1}}, "must be a Uniform, a Normal or a string"),
         ({"distributions": ["m"]}, "distributions must be a mapping"),
-        ({"model": "arm9"}, "model must be one of"),
-        ({"K": [1.0, 2.0], "weights": (1, 1, 1)}, "give K or weights"),
+        ({"K": [1.0, 2.0], "Q1": 1, "Q2": 1, "R": 1}, "give K or the weights Q1, Q2, R"),
+        ({"Q1": 1, "R": 1}, "give all three weights Q1, Q2, R, or none; missing Q2"),
         ({"K": [[1.0, 2.0], [1.0, 2.0]]}, "K must have shape (1, 2) or (2,)"),
         ({"K": [0.0, 2.0]}, "K: every K1_i and K2_i must be > 0"),
         ({"K": [[1.0, 2.0]] * 3, "model": "arm2"}, "K must have shape (2, 2): a row [K1_i, K2_i] per joint"),
         ({"distributions": {"m": "normal:0.1:1e308"}}, "|mean| + 10 std must be finite"),
         ({"distributions": {"b": "normal:-1e308:1e307"}}, "|mean| + 10 std must be finite"),
         ({"K": [True, 2.0]}, "bool"),
-        ({"weights": (0, 1, 1)}, "Q1 must be > 0"),
-        ({"weights": (1, 1)}, "weights must be (Q1, Q2, R)"),
+        ({"Q1": 0, "Q2": 1, "R": 1}, "Q1 must be > 0"),
         ({"controller": {"m": -1.0}}, "controller: m must be > 0"),
         ({"controller": {"m": [0.1, 0.2]}}, "one fixed controller"),
         ({"x0": [0.0, 0.0, 0.0]}, "x0 must have last dimension 2"),
@@ -521,3 +520,47 @@ def test_the_command_refuses_a_file_as_its_folder(tmp_path: Path, capsys: Captur
     target.write_text("")
     assert main(["montecarlo", "--n", "3", "--out", str(target / "sub")]) == 2
     assert "is a file" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- one spelling per concept
+
+
+def test_the_weights_are_Q1_Q2_R_and_weights_is_deprecated() -> None:
+    short = {"t_final": 0.5, "dt": 1e-2, "distributions": {"m": "uniform:0.08:0.12"}}
+    new = monte_carlo(4, Q1=5.0, Q2=5.0, R=10.0, **short)
+    with pytest.warns(DeprecationWarning, match=r"pass Q1=, Q2=, R="):
+        old = monte_carlo(4, weights=(5.0, 5.0, 10.0), **short)
+    np.testing.assert_array_equal(new.rms_error, old.rms_error)
+    np.testing.assert_array_equal(new.K, pendulum.lq_gains(5.0, 5.0, 10.0)[np.newaxis])
+    assert new.weights == old.weights == {"Q1": 5.0, "Q2": 5.0, "R": 10.0}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the new spelling warns of nothing
+        monte_carlo(2, Q1=20, Q2=20, R=1, **short)
+    with pytest.raises(ValueError, match="not both"), pytest.warns(DeprecationWarning):
+        monte_carlo(2, Q1=1, Q2=1, R=1, weights=(1, 1, 1), **short)
+
+
+def test_an_unknown_model_is_a_key_error_listing_the_models() -> None:
+    with pytest.raises(KeyError) as error:
+        monte_carlo(3, model="arm9")
+    assert str(error.value) == f"model must be one of {pendulum.mechanisms()}, got 'arm9'"
+
+
+def test_the_paper_model_runs_the_generic_path() -> None:
+    """No branch on the paper's model: its samples are Mechanism('pendulum').simulate_batch's."""
+    result = monte_carlo(5, {"b": "uniform:0:0.01"}, t_final=0.5, dt=1e-2, seed=3)
+    mech = pendulum.mechanism("pendulum")
+    batch = mech.simulate_batch(
+        np.zeros(2), K=result.K, plant={**result.nominal, **result.samples}, t_final=0.5, dt=1e-2, n=5
+    )
+    np.testing.assert_array_equal(result.rms_error, batch.rms_error)
+
+
+@pytest.mark.parametrize("model", [m for m in pendulum.mechanisms() if not pendulum.mechanism(m).unactuated_joints])
+def test_the_repr_is_compact_for_every_model(model: str) -> None:
+    mech = pendulum.mechanism(model)
+    distributions = {name: f"uniform:{v}:{v * 1.01 + 1e-3}" for name, v in mech.defaults.items()}
+    result = monte_carlo(3, distributions, model=model, t_final=0.2, dt=1e-2)
+    text = repr(result)
+    assert len(text) <= 200, text
+    assert text.startswith(f"MonteCarloResult({model!r}, n=3, seed=0, fraction_lost=")

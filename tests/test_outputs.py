@@ -395,7 +395,7 @@ _CHILD = textwrap.dedent(
     from pathlib import Path
     from pendulum import cli
     from pendulum.paper import figures
-    from pendulum.studies import tuning_report
+    from pendulum.paper import tuning_report
     marker, out = Path(sys.argv[1]), sys.argv[2]
     section = tuning_report.tuning_section
     # one tuning instead of the front's 17: this test is about the files
@@ -472,7 +472,7 @@ def test_a_stopped_first_reproduce_leaves_no_folder(tmp_path: Path) -> None:
 def test_reproduce_keeps_the_other_files_of_its_folder(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from pendulum.studies import tuning_report
+    from pendulum.paper import tuning_report
 
     section = tuning_report.tuning_section
     monkeypatch.setattr(

@@ -14,7 +14,8 @@ import pendulum
 from images import png_size
 from pendulum.cli import main
 from pendulum.paper import figures
-from pendulum.studies.robustness import ratio_axis, robustness_figure, robustness_map
+from pendulum.paper.figures import robustness_figure
+from pendulum.studies.robustness import ratio_axis, robustness_map
 
 PAPER_P = np.array([0.1, 0.15, 9.81, 5e-3])
 SET1 = pendulum.lq_gains(20.0, 20.0, 1.0)
@@ -276,3 +277,23 @@ def test_command_help(capsys: pytest.CaptureFixture[str]) -> None:
     out = capsys.readouterr().out
     for text in ("--Q1", "--K K1 K2", "--x-range LO HI", "--n NX NY", "--data FILE", "--tolerance"):
         assert text in out
+
+
+def test_the_figure_is_drawn_by_the_paper_layer_and_the_repr_is_compact() -> None:
+    assert pendulum.figures.robustness_figure is robustness_figure
+    import pendulum.studies.robustness as study
+
+    assert not hasattr(study, "robustness_figure")  # studies compute; the presentation draws
+    result = robustness_map(SET1, x_ratios=[0.9, 1.0, 1.1], y_ratios=[0.0, 1.0], t_final=1.0, dt=1e-2)
+    text = repr(result)
+    assert len(text) <= 200 and text.startswith("RobustnessMap(x='m', y='b', grid=2x3, K=[")
+    # the paper's parameter set is read through the generic path (as_dict)
+    same = robustness_map(
+        SET1,
+        x_ratios=[0.9, 1.0, 1.1],
+        y_ratios=[0.0, 1.0],
+        t_final=1.0,
+        dt=1e-2,
+        plant=pendulum.PendulumParams(),
+    )
+    np.testing.assert_array_equal(same.rms_error, result.rms_error)

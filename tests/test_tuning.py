@@ -114,7 +114,7 @@ def test_accepts_real_types() -> None:
 def test_bad_scenario_refused() -> None:
     with pytest.raises(ValueError, match="dt"):
         tune_weights(1.0, t_final=2.0, dt=-1e-2)
-    with pytest.raises(ValueError, match="mechanism"):
+    with pytest.raises(KeyError, match="mechanism must be one of"):
         tune_weights(1.0, model="nope", **SHORT)
     with pytest.raises(ValueError, match="x0"):
         tune_weights(1.0, x0=[0.0], **SHORT)
@@ -626,3 +626,19 @@ def test_progress_counts_the_iterations() -> None:
     calls: list[int] = []
     r = tune_weights(10.0, progress=calls.append, **SHORT)
     assert calls == list(range(1, len(calls) + 1)) and len(calls) >= r.iterations
+
+
+def test_the_repr_is_compact(tuned: dict[float, pendulum.TuningResult]) -> None:
+    result = tuned[1.0]
+    text = repr(result)
+    assert len(text) <= 200, text
+    assert text.startswith("TuningResult('pendulum', torque_weight=1, J=")
+    assert f"status={result.status!r}" in text
+
+
+def test_the_paper_sets_are_the_studies_weights() -> None:
+    """Section IV's weights are typed once (the studies'), and the paper's gain sets are them."""
+    from pendulum.paper.section4 import GAIN_SETS
+    from pendulum.studies._parameters import SECTION_IV_WEIGHTS
+
+    assert tuple((g.Q1, g.Q2, g.R) for g in GAIN_SETS) == SECTION_IV_WEIGHTS

@@ -882,13 +882,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 def _cmd_robustness(args: argparse.Namespace) -> int:
     from pendulum.core._checks import positive_int
     from pendulum.core._outputs import check_file
-    from pendulum.studies.robustness import (
-        MAX_AXIS,
-        data_format,
-        ratio_axis,
-        robustness_figure,
-        robustness_map,
-    )
+    from pendulum.paper.figures import robustness_figure
+    from pendulum.studies.robustness import MAX_AXIS, data_format, ratio_axis, robustness_map
 
     figures.figure_format(args.out)  # every output is checked before the run
     outputs = [check_file("--out", args.out)]
@@ -1038,7 +1033,9 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     ctrl = _param_values(args, model, controller=True)
     fixed, weights = _gain_options(args)
     gains: dict[str, Any] = (
-        {"K": [list(fixed)] * model.dof} if fixed is not None else {"weights": weights or DEFAULT_WEIGHTS}
+        {"K": [list(fixed)] * model.dof}
+        if fixed is not None
+        else dict(zip(("Q1", "Q2", "R"), weights or DEFAULT_WEIGHTS))
     )
     out = check_folder("--out", args.out)  # before the run, not after it
     from pendulum.core.distributed import scheduler_client

@@ -103,7 +103,9 @@ def run_identify(args: argparse.Namespace) -> int:
         filtering=filtering,
         bounds=not args.no_bounds,
     )
-    write_identification(result, args.out)
+    from pendulum.paper.figures import identification_files  # matplotlib: only when figures are drawn
+
+    write_identification(result, args.out, files=identification_files(result))
     print(f"{result.model}: {result.samples} samples, condition number {result.condition_number:.4g}")
     width = max(len(n) for n in result.base_names)
     for name, value, se, active in zip(

@@ -24,16 +24,20 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import matplotlib
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import ListedColormap, LogNorm
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 from matplotlib.ticker import FuncFormatter, MultipleLocator
 
 from pendulum.core._outputs import atomic_write
@@ -41,13 +45,14 @@ from pendulum.paper.analysis import MAX_EQUILIBRIUM_INDEX, equilibria, phase_por
 from pendulum.paper.animation import animate, animation, joint_positions, link_lengths_of
 from pendulum.paper.model import ParamsLike
 from pendulum.paper.simulate import SimulationResult
-from pendulum.studies.robustness import (
-    robustness_figure,  # lives with the map (it draws the derived boundary)
-)
+from pendulum.studies.identification import REPLAY_WINDOW
+from pendulum.studies.robustness import COLOUR_CAP, boundary_coefficients
 
 if TYPE_CHECKING:
     from pendulum.core.mechanism import Trajectory
+    from pendulum.studies.identification import Identification
     from pendulum.studies.montecarlo import MonteCarloResult
+    from pendulum.studies.robustness import RobustnessMap
 
 __all__ = [
     "FORMATS",
@@ -55,6 +60,8 @@ __all__ = [
     "animate",
     "animation",
     "error_figure",
+    "identification_figures",
+    "identification_files",
     "figure_format",
     "joint_positions",
     "joint_tracking_figure",
@@ -637,3 +644,202 @@ def montecarlo_figure(result: MonteCarloResult, *, axes: Sequence[Axes] | None =
     else:
         axes[0].set_title(title, fontsize="medium")
     return fig
+
+
+# ----------------------------------------------------------------------------- robustness maps
+
+
+def _cell_edges(values: np.ndarray) -> np.ndarray:
+    """The edges of the cells centred on sorted ``values``: halfway between neighbours, as far out
+    at the ends, never below ratio 0; a single value gets a cell of width 0.1 (a ratio's tenth)."""
+    if values.size == 1:
+        edges = np.array([values[0] - 0.05, values[0] + 0.05])
+    else:
+        middle = 0.5 * (values[1:] + values[:-1])
+        edges = np.concatenate(([2 * values[0] - middle[0]], middle, [2 * values[-1] - middle[-1]]))
+    return np.maximum(edges, 0.0)
+
+
+def robustness_figure(result: RobustnessMap, title: str = "", *, ax: Axes | None = None) -> Figure:
+    """The map: rms tracking error (log colour scale), diverged points black, lost tracking
+    hatched, and the derived boundary a0 = 0 (red) and a1 = 0 (orange, dashed) over it.
+
+    Parameters
+    ----------
+    result : RobustnessMap
+        From :func:`pendulum.robustness_map`.
+    title : str
+        The title (default: the gains and the horizon).
+    ax : matplotlib.axes.Axes, optional
+        Draw into this Axes (default: a new Figure).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The Figure that holds the drawing.
+    """
+    fig, ax, own = _axes_of(ax, 7.5, 6.0)
+    xs, ys = result.x_ratios, result.y_ratios
+    # explicit cell edges: matplotlib's shading="nearest" draws nothing for an axis of one point
+    x_edges, y_edges = _cell_edges(xs), _cell_edges(ys)
+    rms = result.rms_error
+    finite = rms[np.isfinite(rms) & (rms > 0)]
+    # beyond a revolution the colour says nothing more: a spinning pendulum's rms only grows
+    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (1e-6, 1.0)
+    vmax = min(vmax, COLOUR_CAP)
+    if not vmin < vmax:
+        vmin, vmax = vmax / 10, vmax
+    mesh = ax.pcolormesh(
+        x_edges,
+        y_edges,
+        np.ma.masked_invalid(np.clip(rms, vmin, vmax)),
+        norm=LogNorm(vmin, vmax),
+        cmap="viridis",
+        shading="flat",
+    )
+    fig.colorbar(
+        mesh,
+        ax=ax,
+        label="rms tracking error [rad]",
+        extend="max" if finite.max(initial=0) > vmax else "neither",
+    )
+    if result.diverged.any():
+        ax.pcolormesh(
+            x_edges,
+            y_edges,
+            np.ma.masked_where(~result.diverged, np.ones(rms.shape)),
+            cmap=ListedColormap(["black"]),
+            shading="flat",
+        )
+    if result.lost_tracking.any() and len(xs) > 1 and len(ys) > 1:
+        ax.contourf(
+            xs, ys, result.lost_tracking.astype(float), levels=[0.5, 1.5], colors="none", hatches=["///"]
+        )
+        ax.contour(xs, ys, result.lost_tracking.astype(float), levels=[0.5], colors="white", linewidths=0.8)
+    span = ((float(x_edges[0]), float(x_edges[-1])), (float(y_edges[0]), float(y_edges[-1])))
+    fx, fy, a1, a0 = boundary_coefficients(result, span=span)
+    after, tolerance = result.scenario["metric_after"], result.scenario["tolerance"]
+    handles: list[Any] = [
+        Patch(color="black", label="diverged"),
+        Patch(
+            fill=False, hatch="///", label=f"lost tracking (max |e| after {after:g} s > {tolerance:g} rad)"
+        ),
+    ]
+    for name, values, colour in (("a0", a0, "tab:red"), ("a1", a1, "tab:orange")):
+        style: Literal["solid", "dashed"] = "solid" if name == "a0" else "dashed"
+        if values.min() < 0 < values.max():
+            ax.contour(fx, fy, values, levels=[0.0], colors=colour, linestyles=style, linewidths=1.6)
+        handles.append(Line2D([], [], color=colour, linestyle=style, label=f"derived boundary {name} = 0"))
+    ax.plot([1.0], [1.0], marker="*", color="white", markeredgecolor="black", markersize=12, linestyle="none")
+    handles.append(
+        Line2D(
+            [],
+            [],
+            marker="*",
+            color="white",
+            markeredgecolor="black",
+            linestyle="none",
+            markersize=10,
+            label="exact model",
+        )
+    )
+    x_name, y_name = result.x_parameter, result.y_parameter
+    ax.set_xlabel(f"{x_name}^/{x_name} (controller's {x_name} over the plant's)")
+    ax.set_ylabel(f"{y_name}^/{y_name} (controller's {y_name} over the plant's)")
+    ax.set_xlim(*span[0])
+    ax.set_ylim(*span[1])
+    K1, K2 = result.K
+    ax.set_title(
+        title or f"K = [{K1:.4f}, {K2:.4f}]: rms tracking error over {result.scenario['t_final']:g} s"
+    )
+    if own:
+        fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize="small")
+    else:
+        ax.legend(handles=handles, fontsize="small", framealpha=0.9)
+    return fig
+
+
+# ----------------------------------------------------------------------------- identification
+
+
+def identification_figures(result: Identification) -> dict[str, Figure]:
+    """The figures of an identification, by the file name :func:`identification_files` gives each.
+
+    Parameters
+    ----------
+    result : Identification
+        From :func:`pendulum.identify`.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        ``torque_fit.png`` and ``residuals.png`` (the fitted runs: measured and predicted torque,
+        and their difference), ``validation_torque.png`` and ``replay.png`` (the validation runs:
+        torque, and q replayed open loop over windows of ``REPLAY_WINDOW`` s).
+    """
+
+    def new(rows: int) -> tuple[Any, Any]:
+        fig = Figure(figsize=(8, 2.2 * rows + 0.6), layout="constrained")
+        FigureCanvasAgg(fig)
+        return fig, fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+
+    n = result.fit_runs[0][0].q.shape[1]
+    out: dict[str, Any] = {}
+    fig, axes = new(n)
+    res_fig, res_axes = new(n)
+    offset = 0.0
+    for run, predicted in result.fit_runs:
+        t = run.time - run.time[0] + offset
+        for j in range(n):
+            axes[j].plot(t, run.tau[:, j], color="black", lw=0.8, label="measured" if offset == 0 else None)
+            axes[j].plot(
+                t, predicted[:, j], color="tab:red", lw=0.8, label="predicted" if offset == 0 else None
+            )
+            res_axes[j].plot(t, run.tau[:, j] - predicted[:, j], color="tab:blue", lw=0.6)
+        offset = t[-1] + 0.5
+    for j in range(n):
+        axes[j].set_ylabel(f"tau{j + 1} [N m]")
+        res_axes[j].set_ylabel(f"residual {j + 1} [N m]")
+    axes[0].legend(loc="upper right")
+    axes[0].set_title("fitted runs (filtered, trimmed, one after another)")
+    res_axes[0].set_title("residuals of the fit")
+    axes[-1].set_xlabel("time [s]")
+    res_axes[-1].set_xlabel("time [s]")
+    out["torque_fit.png"], out["residuals.png"] = fig, res_fig
+    fig, axes = new(n)
+    replay_fig, replay_axes = new(n)
+    for run, predicted, _, traces in result.validation_runs:
+        for j in range(n):
+            axes[j].plot(run.time, run.tau[:, j], color="black", lw=0.8)
+            axes[j].plot(run.time, predicted[:, j], color="tab:red", lw=0.8)
+            replay_axes[j].plot(run.time, run.q[:, j], color="black", lw=0.8)
+            for t, q in traces:
+                replay_axes[j].plot(t, q[:, j], color="tab:red", lw=0.8)
+    for j in range(n):
+        axes[j].set_ylabel(f"tau{j + 1} [N m]")
+        replay_axes[j].set_ylabel(f"q{j + 1} [rad]")
+    axes[0].set_title("validation: measured (black) and predicted (red) torque")
+    replay_axes[0].set_title(
+        f"validation: measured q (black), open-loop replay over {REPLAY_WINDOW} s windows (red)"
+    )
+    axes[-1].set_xlabel("time [s]")
+    replay_axes[-1].set_xlabel("time [s]")
+    out["validation_torque.png"], out["replay.png"] = fig, replay_fig
+    return out
+
+
+def identification_files(result: Identification) -> dict[str, Callable[[Path], Path]]:
+    """The figures of an identification as files for
+    :func:`pendulum.studies.identification.write_identification`: name -> a writer given its path.
+
+    Parameters
+    ----------
+    result : Identification
+        From :func:`pendulum.identify`.
+
+    Returns
+    -------
+    dict of str to callable
+        Each writes its figure with :func:`save` at the path it is given.
+    """
+    return {name: functools.partial(save, fig) for name, fig in identification_figures(result).items()}

@@ -11,7 +11,7 @@
      "robustness": [{"Q1", "Q2", "R", "K", "m": [lo, hi], "L": [[lo, hi], ..], "b": [lo, hi],
                      "g": [lo, hi], "open": {name: [lower open, upper open] (the same shape)}}, ..],
      "tuning": {"front": [{"w", "Q1/R", "Q2/R", "K", "J", "tracking_cost", "torque_cost", ..}, ..],
-                "paper_sets": [..], ..}}  (see pendulum.studies.tuning_report)
+                "paper_sets": [..], ..}}  (see pendulum.paper.tuning_report)
 
 "robustness" has one row per gain set: for each parameter alone, the interval of the ratio p^/p
 (controller's over plant's) over which the mismatched loop linearised at rest is asymptotically
@@ -40,11 +40,10 @@ from pendulum._generated.metadata import PARAMETERS
 from pendulum.core._checks import finite_array, finite_scalar
 from pendulum.core._engine import METRIC_AFTER, time_grid
 from pendulum.core._outputs import replaced_set, write_text
-from pendulum.paper import figures
+from pendulum.paper import figures, tuning_report
 from pendulum.paper import section4 as paper
 from pendulum.paper.analysis import Equilibrium, eigen_class, eigenvalues_text, equilibria
 from pendulum.paper.simulate import SimulationResult, simulate
-from pendulum.studies import tuning_report
 from pendulum.studies.margins import RatioInterval, stability_margins
 
 Log = Callable[[str], None]

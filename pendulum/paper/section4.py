@@ -18,6 +18,7 @@ from pendulum.paper.analysis import eigen_class, eigenvalues_text
 from pendulum.paper.control import Controller, lq_gains
 from pendulum.paper.model import model
 from pendulum.paper.params import PendulumParams
+from pendulum.studies._parameters import SECTION_IV_WEIGHTS
 
 #: Section II.B and IV: m = 0.1 kg, L = 0.15 m, g = 9.81 m/s^2, b = 5e-3 N m s/rad.
 PARAMS: Final = PendulumParams()
@@ -69,9 +70,10 @@ class GainSet:
 
 
 #: Section IV's two gain sets, with the printed K and the printed claims about each.
+# the weights are the studies' (SECTION_IV_WEIGHTS: Monte Carlo's default, tuning's comparison), typed once
 GAIN_SETS: Final = (
-    GainSet(20.0, 20.0, 1.0, (4.72, 5.38), "real distinct", printed_overshoot=False),
-    GainSet(5.0, 5.0, 10.0, (0.71, 1.38), "complex", printed_overshoot=True),
+    GainSet(*SECTION_IV_WEIGHTS[0], (4.72, 5.38), "real distinct", printed_overshoot=False),
+    GainSet(*SECTION_IV_WEIGHTS[1], (0.71, 1.38), "complex", printed_overshoot=True),
 )
 
 

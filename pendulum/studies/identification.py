@@ -38,7 +38,7 @@ import json
 import math
 import os
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -49,6 +49,7 @@ from numpy.typing import NDArray
 
 from pendulum.core._checks import scalar_with_rule, shown
 from pendulum.core.backends import evaluate, get_backend, metadata
+from pendulum.studies._repr import compact_repr
 from pendulum.studies.measured_data import (
     Filtering,
     MeasuredRun,
@@ -218,6 +219,18 @@ class Identification:
     validation_runs: list[tuple[PreparedRun, Array, Array, list[tuple[Array, Array]]]] = field(
         default_factory=list, repr=False
     )
+
+    def __repr__(self) -> str:
+        """The model, samples, runs, condition number and the estimates, as many as fit in 200
+        characters (everything is in :meth:`as_dict`)."""
+        parts = [
+            repr(self.model),
+            f"samples={self.samples}",
+            f"files={len(self.files)}",
+            f"condition_number={self.condition_number:.4g}",
+            *(f"{name}={float(value):.4g}" for name, value in zip(self.base_names, self.estimate)),
+        ]
+        return compact_repr(type(self).__name__, parts)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -715,12 +728,42 @@ def _note(result: Identification, names: Sequence[str]) -> str:
     return text
 
 
-def write_identification(result: Identification, out: str | os.PathLike[str]) -> list[Path]:
-    """Write ``identification.json``, ``parameters.yaml`` and the figures into ``out`` (one set)."""
+def write_identification(
+    result: Identification,
+    out: str | os.PathLike[str],
+    *,
+    files: Mapping[str, Callable[[Path], object]] | None = None,
+) -> list[Path]:
+    """Write ``identification.json``, ``parameters.yaml`` and ``files`` into ``out``, as one set.
+
+    Parameters
+    ----------
+    result : Identification
+        From :func:`identify`.
+    out : str or os.PathLike
+        The folder, created if missing; the set replaces its previous one as a whole.
+    files : mapping of str to callable, optional
+        More files of the set (names among ``OUTPUT_FILES``), each written by its callable given
+        the path to write: the figures, which the presentation layer draws
+        (:func:`pendulum.paper.figures.identification_files`). Default: none.
+
+    Returns
+    -------
+    list of Path
+        The files of the set now in ``out``.
+
+    Raises
+    ------
+    ValueError
+        A name of ``files`` outside ``OUTPUT_FILES``, or an ``out`` that is not a folder.
+    """
     from pendulum.core._outputs import check_folder, replaced_set, write_text
     from pendulum.core.parameter_files import save_parameters
-    from pendulum.paper import figures
 
+    extra = dict(files or {})
+    unknown = sorted(set(extra) - set(OUTPUT_FILES[2:]))
+    if unknown:
+        raise ValueError(f"files: {unknown} are not figures of the set; they are {list(OUTPUT_FILES[2:])}")
     folder = check_folder("out", Path(out))
     with replaced_set(folder, OUTPUT_FILES) as staging:
         write_text(staging / "identification.json", json.dumps(result.as_dict(), indent=2) + "\n")
@@ -730,60 +773,6 @@ def write_identification(result: Identification, out: str | os.PathLike[str]) ->
             result.model,
             note=_note(result, [f["file"] for f in result.files]),
         )
-        for name, fig in _figures(result).items():
-            figures.save(fig, staging / name)
+        for name, write in extra.items():
+            write(staging / name)
     return [folder / name for name in OUTPUT_FILES if (folder / name).exists()]
-
-
-def _figures(result: Identification) -> dict[str, Any]:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    def new(rows: int) -> tuple[Any, Any]:
-        fig = Figure(figsize=(8, 2.2 * rows + 0.6), layout="constrained")
-        FigureCanvasAgg(fig)
-        return fig, fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
-
-    n = result.fit_runs[0][0].q.shape[1]
-    out: dict[str, Any] = {}
-    fig, axes = new(n)
-    res_fig, res_axes = new(n)
-    offset = 0.0
-    for run, predicted in result.fit_runs:
-        t = run.time - run.time[0] + offset
-        for j in range(n):
-            axes[j].plot(t, run.tau[:, j], color="black", lw=0.8, label="measured" if offset == 0 else None)
-            axes[j].plot(
-                t, predicted[:, j], color="tab:red", lw=0.8, label="predicted" if offset == 0 else None
-            )
-            res_axes[j].plot(t, run.tau[:, j] - predicted[:, j], color="tab:blue", lw=0.6)
-        offset = t[-1] + 0.5
-    for j in range(n):
-        axes[j].set_ylabel(f"tau{j + 1} [N m]")
-        res_axes[j].set_ylabel(f"residual {j + 1} [N m]")
-    axes[0].legend(loc="upper right")
-    axes[0].set_title("fitted runs (filtered, trimmed, one after another)")
-    res_axes[0].set_title("residuals of the fit")
-    axes[-1].set_xlabel("time [s]")
-    res_axes[-1].set_xlabel("time [s]")
-    out["torque_fit.png"], out["residuals.png"] = fig, res_fig
-    fig, axes = new(n)
-    replay_fig, replay_axes = new(n)
-    for run, predicted, _, traces in result.validation_runs:
-        for j in range(n):
-            axes[j].plot(run.time, run.tau[:, j], color="black", lw=0.8)
-            axes[j].plot(run.time, predicted[:, j], color="tab:red", lw=0.8)
-            replay_axes[j].plot(run.time, run.q[:, j], color="black", lw=0.8)
-            for t, q in traces:
-                replay_axes[j].plot(t, q[:, j], color="tab:red", lw=0.8)
-    for j in range(n):
-        axes[j].set_ylabel(f"tau{j + 1} [N m]")
-        replay_axes[j].set_ylabel(f"q{j + 1} [rad]")
-    axes[0].set_title("validation: measured (black) and predicted (red) torque")
-    replay_axes[0].set_title(
-        f"validation: measured q (black), open-loop replay over {REPLAY_WINDOW} s windows (red)"
-    )
-    axes[-1].set_xlabel("time [s]")
-    replay_axes[-1].set_xlabel("time [s]")
-    out["validation_torque.png"], out["replay.png"] = fig, replay_fig
-    return out

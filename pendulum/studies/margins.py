@@ -34,17 +34,18 @@ the one containing 1 (``intervals``) is the margin; the numeric method finds tha
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pendulum._generated import DEFAULT_MODEL
 from pendulum.core._checks import finite_scalar, gains_rows, low_high
-from pendulum.core.backends import PAPER_MODEL, evaluate, get_backend, metadata
+from pendulum.core.backends import UnknownName, evaluate, get_backend, metadata
 from pendulum.core.mechanism import Mechanism
-from pendulum.paper.model import ParamsLike, params_array
+from pendulum.studies._parameters import parameter_values
+from pendulum.studies._repr import compact_repr, shape_text
 
 Array = NDArray[np.float64]
 #: The default search range of the numeric method, in r = p^/p.
@@ -111,8 +112,15 @@ class StabilityMargins:
 
     def __getitem__(self, parameter: str) -> RatioInterval | None:
         if parameter not in self.intervals:
-            raise KeyError(f"{self.model} has no parameter {parameter!r}; it has {list(self.intervals)}")
+            raise UnknownName(f"{self.model}: parameter", parameter, self.intervals)
         return self.intervals[parameter]
+
+    def __repr__(self) -> str:
+        """The model, method, gains' shape and each parameter's interval, as many as fit in 200
+        characters (every one is in :meth:`as_dict`)."""
+        parts = [repr(self.model), f"method={self.method!r}", f"K={shape_text(self.K)}"]
+        parts += [f"{name}={'None' if iv is None else iv.text()}" for name, iv in self.intervals.items()]
+        return compact_repr(type(self).__name__, parts)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready: per parameter [lower, upper] (None unbounded) and which ends are open."""
@@ -136,23 +144,42 @@ class StabilityMargins:
 
 def stability_margins(
     K: ArrayLike,
-    plant: ParamsLike | Mapping[str, ArrayLike] = None,
+    plant: object = None,
     *,
-    model: str = PAPER_MODEL,
+    model: str = DEFAULT_MODEL,
     method: str | None = None,
     ratio_range: tuple[float, float] = RATIO_RANGE,
 ) -> StabilityMargins:
     """For each parameter alone, the interval of p^/p over which the mismatched loop linearised at
     rest is asymptotically stable (see the module docstring for the conventions).
 
-    Args:
-        K: gains [K1, K2] (the pendulum) or a row [K1_i, K2_i] per joint (n, 2); all > 0.
-        plant: the plant's parameters: for the pendulum a PendulumParams, (4,) m, L, g, b, or a
-            mapping; for another mechanism a mapping of names to values (missing: defaults).
-        model: "pendulum" or any of :func:`pendulum.mechanisms`.
-        method: "derived" (closed form, the pendulum only; its default) or "numeric" (every model;
-            the default for the others).
-        ratio_range: (low, high) with 0 < low < 1 < high: where the numeric method searches.
+    Parameters
+    ----------
+    K : array_like
+        Gains [K1, K2] of a one-joint model, or a row [K1_i, K2_i] per joint (n, 2); all > 0.
+    plant : mapping, object with ``as_dict()``, array_like or None
+        The plant's parameters: a mapping of names to values (missing: the model's defaults), a
+        parameter set with ``as_dict()`` (e.g. ``pendulum.PendulumParams``), or the values (P,) in
+        the model's parameter order. Default: the model's defaults.
+    model : str
+        Any of :func:`pendulum.mechanisms`; default the package's default model.
+    method : {"derived", "numeric"}, optional
+        "derived": closed form, for a model of one coordinate (its default); "numeric": every
+        model (the default for the others).
+    ratio_range : (float, float)
+        (low, high) with 0 < low < 1 < high: where the numeric method searches.
+
+    Returns
+    -------
+    StabilityMargins
+        The interval of every parameter.
+
+    Raises
+    ------
+    UnknownName
+        A KeyError listing the models, for a model that does not exist.
+    ValueError
+        Gains or parameters that break their rules, a method the model does not have.
     """
     mech = Mechanism(model)  # validates the name
     mech.require_computed_torque()
@@ -192,10 +219,7 @@ def _gains(mech: Mechanism, K: ArrayLike) -> Array:
 
 
 def _plant(mech: Mechanism, plant: object) -> Array:
-    if mech.name == PAPER_MODEL and not isinstance(plant, Mapping):
-        p = params_array(plant, "plant")  # type: ignore[arg-type]
-    else:
-        p = mech.params(plant, "plant")  # type: ignore[arg-type]
+    p = parameter_values(mech, plant, "plant")
     if p.shape != (len(mech.parameter_names),):
         raise ValueError(f"plant must be one parameter set, got shape {p.shape}")
     return np.array(p, dtype=np.float64)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +39,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pendulum._generated import DEFAULT_MODEL
 from pendulum.core import _engine
 from pendulum.core._checks import (
     RULES,
@@ -49,11 +51,11 @@ from pendulum.core._checks import (
     shown,
 )
 from pendulum.core._outputs import atomic_write
-from pendulum.core.backends import PAPER_MODEL
-from pendulum.core.batch import BatchResult, simulate_batch
-from pendulum.core.mechanism import mechanism, mechanisms
+from pendulum.core.backends import check_model
+from pendulum.core.mechanism import mechanism
 from pendulum.core.reference import PAPER_REFERENCE
-from pendulum.paper.control import DEFAULT_WEIGHTS
+from pendulum.studies._parameters import SECTION_IV_WEIGHTS
+from pendulum.studies._repr import compact_repr, shape_text
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -222,7 +224,7 @@ def sample_parameters(
     distributions: Mapping[str, DistributionLike] | None,
     *,
     seed: int = 0,
-    model: str = PAPER_MODEL,
+    model: str = DEFAULT_MODEL,
 ) -> dict[str, Array]:
     """n draws of each varied parameter, (n,) each, by the rules of the module docstring."""
     name = _model_name(model)
@@ -243,9 +245,7 @@ def _draw(model: str, n: int, seed: int, dists: Mapping[str, Distribution]) -> d
 
 
 def _model_name(model: object) -> str:
-    if not isinstance(model, str) or model not in mechanisms():
-        raise ValueError(f"model must be one of {mechanisms()}, got {shown(model)}")
-    return model
+    return check_model(model)  # a KeyError (UnknownName) listing the models
 
 
 def statistics(values: Array) -> dict[str, Any]:
@@ -301,6 +301,19 @@ class MonteCarloResult:
 
     def __len__(self) -> int:
         return int(self.lost.size)
+
+    def __repr__(self) -> str:
+        """The model, the number of samples, the fraction lost, the gains' shape and the varied
+        parameters, in <= 200 characters (everything is in :meth:`to_dict`)."""
+        parts = [
+            repr(self.model),
+            f"n={len(self)}",
+            f"seed={self.seed}",
+            f"fraction_lost={self.fraction_lost:.4g}",
+            f"K={shape_text(self.K)}",
+            *(f"{name}~{dist.text()}" for name, dist in self.distributions.items()),
+        ]
+        return compact_repr(type(self).__name__, parts)
 
     @property
     def fraction_lost(self) -> float:
@@ -373,18 +386,46 @@ class MonteCarloResult:
         return target
 
 
-def _gains(model: str, dof: int, K: ArrayLike | None, weights: Any) -> tuple[Array, dict[str, object] | None]:
-    """K (dof, 2): given, or eq. (16) of the weights (default section IV's first set) on every joint."""
+def _gains(
+    model: str, dof: int, K: ArrayLike | None, weights: tuple[Any, Any, Any] | None
+) -> tuple[Array, dict[str, object] | None]:
+    """K (dof, 2): given, or eq. (16) of the weights (Q1, Q2, R; default section IV's first set) on
+    every joint."""
     if K is not None:
         if weights is not None:
-            raise ValueError("give K or weights (Q1, Q2, R), not both")
+            raise ValueError("give K or the weights Q1, Q2, R, not both")
         return gains_rows(K, dof), None
-    chosen = DEFAULT_WEIGHTS if weights is None else weights
-    if not isinstance(chosen, (tuple, list)) or len(chosen) != 3:
-        raise ValueError(f"weights must be (Q1, Q2, R), got {shown(weights)}")
+    chosen = SECTION_IV_WEIGHTS[0] if weights is None else weights
     gains = mechanism(model).lq_gains(*chosen)
     shown_weights = {key: finite_array(key, value).tolist() for key, value in zip(("Q1", "Q2", "R"), chosen)}
     return gains, shown_weights
+
+
+def _weights(
+    Q1: Any,
+    Q2: Any,
+    R: Any,
+    weights: Any,  # noqa: N803 - the paper's symbols
+) -> tuple[Any, Any, Any] | None:
+    """(Q1, Q2, R) from the keywords, or from the deprecated ``weights=(Q1, Q2, R)``; None: none given."""
+    given = {name: value for name, value in (("Q1", Q1), ("Q2", Q2), ("R", R)) if value is not None}
+    if weights is not None:
+        warnings.warn(
+            "monte_carlo(weights=(Q1, Q2, R)) is deprecated: pass Q1=, Q2=, R=",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        if given:
+            raise ValueError(f"give the weights as Q1, Q2, R or as weights=, not both (got {sorted(given)})")
+        if not isinstance(weights, (tuple, list)) or len(weights) != 3:
+            raise ValueError(f"weights must be (Q1, Q2, R), got {shown(weights)}")
+        return tuple(weights)  # type: ignore[return-value]
+    if not given:
+        return None
+    missing = [name for name in ("Q1", "Q2", "R") if name not in given]
+    if missing:
+        raise ValueError(f"give all three weights Q1, Q2, R, or none; missing {', '.join(missing)}")
+    return Q1, Q2, R
 
 
 def monte_carlo(
@@ -392,9 +433,12 @@ def monte_carlo(
     distributions: Mapping[str, DistributionLike] | None = None,
     *,
     K: ArrayLike | None = None,
+    Q1: ArrayLike | None = None,  # noqa: N803 - the paper's symbols
+    Q2: ArrayLike | None = None,  # noqa: N803
+    R: ArrayLike | None = None,  # noqa: N803
     weights: tuple[Any, Any, Any] | None = None,
     seed: int = 0,
-    model: str = PAPER_MODEL,
+    model: str = DEFAULT_MODEL,
     controller: Mapping[str, float] | None = None,
     plant: Mapping[str, float] | None = None,
     x0: ArrayLike | None = None,
@@ -408,36 +452,64 @@ def monte_carlo(
 ) -> MonteCarloResult:
     """Simulate n plant parameter sets drawn from ``distributions`` under one fixed controller.
 
-    Args:
-        n: the number of samples, 1 .. 10^7.
-        distributions: parameter name -> ``Uniform(lo, hi)``, ``Normal(mean, std)`` or the strings
-            ``"uniform:LO:HI"``, ``"normal:MEAN:STD"`` (see the module docstring for how they are
-            drawn). Parameters not named stay at their nominal value (``plant``).
-        K: the gains, (n_joints, 2) (or (2,) for the pendulum); or ``weights`` (Q1, Q2, R) of
-            eq. (16) on every joint, by default section IV's first set, Q1 = Q2 = 20, R = 1.
-        seed: 0 .. 2^64 - 1; the same seed gives bitwise the same samples and results.
-        model: "pendulum" (the paper's, run by :func:`pendulum.simulate_batch`) or another of
-            :func:`pendulum.mechanisms` (run by ``mechanism(model).simulate_batch``).
-        controller: the controller's model of the plant, parameter name -> value; missing names
-            take the model's defaults (not ``plant``'s).
-        plant: the plant's nominal parameters, name -> value (missing names: the model's
-            defaults), which the parameters not drawn keep; e.g. ``pendulum.load_parameters(file)``.
-        x0: the initial state, default rest; the reference is the paper's on every joint.
-        t_final, dt: horizon and RK4 step [s], default 5 s and 1 ms.
-        metric_after, tolerance: a sample lost tracking when it diverged or its max |e| over
-            t >= metric_after (default t_final / 2) is above tolerance (default 0.05 rad).
-        threads, progress: as for :func:`pendulum.simulate_batch` (progress in trajectory-steps).
-        client: a dask.distributed Client: the samples run on its cluster (simulate_batch's
-            client=), bit for bit the same results as locally.
-
     Every argument is checked before anything is drawn or allocated; Ctrl-C stops the run.
+
+    Parameters
+    ----------
+    n : int
+        The number of samples, 1 .. 10^7.
+    distributions : mapping of str to Uniform, Normal or str, optional
+        Parameter name -> ``Uniform(lo, hi)``, ``Normal(mean, std)`` or the strings
+        ``"uniform:LO:HI"``, ``"normal:MEAN:STD"`` (see the module docstring for how they are
+        drawn). Parameters not named stay at their nominal value (``plant``).
+    K : array_like, optional
+        The gains, (n_joints, 2) (or (2,) for one joint). Or give the weights instead:
+    Q1, Q2, R : array_like, optional
+        The weights of eq. (16) on every joint (scalars, or one per joint); all three or none.
+        Without K and weights: section IV's first set, Q1 = Q2 = 20, R = 1.
+    weights : (Q1, Q2, R), optional
+        Deprecated spelling of ``Q1=, Q2=, R=`` (a DeprecationWarning).
+    seed : int
+        0 .. 2^64 - 1; the same seed gives bitwise the same samples and results.
+    model : str
+        Any of :func:`pendulum.mechanisms` (run by ``mechanism(model).simulate_batch``); default
+        the package's default model.
+    controller : mapping of str to float, optional
+        The controller's model of the plant; missing names take the model's defaults (not
+        ``plant``'s).
+    plant : mapping of str to float, optional
+        The plant's nominal parameters (missing names: the model's defaults), which the
+        parameters not drawn keep; e.g. ``pendulum.load_parameters(file)``.
+    x0 : array_like, optional
+        The initial state, default rest; the reference is the paper's on every joint.
+    t_final, dt : float
+        Horizon and RK4 step [s], default 5 s and 1 ms.
+    metric_after, tolerance : float, optional
+        A sample lost tracking when it diverged or its max |e| over t >= metric_after (default
+        t_final / 2) is above tolerance (default 0.05 rad).
+    threads, progress : optional
+        As for :meth:`pendulum.Mechanism.simulate_batch` (progress in trajectory-steps).
+    client : dask.distributed.Client, optional
+        The samples run on its cluster, bit for bit the same results as locally.
+
+    Returns
+    -------
+    MonteCarloResult
+        What was drawn and each sample's summaries.
+
+    Raises
+    ------
+    UnknownName
+        A KeyError listing the models, for a model that does not exist.
+    ValueError
+        An argument that breaks its rule (named in the message).
     """
     name = _model_name(model)
     count = positive_int("n", n, MAX_SAMPLES)
     root = _seed(seed)
     dists = _distributions(name, distributions)
     mech = mechanism(name)
-    gains, shown_weights = _gains(name, mech.dof, K, weights)
+    gains, shown_weights = _gains(name, mech.dof, K, _weights(Q1, Q2, R, weights))
     ctrl = mech.params(controller, "controller")
     if ctrl.ndim != 1:
         raise ValueError("controller: one fixed controller: give one value per parameter")
@@ -467,20 +539,13 @@ def monte_carlo(
         "progress": progress,
         "client": client,
     }
-    batch: BatchResult
-    if name == PAPER_MODEL:
-        rows = np.empty((count, len(nominal)))
-        for column, pname in enumerate(mech.parameter_names):
-            rows[:, column] = samples.get(pname, nominal[pname])
-        batch = simulate_batch(start, K=gains[0], plant=rows, controller=ctrl, **common)
-    else:
-        batch = mech.simulate_batch(
-            start,
-            K=gains,
-            plant={**nominal, **samples},
-            controller=dict(zip(mech.parameter_names, ctrl.tolist())),
-            **common,
-        )
+    batch = mech.simulate_batch(
+        start,
+        K=gains,
+        plant={**nominal, **samples},
+        controller=dict(zip(mech.parameter_names, ctrl.tolist())),
+        **common,
+    )
     lost = batch.diverged | (batch.max_abs_error_after > threshold)
     return MonteCarloResult(
         model=name,

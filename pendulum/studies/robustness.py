@@ -22,29 +22,31 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum._generated.metadata import PARAMETERS
+from pendulum._generated import DEFAULT_MODEL
 from pendulum.core import _engine
 from pendulum.core._checks import finite_array, gains_rows, low_high, positive_int, scalar_with_rule
 from pendulum.core._outputs import atomic_write, write_text
-from pendulum.core.backends import evaluate, get_backend
+from pendulum.core.backends import evaluate, get_backend, metadata
 from pendulum.core.batch import simulate_batch
+from pendulum.core.mechanism import mechanism
 from pendulum.core.reference import PAPER_REFERENCE, Sinusoid
-from pendulum.paper.model import ParamsLike, params_array
+from pendulum.studies._parameters import parameter_values
+from pendulum.studies._repr import compact_repr
 
-if TYPE_CHECKING:  # matplotlib is imported by the figure, dask by a run on a cluster
+if TYPE_CHECKING:  # dask is imported by a run on a cluster
     from distributed import Client
-    from matplotlib.axes import Axes
-    from matplotlib.figure import Figure
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-NAMES: tuple[str, ...] = tuple(row[0] for row in PARAMETERS)
-_RULES = {row[0]: row[3] for row in PARAMETERS}
+#: The map is of the package's default model (one coordinate: its derived a1, a0 at rest).
+MODEL = DEFAULT_MODEL
+NAMES: tuple[str, ...] = tuple(row[0] for row in metadata(MODEL).PARAMETERS)
+_RULES = {row[0]: row[3] for row in metadata(MODEL).PARAMETERS}
 #: Default axes: ratios p^/p of each parameter (the friction axis may start at 0: b^ = 0 ignores it).
 DEFAULT_RANGES: dict[str, tuple[float, float]] = {
     "m": (0.5, 1.5),
@@ -78,6 +80,19 @@ class RobustnessMap:
     a1: Array  # derived, the loop linearised at rest: stable iff a1 > 0 and a0 > 0
     a0: Array
     scenario: dict[str, Any]  # x0, reference, t_final, dt, metric_after, tolerance
+
+    def __repr__(self) -> str:
+        """The axes, the grid's size, the gains and the counts of diverged and lost points, in <= 200
+        characters (every array is in :meth:`to_dict`)."""
+        parts = [
+            f"x={self.x_parameter!r}",
+            f"y={self.y_parameter!r}",
+            f"grid={len(self.y_ratios)}x{len(self.x_ratios)}",
+            f"K=[{', '.join(f'{k:.4g}' for k in self.K)}]",
+            f"diverged={int(np.count_nonzero(self.diverged))}",
+            f"lost_tracking={int(np.count_nonzero(self.lost_tracking))}",
+        ]
+        return compact_repr(type(self).__name__, parts)
 
     @property
     def derived_stable(self) -> BoolArray:
@@ -206,7 +221,7 @@ def robustness_map(
     y: str = "b",
     x_ratios: ArrayLike | None = None,
     y_ratios: ArrayLike | None = None,
-    plant: ParamsLike = None,
+    plant: object = None,
     x0: ArrayLike = (0.0, 0.0),
     reference: Sinusoid = PAPER_REFERENCE,
     t_final: float = 10.0,
@@ -242,7 +257,7 @@ def robustness_map(
         else _check_ratios(y_name, y_ratios, "y_ratios")
     )
     gains = gains_rows(K, 1)[0]
-    p = params_array(plant, "plant")
+    p = parameter_values(mechanism(MODEL), plant, "plant")
     if p.shape != (len(NAMES),):
         raise ValueError(f"plant must be one parameter set, got shape {p.shape}")
     for axis, name in (("x", x_name), ("y", y_name)):
@@ -266,7 +281,7 @@ def robustness_map(
     controller = np.tile(p, (rx.size, 1))
     controller[:, NAMES.index(x_name)] *= rx.ravel()
     controller[:, NAMES.index(y_name)] *= ry.ravel()
-    (coefficients,) = evaluate(get_backend("c"), "mismatch_coefficients", gains, p, controller)
+    (coefficients,) = evaluate(get_backend("c", MODEL), "mismatch_coefficients", gains, p, controller)
     batch = simulate_batch(
         x0,
         K=gains,
@@ -328,121 +343,5 @@ def boundary_coefficients(
     controller = np.tile(p, (rx.size, 1))
     controller[:, NAMES.index(result.x_parameter)] *= rx.ravel()
     controller[:, NAMES.index(result.y_parameter)] *= ry.ravel()
-    (coefficients,) = evaluate(get_backend("c"), "mismatch_coefficients", result.K, p, controller)
+    (coefficients,) = evaluate(get_backend("c", MODEL), "mismatch_coefficients", result.K, p, controller)
     return xs, ys, coefficients[:, 0].reshape(rx.shape), coefficients[:, 1].reshape(rx.shape)
-
-
-def _cell_edges(values: Array) -> Array:
-    """The edges of the cells centred on sorted ``values``: halfway between neighbours, as far out
-    at the ends, never below ratio 0; a single value gets a cell of width 0.1 (a ratio's tenth)."""
-    if values.size == 1:
-        edges = np.array([values[0] - 0.05, values[0] + 0.05])
-    else:
-        middle = 0.5 * (values[1:] + values[:-1])
-        edges = np.concatenate(([2 * values[0] - middle[0]], middle, [2 * values[-1] - middle[-1]]))
-    return np.maximum(edges, 0.0)
-
-
-def robustness_figure(result: RobustnessMap, title: str = "", *, ax: Axes | None = None) -> Figure:
-    """The map: rms tracking error (log colour scale), diverged points black, lost tracking
-    hatched, and the derived boundary a0 = 0 (red) and a1 = 0 (orange, dashed) over it.
-
-    Parameters
-    ----------
-    result : RobustnessMap
-        From :func:`pendulum.robustness_map`.
-    title : str
-        The title (default: the gains and the horizon).
-    ax : matplotlib.axes.Axes, optional
-        Draw into this Axes (default: a new Figure).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        The Figure that holds the drawing.
-    """
-    from matplotlib.colors import ListedColormap, LogNorm
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
-
-    from pendulum.paper.figures import _axes_of
-
-    fig, ax, own = _axes_of(ax, 7.5, 6.0)
-    xs, ys = result.x_ratios, result.y_ratios
-    # explicit cell edges: matplotlib's shading="nearest" draws nothing for an axis of one point
-    x_edges, y_edges = _cell_edges(xs), _cell_edges(ys)
-    rms = result.rms_error
-    finite = rms[np.isfinite(rms) & (rms > 0)]
-    # beyond a revolution the colour says nothing more: a spinning pendulum's rms only grows
-    vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (1e-6, 1.0)
-    vmax = min(vmax, COLOUR_CAP)
-    if not vmin < vmax:
-        vmin, vmax = vmax / 10, vmax
-    mesh = ax.pcolormesh(
-        x_edges,
-        y_edges,
-        np.ma.masked_invalid(np.clip(rms, vmin, vmax)),
-        norm=LogNorm(vmin, vmax),
-        cmap="viridis",
-        shading="flat",
-    )
-    fig.colorbar(
-        mesh,
-        ax=ax,
-        label="rms tracking error [rad]",
-        extend="max" if finite.max(initial=0) > vmax else "neither",
-    )
-    if result.diverged.any():
-        ax.pcolormesh(
-            x_edges,
-            y_edges,
-            np.ma.masked_where(~result.diverged, np.ones(rms.shape)),
-            cmap=ListedColormap(["black"]),
-            shading="flat",
-        )
-    if result.lost_tracking.any() and len(xs) > 1 and len(ys) > 1:
-        ax.contourf(
-            xs, ys, result.lost_tracking.astype(float), levels=[0.5, 1.5], colors="none", hatches=["///"]
-        )
-        ax.contour(xs, ys, result.lost_tracking.astype(float), levels=[0.5], colors="white", linewidths=0.8)
-    span = ((float(x_edges[0]), float(x_edges[-1])), (float(y_edges[0]), float(y_edges[-1])))
-    fx, fy, a1, a0 = boundary_coefficients(result, span=span)
-    after, tolerance = result.scenario["metric_after"], result.scenario["tolerance"]
-    handles: list[Any] = [
-        Patch(color="black", label="diverged"),
-        Patch(
-            fill=False, hatch="///", label=f"lost tracking (max |e| after {after:g} s > {tolerance:g} rad)"
-        ),
-    ]
-    for name, values, colour in (("a0", a0, "tab:red"), ("a1", a1, "tab:orange")):
-        style: Literal["solid", "dashed"] = "solid" if name == "a0" else "dashed"
-        if values.min() < 0 < values.max():
-            ax.contour(fx, fy, values, levels=[0.0], colors=colour, linestyles=style, linewidths=1.6)
-        handles.append(Line2D([], [], color=colour, linestyle=style, label=f"derived boundary {name} = 0"))
-    ax.plot([1.0], [1.0], marker="*", color="white", markeredgecolor="black", markersize=12, linestyle="none")
-    handles.append(
-        Line2D(
-            [],
-            [],
-            marker="*",
-            color="white",
-            markeredgecolor="black",
-            linestyle="none",
-            markersize=10,
-            label="exact model",
-        )
-    )
-    x_name, y_name = result.x_parameter, result.y_parameter
-    ax.set_xlabel(f"{x_name}^/{x_name} (controller's {x_name} over the plant's)")
-    ax.set_ylabel(f"{y_name}^/{y_name} (controller's {y_name} over the plant's)")
-    ax.set_xlim(*span[0])
-    ax.set_ylim(*span[1])
-    K1, K2 = result.K
-    ax.set_title(
-        title or f"K = [{K1:.4f}, {K2:.4f}]: rms tracking error over {result.scenario['t_final']:g} s"
-    )
-    if own:
-        fig.legend(handles=handles, loc="outside lower center", ncols=2, fontsize="small")
-    else:
-        ax.legend(handles=handles, fontsize="small", framealpha=0.9)
-    return fig

@@ -68,11 +68,13 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pendulum._generated import DEFAULT_MODEL
 from pendulum.core import _engine, casadi_functions
 from pendulum.core._cache import cache_root
 from pendulum.core._checks import finite_array, finite_scalar, positive_int
 from pendulum.core.mechanism import mechanism
-from pendulum.paper.section4 import GAIN_SETS
+from pendulum.studies._parameters import SECTION_IV_WEIGHTS
+from pendulum.studies._repr import compact_repr
 
 Array = NDArray[np.float64]
 #: K2 dt is kept <= this: |lambda| dt <= 1 for every error eigenvalue, inside RK4's region (2.78).
@@ -168,6 +170,18 @@ class TuningResult:
     status: str  # IPOPT's return status
     active_bounds: tuple[str, ...]  # e.g. "joint 1: K2 dt <= 1": the bounds the optimum is on
 
+    def __repr__(self) -> str:
+        """The model, torque weight, J, the optimum's gains and the status, in <= 200 characters."""
+        gains = "; ".join(f"{k1:.4g}, {k2:.4g}" for k1, k2 in self.K)
+        parts = [
+            repr(self.scenario.model),
+            f"torque_weight={self.torque_weight:g}",
+            f"J={self.J:.6g}",
+            f"status={self.status!r}",
+            f"K=[{gains}]",
+        ]
+        return compact_repr(type(self).__name__, parts)
+
     @property
     def converged(self) -> bool:
         """IPOPT's status is one of CONVERGED_STATUSES (tune_weights and pareto_front return
@@ -248,7 +262,7 @@ def torque_weight_value(value: Any) -> float:
 
 
 def scenario(
-    model: str = "pendulum",
+    model: str = DEFAULT_MODEL,
     *,
     x0: ArrayLike | None = None,
     reference: ArrayLike | None = None,
@@ -935,7 +949,8 @@ def scenario_cost(K: ArrayLike, s: Scenario, torque_weight: float) -> tuple[Arra
 
 def _paper_weights(n: int) -> list[Array]:
     return [
-        np.concatenate([np.full(n, g.Q1 / g.R), np.full(n, g.Q2 / g.R), np.full(n, _R)]) for g in GAIN_SETS
+        np.concatenate([np.full(n, q1 / r), np.full(n, q2 / r), np.full(n, _R)])
+        for q1, q2, r in SECTION_IV_WEIGHTS
     ]
 
 
@@ -946,9 +961,8 @@ def _start(start: tuple[float, float] | WeightCost | None, n: int) -> Array:
         if a.shape != (n,):
             raise ValueError(f"start must have {n} joints, got {a.shape[0]}")
     else:
-        pair = (
-            (GAIN_SETS[0].Q1 / GAIN_SETS[0].R, GAIN_SETS[0].Q2 / GAIN_SETS[0].R) if start is None else start
-        )
+        q1, q2, r = SECTION_IV_WEIGHTS[0]
+        pair = (q1 / r, q2 / r) if start is None else start
         values = finite_array("start", pair)
         if values.shape != (2,) or not values[0] > 0 or not values[1] >= 0:
             raise ValueError(f"start must be (Q1/R > 0, Q2/R >= 0), got {pair!r}")
@@ -1086,7 +1100,7 @@ def _grid_start(problem: _Problem, w: float) -> Array:
 def tune_weights(
     torque_weight: float,
     *,
-    model: str = "pendulum",
+    model: str = DEFAULT_MODEL,
     x0: ArrayLike | None = None,
     reference: ArrayLike | None = None,
     t_final: float = 10.0,
@@ -1169,7 +1183,7 @@ def _tune_weights(
 def pareto_front(
     torque_weights: Sequence[float] = FRONT_WEIGHTS,
     *,
-    model: str = "pendulum",
+    model: str = DEFAULT_MODEL,
     x0: ArrayLike | None = None,
     reference: ArrayLike | None = None,
     t_final: float = 10.0,
