@@ -175,6 +175,12 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.Cap
     assert err.count("\n") == 1 and "lacks the columns" in err
     assert main(["identify", str(bad), "--model", "arm2", "--fixed", "m1=1", "--out", str(tmp_path)]) == 2
     assert "is identified from the data" in capsys.readouterr().err
+    # an unknown model is a KeyError in the API, and one line and exit 2 in the CLI
+    with pytest.raises(KeyError, match=r"model must be one of \[.*'arm2'.*\], got 'arm9'"):
+        identify([bad], model="arm9")
+    assert main(["identify", str(bad), "--model", "arm9", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "model must be one of" in err and "'arm9'" in err
 
 
 @pytest.mark.skipif(len(RUNS) < 2 or "double_pendulum" not in MODELS_WITH_REGRESSOR, reason="no rig data")

@@ -556,7 +556,10 @@ def test_the_paper_model_runs_the_generic_path() -> None:
     np.testing.assert_array_equal(result.rms_error, batch.rms_error)
 
 
-@pytest.mark.parametrize("model", [m for m in pendulum.mechanisms() if not pendulum.mechanism(m).unactuated_joints])
+COMPUTED_TORQUE_MODELS = [m for m in pendulum.mechanisms() if not pendulum.mechanism(m).unactuated_joints]
+
+
+@pytest.mark.parametrize("model", COMPUTED_TORQUE_MODELS)
 def test_the_repr_is_compact_for_every_model(model: str) -> None:
     mech = pendulum.mechanism(model)
     distributions = {name: f"uniform:{v}:{v * 1.01 + 1e-3}" for name, v in mech.defaults.items()}

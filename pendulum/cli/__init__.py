@@ -38,6 +38,7 @@ from pendulum._version import __version__
 from pendulum.cli.identify import add_identify
 from pendulum.core._engine import METRIC_AFTER
 from pendulum.core._outputs import out_of_space, write_text
+from pendulum.core.backends import UnknownName
 from pendulum.core.mechanism import Mechanism, mechanism, mechanisms
 from pendulum.core.reference import Sinusoid
 from pendulum.paper import section4 as paper
@@ -1543,7 +1544,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return command(args)
         except SystemExit as exit_:  # argparse: --help
             return _exit_code(exit_.code)
-        except (UsageError, ValueError, SimulationDiverged, OSError) as error:
+        except (UsageError, ValueError, UnknownName, SimulationDiverged, OSError) as error:
             print(f"{PROG}: error: {_message(error)}", file=sys.stderr)
             return EXIT_FAILED if out_of_space(error) else EXIT_USAGE
         except KeyboardInterrupt:

@@ -6,11 +6,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 REPR_LIMIT = 200
 
 
-def shape_text(array: object) -> str:
+def shape_text(array: ArrayLike) -> str:
     """An array by its shape, "(2, 2)" (its values are in ``to_dict``)."""
     return str(tuple(np.shape(array)))
 

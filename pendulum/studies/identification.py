@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pendulum.core._checks import scalar_with_rule, shown
-from pendulum.core.backends import evaluate, get_backend, metadata
+from pendulum.core.backends import check_model, evaluate, get_backend, metadata
 from pendulum.studies._repr import compact_repr
 from pendulum.studies.measured_data import (
     Filtering,
@@ -105,12 +105,10 @@ class Structure:
 
 
 def structure(model: str) -> Structure:
-    """The regressor layout of ``model``; ValueError for a model without a regressor."""
-    from pendulum import _generated
-
-    if not isinstance(model, str) or model not in _generated.models():
-        raise ValueError(f"model must be one of {_generated.models()}, got {shown(model)}")
-    meta = metadata(model)
+    """The regressor layout of ``model``; an :class:`~pendulum.core.backends.UnknownName` (a
+    KeyError listing the models) for a model that does not exist, a ValueError for one without a
+    regressor."""
+    meta = metadata(check_model(model))
     reg = getattr(meta, "REGRESSOR", None)
     if reg is None:
         raise ValueError(f"model {model!r} has no regressor: its dynamics are not linear in its parameters")
@@ -369,6 +367,8 @@ def identify(
 
     Raises
     ------
+    UnknownName
+        A KeyError listing the models, for a model that does not exist.
     ValueError
         A model without a regressor, an unknown or non-fixable fixed parameter, bad files
         (missing columns, time not increasing, NaN rows, too few samples, runs of different rigs),

@@ -234,14 +234,38 @@ def robustness_map(
 ) -> RobustnessMap:
     """Simulate the loop with gains ``K`` = [K1, K2] at every (x ratio, y ratio) of the grid.
 
-    Args:
-        x, y: the two parameters (distinct, of m, L, g, b) whose controller's values are scaled.
-        x_ratios, y_ratios: the ratios p^/p of each axis (default: DEFAULT_RANGES with 256 points).
-        plant: the plant (default the paper's); the controller's model is the plant scaled.
-        x0, reference, t_final, dt, metric_after, threads, progress, client: as for
-            simulate_batch (client: the points run on that Dask cluster, bit for bit the same).
-        tolerance: lost tracking above this max |e| after metric_after [rad], > 0; default the
-            reference's amplitude (which must then be nonzero).
+    The map is of the package's default model (``MODEL``, one coordinate: the derived a1, a0 of
+    its loop at rest are drawn over the simulation).
+
+    Parameters
+    ----------
+    K : array_like
+        The gains [K1, K2], > 0.
+    x, y : str
+        The two parameters (distinct, of ``NAMES``) whose controller's values are scaled.
+    x_ratios, y_ratios : array_like, optional
+        The ratios p^/p of each axis (default: ``DEFAULT_RANGES`` with 256 points).
+    plant : mapping, object with ``as_dict()``, array_like or None
+        The plant: a mapping of parameter names to values (missing: the defaults), a parameter set
+        with ``as_dict()`` (``pendulum.PendulumParams``), or the values in ``NAMES`` order; default
+        the model's defaults. The controller's model is the plant scaled.
+    x0, reference, t_final, dt, metric_after, threads, progress, client
+        As for :func:`pendulum.simulate_batch` (client: the points run on that Dask cluster, bit
+        for bit the same).
+    tolerance : float, optional
+        Lost tracking above this max |e| after metric_after [rad], > 0; default the reference's
+        amplitude (which must then be nonzero).
+
+    Returns
+    -------
+    RobustnessMap
+        The simulated metrics and the derived coefficients at every point; drawn by
+        :func:`pendulum.figures.robustness_figure`.
+
+    Raises
+    ------
+    ValueError
+        An argument that breaks its rule (named in the message).
     """
     x_name, y_name = parameter_name(x, "x"), parameter_name(y, "y")
     if x_name == y_name:
