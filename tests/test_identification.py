@@ -175,6 +175,12 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.Cap
     assert err.count("\n") == 1 and "lacks the columns" in err
     assert main(["identify", str(bad), "--model", "arm2", "--fixed", "m1=1", "--out", str(tmp_path)]) == 2
     assert "is identified from the data" in capsys.readouterr().err
+    # an unknown model is a KeyError in the API, and one line and exit 2 in the CLI
+    with pytest.raises(KeyError, match=r"model must be one of \[.*'arm2'.*\], got 'arm9'"):
+        identify([bad], model="arm9")
+    assert main(["identify", str(bad), "--model", "arm9", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "model must be one of" in err and "'arm9'" in err
 
 
 @pytest.mark.skipif(len(RUNS) < 2 or "double_pendulum" not in MODELS_WITH_REGRESSOR, reason="no rig data")
@@ -201,3 +207,29 @@ def test_the_rig_runs_predict_each_other(tmp_path: Path, capsys: pytest.CaptureF
     assert params["l1"] == 0.3 and params["I2"] >= params["m2"] * params["r2"] ** 2
     capsys.readouterr()
     assert main(["simulate", "--model", "double_pendulum", "--params", str(out / "parameters.yaml")]) == 0
+
+
+@pytest.mark.parametrize("model", MODELS_WITH_REGRESSOR)
+def test_the_repr_is_compact_for_every_model(model: str) -> None:
+    params = pendulum.mechanism(model).defaults
+    result = identify([_synthetic(model, params, 0, duration=2.0)], model=model)
+    text = repr(result)
+    assert len(text) <= 200, text
+    assert text.startswith(f"Identification({model!r}, samples={result.samples}, files=1, condition_number=")
+
+
+def test_the_figures_are_the_presentations_and_written_with_the_set(tmp_path: Path) -> None:
+    from pendulum.paper import figures
+    from pendulum.studies import identification
+
+    assert not hasattr(identification, "_figures")  # studies compute; the presentation draws
+    model = MODELS_WITH_REGRESSOR[0]
+    result = identify([_synthetic(model, pendulum.mechanism(model).defaults, 1, duration=2.0)], model=model)
+    bare = identification.write_identification(result, tmp_path / "bare")
+    assert [p.name for p in bare] == ["identification.json", "parameters.yaml"]
+    files = figures.identification_files(result)
+    assert sorted(files) == sorted(identification.OUTPUT_FILES[2:])
+    written = identification.write_identification(result, tmp_path / "full", files=files)
+    assert [p.name for p in written] == list(identification.OUTPUT_FILES)
+    with pytest.raises(ValueError, match=r"files: \['notes.txt'\] are not figures of the set"):
+        identification.write_identification(result, tmp_path / "x", files={"notes.txt": lambda path: None})

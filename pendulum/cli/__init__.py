@@ -38,6 +38,7 @@ from pendulum._version import __version__
 from pendulum.cli.identify import add_identify
 from pendulum.core._engine import METRIC_AFTER
 from pendulum.core._outputs import out_of_space, write_text
+from pendulum.core.backends import UnknownName
 from pendulum.core.mechanism import Mechanism, mechanism, mechanisms
 from pendulum.core.reference import Sinusoid
 from pendulum.paper import section4 as paper
@@ -882,13 +883,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 def _cmd_robustness(args: argparse.Namespace) -> int:
     from pendulum.core._checks import positive_int
     from pendulum.core._outputs import check_file
-    from pendulum.studies.robustness import (
-        MAX_AXIS,
-        data_format,
-        ratio_axis,
-        robustness_figure,
-        robustness_map,
-    )
+    from pendulum.paper.figures import robustness_figure
+    from pendulum.studies.robustness import MAX_AXIS, data_format, ratio_axis, robustness_map
 
     figures.figure_format(args.out)  # every output is checked before the run
     outputs = [check_file("--out", args.out)]
@@ -1038,7 +1034,9 @@ def _cmd_montecarlo(args: argparse.Namespace) -> int:
     ctrl = _param_values(args, model, controller=True)
     fixed, weights = _gain_options(args)
     gains: dict[str, Any] = (
-        {"K": [list(fixed)] * model.dof} if fixed is not None else {"weights": weights or DEFAULT_WEIGHTS}
+        {"K": [list(fixed)] * model.dof}
+        if fixed is not None
+        else dict(zip(("Q1", "Q2", "R"), weights or DEFAULT_WEIGHTS))
     )
     out = check_folder("--out", args.out)  # before the run, not after it
     from pendulum.core.distributed import scheduler_client
@@ -1546,7 +1544,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return command(args)
         except SystemExit as exit_:  # argparse: --help
             return _exit_code(exit_.code)
-        except (UsageError, ValueError, SimulationDiverged, OSError) as error:
+        except (UsageError, ValueError, UnknownName, SimulationDiverged, OSError) as error:
             print(f"{PROG}: error: {_message(error)}", file=sys.stderr)
             return EXIT_FAILED if out_of_space(error) else EXIT_USAGE
         except KeyboardInterrupt:
