@@ -11,10 +11,12 @@ from typing import TYPE_CHECKING, Any
 
 from pendulum._version import __version__
 from pendulum.core._saturation_noise import measurement_noise
-from pendulum.core.batch import BatchResult, simulate_batch
+from pendulum.core.batch import BatchResult
 from pendulum.core.mechanism import Mechanism, RestConfiguration, mechanism, mechanisms
 from pendulum.core.parameter_files import load_parameters, save_parameters
 from pendulum.core.reference import PAPER_REFERENCE, CallableReference, SampledReference, Sinusoid
+from pendulum.core.results import SimulationDiverged, Trajectory
+from pendulum.core.scenario import Scenario
 from pendulum.core.state_feedback import LQRController, SwitchedController, TVLQRController
 from pendulum.core.user_model import CompilerNotFound, load_mechanism
 from pendulum.paper.analysis import (
@@ -30,7 +32,7 @@ from pendulum.paper.analysis import (
 from pendulum.paper.control import Controller, lq_gains
 from pendulum.paper.model import Model, model
 from pendulum.paper.params import PendulumParams
-from pendulum.paper.simulate import SampledTorque, SimulationDiverged, SimulationResult, simulate
+from pendulum.paper.simulate import SampledTorque, SimulationResult, simulate, simulate_batch
 from pendulum.studies.identification import Identification, identify
 from pendulum.studies.margins import RatioInterval, StabilityMargins, stability_margins
 from pendulum.studies.montecarlo import MonteCarloResult, monte_carlo
@@ -74,6 +76,7 @@ __all__ = [
     "RobustnessMap",
     "SampledReference",
     "SampledTorque",
+    "Scenario",
     "SimulationDiverged",
     "SimulationResult",
     "Sinusoid",
@@ -81,6 +84,7 @@ __all__ = [
     "SwingUpController",
     "SwitchedController",
     "TVLQRController",
+    "Trajectory",
     "TuningFailed",
     "TuningResult",
     "classify",

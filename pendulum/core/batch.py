@@ -8,27 +8,22 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from pendulum.core import _engine
-from pendulum.core._checks import finite_array, one_row, positive_int
-from pendulum.core._saturation_noise import NO_EFFECTS, Effects, check_effects, check_offset
-from pendulum.core.backends import PAPER_MODEL
-from pendulum.core.reference import PAPER_REFERENCE, Reference, sinusoid_rows
+from pendulum.core._checks import positive_int
+from pendulum.core._saturation_noise import NO_EFFECTS, Effects, check_offset
+from pendulum.core.reference import Reference
 from pendulum.core.state_feedback import Feedback
-from pendulum.paper.model import ParamsLike, gains_array, params_array
-
-if TYPE_CHECKING:  # dask is optional: imported by pendulum.core.distributed when a client is given
-    from distributed import Client
 
 Array = NDArray[np.float64]
 MAX_TRAJECTORIES = 10**8
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class BatchResult:
     """Summaries of N trajectories, and the trajectories themselves when recorded."""
 
@@ -47,8 +42,46 @@ class BatchResult:
     def __len__(self) -> int:
         return int(self.final_state.shape[0])
 
+    def __repr__(self) -> str:
+        # compact: counts and ranges, never the arrays
+        count, finite = len(self), self.rms_error[np.isfinite(self.rms_error)]
+        rms = f"{finite.min():.3g}..{finite.max():.3g}" if finite.size else "nan"
+        records = "none" if self.trajectories is None else f"{self.t.size} samples"
+        return (
+            f"BatchResult(trajectories={count}, diverged={int(self.diverged.sum())}, "
+            f"unstable_step={int(self.unstable_step.sum())}, rms_error={rms}, records={records})"
+        )
 
-def _rows(name: str, value: Array, width: int) -> Array:
+    def to_dict(self, records: bool = False) -> dict[str, object]:
+        """The summaries as lists (NaN as None), JSON-ready; with ``records`` the recorded times
+        and trajectories (N, S, columns) too, under ``columns``' names."""
+
+        def listed(values: NDArray[Any]) -> list[Any]:
+            return [None if isinstance(v, float) and not np.isfinite(v) else v for v in values.tolist()]
+
+        out: dict[str, object] = {
+            "final_state": [listed(row) for row in self.final_state],
+            **{
+                name: listed(getattr(self, name))
+                for name in (
+                    "rms_error",
+                    "max_abs_error_after",
+                    "max_abs_torque",
+                    "rms_torque",
+                    "diverged_time",
+                )
+            },
+            "diverged": self.diverged.tolist(),
+            "unstable_step": self.unstable_step.tolist(),
+            "columns": list(self.columns),
+        }
+        if records and self.trajectories is not None:
+            out["t"] = self.t.tolist()
+            out["trajectories"] = self.trajectories.tolist()
+        return out
+
+
+def as_rows(name: str, value: Array, width: int) -> Array:
     """(N, width) or (1, width): one row is broadcast by the C driver with a stride of 0."""
     array = value.reshape(1, -1) if value.ndim == 1 else value
     if array.ndim != 2 or array.shape[1] != width:
@@ -65,165 +98,21 @@ def _count(arrays: Mapping[str, NDArray[Any]]) -> int:
     return next(iter(sizes.values()), 1)
 
 
-def simulate_batch(
-    x0: ArrayLike = (0.0, 0.0),
-    *,
-    K: ArrayLike | None = None,
-    plant: ParamsLike = None,
-    controller: ParamsLike = None,
-    reference: Reference | ArrayLike = PAPER_REFERENCE,
-    t_final: float = 10.0,
-    dt: float = 1e-3,
-    control_period: float | None = None,
-    record_every: int | None = None,
-    metric_after: float | None = None,
-    threads: int | None = None,
-    divergence_bound: float = 1e6,
-    n: int | None = None,
-    progress: _engine.Progress | None = None,
-    torque: object = None,
-    tau_max: ArrayLike | None = None,
-    noise_std: ArrayLike | None = None,
-    seed: int = 0,
-    trajectory_offset: int = 0,
-    client: Client | None = None,
-    chunk_size: int | None = None,
-) -> BatchResult:
-    """Simulate N closed loops; every per-trajectory input is one row (broadcast) or N rows.
-
-    Args:
-        x0: (2,) or (N, 2) initial states.
-        K: (2,) or (N, 2) gains [K1, K2], both > 0.
-        plant, controller: PendulumParams, or (4,)/(N, 4) rows of m, L, g, b; default the paper's.
-        reference: a Sinusoid, (4,)/(N, 4) rows of sinusoid parameters (amplitude, angular
-            frequency, phase, offset), both evaluated in C; or any Reference, shared by all.
-        record_every: None keeps summaries only (N = 10^6 fits in memory); k keeps every k-th step.
-        threads: worker threads over trajectories (default: all cores); results do not depend on it.
-        n: the number of trajectories when every input is a single row.
-        progress: called as ``progress(done, total)`` in trajectory-steps from the calling thread,
-            at most four times a second and once at the end with done == total.
-        torque: open loop (K and controller then None), shared by every trajectory, as for
-            :func:`pendulum.simulate`: samples on the step grid, a SampledTorque or a callable.
-        tau_max: torque saturation |tau| <= tau_max [N m]: a scalar, or (N,) a limit per
-            trajectory (inf: none); default None, no limit. Records and ``max_abs_torque`` hold
-            the applied (clipped) torque.
-        noise_std: measurement noise seen by the controller only: (2,) or (N, 2) std of theta
-            [rad] and dtheta [rad/s]; the plant integrates, and the metrics judge, the true state.
-            Continuous control draws one noise per step, held over its RK4 stages; with
-            ``control_period`` one per controller sample. Default None (a zero std is no noise,
-            bit for bit).
-        seed: the noise's seed (0 .. 2^64 - 1). The noise of a trajectory is a function of
-            (seed, trajectory_offset + its index, step) alone: the same on any number of threads
-            and in any slice of the batch run with its offset.
-        trajectory_offset: the global index of the first trajectory (default 0).
-        client: a ``dask.distributed.Client``: the trajectories run on its cluster in chunks of
-            ``chunk_size`` (default: N / (4 x the cluster's worker threads), at least 1024), each
-            chunk on the same C engine, gathered in order; bitwise the local result. ``threads``
-            must then be None. See :func:`pendulum.core.distributed.run_distributed`.
-        Other arguments as for :func:`pendulum.simulate`.
-
-    A diverging trajectory is flagged (``diverged``, ``diverged_time``) with NaN metrics; the
-    others are unaffected. So is a trajectory whose dt is outside RK4's stability region for its
-    own plant and controller (``unstable_step``): it is never returned as a result. When that is
-    every trajectory, the batch is refused with a ValueError instead, naming the largest dt.
-
-    Work is bounded: trajectories x steps <= 10^11, and everything allocated <= 8 GiB; both are
-    checked before anything is allocated. Ctrl-C stops the C workers within a fraction of a
-    second and raises KeyboardInterrupt once all of them have stopped.
-    """
-    from pendulum.core.mechanism import Mechanism  # here: pendulum.core.mechanism imports this module
-
-    source = Mechanism._open_loop(K, controller, control_period, torque)
-    grid = _engine.time_grid(t_final, dt, control_period, record_every, metric_after)
-    rows = {
-        "x0": _rows("x0", finite_array("x0", x0, 2), 2),
-        "K": _rows("K", gains_array(np.ones(2) if K is None else K), 2),
-        "plant": _rows("plant", params_array(plant, "plant"), 4),
-        "controller": _rows("controller", params_array(controller, "controller"), 4),
-    }
-    sinusoids = sinusoid_rows(reference)
-    if sinusoids is not None:
-        rows["reference"] = _rows("reference", sinusoids, 4)
-    tabulated = reference if sinusoids is None else None
-    fx = check_effects(tau_max, noise_std, seed, dof=1, inputs=1)
-    return run_batch(
-        PAPER_MODEL,
-        rows,
-        tabulated,  # type: ignore[arg-type]
-        grid,
-        n=n,
-        threads=threads,
-        divergence_bound=divergence_bound,
-        progress=progress,
-        torque=source,
-        effects=fx,
-        trajectory_offset=trajectory_offset,
-        client=client,
-        chunk_size=chunk_size,
-    )
+_rows = as_rows
 
 
-def run_batch(
-    model: str,
-    rows: dict[str, Array],
-    tabulated: Reference | None,
-    grid: _engine.TimeGrid,
-    *,
-    n: int | None,
-    threads: int | None,
-    divergence_bound: float,
-    progress: _engine.Progress | None,
-    torque: _engine.TorqueSource | None,
-    effects: Effects,
-    trajectory_offset: int,
-    client: Client | None,
-    chunk_size: int | None,
-    feedback: Feedback | None = None,
-) -> BatchResult:
-    """Validated rows of ``model`` on local threads (:func:`run_rows`), or on the cluster of
-    ``client`` in chunks (:func:`pendulum.core.distributed.run_distributed`): the one choice of every
-    batch front end."""
-    # N from the shapes first; then the broadcast rows are read as one row, never copied out
-    n = batch_count(rows, effects, n, feedback)
-    rows = {name: one_row(array) for name, array in rows.items()}
-    effects = effects.one_rows()
-    feedback = None if feedback is None else feedback.one_rows()
-    if client is not None:
-        from pendulum.core.distributed import run_distributed
+@dataclass(frozen=True)
+class Plan:
+    """A batch validated and ready to run: what :func:`pendulum.core.distributed.run_batch` takes
+    beside the :class:`~pendulum.core.scenario.Scenario` (whose execution settings they read)."""
 
-        if threads is not None:
-            raise ValueError("threads is for the local run: with a client the cluster's worker threads run")
-        return run_distributed(
-            client,
-            model,
-            rows,
-            tabulated,
-            grid,
-            n=n,
-            divergence_bound=divergence_bound,
-            progress=progress,
-            torque=torque,
-            effects=effects,
-            trajectory_offset=trajectory_offset,
-            chunk_size=chunk_size,
-            feedback=feedback,
-        )
-    if chunk_size is not None:
-        raise ValueError("chunk_size is for a run on a client (client=...)")
-    return run_rows(
-        model,
-        rows,
-        tabulated,
-        grid,
-        n,
-        threads,
-        divergence_bound,
-        progress,
-        torque,
-        effects=effects,
-        trajectory_offset=trajectory_offset,
-        feedback=feedback,
-    )
+    model: str
+    rows: dict[str, Array]  # x0, K, plant, controller and, unless tabulated, reference
+    tabulated: Reference | None  # a one-coordinate reference tabulated on the half-step grid
+    grid: _engine.TimeGrid
+    effects: Effects = NO_EFFECTS
+    torque: _engine.TorqueSource | None = None  # open loop: one torque table for every trajectory
+    feedback: Feedback | None = None  # a state-feedback law instead of computed torque
 
 
 def batch_count(rows: dict[str, Array], fx: Effects, n: int | None, feedback: Feedback | None = None) -> int:

@@ -28,14 +28,16 @@ import numpy as np
 
 from pendulum import _generated
 from pendulum.core import _engine
-from pendulum.core._checks import positive_int, scalar_with_rule
-from pendulum.core._saturation_noise import NO_EFFECTS, Effects, check_offset
-from pendulum.core.batch import BatchResult, batch_count, check_open_loop_effects, run_rows
+from pendulum.core._checks import one_row, positive_int, scalar_with_rule
+from pendulum.core._saturation_noise import Effects, check_offset
+from pendulum.core.batch import BatchResult, Plan, batch_count, check_open_loop_effects, run_rows
 from pendulum.core.reference import Reference
 from pendulum.core.state_feedback import Feedback
 
 if TYPE_CHECKING:
     from distributed import Client
+
+    from pendulum.core.scenario import Scenario
 
 Array = np.ndarray
 T = TypeVar("T")
@@ -263,22 +265,7 @@ def _concatenate(parts: list[BatchResult]) -> BatchResult:
     )
 
 
-def run_distributed(
-    client: Client,
-    model: str,
-    rows: dict[str, Array],
-    tabulated: Reference | None,
-    grid: _engine.TimeGrid,
-    *,
-    n: int | None = None,
-    divergence_bound: float = 1e6,
-    progress: _engine.Progress | None = None,
-    torque: _engine.TorqueSource | None = None,
-    effects: Effects = NO_EFFECTS,
-    trajectory_offset: int = 0,
-    chunk_size: int | None = None,
-    feedback: Feedback | None = None,
-) -> BatchResult:
+def run_distributed(client: Client, plan: Plan, scenario: Scenario, n: int | None = None) -> BatchResult:
     """:func:`pendulum.core.batch.run_rows` of validated rows on the cluster of ``client``.
 
     Everything is checked here before anything is sent: the inputs, the size of the batch (as a
@@ -289,10 +276,12 @@ def run_distributed(
     """
     distributed = _distributed()
     check_client(client)
+    model, rows, tabulated, grid = plan.model, plan.rows, plan.tabulated, plan.grid
+    torque, effects, feedback = plan.torque, plan.effects, plan.feedback
     count = batch_count(rows, effects, n, feedback)
-    offset = check_offset(trajectory_offset, count)
-    bound = _engine.divergence_bound(divergence_bound)
-    report = _engine.progress_callback(progress)
+    offset = check_offset(scenario.trajectory_offset, count)
+    bound = _engine.divergence_bound(scenario.divergence_bound)
+    report = _engine.progress_callback(scenario.progress)
     shape = _engine.layout(model)
     check_open_loop_effects(effects, torque)
     if tabulated is not None and shape.dof != 1:
@@ -330,7 +319,7 @@ def run_distributed(
         torque = _engine.TorqueSource(samples=torque.table(grid, shape.inputs))
     user = _generated.loaded(model)
     source = None if user is None else str(user.folder)
-    pieces = chunks(count, sum(client.nthreads().values()), chunk_size)
+    pieces = chunks(count, sum(client.nthreads().values()), scenario.chunk_size)
     token = uuid.uuid4().hex
     event_name = f"pendulum-cancel-{token}"
     cancel = distributed.Event(event_name, client=client)
@@ -358,6 +347,41 @@ def run_distributed(
             )
         )
     return _gather(client, futures, pieces, grid.n_steps, report, cancel)
+
+
+def run_batch(plan: Plan, scenario: Scenario, n: int | None = None) -> BatchResult:
+    """``plan`` on local threads (:func:`pendulum.core.batch.run_rows`), or on the cluster of
+    ``scenario.client`` in chunks (:func:`run_distributed`): the one choice of every batch front
+    end, reading the scenario's execution settings. ``n``: the number of trajectories when every
+    input is one row."""
+    # N from the shapes first; then the broadcast rows are read as one row, never copied out
+    count = batch_count(plan.rows, plan.effects, n, plan.feedback)
+    plan = replace(
+        plan,
+        rows={name: one_row(array) for name, array in plan.rows.items()},
+        effects=plan.effects.one_rows(),
+        feedback=None if plan.feedback is None else plan.feedback.one_rows(),
+    )
+    if scenario.client is not None:
+        if scenario.threads is not None:
+            raise ValueError("threads is for the local run: with a client the cluster's worker threads run")
+        return run_distributed(scenario.client, plan, scenario, count)
+    if scenario.chunk_size is not None:
+        raise ValueError("chunk_size is for a run on a client (client=...)")
+    return run_rows(
+        plan.model,
+        plan.rows,
+        plan.tabulated,
+        plan.grid,
+        count,
+        scenario.threads,
+        scenario.divergence_bound,
+        scenario.progress,
+        plan.torque,
+        effects=plan.effects,
+        trajectory_offset=scenario.trajectory_offset,
+        feedback=plan.feedback,
+    )
 
 
 def _gather(

@@ -8,9 +8,10 @@ leading dimensions like :class:`pendulum.Model`. Nothing here knows a model by n
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -20,8 +21,11 @@ from pendulum.core import _engine, linear_design
 from pendulum.core._checks import check_rule, distinct, finite_array, positive_int
 from pendulum.core._saturation_noise import check_disturbances, check_effects
 from pendulum.core.backends import BACKENDS, check_points, evaluate, get_backend, metadata
-from pendulum.core.batch import BatchResult, _rows, check_trajectories, run_batch
-from pendulum.core.reference import PAPER_REFERENCE
+from pendulum.core.batch import BatchResult, Plan, as_rows, check_trajectories
+from pendulum.core.distributed import run_batch
+from pendulum.core.reference import PAPER_REFERENCE, Reference, Sinusoid
+from pendulum.core.results import SimulationDiverged, Trajectory
+from pendulum.core.scenario import Scenario, scenario_of
 from pendulum.core.state_feedback import (
     LQRController,
     StateFeedback,
@@ -29,17 +33,35 @@ from pendulum.core.state_feedback import (
     TVLQRController,
     feedback_rows,
 )
-from pendulum.paper.simulate import SimulationDiverged
 
 if TYPE_CHECKING:  # casadi is imported when .casadi is first asked for, not with pendulum
-    from distributed import Client
-
     from pendulum.core.casadi_functions import CasadiModel
 
 Array = NDArray[np.float64]
 ParamsMapping = Mapping[str, ArrayLike] | None
 #: |xdot| above this [rad/s, rad/s^2] means a state (and input) is not an equilibrium.
 EQUILIBRIUM_TOLERANCE = 1e-9
+#: The state-feedback laws of :mod:`pendulum.core.state_feedback`, given as ``control=``.
+STATE_FEEDBACK = (LQRController, TVLQRController, SwitchedController)
+#: What ``control=`` takes: a state-feedback law, or a Python ``control(t, x, x_ref, a_ref) -> tau``.
+Control = StateFeedback | _engine.UserController
+
+__all__ = ["Mechanism", "RestConfiguration", "Trajectory", "mechanism", "mechanisms", "stability_class"]
+
+
+def _control_law(controller: ParamsMapping | StateFeedback, control: Any) -> tuple[ParamsMapping, Any]:
+    """(controller parameters, control law): a state-feedback law given as ``controller=`` (the
+    old spelling) moves to ``control=``, with a DeprecationWarning."""
+    if isinstance(controller, STATE_FEEDBACK):
+        warnings.warn(
+            "controller= is the controller's model parameters; give a state-feedback law as control=",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+        if control is not None:
+            raise ValueError("give the control law once: as control= (controller= is its model parameters)")
+        return None, controller
+    return cast(ParamsMapping, controller), control
 
 
 def mechanisms() -> list[str]:
@@ -320,6 +342,141 @@ class Mechanism:
 
     # ------------------------------------------------------------------ simulation
 
+    def simulate_batch(
+        self,
+        scenario: Scenario | ArrayLike | None = None,
+        *,
+        K: ArrayLike | None = None,
+        plant: ParamsMapping = None,
+        controller: ParamsMapping | StateFeedback = None,
+        control: StateFeedback | None = None,
+        n: int | None = None,
+        **settings: Any,
+    ) -> BatchResult:
+        """N runs in C (RK4), each by the same code as one run: every per-trajectory input is one
+        row (broadcast to every trajectory) or N rows.
+
+        Parameters
+        ----------
+        scenario : Scenario, optional
+            The run settings (:class:`pendulum.Scenario`: horizon, dt, x0, reference, limits,
+            noise, disturbances, torque replay, progress, threads, client). An array here is
+            taken for ``x0``, as before the Scenario.
+        K : array_like, optional
+            (n, 2) or (N, n, 2) gains of the computed-torque LQ law (eq. (12), (17) per joint), a
+            row [K1_i, K2_i] per joint (see :meth:`lq_gains`). Required unless ``control`` or an
+            open-loop ``torque`` is given.
+        plant, controller : mapping, optional
+            Parameter names to values or (N,) rows, missing names the defaults: the plant's, and
+            the model the computed torque believes in (it may differ from the plant).
+        control : LQRController, TVLQRController or SwitchedController, optional
+            A full-state feedback law instead of K (any model, actuated or not); the records'
+            reference is then the law's x_ref (a_ref 0).
+        n : int, optional
+            The number of trajectories when every input is one row.
+        **settings
+            Any field of :class:`pendulum.Scenario`, over ``scenario``'s.
+
+        Returns
+        -------
+        BatchResult
+            The summaries (``final_state`` (N, 2n); the errors e = q_d - q over all joints), and
+            the records when ``record_every`` is given. A diverging trajectory is flagged
+            (``diverged``, ``diverged_time``) with NaN metrics, the others unaffected; so is one
+            whose dt is outside RK4's stability region (``unstable_step``).
+
+        Raises
+        ------
+        ValueError
+            An invalid input (naming it); a batch above the engine's bounds (trajectories x steps
+            <= 10^11, 8 GiB), checked before anything is allocated; every trajectory's dt outside
+            RK4's region.
+        TypeError
+            An unknown setting.
+        KeyboardInterrupt
+            Ctrl-C, once every C worker has stopped (within a fraction of a second).
+        """
+        s = self._scenario(scenario, settings)
+        params, law = _control_law(controller, control)
+        if law is not None and not isinstance(law, STATE_FEEDBACK):
+            raise ValueError(
+                "control of a batch must be a state-feedback law (LQRController, TVLQRController, "
+                "SwitchedController); a Python callable runs one trajectory: simulate(control=...)"
+            )
+        return run_batch(self._plan(s, K, plant, params, law, s.record_every), s, n)
+
+    def _scenario(self, scenario: object, settings: dict[str, Any]) -> Scenario:
+        """The Scenario of a call: ``scenario`` (an array there: x0) with the keyword settings."""
+        if scenario is not None and not isinstance(scenario, Scenario):
+            if "x0" in settings:
+                raise TypeError("x0 given twice: positionally and as a keyword")
+            settings = {**settings, "x0": scenario}
+            scenario = None
+        return scenario_of(scenario, settings)
+
+    def _plan(
+        self,
+        s: Scenario,
+        K: ArrayLike | None,
+        plant: ParamsMapping,
+        controller: ParamsMapping,
+        law: StateFeedback | None,
+        record_every: int | None,
+    ) -> Plan:
+        """The validated rows, grid, reference, saturation, noise and disturbances of a run."""
+        feedback = None
+        if law is not None:
+            if K is not None or s.torque is not None or s.reference is not None:
+                raise ValueError(
+                    "a state-feedback controller replaces K, torque and reference: give none of them"
+                )
+            feedback = feedback_rows(law, self.dof, self._inputs)
+            source = None
+        else:
+            if s.torque is None:
+                self.require_computed_torque()
+            source = self._open_loop(K, controller, s.control_period, s.torque)
+        grid = _engine.time_grid(s.t_final, s.dt, s.control_period, record_every, s.metric_after)
+        nx = 2 * self.dof
+        start = np.zeros(nx) if s.x0 is None else finite_array("x0", s.x0, nx)
+        # open loop: the driver still reads (and ignores) gains: any valid ones
+        gains = np.ones((self.dof, 2)) if K is None else K
+        models = {
+            "plant": self._param_columns(plant, "plant"),
+            "controller": self._param_columns(controller, "controller"),
+        }
+        for columns in models.values():
+            # N from the shapes, before the columns are stacked into rows of parameters
+            check_trajectories(math.prod(columns.leading))
+        rows = {
+            "x0": as_rows("x0", start, nx),
+            "K": self._gains(gains),
+            **{
+                name: as_rows(name, columns.join(), len(self.parameter_names))
+                for name, columns in models.items()
+            },
+        }
+        sinusoids, tabulated = self._reference_rows(s.reference)
+        if sinusoids is not None:
+            rows["reference"] = sinusoids
+        tau_max = self.torque_limits(plant) if s.tau_max is None else s.tau_max  # the rig's own limits
+        fx = check_disturbances(
+            check_effects(tau_max, s.noise_std, s.seed, self.dof, self._inputs),
+            grid.dt,
+            self.dof,
+            self._inputs,
+            s.torque_noise_std,
+            s.torque_factor,
+            s.delay,
+            s.pulses,
+        )
+        if fx.disturbed and feedback is None and source is None:
+            raise ValueError(
+                "torque_noise_std, torque_factor, delay and pulses act with a state-feedback controller "
+                "or an open-loop torque, not with computed torque"
+            )
+        return Plan(self.name, rows, tabulated, grid, fx, source, feedback)
+
     def _gains(self, K: ArrayLike) -> Array:
         """Gains (n, 2) or (N, n, 2), every one > 0, as the driver's rows (N or 1, 2n)."""
         gains = finite_array("K", K)
@@ -333,142 +490,35 @@ class Mechanism:
             )
         return gains.reshape(-1, 2 * self.dof)
 
-    def _references(self, reference: ArrayLike | None) -> Array:
-        """Sinusoid rows (N or 1, 4n): per joint amplitude, angular frequency, phase, offset."""
+    def _references(self, reference: object) -> Array:
+        """Sinusoid rows (N or 1, 4n) of ``reference`` (see :meth:`_reference_rows`), no table."""
+        rows, tabulated = self._reference_rows(reference)
+        if rows is None:
+            raise ValueError("reference must be sinusoid rows here: a tabulated reference is for a run")
+        return rows
+
+    def _reference_rows(self, reference: object) -> tuple[Array | None, Reference | None]:
+        """(sinusoid rows (N or 1, 4n), None): per joint amplitude, angular frequency, phase,
+        offset, evaluated in C; or (None, reference) for a one-coordinate model's tabulated one."""
         if reference is None:
-            return np.tile(PAPER_REFERENCE.as_array(), self.dof)[np.newaxis]
-        rows = finite_array("reference", reference)
+            reference = PAPER_REFERENCE
+        if isinstance(reference, Sinusoid):
+            return np.tile(reference.as_array(), self.dof)[np.newaxis], None
+        if isinstance(reference, Reference):
+            if self.dof != 1:
+                raise ValueError(
+                    f"reference: a tabulated reference (CallableReference, SampledReference) is for a "
+                    f"one-coordinate model; {self.name} has {self.dof}: give sinusoid rows of each joint"
+                )
+            return None, reference
+        if isinstance(reference, (str, bytes)) or np.ndim(reference) == 0:  # type: ignore[arg-type]
+            raise ValueError(
+                "reference must be a Sinusoid, CallableReference, SampledReference or sinusoid rows"
+            )
+        rows = finite_array("reference", reference)  # type: ignore[arg-type]
         if rows.ndim >= 2 and rows.shape[-2:] == (self.dof, 4):
             rows = rows.reshape(*rows.shape[:-2], 4 * self.dof)
-        return _rows("reference", rows, 4 * self.dof)
-
-    def simulate_batch(
-        self,
-        x0: ArrayLike | None = None,
-        *,
-        K: ArrayLike | None = None,
-        plant: ParamsMapping = None,
-        controller: ParamsMapping | StateFeedback = None,
-        reference: ArrayLike | None = None,
-        t_final: float = 10.0,
-        dt: float = 1e-3,
-        control_period: float | None = None,
-        record_every: int | None = None,
-        metric_after: float | None = None,
-        threads: int | None = None,
-        divergence_bound: float = 1e6,
-        n: int | None = None,
-        progress: _engine.Progress | None = None,
-        torque: object = None,
-        tau_max: ArrayLike | None = None,
-        noise_std: ArrayLike | None = None,
-        seed: int = 0,
-        trajectory_offset: int = 0,
-        client: Client | None = None,
-        chunk_size: int | None = None,
-        torque_noise_std: ArrayLike | None = None,
-        torque_factor: ArrayLike | None = None,
-        delay: ArrayLike | None = None,
-        pulses: ArrayLike | None = None,
-    ) -> BatchResult:
-        """N closed loops of LQ computed torque (eq. (12), (17) per joint) with RK4 in C.
-
-        Args:
-            x0: (2n,) or (N, 2n) initial states [q, qd]; default rest.
-            K: (n, 2) or (N, n, 2) gains, a row [K1_i, K2_i] per joint (see :meth:`lq_gains`).
-            plant, controller: mappings of parameter names to values or (N,) rows; missing names
-                take the defaults. The controller's model may differ from the plant.
-            reference: per-joint sinusoids, (n, 4) or (N, n, 4) (or rows of 4n) of amplitude,
-                angular frequency, phase, offset; default the paper's 0.1 cos(pi t / 2) on every joint.
-            torque: open loop instead of K and controller (both must then be None): the joint
-                torques held over each step, shared by every trajectory, as ``torque=`` of
-                :func:`pendulum.simulate` with a row of n torques per step: (n_steps, n) or
-                (n_steps + 1, n) samples, a SampledTorque of (S, n) rows, or a callable t -> (n,).
-            tau_max: joint torque saturation |tau_i| <= tau_max_i [N m]: a scalar for every joint,
-                (n,) per joint or (N, n) per trajectory and joint (> 0, inf: none). Default: the
-                plant's torque-limit parameters for a model that has them (the double pendulum
-                rig's tl1, tl2, see :meth:`torque_limits`), else none.
-            noise_std: measurement noise seen by the controller: (2,) [std of q, std of qd] of
-                every joint, (n, 2) a row per joint or (N, n, 2) per trajectory [rad, rad/s].
-            seed, trajectory_offset, client, chunk_size: as for :func:`pendulum.simulate_batch`.
-            controller: also a full-state feedback law of :mod:`pendulum.core.state_feedback`
-                (LQRController, TVLQRController, SwitchedController) instead of K: any model,
-                actuated or not; the records' reference is then the law's x_ref (a_ref 0).
-            torque_noise_std, torque_factor, delay, pulses: the benchmark's disturbances (with a
-                state-feedback controller or an open-loop torque): Gaussian noise [N m] on the
-                applied torque, applied = factor x commanded, measurements delay [s] late
-                (round(delay / dt) steps), and Gaussian torque pulses (P, 4) or (N, P, 4) rows
-                (t_center, sigma, amplitude, joint index) on any joint; see simulate.h.
-            Other arguments as for :func:`pendulum.simulate_batch`, whose summaries this returns
-            (``final_state`` (N, 2n); the errors are e = q_d - q over all joints).
-        """
-        feedback = None
-        if isinstance(controller, (LQRController, TVLQRController, SwitchedController)):
-            if K is not None or torque is not None or reference is not None:
-                raise ValueError(
-                    "a state-feedback controller replaces K, torque and reference: give none of them"
-                )
-            feedback = feedback_rows(controller, self.dof, self._inputs)
-            controller = None
-            source = None
-        else:
-            if torque is None:
-                self.require_computed_torque()
-            source = self._open_loop(K, controller, control_period, torque)
-        grid = _engine.time_grid(t_final, dt, control_period, record_every, metric_after)
-        nx = 2 * self.dof
-        start = np.zeros(nx) if x0 is None else finite_array("x0", x0, nx)
-        # open loop: the driver still reads (and ignores) gains: any valid ones
-        gains = np.ones((self.dof, 2)) if K is None else K
-        models = {
-            "plant": self._param_columns(plant, "plant"),
-            "controller": self._param_columns(controller, "controller"),
-        }
-        for columns in models.values():
-            # N from the shapes, before the columns are stacked into rows of parameters
-            check_trajectories(math.prod(columns.leading))
-        rows = {
-            "x0": _rows("x0", start, nx),
-            "K": self._gains(gains),
-            **{
-                name: _rows(name, columns.join(), len(self.parameter_names))
-                for name, columns in models.items()
-            },
-            "reference": self._references(reference),
-        }
-        if tau_max is None:  # the rig's own limits, from the plant's parameters
-            tau_max = self.torque_limits(plant)
-        fx = check_disturbances(
-            check_effects(tau_max, noise_std, seed, self.dof, self._inputs),
-            grid.dt,
-            self.dof,
-            self._inputs,
-            torque_noise_std,
-            torque_factor,
-            delay,
-            pulses,
-        )
-        if fx.disturbed and feedback is None and source is None:
-            raise ValueError(
-                "torque_noise_std, torque_factor, delay and pulses act with a state-feedback controller "
-                "or an open-loop torque, not with computed torque"
-            )
-        return run_batch(
-            self.name,
-            rows,
-            None,
-            grid,
-            n=n,
-            threads=threads,
-            divergence_bound=divergence_bound,
-            progress=progress,
-            torque=source,
-            effects=fx,
-            trajectory_offset=trajectory_offset,
-            client=client,
-            chunk_size=chunk_size,
-            feedback=feedback,
-        )
+        return as_rows("reference", rows, 4 * self.dof), None
 
     @staticmethod
     def _open_loop(
@@ -487,160 +537,158 @@ class Mechanism:
 
     def simulate(
         self,
-        x0: ArrayLike | None = None,
+        scenario: Scenario | ArrayLike | None = None,
         *,
         K: ArrayLike | None = None,
         plant: ParamsMapping = None,
         controller: ParamsMapping | StateFeedback = None,
-        reference: ArrayLike | None = None,
-        t_final: float = 10.0,
-        dt: float = 1e-3,
-        control_period: float | None = None,
-        record_every: int = 1,
-        metric_after: float | None = None,
-        divergence_bound: float = 1e6,
-        progress: _engine.Progress | None = None,
-        torque: object = None,
-        control: _engine.UserController | None = None,
-        tau_max: ArrayLike | None = None,
-        noise_std: ArrayLike | None = None,
-        seed: int = 0,
-        torque_noise_std: ArrayLike | None = None,
-        torque_factor: ArrayLike | None = None,
-        delay: ArrayLike | None = None,
-        pulses: ArrayLike | None = None,
+        control: Control | None = None,
+        **settings: Any,
     ) -> Trajectory:
-        """One closed loop, recorded: :meth:`simulate_batch` of one trajectory, the same code bit
-        for bit. Raises SimulationDiverged when it diverges. ``torque``: open loop, as for
-        :meth:`simulate_batch` (K and controller None).
+        """One run, recorded: :meth:`simulate_batch` of one trajectory, the same code bit for bit.
 
-        ``control``: a user controller instead of K and controller (both None), a callable
-        ``control(t, x, x_ref, a_ref) -> tau`` of (2n,), (2n,), (n,) arrays returning (n,) joint
-        torques; called once per step, its torque held over the step (sampled-data control,
-        control_period None or dt), as ``controller=callable`` of :func:`pendulum.simulate`. It
-        runs in Python: measured on arm2 (10^4 steps), ~26 us a step with a controller returning
-        np.zeros(2) and ~45 us with the LQ law through ``backends.evaluate``, against ~1.3 us a
-        step for the C driver's sampled-data loop of one trajectory (~0.8 us open loop).
+        Parameters
+        ----------
+        scenario : Scenario, optional
+            The run settings, as for :meth:`simulate_batch`; ``record_every`` None records every
+            step; ``threads``, ``client`` and ``chunk_size`` are for a batch.
+        K, plant, controller
+            As for :meth:`simulate_batch`, one trajectory's.
+        control : callable or state-feedback law, optional
+            Instead of K: a state-feedback law as for :meth:`simulate_batch`, or a Python callable
+            ``control(t, x, x_ref, a_ref) -> tau`` of (2n,), (2n,), (n,) arrays returning the
+            inputs, called once per step, its torque held over the step (control_period None or
+            dt). A callable runs in Python (arm2, 10^4 steps: ~26 us a step returning zeros, ~45 us
+            with the LQ law through ``backends.evaluate``, against ~1.3 us for the C loop) and
+            applies its own limits, measurements and disturbances (tau_max, noise_std and the
+            disturbances must be None).
+        **settings
+            Any field of :class:`pendulum.Scenario`, over ``scenario``'s.
 
-        ``tau_max``, ``noise_std``, ``seed``: saturation and measurement noise as for
-        :meth:`simulate_batch` (one trajectory: its global index is 0); not with ``control``; so
-        too ``controller`` (a state-feedback law) and the disturbances ``torque_noise_std``,
-        ``torque_factor``, ``delay``, ``pulses``.
+        Returns
+        -------
+        Trajectory
+            The records, the metrics and the run's settings (``info``).
+
+        Raises
+        ------
+        SimulationDiverged
+            The state left ``divergence_bound`` or a metric overflowed.
+        ValueError, TypeError, KeyboardInterrupt
+            As for :meth:`simulate_batch`.
         """
-        if control is not None:
-            disturbances = (torque_noise_std, torque_factor, delay, pulses)
-            if tau_max is not None or noise_std is not None or any(d is not None for d in disturbances):
-                raise ValueError(
-                    "tau_max, noise_std and the disturbances act in the C engine's loop: a Python "
-                    "control applies its own limits, measurements and disturbances"
-                )
-            if isinstance(controller, (LQRController, TVLQRController, SwitchedController)):
-                raise ValueError("a user control replaces K, controller and torque: give none of them")
-            return self._simulate_user(
-                control,
-                x0,
-                K,
-                plant,
-                controller,
-                reference,
-                t_final,
-                dt,
-                control_period,
-                record_every,
-                metric_after,
-                divergence_bound,
-                progress,
-                torque,
+        s = self._scenario(scenario, settings)
+        if s.threads is not None or s.client is not None or s.chunk_size is not None:
+            raise ValueError(
+                "threads, client and chunk_size are for simulate_batch: simulate runs one trajectory"
             )
+        params, law = _control_law(controller, control)
+        record_every = 1 if s.record_every is None else s.record_every
+        if law is not None and not isinstance(law, STATE_FEEDBACK):
+            return self._simulate_user(law, s, K, plant, params, record_every)
         gains = None if K is None else finite_array("K", K)
         if gains is not None and gains.ndim != 2:
             raise ValueError(f"K must have shape ({self.dof}, 2) for one trajectory, got {gains.shape}")
-        start = None if x0 is None else finite_array("x0", x0, 2 * self.dof)
+        start = None if s.x0 is None else finite_array("x0", s.x0, 2 * self.dof)
         if start is not None and start.ndim != 1:
             raise ValueError(f"x0 must have shape ({2 * self.dof},) for one trajectory, got {start.shape}")
-        batch = self.simulate_batch(
-            start,
-            K=gains,
-            plant=plant,
-            controller=controller,
-            reference=reference,
-            t_final=t_final,
-            dt=dt,
-            control_period=control_period,
-            record_every=record_every,
-            metric_after=metric_after,
-            threads=1,
-            divergence_bound=divergence_bound,
-            n=1,
-            progress=progress,
-            torque=torque,
-            tau_max=tau_max,
-            noise_std=noise_std,
-            seed=seed,
-            torque_noise_std=torque_noise_std,
-            torque_factor=torque_factor,
-            delay=delay,
-            pulses=pulses,
-        )
+        plan = self._plan(s.with_(x0=start), gains, plant, params, law, record_every)
+        batch = run_batch(plan, s.with_(threads=1), 1)
         if len(batch) != 1:
             raise ValueError("simulate runs one trajectory: give one row of plant, controller and reference")
         if batch.diverged[0] or batch.trajectories is None:
             raise SimulationDiverged(
-                float(batch.diverged_time[0]), _engine.divergence_bound(divergence_bound)
+                float(batch.diverged_time[0]), _engine.divergence_bound(s.divergence_bound)
             )
+        kind = (
+            "state feedback" if law is not None else "open-loop torque" if plan.torque is not None else "lq"
+        )
+        info = self._info(plan, kind)
         metrics = (batch.rms_error[0], batch.max_abs_error_after[0], batch.max_abs_torque[0])
-        return Trajectory.from_record(batch.t, batch.trajectories[0], self.dof, metrics, self._inputs)
+        return self._trajectory(batch.t, batch.trajectories[0], metrics, plan.grid, info)
+
+    def _trajectory(
+        self, t: Array, record: Array, metrics: Any, grid: _engine.TimeGrid, info: dict[str, Any]
+    ) -> Trajectory:
+        return Trajectory.from_record(
+            t,
+            record,
+            self.dof,
+            metrics,
+            self._inputs,
+            metric_after=grid.metric_from_step * grid.dt,
+            model=self.name,
+            info=info,
+        )
+
+    def _info(self, plan: Plan, kind: str) -> dict[str, Any]:
+        """The settings of one run, JSON-ready: what its :class:`Trajectory` records in ``info``."""
+        rows, grid, fx = plan.rows, plan.grid, plan.effects
+        lq = kind == "lq"
+        return {
+            "K": rows["K"][0].reshape(self.dof, 2).tolist() if lq else None,
+            "controller_params": self._mapping(rows["controller"][0]) if lq else None,
+            "plant_params": self._mapping(rows["plant"][0]),
+            "x0": rows["x0"][0].tolist(),
+            "dt": grid.dt,
+            "t_final": grid.t_final,
+            "control_period": None if grid.hold_steps == 0 else grid.hold_steps * grid.dt,
+            "control": kind,
+            "tau_max": None if fx.tau_max is None else fx.tau_max[0].tolist(),
+            "noise_std": None if fx.noise_std is None else fx.noise_std[0].tolist(),
+            "seed": fx.seed if fx.noise_std is not None else None,
+        }
 
     def _simulate_user(
         self,
-        control: _engine.UserController,
-        x0: ArrayLike | None,
+        control: Control,
+        s: Scenario,
         K: ArrayLike | None,
         plant: ParamsMapping,
         controller: ParamsMapping,
-        reference: ArrayLike | None,
-        t_final: float,
-        dt: float,
-        control_period: float | None,
         record_every: int,
-        metric_after: float | None,
-        divergence_bound: float,
-        progress: _engine.Progress | None,
-        torque: object,
     ) -> Trajectory:
         if not callable(control):
             raise ValueError("control must be a callable control(t, x, x_ref, a_ref) -> tau")
-        if K is not None or controller is not None or torque is not None:
+        if s.tau_max is not None or s.noise_std is not None or s.disturbed:
+            raise ValueError(
+                "tau_max, noise_std and the disturbances act in the C engine's loop: a Python "
+                "control applies its own limits, measurements and disturbances"
+            )
+        if K is not None or controller is not None or s.torque is not None:
             raise ValueError("a user control replaces K, controller and torque: give none of them")
         grid = _engine.time_grid(
-            t_final, dt, control_period, positive_int("record_every", record_every), metric_after
+            s.t_final, s.dt, s.control_period, positive_int("record_every", record_every), s.metric_after
         )
         if grid.hold_steps not in (0, 1):
             raise ValueError("a user controller is sampled at every step: control_period must be None or dt")
         nx = 2 * self.dof
-        start = np.zeros(nx) if x0 is None else finite_array("x0", x0, nx)
+        start = np.zeros(nx) if s.x0 is None else finite_array("x0", s.x0, nx)
         if start.ndim != 1:
             raise ValueError(f"x0 must have shape ({nx},) for one trajectory, got {start.shape}")
-        p = _rows("plant", self.params(plant, "plant"), len(self.parameter_names))
-        ref = self._references(reference)
-        if len(p) != 1 or len(ref) != 1:
+        p = as_rows("plant", self.params(plant, "plant"), len(self.parameter_names))
+        sinusoids, tabulated = self._reference_rows(s.reference)
+        if len(p) != 1 or (sinusoids is not None and len(sinusoids) != 1):
             raise ValueError("simulate runs one trajectory: give one row of plant and reference")
         spec = _engine.RunSpec(
             x0=start[np.newaxis],
             p_plant=p,
             p_ctrl=p,  # unused
             K=np.ones((1, nx)),  # unused
-            sinusoids=ref,
-            reference=None,
+            sinusoids=sinusoids,
+            reference=tabulated,
             count=1,
             model=self.name,
         )
-        bound = _engine.divergence_bound(divergence_bound)
-        run = _engine.run_user_controller(control, spec, grid, bound, _engine.progress_callback(progress))
+        bound = _engine.divergence_bound(s.divergence_bound)
+        run = _engine.run_user_controller(control, spec, grid, bound, _engine.progress_callback(s.progress))
         summary = run.summaries[0]
         if summary[nx + 3] or run.records is None:
             raise SimulationDiverged(float(summary[nx + 4]), bound)
-        return Trajectory.from_record(run.t, run.records[0], self.dof, summary[nx : nx + 3], self._inputs)
+        plan = Plan(
+            self.name, {"x0": start[np.newaxis], "K": spec.K, "plant": p, "controller": p}, None, grid
+        )
+        return self._trajectory(run.t, run.records[0], summary[nx : nx + 3], grid, self._info(plan, "user"))
 
     def error_eigenvalues(self, K: ArrayLike) -> NDArray[np.complex128]:
         """The closed-loop error eigenvalues of each joint (eq. (19)), (n, 2)."""
@@ -864,40 +912,6 @@ class Mechanism:
         nx = 2 * self.dof
         A = self._eval("jacobian_x", x, u, p)[0].reshape(nx, nx)
         return A, self._input_jacobian(x, u, p)
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """One simulated closed loop of a mechanism, sampled every ``record_every`` steps."""
-
-    t: Array  # (S,)
-    q: Array  # (S, n)
-    qd: Array  # (S, n)
-    tau: Array  # (S, NU)
-    q_d: Array  # (S, n) the reference
-    qd_d: Array  # (S, n)
-    qdd_d: Array  # (S, n)
-    rms_error: float  # sqrt((1/T) int |e|^2 dt), e = q_d - q over all joints, trapezoid rule
-    max_abs_error_after: float  # the largest |e_i| from metric_after on
-    max_abs_torque: float
-
-    @property
-    def error(self) -> Array:
-        """e = q_d - q [rad], (S, n)."""
-        return self.q_d - self.q
-
-    @classmethod
-    def from_record(
-        cls, t: Array, record: Array, n: int, metrics: Any, inputs: int | None = None
-    ) -> Trajectory:
-        """From the driver's record columns x, u, x_ref, a_ref (n coordinates, ``inputs`` inputs,
-        default n) and the metrics (rms error, max |e| after, max |tau|)."""
-        rms, after, torque = (float(v) for v in metrics)
-        nu = n if inputs is None else inputs
-        widths = (n, n, nu, n, n, n)
-        edges = np.cumsum((0, *widths))
-        q, qd, tau, q_d, qd_d, qdd_d = (record[:, edges[i] : edges[i + 1]] for i in range(6))
-        return cls(t, q, qd, tau, q_d, qd_d, qdd_d, rms, after, torque)
 
 
 def mechanism(name: str, backend: str = "c") -> Mechanism:

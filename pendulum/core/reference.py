@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum.core._checks import finite_array, finite_scalar, strictly_increasing
-from pendulum.paper.model import model
+from pendulum.core.backends import evaluate, get_backend
 
 Array = NDArray[np.float64]
 
@@ -45,8 +45,13 @@ class Sinusoid:
         return np.array([self.amplitude, self.angular_frequency, self.phase, self.offset])
 
     def sample(self, t: Array) -> tuple[Array, Array, Array]:
-        x_ref, a_ref = model().reference_sinusoid(t, self.as_array())
-        return x_ref[..., 0], x_ref[..., 1], a_ref
+        """(q_d, dq_d, ddq_d) at the times ``t``, by the generated ``reference_sinusoid`` in C."""
+        times = finite_array("t", t)
+        # the one-coordinate model's generated sinusoid (every derived model prints the same one)
+        x_ref, a_ref = evaluate(
+            get_backend("c"), "reference_sinusoid", times[..., np.newaxis], self.as_array()
+        )
+        return x_ref[..., 0], x_ref[..., 1], a_ref[..., 0]
 
 
 #: The paper's reference (section IV): theta_d = cos(pi t / 2) / 10.

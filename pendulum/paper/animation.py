@@ -105,14 +105,14 @@ def _mechanism(model: Mechanism | str) -> Mechanism:
 
 def _angles(run: Trajectory | SimulationResult) -> tuple[NDArray[np.float64], NDArray[np.float64], Any]:
     """(t, q, q_d) of a mechanism's Trajectory or of the paper's SimulationResult (one joint)."""
-    if isinstance(run, Trajectory):
-        return np.asarray(run.t, float), np.asarray(run.q, float), np.asarray(run.q_d, float)
-    if isinstance(run, SimulationResult):
+    if isinstance(run, SimulationResult):  # first: a Trajectory whose columns are 1-D
         return (
             np.asarray(run.t, float),
             np.asarray(run.theta, float)[:, None],
             np.asarray(run.theta_d)[:, None],
         )
+    if isinstance(run, Trajectory):
+        return np.asarray(run.t, float), np.asarray(run.q, float), np.asarray(run.q_d, float)
     raise ValueError(f"trajectory must be a Trajectory or a SimulationResult, got {type(run).__name__}")
 
 

@@ -1,85 +1,107 @@
-"""Closed-loop simulation of one trajectory: fixed-step RK4 on the generated C."""
+"""The paper's pendulum runs, as a thin layer over ``Mechanism("pendulum")``.
+
+:func:`simulate` and :func:`simulate_batch` translate the paper's inputs (a
+:class:`~pendulum.Controller`, :class:`~pendulum.PendulumParams` or (4,) rows of m, L, g, b,
+[K1, K2] rows, a Sinusoid or a tabulated reference) into the mechanism's and return its results
+under the paper's names (theta, dtheta, ...); the runs themselves are the mechanism's.
+"""
 
 from __future__ import annotations
 
-import csv
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import IO, TextIO
+import warnings
+from dataclasses import replace
+from functools import cache
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from pendulum.core import _engine
 from pendulum.core._checks import finite_array, positive_int
-from pendulum.core._outputs import atomic_write
 from pendulum.core._saturation_noise import check_effects
+from pendulum.core.batch import BatchResult, as_rows
+from pendulum.core.mechanism import Mechanism, mechanism
 from pendulum.core.reference import PAPER_REFERENCE, Reference, Sinusoid, sinusoid_rows
+from pendulum.core.results import SimulationDiverged, Trajectory
+from pendulum.core.scenario import Scenario, scenario_of
 from pendulum.paper.control import DEFAULT_WEIGHTS, Controller
+from pendulum.paper.model import ParamsLike, gains_array, params_array
 from pendulum.paper.params import PendulumParams
 
 SampledTorque = _engine.SampledTorque  # torque samples on their own time grid (zero-order hold)
+PAPER_MODEL = "pendulum"  # the paper's model among the derived mechanisms
 
 Array = NDArray[np.float64]
+#: The settings of a call that gives none.
+DEFAULT_SCENARIO = Scenario()
+
+__all__ = ["SampledTorque", "SimulationDiverged", "SimulationResult", "simulate", "simulate_batch"]
 
 
-class SimulationDiverged(RuntimeError):
-    """The state became non-finite or left the divergence bound; ``time`` says when."""
-
-    def __init__(self, time: float, bound: float) -> None:
-        super().__init__(
-            f"simulation diverged at t = {time:.6g} s: "
-            f"a state entry exceeded {bound:g} in magnitude, or the state or a metric became non-finite"
-        )
-        self.time = time
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    """A simulated trajectory, sampled every ``record_every`` steps, with its metrics.
-
-    The columns are named as in the model and the C driver's records: state
+class SimulationResult(Trajectory):
+    """A run of the paper's pendulum: a :class:`~pendulum.core.results.Trajectory` whose columns
+    are 1-D (one joint) and also named as in the paper and the C driver's records: state
     ``theta``, ``dtheta``; input ``tau``; reference ``theta_d``, ``dtheta_d``, ``ddtheta_d``.
     """
 
-    t: Array
-    theta: Array
-    dtheta: Array
-    tau: Array
-    theta_d: Array
-    dtheta_d: Array
-    ddtheta_d: Array
-    rms_error: float  # sqrt((1/T) int e^2 dt), trapezoid rule over every step, not only the recorded
-    max_abs_error_after: float  # over t >= metric_after
-    max_abs_torque: float
-    metric_after: float
-    info: dict[str, object] = field(default_factory=dict)
+    @property
+    def theta(self) -> Array:
+        """Alias of ``q`` [rad]."""
+        return self.q
 
     @property
-    def error(self) -> Array:
-        """e = theta_d - theta [rad] (section III)."""
-        return self.theta_d - self.theta
+    def dtheta(self) -> Array:
+        """Alias of ``dq`` [rad/s]."""
+        return self.dq
 
     @property
-    def error_rate(self) -> Array:
-        """de/dt = dtheta_d - dtheta [rad/s]."""
-        return self.dtheta_d - self.dtheta
+    def theta_d(self) -> Array:
+        """Alias of ``q_d`` [rad]."""
+        return self.q_d
+
+    @property
+    def dtheta_d(self) -> Array:
+        """Alias of ``dq_d`` [rad/s]."""
+        return self.dq_d
+
+    @property
+    def ddtheta_d(self) -> Array:
+        """Alias of ``ddq_d`` [rad/s^2]."""
+        return self.ddq_d
 
     @property
     def omega(self) -> Array:
         """Alias of ``dtheta``, kept for compatibility."""
-        return self.dtheta
+        return self.dq
 
     @property
     def omega_d(self) -> Array:
         """Alias of ``dtheta_d``, kept for compatibility."""
-        return self.dtheta_d
+        return self.dq_d
 
     @property
     def alpha_d(self) -> Array:
         """Alias of ``ddtheta_d``, kept for compatibility."""
-        return self.ddtheta_d
+        return self.ddq_d
+
+    @classmethod
+    def of(cls, run: Trajectory) -> SimulationResult:
+        """The one-joint ``run`` with 1-D columns."""
+        return cls(
+            t=run.t,
+            q=run.q[:, 0],
+            dq=run.dq[:, 0],
+            tau=run.tau[:, 0],
+            q_d=run.q_d[:, 0],
+            dq_d=run.dq_d[:, 0],
+            ddq_d=run.ddq_d[:, 0],
+            rms_error=run.rms_error,
+            max_abs_error_after=run.max_abs_error_after,
+            max_abs_torque=run.max_abs_torque,
+            metric_after=run.metric_after,
+            model=run.model,
+            info=run.info,
+        )
 
     def overshoot(self) -> float:
         """Largest excursion of e past zero, opposite to e(0), in percent of |e(0)|; 0 if e(0) = 0.
@@ -93,6 +115,7 @@ class SimulationResult:
         return float(max(0.0, past.max()) / abs(e[0]) * 100.0)
 
     def columns(self) -> dict[str, Array]:
+        """The recorded columns under the paper's names, with the error and its rate."""
         return {
             "t": self.t,
             "theta": self.theta,
@@ -106,197 +129,234 @@ class SimulationResult:
         }
 
     def to_dict(self) -> dict[str, object]:
-        return {
-            **{name: values.tolist() for name, values in self.columns().items()},
-            "rms_error": self.rms_error,
-            "max_abs_error_after": self.max_abs_error_after,
-            "max_abs_torque": self.max_abs_torque,
-            "metric_after": self.metric_after,
-            "info": self.info,
-        }
+        """The columns (lists), the metrics and ``info``, JSON-ready."""
+        out = super().to_dict()
+        del out["model"]  # the paper's JSON shape, unchanged
+        return out
 
-    def to_csv(self, target: str | Path | TextIO) -> None:
-        """Write the columns as CSV to a path, or to an open text stream (sys.stdout, say).
 
-        A path is replaced only once the whole file is written (:func:`pendulum.core._outputs.atomic_write`):
-        a full disk leaves the old file, or none, and an OSError naming the path.
-        """
-        if not isinstance(target, (str, Path)):
-            self._write_csv(target)
-            return
-        with atomic_write(target, "w", newline="") as handle:
-            self._write_csv(handle)
+@cache
+def _pendulum() -> Mechanism:
+    """The paper's model as a mechanism, made once."""
+    return mechanism(PAPER_MODEL)
 
-    def _write_csv(self, handle: IO[str]) -> None:
-        columns = self.columns()
-        writer = csv.writer(handle, lineterminator="\n")
-        writer.writerow(columns)
-        writer.writerows(zip(*(c.tolist() for c in columns.values())))
+
+def _paper_scenario(scenario: object, settings: dict[str, Any]) -> tuple[Scenario, Any]:
+    """The Scenario of a call and its x0 (an array given first is x0; None there is refused, as
+    an x0 of None always was: the default start is the scenario's)."""
+    if not isinstance(scenario, Scenario):
+        if "x0" in settings:
+            raise TypeError("x0 given twice: positionally and as a keyword")
+        return scenario_of(None, settings), scenario
+    s = scenario_of(scenario, settings)
+    return s, (0.0, 0.0) if s.x0 is None else s.x0
 
 
 def simulate(
-    controller: Controller | _engine.UserController | None = None,
-    reference: Reference = PAPER_REFERENCE,
+    controller: Controller | PendulumParams | None = None,
+    reference: Reference | None = None,
     *,
+    K: ArrayLike | None = None,
     plant: PendulumParams | None = None,
-    x0: ArrayLike = (0.0, 0.0),
-    t_final: float = 10.0,
-    dt: float = 1e-3,
-    control_period: float | None = None,
-    record_every: int = 1,
-    metric_after: float | None = None,
-    divergence_bound: float = 1e6,
-    progress: _engine.Progress | None = None,
-    torque: ArrayLike | SampledTorque | Callable[[float], ArrayLike] | None = None,
-    tau_max: float | None = None,
-    noise_std: ArrayLike | None = None,
-    seed: int = 0,
+    control: _engine.UserController | None = None,
+    scenario: Scenario | None = None,
+    **settings: Any,
 ) -> SimulationResult:
-    """Simulate the LQ computed-torque loop with fixed-step RK4 (or the plant under a given torque).
+    """Simulate the LQ computed-torque loop with fixed-step RK4 (or the plant under a given torque):
+    ``Mechanism("pendulum").simulate`` under the paper's names.
 
-    Args:
-        controller: gains and the controller's model; default ``Controller.lq(20, 20, 1)``.
-            Or a user controller, a callable ``controller(t, x, x_ref, a_ref) -> tau`` of
-            floats and (2,), (2,), (1,) arrays, returning a scalar torque: it is called once per
-            step at t = k dt and its torque held over the step (sampled-data control with
-            control_period = dt; control_period must then be None or dt). x_ref and a_ref are
-            read-only; x is the controller's own copy. It runs in Python: ~10 us a step plus the
-            controller's own time, against ~0.15 us a step for the C loop (60x slower with a free
-            controller; an LQ law through ``backends.evaluate`` adds ~15 us), at most 10^7 steps.
-            Must be None with ``torque``.
-        reference: the desired trajectory; default the paper's (section IV).
-        plant: the plant's parameters (default the paper's); may differ from the controller's.
-        x0: initial state [theta, dtheta] (the paper does not state one; default rest).
-        t_final, dt: duration and step [s]; t_final must be a whole number of steps, at most
-            10^9 of them. dt must be inside RK4's stability region for the loop integrated (see
-            Raises).
-        control_period: None evaluates the controller at every RK4 stage (the paper's continuous
-            loop); a multiple of dt holds the torque over each period, as a digital controller.
-        record_every: keep every k-th step (the last step always).
-        metric_after: the time from which ``max_abs_error_after`` counts [s]; default 5 s, or
-            t_final when shorter.
-        divergence_bound: |theta| or |dtheta| above it (or a non-finite state or metric) stops the
-            run with SimulationDiverged.
-        progress: called as ``progress(done, total)`` in trajectory-steps from this thread, at most
-            four times a second and once at the end with done == total.
-        torque: open loop, no controller: the torque applied to the plant, held over each step
-            (zero-order hold) and recorded: an array of the torque at the steps t = k dt, either
-            n_steps samples (k = 0 .. n_steps - 1; the last is held at t_final) or n_steps + 1
-            (k = 0 .. n_steps; the last one is only recorded); a :class:`SampledTorque` on its
-            own time grid, resampled by zero-order hold; or a callable ``t -> tau`` called at
-            every step time. The recorded ``tau`` of a sampled-data run (control_period = dt)
-            replays it exactly. The metrics are against ``reference`` as usual.
-        tau_max: torque saturation |tau| <= tau_max [N m] (> 0; None or inf: no limit); ``tau``
-            and ``max_abs_torque`` are the applied, clipped torque. Also limits a given ``torque``.
-        noise_std: ``[std of theta, std of dtheta]`` in rad and rad/s of Gaussian measurement noise
-            that the LQ controller sees (the plant and the metrics use the true state): one draw
-            per step held over its RK4 stages, or one per sample with ``control_period``. Zero
-            is no noise, bit for bit. Not with ``torque`` (no controller to measure).
-        seed: the noise's seed, 0 .. 2^64 - 1; the run is trajectory 0 of
-            :func:`pendulum.simulate_batch` with the same seed, bit for bit.
-            ``pendulum.measurement_noise(steps, 0, seed)`` gives the standard normal draws.
+    Parameters
+    ----------
+    controller : Controller or PendulumParams, optional
+        A :class:`pendulum.Controller` (its gains and its model), or the controller's model
+        parameters alone (with ``K``). Default ``Controller.lq(20, 20, 1)``. A callable here is
+        deprecated: give it as ``control=``.
+    reference : Sinusoid, CallableReference or SampledReference, optional
+        The desired trajectory; default the paper's (section IV). Also a Scenario setting.
+    K : array_like, optional
+        The gains [K1, K2] (both > 0) instead of a Controller's; its model is then ``controller``
+        (default the paper's).
+    plant : PendulumParams, optional
+        The plant's parameters (default the paper's); may differ from the controller's.
+    control : callable, optional
+        A Python controller ``control(t, x, x_ref, a_ref) -> tau`` of floats and (2,), (2,), (1,)
+        arrays, returning a scalar torque, instead of the LQ law: called once per step at
+        t = k dt, its torque held over the step (control_period None or dt); x_ref and a_ref are
+        read-only, x is its own copy. It runs in Python: ~10 us a step plus its own time, against
+        ~0.15 us a step for the C loop, at most 10^7 steps; not with ``tau_max`` or ``noise_std``.
+    scenario : Scenario, optional
+        The run settings (:class:`pendulum.Scenario`): ``x0`` [theta, dtheta] (default rest),
+        t_final, dt, control_period, record_every (default 1), metric_after, divergence_bound,
+        progress, the open-loop ``torque`` (no controller then), ``tau_max`` (a scalar here),
+        ``noise_std`` [std of theta, std of dtheta] and ``seed`` (the run is trajectory 0 of
+        :func:`simulate_batch` with the same seed, bit for bit).
+    **settings
+        Any field of :class:`pendulum.Scenario`, over ``scenario``'s.
 
-    The metrics are over every step: ``rms_error`` is the time-integral RMS
-    sqrt((1/T) int_0^T e^2 dt) by the trapezoid rule on the step grid (both ends weighted 1/2),
-    ``max_abs_error_after`` the largest |e| from ``metric_after``, ``max_abs_torque`` the largest |tau|.
+    Returns
+    -------
+    SimulationResult
+        The records (every ``record_every``-th step and the last), the metrics over every step
+        (``rms_error`` the trapezoid-rule RMS of e, ``max_abs_error_after`` from
+        ``metric_after``, ``max_abs_torque``) and the settings (``info``).
 
-    Raises:
-        ValueError: an invalid argument; a run larger than the engine's bounds (steps, memory);
-            a dt outside RK4's stability region for the closed loop (continuous control) or for
-            the open-loop plant at theta = 0 and pi (sampled-data control), with the largest dt
-            allowed; a control_period at which the sampled-data loop is unstable (the discrete
-            eigenvalue of the design's error dynamics,
-            :func:`pendulum.core.linear_design.check_control_period`),
-            with the largest stable period.
-        SimulationDiverged: the state left ``divergence_bound`` or a metric overflowed.
-        KeyboardInterrupt: Ctrl-C, within a fraction of a second, once the C worker has stopped.
+    Raises
+    ------
+    ValueError
+        An invalid argument; a run above the engine's bounds (steps, memory); a dt outside RK4's
+        stability region for the closed loop (continuous control) or for the open-loop plant at
+        theta = 0 and pi (sampled-data control), with the largest dt allowed; a control_period
+        at which the sampled-data loop is unstable, with the largest stable period.
+    SimulationDiverged
+        The state left ``divergence_bound`` or a metric overflowed.
+    TypeError
+        An unknown setting.
+    KeyboardInterrupt
+        Ctrl-C, within a fraction of a second, once the C worker has stopped.
     """
-    source = None
-    if torque is not None:
-        if controller is not None:
-            raise ValueError(
-                "give either a controller or an open-loop torque, not both (controller must be None)"
-            )
-        if control_period is not None:
-            raise ValueError("control_period is for a controller: an open-loop torque is held over each step")
-        source = _engine.torque_source(torque)
-    user = None
-    if controller is not None and not isinstance(controller, Controller):
-        if not callable(controller):
-            raise ValueError(
-                "controller must be a pendulum.Controller or a callable controller(t, x, x_ref, a_ref) -> tau"
-            )
-        user = controller
-    fx = check_effects(tau_max, noise_std, seed, dof=1, inputs=1)
-    if user is not None and not fx.none:
+    if "record_every" in settings:  # None is a batch's summaries only: a run records
+        positive_int("record_every", settings["record_every"])
+    if reference is not None:
+        settings = {**settings, "reference": reference}
+    s = scenario_of(scenario, settings)
+    given = controller
+    if callable(controller) and not isinstance(controller, (Controller, PendulumParams)):
+        warnings.warn(
+            "simulate(callable) is deprecated: give a Python controller as control=", DeprecationWarning, 2
+        )
+        if control is not None:
+            raise ValueError("give the Python controller once, as control=")
+        control, controller = controller, None
+    if s.torque is not None and (given is not None or control is not None):
+        raise ValueError(
+            "give either a controller or an open-loop torque, not both (controller must be None)"
+        )
+    if s.torque is not None and s.control_period is not None:
+        raise ValueError("control_period is for a controller: an open-loop torque is held over each step")
+    if controller is not None and not isinstance(controller, (Controller, PendulumParams)):
+        raise ValueError(
+            "controller must be a pendulum.Controller (or its model, a PendulumParams); "
+            "a Python controller is control=callable(t, x, x_ref, a_ref) -> tau"
+        )
+    if control is not None and not callable(control):
+        raise ValueError("control must be a callable control(t, x, x_ref, a_ref) -> tau")
+    fx = check_effects(s.tau_max, s.noise_std, s.seed, dof=1, inputs=1)
+    if control is not None and not fx.none:
         raise ValueError(
             "tau_max and noise_std act on the C engine's LQ controller: a Python controller "
             "applies its own limits and measurements"
         )
-    if source is not None and fx.noise_std is not None:
+    if s.torque is not None and fx.noise_std is not None:
         raise ValueError("noise_std is measurement noise seen by a controller: an open-loop torque has none")
-    # with torque= or a user controller the driver still reads (and ignores) gains and a model
-    controller = Controller.lq(*DEFAULT_WEIGHTS) if not isinstance(controller, Controller) else controller
     plant = PendulumParams() if plant is None else plant
     if not isinstance(plant, PendulumParams):
         raise ValueError("plant must be a PendulumParams")
-    start = finite_array("x0", x0)
+    start = finite_array("x0", (0.0, 0.0) if s.x0 is None else s.x0)
     if start.shape != (2,):
         raise ValueError(f"x0 must be [theta, dtheta], got shape {start.shape}")
-    bound = _engine.divergence_bound(divergence_bound)
-    report = _engine.progress_callback(progress)
-    stride = positive_int("record_every", record_every)  # simulate always keeps its trajectory
-    grid = _engine.time_grid(t_final, dt, control_period, stride, metric_after)
-    if user is not None and grid.hold_steps not in (0, 1):
-        raise ValueError("a user controller is sampled at every step: control_period must be None or dt")
-    if not isinstance(reference, (Sinusoid, Reference)):
+    ref = PAPER_REFERENCE if s.reference is None else s.reference
+    if not isinstance(ref, (Sinusoid, Reference)):
         raise ValueError("reference must be a Sinusoid, CallableReference or SampledReference")
+    gains, model_params = _gains_and_model(controller, K, lq=s.torque is None and control is None)
+    if control is not None:
+        s = s.with_(tau_max=None, noise_std=None)  # a limit of inf is none: checked above
+    run = _pendulum().simulate(
+        s.with_(x0=start, reference=ref),
+        K=gains,
+        plant=plant.as_dict(),
+        controller=model_params,
+        control=control,
+    )
+    info = dict(run.info)
+    if info["K"] is not None:
+        info["K"] = info["K"][0]  # the paper's [K1, K2]
+    if info["tau_max"] is not None:
+        info["tau_max"] = info["tau_max"][0]  # the paper's scalar limit
+    return SimulationResult.of(replace(run, info=info))
+
+
+def _gains_and_model(
+    controller: Controller | PendulumParams | None, K: ArrayLike | None, lq: bool
+) -> tuple[Array | None, dict[str, float] | None]:
+    """The mechanism's K (1, 2) and controller parameters of the paper's controller arguments."""
+    if isinstance(controller, Controller):
+        if K is not None:
+            raise ValueError("give the gains once: a Controller, or K= with the controller's model")
+        return controller.gains[np.newaxis], controller.params.as_dict()
+    if not lq:
+        if K is not None or controller is not None:
+            raise ValueError("an open-loop torque or a Python control replaces K and the controller's model")
+        return None, None
+    if K is None:
+        return Controller.lq(*DEFAULT_WEIGHTS).gains[np.newaxis], (controller or PendulumParams()).as_dict()
+    gains = gains_array(K)
+    if gains.shape != (2,):
+        raise ValueError(f"K must be [K1, K2] for one trajectory, got shape {gains.shape}")
+    return gains[np.newaxis], (controller or PendulumParams()).as_dict()
+
+
+def simulate_batch(
+    scenario: Scenario | ArrayLike = DEFAULT_SCENARIO,
+    *,
+    K: ArrayLike | None = None,
+    plant: ParamsLike = None,
+    controller: ParamsLike = None,
+    n: int | None = None,
+    **settings: Any,
+) -> BatchResult:
+    """Simulate N closed loops of the paper's pendulum: ``Mechanism("pendulum").simulate_batch``
+    under the paper's names; every per-trajectory input is one row (broadcast) or N rows.
+
+    Parameters
+    ----------
+    scenario : Scenario, optional
+        The run settings (:class:`pendulum.Scenario`); an array here is ``x0``, (2,) or (N, 2)
+        (default rest).
+        ``reference``: a Sinusoid or (4,)/(N, 4) rows of sinusoid parameters (amplitude, angular
+        frequency, phase, offset), evaluated in C; or any Reference, shared by all.
+        ``tau_max``: a scalar, or (N,) a limit per trajectory; ``noise_std``: (2,) or (N, 2) std
+        of theta [rad] and dtheta [rad/s]. ``record_every`` None keeps summaries only.
+    K : array_like, optional
+        (2,) or (N, 2) gains [K1, K2], both > 0.
+    plant, controller : PendulumParams or array_like, optional
+        PendulumParams, or (4,)/(N, 4) rows of m, L, g, b; default the paper's.
+    n : int, optional
+        The number of trajectories when every input is a single row.
+    **settings
+        Any field of :class:`pendulum.Scenario`, over ``scenario``'s.
+
+    Returns
+    -------
+    BatchResult
+        As :meth:`pendulum.Mechanism.simulate_batch`'s.
+
+    Raises
+    ------
+    ValueError, TypeError, KeyboardInterrupt
+        As :meth:`pendulum.Mechanism.simulate_batch`.
+    """
+    s, start = _paper_scenario(scenario, settings)
+    # checked in the mechanism's order (the controller, the grid, then the rows), before the rows
+    # are translated: the same refusal comes first
+    if s.torque is None and K is None:
+        raise ValueError("K is required: the gains of the closed loop (or give an open-loop torque=)")
+    if s.torque is not None and (K is not None or controller is not None):
+        raise ValueError("give either a controller (K, controller) or an open-loop torque, not both")
+    _engine.time_grid(s.t_final, s.dt, s.control_period, s.record_every, s.metric_after)
+    x0 = as_rows("x0", finite_array("x0", start, 2), 2)
+    gains = None if K is None else as_rows("K", gains_array(K), 2)[:, np.newaxis, :]
+    reference = PAPER_REFERENCE if s.reference is None else s.reference
     sinusoids = sinusoid_rows(reference)
-    spec = _engine.RunSpec(
-        x0=start[np.newaxis],
-        p_plant=plant.as_array()[np.newaxis],
-        p_ctrl=controller.params.as_array()[np.newaxis],
-        K=controller.gains[np.newaxis],
-        sinusoids=sinusoids,
-        reference=reference if sinusoids is None else None,
-        count=1,
-        torque=source,
-        effects=fx,
+    return _pendulum().simulate_batch(
+        s.with_(x0=x0, reference=reference if sinusoids is None else as_rows("reference", sinusoids, 4)),
+        K=gains,
+        plant=_columns("plant", plant),
+        controller=None if controller is None else _columns("controller", controller),
+        n=n,
     )
-    # one trajectory: an unstable step is refused (ValueError), never flagged
-    if user is not None:
-        run = _engine.run_user_controller(user, spec, grid, bound, report)
-    else:
-        run = _engine.execute(spec, grid, bound, threads=1, progress=report)
-    summary = run.summaries[0]
-    if summary[5]:
-        raise SimulationDiverged(float(summary[6]), bound)
-    assert run.records is not None  # record_every >= 1
-    t, rec = run.t, run.records[0]
-    lq = source is None and user is None
-    return SimulationResult(
-        t=t,
-        theta=rec[:, 0],
-        dtheta=rec[:, 1],
-        tau=rec[:, 2],
-        theta_d=rec[:, 3],
-        dtheta_d=rec[:, 4],
-        ddtheta_d=rec[:, 5],
-        rms_error=float(summary[2]),
-        max_abs_error_after=float(summary[3]),
-        max_abs_torque=float(summary[4]),
-        metric_after=grid.metric_from_step * grid.dt,
-        info={
-            "K": list(controller.K) if lq else None,
-            "controller_params": controller.params.as_dict() if lq else None,
-            "plant_params": plant.as_dict(),
-            "x0": start.tolist(),
-            "dt": grid.dt,
-            "t_final": grid.t_final,
-            "control_period": None if grid.hold_steps == 0 else grid.hold_steps * grid.dt,
-            "control": "open-loop torque" if source is not None else "user" if user is not None else "lq",
-            "tau_max": None if fx.tau_max is None else float(fx.tau_max[0, 0]),
-            "noise_std": None if fx.noise_std is None else fx.noise_std[0].tolist(),
-            "seed": fx.seed if fx.noise_std is not None else None,
-        },
-    )
+
+
+def _columns(name: str, value: ParamsLike) -> dict[str, Array]:
+    """The paper's parameters (PendulumParams or rows of m, L, g, b) as the mechanism's mapping."""
+    rows = as_rows(name, params_array(value, name), 4)
+    return {p: rows[:, i] for i, p in enumerate(_pendulum().parameter_names)}

@@ -50,10 +50,11 @@ from pendulum.core._checks import (
 )
 from pendulum.core._outputs import atomic_write
 from pendulum.core.backends import PAPER_MODEL
-from pendulum.core.batch import BatchResult, simulate_batch
+from pendulum.core.batch import BatchResult
 from pendulum.core.mechanism import mechanism, mechanisms
 from pendulum.core.reference import PAPER_REFERENCE
 from pendulum.paper.control import DEFAULT_WEIGHTS
+from pendulum.paper.simulate import simulate_batch
 
 if TYPE_CHECKING:
     from distributed import Client

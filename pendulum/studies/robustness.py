@@ -32,9 +32,9 @@ from pendulum.core import _engine
 from pendulum.core._checks import finite_array, gains_rows, low_high, positive_int, scalar_with_rule
 from pendulum.core._outputs import atomic_write, write_text
 from pendulum.core.backends import evaluate, get_backend
-from pendulum.core.batch import simulate_batch
 from pendulum.core.reference import PAPER_REFERENCE, Sinusoid
 from pendulum.paper.model import ParamsLike, params_array
+from pendulum.paper.simulate import simulate_batch
 
 if TYPE_CHECKING:  # matplotlib is imported by the figure, dask by a run on a cluster
     from distributed import Client
