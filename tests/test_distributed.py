@@ -340,7 +340,7 @@ def test_a_state_feedback_batch_with_disturbances_on_the_cluster(client):
     x_eq = np.array([np.pi, 0.0, 0.0, 0.0])
     x0 = x_eq + np.outer(np.linspace(0.0, 0.04, 9), [1.0, 0.0, 0.0, 0.0])
     kwargs = dict(
-        controller=pendulum.LQRController(K * np.linspace(0.9, 1.1, 9)[:, None, None], x_eq),
+        control=pendulum.LQRController(K * np.linspace(0.9, 1.1, 9)[:, None, None], x_eq),
         t_final=0.4,
         dt=2e-3,
         control_period=4e-3,

@@ -52,7 +52,7 @@ CTRL_C_SCRIPT = textwrap.dedent(
     # computed torque, or (an underactuated model) the general loop's state feedback at rest
     nx, nu = 2 * model.dof, len(model.input_names)
     law = (
-        dict(controller=pendulum.LQRController(np.zeros((nu, nx)), np.zeros(nx)))
+        dict(control=pendulum.LQRController(np.zeros((nu, nx)), np.zeros(nx)))
         if model.unactuated_joints
         else dict(K=model.lq_gains(20, 20, 1))
     )

@@ -78,7 +78,7 @@ def _lq_law(controller: Controller):  # type: ignore[no-untyped-def]
 def test_user_controller_matches_sampled_data_c_run() -> None:
     controller = Controller.lq(20, 20, 1)
     run = _sampled()
-    user = simulate(_lq_law(controller), x0=X0, t_final=T, dt=DT)
+    user = simulate(control=_lq_law(controller), x0=X0, t_final=T, dt=DT)
     _close(user, run, TOL)
     assert user.info["control"] == "user"
     # a mismatched plant, a tabulated reference, record_every
@@ -86,12 +86,12 @@ def test_user_controller_matches_sampled_data_c_run() -> None:
     ref = pendulum.CallableReference(lambda t: (0.1 * np.sin(t), 0.1 * np.cos(t), -0.1 * np.sin(t)))
     kw = dict(plant=plant, x0=X0, t_final=T, dt=DT, record_every=3)
     c_run = simulate(controller, ref, control_period=DT, **kw)  # type: ignore[arg-type]
-    _close(simulate(_lq_law(controller), ref, **kw), c_run, TOL)  # type: ignore[arg-type]
+    _close(simulate(reference=ref, control=_lq_law(controller), **kw), c_run, TOL)  # type: ignore[arg-type]
 
 
 def test_user_controller_divergence() -> None:
     with pytest.raises(pendulum.SimulationDiverged):
-        simulate(lambda t, x, r, a: 50.0, x0=X0, t_final=T, dt=DT, divergence_bound=10.0)
+        simulate(control=lambda t, x, r, a: 50.0, x0=X0, t_final=T, dt=DT, divergence_bound=10.0)
 
 
 @pytest.mark.parametrize(
@@ -108,14 +108,14 @@ def test_user_controller_divergence() -> None:
         ({"torque": lambda t: [1.0, 2.0]}, r"shape \(2,\) at t = 0 s"),
         ({"torque": lambda t: np.nan if t > 1 else 0.0}, "non-finite torque .* at t = 1.001 s"),
         ({"torque": SampledTorque([0.5, 1.0], [1.0, 2.0])}, "start at t <= 0"),
-        ({"controller": lambda t, x, r, a: np.ones(3)}, r"controller must return .* at t = 0 s"),
+        ({"control": lambda t, x, r, a: np.ones(3)}, r"controller must return .* at t = 0 s"),
         (
-            {"controller": lambda t, x, r, a: np.inf if t > 0.5 else 0.0},
+            {"control": lambda t, x, r, a: np.inf if t > 0.5 else 0.0},
             "non-finite torque .* at t = 0.501 s",
         ),
-        ({"controller": lambda t, x, r, a: "x"}, "controller returned 'x' at t = 0 s"),
+        ({"control": lambda t, x, r, a: "x"}, "controller returned 'x' at t = 0 s"),
         (
-            {"controller": lambda t, x, r, a: 0.0, "control_period": 2 * DT},
+            {"control": lambda t, x, r, a: 0.0, "control_period": 2 * DT},
             "control_period must be None or dt",
         ),
         ({"controller": 3}, "controller must be"),

@@ -389,7 +389,7 @@ def test_noise_and_limits_refused_where_they_mean_nothing():
     with pytest.raises(ValueError, match="an open-loop torque has none"):
         pendulum.simulate(torque=np.zeros(101), t_final=0.1, noise_std=(0.1, 0.1))
     with pytest.raises(ValueError, match="a Python controller"):
-        pendulum.simulate(lambda t, x, r, a: 0.0, t_final=0.1, tau_max=1.0)
+        pendulum.simulate(control=lambda t, x, r, a: 0.0, t_final=0.1, tau_max=1.0)
     arm = pendulum.mechanism("arm2")
     with pytest.raises(ValueError, match="a Python control"):
         arm.simulate(control=lambda t, x, r, a: np.zeros(2), t_final=0.1, noise_std=(0.1, 0.1))

@@ -247,7 +247,7 @@ def test_lqr_stabilises_the_pendubot_upright_and_equals_the_python_reference(
     x0 = UPRIGHT + [0.05, 0.0, 0.0, 0.0]
     ctrl = pendulum.LQRController(K, UPRIGHT)
     run = pendubot.simulate(
-        x0, controller=ctrl, t_final=n * dt, dt=dt, control_period=None if hold == 0 else hold * dt
+        x0, control=ctrl, t_final=n * dt, dt=dt, control_period=None if hold == 0 else hold * dt
     )
     fb = feedback_rows(ctrl, 2, 1)
     states, torques, _ = Reference(pendubot, fb).run(x0, dt, n, hold=hold, tau_max=6.0)
@@ -261,7 +261,7 @@ def test_lqr_stabilises_the_pendubot_upright_and_equals_the_python_reference(
     K11, _ = lqr_gain(pendubot, UPRIGHT, np.diag([10.0, 10.0, 1.0, 1.0]), np.array([[1.0]]), frictionless)
     settled = pendubot.simulate(
         x0,
-        controller=pendulum.LQRController(K11, UPRIGHT),
+        control=pendulum.LQRController(K11, UPRIGHT),
         plant=frictionless,
         t_final=4.0,
         dt=dt,
@@ -277,11 +277,11 @@ def test_lqr_wraps_the_angles(
     K, _ = upright_lqr
     x0 = UPRIGHT + [0.05, 0.0, 0.0, 0.0]
     shifted = x0 + [TWO_PI, -TWO_PI, 0, 0]
-    a = pendubot.simulate(x0, controller=pendulum.LQRController(K, UPRIGHT), t_final=0.5, dt=2e-3)
-    b = pendubot.simulate(shifted, controller=pendulum.LQRController(K, UPRIGHT), t_final=0.5, dt=2e-3)
+    a = pendubot.simulate(x0, control=pendulum.LQRController(K, UPRIGHT), t_final=0.5, dt=2e-3)
+    b = pendubot.simulate(shifted, control=pendulum.LQRController(K, UPRIGHT), t_final=0.5, dt=2e-3)
     np.testing.assert_allclose(b.tau, a.tau, atol=1e-9)
     off = pendubot.simulate(
-        shifted, controller=pendulum.LQRController(K, UPRIGHT, wrap=False), t_final=0.02, dt=2e-3
+        shifted, control=pendulum.LQRController(K, UPRIGHT, wrap=False), t_final=0.02, dt=2e-3
     )
     assert abs(off.tau[0, 0]) == 6.0  # the unwrapped error is a turn: saturated
 
@@ -303,7 +303,7 @@ def test_tvlqr_equals_the_python_reference(pendubot: pendulum.Mechanism, hold: i
     x0 = UPRIGHT + [0.02, -0.01, 0.0, 0.0]
     run = pendubot.simulate(
         x0,
-        controller=ctrl,
+        control=ctrl,
         t_final=n * dt,
         dt=dt,
         control_period=None if hold == 0 else hold * dt,
@@ -334,7 +334,7 @@ def test_switch_fires_at_the_right_step(pendubot: pendulum.Mechanism) -> None:
             swing, pendulum.LQRController(K, UPRIGHT), S, rho=rho, rho_out=rho_out
         )
         run = pendubot.simulate(
-            x0, controller=ctrl, t_final=n * dt, dt=dt, control_period=dt, plant=MODEL_1_1, pulses=pulses
+            x0, control=ctrl, t_final=n * dt, dt=dt, control_period=dt, plant=MODEL_1_1, pulses=pulses
         )
         states, _, modes = Reference(pendubot, feedback_rows(ctrl, 2, 1), MODEL_1_1).run(
             x0, dt, n, hold=1, tau_max=6.0, pulses=None if pulses is None else np.array(pulses)
@@ -362,7 +362,7 @@ def test_batch_rows_per_trajectory_equal_single_runs(
     plant = {"m2": np.linspace(0.55, 0.7, 5)}
     batch = pendubot.simulate_batch(
         x0,
-        controller=pendulum.LQRController(gains, UPRIGHT),
+        control=pendulum.LQRController(gains, UPRIGHT),
         plant=plant,
         t_final=1.0,
         dt=2e-3,
@@ -374,7 +374,7 @@ def test_batch_rows_per_trajectory_equal_single_runs(
     for i in range(5):
         one = pendubot.simulate_batch(
             x0[i],
-            controller=pendulum.LQRController(gains[i], UPRIGHT),
+            control=pendulum.LQRController(gains[i], UPRIGHT),
             plant={"m2": plant["m2"][i]},
             t_final=1.0,
             dt=2e-3,
@@ -406,7 +406,7 @@ def test_disturbances_equal_the_python_reference(
     ctrl = pendulum.LQRController(K, UPRIGHT)
     run = pendubot.simulate(
         x0,
-        controller=ctrl,
+        control=ctrl,
         t_final=n * dt,
         dt=dt,
         control_period=None if hold == 0 else hold * dt,
@@ -414,7 +414,7 @@ def test_disturbances_equal_the_python_reference(
         **effect,
     )
     plain = pendubot.simulate(
-        x0, controller=ctrl, t_final=n * dt, dt=dt, control_period=None if hold == 0 else hold * dt
+        x0, control=ctrl, t_final=n * dt, dt=dt, control_period=None if hold == 0 else hold * dt
     )
     states, torques, _ = Reference(pendubot, feedback_rows(ctrl, 2, 1)).run(
         x0,
@@ -440,10 +440,10 @@ def test_disturbances_off_are_bitwise_the_plain_run(
     K, _ = upright_lqr
     x0 = UPRIGHT + [0.04, 0.0, 0.0, 0.0]
     ctrl = pendulum.LQRController(K, UPRIGHT)
-    plain = pendubot.simulate(x0, controller=ctrl, t_final=0.5, dt=2e-3)
+    plain = pendubot.simulate(x0, control=ctrl, t_final=0.5, dt=2e-3)
     off = pendubot.simulate(
         x0,
-        controller=ctrl,
+        control=ctrl,
         t_final=0.5,
         dt=2e-3,
         torque_noise_std=0.0,
@@ -454,7 +454,7 @@ def test_disturbances_off_are_bitwise_the_plain_run(
     np.testing.assert_array_equal(off.q, plain.q)
     np.testing.assert_array_equal(off.tau, plain.tau)
     # a pulse of zero amplitude goes through M^-1 and adds zero: still bitwise
-    zero = pendubot.simulate(x0, controller=ctrl, t_final=0.5, dt=2e-3, pulses=[[0.2, 0.05, 0.0, 1]])
+    zero = pendubot.simulate(x0, control=ctrl, t_final=0.5, dt=2e-3, pulses=[[0.2, 0.05, 0.0, 1]])
     np.testing.assert_array_equal(zero.q, plain.q)
 
 
@@ -475,13 +475,13 @@ def test_input_errors_name_the_argument(
     K, S = upright_lqr
     ctrl = pendulum.LQRController(K, UPRIGHT)
     with pytest.raises(ValueError, match="replaces K, torque and reference"):
-        pendubot.simulate(controller=ctrl, K=np.ones((2, 2)))
+        pendubot.simulate(control=ctrl, K=np.ones((2, 2)))
     with pytest.raises(ValueError, match=r"LQRController.K must have shape \(1, 4\)"):
-        pendubot.simulate(controller=pendulum.LQRController(np.ones(3), UPRIGHT))
+        pendubot.simulate(control=pendulum.LQRController(np.ones(3), UPRIGHT))
     with pytest.raises(ValueError, match="rho_out must be >= rho"):
-        pendubot.simulate(controller=pendulum.SwitchedController(_table(), ctrl, S, rho=1.0, rho_out=0.5))
+        pendubot.simulate(control=pendulum.SwitchedController(_table(), ctrl, S, rho=1.0, rho_out=0.5))
     with pytest.raises(ValueError, match="pulses: every joint must be an index 0 .. 1"):
-        pendubot.simulate(controller=ctrl, pulses=[[0.1, 0.1, 1.0, 2]])
+        pendubot.simulate(control=ctrl, pulses=[[0.1, 0.1, 1.0, 2]])
     with pytest.raises(ValueError, match="delay delays what a controller measures"):
         pendubot.simulate(torque=np.zeros(101), t_final=0.1, delay=0.01)
     with pytest.raises(ValueError, match="not with computed torque"):
