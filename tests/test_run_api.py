@@ -193,7 +193,7 @@ def test_arm2_and_pendulum_round_trip_through_csv_and_dict(tmp_path: Path) -> No
     assert list(table)[:5] == ["t", "q_1", "q_2", "dq_1", "dq_2"] and "tau_2" in table and "e_2" in table
     assert np.array_equal(table["q_2"], run.q[:, 1]) and np.array_equal(table["e_1"], run.error[:, 0])
     data = json.loads(json.dumps(run.to_dict()))
-    assert data["model"] == "arm2" and data["rms_error"] == run.rms_error
+    assert data["model"] == "arm2" and data["rms_error"] == run.rms_error == run.metrics["rms_error"]
     assert np.array_equal(data["dq_d_2"], run.dq_d[:, 1]) and data["info"]["K"] == run.info["K"]
     paper = pendulum.simulate(record_every=7, **SHORT)
     stream = io.StringIO()

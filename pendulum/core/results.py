@@ -113,6 +113,15 @@ class Trajectory:
         return self.dq_d - self.dq
 
     @property
+    def metrics(self) -> dict[str, float]:
+        """The run's metrics by name: rms_error, max_abs_error_after, max_abs_torque."""
+        return {
+            "rms_error": self.rms_error,
+            "max_abs_error_after": self.max_abs_error_after,
+            "max_abs_torque": self.max_abs_torque,
+        }
+
+    @property
     def diverged(self) -> bool:
         """Always False: a diverging run raises :class:`SimulationDiverged` instead."""
         return False
@@ -160,9 +169,7 @@ class Trajectory:
         """The columns (lists) and the metrics, JSON-ready."""
         return {
             **{name: values.tolist() for name, values in self.columns().items()},
-            "rms_error": self.rms_error,
-            "max_abs_error_after": self.max_abs_error_after,
-            "max_abs_torque": self.max_abs_torque,
+            **self.metrics,
             "metric_after": self.metric_after,
             "model": self.model,
             "info": self.info,
