@@ -32,7 +32,6 @@ from pendulum.core import _engine
 from pendulum.core._checks import finite_array, gains_rows, low_high, positive_int, scalar_with_rule
 from pendulum.core._outputs import atomic_write, write_text
 from pendulum.core.backends import evaluate, get_backend, metadata
-from pendulum.core.batch import simulate_batch
 from pendulum.core.mechanism import mechanism
 from pendulum.core.reference import PAPER_REFERENCE, Sinusoid
 from pendulum.studies._parameters import parameter_values
@@ -306,12 +305,12 @@ def robustness_map(
     controller[:, NAMES.index(x_name)] *= rx.ravel()
     controller[:, NAMES.index(y_name)] *= ry.ravel()
     (coefficients,) = evaluate(get_backend("c", MODEL), "mismatch_coefficients", gains, p, controller)
-    batch = simulate_batch(
+    batch = mechanism(MODEL).simulate_batch(
         x0,
-        K=gains,
-        plant=p,
-        controller=controller,
-        reference=reference,
+        K=np.reshape(gains, (1, 2)),
+        plant=dict(zip(NAMES, p)),
+        controller={name: controller[:, i] for i, name in enumerate(NAMES)},
+        reference=reference.as_array().reshape(1, 4),
         t_final=t_final,
         dt=dt,
         metric_after=metric_after,
