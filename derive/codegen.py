@@ -77,6 +77,21 @@ def matrix_argument(name: str, description: str, matrix: sp.Matrix, unit: str) -
     return Argument(name, description, slots, (rows, cols))
 
 
+def input_layouts(functions: list[Lowered]) -> dict[str, tuple[str, ...]]:
+    """The element names of every input argument, by argument name, collected once for the
+    metadata's SLOTS and the C index enums; the constants of the ``_prepare`` functions, which
+    differ per function, are left out. Two layouts under one name are a ValueError."""
+    found: dict[str, tuple[str, ...]] = {}
+    for lowered in functions:
+        for arg in lowered.function.inputs:
+            if arg.name == "consts":
+                continue
+            names = tuple(slot.name for slot in arg.slots)
+            if found.setdefault(arg.name, names) != names:
+                raise ValueError(f"input {arg.name!r}: layouts differ: {sorted({found[arg.name], names})}")
+    return found
+
+
 class NameClash(ValueError):
     """An argument shares its name with a symbol: printed code would shadow one with the other."""
 

@@ -52,11 +52,15 @@ class Tracking:
     error_eigenvalues: sp.Matrix  # eq. (19)
 
 
+def joint_suffix(i: int, n: int) -> str:
+    """The suffix that names joint ``i`` (0-based) of ``n``: none for one joint (the paper's
+    names), else ``_1 .. _n``."""
+    return "" if n == 1 else f"_{i + 1}"
+
+
 def joint_symbols(base: str, n: int, **assumptions: bool) -> list[sp.Symbol]:
     """``base`` for one joint (the paper's names), else ``base_1 .. base_n``."""
-    if n == 1:
-        return [sp.Symbol(base, **assumptions)]
-    return [sp.Symbol(f"{base}_{i}", **assumptions) for i in range(1, n + 1)]
+    return [sp.Symbol(f"{base}{joint_suffix(i, n)}", **assumptions) for i in range(n)]
 
 
 def brunovsky(n: int) -> tuple[sp.Matrix, sp.Matrix]:

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 from sympy import sstr
 
-from derive.codegen import Argument, Lowered
+from derive.codegen import Argument, Lowered, input_layouts
 from derive.printers import CPrinter
 
 LANES = "lanes"  # the lane count parameter of a _lanes function
@@ -90,16 +90,10 @@ def _precision_block(prefix: str) -> list[str]:
 
 def _input_slots(functions: list[Lowered], name: str) -> tuple[str, ...]:
     """The element names of the input ``name``: the same in every function that takes it."""
-    layouts = {
-        tuple(slot.name for slot in arg.slots)
-        for lowered in functions
-        for arg in lowered.function.inputs
-        if arg.name == name
-    }
-    if len(layouts) != 1:
-        found = "no function takes it" if not layouts else f"layouts differ: {sorted(layouts)}"
-        raise ValueError(f"input {name!r} for the index enums: {found}")
-    return layouts.pop()
+    layouts = input_layouts(functions)
+    if name not in layouts:
+        raise ValueError(f"input {name!r} for the index enums: no function takes it")
+    return layouts[name]
 
 
 def _index_enums(prefix: str, functions: list[Lowered]) -> list[str]:

@@ -6,7 +6,10 @@ one source: the model in ``derive/``.
 
 from __future__ import annotations
 
-from derive.codegen import Argument, Lowered
+from collections.abc import Sequence
+
+from derive.codegen import Argument, Lowered, input_layouts
+from derive.designs import Layout
 from derive.model import LagrangianModel
 
 
@@ -15,7 +18,12 @@ def _arguments(args: tuple[Argument, ...]) -> str:
 
 
 def emit_metadata(
-    model: LagrangianModel, functions: list[Lowered], prefix: str, header: str, model_id: int
+    model: LagrangianModel,
+    functions: list[Lowered],
+    prefix: str,
+    header: str,
+    model_id: int,
+    designs: Sequence[Layout] = (),
 ) -> str:
     out = [
         f'"""{header}"""',
@@ -48,15 +56,25 @@ def emit_metadata(
     out += [")", ""]
     out.append("# the element names of every input argument, in order: column layouts for the runtime")
     out.append("SLOTS = {")
-    seen: dict[str, tuple[str, ...]] = {}
-    for lowered in functions:
-        for arg in lowered.function.inputs:
-            names = tuple(slot.name for slot in arg.slots)
-            if arg.name in seen or arg.name == "consts":
-                continue
-            seen[arg.name] = names
-    for name, names in sorted(seen.items()):
+    for name, names in sorted(input_layouts(functions).items()):
         out.append(f'    "{name}": ({"".join(f"{n!r}, " for n in names).rstrip(" ")}),')
+    out += [
+        "}",
+        "",
+        "# the controller designs derived for the model (derive/designs): their functions, and the",
+        "# argument of SLOTS that carries their gains and their reference, with its width",
+        "CONTROLLER_DESIGNS = {",
+    ]
+    for d in designs:
+        out += [
+            f'    "{d.name}": {{',
+            '        "functions": (',
+            *(f"            {name!r}," for name in d.functions),
+            "        ),",
+            f'        "gains": ({d.gains[0]!r}, {d.gains[1]}),',
+            f'        "reference": ({d.reference[0]!r}, {d.reference[1]}),',
+            "    },",
+        ]
     out += [
         "}",
         "",

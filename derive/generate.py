@@ -12,7 +12,7 @@ from derive.emit_casadi import emit_casadi
 from derive.emit_controller import emit_controller_header, emit_controller_source, has_controller
 from derive.emit_metadata import emit_metadata
 from derive.model import LagrangianModel
-from derive.pipeline import build_functions, derive_all
+from derive.pipeline import build, derive_all
 from derive.regressor import identification
 from derive.sections import claim_failures, latex_names, sections
 
@@ -44,7 +44,8 @@ def render(module: str, model: LagrangianModel, origin: str | None = None) -> Re
     derivation = derive_all(model)
     ident = identification(derivation.dynamics)  # None: not linear in functions of its parameters
     extra = ident.functions if ident else []
-    lowered = [lower(fn) for fn in build_functions(derivation) + extra]
+    built = build(derivation)
+    lowered = [lower(fn) for fn in built.functions + extra]
     header = header_for(module, origin)
     prefix = model.name
     source = emit_source(prefix, lowered, header)
@@ -54,7 +55,7 @@ def render(module: str, model: LagrangianModel, origin: str | None = None) -> Re
     files = {
         f"{model.name}/equations.md": emit_markdown(model.title, header, table, latex_names(derivation)),
         f"{model.name}/casadi_model.py": emit_casadi(lowered, header),
-        f"{model.name}/metadata.py": emit_metadata(model, lowered, prefix, header, model_id)
+        f"{model.name}/metadata.py": emit_metadata(model, lowered, prefix, header, model_id, built.layouts)
         + (ident.metadata if ident else ""),
         f"{model.name}/model.h": emit_header(prefix, lowered, header, model_id),
         f"{model.name}/model.c": source,

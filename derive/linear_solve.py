@@ -10,7 +10,7 @@ a mass matrix is.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import sympy as sp
 
@@ -47,6 +47,12 @@ class Factorisation:
                 y[i] * self.inverse_diagonal[i] - sum((self.lower[k, i] * x[k] for k in range(i + 1, n)), 0),
             )
         return sp.Matrix(x)
+
+    def fork(self) -> Factorisation:
+        """A copy whose solves add their definitions to a list of its own: one factorisation is
+        shared by every generated function that solves with the same matrix, and each function
+        gets the factors' definitions followed by those of its own solves."""
+        return replace(self, definitions=list(self.definitions))
 
 
 def factorise(matrix: sp.Matrix, prefix: str) -> Factorisation:

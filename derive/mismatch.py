@@ -18,13 +18,18 @@ the runtime finds the eigenvalues of [[0, I], [-M^-1 S, -M^-1 D]] numerically.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import sympy as sp
 
+from derive import units
 from derive.analysis import DerivationError
 from derive.codegen import Argument, Function, matrix_argument, vector_argument
 from derive.control import Tracking
 from derive.euler_lagrange import Dynamics
+
+if TYPE_CHECKING:
+    from derive.dynamics import Signals
 
 #: The highest power of the ratio p^_j / p_j in a1 and a0 (L^ enters as L^^2).
 RATIO_DEGREE = 2
@@ -164,9 +169,13 @@ def _ratio_polynomials(
     return sp.Matrix(rows)
 
 
-def functions(mis: Mismatch, K: Argument, p: Argument, p_plant: Argument, p_ctrl: Argument) -> list[Function]:
+def functions(
+    mis: Mismatch, K: Argument, p: Argument, p_plant: Argument, p_ctrl: Argument, s: Signals
+) -> list[Function]:
     """The generated functions of the mismatched loop at rest: M(0), S, D for every model; for
-    one coordinate also [a1, a0] and the ratio polynomials."""
+    one coordinate also [a1, a0] and the ratio polynomials. Units from the model's ``s``."""
+    stiffness = units.summary([f / q for f in s.force for q in s.coordinate])
+    damping = units.summary([f / r for f in s.force for r in s.rate])
     beyond = "beyond the paper: eq. (12), (17) on p^ != p, at rest"
     found = [
         Function(
@@ -176,14 +185,18 @@ def functions(mis: Mismatch, K: Argument, p: Argument, p_plant: Argument, p_ctrl
             beyond,
             (K, p_plant, p_ctrl),
             (
-                matrix_argument("M0", "the plant's mass matrix at rest", mis.inertia, "kg*m^2"),
-                matrix_argument("S", "stiffness d(h - u^)/dq at rest", mis.stiffness, "N*m/rad"),
-                matrix_argument("D", "damping d(h - u^)/dqd at rest", mis.damping, "N*m*s/rad"),
+                matrix_argument("M0", "the plant's mass matrix at rest", mis.inertia, s.inertia()),
+                matrix_argument("S", "stiffness d(h - u^)/dq at rest", mis.stiffness, stiffness),
+                matrix_argument("D", "damping d(h - u^)/dqd at rest", mis.damping, damping),
             ),
         )
     ]
     if mis.coefficients is None or mis.ratio_polynomials is None:
         return found
+    # s^2 + a1 s + a0: a1 is a damping per inertia, a0 a stiffness per inertia
+    force, coordinate, rate, acceleration = s.force[0], s.coordinate[0], s.rate[0], s.acceleration[0]
+    a1 = (force / rate / (force / acceleration)).base().text
+    a0 = (force / coordinate / (force / acceleration)).base().text
     columns = ", ".join(f"{which}_r{k}" for which in ("a1", "a0") for k in range(RATIO_DEGREE + 1))
     return [
         *found,
@@ -197,7 +210,7 @@ def functions(mis: Mismatch, K: Argument, p: Argument, p_plant: Argument, p_ctrl
                 vector_argument(
                     "a",
                     "[a1, a0]",
-                    [("a1", mis.coefficients[0], "1/s"), ("a0", mis.coefficients[1], "1/s^2")],
+                    [("a1", mis.coefficients[0], a1), ("a0", mis.coefficients[1], a0)],
                 ),
             ),
         ),
@@ -210,9 +223,9 @@ def functions(mis: Mismatch, K: Argument, p: Argument, p_plant: Argument, p_ctrl
             (
                 matrix_argument(
                     "coefficients",
-                    "row j: a1 = sum a1_rk r^k [1/s], a0 = sum a0_rk r^k [1/s^2]",
+                    f"row j: a1 = sum a1_rk r^k [{a1}], a0 = sum a0_rk r^k [{a0}]",
                     mis.ratio_polynomials,
-                    "1/s (a1), 1/s^2 (a0)",
+                    f"{a1} (a1), {a0} (a0)",
                 ),
             ),
         ),

@@ -145,6 +145,16 @@ class LagrangianModel:
     rotors: tuple[Rotor, ...] = field(default=())
     friction_forces: sp.Matrix | None = None  # generalised friction beyond dissipation's gradient
     torque_limits: tuple[sp.Symbol, ...] = field(default=())  # a parameter per input, or none
+    # the controller designs derived for it (derive/designs), by name; None: the default for its
+    # actuation (computed torque when fully actuated, none otherwise), for models written before
+    designs: tuple[str, ...] | None = None
+
+    @property
+    def controller_designs(self) -> tuple[str, ...]:
+        """The names of the controller designs derived for this model (see ``designs``)."""
+        if self.designs is not None:
+            return self.designs
+        return ("computed_torque",) if self.fully_actuated else ()
 
     @property
     def fully_actuated(self) -> bool:

@@ -12,8 +12,9 @@ import sympy as sp
 
 from derive import analysis
 from derive.document import Entry, Section
+from derive.dynamics import equal_expressions
 from derive.model import LagrangianModel
-from derive.pipeline import Derivation, equal_expressions
+from derive.pipeline import Derivation
 
 
 def latex_names(d: Derivation) -> dict[sp.Symbol, str]:

@@ -39,6 +39,7 @@ MODEL = LagrangianModel(
     inputs=(tau,),
     input_units=("N*m",),
     input_map=sp.Matrix([[1]]),
+    designs=("computed_torque",),
     parameters=(
         Parameter(m, "kg", 0.1, "point mass", "positive"),
         Parameter(L, "m", 0.15, "link length", "positive"),

@@ -122,6 +122,7 @@ def planar_arm(
         inputs=tuple(tau),
         input_units=("N*m",) * n,
         input_map=sp.eye(n),
+        designs=("computed_torque",),
         parameters=(
             *(
                 Parameter(

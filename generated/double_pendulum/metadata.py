@@ -50,6 +50,27 @@ SLOTS = {
     "x_ref": ('q1_d', 'q2_d', 'dq1_d', 'dq2_d',),
 }
 
+# the controller designs derived for the model (derive/designs): their functions, and the
+# argument of SLOTS that carries their gains and their reference, with its width
+CONTROLLER_DESIGNS = {
+    "computed_torque": {
+        "functions": (
+            'computed_torque',
+            'tracking_control',
+            'closed_loop',
+            'closed_loop_jacobian',
+            'lq_gains',
+            'riccati_solution',
+            'error_matrix',
+            'error_eigenvalues',
+            'reference_sinusoid',
+            'mismatch_rest',
+        ),
+        "gains": ('K', 4),
+        "reference": ('ref', 8),
+    },
+}
+
 # function name -> argument names and (rows, cols); matrices are row-major
 SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "xdot": {

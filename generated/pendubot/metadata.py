@@ -43,6 +43,11 @@ SLOTS = {
     "x": ('q1', 'q2', 'dq1', 'dq2',),
 }
 
+# the controller designs derived for the model (derive/designs): their functions, and the
+# argument of SLOTS that carries their gains and their reference, with its width
+CONTROLLER_DESIGNS = {
+}
+
 # function name -> argument names and (rows, cols); matrices are row-major
 SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "xdot": {

@@ -35,6 +35,29 @@ SLOTS = {
     "x_ref": ('theta_d', 'dtheta_d',),
 }
 
+# the controller designs derived for the model (derive/designs): their functions, and the
+# argument of SLOTS that carries their gains and their reference, with its width
+CONTROLLER_DESIGNS = {
+    "computed_torque": {
+        "functions": (
+            'computed_torque',
+            'tracking_control',
+            'closed_loop',
+            'closed_loop_jacobian',
+            'lq_gains',
+            'riccati_solution',
+            'error_matrix',
+            'error_eigenvalues',
+            'reference_sinusoid',
+            'mismatch_rest',
+            'mismatch_coefficients',
+            'mismatch_ratio_polynomials',
+        ),
+        "gains": ('K', 2),
+        "reference": ('ref', 4),
+    },
+}
+
 # function name -> argument names and (rows, cols); matrices are row-major
 SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "xdot": {

@@ -75,7 +75,7 @@ void pendulum_f_points(long points, const pendulum_real *x, long x_stride, const
  *     [3] b [N*m*s/rad]
  * out g_x[2]: g(x)
  *     [0] g_x[0] [rad/s/(N*m)]
- *     [1] g_x[1] [rad/s/(N*m)]
+ *     [1] g_x[1] [rad/s^2/(N*m)]
  * 3 operations after common-subexpression elimination.
  */
 void pendulum_g(const pendulum_real *x, const pendulum_real *p, pendulum_real *g_x);
