@@ -93,6 +93,9 @@ def _is_zero(expr: sp.Basic) -> bool:
 
 def derive_all(model: LagrangianModel) -> Derivation:
     """Run every stage on ``model``; a step whose algebra fails raises DerivationError."""
+    chosen = [design(name) for name in model.controller_designs]
+    for each in chosen:  # a design that does not apply is refused before anything is derived
+        each.check(model)
     dyn = euler_lagrange(model)
     n = dyn.dof
 
@@ -107,11 +110,7 @@ def derive_all(model: LagrangianModel) -> Derivation:
         family, found = analysis.lattice_equilibria(dyn, joint_symbols("k", n, integer=True))
         configurations = tuple(found)
 
-    stages: dict[str, Any] = {}
-    for name in model.controller_designs:
-        chosen = design(name)
-        chosen.check(model)
-        stages[name] = chosen.derive(dyn)
+    stages: dict[str, Any] = {each.name: each.derive(dyn) for each in chosen}
     return Derivation(model, dyn, family, linear, configurations, stages)
 
 

@@ -729,14 +729,23 @@ def test_underactuated_acrobot_derives_but_computed_torque_refuses(arm2_dynamics
     and derive_all skips that stage (the dynamics and linearisation only)."""
     arm2 = arm2_dynamics.model
     tau2 = arm2.inputs[1]
+    # designs=None: the default for its actuation, none (arm2 itself declares computed torque)
     acrobot = replace(
-        arm2, name="acrobot", inputs=(tau2,), input_units=("N*m",), input_map=sp.Matrix([[0], [1]])
+        arm2,
+        name="acrobot",
+        inputs=(tau2,),
+        input_units=("N*m",),
+        input_map=sp.Matrix([[0], [1]]),
+        designs=None,
     )
     dyn = euler_lagrange(acrobot)
     assert (dyn.mass_matrix - arm2_dynamics.mass_matrix).applyfunc(sp.simplify) == sp.zeros(2, 2)
     assert (dyn.bias - arm2_dynamics.bias).applyfunc(sp.simplify) == sp.zeros(2, 1)
     assert dyn.input_map * dyn.inputs == sp.Matrix([0, tau2])
     assert derive_all(acrobot).computed_torque is None
+    # declared all the same, the design refuses before deriving anything
+    with pytest.raises(DerivationError, match="acrobot: the computed-torque design needs one independent"):
+        derive_all(replace(acrobot, designs=("computed_torque",)))
     with pytest.raises(DerivationError, match=r"eq\. \(12\)") as raised:
         control.computed_torque(dyn, sp.Matrix(sp.symbols("v1 v2", real=True)))
     message = str(raised.value)
