@@ -106,6 +106,7 @@ def test_sdist_ships_what_it_builds_from_and_the_wheel_works(built, tmp_path):
         *(f"pendulum/_csrc/{f}" for f in DRIVER_SOURCES),
         "derive/model_file.py",
         "derive/models/__init__.py",
+        "derive/designs/computed_torque.py",  # the controller designs a user's model declares
     ):
         assert needed in shipped
     assert not any(n.startswith("generated/") for n in shipped)
