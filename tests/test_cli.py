@@ -406,7 +406,7 @@ def test_ctrl_c_is_one_line_and_exit_130(capsys: Captured, monkeypatch: pytest.M
     def interrupted(*args: object, **kwargs: object) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "simulate", interrupted)
+    monkeypatch.setattr(cli.simulate, "simulate", interrupted)
     code, out, err = run(capsys, "simulate")
     assert (code, out, err) == (130, "", "pendulum: interrupted\n")
 
@@ -440,13 +440,13 @@ def test_progress_is_silent_in_a_log_and_for_short_work(tty: bool, total: int) -
 
 def test_simulate_reports_progress(capsys: Captured, monkeypatch: pytest.MonkeyPatch) -> None:
     seen: dict[str, object] = {}
-    real = cli.simulate
+    real = cli.simulate.simulate
 
     def spy(*args: object, **kwargs: object) -> object:
         seen.update(kwargs)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(cli, "simulate", spy)
+    monkeypatch.setattr(cli.simulate, "simulate", spy)
     assert run(capsys, "simulate", "--t-final", "1")[0] == 0
     assert isinstance(seen["progress"], cli.Progress)
 

@@ -381,7 +381,7 @@ def test_sigterm_is_handled_like_ctrl_c(capsys: Captured, monkeypatch: pytest.Mo
         time.sleep(60)  # the handler raises in here
         raise AssertionError("SIGTERM was not handled")
 
-    monkeypatch.setattr(cli, "simulate", terminated)
+    monkeypatch.setattr(cli.simulate, "simulate", terminated)
     previous = signal.getsignal(signal.SIGTERM)
     assert main(["simulate"]) == 143
     assert capsys.readouterr() == ("", "pendulum: terminated\n")

@@ -39,9 +39,9 @@ def _cutoff(text: str) -> float | None:
         ) from None
 
 
-def add_identify(commands: Any) -> None:
+def add_parser(subparsers: Any) -> None:
     """The ``identify`` subcommand on the CLI's subparsers."""
-    ident = commands.add_parser(
+    ident = subparsers.add_parser(
         "identify",
         help="identify a model's parameters from measured runs",
         description="Fit the base parameters of the model's regressor to measured runs (CSV: the double "
@@ -85,10 +85,10 @@ def add_identify(commands: Any) -> None:
     ident.add_argument(
         "--no-bounds", action="store_true", help="no physical-consistency bounds (plain least squares)"
     )
-    ident.set_defaults(run=run_identify, parser=ident)
+    ident.set_defaults(run=run, parser=ident)
 
 
-def run_identify(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     fixed: dict[str, float] = {}
     for name, value in args.fixed:
         if name in fixed:
