@@ -4,8 +4,8 @@ Monte Carlo over plant parameters (``montecarlo``), ``derive`` a model file of y
 model's C model and controller as a self-contained folder (``export-c``), ``animate`` a mechanism
 as a GIF and ``identify`` a model's parameters from measured runs.
 
-Bad input (a rule broken, a bad number, an unknown extension, a diverging run, an unwritable
-path, a command line argparse refuses) prints one line ``pendulum: error: ...`` on stderr and
+Bad input (a rule broken, a bad number, an unknown name, an unknown extension, a diverging run, an
+unwritable path, a command line argparse refuses) prints one line ``pendulum: error: ...`` on stderr and
 exits with 2, without a traceback. A disk (or quota) that fills up while writing prints
 ``pendulum: error: cannot write 'FILE': No space left on device`` and exits with 1: the command
 was right and runs once there is room. Every output file is written whole or not at all (see
@@ -100,6 +100,8 @@ def _exit_code(code: object) -> int:
 def _message(error: BaseException) -> str:
     if isinstance(error, OSError) and error.filename is not None:
         return f"cannot write {str(error.filename)!r}: {error.strerror or error}"
+    if isinstance(error, KeyError) and len(error.args) == 1 and isinstance(error.args[0], str):
+        return " ".join(error.args[0].splitlines())  # its message, not str()'s quoted repr of it
     return " ".join(str(error).splitlines())  # one line, whatever the message holds
 
 
@@ -139,7 +141,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return command(args)
         except SystemExit as exit_:  # argparse: --help
             return _exit_code(exit_.code)
-        except (UsageError, ValueError, SimulationDiverged, OSError) as error:
+        # KeyError: the library's unknown name (a model, a function), its message listing the known ones
+        except (UsageError, ValueError, KeyError, SimulationDiverged, OSError) as error:
             print(f"{PROG}: error: {_message(error)}", file=sys.stderr)
             return EXIT_FAILED if out_of_space(error) else EXIT_USAGE
         except KeyboardInterrupt:

@@ -417,6 +417,24 @@ def add_model(parser: argparse.ArgumentParser) -> None:
     add_param_files(parser)
 
 
+def add_model_choice(parser: argparse.ArgumentParser, applies: str) -> None:
+    """--model of a command that applies to some models only: any generated model is a choice (so
+    that a misspelt name is argparse's one line listing them), and ``applies`` says which it takes."""
+    parser.add_argument(
+        "--model",
+        default=PAPER,
+        choices=mechanisms(),
+        help=f"the generated model (default pendulum); {applies}",
+    )
+
+
+def refuse_model(args: argparse.Namespace, reason: str) -> None:
+    """--model other than the pendulum for a command that is the pendulum's: a ValueError naming the
+    command and the reason (one line, exit 2)."""
+    if args.model != PAPER:
+        raise ValueError(f"{args.parser.prog.removeprefix(PROG + ' ')}: {reason}")
+
+
 def add_param_files(parser: argparse.ArgumentParser) -> None:
     """--params FILE and --ctrl-params FILE; --param/--ctrl-param override them."""
     files = "a parameter file, .yaml/.yml/.toml: the rig's flat NAME: VALUE or pendulum.save_parameters'"

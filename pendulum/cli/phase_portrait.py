@@ -7,13 +7,25 @@ import math
 from typing import Any
 
 from pendulum.cli._shared import (
+    add_model_choice,
     add_params,
     figures,
     pendulum_params,
+    refuse_model,
 )
+from pendulum.core.mechanism import mechanism
 
 
 def run(args: argparse.Namespace) -> int:
+    dof = mechanism(args.model).dof
+    if dof != 1:
+        raise ValueError(
+            f"phase-portrait: the phase portrait is of one-coordinate models; {args.model} has {dof}"
+        )
+    # the figure draws the pendulum's closed-form drift and equilibria (k pi, 0) of m, L, g, b
+    refuse_model(
+        args, f"the phase portrait is drawn from the pendulum's m, L, g, b; {args.model} has other parameters"
+    )
     figures.figure_format(args.out)
     params = pendulum_params(args, "", "params")
     fig = figures.phase_portrait_figure(params, tuple(args.theta_range), tuple(args.dtheta_range))
@@ -29,6 +41,7 @@ def add_parser(subparsers: Any) -> None:
         help="draw Fig. 2, the open-loop phase portrait",
         description="Streamlines of the open-loop drift f(x) (eq. (7), u = 0) with the equilibria by class.",
     )
+    add_model_choice(pp, "the phase portrait is of the one-coordinate pendulum only")
     pp.add_argument("--out", required=True, metavar="FILE", help="output file, .png or .svg")
     add_params(pp, "", "plant")
     pp.add_argument(

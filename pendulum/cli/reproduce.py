@@ -6,13 +6,19 @@ import argparse
 from typing import Any
 
 from pendulum.cli._shared import (
+    add_model_choice,
     figures,
+    refuse_model,
 )
 from pendulum.paper import section4 as paper
 
 
 def run(args: argparse.Namespace) -> int:
     from pendulum.paper.report import reproduce
+
+    refuse_model(
+        args, f"section IV is the paper's pendulum; {args.model} has no paper (simulate --model runs it)"
+    )
 
     reproduce(args.out, x0=tuple(args.x0), t_final=args.t_final, dt=args.dt, formats=args.formats)
     return 0
@@ -26,6 +32,7 @@ def add_parser(subparsers: Any) -> None:
         description="Simulate the paper's two gain sets (Q1=Q2=20, R=1 and Q1=Q2=5, R=10) on the paper's "
         "parameters and reference, write Fig. 2, 4, 5, torque and error figures, report.md and report.json.",
     )
+    add_model_choice(rep, "section IV is the pendulum's only")
     rep.add_argument(
         "--out", default="out", metavar="DIR", help="output folder, created if missing (default out)"
     )

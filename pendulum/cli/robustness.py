@@ -10,11 +10,13 @@ from typing import Any
 from pendulum.cli._shared import (
     Progress,
     add_gains,
+    add_model_choice,
     add_params,
     add_scheduler,
     figures,
     paper_controller,
     pendulum_params,
+    refuse_model,
 )
 from pendulum.core._engine import METRIC_AFTER
 from pendulum.paper import section4 as paper
@@ -32,6 +34,12 @@ def run(args: argparse.Namespace) -> int:
         robustness_map,
     )
 
+    refuse_model(
+        args,
+        "the map is of the pendulum's parameter ratios (m, L, g, b) and its derived boundary a1 = 0, "
+        f"a0 = 0 at rest; pendulum.studies.robustness.robustness_map takes no model, so {args.model} "
+        "has no map (pendulum montecarlo --model draws its plants instead)",
+    )
     figures.figure_format(args.out)  # every output is checked before the run
     outputs = [check_file("--out", args.out)]
     if args.data is not None:
@@ -96,6 +104,7 @@ def add_parser(subparsers: Any) -> None:
         "reference's amplitude 0.1 rad), and draw the derived boundary a1 = 0, a0 = 0 of the loop "
         "linearised at rest over it.",
     )
+    add_model_choice(rob, "the map is of the pendulum's parameters only")
     add_gains(rob, optional=False)
     add_params(rob, "", "plant")
     axes = rob.add_argument_group("map")
