@@ -47,12 +47,10 @@ else:
 PROG = "pendulum"
 
 
-SETTLED_FRACTION = 0.05
 #: Show progress for runs of more steps than this (~2 s at the ~200 ns per step of bench/results.json).
 PROGRESS_MIN_STEPS = 10**7
 
 
-PROGRESS_MIN_STEPS = 10**7
 PARAM_HELP = {name: (unit, default, meaning) for name, unit, default, _, meaning in PARAMETERS}
 
 

@@ -31,7 +31,6 @@ from pendulum.paper.analysis import (
     equilibria,
 )
 
-MONTE_CARLO_FILES = frozenset({"montecarlo.json", "montecarlo.png", "montecarlo.npz"})
 MAX_EQUILIBRIA = 10_000
 
 

@@ -25,7 +25,6 @@ from pendulum.core._outputs import write_text
 from pendulum.core.mechanism import mechanism, mechanisms
 from pendulum.paper.control import DEFAULT_WEIGHTS  # section IV's first gain set
 
-EXIT_TERMINATED = 143  # 128 + SIGTERM
 #: The files of one ``montecarlo`` run in its --out folder: replaced as one set.
 MONTE_CARLO_FILES = frozenset({"montecarlo.json", "montecarlo.png", "montecarlo.npz"})
 

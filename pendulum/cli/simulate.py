@@ -40,7 +40,6 @@ from pendulum.paper.control import DEFAULT_WEIGHTS, Controller  # section IV's f
 from pendulum.paper.params import PendulumParams
 from pendulum.paper.simulate import SimulationResult, simulate
 
-MAX_EQUILIBRIA = 10_000
 #: The usual 5 % settling band: an overshoot is quoted only for a run whose |e| stayed within
 #: this fraction of |e(0)| after --metric-after; otherwise the run did not track.
 SETTLED_FRACTION = 0.05
