@@ -83,3 +83,49 @@ def test_a_keyerror_for_an_unknown_name_is_one_line_and_exit_2(
     csv.write_text("t\n0\n", encoding="utf-8")
     err = user_error(capsys, ["identify", str(csv), "--model", "nope", "--out", str(tmp_path / "o")])
     assert err == "pendulum: error: unknown model 'nope'; known: arm2, pendulum\n"
+
+
+COMMON_KEYS = {"model", "plant", "controller_model", "gains", "metrics", "settings", "trajectory"}
+
+
+@pytest.mark.parametrize("model", ["pendulum", "arm2", "double_pendulum"])
+def test_simulate_json_has_one_shape_for_every_model(capsys: Captured, model: str) -> None:
+    argv = ["simulate", "--model", model, "--t-final", "0.2", "--dt", "0.01", "--record-every", "2"]
+    assert main([*argv, "--json", "-"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert COMMON_KEYS <= set(data)
+    m = cli.simulate.mechanism(model)
+    n = m.dof
+    trajectory = data["trajectory"]
+    # the model's own names: the pendulum's theta, dtheta, tau; arm2's q1, q2, dq1, dq2, tau1, tau2
+    assert list(trajectory) == cli.simulate.trajectory_names(m)
+    assert list(trajectory)[1 : 1 + 2 * n] == list(m.state_names)
+    assert {len(column) for column in trajectory.values()} == {11}  # 0 .. 0.2 s, every 2nd of 20 steps
+    assert trajectory["t"][-1] == pytest.approx(0.2)
+    assert set(data["metrics"]) == {
+        "rms_error",
+        "max_abs_error_after",
+        "max_abs_torque",
+        "metric_after",
+        "final_state",
+        "final_error",
+    }
+    assert len(data["metrics"]["final_state"]) == 2 * n and len(data["metrics"]["final_error"]) == n
+    last = [trajectory[name][-1] for name in m.state_names]
+    assert data["metrics"]["final_state"] == last
+    assert data["settings"]["x0"] == [0.0] * (2 * n)
+    assert data["settings"]["record_every"] == 2 and data["settings"]["dt"] == 0.01
+    assert data["settings"]["reference"]["amplitude"] == 0.1
+    assert [len(row) for row in data["gains"]["K"]] == [2] * n
+    assert len(data["gains"]["closed_loop_eigenvalues"]) == n
+    assert set(data["plant"]) == set(m.parameter_names) == set(data["controller_model"])
+
+
+def test_the_pendulum_json_keeps_its_theta_keys(capsys: Captured) -> None:
+    assert main(["simulate", "--t-final", "0.1", "--dt", "0.01", "--json", "-"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["theta"] == data["trajectory"]["theta"] and data["t"] == data["trajectory"]["t"]
+    assert data["K"] == data["gains"]["K"][0]
+    assert data["closed_loop_eigenvalues"] == data["gains"]["closed_loop_eigenvalues"][0]
+    assert data["final_error"] == data["metrics"]["final_error"][0]
+    assert data["rms_error"] == data["metrics"]["rms_error"]

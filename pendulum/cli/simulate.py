@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -29,7 +30,7 @@ from pendulum.cli._shared import (
     write_output,
 )
 from pendulum.core._engine import METRIC_AFTER
-from pendulum.core.mechanism import mechanism
+from pendulum.core.mechanism import Mechanism, mechanism
 from pendulum.core.reference import Sinusoid
 from pendulum.paper.analysis import (
     eigen_class,
@@ -45,14 +46,86 @@ from pendulum.paper.simulate import SimulationResult, simulate
 SETTLED_FRACTION = 0.05
 
 
+def trajectory_names(model: Mechanism) -> list[str]:
+    """The columns of a run of ``model`` in --csv and in --json's "trajectory": t, the state, the
+    inputs, the reference and its acceleration (the pendulum's: t, theta, dtheta, tau, theta_d,
+    dtheta_d, ddtheta_d)."""
+    return [
+        "t",
+        *model.state_names,
+        *model.input_names,
+        *(f"{x}_d" for x in model.state_names),
+        *(f"dd{q}_d" for q in model.state_names[: model.dof]),
+    ]
+
+
+def run_json(
+    model: Mechanism,
+    columns: Sequence[Any],
+    K: Any,
+    plant: dict[str, float],
+    ctrl: dict[str, float],
+    metrics: tuple[float, float, float, float],
+    args: argparse.Namespace,
+) -> dict[str, Any]:
+    """The keys of ``simulate --json`` every model writes alike: "model", "plant", "controller_model",
+    "gains" (K and the closed-loop error eigenvalues of each joint), "metrics", "settings" and
+    "trajectory" ({name: column} with the model's names, see trajectory_names).
+
+    ``columns`` are t, q, dq, tau, q_d, dq_d, ddq_d, each (S,) or (S, k); ``metrics`` the rms error,
+    max |e| after metric_after, max |tau| and metric_after.
+    """
+    rows = len(columns[0])
+    t, q, qd, tau, q_d, qd_d, qdd_d = (np.asarray(c, dtype=float).reshape(rows, -1) for c in columns)
+    table = np.hstack((t, q, qd, tau, q_d, qd_d, qdd_d))
+    rms, after, torque, metric_after = metrics
+    gains = np.asarray(K, dtype=float).reshape(model.dof, 2)  # the pendulum's (K1, K2) as one joint's row
+    return {
+        "model": model.name,
+        "plant": {**model.defaults, **plant},
+        "controller_model": {**model.defaults, **ctrl},
+        "gains": {
+            "K": gains.tolist(),
+            "closed_loop_eigenvalues": [
+                [[float(e.real), float(e.imag)] for e in row] for row in model.error_eigenvalues(gains)
+            ],
+        },
+        "metrics": {
+            "rms_error": rms,
+            "max_abs_error_after": after,
+            "max_abs_torque": torque,
+            "metric_after": metric_after,
+            "final_state": [*q[-1].tolist(), *qd[-1].tolist()],
+            "final_error": (q_d[-1] - q[-1]).tolist(),
+        },
+        "settings": {
+            "x0": [*q[0].tolist(), *qd[0].tolist()],
+            "t_final": args.t_final,
+            "dt": args.dt,
+            "control_period": args.control_period,
+            "record_every": args.record_every,
+            "reference": {
+                "amplitude": args.ref_amplitude,
+                "angular_frequency": args.ref_frequency,
+                "phase": args.ref_phase,
+                "offset": args.ref_offset,
+            },
+            **effects_options(args),
+        },
+        "trajectory": dict(zip(trajectory_names(model), table.T.tolist())),
+    }
+
+
 def _settled(result: SimulationResult) -> bool:
     """|e| stayed within the settling band of |e(0)| from --metric-after on: the run tracked."""
     return result.max_abs_error_after <= SETTLED_FRACTION * abs(float(result.error[0]))
 
 
 def _simulation_json(
-    result: SimulationResult, controller: Controller, plant: PendulumParams
+    result: SimulationResult, controller: Controller, plant: PendulumParams, args: argparse.Namespace
 ) -> dict[str, Any]:
+    """The pendulum's --json: its own keys (theta names, the eq. (19) loop, the overshoot) and those
+    of every model (run_json)."""
     eigenvalues = controller.error_eigenvalues()
     data: dict[str, Any] = {
         "K": list(controller.K),
@@ -71,7 +144,21 @@ def _simulation_json(
     data["final_error"] = float(result.error[-1])
     data["settled"] = settled
     data["overshoot"] = result.overshoot() if settled else None  # not a figure of a run that did not track
-    return {**data, **result.to_dict()}
+    pendulum = mechanism(PAPER)
+    columns = (
+        result.t,
+        result.theta,
+        result.dtheta,
+        result.tau,
+        result.theta_d,
+        result.dtheta_d,
+        result.ddtheta_d,
+    )
+    metrics = (result.rms_error, result.max_abs_error_after, result.max_abs_torque, result.metric_after)
+    common = run_json(
+        pendulum, columns, controller.K, plant.as_dict(), controller.params.as_dict(), metrics, args
+    )
+    return {**data, **result.to_dict(), **common}
 
 
 def _loop_text(controller: Controller, plant: PendulumParams) -> str:
@@ -153,7 +240,7 @@ def run(args: argparse.Namespace) -> int:
             written.append(args.csv)
     if args.json is not None:
         write_output(
-            args.json, json.dumps(_simulation_json(result, controller, plant), allow_nan=False) + "\n"
+            args.json, json.dumps(_simulation_json(result, controller, plant, args), allow_nan=False) + "\n"
         )
         if args.json != "-":
             written.append(args.json)
@@ -184,14 +271,9 @@ def _simulate_mechanism(args: argparse.Namespace) -> int:
     if args.plot is not None:
         figures.figure_format(args.plot)
     result, K, plant, ctrl = mechanism_run(args, model)
-    names = [*model.state_names, *model.input_names]
+    columns = (result.t, result.q, result.qd, result.tau, result.q_d, result.qd_d, result.qdd_d)
     if args.csv is not None:
-        header = [
-            "t",
-            *names,
-            *(f"{q}_d" for q in model.state_names),
-            *(f"dd{q}_d" for q in model.state_names[: model.dof]),
-        ]
+        header = trajectory_names(model)
         rows = [
             [t, *q, *qd, *tau, *q_d, *qd_d, *qdd_d]
             for t, q, qd, tau, q_d, qd_d, qdd_d in zip(
@@ -221,7 +303,10 @@ def _simulate_mechanism(args: argparse.Namespace) -> int:
         "final_error": result.error[-1].tolist(),
         **effects_options(args),
     }
+    metric_after = args.metric_after if args.metric_after is not None else min(METRIC_AFTER, args.t_final)
+    metrics = (result.rms_error, result.max_abs_error_after, result.max_abs_torque, metric_after)
     if args.json is not None:
+        summary.update(run_json(model, columns, K, plant, ctrl, metrics, args))
         write_output(args.json, json.dumps(summary, allow_nan=False) + "\n")
     if args.plot is not None:
         title = f"{model.title}: K = {K.round(4).tolist()}"
@@ -238,7 +323,7 @@ def _simulate_mechanism(args: argparse.Namespace) -> int:
         print(
             f"{model.name}: K = {K.round(4).tolist()}; closed-loop eigenvalues (eq. (19)) {eig}{mismatch}. "
             f"Over t = 0 .. {result.t[-1]:g} s: rms error {result.rms_error:.4g} rad, max |e| after "
-            f"{args.metric_after if args.metric_after is not None else min(METRIC_AFTER, args.t_final):g} s "
+            f"{metric_after:g} s "
             f"{result.max_abs_error_after:.4g} rad, max |tau| {result.max_abs_torque:.4g} N*m, final error "
             f"{', '.join(f'{e:.3g}' for e in result.error[-1])} rad."
         )
