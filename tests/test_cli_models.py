@@ -129,3 +129,15 @@ def test_the_pendulum_json_keeps_its_theta_keys(capsys: Captured) -> None:
     assert data["closed_loop_eigenvalues"] == data["gains"]["closed_loop_eigenvalues"][0]
     assert data["final_error"] == data["metrics"]["final_error"][0]
     assert data["rms_error"] == data["metrics"]["rms_error"]
+
+
+@pytest.mark.parametrize("model", ["pendulum", "arm2", "double_pendulum"])
+def test_analyze_json_has_one_shape_for_every_model(capsys: Captured, model: str) -> None:
+    assert main(["analyze", "--model", model, "--Q1", "20", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    n = cli.simulate.mechanism(model).dof
+    assert {"model", "params", "equilibria", "gains", "closed_loop"} <= set(data) and data["model"] == model
+    for entry in data["equilibria"]:
+        assert {"q", "eigenvalues", "class"} <= set(entry) and len(entry["q"]) == n
+    assert [len(row) for row in data["gains"]["K"]] == [2] * n
+    assert len(data["gains"]["closed_loop_eigenvalues"]) == n

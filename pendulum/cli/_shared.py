@@ -369,6 +369,18 @@ def mechanism_gains(args: argparse.Namespace, model: Mechanism) -> Any:
     return model.lq_gains(*(weights or DEFAULT_WEIGHTS))
 
 
+def gains_json(model: Mechanism, K: Any) -> dict[str, Any]:
+    """--json's "gains" for every model: K, one [K1, K2] row per joint (the pendulum's one row), and
+    each joint's closed-loop error eigenvalues [[re, im], ...] (eq. (19))."""
+    rows = np.asarray(K, dtype=float).reshape(model.dof, 2)
+    return {
+        "K": rows.tolist(),
+        "closed_loop_eigenvalues": [
+            [[float(e.real), float(e.imag)] for e in joint] for joint in model.error_eigenvalues(rows)
+        ],
+    }
+
+
 def mechanism_run(
     args: argparse.Namespace, model: Mechanism
 ) -> tuple[Any, Any, dict[str, float], dict[str, float]]:

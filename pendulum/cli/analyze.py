@@ -14,6 +14,7 @@ from pendulum.cli._shared import (
     add_model,
     add_params,
     gain_options,
+    gains_json,
     mechanism_gains,
     paper_controller,
     param_values,
@@ -62,6 +63,12 @@ def run(args: argparse.Namespace) -> int:
             "eigenvalues": [[float(e.real), float(e.imag)] for e in eigenvalues],
             "eigen_class": eigen_class(eigenvalues),
         }
+    # the keys every model's --json has: its name, each equilibrium's q, the gains of each joint
+    data["model"] = PAPER
+    for entry, e in zip(data["equilibria"], eqs):
+        entry["q"] = [e.theta]
+    if controller is not None:
+        data["gains"] = gains_json(mechanism(PAPER), controller.K)
     if args.json is not None:
         write_output(args.json, json.dumps(data, indent=2, allow_nan=False) + "\n")
         if args.json == "-":
@@ -109,6 +116,7 @@ def _analyze_mechanism(args: argparse.Namespace) -> int:
                 [[float(e.real), float(e.imag)] for e in row] for row in model.error_eigenvalues(gains)
             ],
         }
+        data["gains"] = gains_json(model, gains)
     if args.json is not None:
         write_output(args.json, json.dumps(data, indent=2, allow_nan=False) + "\n")
         if args.json == "-":

@@ -19,6 +19,7 @@ from pendulum.cli._shared import (
     add_run,
     effects_options,
     figures,
+    gains_json,
     initial_state,
     mechanism_run,
     paper_controller,
@@ -79,17 +80,11 @@ def run_json(
     t, q, qd, tau, q_d, qd_d, qdd_d = (np.asarray(c, dtype=float).reshape(rows, -1) for c in columns)
     table = np.hstack((t, q, qd, tau, q_d, qd_d, qdd_d))
     rms, after, torque, metric_after = metrics
-    gains = np.asarray(K, dtype=float).reshape(model.dof, 2)  # the pendulum's (K1, K2) as one joint's row
     return {
         "model": model.name,
         "plant": {**model.defaults, **plant},
         "controller_model": {**model.defaults, **ctrl},
-        "gains": {
-            "K": gains.tolist(),
-            "closed_loop_eigenvalues": [
-                [[float(e.real), float(e.imag)] for e in row] for row in model.error_eigenvalues(gains)
-            ],
-        },
+        "gains": gains_json(model, K),
         "metrics": {
             "rms_error": rms,
             "max_abs_error_after": after,
