@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 DEPS_STAMP := $(VENV)/.deps-stamp
 INSTALL_STAMP := $(VENV)/.install-stamp
 NATIVE_SOURCES := $(wildcard generated/*/model.c generated/*/model.h) \
-	pendulum/_csrc/simulate.c pendulum/_csrc/simulate.h pendulum/_csrc/simulate_block.h pendulum/_csrc/simulate_general.h \
+	pendulum/_csrc/simulate.c pendulum/_csrc/simulate.h pendulum/_csrc/simulate_block.h pendulum/_csrc/simulate_general.h pendulum/_csrc/simulate_lanes.h \
 	pendulum/_csrc/vector_math.h pendulum/_csrc/isa_dispatch.h \
 	pendulum/_build_native.py setup.py pyproject.toml
 

@@ -49,6 +49,7 @@ DRIVER_SOURCES = (
     "simulate.h",
     "simulate_block.h",
     "simulate_general.h",
+    "simulate_lanes.h",
     "vector_math.h",
     "isa_dispatch.h",
 )

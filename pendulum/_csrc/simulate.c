@@ -275,6 +275,8 @@ static void report(const sim_control *ctl, long long done) {
     if (ctl != NULL && ctl->done != NULL) *ctl->done = done;
 }
 
+#include "simulate_lanes.h"
+
 #ifdef SIM_COMPUTED_TORQUE
 #define BLOCK_NAME run_block
 #define BLOCK_EFFECTS 0

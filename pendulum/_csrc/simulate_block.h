@@ -11,7 +11,6 @@ static long BLOCK_NAME(const sim_config *cfg, const sim_inputs *in, long first, 
                       long long done_before) {
     const double h = cfg->dt;
     const long n = cfg->n_steps;
-    const long stride = cfg->record_stride;
     const long samples = sim_record_count(cfg);
     const int open_loop = in->torque != NULL;
     const int continuous = !open_loop && cfg->hold_steps <= 0;
@@ -25,10 +24,9 @@ static long BLOCK_NAME(const sim_config *cfg, const sim_inputs *in, long first, 
     ref_lanes r0, rh, r1;
     double x[NX * LANES], xs[NX * LANES], k1[NX * LANES], k2[NX * LANES], k3[NX * LANES], k4[NX * LANES];
     double tau[NU * LANES], held[NU * LANES], unused[NU * LANES];
-    double sum_e2[LANES], sum_tau2[LANES], max_e[LANES], max_tau[LANES], died_at[LANES];
-    int alive[LANES];
-    long k, recorded = 0, n_diverged = 0;
-    int i, j, live = count;
+    lane_book b;
+    long k, recorded = 0;
+    int i, j;
 
     /* also tells the compiler that count - 1, the padding lanes' source, is a lane */
     if (count < 1 || count > LANES) return 0;
@@ -66,10 +64,8 @@ static long BLOCK_NAME(const sim_config *cfg, const sim_inputs *in, long first, 
             fx.key[j] = noise_key(in->seed, in->trajectory_offset + t);
         }
 #endif
-        sum_e2[j] = sum_tau2[j] = max_e[j] = max_tau[j] = 0.0;
-        alive[j] = 1;
-        died_at[j] = NAN;
     }
+    book_open(&b, count);
 
 #if BLOCK_EFFECTS
     {
@@ -122,43 +118,8 @@ static long BLOCK_NAME(const sim_config *cfg, const sim_inputs *in, long first, 
             }
             for (j = 0; j < NU * LANES; ++j) tau[j] = held[j];
         }
-        for (j = 0; j < count; ++j) {
-            double e2 = 0.0, tau2 = 0.0;
-            int finite_tau = 1;
-            if (!alive[j]) continue;
-            /* e = q_d - q summed over the joints: e^2 is its squared norm, |e| its largest entry */
-            for (i = 0; i < NQ; ++i) {
-                const double e = r0.x[i * LANES + j] - x[i * LANES + j];
-                e2 += e * e;
-                if (k >= cfg->metric_from_step && fabs(e) > max_e[j]) max_e[j] = fabs(e);
-            }
-            for (i = 0; i < NU; ++i) {
-                const double magnitude = fabs(tau[i * LANES + j]);
-                tau2 += magnitude * magnitude;
-                if (magnitude > max_tau[j]) max_tau[j] = magnitude;
-                if (!(magnitude <= DBL_MAX)) finite_tau = 0;
-            }
-            sum_e2[j] += weight * e2;
-            sum_tau2[j] += weight * tau2;
-            /* a state within the bound can still overflow e^2 or tau: no metric may be inf or NaN.
-               A finite sum keeps every summary finite: sqrt(sum / n) <= max |e| */
-            if (!(sum_e2[j] <= DBL_MAX && sum_tau2[j] <= DBL_MAX && finite_tau)) {
-                alive[j] = 0;
-                died_at[j] = (double)k * h;
-                --live;
-            }
-        }
-        if (records != NULL && stride > 0 && (k % stride == 0 || k == n)) {
-            for (j = 0; j < count; ++j) {
-                double *row = records + ((long)j * samples + recorded) * RECORD_SIZE;
-                if (!alive[j]) continue;
-                for (i = 0; i < NX; ++i) row[i] = x[i * LANES + j];
-                for (i = 0; i < NU; ++i) row[NX + i] = tau[i * LANES + j];
-                for (i = 0; i < NX; ++i) row[NX + NU + i] = r0.x[i * LANES + j];
-                for (i = 0; i < NQ; ++i) row[2 * NX + NU + i] = r0.a[i * LANES + j];
-            }
-            ++recorded;
-        }
+        book_step(&b, cfg, k, weight, x, r0.x, tau);
+        book_record(&b, cfg, k, samples, records, &recorded, x, tau, r0.x, r0.a);
         if (k == n) break;
 
         reference_at(in, &c, 2 * k + 2, h, &r1);
@@ -190,40 +151,9 @@ static long BLOCK_NAME(const sim_config *cfg, const sim_inputs *in, long first, 
         }
         for (j = 0; j < NX * LANES; ++j) x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
         r0 = r1;
-        for (j = 0; j < count; ++j) {
-            if (alive[j] && diverged(x, j, cfg->bound)) {
-                alive[j] = 0;
-                died_at[j] = (double)(k + 1) * h;
-                --live;
-            }
-        }
-        if (live == 0) break;
-        for (j = 0; j < LANES; ++j) {
-            /* a dead lane is parked at rest so that it cannot slow the others down */
-            if (j >= count ? !alive[count - 1] : !alive[j]) {
-                for (i = 0; i < NX; ++i) x[i * LANES + j] = 0.0;
-            }
-        }
+        if (book_retire(&b, x, k, h, cfg->bound) == 0) break;
+        book_park(&b, x);
     }
-
-    for (j = 0; j < count; ++j) {
-        double *s = summaries + (long)j * SUMMARY_SIZE;
-        if (alive[j]) {
-            for (i = 0; i < NX; ++i) s[i] = x[i * LANES + j];
-            s[NX] = sqrt(sum_e2[j] / (double)n); /* (1/T) h sum = sum / n */
-            s[NX + 1] = max_e[j];
-            s[NX + 2] = max_tau[j];
-            s[NX + 3] = 0.0;
-            s[NX + 4] = NAN;
-            s[NX + 5] = sqrt(sum_tau2[j] / (double)n);
-        } else {
-            for (i = 0; i < NX + 3; ++i) s[i] = NAN;
-            s[NX + 3] = 1.0;
-            s[NX + 4] = died_at[j];
-            s[NX + 5] = NAN;
-            ++n_diverged;
-        }
-    }
-    return n_diverged;
+    return book_summarise(&b, x, n, summaries);
 }
 

@@ -236,7 +236,6 @@ static long run_block_general(const sim_config *cfg, const sim_inputs *in, long 
                               long long done_before) {
     const double h = cfg->dt;
     const long n = cfg->n_steps;
-    const long stride = cfg->record_stride;
     const long samples = sim_record_count(cfg);
     const sim_feedback *fb = in->feedback;
     const sim_disturbances *ds = in->disturb;
@@ -251,10 +250,9 @@ static long run_block_general(const sim_config *cfg, const sim_inputs *in, long 
     double x[NX * LANES], xs[NX * LANES], k1[NX * LANES], k2[NX * LANES], k3[NX * LANES], k4[NX * LANES];
     double noise[NX * LANES], y[NX * LANES], z[NU * LANES], cmd[NU * LANES], tau[NU * LANES];
     double unused[NU * LANES], x_ref[NX * LANES], a_ref[NQ * LANES];
-    double sum_e2[LANES], sum_tau2[LANES], max_e[LANES], max_tau[LANES], died_at[LANES];
-    int alive[LANES];
-    long k, recorded = 0, n_diverged = 0;
-    int i, j, live = count;
+    lane_book b;
+    long k, recorded = 0;
+    int i, j;
 #ifdef SIM_COMPUTED_TORQUE
     block_constants c;
     ref_lanes r0;
@@ -335,10 +333,8 @@ static long run_block_general(const sim_config *cfg, const sim_inputs *in, long 
             f.mode[j] = f.table[j] == NULL;
             f.cursor[j] = 0;
         }
-        sum_e2[j] = sum_tau2[j] = max_e[j] = max_tau[j] = 0.0;
-        alive[j] = 1;
-        died_at[j] = NAN;
     }
+    book_open(&b, count);
     for (i = 0; i < NX * LANES; ++i) noise[i] = 0.0;
     for (i = 0; i < NU * LANES; ++i) z[i] = cmd[i] = 0.0;
     for (i = 0; i < NX * LANES; ++i) x_ref[i] = 0.0;
@@ -405,41 +401,9 @@ static long run_block_general(const sim_config *cfg, const sim_inputs *in, long 
         /* 4. the first stage, whose torque is recorded */
         general_stage(fb, &f, &g, ds, continuous, plant, x, noise, y, t0, cmd, z, k1, tau);
 
-        for (j = 0; j < count; ++j) {
-            double e2 = 0.0, tau2 = 0.0;
-            int finite_tau = 1;
-            if (!alive[j]) continue;
-            for (i = 0; i < NQ; ++i) {
-                const double e = x_ref[i * LANES + j] - x[i * LANES + j];
-                e2 += e * e;
-                if (k >= cfg->metric_from_step && fabs(e) > max_e[j]) max_e[j] = fabs(e);
-            }
-            for (i = 0; i < NU; ++i) {
-                const double magnitude = fabs(tau[i * LANES + j]);
-                tau2 += magnitude * magnitude;
-                if (magnitude > max_tau[j]) max_tau[j] = magnitude;
-                if (!(magnitude <= DBL_MAX)) finite_tau = 0;
-            }
-            sum_e2[j] += weight * e2;
-            sum_tau2[j] += weight * tau2;
-            if (!(sum_e2[j] <= DBL_MAX && sum_tau2[j] <= DBL_MAX && finite_tau)) {
-                alive[j] = 0;
-                died_at[j] = (double)k * h;
-                --live;
-            }
-        }
-        if (records != NULL && stride > 0 && (k % stride == 0 || k == n)) {
-            for (j = 0; j < count; ++j) {
-                double *row = records + ((long)j * samples + recorded) * RECORD_SIZE;
-                if (!alive[j]) continue;
-                for (i = 0; i < NX; ++i) row[i] = x[i * LANES + j];
-                for (i = 0; i < NU; ++i) row[NX + i] = tau[i * LANES + j];
-                for (i = 0; i < NX; ++i) row[NX + NU + i] = x_ref[i * LANES + j];
-                for (i = 0; i < NQ; ++i) row[2 * NX + NU + i] = a_ref[i * LANES + j];
-            }
-            ++recorded;
-        }
-        if (k == n || live == 0) break;
+        book_step(&b, cfg, k, weight, x, x_ref, tau);
+        book_record(&b, cfg, k, samples, records, &recorded, x, tau, x_ref, a_ref);
+        if (k == n || b.live == 0) break;
 
         axpy(xs, x, 0.5 * h, k1);
         general_stage(fb, &f, &g, ds, continuous, plant, xs, noise, y, th, cmd, z, k2, unused);
@@ -448,38 +412,8 @@ static long run_block_general(const sim_config *cfg, const sim_inputs *in, long 
         axpy(xs, x, h, k3);
         general_stage(fb, &f, &g, ds, continuous, plant, xs, noise, y, t1, cmd, z, k4, unused);
         for (j = 0; j < NX * LANES; ++j) x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
-        for (j = 0; j < count; ++j) {
-            if (alive[j] && diverged(x, j, cfg->bound)) {
-                alive[j] = 0;
-                died_at[j] = (double)(k + 1) * h;
-                --live;
-            }
-        }
-        if (live == 0) break;
-        for (j = 0; j < LANES; ++j) {
-            if (j >= count ? !alive[count - 1] : !alive[j]) {
-                for (i = 0; i < NX; ++i) x[i * LANES + j] = 0.0;
-            }
-        }
+        if (book_retire(&b, x, k, h, cfg->bound) == 0) break;
+        book_park(&b, x);
     }
-
-    for (j = 0; j < count; ++j) {
-        double *s = summaries + (long)j * SUMMARY_SIZE;
-        if (alive[j]) {
-            for (i = 0; i < NX; ++i) s[i] = x[i * LANES + j];
-            s[NX] = sqrt(sum_e2[j] / (double)n);
-            s[NX + 1] = max_e[j];
-            s[NX + 2] = max_tau[j];
-            s[NX + 3] = 0.0;
-            s[NX + 4] = NAN;
-            s[NX + 5] = sqrt(sum_tau2[j] / (double)n);
-        } else {
-            for (i = 0; i < NX + 3; ++i) s[i] = NAN;
-            s[NX + 3] = 1.0;
-            s[NX + 4] = died_at[j];
-            s[NX + 5] = NAN;
-            ++n_diverged;
-        }
-    }
-    return n_diverged;
+    return book_summarise(&b, x, n, summaries);
 }
