@@ -51,6 +51,7 @@ lint: $(INSTALL_STAMP)
 	$(VENV)/bin/ruff format --check derive pendulum tests bench docs
 	rm -rf $(TYPING) && mkdir -p $(TYPING) && cp generated/pendulum/*.py $(TYPING)/
 	$(VENV)/bin/mypy
+	$(VENV)/bin/lint-imports --no-cache
 
 # The site, from the README, the derived equations, the notebooks and the docstrings
 # (mkdocs.yml, docs/hooks/pages.py), into site/; --strict: a broken link or reference fails.
