@@ -30,6 +30,7 @@ from pendulum import _generated
 from pendulum.core import _engine
 from pendulum.core._checks import one_row, positive_int, scalar_with_rule
 from pendulum.core._saturation_noise import Effects, check_offset
+from pendulum.core._user_folders import register_folder
 from pendulum.core.batch import BatchResult, Plan, batch_count, check_open_loop_effects, run_rows
 from pendulum.core.reference import Reference
 from pendulum.core.state_feedback import Feedback
@@ -226,9 +227,7 @@ def _run_chunk(
     ``folder``: a model the client loaded from a folder (load_mechanism), which the worker then
     loads too (the same path: a local cluster, or a filesystem shared with the workers)."""
     if folder is not None and _generated.loaded(model) is None:
-        from pendulum.core.user_model import load_mechanism
-
-        load_mechanism(folder, name=model)
+        register_folder(folder, name=model)
     return run_rows(
         model,
         rows,
