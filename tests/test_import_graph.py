@@ -28,8 +28,8 @@ def test_no_module_imports_one_that_imports_it_back(graph):
     assert cycles(graph) == []
 
 
-def test_the_check_finds_a_cycle_made_through_a_function_level_import(graph):
-    graph = graph.copy()
+def test_the_check_finds_a_cycle_made_through_a_function_level_import():
+    graph = grimp.build_graph("pendulum", cache_dir=None)
     # what pendulum.core.distributed did before its workers registered a folder without the API
     graph.add_import(importer="pendulum.core.distributed", imported="pendulum.core.user_model")
     assert ("pendulum.core.distributed", "pendulum.core.user_model") in cycles(graph)
