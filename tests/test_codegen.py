@@ -17,28 +17,52 @@ ROOT = Path(__file__).resolve().parent.parent
 GENERATED = ROOT / "generated"
 
 
+def _derive_command(*args: str, seed: str) -> tuple[list[str], dict[str, str]]:
+    return [sys.executable, "-m", "derive", *args], {**os.environ, "PYTHONHASHSEED": seed}
+
+
 def _derive(*args: str, seed: str = "0") -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "PYTHONHASHSEED": seed}
-    return subprocess.run(
-        [sys.executable, "-m", "derive", *args],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    command, env = _derive_command(*args, seed=seed)
+    return subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
 
 
 def _tree(root: Path) -> dict[str, bytes]:
     return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
 
 
+def _two_halves(models: list[str]) -> tuple[list[str], list[str]]:
+    """The models in two groups of about equal derive time (the size of the committed model.c is
+    the proxy): largest first, each to the lighter group."""
+    groups: tuple[list[str], list[str]] = ([], [])
+    weights = [0, 0]
+    for model in sorted(models, key=lambda m: -(GENERATED / m / "model.c").stat().st_size):
+        lighter = weights.index(min(weights))
+        groups[lighter].append(model)
+        weights[lighter] += (GENERATED / model / "model.c").stat().st_size
+    return groups
+
+
+# ~80 s of CPU (every model derived once), in two processes at once: ~45 s on two quiet cores
+@pytest.mark.slow
 def test_derive_is_byte_deterministic_across_hash_seeds(tmp_path):
     """Every model derived under a fixed hash seed gives the bytes of generated/, which `make derive`
-    wrote under another (Python's default seed is random): one derive of every model, not two."""
-    result = _derive("--out", str(tmp_path), seed="4242")
-    assert result.returncode == 0, result.stderr
-    fresh = _tree(tmp_path)
+    wrote under another (Python's default seed is random): one derive of every model, not two. The
+    models are split in two halves derived at once, in two processes under two more hash seeds."""
+    halves = _two_halves(list(registry()))
+    assert all(halves), halves
+    runs = []
+    for index, (half, seed) in enumerate(zip(halves, ("4242", "17"))):
+        out = tmp_path / f"half{index}"
+        command, env = _derive_command("--out", str(out), *(f"--model={m}" for m in half), seed=seed)
+        process = subprocess.Popen(
+            command, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        runs.append((out, process))
+    fresh: dict[str, bytes] = {}
+    for out, process in runs:
+        _, err = process.communicate(timeout=600)
+        assert process.returncode == 0, err
+        fresh.update(_tree(out))
     committed = {name: data for name, data in _tree(GENERATED).items() if "__pycache__" not in name}
     assert fresh == committed
     # five files per model, and the controller's two for a model with the computed-torque design
@@ -49,6 +73,7 @@ def test_derive_is_byte_deterministic_across_hash_seeds(tmp_path):
     assert {name.split("/", 1)[0] for name in fresh} == set(registry())  # nothing else
 
 
+@pytest.mark.slow  # derive --check of the pendulum in a process of its own, ~5 s each
 def test_check_derive_fails_with_a_diff_naming_the_equation(tmp_path):
     stale = tmp_path / "generated"
     shutil.copytree(GENERATED, stale, ignore=shutil.ignore_patterns("__pycache__"))
@@ -67,6 +92,7 @@ def test_check_derive_fails_with_a_diff_naming_the_equation(tmp_path):
     assert _derive("--check", "--model", "pendulum", "--out", str(stale)).returncode == 0
 
 
+@pytest.mark.slow  # derive --check of the pendulum in a process of its own, ~5 s each
 def test_check_derive_flags_a_file_that_should_not_be_there(tmp_path):
     stale = tmp_path / "generated"
     shutil.copytree(GENERATED, stale, ignore=shutil.ignore_patterns("__pycache__"))
@@ -183,6 +209,7 @@ def test_every_generated_file_has_the_fixed_header():
             )
 
 
+@pytest.mark.slow  # derive --check of the pendulum in a process of its own, ~5 s each
 def test_a_changed_coefficient_in_derive_fails_check_derive_with_the_equation(tmp_path):
     """Issue 2's acceptance check, on a copy: friction 2b in the model gives a diff of eq. (5)."""
     shutil.copytree(ROOT / "derive", tmp_path / "derive", ignore=shutil.ignore_patterns("__pycache__"))

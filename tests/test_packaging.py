@@ -21,10 +21,14 @@ from pendulum._build_native import DRIVER_SOURCES
 
 ROOT = Path(__file__).resolve().parent.parent
 
-pytestmark = pytest.mark.skipif(
-    shutil.which("git") is None or shutil.which("cc") is None or not (ROOT / ".git").exists(),
-    reason="needs a git checkout and a C compiler",
-)
+pytestmark = [
+    pytest.mark.skipif(
+        shutil.which("git") is None or shutil.which("cc") is None or not (ROOT / ".git").exists(),
+        reason="needs a git checkout and a C compiler",
+    ),
+    # an sdist, a wheel built from it and a venv: ~75 s on a quiet machine (make test-slow)
+    pytest.mark.slow,
+]
 
 PROBE = """
 import json
@@ -139,7 +143,6 @@ print(json.dumps([mech.name, run.rms_error, float(fd[0])]))
 """
 
 
-@pytest.mark.slow
 def test_the_wheel_derives_and_runs_a_user_model_outside_the_checkout(built, tmp_path):
     """pip install the wheel into a fresh venv (its dependencies taken from this environment
     through a .pth file, to stay offline and fast), then, in a folder of its own, `pendulum
