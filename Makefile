@@ -10,7 +10,7 @@ NATIVE_SOURCES := $(wildcard generated/*/model.c generated/*/model.h) \
 	pendulum/_csrc/vector_math.h pendulum/_csrc/isa_dispatch.h \
 	pendulum/_build_native.py setup.py pyproject.toml
 
-.PHONY: derive check-derive test run bench lint docs clean
+.PHONY: derive check-derive test test-slow run bench lint docs clean
 
 # The build tools; every other requirement and pin is in pyproject.toml ([dev] extra).
 $(DEPS_STAMP):
@@ -29,11 +29,29 @@ derive: $(INSTALL_STAMP)
 	$(PY) -m derive --out generated
 	$(MAKE) --no-print-directory $(INSTALL_STAMP)
 
-check-derive: $(INSTALL_STAMP)
+# A derive of every model takes ~80 s: the check is redone only when what it reads has changed
+# (derive/, generated/, the installed tools), so that a warm `make test` starts at once.
+CHECK_STAMP := $(VENV)/.check-derive-stamp
+DERIVE_INPUTS := $(shell find derive generated -type f -not -path '*__pycache__*' 2>/dev/null)
+
+$(CHECK_STAMP): $(INSTALL_STAMP) $(DERIVE_INPUTS)
 	$(PY) -m derive --check --out generated
+	touch $@
+
+check-derive: $(CHECK_STAMP)
+
+# The quick loop: every test but those marked slow, on every core (pytest-xdist; --dist loadscope
+# keeps a module on one worker, so that its module fixtures are built once). `make test-slow` runs
+# the rest (the sdist and wheel, derive determinism across hash seeds, ...); CI (.ci/run) runs both.
+# TEST_WORKERS=0 runs in this process (a debugger, -x ordering).
+TEST_WORKERS ?= auto
+PYTEST_PARALLEL = $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadscope
 
 test: check-derive $(INSTALL_STAMP)
-	$(PY) -m pytest -q
+	$(PYTEST_PARALLEL) -m "not slow"
+
+test-slow: check-derive $(INSTALL_STAMP)
+	$(PYTEST_PARALLEL) -m slow
 
 run: $(INSTALL_STAMP)
 	$(VENV)/bin/pendulum reproduce --out out
