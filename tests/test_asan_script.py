@@ -13,7 +13,7 @@ import runpy
 import subprocess
 from pathlib import Path
 
-import pendulum
+from pendulum import _generated
 from pendulum.backends import metadata
 
 SCRIPT = Path(__file__).resolve().parent / "asan_ctrl_c.sh"
@@ -28,7 +28,9 @@ def test_the_asan_check_builds_every_models_extension() -> None:
     listed = subprocess.run(["sh", str(SCRIPT), "--list"], capture_output=True, text=True, timeout=120)
     assert listed.returncode == 0, listed.stderr
     rows = [line.split() for line in listed.stdout.splitlines()]
-    assert [row[0] for row in rows] == pendulum.mechanisms() == builders["MODELS"]
+    # the installed models: pendulum.mechanisms() also names the user models another test of this
+    # process loaded (test_user_model.py, on the same pytest-xdist worker)
+    assert [row[0] for row in rows] == _generated.installed() == builders["MODELS"]
     for model, builder, module in rows:
         assert builder in builders, builder
         lib = importlib.import_module(module).lib  # the extension of that name is this model's

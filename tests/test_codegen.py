@@ -31,14 +31,16 @@ def _tree(root: Path) -> dict[str, bytes]:
 
 
 def _two_halves(models: list[str]) -> tuple[list[str], list[str]]:
-    """The models in two groups of about equal derive time (the size of the committed model.c is
-    the proxy): largest first, each to the lighter group."""
+    """The models in two groups of about equal derive time, largest first, each to the lighter
+    group. The proxy is the square of the committed model.c's size: the time grows faster than
+    the code (arm3, 258 kB: 47 s; arm2, 117 kB: 11 s; the pendulum, 62 kB: 7 s)."""
     groups: tuple[list[str], list[str]] = ([], [])
     weights = [0, 0]
-    for model in sorted(models, key=lambda m: -(GENERATED / m / "model.c").stat().st_size):
+    cost = {model: (GENERATED / model / "model.c").stat().st_size ** 2 for model in models}
+    for model in sorted(models, key=lambda m: -cost[m]):
         lighter = weights.index(min(weights))
         groups[lighter].append(model)
-        weights[lighter] += (GENERATED / model / "model.c").stat().st_size
+        weights[lighter] += cost[model]
     return groups
 
 
