@@ -29,16 +29,20 @@ derive: $(INSTALL_STAMP)
 	$(PY) -m derive --out generated
 	$(MAKE) --no-print-directory $(INSTALL_STAMP)
 
-# A derive of every model takes ~80 s: the check is redone only when what it reads has changed
-# (derive/, generated/, the installed tools), so that a warm `make test` starts at once.
+# A derive of every model takes ~80 s: the check is redone only when what it reads has changed,
+# so that a warm `make test` starts at once. The stamp holds a digest of every file of derive/ and
+# generated/ (names and contents: a deleted file counts) and of the install's time.
 CHECK_STAMP := $(VENV)/.check-derive-stamp
-DERIVE_INPUTS := $(shell find derive generated -type f -not -path '*__pycache__*' 2>/dev/null)
+CHECK_DIGEST = { find derive generated -type f -not -path '*__pycache__*' -print0 | sort -z | xargs -0 sha256sum; \
+	stat -c %Y $(INSTALL_STAMP); } | sha256sum
 
-$(CHECK_STAMP): $(INSTALL_STAMP) $(DERIVE_INPUTS)
-	$(PY) -m derive --check --out generated
-	touch $@
-
-check-derive: $(CHECK_STAMP)
+check-derive: $(INSTALL_STAMP)
+	@digest="$$($(CHECK_DIGEST))"; \
+	if [ "$$digest" = "$$(cat $(CHECK_STAMP) 2>/dev/null)" ]; then \
+		echo "check-derive: derive/ and generated/ unchanged since the last check"; \
+	else \
+		rm -f $(CHECK_STAMP) && $(PY) -m derive --check --out generated && echo "$$digest" > $(CHECK_STAMP); \
+	fi
 
 # The quick loop: every test but those marked slow, on every core (pytest-xdist; --dist loadscope
 # keeps a module on one worker, so that its module fixtures are built once). `make test-slow` runs
