@@ -61,3 +61,19 @@ def test_a_missing_compiler_at_install_is_one_clear_line():
         "lq-pendulum: no C compiler to build the extension: /nonexistent/cc (from CC) was not found; "
         "install one (Debian: apt-get install gcc) or set CC to one"
     ]
+
+
+def test_the_public_module_names_are_the_layer_modules_themselves():
+    code = (
+        "import sys, pendulum\n"
+        "assert 'pendulum.paper.figures' not in sys.modules\n"
+        "import pendulum.figures, pendulum.control_export\n"
+        "from pendulum.figures import save\n"
+        "from pendulum.control_export import to_statespace\n"
+        "from pendulum.paper import figures\n"
+        "from pendulum.core import control_export\n"
+        "assert pendulum.figures is figures and save is figures.save\n"
+        "assert pendulum.control_export is control_export and to_statespace is control_export.to_statespace\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr

@@ -88,6 +88,34 @@ def test_a_scenario_is_the_keywords_and_keywords_override_it() -> None:
     assert len(pendulum.simulate_batch(pendulum.Scenario(**SHORT), K=[20.0, 10.0], n=4)) == 4
 
 
+def test_x0_given_first_goes_with_a_scenario_keyword_and_a_scenario_given_first_is_taken() -> None:
+    arm = pendulum.mechanism("arm2")
+    K = arm.lq_gains(20, 20, 1)
+    x0 = [0.1, -0.2, 0.0, 0.3]
+    scenario = pendulum.Scenario(t_final=0.2, record_every=10)
+    first = arm.simulate(x0, K=K, scenario=scenario)  # was: multiple values for 'scenario'
+    assert np.array_equal(first.q, arm.simulate(scenario.with_(x0=x0), K=K).q)
+    batch = arm.simulate_batch(np.array([x0, x0]), K=K, scenario=scenario)
+    assert np.array_equal(batch.final_state[0], first.q[-1].tolist() + first.dq[-1].tolist())
+    with pytest.raises(TypeError, match="scenario given twice"):
+        arm.simulate(scenario, K=K, scenario=scenario)
+    with pytest.raises(TypeError, match="x0 given twice"):
+        arm.simulate(x0, K=K, x0=x0)
+    paper = pendulum.Scenario(**SHORT, x0=[0.1, 0.0])
+    # was: "controller must be a pendulum.Controller ..."
+    assert np.array_equal(pendulum.simulate(paper).theta, pendulum.simulate(scenario=paper).theta)
+    rows = pendulum.simulate_batch(np.zeros((3, 2)), K=[20.0, 10.0], scenario=pendulum.Scenario(**SHORT))
+    assert len(rows) == 3
+
+
+def test_a_scenario_repr_is_compact_and_shows_what_differs_from_the_defaults() -> None:
+    assert repr(pendulum.Scenario()) == "Scenario()"
+    assert repr(pendulum.Scenario(t_final=2.0, x0=[0.1, 0.0])) == "Scenario(t_final=2.0, x0=[0.1, 0.0])"
+    big = pendulum.Scenario(x0=np.zeros((10**5, 4)), tau_max=np.ones((10**5, 2)), pulses=np.zeros((9, 4)))
+    text = repr(big)
+    assert len(text) <= 200 and "x0=array(100000, 4)" in text  # was ~1,400 characters
+
+
 def test_an_unknown_setting_is_a_type_error_naming_it() -> None:
     arm = pendulum.mechanism("arm2")
     with pytest.raises(TypeError, match="'t_finale'"):

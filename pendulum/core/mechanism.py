@@ -25,7 +25,7 @@ from pendulum.core.batch import BatchResult, Plan, as_rows, check_trajectories
 from pendulum.core.distributed import run_batch
 from pendulum.core.reference import PAPER_REFERENCE, Reference, Sinusoid
 from pendulum.core.results import SimulationDiverged, Trajectory
-from pendulum.core.scenario import Scenario, scenario_of
+from pendulum.core.scenario import Scenario, positional_start, scenario_of
 from pendulum.core.state_feedback import (
     LQRController,
     StateFeedback,
@@ -343,8 +343,10 @@ class Mechanism:
 
     def simulate_batch(
         self,
-        scenario: Scenario | ArrayLike | None = None,
+        x0: ArrayLike | Scenario | None = None,
+        /,
         *,
+        scenario: Scenario | None = None,
         K: ArrayLike | None = None,
         plant: ParamsMapping = None,
         controller: ParamsMapping | StateFeedback = None,
@@ -357,10 +359,12 @@ class Mechanism:
 
         Parameters
         ----------
+        x0 : array_like or Scenario, optional
+            (2n,) or (N, 2n) initial states [q, dq] (default: the scenario's, else rest); a
+            Scenario given here is taken as ``scenario``.
         scenario : Scenario, optional
             The run settings (:class:`pendulum.Scenario`: horizon, dt, x0, reference, limits,
-            noise, disturbances, torque replay, progress, threads, client). An array here is
-            taken for ``x0``, as before the Scenario.
+            noise, disturbances, torque replay, progress, threads, client).
         K : array_like, optional
             (n, 2) or (N, n, 2) gains of the computed-torque LQ law (eq. (12), (17) per joint), a
             row [K1_i, K2_i] per joint (see :meth:`lq_gains`). Required unless ``control`` or an
@@ -395,7 +399,7 @@ class Mechanism:
         KeyboardInterrupt
             Ctrl-C, once every C worker has stopped (within a fraction of a second).
         """
-        s = self._scenario(scenario, settings)
+        s = self._scenario(x0, scenario, settings)
         params, law = _control_law(controller, control)
         if law is not None and not isinstance(law, STATE_FEEDBACK):
             raise ValueError(
@@ -404,14 +408,11 @@ class Mechanism:
             )
         return run_batch(self._plan(s, K, plant, params, law, s.record_every), s, n)
 
-    def _scenario(self, scenario: object, settings: dict[str, Any]) -> Scenario:
-        """The Scenario of a call: ``scenario`` (an array there: x0) with the keyword settings."""
-        if scenario is not None and not isinstance(scenario, Scenario):
-            if "x0" in settings:
-                raise TypeError("x0 given twice: positionally and as a keyword")
-            settings = {**settings, "x0": scenario}
-            scenario = None
-        return scenario_of(scenario, settings)
+    @staticmethod
+    def _scenario(first: object, scenario: Scenario | None, settings: dict[str, Any]) -> Scenario:
+        """The Scenario of a call: its first argument (x0 or a Scenario), ``scenario=`` and the
+        keyword settings over them."""
+        return scenario_of(*positional_start(first, scenario, settings))
 
     def _plan(
         self,
@@ -536,8 +537,10 @@ class Mechanism:
 
     def simulate(
         self,
-        scenario: Scenario | ArrayLike | None = None,
+        x0: ArrayLike | Scenario | None = None,
+        /,
         *,
+        scenario: Scenario | None = None,
         K: ArrayLike | None = None,
         plant: ParamsMapping = None,
         controller: ParamsMapping | StateFeedback = None,
@@ -548,6 +551,8 @@ class Mechanism:
 
         Parameters
         ----------
+        x0 : array_like or Scenario, optional
+            (2n,) the initial state, or the Scenario, as for :meth:`simulate_batch`.
         scenario : Scenario, optional
             The run settings, as for :meth:`simulate_batch`; ``record_every`` None records every
             step; ``threads``, ``client`` and ``chunk_size`` are for a batch.
@@ -576,7 +581,7 @@ class Mechanism:
         ValueError, TypeError, KeyboardInterrupt
             As for :meth:`simulate_batch`.
         """
-        s = self._scenario(scenario, settings)
+        s = self._scenario(x0, scenario, settings)
         if s.threads is not None or s.client is not None or s.chunk_size is not None:
             raise ValueError(
                 "threads, client and chunk_size are for simulate_batch: simulate runs one trajectory"

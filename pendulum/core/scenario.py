@@ -12,9 +12,11 @@ import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 from numpy.typing import ArrayLike
 
 from pendulum.core._engine import Progress
+from pendulum.core._repr import compact_repr, shape_text
 
 if TYPE_CHECKING:  # dask is optional
     from distributed import Client
@@ -121,6 +123,15 @@ class Scenario:
             )
         return dataclasses.replace(self, **settings) if settings else self
 
+    def __repr__(self) -> str:
+        # compact: the settings that differ from the defaults, an array by its shape
+        changed = [
+            f"{f.name}={_setting_text(getattr(self, f.name))}"
+            for f in dataclasses.fields(self)
+            if not _same(getattr(self, f.name), f.default)
+        ]
+        return compact_repr("Scenario", changed)
+
     @property
     def disturbed(self) -> bool:
         """Whether any of the benchmark's disturbances is given."""
@@ -130,6 +141,40 @@ class Scenario:
 
 
 _FIELDS = frozenset(f.name for f in dataclasses.fields(Scenario))
+
+
+def _same(value: object, default: object) -> bool:
+    return value is default or (np.ndim(value) == 0 and type(value) is type(default) and value == default)
+
+
+def _setting_text(value: object) -> str:
+    """A setting as the repr shows it: a number or name as it is, an array by its shape."""
+    if isinstance(value, (bool, int, float, str)) or value is None:
+        return repr(value)
+    if callable(value) and not isinstance(value, np.ndarray):
+        return getattr(value, "__name__", type(value).__name__)
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return repr(np.asarray(value).tolist()) if np.size(value) <= 4 else f"array{shape_text(value)}"
+    return type(value).__name__
+
+
+def positional_start(
+    first: object, scenario: Scenario | None, settings: dict[str, Any]
+) -> tuple[Scenario | None, dict[str, Any]]:
+    """A run's first positional argument, which may be its x0 or its Scenario, beside ``scenario=``.
+
+    ``simulate(x0, scenario=s)``, ``simulate(s)`` and ``simulate(scenario=s, x0=x0)`` all mean
+    the same; an x0 or a Scenario given twice is a TypeError, as Python's own would be.
+    """
+    if isinstance(first, Scenario):
+        if scenario is not None:
+            raise TypeError("scenario given twice: positionally and as scenario=")
+        return first, settings
+    if first is None:
+        return scenario, settings
+    if "x0" in settings:
+        raise TypeError("x0 given twice: positionally and as a keyword")
+    return scenario, {**settings, "x0": first}
 
 
 def scenario_of(scenario: Scenario | None, settings: dict[str, Any], **defaults: Any) -> Scenario:

@@ -141,14 +141,18 @@ def _pendulum() -> Mechanism:
     return mechanism(PAPER_MODEL)
 
 
-def _paper_scenario(scenario: object, settings: dict[str, Any]) -> tuple[Scenario, Any]:
-    """The Scenario of a call and its x0 (an array given first is x0; None there is refused, as
-    an x0 of None always was: the default start is the scenario's)."""
-    if not isinstance(scenario, Scenario):
+def _paper_scenario(
+    first: object, scenario: Scenario | None, settings: dict[str, Any]
+) -> tuple[Scenario, Any]:
+    """The Scenario of a call and its x0: the first argument is x0 or a Scenario (None there is
+    refused, as an x0 of None always was: the default start is the scenario's, else rest)."""
+    if not isinstance(first, Scenario):
         if "x0" in settings:
             raise TypeError("x0 given twice: positionally and as a keyword")
-        return scenario_of(None, settings), scenario
-    s = scenario_of(scenario, settings)
+        return scenario_of(scenario, settings), first
+    if first is not DEFAULT_SCENARIO and scenario is not None:
+        raise TypeError("scenario given twice: positionally and as scenario=")
+    s = scenario_of(scenario if first is DEFAULT_SCENARIO else first, settings)
     return s, (0.0, 0.0) if s.x0 is None else s.x0
 
 
@@ -170,7 +174,7 @@ def simulate(
     controller : Controller or PendulumParams, optional
         A :class:`pendulum.Controller` (its gains and its model), or the controller's model
         parameters alone (with ``K``). Default ``Controller.lq(20, 20, 1)``. A callable here is
-        deprecated: give it as ``control=``.
+        deprecated: give it as ``control=``. A Scenario here is taken as ``scenario``.
     reference : Sinusoid, CallableReference or SampledReference, optional
         The desired trajectory; default the paper's (section IV). Also a Scenario setting.
     K : array_like, optional
@@ -214,6 +218,10 @@ def simulate(
     KeyboardInterrupt
         Ctrl-C, within a fraction of a second, once the C worker has stopped.
     """
+    if isinstance(controller, Scenario):  # simulate(scenario): the settings given first
+        if scenario is not None:
+            raise TypeError("scenario given twice: positionally and as scenario=")
+        scenario, controller = controller, None
     if "record_every" in settings:  # None is a batch's summaries only: a run records
         positive_int("record_every", settings["record_every"])
     if reference is not None:
@@ -296,8 +304,10 @@ def _gains_and_model(
 
 
 def simulate_batch(
-    scenario: Scenario | ArrayLike = DEFAULT_SCENARIO,
+    x0: ArrayLike | Scenario = DEFAULT_SCENARIO,
+    /,
     *,
+    scenario: Scenario | None = None,
     K: ArrayLike | None = None,
     plant: ParamsLike = None,
     controller: ParamsLike = None,
@@ -309,9 +319,11 @@ def simulate_batch(
 
     Parameters
     ----------
+    x0 : array_like or Scenario, optional
+        (2,) or (N, 2) initial states (default: the scenario's, else rest); a Scenario given
+        here is taken as ``scenario``.
     scenario : Scenario, optional
-        The run settings (:class:`pendulum.Scenario`); an array here is ``x0``, (2,) or (N, 2)
-        (default rest).
+        The run settings (:class:`pendulum.Scenario`).
         ``reference``: a Sinusoid or (4,)/(N, 4) rows of sinusoid parameters (amplitude, angular
         frequency, phase, offset), evaluated in C; or any Reference, shared by all.
         ``tau_max``: a scalar, or (N,) a limit per trajectory; ``noise_std``: (2,) or (N, 2) std
@@ -335,7 +347,7 @@ def simulate_batch(
     ValueError, TypeError, KeyboardInterrupt
         As :meth:`pendulum.Mechanism.simulate_batch`.
     """
-    s, start = _paper_scenario(scenario, settings)
+    s, start = _paper_scenario(x0, scenario, settings)
     # checked in the mechanism's order (the controller, the grid, then the rows), before the rows
     # are translated: the same refusal comes first
     if s.torque is None and K is None:

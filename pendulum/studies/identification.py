@@ -48,8 +48,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pendulum.core._checks import scalar_with_rule, shown
+from pendulum.core._repr import compact_repr
 from pendulum.core.backends import check_model, evaluate, get_backend, metadata
-from pendulum.studies._repr import compact_repr
 from pendulum.studies.measured_data import (
     Filtering,
     MeasuredRun,

@@ -42,10 +42,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from pendulum._generated import DEFAULT_MODEL
 from pendulum.core._checks import finite_scalar, gains_rows, low_high
+from pendulum.core._repr import compact_repr, shape_text
 from pendulum.core.backends import UnknownName, evaluate, get_backend, metadata
 from pendulum.core.mechanism import Mechanism
 from pendulum.studies._parameters import parameter_values
-from pendulum.studies._repr import compact_repr, shape_text
 
 Array = NDArray[np.float64]
 #: The default search range of the numeric method, in r = p^/p.

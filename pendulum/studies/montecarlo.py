@@ -51,11 +51,11 @@ from pendulum.core._checks import (
     shown,
 )
 from pendulum.core._outputs import atomic_write
+from pendulum.core._repr import compact_repr, shape_text
 from pendulum.core.backends import check_model
 from pendulum.core.mechanism import mechanism
 from pendulum.core.reference import PAPER_REFERENCE
 from pendulum.studies._parameters import SECTION_IV_WEIGHTS
-from pendulum.studies._repr import compact_repr, shape_text
 
 if TYPE_CHECKING:
     from distributed import Client

@@ -31,11 +31,11 @@ from pendulum._generated import DEFAULT_MODEL
 from pendulum.core import _engine
 from pendulum.core._checks import finite_array, gains_rows, low_high, positive_int, scalar_with_rule
 from pendulum.core._outputs import atomic_write, write_text
+from pendulum.core._repr import compact_repr
 from pendulum.core.backends import evaluate, get_backend, metadata
 from pendulum.core.mechanism import mechanism
 from pendulum.core.reference import PAPER_REFERENCE, Sinusoid
 from pendulum.studies._parameters import parameter_values
-from pendulum.studies._repr import compact_repr
 
 if TYPE_CHECKING:  # dask is imported by a run on a cluster
     from distributed import Client

@@ -72,9 +72,9 @@ from pendulum._generated import DEFAULT_MODEL
 from pendulum.core import _engine, casadi_functions
 from pendulum.core._cache import cache_root
 from pendulum.core._checks import finite_array, finite_scalar, positive_int
+from pendulum.core._repr import compact_repr
 from pendulum.core.mechanism import mechanism
 from pendulum.studies._parameters import SECTION_IV_WEIGHTS
-from pendulum.studies._repr import compact_repr
 
 Array = NDArray[np.float64]
 #: K2 dt is kept <= this: |lambda| dt <= 1 for every error eigenvalue, inside RK4's region (2.78).

@@ -1,5 +1,5 @@
-"""The compact ``repr`` of a study's result: its type and its main facts, at most ``REPR_LIMIT``
-characters whatever the model's size (the arrays and per-parameter tables are in ``to_dict``)."""
+"""The compact ``repr`` of a result or a settings object: its type and its main facts, at most
+``REPR_LIMIT`` characters whatever the model's size (the arrays and tables are in ``to_dict``)."""
 
 from __future__ import annotations
 
