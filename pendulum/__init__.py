@@ -1,7 +1,8 @@
 """LQ computed-torque control of an actuated pendulum with friction, on generated code.
 
-The functions here call C and CasADi code printed by ``make derive`` from the symbolic
-derivation in ``derive/``; see ``generated/pendulum/equations.md`` for every equation.
+The functions here call C and CasADi code generated from a symbolic (SymPy) derivation of each
+model; the derivation and the equations it prints (``derive/`` and ``generated/pendulum/equations.md``
+in the source checkout, run again with ``make derive`` there) are in the repository, not in a wheel.
 The figures and animations are in :mod:`pendulum.paper.figures`, imported on first use (it imports
 matplotlib, which ``import pendulum`` does not).
 """

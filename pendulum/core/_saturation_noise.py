@@ -218,12 +218,36 @@ def measurement_noise(
     seed: int = 0,
     model: str = DEFAULT_MODEL,
 ) -> Array:
-    """The standard normal draws z (S, 2 NQ) of the measurement noise at step indices ``steps``.
+    """The standard normal draws z of the measurement noise at step indices ``steps``.
 
     The controller of global trajectory ``trajectory`` measures x_i + std_i z_i at step k (held
-    over the step's RK4 stages; with ``control_period`` drawn at each sample's step). The same
-    draws the C driver makes, from the same C function. At most 10^7 steps per call
-    (``MAX_NOISE_STEPS``), checked from the shape of ``steps`` first.
+    over the step's RK4 stages; with ``control_period`` drawn at each sample's step): these are
+    the same draws the C driver makes, from the same C function.
+
+    Parameters
+    ----------
+    steps : array_like of int (S,)
+        The step indices, >= 0; at most 10^7 per call (``MAX_NOISE_STEPS``), checked from the shape
+        first.
+    trajectory : int, optional
+        The global index of the trajectory in its batch (with a chunked batch, counted over all chunks).
+    seed : int, optional
+        The run's ``seed``.
+    model : str, optional
+        The model, which sets the width 2 NQ.
+
+    Returns
+    -------
+    ndarray (S, 2 NQ)
+        z, one row per step.
+
+    Raises
+    ------
+    ValueError
+        ``steps`` not a 1-D array of integers, negative, or too many; an invalid trajectory index
+        or seed.
+    KeyError
+        An unknown model.
     """
     index = np.asarray(steps)
     if index.dtype.kind not in "iu" or index.ndim != 1:

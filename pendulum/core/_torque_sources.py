@@ -30,12 +30,24 @@ def _torque_rows(name: str, values: Array, inputs: int, where: str) -> Array:
 
 @dataclass(frozen=True)
 class SampledTorque:
-    """Torque samples on their own time grid, applied by zero-order hold.
+    """Torque samples on their own time grid, applied by zero-order hold (an open-loop ``torque=``).
 
-    ``t`` (S,) strictly increasing, ``t[0] <= 0``; ``tau`` (S,) for the pendulum, (S, NU) for an
-    arm. At step time t_k = k dt the torque is ``tau[i]`` of the last sample with t[i] <= t_k
-    (to 1e-9 dt, so that samples on the step grid land on their step), held over the step; the
-    last sample is held to t_final.
+    At step time t_k = k dt the torque is ``tau[i]`` of the last sample with t[i] <= t_k (to
+    1e-9 dt, so that samples on the step grid land on their step), held over the step; the last
+    sample is held to t_final.
+
+    Parameters
+    ----------
+    t : array_like (S,)
+        The sample times [s], strictly increasing, ``t[0] <= 0``.
+    tau : array_like (S,) or (S, m)
+        The torques [N m]: (S,) for the pendulum, (S, m) for an arm.
+
+    Raises
+    ------
+    ValueError
+        Samples that are not finite, times not 1-D or not strictly increasing, ``tau`` without a
+        row per time.
     """
 
     t: ArrayLike

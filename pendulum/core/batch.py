@@ -25,7 +25,36 @@ MAX_TRAJECTORIES = 10**8
 
 @dataclass(frozen=True, repr=False)
 class BatchResult:
-    """Summaries of N trajectories, and the trajectories themselves when recorded."""
+    """Summaries of N trajectories, and the trajectories themselves when recorded.
+
+    ``len(result)`` is N. A diverging trajectory is flagged with NaN metrics, the others are
+    unaffected.
+
+    Attributes
+    ----------
+    final_state : ndarray (N, 2n)
+        The state at t_final; NaN where diverged.
+    rms_error : ndarray (N,)
+        sqrt((1/T) int |e|^2 dt), e = q_d - q over all joints, trapezoid rule on the step grid.
+    max_abs_error_after : ndarray (N,)
+        The largest |e_i| from ``metric_after`` on.
+    max_abs_torque : ndarray (N,)
+        The largest applied |tau_j|.
+    rms_torque : ndarray (N,)
+        sqrt((1/T) int |tau|^2 dt), trapezoid rule on the step grid.
+    diverged : ndarray of bool (N,)
+        The trajectory left the bound, a metric overflowed, or ``unstable_step``.
+    diverged_time : ndarray (N,)
+        When the state left the bound or a metric overflowed; else NaN.
+    t : ndarray (S,)
+        The recorded times; empty when only summaries were kept.
+    trajectories : ndarray (N, S, columns) or None
+        The records, columns named by ``columns``; None when only summaries were kept.
+    unstable_step : ndarray of bool (N,)
+        dt outside RK4's stability region for this trajectory.
+    columns : tuple of str
+        The names of the record columns: x, u, x_ref, a_ref.
+    """
 
     final_state: Array  # (N, 2 NQ); NaN where diverged
     rms_error: Array  # (N,) sqrt((1/T) int e^2 dt), trapezoid rule on the step grid
@@ -53,8 +82,18 @@ class BatchResult:
         )
 
     def to_dict(self, records: bool = False) -> dict[str, object]:
-        """The summaries as lists (NaN as None), JSON-ready; with ``records`` the recorded times
-        and trajectories (N, S, columns) too, under ``columns``' names."""
+        """The summaries as lists (NaN as None), JSON-ready.
+
+        Parameters
+        ----------
+        records : bool, optional
+            Also the recorded times ``t`` and ``trajectories`` (N, S, columns), under ``columns``'
+            names (when they were recorded).
+
+        Returns
+        -------
+        dict
+        """
 
         def listed(values: NDArray[Any]) -> list[Any]:
             return [None if isinstance(v, float) and not np.isfinite(v) else v for v in values.tolist()]

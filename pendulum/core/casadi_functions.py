@@ -1,6 +1,6 @@
 """The generated CasADi functions of a model, public, and integrators built from them.
 
-``casadi_model(name).functions`` are the ``casadi.Function`` objects that ``make derive`` printed
+``casadi_model(name).functions`` are the ``casadi.Function`` objects generated with the model
 (SX functions with named inputs and outputs, callable on SX, MX and DM). Built from them:
 
 - :meth:`CasadiModel.rk4_step`: one closed-loop RK4 step of LQ computed torque, the step of the

@@ -14,8 +14,9 @@ python-control (``pip install lq-pendulum[control]``) is needed by :func:`to_sta
 :func:`to_nlsys` only, and imported when they are first called: ``import pendulum`` makes this
 module reachable as ``pendulum.core.control_export`` without importing python-control.
 
-P is printed from derive (the generated ``riccati_solution``, checked there against the Riccati
-solution derive solved for); ``tests/test_control_export.py`` holds it against the closed form.
+P is the generated ``riccati_solution``, checked when it was generated against the Riccati solution
+solved symbolically; the test suite (``tests/test_control_export.py`` in the source checkout) holds it
+against the closed form.
 """
 
 from __future__ import annotations
@@ -84,9 +85,27 @@ def linearisation(
     params: ParamsMapping = None,
     u_eq: ArrayLike | None = None,
 ) -> tuple[Array, Array]:
-    """(A, B) = (df/dx, df/du) of the plant at an equilibrium, eq. (9)-(10), from the generated
-    ``jacobian_x`` and ``jacobian_u`` in C (:meth:`pendulum.Mechanism.linearise`); ``x_eq``,
-    ``u_eq`` as for :func:`to_statespace`."""
+    """(A, B) = (df/dx, df/du) of the plant at an equilibrium, eq. (9)-(10).
+
+    From the generated ``jacobian_x`` and ``jacobian_u`` in C (:meth:`pendulum.Mechanism.linearise`).
+
+    Parameters
+    ----------
+    model : str, optional
+        A name from :func:`pendulum.mechanisms`.
+    x_eq, params, u_eq : optional
+        The equilibrium, the parameters and the input there, as for :func:`to_statespace`.
+
+    Returns
+    -------
+    A : ndarray (2n, 2n)
+    B : ndarray (2n, m)
+
+    Raises
+    ------
+    ValueError
+        An invalid x_eq or u_eq, or a state that is not an equilibrium.
+    """
     mech = mechanism(model)
     x = _equilibrium_state(model, x_eq)
     if u_eq is None:
@@ -104,14 +123,31 @@ def to_statespace(
 
     The system's state and input are the deviations x - x_eq and u - u_eq.
 
-    Args:
-        model: a name from :func:`pendulum.mechanisms`.
-        x_eq: an integer k (q_i = k pi on every joint), n integers k_i, or a state of 2n values
-            at rest (qd = 0): any q of a fully actuated model, one whose unactuated generalised
-            forces vanish for an underactuated one (:meth:`pendulum.Mechanism.holding_torque`).
-        params: parameter names to values; missing names take the defaults.
-        u_eq: the input at x_eq; default the torque that holds it. Given, (x_eq, u_eq) must be an
-            equilibrium (|xdot| <= 1e-9).
+    Parameters
+    ----------
+    model : str, optional
+        A name from :func:`pendulum.mechanisms`.
+    x_eq : int, sequence of int or array_like (2n,), optional
+        An integer k (q_i = k pi on every joint), n integers k_i, or a state of 2n values at
+        rest (qd = 0): any q of a fully actuated model, one whose unactuated generalised forces
+        vanish for an underactuated one (:meth:`pendulum.Mechanism.holding_torque`).
+    params : mapping, optional
+        Parameter names to values; missing names take the defaults.
+    u_eq : array_like (m,), optional
+        The input at x_eq; default the torque that holds it. Given, (x_eq, u_eq) must be an
+        equilibrium (|xdot| <= 1e-9).
+
+    Returns
+    -------
+    control.StateSpace
+        With C = I, D = 0, the states, inputs and outputs named after the model's.
+
+    Raises
+    ------
+    ImportError
+        python-control is not installed (``pip install lq-pendulum[control]``).
+    ValueError
+        An invalid x_eq or u_eq, or a state that is not an equilibrium.
     """
     control = _control()
     mech = mechanism(model)
@@ -140,8 +176,9 @@ def to_nlsys(
     controller: ParamsMapping = None,
     name: str | None = None,
 ) -> control.NonlinearIOSystem:
-    """The nonlinear plant, or a closed loop, as a continuous-time ``control.NonlinearIOSystem``
-    whose update function calls the generated C (one point per call); the outputs are the state
+    """The nonlinear plant, or a closed loop, as a continuous-time ``control.NonlinearIOSystem``.
+
+    Its update function calls the generated C (one point per call); the outputs are the state
     (``y_<state>``) and, for a closed loop, the applied torques.
 
     Three systems:
@@ -160,14 +197,34 @@ def to_nlsys(
       ``u_eq`` defaults to the torque that holds x_eq in the ``controller`` model (default: the
       plant's).
 
-    Args:
-        model: a name from :func:`pendulum.mechanisms`.
-        closed_loop: the plant (False) or a closed loop (True, then ``K`` is required).
-        K: the gains of the closed loop (see above).
-        x_eq: the equilibrium of the LQR loop, as for :func:`to_statespace`.
-        u_eq: the input that holds x_eq (LQR loop).
-        params, controller: parameter names to values; missing names take the defaults.
-        name: the system's name (default the model's, or ``<model>_closed_loop``).
+    Parameters
+    ----------
+    model : str, optional
+        A name from :func:`pendulum.mechanisms`.
+    closed_loop : bool, optional
+        The plant (False) or a closed loop (True, then ``K`` is required).
+    K : array_like, optional
+        The gains of the closed loop (see above).
+    x_eq : optional
+        The equilibrium of the LQR loop, as for :func:`to_statespace`.
+    u_eq : array_like (m,), optional
+        The input that holds x_eq (LQR loop).
+    params, controller : mapping, optional
+        Parameter names to values; missing names take the defaults.
+    name : str, optional
+        The system's name (default the model's, or ``<model>_closed_loop``).
+
+    Returns
+    -------
+    control.NonlinearIOSystem
+
+    Raises
+    ------
+    ImportError
+        python-control is not installed.
+    ValueError
+        K missing or of the wrong shape, arguments of the other kind of system, an invalid
+        equilibrium.
     """
     control = _control()
     mech = Mechanism(model)
@@ -255,7 +312,19 @@ def riccati_solution(Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike, model: str = DE
     i.e. p11 = sqrt(Q1) sqrt(Q2 + 2 sqrt(Q1 R)), p12 = sqrt(Q1 R), p22 = sqrt(R (Q2 + 2 sqrt(Q1 R))):
     products and square roots of positive terms, nothing cancels. The joints decouple, so P has
     these entries at (i, i), (i, n + i), (n + i, i), (n + i, n + i) and zeros elsewhere. It is
-    printed from derive (``riccati_solution``), checked there against the Riccati solution.
+    the generated ``riccati_solution``, checked against the Riccati solution when generated.
+
+    Parameters
+    ----------
+    Q1, Q2, R : float or array_like (n,)
+        The weights, as for :meth:`pendulum.Mechanism.lq_gains`.
+    model : str, optional
+        A name from :func:`pendulum.mechanisms`.
+
+    Returns
+    -------
+    ndarray (2n, 2n)
+        P.
     """
     return mechanism(model).riccati_solution(Q1, Q2, R)
 
@@ -269,6 +338,19 @@ def lqr(
     K (n, 2n): v = -K x, from the generated gains (eq. (16)): K[i, i] = K1_i, K[i, n + i] = K2_i;
     P (2n, 2n): :func:`riccati_solution`; E (2n,): the closed-loop eigenvalues, two per joint in
     joint order, from the generated ``error_eigenvalues`` (eq. (19)).
+
+    Parameters
+    ----------
+    Q1, Q2, R : float or array_like (n,)
+        The weights, as for :meth:`pendulum.Mechanism.lq_gains`.
+    model : str, optional
+        A name from :func:`pendulum.mechanisms`.
+
+    Returns
+    -------
+    K : ndarray (n, 2n)
+    P : ndarray (2n, 2n)
+    E : ndarray of complex (2n,)
     """
     mech = mechanism(model)
     gains = mech.lq_gains(Q1, Q2, R)

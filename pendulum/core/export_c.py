@@ -30,7 +30,7 @@ T_FINAL = 10.0
 
 
 def generated_folder(model: str) -> Path:
-    """The folder holding ``model``'s generated C (``generated/<model>`` in a checkout, the wheel's
+    """The folder holding ``model``'s generated C (``generated/<model>`` in a source checkout, the wheel's
     package data otherwise).
 
     Raises

@@ -75,11 +75,15 @@ def largest_stable_period(K: ArrayLike) -> Array:
     and |D| < 1: D < 1 is h < 2 K2 / K1, and D > -1 holds whenever h < 2 / K2 (then
     1 + D = 2 - K2 h + K1 h^2/2 > 0). So the stable periods are exactly 0 < h < h*.
 
-    Args:
-        K: (..., 2) gains [K1, K2], both > 0.
+    Parameters
+    ----------
+    K : array_like (..., 2)
+        Gains [K1, K2], both > 0.
 
-    Returns:
-        (...,) h* [s].
+    Returns
+    -------
+    ndarray (...,)
+        h* [s].
     """
     gains = np.asarray(K, dtype=np.float64)
     K1, K2 = gains[..., 0], gains[..., 1]
@@ -232,19 +236,30 @@ def _system(A: ArrayLike, B: ArrayLike) -> tuple[Array, Array]:
 def lqr(
     A: ArrayLike, B: ArrayLike, Q: ArrayLike, R: ArrayLike
 ) -> tuple[Array, Array, NDArray[np.complex128]]:
-    """Continuous-time LQR (K, S, E) in control.lqr's convention, by scipy's
-    ``solve_continuous_are``.
+    """Continuous-time LQR (K, S, E) in control.lqr's convention, by scipy's ``solve_continuous_are``.
 
-    Args:
-        A, B: (n, n), (n, m) the linear system x' = A x + B u.
-        Q: (n, n) state weight, symmetric positive semidefinite (a scalar or a diagonal allowed).
-        R: (m, m) input weight, symmetric positive definite (a scalar or a diagonal allowed).
+    Parameters
+    ----------
+    A, B : array_like (n, n), (n, m)
+        The linear system x' = A x + B u.
+    Q : array_like (n, n)
+        State weight, symmetric positive semidefinite (a scalar or a diagonal allowed).
+    R : array_like (m, m)
+        Input weight, symmetric positive definite (a scalar or a diagonal allowed).
 
-    Returns:
-        K (m, n): u = -K x; S (n, n): the stabilising Riccati solution; E (n,): eig(A - B K).
+    Returns
+    -------
+    K : ndarray (m, n)
+        u = -K x.
+    S : ndarray (n, n)
+        The stabilising Riccati solution.
+    E : ndarray of complex (n,)
+        eig(A - B K).
 
-    Raises:
-        ValueError: bad shapes or weights; (A, B) not stabilisable or (Q, A) not detectable.
+    Raises
+    ------
+    ValueError
+        Bad shapes or weights; (A, B) not stabilisable or (Q, A) not detectable.
     """
     from scipy.linalg import solve_continuous_are
 
@@ -262,15 +277,26 @@ def dlqr(
 ) -> tuple[Array, Array, NDArray[np.complex128]]:
     """Discrete-time LQR (K, S, E) in control.dlqr's convention, by scipy's ``solve_discrete_are``.
 
-    Args:
-        Ad, Bd: (n, n), (n, m) the system x_{k+1} = Ad x_k + Bd u_k.
-        Q, R: weights as for :func:`lqr`.
+    Parameters
+    ----------
+    Ad, Bd : array_like (n, n), (n, m)
+        The system x_{k+1} = Ad x_k + Bd u_k.
+    Q, R : array_like
+        Weights as for :func:`lqr`.
 
-    Returns:
-        K (m, n): u_k = -K x_k, K = (R + Bd'S Bd)^-1 Bd'S Ad; S (n, n); E (n,): eig(Ad - Bd K).
+    Returns
+    -------
+    K : ndarray (m, n)
+        u_k = -K x_k, K = (R + Bd'S Bd)^-1 Bd'S Ad.
+    S : ndarray (n, n)
+        The stabilising solution.
+    E : ndarray of complex (n,)
+        eig(Ad - Bd K).
 
-    Raises:
-        ValueError: as for :func:`lqr`, with the unit circle as the stability boundary.
+    Raises
+    ------
+    ValueError
+        As for :func:`lqr`, with the unit circle as the stability boundary.
     """
     from scipy.linalg import solve_discrete_are
 

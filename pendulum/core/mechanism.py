@@ -1,6 +1,6 @@
 """Every derived mechanism through one API: names, sizes and rules come from its generated metadata.
 
-``mechanisms()`` lists the models ``make derive`` generated (the paper's pendulum and the planar
+``mechanisms()`` lists the models the package was generated with (the paper's pendulum and the planar
 arms); ``mechanism(name)`` evaluates their generated functions on either backend, vectorised over
 leading dimensions like :class:`pendulum.Model`. Nothing here knows a model by name.
 """
@@ -65,14 +65,38 @@ def _control_law(controller: ParamsMapping | StateFeedback, control: Any) -> tup
 
 
 def mechanisms() -> list[str]:
-    """The names of the generated models, e.g. ``['arm2', 'arm3', 'pendulum']``: those installed
-    with the package, and those :func:`pendulum.load_mechanism` loaded in this process."""
+    """The names of the generated models, e.g. ``['arm2', 'arm3', 'pendulum']``.
+
+    Returns
+    -------
+    list of str
+        The models installed with the package, and those :func:`pendulum.load_mechanism` loaded
+        in this process, sorted.
+
+    Examples
+    --------
+    >>> import pendulum
+    >>> "pendulum" in pendulum.mechanisms()
+    True
+    """
     return sorted(_generated.models())
 
 
 @dataclass(frozen=True)
 class RestConfiguration:
-    """An equilibrium with every coordinate at 0 or pi (qd = 0, u = 0), linearised there."""
+    """An equilibrium with every coordinate at 0 or pi (qd = 0, u = 0), linearised there.
+
+    Attributes
+    ----------
+    q : tuple of float
+        The coordinates [rad], each 0 or pi.
+    eigenvalues : tuple of complex
+        The eigenvalues of the linearisation (eq. (10)), largest real part first.
+    unstable_directions : int
+        How many eigenvalues have a positive real part.
+    kind : str
+        ``"stable"``, ``"unstable (k unstable directions)"`` or ``"marginal"``.
+    """
 
     q: tuple[float, ...]
     eigenvalues: tuple[complex, ...]
@@ -81,7 +105,22 @@ class RestConfiguration:
 
 
 def stability_class(eigenvalues: NDArray[np.complex128], rtol: float = 1e-12) -> tuple[str, int]:
-    """('stable' | 'unstable (k unstable directions)' | 'marginal', k) from a linearisation's eigenvalues."""
+    """The stability of a linearisation from its eigenvalues.
+
+    Parameters
+    ----------
+    eigenvalues : ndarray of complex
+        The eigenvalues of the linearisation.
+    rtol : float, optional
+        A real part within ``rtol`` times the largest modulus counts as zero (marginal).
+
+    Returns
+    -------
+    kind : str
+        ``"stable"``, ``"unstable (k unstable directions)"`` or ``"marginal"``.
+    unstable : int
+        k, the number of eigenvalues with a positive real part.
+    """
     scale = max(float(np.max(np.abs(eigenvalues), initial=0.0)), 1e-300)
     unstable = int(np.sum(eigenvalues.real > rtol * scale))
     if unstable:
@@ -125,7 +164,51 @@ class _Joined:
 
 
 class Mechanism:
-    """The generated functions of one model on the "c" (default) or "casadi" backend."""
+    """The generated functions of one model on the "c" (default) or "casadi" backend.
+
+    Every method is vectorised over leading dimensions: give (..., n) coordinates and a mapping
+    of parameter names to scalars or rows, and get (..., n) results. Nothing here knows a model by
+    name: the names, sizes and parameter rules come from the model's generated metadata.
+
+    Parameters
+    ----------
+    name : str
+        A model of :func:`pendulum.mechanisms` (e.g. ``"pendulum"``, ``"arm2"``).
+    backend : {"c", "casadi"}, optional
+        Which generated code evaluates the functions: the compiled C extension, or the
+        CasADi functions (``casadi`` must be installed).
+
+    Attributes
+    ----------
+    name, title : str
+        The model's name and its one-line title.
+    dof : int
+        n, the number of coordinates.
+    parameter_names : tuple of str
+        The model's parameters, in the order of its parameter vector.
+    units, defaults : dict
+        Each parameter's unit and default value.
+    state_names, input_names : tuple of str
+        The names of the state x = [q, qd] (2n) and of the inputs u (m).
+    unactuated_joints : tuple of int
+        The joints (1-based) no input drives; empty for a fully actuated model.
+
+    Raises
+    ------
+    KeyError
+        An unknown model (the message lists the known ones).
+    ValueError
+        An unknown backend.
+
+    Examples
+    --------
+    >>> import pendulum
+    >>> arm = pendulum.Mechanism("arm2")
+    >>> arm.dof
+    2
+    >>> arm.mass_matrix([0.0, 0.0]).shape
+    (2, 2)
+    """
 
     def __init__(self, name: str, backend: str = "c") -> None:
         check_model(name, "mechanism")  # a KeyError (UnknownName) listing the models
@@ -151,19 +234,25 @@ class Mechanism:
 
     @property
     def rules(self) -> dict[str, str]:
-        """Each parameter's rule, name -> "positive" (> 0) or "nonnegative" (>= 0), in parameter order."""
+        """Each parameter's rule, name -> ``"positive"`` (> 0) or ``"nonnegative"`` (>= 0), in order."""
         return dict(self._rules)
 
     @property
     def casadi(self) -> CasadiModel:
-        """The generated ``casadi.Function`` objects and the steps built from them."""
+        """The generated ``casadi.Function`` objects and the steps built from them (imports casadi)."""
         from pendulum.core.casadi_functions import casadi_model
 
         return casadi_model(self.name)
 
     def require_computed_torque(self) -> None:
-        """A ValueError naming the joints without a motor, for the paper's controller on a model
-        whose input map is not invertible (derive generated its dynamics only)."""
+        """Refuse the paper's computed-torque controller on a model that cannot use it.
+
+        Raises
+        ------
+        ValueError
+            The model has joints without a motor (its input map is not invertible, so only its
+            dynamics were generated); the message names them.
+        """
         if self.unactuated_joints:
             joints = ", ".join(str(j) for j in self.unactuated_joints)
             plural = "s" if len(self.unactuated_joints) > 1 else ""
@@ -174,8 +263,20 @@ class Mechanism:
             )
 
     def torque_limits(self, params: ParamsMapping = None) -> Array | None:
-        """|u_j| <= limit_j [N m] of each input from the model's torque-limit parameters, (..., NU),
-        or None for a model without them. The default ``tau_max`` of :meth:`simulate_batch`."""
+        """The limit of each input, |u_j| <= limit_j [N m], from the model's torque-limit parameters.
+
+        This is the default ``tau_max`` of :meth:`simulate_batch` and :meth:`simulate`.
+
+        Parameters
+        ----------
+        params : mapping, optional
+            Parameter names to values (or rows of values); missing names take the defaults.
+
+        Returns
+        -------
+        ndarray (..., m) or None
+            The limits, or None for a model without torque-limit parameters.
+        """
         if not self._limit_names:
             return None
         p = self.params(params)
@@ -184,9 +285,28 @@ class Mechanism:
     # ------------------------------------------------------------------ inputs
 
     def params(self, params: ParamsMapping = None, name: str = "params") -> Array:
-        """The parameter vector (..., P) from a mapping of names to values (or rows of values);
-        missing names take the defaults. Each is checked against its rule (> 0 or >= 0). A value
-        that is a broadcast (``np.broadcast_to``) stays one: the result is then a read-only view."""
+        """The parameter vector from a mapping of names to values, each checked against its rule.
+
+        Parameters
+        ----------
+        params : mapping, optional
+            Parameter names to values or rows of values (broadcast together); missing names take
+            the defaults. A value that is a broadcast (``np.broadcast_to``) stays one: the result is
+            then a read-only view.
+        name : str, optional
+            What the error messages call the mapping (e.g. ``"plant"``).
+
+        Returns
+        -------
+        ndarray (..., P)
+            The values in the order of :attr:`parameter_names`.
+
+        Raises
+        ------
+        ValueError
+            An unknown name, a non-finite value, a value breaking its rule (> 0 or >= 0), or values
+            that do not broadcast together.
+        """
         return self._param_columns(params, name).join()
 
     def _param_columns(self, params: ParamsMapping, name: str) -> _Joined:
@@ -243,7 +363,28 @@ class Mechanism:
     def forward_dynamics(
         self, q: ArrayLike, qd: ArrayLike, tau: ArrayLike, params: ParamsMapping = None
     ) -> Array:
-        """qdd solving M(q) qdd = tau - h(q, qd) [rad/s^2], (..., n)."""
+        """The accelerations qdd solving M(q) qdd = tau - h(q, qd), eq. (5).
+
+        Parameters
+        ----------
+        q, qd : array_like (..., n)
+            The coordinates [rad] and their rates [rad/s].
+        tau : array_like (..., m)
+            The inputs [N m].
+        params : mapping, optional
+            Parameter names to values (or rows); missing names take the defaults.
+
+        Returns
+        -------
+        ndarray (..., n)
+            qdd [rad/s^2].
+
+        Raises
+        ------
+        ValueError
+            Inputs of the wrong width, not finite, or not broadcasting together; a result that
+            overflows.
+        """
         return self._points(
             "forward_dynamics",
             self._state(q, qd),
@@ -254,8 +395,28 @@ class Mechanism:
     def inverse_dynamics(
         self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, params: ParamsMapping = None
     ) -> Array:
-        """tau = M(q) qdd + h(q, qd) [N m], (..., n); for an underactuated model the generalised
-        forces M qdd + h that B tau must equal (one per coordinate)."""
+        """The generalised forces tau = M(q) qdd + h(q, qd) that give the accelerations qdd.
+
+        For an underactuated model these are the generalised forces M qdd + h that B tau must
+        equal (one per coordinate).
+
+        Parameters
+        ----------
+        q, qd, qdd : array_like (..., n)
+            The coordinates [rad], their rates [rad/s] and accelerations [rad/s^2].
+        params : mapping, optional
+            Parameter names to values (or rows); missing names take the defaults.
+
+        Returns
+        -------
+        ndarray (..., n)
+            tau [N m].
+
+        Raises
+        ------
+        ValueError
+            As for :meth:`forward_dynamics`.
+        """
         return self._points(
             "inverse_dynamics",
             self._state(q, qd),
@@ -264,21 +425,63 @@ class Mechanism:
         )[0]
 
     def mass_matrix(self, q: ArrayLike, params: ParamsMapping = None) -> Array:
-        """M(q) [kg m^2], (..., n, n), symmetric positive definite."""
+        """The mass matrix M(q), symmetric positive definite.
+
+        Parameters
+        ----------
+        q : array_like (..., n)
+            The coordinates [rad].
+        params : mapping, optional
+            Parameter names to values (or rows); missing names take the defaults.
+
+        Returns
+        -------
+        ndarray (..., n, n)
+            M(q) [kg m^2].
+        """
         M = self._points("mass_matrix", self._coordinates("q", q), self._param_columns(params, "params"))[0]
         return (
             M.reshape(*M.shape[:-2], self.dof, self.dof) if self.dof > 1 else M.reshape(*M.shape[:-1], 1, 1)
         )
 
     def energy(self, q: ArrayLike, qd: ArrayLike, params: ParamsMapping = None) -> Array:
-        """``[kinetic, potential, total]`` in J, (..., 3); the potential is 0 hanging straight down."""
+        """The kinetic, potential and total energy; the potential is 0 hanging straight down.
+
+        Parameters
+        ----------
+        q, qd : array_like (..., n)
+            The coordinates [rad] and their rates [rad/s].
+        params : mapping, optional
+            Parameter names to values (or rows); missing names take the defaults.
+
+        Returns
+        -------
+        ndarray (..., 3)
+            ``[kinetic, potential, total]`` [J].
+        """
         return self._points("energy", self._state(q, qd), self._param_columns(params, "params"))[0]
 
     # ------------------------------------------------------------------ analysis (eq. (8)-(11))
 
     def equilibria(self, params: ParamsMapping = None) -> list[RestConfiguration]:
-        """The 2^n rest configurations q in {0, pi}^n (eq. (8)), each linearised (eq. (10)) with the
-        eigenvalues of the generated Jacobian and the number of unstable directions."""
+        """The 2^n rest configurations q in {0, pi}^n (eq. (8)), each linearised (eq. (10)).
+
+        Parameters
+        ----------
+        params : mapping of str to float, optional
+            One parameter set (scalars); missing names take the defaults.
+
+        Returns
+        -------
+        list of RestConfiguration
+            Each with the eigenvalues of the generated Jacobian and its number of unstable
+            directions.
+
+        Raises
+        ------
+        ValueError
+            ``params`` holds rows rather than one parameter set.
+        """
         p = self.params(params)
         if p.ndim != 1:
             raise ValueError("equilibria takes one parameter set (a mapping of scalars)")
@@ -302,21 +505,64 @@ class Mechanism:
     # ------------------------------------------------------------------ control (eq. (16), (19))
 
     def lq_gains(self, Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike) -> Array:
-        """Per-joint LQ gains [[K1_i, K2_i]] (eq. (16)) for Q = diag(Q1_i, Q2_i), R = diag(R_i),
-        each a length-n sequence (a scalar is used for every joint).
+        """Per-joint LQ gains [[K1_i, K2_i]] (eq. (16)) for Q = diag(Q1_i, Q2_i), R = diag(R_i).
 
         Only diagonal weights: with them the n double integrators of eq. (13) decouple and each
-        joint has the closed form of eq. (16). A weight matrix is refused, since off-diagonal
-        terms couple the joints and leave no closed form (use scipy.linalg.solve_continuous_are).
+        joint has the closed form of eq. (16). A weight matrix is refused, since off-diagonal terms
+        couple the joints and leave no closed form (use :meth:`lqr`, or
+        scipy.linalg.solve_continuous_are).
+
+        Parameters
+        ----------
+        Q1 : float or array_like (n,)
+            The position-error weights, > 0 (a scalar is used for every joint).
+        Q2 : float or array_like (n,)
+            The velocity-error weights, >= 0.
+        R : float or array_like (n,)
+            The input weights, > 0.
+
+        Returns
+        -------
+        ndarray (n, 2)
+            A row [K1_i, K2_i] per joint, the ``K`` of :meth:`simulate`.
+
+        Raises
+        ------
+        ValueError
+            A weight matrix, a weight of the wrong length or breaking its rule; a model with
+            joints that have no motor.
+
+        Examples
+        --------
+        >>> import pendulum
+        >>> pendulum.Mechanism("arm2").lq_gains(Q1=20.0, Q2=20.0, R=1.0).shape
+        (2, 2)
         """
         self.require_computed_torque()
         K = self._eval("lq_gains", self._weights(Q1, Q2, R))[0]
         return K.reshape(self.dof, 2)
 
     def riccati_solution(self, Q1: ArrayLike, Q2: ArrayLike, R: ArrayLike) -> Array:
-        """P (2n, 2n) of A'P + PA - P B R^-1 B'P + Q = 0 for the Brunovsky form (eq. (13), (15)),
-        generated from derive: each joint's block R [[K1 K2, K1], [K1, K2]] at (i, i), (i, n + i),
-        (n + i, n + i), zeros elsewhere. Weights as for :meth:`lq_gains`."""
+        """P of A'P + PA - P B R^-1 B'P + Q = 0 for the Brunovsky form (eq. (13), (15)).
+
+        Generated symbolically with the model: each joint's block R [[K1 K2, K1], [K1, K2]] sits at
+        (i, i), (i, n + i), (n + i, n + i), zeros elsewhere.
+
+        Parameters
+        ----------
+        Q1, Q2, R : float or array_like (n,)
+            The weights, as for :meth:`lq_gains`.
+
+        Returns
+        -------
+        ndarray (2n, 2n)
+            The stabilising solution P.
+
+        Raises
+        ------
+        ValueError
+            As for :meth:`lq_gains`.
+        """
         self.require_computed_torque()
         P = self._eval("riccati_solution", self._weights(Q1, Q2, R))[0]
         return P.reshape(2 * self.dof, 2 * self.dof)
@@ -352,8 +598,9 @@ class Mechanism:
         n: int | None = None,
         **settings: Any,
     ) -> BatchResult:
-        """N runs in C (RK4), each by the same code as one run: every per-trajectory input is one
-        row (broadcast to every trajectory) or N rows.
+        """N runs in C (RK4), each by the same code as one run.
+
+        Every per-trajectory input is one row (broadcast to every trajectory) or N rows.
 
         Parameters
         ----------
@@ -394,6 +641,15 @@ class Mechanism:
             An unknown setting.
         KeyboardInterrupt
             Ctrl-C, once every C worker has stopped (within a fraction of a second).
+
+        Examples
+        --------
+        >>> import pendulum
+        >>> arm = pendulum.Mechanism("arm2")
+        >>> K = arm.lq_gains(Q1=20.0, Q2=20.0, R=1.0)
+        >>> batch = arm.simulate_batch(K=K, plant={"m1": [0.1, 0.2]}, t_final=1.0)
+        >>> len(batch)
+        2
         """
         s = self._scenario(scenario, settings)
         params, law = _control_law(controller, control)
@@ -575,6 +831,14 @@ class Mechanism:
             The state left ``divergence_bound`` or a metric overflowed.
         ValueError, TypeError, KeyboardInterrupt
             As for :meth:`simulate_batch`.
+
+        Examples
+        --------
+        >>> import pendulum
+        >>> arm = pendulum.Mechanism("arm2")
+        >>> run = arm.simulate(K=arm.lq_gains(Q1=20.0, Q2=20.0, R=1.0), t_final=1.0)
+        >>> run.q.shape
+        (1001, 2)
         """
         s = self._scenario(scenario, settings)
         if s.threads is not None or s.client is not None or s.chunk_size is not None:
@@ -690,7 +954,23 @@ class Mechanism:
         return self._trajectory(run.t, run.records[0], summary[nx : nx + 3], grid, self._info(plan, "user"))
 
     def error_eigenvalues(self, K: ArrayLike) -> NDArray[np.complex128]:
-        """The closed-loop error eigenvalues of each joint (eq. (19)), (n, 2)."""
+        """The closed-loop error eigenvalues of each joint under the gains K (eq. (19)).
+
+        Parameters
+        ----------
+        K : array_like (n, 2)
+            A row [K1_i, K2_i] per joint, every one > 0.
+
+        Returns
+        -------
+        ndarray of complex (n, 2)
+            The two eigenvalues of each joint's error dynamics.
+
+        Raises
+        ------
+        ValueError
+            K of the wrong shape or not positive; a model with joints that have no motor.
+        """
         self.require_computed_torque()
         gains = finite_array("K", K)
         if gains.shape != (self.dof, 2) or not np.all(gains > 0):
@@ -701,22 +981,31 @@ class Mechanism:
     # ------------------------------------------------------------------ linear designs (eq. (9)-(10))
 
     def holding_torque(self, x_eq: ArrayLike, params: ParamsMapping = None) -> Array:
-        """The input u_eq (m,) that holds the state x_eq at rest: xdot(x_eq, u_eq) = 0.
+        """The input u_eq that holds the state x_eq at rest: xdot(x_eq, u_eq) = 0.
 
         The generalised forces that hold q at rest are the inverse dynamics at zero velocity and
         acceleration, tau = h(q, 0) (gravity; friction vanishes at rest); the inputs reach them
-        through S = M(q) B_qd, B_qd the velocity rows of the generated ``jacobian_u``, so
-        u_eq solves S u = tau (least squares; exact for a fully actuated model). An underactuated
-        model holds only the q whose unactuated generalised forces vanish there.
+        through S = M(q) B_qd, B_qd the velocity rows of the generated ``jacobian_u``, so u_eq solves
+        S u = tau (least squares; exact for a fully actuated model). An underactuated model holds
+        only the q whose unactuated generalised forces vanish there.
 
-        Args:
-            x_eq: (2n,) the state [q, qd]; qd must be 0.
-            params: parameter names to scalars; missing names take the defaults.
+        Parameters
+        ----------
+        x_eq : array_like (2n,)
+            The state [q, qd]; qd must be 0.
+        params : mapping of str to float, optional
+            One parameter set; missing names take the defaults.
 
-        Raises:
-            ValueError: x_eq is not a finite (2n,) state, has a velocity, or no input holds it
-                (the message names the coordinates that are left accelerating and the force
-                they would need).
+        Returns
+        -------
+        ndarray (m,)
+            u_eq [N m].
+
+        Raises
+        ------
+        ValueError
+            x_eq is not a finite (2n,) state, has a velocity, or no input holds it (the message
+            names the coordinates that are left accelerating and the force they would need).
         """
         p = self._one_params(params)
         x = self._one_state("x_eq", x_eq)
@@ -752,17 +1041,31 @@ class Mechanism:
     def linearise(
         self, x_eq: ArrayLike, u_eq: ArrayLike | None = None, params: ParamsMapping = None
     ) -> tuple[Array, Array]:
-        """(A, B) = (df/dx, df/du) of x' = f(x, u) at (x_eq, u_eq), eq. (9)-(10), from the generated
-        ``jacobian_x`` and ``jacobian_u`` on this mechanism's backend.
+        """(A, B) = (df/dx, df/du) of x' = f(x, u) at (x_eq, u_eq), eq. (9)-(10).
 
-        Args:
-            x_eq: (2n,) the state [q, qd].
-            u_eq: (m,) the input there; default :meth:`holding_torque` (x_eq must then be an
-                equilibrium). Given, any operating point is linearised, equilibrium or not.
-            params: parameter names to scalars; missing names take the defaults.
+        From the generated ``jacobian_x`` and ``jacobian_u`` on this mechanism's backend.
 
-        Returns:
-            A (2n, 2n) and B (2n, m).
+        Parameters
+        ----------
+        x_eq : array_like (2n,)
+            The state [q, qd].
+        u_eq : array_like (m,), optional
+            The input there; default :meth:`holding_torque` (x_eq must then be an equilibrium).
+            Given, any operating point is linearised, equilibrium or not.
+        params : mapping of str to float, optional
+            One parameter set; missing names take the defaults.
+
+        Returns
+        -------
+        A : ndarray (2n, 2n)
+            df/dx.
+        B : ndarray (2n, m)
+            df/du.
+
+        Raises
+        ------
+        ValueError
+            An invalid state, input or parameter set; without u_eq, a state no input holds.
         """
         x, u, p = self._operating_point(x_eq, u_eq, params, equilibrium=False)
         return self._jacobians(x, u, p)
@@ -776,26 +1079,49 @@ class Mechanism:
         u_eq: ArrayLike | None = None,
         params: ParamsMapping = None,
     ) -> tuple[Array, Array, NDArray[np.complex128]]:
-        """LQR about an equilibrium, (K, S, E) in control.lqr's convention (scipy's
-        ``solve_continuous_are``): the law u = u_eq - K (x ⊖ x_eq) (angles wrapped, see
+        """LQR about an equilibrium, (K, S, E) in control.lqr's convention.
+
+        The law u = u_eq - K (x - x_eq) (angles wrapped, see
         :func:`pendulum.core.linear_design.state_difference`) minimises the integral of
-        dx'Q dx + du'R du on the linearisation at x_eq.
+        dx'Q dx + du'R du on the linearisation at x_eq (scipy's ``solve_continuous_are``).
 
-        Args:
-            Q: (2n, 2n) state weight (or 2n diagonal weights, or a scalar), symmetric, >= 0.
-            R: (m, m) input weight (or m diagonal weights, or a scalar), symmetric, > 0.
-            x_eq: (2n,) the equilibrium; None: the computed-torque design's linear system, the n
-                double integrators of eq. (13) (fully actuated models only), whose K for
-                diagonal weights is eq. (16)'s (:meth:`lq_gains`).
-            u_eq: (m,) the input that holds x_eq; default :meth:`holding_torque`.
-            params: the model's parameters (the controller's model); default the defaults.
+        Parameters
+        ----------
+        Q : array_like (2n, 2n)
+            The state weight (or 2n diagonal weights, or a scalar), symmetric, >= 0.
+        R : array_like (m, m)
+            The input weight (or m diagonal weights, or a scalar), symmetric, > 0.
+        x_eq : array_like (2n,), optional
+            The equilibrium; None: the computed-torque design's linear system, the n double
+            integrators of eq. (13) (fully actuated models only), whose K for diagonal weights is
+            eq. (16)'s (:meth:`lq_gains`).
+        u_eq : array_like (m,), optional
+            The input that holds x_eq; default :meth:`holding_torque`.
+        params : mapping of str to float, optional
+            The model's parameters (the controller's model); default the defaults.
 
-        Returns:
-            K (m, 2n), S (2n, 2n) the stabilising Riccati solution, E (2n,) eig(A - B K).
+        Returns
+        -------
+        K : ndarray (m, 2n)
+            The gain.
+        S : ndarray (2n, 2n)
+            The stabilising Riccati solution.
+        E : ndarray of complex (2n,)
+            The closed-loop eigenvalues eig(A - B K).
 
-        Raises:
-            ValueError: bad weights or x_eq (not an equilibrium); the linearisation not
-                stabilisable, or (Q, A) not detectable (naming the modes).
+        Raises
+        ------
+        ValueError
+            Bad weights or x_eq (not an equilibrium); the linearisation not stabilisable, or
+            (Q, A) not detectable (naming the modes).
+
+        Examples
+        --------
+        >>> import numpy as np, pendulum
+        >>> arm = pendulum.Mechanism("arm2")
+        >>> K, S, E = arm.lqr(np.eye(4), np.eye(2), x_eq=[np.pi, 0.0, 0.0, 0.0])
+        >>> bool(np.all(E.real < 0))
+        True
         """
         A, B = self._design_system(x_eq, u_eq, params)
         return linear_design.lqr(A, B, Q, R)
@@ -808,13 +1134,29 @@ class Mechanism:
         u_eq: ArrayLike | None = None,
         params: ParamsMapping = None,
     ) -> tuple[Array, Array]:
-        """The exact zero-order hold (Ad, Bd) of the linearisation over a sample period h [s], as
-        control.c2d(sys, h, 'zoh'): Ad = e^{A h}, Bd = int_0^h e^{A s} ds B (scipy.linalg.expm of
-        the augmented matrix).
+        """The exact zero-order hold (Ad, Bd) of the linearisation over a sample period h.
 
-        x_eq None: the computed-torque design's n double integrators (eq. (13)) in closed form,
-        per joint Ad = [[1, h], [0, 1]], Bd = [h^2/2, h]
-        (:func:`pendulum.core.linear_design.double_integrator_zoh`). Other arguments as for :meth:`lqr`.
+        As control.c2d(sys, h, 'zoh'): Ad = e^{A h}, Bd = int_0^h e^{A s} ds B (scipy.linalg.expm of
+        the augmented matrix). With x_eq None, the computed-torque design's n double integrators
+        (eq. (13)) in closed form, per joint Ad = [[1, h], [0, 1]], Bd = [h^2/2, h]
+        (:func:`pendulum.core.linear_design.double_integrator_zoh`).
+
+        Parameters
+        ----------
+        h : float
+            The sample period [s], > 0.
+        x_eq, u_eq, params : optional
+            The operating point and the model's parameters, as for :meth:`lqr`.
+
+        Returns
+        -------
+        Ad : ndarray (2n, 2n)
+        Bd : ndarray (2n, m)
+
+        Raises
+        ------
+        ValueError
+            As for :meth:`lqr`; a period that is not > 0.
         """
         if x_eq is None:
             self._design_system(None, u_eq, params)  # the same refusals as lqr
@@ -831,11 +1173,35 @@ class Mechanism:
         u_eq: ArrayLike | None = None,
         params: ParamsMapping = None,
     ) -> tuple[Array, Array, NDArray[np.complex128]]:
-        """Discrete-time LQR of :meth:`c2d` at period h [s], (K, S, E) in control.dlqr's convention
-        (scipy's ``solve_discrete_are``): u_k = u_eq - K (x_k ⊖ x_eq), held over each period,
-        minimises the sum of dx_k'Q dx_k + du_k'R du_k; E the eigenvalues of Ad - Bd K.
-        Arguments as for :meth:`lqr` (x_eq None: the computed-torque double integrators, whose
-        K here is the gain of the sampled v, not of the torque)."""
+        """Discrete-time LQR of :meth:`c2d` at period h, (K, S, E) in control.dlqr's convention.
+
+        u_k = u_eq - K (x_k - x_eq), held over each period, minimises the sum of
+        dx_k'Q dx_k + du_k'R du_k (scipy's ``solve_discrete_are``). With x_eq None (the
+        computed-torque double integrators) K is the gain of the sampled v, not of the torque.
+
+        Parameters
+        ----------
+        Q, R : array_like
+            The weights, as for :meth:`lqr`.
+        h : float
+            The sample period [s], > 0.
+        x_eq, u_eq, params : optional
+            As for :meth:`lqr`.
+
+        Returns
+        -------
+        K : ndarray (m, 2n)
+            The gain.
+        S : ndarray (2n, 2n)
+            The stabilising solution of the discrete Riccati equation.
+        E : ndarray of complex (2n,)
+            The eigenvalues of Ad - Bd K.
+
+        Raises
+        ------
+        ValueError
+            As for :meth:`lqr`.
+        """
         Ad, Bd = self.c2d(h, x_eq=x_eq, u_eq=u_eq, params=params)
         return linear_design.dlqr(Ad, Bd, Q, R)
 
@@ -914,5 +1280,24 @@ class Mechanism:
 
 
 def mechanism(name: str, backend: str = "c") -> Mechanism:
-    """The generated model ``name`` (see :func:`mechanisms`) on ``backend`` ("c" or "casadi")."""
+    """The generated model ``name`` as a :class:`Mechanism`.
+
+    Parameters
+    ----------
+    name : str
+        A model of :func:`mechanisms`.
+    backend : {"c", "casadi"}, optional
+        Which generated code evaluates it.
+
+    Returns
+    -------
+    Mechanism
+
+    Raises
+    ------
+    KeyError
+        An unknown model (the message lists the known ones).
+    ValueError
+        An unknown backend.
+    """
     return Mechanism(name, backend)

@@ -22,14 +22,50 @@ Array = NDArray[np.float64]
 
 @runtime_checkable
 class Reference(Protocol):
+    """What a run's ``reference=`` takes: an object whose ``sample(t)`` gives the desired motion."""
+
     def sample(self, t: Array) -> tuple[Array, Array, Array]:
-        """(theta_d, dtheta_d, ddtheta_d) at the times ``t``."""
+        """The reference at the times ``t``.
+
+        Parameters
+        ----------
+        t : ndarray
+            The times [s].
+
+        Returns
+        -------
+        q_d, dq_d, ddq_d : ndarray
+            The desired coordinate [rad], its rate [rad/s] and acceleration [rad/s^2], of the shape of ``t``.
+        """
         ...
 
 
 @dataclass(frozen=True)
 class Sinusoid:
-    """``offset + amplitude cos(angular_frequency t + phase)`` [rad], angular frequency in rad/s."""
+    """The reference ``offset + amplitude cos(angular_frequency t + phase)`` [rad].
+
+    Parameters
+    ----------
+    amplitude : float
+        [rad].
+    angular_frequency : float
+        [rad/s].
+    phase : float, optional
+        [rad], default 0.
+    offset : float, optional
+        [rad], default 0.
+
+    Raises
+    ------
+    ValueError
+        A value that is not a finite real number.
+
+    Examples
+    --------
+    >>> import pendulum
+    >>> pendulum.PAPER_REFERENCE == pendulum.Sinusoid(amplitude=0.1, angular_frequency=3.141592653589793 / 2)
+    True
+    """
 
     amplitude: float
     angular_frequency: float
@@ -45,7 +81,18 @@ class Sinusoid:
         return np.array([self.amplitude, self.angular_frequency, self.phase, self.offset])
 
     def sample(self, t: Array) -> tuple[Array, Array, Array]:
-        """(q_d, dq_d, ddq_d) at the times ``t``, by the generated ``reference_sinusoid`` in C."""
+        """(q_d, dq_d, ddq_d) at the times ``t``, by the generated ``reference_sinusoid`` in C.
+
+        Parameters
+        ----------
+        t : array_like
+            The times [s].
+
+        Returns
+        -------
+        q_d, dq_d, ddq_d : ndarray
+            Of the shape of ``t`` [rad, rad/s, rad/s^2].
+        """
         times = finite_array("t", t)
         # the one-coordinate model's generated sinusoid (every derived model prints the same one)
         x_ref, a_ref = evaluate(
@@ -60,11 +107,34 @@ PAPER_REFERENCE = Sinusoid(amplitude=0.1, angular_frequency=math.pi / 2)
 
 @dataclass(frozen=True)
 class CallableReference:
-    """A user function ``t -> (theta_d, dtheta_d, ddtheta_d)``, called once per sample time."""
+    """A user function ``t -> (q_d, dq_d, ddq_d)``, called once per sample time.
+
+    Parameters
+    ----------
+    function : callable
+        ``function(t: float) -> (q_d, dq_d, ddq_d)``, three finite numbers [rad, rad/s, rad/s^2].
+
+    Raises
+    ------
+    ValueError
+        When sampled: the function raised TypeError or ValueError, or returned other than three
+        finite numbers (the message gives the time).
+    """
 
     function: Callable[[float], tuple[float, float, float]]
 
     def sample(self, t: Array) -> tuple[Array, Array, Array]:
+        """The function at each of the times ``t``.
+
+        Parameters
+        ----------
+        t : ndarray
+            The times [s].
+
+        Returns
+        -------
+        q_d, dq_d, ddq_d : ndarray (t.size,)
+        """
         rows = np.empty((t.size, 3))
         for i, ti in enumerate(t.ravel()):
             try:
@@ -84,9 +154,23 @@ class CallableReference:
 class SampledReference:
     """A reference given as samples; linearly interpolated, held constant outside the samples.
 
-    Without ``dtheta``/``ddtheta`` the derivatives are finite differences of the samples. The
-    samples are checked when the reference is made: t 1-D, at least 2 samples, strictly
-    increasing; every column finite and of the shape of t.
+    The samples are checked when the reference is made.
+
+    Parameters
+    ----------
+    t : array_like (T,)
+        The sample times [s]: 1-D, at least 2, strictly increasing.
+    theta : array_like (T,)
+        The desired coordinate [rad] at each sample time.
+    dtheta, ddtheta : array_like (T,), optional
+        Its rate [rad/s] and acceleration [rad/s^2]; without them, the finite differences of the
+        samples.
+
+    Raises
+    ------
+    ValueError
+        A column that is not finite or not of the shape of ``t``; ``t`` not 1-D, shorter than 2
+        or not strictly increasing.
     """
 
     t: ArrayLike
@@ -119,6 +203,18 @@ class SampledReference:
         object.__setattr__(self, "_columns", tuple(columns))
 
     def sample(self, t: Array) -> tuple[Array, Array, Array]:
+        """The samples interpolated linearly at the times ``t``.
+
+        Parameters
+        ----------
+        t : ndarray
+            The times [s].
+
+        Returns
+        -------
+        q_d, dq_d, ddq_d : ndarray
+            Of the shape of ``t``.
+        """
         ts, theta, dtheta, ddtheta = self._columns
         return np.interp(t, ts, theta), np.interp(t, ts, dtheta), np.interp(t, ts, ddtheta)
 

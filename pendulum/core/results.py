@@ -28,7 +28,7 @@ class SimulationDiverged(RuntimeError):
     Parameters
     ----------
     time : float
-        When the run diverged [s].
+        When the run diverged [s] (kept as the attribute ``time``).
     bound : float
         The divergence bound the state left.
     """
@@ -145,9 +145,27 @@ class Trajectory:
         inputs: int | None = None,
         **extra: Any,
     ) -> Trajectory:
-        """From the driver's record columns x, u, x_ref, a_ref (n coordinates, ``inputs`` inputs,
-        default n) and the metrics (rms error, max |e| after, max |tau|); ``extra``: the other
-        fields (metric_after, model, info)."""
+        """A Trajectory from the C driver's record columns x, u, x_ref, a_ref and the run's metrics.
+
+        Parameters
+        ----------
+        t : ndarray (S,)
+            The recorded times [s].
+        record : ndarray (S, columns)
+            The records: x (2n), u (``inputs``), x_ref (2n), a_ref (n).
+        n : int
+            The number of coordinates.
+        metrics : sequence of 3 floats
+            (rms error, max |e| after ``metric_after``, max |tau|).
+        inputs : int, optional
+            The number of inputs m; default n.
+        **extra
+            The other fields: ``metric_after``, ``model``, ``info``.
+
+        Returns
+        -------
+        Trajectory
+        """
         rms, after, torque = (float(v) for v in metrics)
         nu = n if inputs is None else inputs
         edges = np.cumsum((0, *(n if per_q else nu for _, per_q in _SIGNALS)))
@@ -155,8 +173,14 @@ class Trajectory:
         return cls(t, q, dq, tau, q_d, dq_d, ddq_d, rms, after, torque, **extra)
 
     def columns(self) -> dict[str, Array]:
-        """The recorded signals as 1-D columns: ``t``, then per joint ``q_1``, ``q_2``, ... (the
-        inputs ``tau_1``, ...), and the error ``e_1``, ... and its rate ``de_1``, ...."""
+        """The recorded signals as 1-D columns.
+
+        Returns
+        -------
+        dict of str to ndarray (S,)
+            ``t``, then per joint ``q_1``, ``q_2``, ... (``dq_j``, the inputs ``tau_j``, the reference
+            ``q_d_j``, ``dq_d_j``, ``ddq_d_j``), and the error ``e_j`` and its rate ``de_j``.
+        """
         out: dict[str, Array] = {"t": self.t}
         signals = [(name, getattr(self, name)) for name, _ in _SIGNALS]
         for name, values in [*signals, ("e", self.error), ("de", self.error_rate)]:
@@ -166,7 +190,12 @@ class Trajectory:
         return out
 
     def to_dict(self) -> dict[str, object]:
-        """The columns (lists) and the metrics, JSON-ready."""
+        """The columns (as lists), the metrics, ``metric_after``, ``model`` and ``info``, JSON-ready.
+
+        Returns
+        -------
+        dict
+        """
         return {
             **{name: values.tolist() for name, values in self.columns().items()},
             **self.metrics,
@@ -176,11 +205,20 @@ class Trajectory:
         }
 
     def to_csv(self, target: str | Path | TextIO) -> None:
-        """Write :meth:`columns` as CSV to a path, or to an open text stream (sys.stdout, say).
+        """Write :meth:`columns` as CSV (a header row, then one row per sample).
 
-        A path is replaced only once the whole file is written
-        (:func:`pendulum.core._outputs.atomic_write`): a full disk leaves the old file, or none,
-        and an OSError naming the path.
+        A path is replaced only once the whole file is written: a full disk leaves the old file, or
+        none, and an OSError naming the path.
+
+        Parameters
+        ----------
+        target : str, Path or text stream
+            A file path, or an open text stream (``sys.stdout``, say).
+
+        Raises
+        ------
+        OSError
+            The file cannot be written.
         """
         if not isinstance(target, (str, Path)):
             self._write_csv(target)

@@ -112,7 +112,29 @@ class Scenario:
     trajectory_offset: int = 0
 
     def with_(self, **settings: Any) -> Scenario:
-        """This scenario with ``settings`` replaced; an unknown name is a TypeError naming it."""
+        """This scenario with ``settings`` replaced.
+
+        Parameters
+        ----------
+        **settings
+            Fields of the Scenario and their new values.
+
+        Returns
+        -------
+        Scenario
+            A new scenario (this one when ``settings`` is empty).
+
+        Raises
+        ------
+        TypeError
+            An unknown name (the message lists the settings).
+
+        Examples
+        --------
+        >>> import pendulum
+        >>> pendulum.Scenario(t_final=2.0).with_(dt=5e-4).dt
+        0.0005
+        """
         unknown = sorted(set(settings) - _FIELDS)
         if unknown:
             raise TypeError(
@@ -123,7 +145,7 @@ class Scenario:
 
     @property
     def disturbed(self) -> bool:
-        """Whether any of the benchmark's disturbances is given."""
+        """Whether any of the benchmark's disturbances (torque noise, factor, delay, pulses) is given."""
         return any(
             v is not None for v in (self.torque_noise_std, self.torque_factor, self.delay, self.pulses)
         )

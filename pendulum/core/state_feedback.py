@@ -39,9 +39,22 @@ def _wrap_mask(wrap: object, dof: int) -> NDArray[np.int64]:
 
 @dataclass(frozen=True)
 class LQRController:
-    """u = sat(u_eq - K (x (-) x_eq)): ``K`` (NU, 2 NQ) or (N, NU, 2 NQ) per trajectory, ``x_eq``
-    (2 NQ,) or (N, 2 NQ), ``u_eq`` (NU,) or (N, NU), default 0 (an equilibrium at rest with no
-    torque); ``wrap``: which coordinates are angles (True: all)."""
+    """The state feedback u = sat(u_eq - K (x - x_eq)), the angles of x - x_eq wrapped.
+
+    Given as ``control=`` to :meth:`pendulum.Mechanism.simulate` or ``simulate_batch``, for any
+    model, actuated or not (see :meth:`pendulum.Mechanism.lqr` for K).
+
+    Parameters
+    ----------
+    K : array_like (NU, 2 NQ) or (N, NU, 2 NQ)
+        The gain, or one per trajectory.
+    x_eq : array_like (2 NQ,) or (N, 2 NQ)
+        The state regulated to.
+    u_eq : array_like (NU,) or (N, NU), optional
+        The input that holds x_eq; default 0 (an equilibrium at rest with no torque).
+    wrap : bool or sequence of bool, optional
+        Which coordinates are angles, wrapped to (-pi, pi] in x - x_eq (True: all).
+    """
 
     K: ArrayLike
     x_eq: ArrayLike
@@ -51,9 +64,26 @@ class LQRController:
 
 @dataclass(frozen=True)
 class TVLQRController:
-    """u = sat(u_ref(t) - K(t) (x (-) x_ref(t))) from knots ``t`` (T,) strictly increasing,
-    ``x_ref`` (T, 2 NQ), ``u_ref`` (T, NU) (or (T,) with one input), ``K`` (T, NU, 2 NQ), linearly
-    interpolated in t; shared by every trajectory. After t[-1]: the last knot, or ``final``."""
+    """The time-varying feedback u = sat(u_ref(t) - K(t) (x - x_ref(t))), shared by every trajectory.
+
+    The knots are linearly interpolated in t; after ``t[-1]`` the last knot holds, or ``final``
+    takes over.
+
+    Parameters
+    ----------
+    t : array_like (T,)
+        The knot times [s], strictly increasing.
+    x_ref : array_like (T, 2 NQ)
+        The reference states.
+    u_ref : array_like (T, NU)
+        The feedforward inputs ((T,) with one input).
+    K : array_like (T, NU, 2 NQ)
+        The gains.
+    final : LQRController, optional
+        The law after ``t[-1]``.
+    wrap : bool or sequence of bool, optional
+        Which coordinates are angles (True: all).
+    """
 
     t: ArrayLike
     x_ref: ArrayLike
@@ -65,9 +95,25 @@ class TVLQRController:
 
 @dataclass(frozen=True)
 class SwitchedController:
-    """``swing_up`` (a TVLQR) until V = (x (-) x_eq)' S (x (-) x_eq) < ``rho`` about the
-    ``stabilise`` LQR's x_eq, then that LQR; back to the swing-up when V > ``rho_out`` (>= rho;
-    None: never, the switch latches). ``S`` (2 NQ, 2 NQ) or (N, 2 NQ, 2 NQ)."""
+    """A swing-up that hands over to a stabilising LQR inside its region of attraction.
+
+    ``swing_up`` acts until V = (x - x_eq)' S (x - x_eq) < ``rho`` about the ``stabilise`` law's
+    x_eq, then that law; back to the swing-up when V > ``rho_out``.
+
+    Parameters
+    ----------
+    swing_up : TVLQRController
+        The law away from the equilibrium.
+    stabilise : LQRController
+        The law near it.
+    S : array_like (2 NQ, 2 NQ) or (N, 2 NQ, 2 NQ)
+        The weight of V (e.g. the Riccati solution of the LQR).
+    rho : float
+        The level of V below which ``stabilise`` takes over.
+    rho_out : float, optional
+        The level (>= rho) above which the swing-up takes over again; None: never (the switch
+        latches).
+    """
 
     swing_up: TVLQRController
     stabilise: LQRController

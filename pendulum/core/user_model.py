@@ -37,7 +37,11 @@ REQUIRED_FILES = ("metadata.py", "casadi_model.py", "model.c", "model.h")
 
 
 class CompilerNotFound(RuntimeError):
-    """No C compiler to build a loaded model's extension (the CasADi backend needs none)."""
+    """No C compiler to build a loaded model's extension (the CasADi backend needs none).
+
+    Raised by :func:`pendulum.load_mechanism` and by the first simulation of a loaded model; the
+    message names the ``CC`` environment variable that chooses the compiler.
+    """
 
 
 def _model_folder(path: Path, name: str | None) -> Path:
@@ -112,27 +116,37 @@ def _fingerprint(folder: Path) -> str:
 def load_mechanism(path: str | os.PathLike[str], name: str | None = None, backend: str = "c") -> Mechanism:
     """The model a user derived (``pendulum derive MODEL_FILE --out DIR``) as a :class:`Mechanism`.
 
-    Args:
-        path: the model's folder ``DIR/<model>``, or ``DIR`` itself when it holds one model (with
-            several, ``name`` chooses).
-        name: the model's name; default the one model in ``path``.
-        backend: "c" (default) or "casadi", as for :func:`pendulum.mechanism`.
-
-    Returns:
-        The mechanism, with the whole API of an installed one: point functions, ``simulate``,
-        ``simulate_batch`` (also on a Dask client), and every study that takes a model's name
-        (``pendulum.tune_weights(..., model=mech.name)``, ``stability_margins``, ``monte_carlo``).
-
     The C backend, and the RK4 driver of every simulation, compile the folder's C once into the
     cache (a line on stderr says so; a few seconds to a minute); with ``backend="casadi"`` the
-    point functions need no compiler. A missing compiler raises :class:`CompilerNotFound` naming
-    ``CC``. A model loads once per process: loading the same folder again is free, a model of the
-    same name from other files is refused (restart Python to load it), as is the name of a model
-    installed with the package.
+    point functions need no compiler. A model loads once per process: loading the same folder
+    again is free, a model of the same name from other files is refused (restart Python to load
+    it), as is the name of a model installed with the package.
 
-    Raises:
-        ValueError: the folder is missing, holds no (or several) models, lacks generated files,
-            or mixes files of different derives (metadata.py, model.h and model.c disagree).
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The model's folder ``DIR/<model>``, or ``DIR`` itself when it holds one model (with
+        several, ``name`` chooses).
+    name : str, optional
+        The model's name; default the one model in ``path``.
+    backend : {"c", "casadi"}, optional
+        As for :func:`pendulum.mechanism`.
+
+    Returns
+    -------
+    Mechanism
+        With the whole API of an installed one: point functions, ``simulate``, ``simulate_batch``
+        (also on a Dask client), and every study that takes a model's name
+        (``pendulum.tune_weights(..., model=mech.name)``, ``stability_margins``, ``monte_carlo``).
+
+    Raises
+    ------
+    ValueError
+        The folder is missing, holds no (or several) models, lacks generated files, or mixes files
+        of different derives (metadata.py, model.h and model.c disagree); the model has the name of
+        an installed one, or of one loaded from other files.
+    CompilerNotFound
+        No C compiler for the C backend (the message names ``CC``).
     """
     folder = _model_folder(Path(path).expanduser(), name).resolve()
     meta = _checked_metadata(folder, name)
