@@ -20,7 +20,21 @@ MAX_EQUILIBRIUM_INDEX = 10**6
 
 @dataclass(frozen=True)
 class Equilibrium:
-    """An equilibrium (k pi, 0) with the eigenvalues and class of its linearisation."""
+    """An equilibrium (k pi, 0) with the eigenvalues and class of its linearisation.
+
+    Attributes
+    ----------
+    k : int
+        The index: theta = k pi.
+    theta, dtheta : float
+        The state [rad, rad/s] (``omega`` is an alias of ``dtheta``).
+    trace, determinant : float
+        T and D of the Jacobian there (eq. (10)-(11)).
+    eigenvalues : tuple of complex
+        The Jacobian's two eigenvalues.
+    kind : str
+        The phase-portrait class, as :func:`classify` names it.
+    """
 
     k: int
     theta: float
@@ -36,6 +50,12 @@ class Equilibrium:
         return self.dtheta
 
     def to_dict(self) -> dict[str, object]:
+        """The equilibrium as JSON-ready values (eigenvalues as [re, im] rows, ``kind`` as ``"class"``).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "k": self.k,
             "theta": self.theta,
@@ -53,6 +73,29 @@ def classify(trace: float, determinant: float, rtol: float = 1e-12) -> str:
     Saddle if D < 0; node if 0 < D < T^2/4; spiral if D > T^2/4; stable when T < 0. The boundary
     cases the paper leaves out are named too: degenerate (D = 0), center (T = 0), degenerate node
     (D = T^2/4), each within ``rtol`` of the scale of T^2 and D.
+
+    Parameters
+    ----------
+    trace, determinant : float
+        T and D of a 2-by-2 Jacobian.
+    rtol : float, optional
+        The relative tolerance of the boundary cases.
+
+    Returns
+    -------
+    str
+        E.g. ``"saddle"``, ``"stable spiral"``, ``"unstable node"``, ``"center"``.
+
+    Raises
+    ------
+    ValueError
+        A value that is not a finite real number.
+
+    Examples
+    --------
+    >>> import pendulum
+    >>> pendulum.classify(-1.0, 10.0)
+    'stable spiral'
     """
     trace, determinant = finite_scalar("trace", trace), finite_scalar("determinant", determinant)
     scale = max(abs(determinant), trace * trace, 1e-300)
@@ -72,8 +115,29 @@ def classify(trace: float, determinant: float, rtol: float = 1e-12) -> str:
 def equilibria(params: ParamsLike = None, ks: ArrayLike = (-1, 0, 1, 2)) -> list[Equilibrium]:
     """The equilibria (k pi, 0) (eq. (8)) for the integers ``ks``, linearised (eq. (10)-(11)).
 
-    |k| must be <= MAX_EQUILIBRIUM_INDEX, where the double theta = k * pi is still an equilibrium
-    to |f(x)| <= 4e-10 g/L.
+    Parameters
+    ----------
+    params : PendulumParams or array_like, optional
+        The pendulum's parameters (m, L, g, b); default the paper's.
+    ks : sequence of int, optional
+        The indices k, |k| <= MAX_EQUILIBRIUM_INDEX (10^6), where the double theta = k pi is still
+        an equilibrium to |f(x)| <= 4e-10 g/L.
+
+    Returns
+    -------
+    list of Equilibrium
+        One per k, in the order of ``ks``.
+
+    Raises
+    ------
+    ValueError
+        ``ks`` empty, not 1-D, not integers or too large; invalid parameters.
+
+    Examples
+    --------
+    >>> import pendulum
+    >>> [e.kind for e in pendulum.equilibria(ks=[0, 1])]
+    ['stable spiral', 'saddle']
     """
     index = finite_array("ks", ks)
     if index.ndim != 1 or index.size == 0 or not np.all(index == np.round(index)):
@@ -103,7 +167,25 @@ def equilibria(params: ParamsLike = None, ks: ArrayLike = (-1, 0, 1, 2)) -> list
 
 
 def eigen_class(eigenvalues: ArrayLike, rtol: float = 1e-12) -> str:
-    """ "real distinct", "real repeated" or "complex" for a conjugate pair of eigenvalues."""
+    """Whether a conjugate pair of eigenvalues is real and distinct, real and repeated, or complex.
+
+    Parameters
+    ----------
+    eigenvalues : array_like (2,)
+        A finite pair of (complex) numbers.
+    rtol : float, optional
+        The relative tolerance of "repeated" and of a zero imaginary part.
+
+    Returns
+    -------
+    str
+        ``"real distinct"``, ``"real repeated"`` or ``"complex"``.
+
+    Raises
+    ------
+    ValueError
+        Not a finite pair of numbers.
+    """
     try:
         raw = np.asarray(eigenvalues)
     except (TypeError, ValueError):  # ragged
@@ -119,7 +201,18 @@ def eigen_class(eigenvalues: ArrayLike, rtol: float = 1e-12) -> str:
 
 
 def eigenvalues_text(values: ArrayLike) -> str:
-    """ "-1.1111 + 8.0103j, -1.1111 - 8.0103j": complex numbers, or rows [re, im], for people."""
+    """Eigenvalues for people, e.g. ``"-1.1111 + 8.0103j, -1.1111 - 8.0103j"``.
+
+    Parameters
+    ----------
+    values : array_like
+        Complex numbers, or rows [re, im].
+
+    Returns
+    -------
+    str
+        Each to 4 decimals, joined by ", ".
+    """
     lam = np.asarray(values)
     if lam.dtype.kind != "c":
         lam = lam[..., 0] + 1j * lam[..., 1]
@@ -131,7 +224,22 @@ def eigenvalues_text(values: ArrayLike) -> str:
 
 
 def closed_loop_eigenvalues(K: ArrayLike) -> NDArray[np.complex128]:
-    """-K2/2 ± sqrt(K2^2/4 - K1) (eq. (19)), computed without cancellation."""
+    """The error eigenvalues -K2/2 +- sqrt(K2^2/4 - K1) of eq. (19), computed without cancellation.
+
+    Parameters
+    ----------
+    K : array_like (..., 2)
+        Gains [K1, K2], both > 0.
+
+    Returns
+    -------
+    ndarray of complex (..., 2)
+
+    Raises
+    ------
+    ValueError
+        Gains that are not finite or not > 0.
+    """
     return model().error_eigenvalues(gains_array(K))
 
 
@@ -189,8 +297,15 @@ def mismatched_loop(K: ArrayLike, plant: ParamsLike = None, controller: ParamsLi
 class PhasePortrait:
     """The open-loop vector field f(x) (eq. (7)) on a grid, for Fig. 2.
 
-    ``theta`` and ``dtheta`` are the grid of states x = (theta, dtheta); the field there is
-    f(x) = (dtheta, ddtheta): its first component is the state's own ``dtheta`` (theta' = dtheta).
+    The field at x = (theta, dtheta) is f(x) = (dtheta, ddtheta): its first component is the
+    state's own ``dtheta`` (theta' = dtheta).
+
+    Attributes
+    ----------
+    theta, dtheta : ndarray (n, n)
+        The grid of states [rad, rad/s] (``omega`` is an alias of ``dtheta``).
+    ddtheta : ndarray (n, n)
+        The acceleration there [rad/s^2] (``domega`` is an alias).
     """
 
     theta: NDArray[np.float64]  # (n_dtheta, n_theta)
@@ -216,10 +331,29 @@ def phase_portrait(
     *,
     omega_range: tuple[float, float] | None = None,
 ) -> PhasePortrait:
-    """f(x) with u = 0 on an n-by-n grid over the given ranges.
+    """The open-loop vector field f(x) with u = 0 on an n-by-n grid over the given ranges.
 
-    ``dtheta_range`` defaults to (-15, 15) rad/s; ``omega_range`` is its old name, kept for
-    compatibility (giving both is refused).
+    Parameters
+    ----------
+    params : PendulumParams or array_like, optional
+        The pendulum's parameters; default the paper's.
+    theta_range : (float, float), optional
+        (low, high) of theta [rad].
+    dtheta_range : (float, float), optional
+        (low, high) of dtheta [rad/s]; default (-15, 15).
+    n : int, optional
+        Grid points per axis, 2 to 2000.
+    omega_range : (float, float), optional
+        The old name of ``dtheta_range``, kept for compatibility (giving both is refused).
+
+    Returns
+    -------
+    PhasePortrait
+
+    Raises
+    ------
+    ValueError
+        A range that is not (low, high) with low < high, n out of range, both range names given.
     """
     if omega_range is not None:
         if dtheta_range is not None:

@@ -97,7 +97,23 @@ _CLASS_STYLE: dict[str, tuple[str, str]] = {
 
 
 def figure_format(path: str | Path) -> str:
-    """The matplotlib format for ``path`` ("png" or "svg"); ValueError for any other extension."""
+    """The matplotlib format for ``path``, chosen by its extension.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file name ending in ``.png`` or ``.svg``.
+
+    Returns
+    -------
+    str
+        ``"png"`` or ``"svg"``.
+
+    Raises
+    ------
+    ValueError
+        Any other extension.
+    """
     suffix = Path(path).suffix.lower()
     if suffix not in FORMATS:
         shown = suffix or "(none)"
@@ -109,8 +125,27 @@ def save(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` to ``path`` as PNG or SVG, chosen by the extension.
 
     The files carry no date, tool version or random ids, so the same data gives the same bytes.
-    ``path`` is replaced only once the whole file is written (:func:`pendulum.core._outputs.atomic_write`):
-    a full disk leaves the old file, or none, and an OSError naming the path.
+    ``path`` is replaced only once the whole file is written: a full disk leaves the old file, or
+    none, and an OSError naming the path.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or Path
+        ``.png`` or ``.svg``.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    ValueError
+        Another extension.
+    OSError
+        The file cannot be written.
     """
     fmt = figure_format(path)
     target = Path(path)
@@ -537,8 +572,27 @@ def write_figures(
 ) -> dict[str, list[Path]]:
     """Write Fig. 2, 4, 5, the torque and the error figure into ``out_dir``, once per format.
 
-    Returns the written paths by figure name (``fig2_phase_portrait``, ``fig4_position_tracking``,
-    ``fig5_velocity_tracking``, ``torque``, ``tracking_error``).
+    Parameters
+    ----------
+    runs : sequence of (str, SimulationResult)
+        The runs with their legend labels, at least one.
+    out_dir : str or Path
+        The folder (created if missing).
+    params : PendulumParams or mapping, optional
+        The pendulum's parameters of Fig. 2 (default: the paper's).
+    formats : sequence of str, optional
+        ``"png"`` and/or ``"svg"``.
+
+    Returns
+    -------
+    dict of str to list of Path
+        The written paths by figure name (``fig2_phase_portrait``, ``fig4_position_tracking``,
+        ``fig5_velocity_tracking``, ``torque``, ``tracking_error``).
+
+    Raises
+    ------
+    ValueError
+        No runs, or an unknown format.
     """
     if not runs:
         raise ValueError("runs must hold at least one (label, SimulationResult)")
@@ -588,8 +642,9 @@ def _histogram_edges(values: np.ndarray, marked: float | None = None) -> tuple[n
 
 
 def montecarlo_figure(result: MonteCarloResult, *, axes: Sequence[Axes] | None = None) -> Figure:
-    """Histograms of the rms error, max |tau| and max |e| after metric_after of a Monte Carlo
-    run, samples that kept tracking and those that lost it stacked; the median and the 95th
+    """Histograms of the rms error, max |tau| and max |e| after metric_after of a Monte Carlo run.
+
+    The samples that kept tracking and those that lost it are stacked; the median and the 95th
     percentile dashed, the loss threshold on the last panel. Diverged samples have no metrics:
     the title counts them.
 
@@ -661,8 +716,10 @@ def _cell_edges(values: np.ndarray) -> np.ndarray:
 
 
 def robustness_figure(result: RobustnessMap, title: str = "", *, ax: Axes | None = None) -> Figure:
-    """The map: rms tracking error (log colour scale), diverged points black, lost tracking
-    hatched, and the derived boundary a0 = 0 (red) and a1 = 0 (orange, dashed) over it.
+    """A robustness map: the rms tracking error over the grid of parameter ratios.
+
+    The error on a log colour scale, diverged points black, lost tracking hatched, and the
+    derived boundary a0 = 0 (red) and a1 = 0 (orange, dashed) over it.
 
     Parameters
     ----------
@@ -829,8 +886,9 @@ def identification_figures(result: Identification) -> dict[str, Figure]:
 
 
 def identification_files(result: Identification) -> dict[str, Callable[[Path], Path]]:
-    """The figures of an identification as files for
-    :func:`pendulum.studies.identification.write_identification`: name -> a writer given its path.
+    """The figures of an identification as files: name -> a writer given its path.
+
+    What :func:`pendulum.studies.identification.write_identification` takes.
 
     Parameters
     ----------

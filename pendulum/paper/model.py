@@ -88,7 +88,19 @@ def _loop_inputs(
 
 
 class Model:
-    """Every generated function of the pendulum, on the "c" (default) or "casadi" backend."""
+    """Every generated function of the paper's pendulum, evaluated on the "c" or "casadi" backend.
+
+    Parameters
+    ----------
+    backend : {"c", "casadi"}, optional
+        Which generated code evaluates the functions (default "c"). Use :func:`pendulum.model`
+        for the shared instance.
+
+    Raises
+    ------
+    ValueError
+        An unknown backend.
+    """
 
     def __init__(self, backend: str = "c") -> None:
         self.backend: Backend = get_backend(backend, "pendulum")
@@ -219,7 +231,22 @@ _models: dict[str, Model] = {}
 
 
 def model(backend: str = "c") -> Model:
-    """The shared Model for ``backend`` ("c" or "casadi")."""
+    """The shared :class:`Model` for ``backend``.
+
+    Parameters
+    ----------
+    backend : {"c", "casadi"}, optional
+        Which generated code evaluates the functions.
+
+    Returns
+    -------
+    Model
+
+    Raises
+    ------
+    ValueError
+        An unknown backend.
+    """
     name = check_backend(backend)
     if name not in _models:
         _models[name] = Model(name)

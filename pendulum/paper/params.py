@@ -17,10 +17,31 @@ UNITS: dict[str, str] = {name: unit for name, unit, _, _, _ in PARAMETERS}
 
 @dataclass(frozen=True)
 class PendulumParams:
-    """Point mass ``m`` [kg] on a massless link ``L`` [m], gravity ``g`` [m/s^2], friction ``b``
-    [N m s/rad]. Defaults are the paper's (section II.B): m = 0.1, L = 0.15, g = 9.81, b = 5e-3.
+    """The paper's pendulum: a point mass on a massless link, with viscous friction.
 
-    Raises ValueError for non-finite values, m <= 0, L <= 0, g <= 0 or b < 0.
+    Defaults are the paper's (section II.B).
+
+    Parameters
+    ----------
+    m : float, optional
+        The mass [kg], > 0; default 0.1.
+    L : float, optional
+        The link length [m], > 0; default 0.15.
+    g : float, optional
+        Gravity [m/s^2], > 0; default 9.81.
+    b : float, optional
+        The friction coefficient [N m s/rad], >= 0; default 5e-3.
+
+    Raises
+    ------
+    ValueError
+        A value that is not finite or breaks its rule.
+
+    Examples
+    --------
+    >>> import pendulum
+    >>> pendulum.PendulumParams(m=0.2).as_dict()
+    {'m': 0.2, 'L': 0.15, 'g': 9.81, 'b': 0.005}
     """
 
     m: float = _DEFAULTS["m"]
@@ -37,6 +58,12 @@ class PendulumParams:
         return np.array(astuple(self), dtype=np.float64)
 
     def as_dict(self) -> dict[str, float]:
+        """The parameters by name, as :class:`pendulum.Mechanism` takes ``plant=`` and ``controller=``.
+
+        Returns
+        -------
+        dict of str to float
+        """
         return {name: getattr(self, name) for name in _RULES}
 
 

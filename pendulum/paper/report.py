@@ -294,19 +294,32 @@ def reproduce(
     own files (:data:`REPORT_FILES`) are replaced or, when the new set lacks them (another
     ``formats``), removed; other files in ``out_dir`` are left alone.
 
-    Args:
-        out_dir: the folder to write into (created if missing).
-        x0: initial state [theta, dtheta] (the paper states none; rest by default).
-        t_final, dt: duration and RK4 step [s].
-        formats: the figure formats, "png" and/or "svg".
-        log: called with each progress line; default prints to stderr; None is silent.
+    Parameters
+    ----------
+    out_dir : str or Path
+        The folder to write into (created if missing).
+    x0 : array_like (2,), optional
+        Initial state [theta, dtheta] (the paper states none; rest by default).
+    t_final, dt : float, optional
+        Duration and RK4 step [s].
+    formats : sequence of str, optional
+        The figure formats, "png" and/or "svg".
+    log : callable, optional
+        Called with each progress line; default prints to stderr; None is silent.
 
-    Returns:
+    Returns
+    -------
+    dict
         The report.json content, with ``files``: the written paths relative to ``out_dir``.
 
-    Raises:
-        ValueError: bad x0, t_final, dt or formats. SimulationDiverged: a run diverged.
-        OSError: ``out_dir`` cannot be created or written.
+    Raises
+    ------
+    ValueError
+        Bad x0, t_final, dt or formats.
+    SimulationDiverged
+        A run diverged.
+    OSError
+        ``out_dir`` cannot be created or written.
     """
     say = log or (lambda _line: None)
     start = finite_array("x0", x0)

@@ -39,9 +39,23 @@ __all__ = ["SampledTorque", "SimulationDiverged", "SimulationResult", "simulate"
 
 
 class SimulationResult(Trajectory):
-    """A run of the paper's pendulum: a :class:`~pendulum.core.results.Trajectory` whose columns
-    are 1-D (one joint) and also named as in the paper and the C driver's records: state
-    ``theta``, ``dtheta``; input ``tau``; reference ``theta_d``, ``dtheta_d``, ``ddtheta_d``.
+    """A run of the paper's pendulum: a :class:`pendulum.Trajectory` with 1-D columns (one joint).
+
+    The columns are also named as in the paper: state ``theta``, ``dtheta``; input ``tau``;
+    reference ``theta_d``, ``dtheta_d``, ``ddtheta_d`` (aliases of ``q``, ``dq``, ``q_d``, ...).
+
+    Attributes
+    ----------
+    t : ndarray (S,)
+        The recorded times [s].
+    q, dq, tau, q_d, dq_d, ddq_d : ndarray (S,)
+        The state, torque and reference, as for :class:`pendulum.Trajectory` (one joint).
+    rms_error, max_abs_error_after, max_abs_torque, metric_after : float
+        The metrics, as for :class:`pendulum.Trajectory`.
+    model : str
+        ``"pendulum"``.
+    info : dict
+        The run's settings, JSON-ready.
     """
 
     @property
@@ -86,7 +100,17 @@ class SimulationResult(Trajectory):
 
     @classmethod
     def of(cls, run: Trajectory) -> SimulationResult:
-        """The one-joint ``run`` with 1-D columns."""
+        """The one-joint ``run`` with 1-D columns.
+
+        Parameters
+        ----------
+        run : Trajectory
+            A run of the pendulum.
+
+        Returns
+        -------
+        SimulationResult
+        """
         return cls(
             t=run.t,
             q=run.q[:, 0],
@@ -104,9 +128,12 @@ class SimulationResult(Trajectory):
         )
 
     def overshoot(self) -> float:
-        """Largest excursion of e past zero, opposite to e(0), in percent of |e(0)|; 0 if e(0) = 0.
+        """The largest excursion of e past zero, opposite to e(0), in percent of |e(0)|.
 
-        Zero when e never crosses zero.
+        Returns
+        -------
+        float
+            0 if e(0) = 0 or e never crosses zero.
         """
         e = self.error
         if e[0] == 0:
@@ -115,7 +142,14 @@ class SimulationResult(Trajectory):
         return float(max(0.0, past.max()) / abs(e[0]) * 100.0)
 
     def columns(self) -> dict[str, Array]:
-        """The recorded columns under the paper's names, with the error and its rate."""
+        """The recorded columns under the paper's names, with the error and its rate.
+
+        Returns
+        -------
+        dict of str to ndarray (S,)
+            ``t``, ``theta``, ``dtheta``, ``tau``, ``theta_d``, ``dtheta_d``, ``ddtheta_d``, ``error``,
+            ``error_rate``.
+        """
         return {
             "t": self.t,
             "theta": self.theta,
@@ -129,7 +163,12 @@ class SimulationResult(Trajectory):
         }
 
     def to_dict(self) -> dict[str, object]:
-        """The columns (lists), the metrics and ``info``, JSON-ready."""
+        """The columns (as lists), the metrics and ``info``, JSON-ready.
+
+        Returns
+        -------
+        dict
+        """
         out = super().to_dict()
         del out["model"]  # the paper's JSON shape, unchanged
         return out
@@ -162,8 +201,10 @@ def simulate(
     scenario: Scenario | None = None,
     **settings: Any,
 ) -> SimulationResult:
-    """Simulate the LQ computed-torque loop with fixed-step RK4 (or the plant under a given torque):
-    ``Mechanism("pendulum").simulate`` under the paper's names.
+    """Simulate the paper's pendulum under LQ computed torque with fixed-step RK4.
+
+    ``Mechanism("pendulum").simulate`` under the paper's names; with an open-loop ``torque``
+    setting, the plant under that torque instead.
 
     Parameters
     ----------
@@ -213,6 +254,13 @@ def simulate(
         An unknown setting.
     KeyboardInterrupt
         Ctrl-C, within a fraction of a second, once the C worker has stopped.
+
+    Examples
+    --------
+    >>> import pendulum
+    >>> run = pendulum.simulate(pendulum.Controller.lq(20, 20, 1), t_final=2.0)
+    >>> run.theta.shape
+    (2001,)
     """
     if "record_every" in settings:  # None is a batch's summaries only: a run records
         positive_int("record_every", settings["record_every"])
@@ -304,8 +352,10 @@ def simulate_batch(
     n: int | None = None,
     **settings: Any,
 ) -> BatchResult:
-    """Simulate N closed loops of the paper's pendulum: ``Mechanism("pendulum").simulate_batch``
-    under the paper's names; every per-trajectory input is one row (broadcast) or N rows.
+    """Simulate N closed loops of the paper's pendulum in C, each by the same code as one run.
+
+    ``Mechanism("pendulum").simulate_batch`` under the paper's names; every per-trajectory
+    input is one row (broadcast) or N rows.
 
     Parameters
     ----------
@@ -334,6 +384,14 @@ def simulate_batch(
     ------
     ValueError, TypeError, KeyboardInterrupt
         As :meth:`pendulum.Mechanism.simulate_batch`.
+
+    Examples
+    --------
+    >>> import numpy as np, pendulum
+    >>> K = np.array([[4.0, 4.0], [9.0, 6.0]])
+    >>> batch = pendulum.simulate_batch(K=K, t_final=2.0)
+    >>> len(batch), bool(batch.diverged.any())
+    (2, False)
     """
     s, start = _paper_scenario(scenario, settings)
     # checked in the mechanism's order (the controller, the grid, then the rows), before the rows

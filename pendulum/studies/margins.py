@@ -61,7 +61,24 @@ METHODS = ("derived", "numeric")
 
 @dataclass(frozen=True)
 class RatioInterval:
-    """The stable ratios r = p^/p of one parameter: from ``lower`` to ``upper`` (None: unbounded)."""
+    """The stable ratios r = p^/p of one parameter, from ``lower`` to ``upper``.
+
+    ``ratio in interval`` says whether a ratio is stable.
+
+    Attributes
+    ----------
+    parameter : str
+        The parameter's name.
+    lower : float
+        The lower end (0 when every smaller ratio down to 0 is stable).
+    upper : float or None
+        The upper end; None: unbounded.
+    lower_open, upper_open : bool
+        Whether each end is excluded.
+    lower_is_search_limit, upper_is_search_limit : bool
+        Numeric method only: no end was found within the searched range, whose limit is reported
+        instead.
+    """
 
     parameter: str
     lower: float
@@ -79,12 +96,24 @@ class RatioInterval:
         return above and below
 
     def as_list(self) -> list[float | None]:
-        """[lower, upper] as report.json has it (None for an unbounded end)."""
+        """[lower, upper] as report.json has it (None for an unbounded end).
+
+        Returns
+        -------
+        list
+        """
         return [self.lower, self.upper]
 
     def text(self) -> str:
-        """ "(0, 1.0734)", "[0, 3.4208)", "(0, inf)": the interval in the usual notation; an end the
-        numeric search did not find shows as the limit it reached: "(≤ 0.001 (search limit), 1.07)"."""
+        """The interval in the usual notation, e.g. ``"(0, 1.0734)"``, ``"[0, 3.4208)"``, ``"(0, inf)"``.
+
+        An end the numeric search did not find shows as the limit it reached:
+        ``"(≤ 0.001 (search limit), 1.07)"``.
+
+        Returns
+        -------
+        str
+        """
         lower = f"≤ {self.lower:.6g} (search limit)" if self.lower_is_search_limit else f"{self.lower:.6g}"
         if self.upper is None:
             upper = "inf"
@@ -99,7 +128,29 @@ class RatioInterval:
 
 @dataclass(frozen=True)
 class StabilityMargins:
-    """The stable ratio interval of every parameter of ``model`` for gains ``K`` and ``plant``."""
+    """The stable ratio interval of every parameter of ``model`` for gains ``K`` and ``plant``.
+
+    ``margins[name]`` is the :class:`RatioInterval` of a parameter (a KeyError listing the
+    parameters for an unknown one).
+
+    Attributes
+    ----------
+    model : str
+        The mechanism's name.
+    K : ndarray
+        The gains.
+    plant : dict of str to float
+        The plant's parameters.
+    method : str
+        ``"derived"`` (closed form) or ``"numeric"``.
+    intervals : dict of str to RatioInterval or None
+        Each parameter's interval about ratio 1; None where the plant's value is 0 (no ratio).
+    ratio_range : (float, float) or None
+        The searched range (numeric method).
+    pieces : dict of str to tuple of RatioInterval or None
+        Every stable piece, in increasing order (derived method); the numeric method: the interval
+        alone.
+    """
 
     model: str
     K: Array
@@ -123,7 +174,12 @@ class StabilityMargins:
         return compact_repr(type(self).__name__, parts)
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-ready: per parameter [lower, upper] (None unbounded) and which ends are open."""
+        """JSON-ready: per parameter [lower, upper] (None unbounded), which ends are open, the pieces.
+
+        Returns
+        -------
+        dict
+        """
         return {
             "model": self.model,
             "K": self.K.tolist(),
@@ -150,8 +206,10 @@ def stability_margins(
     method: str | None = None,
     ratio_range: tuple[float, float] = RATIO_RANGE,
 ) -> StabilityMargins:
-    """For each parameter alone, the interval of p^/p over which the mismatched loop linearised at
-    rest is asymptotically stable (see the module docstring for the conventions).
+    """For each parameter alone, the ratios p^/p at which the mismatched loop stays stable.
+
+    The loop is linearised at rest; the interval is where it is asymptotically stable (see the
+    module :mod:`pendulum.studies.margins` for the conventions).
 
     Parameters
     ----------
@@ -180,6 +238,13 @@ def stability_margins(
         A KeyError listing the models, for a model that does not exist.
     ValueError
         Gains or parameters that break their rules, a method the model does not have.
+
+    Examples
+    --------
+    >>> import pendulum
+    >>> margins = pendulum.stability_margins(pendulum.lq_gains(20, 20, 1))
+    >>> 1.0 in margins["m"]
+    True
     """
     mech = Mechanism(model)  # validates the name
     mech.require_computed_torque()

@@ -43,10 +43,31 @@ DEFAULT_R = 100.0
 
 
 class SwingUpController:
-    """u = c(t, x): TVLQR along tables, then the LQR at the goal (see the module docstring).
+    """The controller u = c(t, x): TVLQR along tables, then the LQR at the goal.
 
-    Built by :func:`swingup_controller`; ``mode`` is "tvlqr" or "lqr" after the last call,
-    ``switched_at`` the time of the first switch (None before).
+    Built by :func:`swingup_controller` (see the module :mod:`pendulum.studies.swing_up` for the
+    laws); call it as ``controller(t, x)`` and ``reset()`` it before each run. After a call,
+    ``mode`` is ``"tvlqr"`` or ``"lqr"`` and ``switched_at`` the time of the first switch (None
+    before).
+
+    Parameters
+    ----------
+    dof : int
+        n, the model's number of coordinates.
+    t : ndarray (T,)
+        The table's times [s].
+    x_ref, u_ref, K : ndarray
+        The TVLQR's tables at those times: (T, 2n), (T, m), (T, m, 2n).
+    x_eq, u_eq : ndarray
+        The goal (2n,) and the input that holds it (m,).
+    K_eq, S_eq : ndarray
+        The goal LQR's gain (m, 2n) and Riccati solution (2n, 2n).
+    rho : float
+        Switch to the LQR when (x - x_eq)' S_eq (x - x_eq) < rho (angles wrapped).
+    rho_exit : float
+        And back to the TVLQR above this (>= rho; inf: never).
+    torque_limit : ndarray (m,)
+        |u_j| bounds [N m].
     """
 
     def __init__(
@@ -93,7 +114,17 @@ class SwingUpController:
         )
 
     def level(self, x: ArrayLike) -> float:
-        """(x ⊖ x_eq)' S (x ⊖ x_eq), the LQR's cost-to-go from x."""
+        """The LQR's cost-to-go (x - x_eq)' S (x - x_eq) from x, angles wrapped.
+
+        Parameters
+        ----------
+        x : array_like (2n,)
+            The state.
+
+        Returns
+        -------
+        float
+        """
         e = state_difference(x, self.x_eq, self.dof)
         return float(e @ self.S_eq @ e)
 
@@ -131,21 +162,40 @@ def swingup_controller(
 ) -> SwingUpController:
     """The TVLQR swing-up with the switch to the LQR at the top, as a stateful ``u = c(t, x)``.
 
-    Args:
-        model: a model name or :class:`pendulum.Mechanism` (the controller's model).
-        trajectory: the nominal swing-up; default :func:`pendulum.studies.trajopt.optimise_swingup` of the
-            model with ``params`` and ``cost``.
-        Q, R: the TVLQR's weights (the Riccati differential equation's), Q >= 0, R > 0.
-        Q_eq, R_eq: the LQR's at the goal; default Q, R. Its S is also the TVLQR's S(T).
-        rho: switch to the LQR when (x ⊖ x_eq)' S (x ⊖ x_eq) < rho.
-        rho_exit: and back to the TVLQR above this (>= rho; default never).
-        params: the controller's model parameters (the trajectory's when it is given).
-        cost: the trajectory's cost weights when it is optimised here.
-        torque_limit: (m,) |u_j| bounds [N m]; default the model's torque-limit parameters.
-        table_dt: the TVLQR tables' spacing [s]; default the trajectory's nodes.
+    Parameters
+    ----------
+    model : str or Mechanism
+        A model name or :class:`pendulum.Mechanism` (the controller's model).
+    trajectory : SwingUpTrajectory, optional
+        The nominal swing-up; default :func:`pendulum.studies.trajopt.optimise_swingup` of the
+        model with ``params`` and ``cost`` (which needs casadi).
+    Q, R : array_like, optional
+        The TVLQR's weights (the Riccati differential equation's), Q >= 0, R > 0.
+    Q_eq, R_eq : array_like, optional
+        The LQR's at the goal; default Q, R. Its S is also the TVLQR's S(T).
+    rho : float, optional
+        Switch to the LQR when (x - x_eq)' S (x - x_eq) < rho.
+    rho_exit : float, optional
+        And back to the TVLQR above this (>= rho; default never).
+    params : mapping, optional
+        The controller's model parameters (the trajectory's when it is given).
+    cost : SwingUpCost, optional
+        The trajectory's cost weights when it is optimised here.
+    torque_limit : array_like (m,), optional
+        |u_j| bounds [N m]; default the model's torque-limit parameters.
+    table_dt : float, optional
+        The TVLQR tables' spacing [s]; default the trajectory's nodes.
 
-    Returns:
-        the controller; call ``reset()`` before each run.
+    Returns
+    -------
+    SwingUpController
+        Call ``reset()`` before each run.
+
+    Raises
+    ------
+    ValueError
+        A trajectory of another model, rho not > 0 or rho_exit < rho, invalid weights or
+        table_dt.
     """
     from pendulum.studies import trajopt
 
@@ -191,7 +241,17 @@ def swingup_controller(
 
 @dataclass(frozen=True)
 class ControllerRun:
-    """A sampled-data run: the samples at the controller's steps t_k = k dt, k = 0 .. steps."""
+    """A sampled-data run: the samples at the controller's steps t_k = k dt, k = 0 .. steps.
+
+    Attributes
+    ----------
+    t : ndarray (S,)
+        The step times [s].
+    x : ndarray (S, 2n)
+        The states.
+    u : ndarray (S, m)
+        The commanded inputs, the last computed at the final state.
+    """
 
     t: Array  # (S,)
     x: Array  # (S, 2n)
@@ -207,11 +267,34 @@ def simulate_controller(
     dt: float = 0.002,
     params: ParamsMapping = None,
 ) -> ControllerRun:
-    """RK4 at ``dt`` with u = controller(t_k, x_k) held over each step, on the generated forward
-    dynamics of ``model`` with ``params`` (the plant's; default the model's defaults).
+    """RK4 at ``dt`` with u = controller(t_k, x_k) held over each step, on the generated dynamics.
 
     The benchmark's simulation loop, in Python (about 0.1 ms per step): the reference a run of
     the batch engine is checked against, and a way to run any Python controller.
+
+    Parameters
+    ----------
+    model : str or Mechanism
+        The plant's model.
+    controller : callable
+        ``controller(t, x) -> u``, x (2n,), u (m,) [N m].
+    x0 : array_like (2n,), optional
+        The initial state; default rest.
+    t_final : float, optional
+        The horizon [s], > 0.
+    dt : float, optional
+        The step [s], > 0.
+    params : mapping, optional
+        The plant's parameters; default the model's defaults.
+
+    Returns
+    -------
+    ControllerRun
+
+    Raises
+    ------
+    ValueError
+        dt or t_final not > 0, an invalid x0 or params, a diverging simulation.
     """
     mech = model if isinstance(model, Mechanism) else mechanism(model)
     n = mech.dof
@@ -248,8 +331,19 @@ def simulate_controller(
 
 
 def joint_torques(model: str | Mechanism, u: ArrayLike) -> Array:
-    """The inputs u (..., m) as torques at every joint (..., n), zero at the joints no motor drives
-    (the benchmark's two torque columns)."""
+    """The inputs u as torques at every joint, zero at the joints no motor drives.
+
+    Parameters
+    ----------
+    model : str or Mechanism
+    u : array_like (..., m)
+        The inputs [N m].
+
+    Returns
+    -------
+    ndarray (..., n)
+        The benchmark's torque columns.
+    """
     mech = model if isinstance(model, Mechanism) else mechanism(model)
     inputs = np.asarray(u, dtype=np.float64)
     joints = [j for j in range(mech.dof) if j + 1 not in mech.unactuated_joints]

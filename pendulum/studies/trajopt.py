@@ -151,24 +151,41 @@ def optimise_swingup(
     upright equilibrium holds without torque), |u_j| <= the model's torque limits, each interval
     integrated by ``substeps`` RK4 steps of the generated ``xdot``.
 
-    Args:
-        model: a model name or :class:`pendulum.Mechanism`.
-        duration: the horizon T [s].
-        intervals: N, the shooting intervals.
-        substeps: RK4 steps per interval.
-        cost: the weights; default torque² only.
-        params: the model's parameters (names to scalars); default its defaults.
-        x_start, x_goal: (2n,) the boundary states; default all zeros and (pi, 0, ..., 0).
-        torque_limit: (m,) |u_j| bounds [N m]; default the model's torque-limit parameters.
-        initial_guess: a trajectory to start IPOPT from (resampled onto the nodes); default
-            the angles linear from start to goal, at rest, no torque.
-        tolerance, max_iterations, print_level: IPOPT's ``tol``, ``max_iter``, ``print_level``.
+    Parameters
+    ----------
+    model : str or Mechanism
+        A model name or :class:`pendulum.Mechanism`.
+    duration : float, optional
+        The horizon T [s].
+    intervals : int, optional
+        N, the shooting intervals.
+    substeps : int, optional
+        RK4 steps per interval.
+    cost : SwingUpCost, optional
+        The weights; default torque² only.
+    params : mapping, optional
+        The model's parameters (names to scalars); default its defaults.
+    x_start, x_goal : array_like (2n,), optional
+        The boundary states; default all zeros and (pi, 0, ..., 0).
+    torque_limit : array_like (m,), optional
+        |u_j| bounds [N m]; default the model's torque-limit parameters.
+    initial_guess : SwingUpTrajectory, optional
+        A trajectory to start IPOPT from (resampled onto the nodes); default the angles linear
+        from start to goal, at rest, no torque.
+    tolerance, max_iterations, print_level : optional
+        IPOPT's ``tol``, ``max_iter``, ``print_level``.
 
-    Returns:
-        the trajectory at the N + 1 nodes, with IPOPT's cost, iterations and solve time.
+    Returns
+    -------
+    SwingUpTrajectory
+        The trajectory at the N + 1 nodes, with IPOPT's cost, iterations and solve time.
 
-    Raises:
-        ValueError: a bad argument. TrajectoryOptimisationFailed: IPOPT found no solution.
+    Raises
+    ------
+    ValueError
+        A bad argument.
+    TrajectoryOptimisationFailed
+        IPOPT found no solution.
     """
     mech = model if isinstance(model, Mechanism) else mechanism(model)
     n, m = mech.dof, len(mech.input_names)
@@ -302,13 +319,24 @@ def tvlqr(
     the generated ``jacobian_x``, ``jacobian_u`` at the trajectory's x_ref(t), u_ref(t) (linear
     between nodes). K(t) = R^-1 B(t)'S(t), for u = u_ref(t) - K(t) (x ⊖ x_ref(t)).
 
-    Args:
-        trajectory: the nominal trajectory (its model and parameters).
-        Q: (2n, 2n) state weight (or a diagonal, or a scalar), >= 0; R: (m, m) input weight, > 0.
-        S_final: (2n, 2n) the terminal weight; default the LQR's S at the goal.
-        t: the times to tabulate at, within the trajectory; default its nodes.
+    Parameters
+    ----------
+    trajectory : SwingUpTrajectory
+        The nominal trajectory (its model and parameters).
+    Q : array_like (2n, 2n)
+        The state weight (or a diagonal, or a scalar), >= 0.
+    R : array_like (m, m)
+        The input weight, > 0.
+    S_final : array_like (2n, 2n), optional
+        The terminal weight; default the LQR's S at the goal.
+    t : array_like, optional
+        The times to tabulate at, within the trajectory; default its nodes.
+    rtol, atol : float, optional
+        ``solve_ivp``'s tolerances.
 
-    Returns:
+    Returns
+    -------
+    TVLQRGains
         K (M, m, 2n) and S (M, 2n, 2n) at the M times, S symmetrised.
     """
     from scipy.integrate import solve_ivp
