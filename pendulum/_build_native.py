@@ -16,10 +16,11 @@ AVX2 (4-lane vector sin/cos, about 2.5 times faster per trajectory than the 2-la
 a translation unit of its own whose functions end in _avx2; sim_run_batch picks the copy for the
 CPU it runs on (_csrc/isa_dispatch.h). PENDULUM_NO_DISPATCH=1 leaves the copy out.
 
-:func:`builder` takes any folder of generated files: setup.py builds the models of generated/
-with it at install (``cffi_modules``, which run this file as ``__cffi__``: only then are the
-module-level builders made), and :func:`pendulum.load_mechanism` a user's derived folder at run
-time (importing this module probes nothing until :func:`build_options` is called).
+:func:`builder` takes any folder of generated files: setup.py builds the models of generated/ (in
+the source checkout and the sdist) with it at install (``cffi_modules``, which run this file as
+``__cffi__``: only then are the module-level builders made), and :func:`pendulum.load_mechanism` a
+user's derived folder at run time (importing this module probes nothing until :func:`build_options`
+is called).
 """
 
 from __future__ import annotations

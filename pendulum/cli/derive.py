@@ -13,7 +13,8 @@ DERIVE_EXTRA = "pip install 'lq-pendulum[derive]'"
 
 
 def run(args: argparse.Namespace) -> int:
-    """``python -m derive --model-file``: derive/ and SymPy come with the [derive] extra only."""
+    """``python -m derive --model-file``: the ``derive`` package needs SymPy, which only the [derive]
+    extra installs."""
     try:
         import sympy  # noqa: F401  (imported here only: the runtime never imports it)
 
