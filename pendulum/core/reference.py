@@ -14,6 +14,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pendulum._generated import DEFAULT_MODEL
 from pendulum.core._checks import finite_array, finite_scalar, strictly_increasing
 from pendulum.core.backends import evaluate, get_backend
 
@@ -94,9 +95,10 @@ class Sinusoid:
             Of the shape of ``t`` [rad, rad/s, rad/s^2].
         """
         times = finite_array("t", t)
-        # the one-coordinate model's generated sinusoid (every derived model prints the same one)
+        # the default (one-coordinate) model's generated sinusoid: every derived model prints the
+        # same one per joint, and a Sinusoid is one joint's
         x_ref, a_ref = evaluate(
-            get_backend("c"), "reference_sinusoid", times[..., np.newaxis], self.as_array()
+            get_backend("c", DEFAULT_MODEL), "reference_sinusoid", times[..., np.newaxis], self.as_array()
         )
         return x_ref[..., 0], x_ref[..., 1], a_ref[..., 0]
 
