@@ -32,7 +32,11 @@ REQUIRED_FILES = ("metadata.py", "casadi_model.py", "model.c", "model.h")
 
 
 class CompilerNotFound(RuntimeError):
-    """No C compiler to build a loaded model's extension (the CasADi backend needs none)."""
+    """No C compiler to build a loaded model's extension (the CasADi backend needs none).
+
+    Raised by :func:`pendulum.load_mechanism` and by the first simulation of a loaded model; the
+    message names the ``CC`` environment variable that chooses the compiler.
+    """
 
 
 def _model_folder(path: Path, name: str | None) -> Path:
