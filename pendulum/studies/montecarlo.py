@@ -54,8 +54,10 @@ from pendulum.core._outputs import atomic_write
 from pendulum.core.backends import check_model
 from pendulum.core.mechanism import mechanism
 from pendulum.core.reference import PAPER_REFERENCE
+from pendulum.core.scenario import Scenario
 from pendulum.studies._parameters import SECTION_IV_WEIGHTS
 from pendulum.studies._repr import compact_repr, shape_text
+from pendulum.studies._settings import recorded, study_scenario
 
 if TYPE_CHECKING:
     from distributed import Client
@@ -76,6 +78,23 @@ MAX_REJECTION_ROUNDS = 200
 #: it has probability 1.5e-23, so no draw overflows (rejection would silently truncate there).
 NORMAL_REACH = 10.0
 SCHEMA = "pendulum.montecarlo/1"
+_DISTURBANCE = (
+    "the benchmark's disturbances act with a state-feedback law or an open-loop torque, not with the "
+    "computed-torque law monte_carlo runs"
+)
+#: The Scenario settings monte_carlo cannot honour, and why (every other one is passed on).
+REFUSED = {
+    "reference": "its tolerance (0.05 rad) is set for the paper's reference, tracked on every joint",
+    "record_every": "a Monte Carlo keeps summaries only (10^6 recorded samples would not fit in memory)",
+    "torque": "it runs one fixed controller K: an open-loop torque has none",
+    "torque_noise_std": _DISTURBANCE,
+    "torque_factor": _DISTURBANCE,
+    "delay": _DISTURBANCE,
+    "pulses": _DISTURBANCE,
+    "trajectory_offset": "its samples are numbered from 0 (sample i is drawn and keyed as i)",
+}
+#: The settings written in the result's scenario record when given (a default run's is unchanged).
+RECORDED = ("control_period", "tau_max", "noise_std", "divergence_bound")
 #: The metrics summarised and drawn, with their units.
 METRICS = {"rms_error": "rad", "max_abs_torque": "N*m", "max_abs_error_after": "rad"}
 
@@ -437,22 +456,24 @@ def monte_carlo(
     Q2: ArrayLike | None = None,  # noqa: N803
     R: ArrayLike | None = None,  # noqa: N803
     weights: tuple[Any, Any, Any] | None = None,
-    seed: int = 0,
     model: str = DEFAULT_MODEL,
     controller: Mapping[str, float] | None = None,
     plant: Mapping[str, float] | None = None,
-    x0: ArrayLike | None = None,
-    t_final: float = T_FINAL,
-    dt: float = DT,
-    metric_after: float | None = None,
     tolerance: float = TOLERANCE,
+    scenario: Scenario | None = None,
+    seed: int | None = None,
+    x0: ArrayLike | None = None,
+    t_final: float | None = None,
+    dt: float | None = None,
+    metric_after: float | None = None,
     threads: int | None = None,
     progress: _engine.Progress | None = None,
     client: Client | None = None,
 ) -> MonteCarloResult:
     """Simulate n plant parameter sets drawn from ``distributions`` under one fixed controller.
 
-    Every argument is checked before anything is drawn or allocated; Ctrl-C stops the run.
+    Every argument is checked before anything is drawn or allocated (``tau_max``, ``noise_std``
+    and ``divergence_bound`` by the batch, after the draw and before any run); Ctrl-C stops the run.
 
     Parameters
     ----------
@@ -469,8 +490,6 @@ def monte_carlo(
         Without K and weights: section IV's first set, Q1 = Q2 = 20, R = 1.
     weights : (Q1, Q2, R), optional
         Deprecated spelling of ``Q1=, Q2=, R=`` (a DeprecationWarning).
-    seed : int
-        0 .. 2^64 - 1; the same seed gives bitwise the same samples and results.
     model : str
         Any of :func:`pendulum.mechanisms` (run by ``mechanism(model).simulate_batch``); default
         the package's default model.
@@ -480,17 +499,22 @@ def monte_carlo(
     plant : mapping of str to float, optional
         The plant's nominal parameters (missing names: the model's defaults), which the
         parameters not drawn keep; e.g. ``pendulum.load_parameters(file)``.
-    x0 : array_like, optional
-        The initial state, default rest; the reference is the paper's on every joint.
-    t_final, dt : float
-        Horizon and RK4 step [s], default 5 s and 1 ms.
-    metric_after, tolerance : float, optional
-        A sample lost tracking when it diverged or its max |e| over t >= metric_after (default
-        t_final / 2) is above tolerance (default 0.05 rad).
-    threads, progress : optional
-        As for :meth:`pendulum.Mechanism.simulate_batch` (progress in trajectory-steps).
-    client : dask.distributed.Client, optional
-        The samples run on its cluster, bit for bit the same results as locally.
+    tolerance : float
+        A sample lost tracking when it diverged or its max |e| over t >= metric_after is above
+        tolerance [rad] (default 0.05 rad).
+    scenario : Scenario, optional
+        The run settings, documented in :class:`pendulum.Scenario`; without one: x0 = rest,
+        t_final = 5 s, dt = 1 ms, seed 0. ``seed`` seeds the draws (and the measurement noise,
+        if any); ``metric_after`` None is t_final / 2 here; ``x0`` is one state for every
+        sample; ``control_period``, ``tau_max``, ``noise_std``, ``divergence_bound``,
+        ``progress`` (in trajectory-steps), ``threads``, ``client`` (bit for bit the local
+        result) and ``chunk_size`` are passed on to the batch. Refused (ValueError naming the
+        setting and the reason): ``reference`` (the tolerance is set for the paper's reference,
+        tracked on every joint), ``record_every`` (summaries only), an open-loop ``torque``,
+        the benchmark's disturbances and ``trajectory_offset`` (see ``REFUSED``).
+    seed, x0, t_final, dt, metric_after, threads, progress, client : optional
+        Settings of :class:`pendulum.Scenario` given as keywords: each one given (not None)
+        overrides ``scenario``'s.
 
     Returns
     -------
@@ -504,9 +528,26 @@ def monte_carlo(
     ValueError
         An argument that breaks its rule (named in the message).
     """
+    s = study_scenario(
+        "monte_carlo",
+        scenario,
+        {
+            "seed": seed,
+            "x0": x0,
+            "t_final": t_final,
+            "dt": dt,
+            "metric_after": metric_after,
+            "threads": threads,
+            "progress": progress,
+            "client": client,
+        },
+        REFUSED,
+        t_final=T_FINAL,
+        dt=DT,
+    )
     name = _model_name(model)
     count = positive_int("n", n, MAX_SAMPLES)
-    root = _seed(seed)
+    root = _seed(s.seed)
     dists = _distributions(name, distributions)
     mech = mechanism(name)
     gains, shown_weights = _gains(name, mech.dof, K, _weights(Q1, Q2, R, weights))
@@ -517,34 +558,25 @@ def monte_carlo(
     if nominal_row.ndim != 1:
         raise ValueError("plant: one nominal plant: give one value per parameter")
     nx = 2 * mech.dof
-    start = np.zeros(nx) if x0 is None else finite_array("x0", x0, nx).copy()
+    start = np.zeros(nx) if s.x0 is None else finite_array("x0", s.x0, nx).copy()
     if start.ndim != 1:
         raise ValueError(f"x0 must have shape ({nx},): every sample starts from one state, got {start.shape}")
-    t_final = finite_scalar("t_final", t_final)
-    after = t_final / 2 if metric_after is None else finite_scalar("metric_after", metric_after)
-    if not 0 <= after <= t_final:
-        raise ValueError(f"metric_after must be in [0, t_final = {t_final:g}], got {after:g}")
+    horizon = finite_scalar("t_final", s.t_final)
+    after = horizon / 2 if s.metric_after is None else finite_scalar("metric_after", s.metric_after)
+    if not 0 <= after <= horizon:
+        raise ValueError(f"metric_after must be in [0, t_final = {horizon:g}], got {after:g}")
     threshold = scalar_with_rule("tolerance", tolerance, "positive")
-    grid = _engine.time_grid(t_final, dt, None, None, after)
+    grid = _engine.time_grid(horizon, s.dt, s.control_period, None, after)
     _engine.check_size(count, grid, tabulated=False, shape=_engine.layout(name))
 
     samples = _draw(name, count, root, dists)
     nominal = dict(zip(mech.parameter_names, nominal_row.tolist()))
-    common: dict[str, Any] = {
-        "t_final": t_final,
-        "dt": dt,
-        "metric_after": after,
-        "threads": threads,
-        "n": count,
-        "progress": progress,
-        "client": client,
-    }
     batch = mech.simulate_batch(
-        start,
+        s.with_(x0=start, t_final=horizon, metric_after=after, seed=root),
         K=gains,
         plant={**nominal, **samples},
         controller=dict(zip(mech.parameter_names, ctrl.tolist())),
-        **common,
+        n=count,
     )
     lost = batch.diverged | (batch.max_abs_error_after > threshold)
     return MonteCarloResult(
@@ -573,6 +605,7 @@ def monte_carlo(
             },
             "t_final": grid.t_final,
             "dt": grid.dt,
+            **recorded(s, RECORDED),
         },
         metric_after=grid.metric_from_step * grid.dt,
         tolerance=threshold,

@@ -34,8 +34,10 @@ from pendulum.core._outputs import atomic_write, write_text
 from pendulum.core.backends import evaluate, get_backend, metadata
 from pendulum.core.mechanism import mechanism
 from pendulum.core.reference import PAPER_REFERENCE, Sinusoid
+from pendulum.core.scenario import Scenario
 from pendulum.studies._parameters import parameter_values
 from pendulum.studies._repr import compact_repr
+from pendulum.studies._settings import recorded, study_scenario
 
 if TYPE_CHECKING:  # dask is imported by a run on a cluster
     from distributed import Client
@@ -58,6 +60,22 @@ DEFAULT_SIZE = (256, 256)
 MAX_AXIS = 2048
 #: The top of the colour scale [rad]: one revolution.
 COLOUR_CAP = 2 * np.pi
+_DISTURBANCE = (
+    "the benchmark's disturbances act with a state-feedback law or an open-loop torque, not with the "
+    "computed-torque loop the map is of"
+)
+#: The Scenario settings robustness_map cannot honour, and why (every other one is passed on).
+REFUSED = {
+    "record_every": "a map keeps summaries only (4.2e6 recorded trajectories would not fit in memory)",
+    "torque": "it maps the closed loop of K: an open-loop torque has no controller to mismatch",
+    "torque_noise_std": _DISTURBANCE,
+    "torque_factor": _DISTURBANCE,
+    "delay": _DISTURBANCE,
+    "pulses": _DISTURBANCE,
+    "trajectory_offset": "its points are numbered from 0 (point i is keyed as i)",
+}
+#: The settings written in the map's scenario record when given (a default map's is unchanged).
+RECORDED = ("control_period", "tau_max", "noise_std", "seed", "divergence_bound")
 #: The fine grid of the derived boundary curves, per axis.
 BOUNDARY_POINTS = 512
 
@@ -221,12 +239,13 @@ def robustness_map(
     x_ratios: ArrayLike | None = None,
     y_ratios: ArrayLike | None = None,
     plant: object = None,
-    x0: ArrayLike = (0.0, 0.0),
-    reference: Sinusoid = PAPER_REFERENCE,
-    t_final: float = 10.0,
-    dt: float = 1e-3,
-    metric_after: float | None = None,
     tolerance: float | None = None,
+    scenario: Scenario | None = None,
+    x0: ArrayLike | None = None,
+    reference: Sinusoid | None = None,
+    t_final: float | None = None,
+    dt: float | None = None,
+    metric_after: float | None = None,
     threads: int | None = None,
     progress: _engine.Progress | None = None,
     client: Client | None = None,
@@ -248,12 +267,21 @@ def robustness_map(
         The plant: a mapping of parameter names to values (missing: the defaults), a parameter set
         with ``as_dict()`` (``pendulum.PendulumParams``), or the values in ``NAMES`` order; default
         the model's defaults. The controller's model is the plant scaled.
-    x0, reference, t_final, dt, metric_after, threads, progress, client
-        As for :func:`pendulum.simulate_batch` (client: the points run on that Dask cluster, bit
-        for bit the same).
     tolerance : float, optional
         Lost tracking above this max |e| after metric_after [rad], > 0; default the reference's
         amplitude (which must then be nonzero).
+    scenario : Scenario, optional
+        The run settings, documented in :class:`pendulum.Scenario` (default the paper's: x0 = 0,
+        10 s, 1 ms, its reference). ``x0`` is one state for every point, ``reference`` a
+        :class:`pendulum.Sinusoid`; ``control_period``, ``tau_max``, ``noise_std``, ``seed``,
+        ``divergence_bound``, ``progress``, ``threads``, ``client`` (bit for bit the local map)
+        and ``chunk_size`` are passed on to the batch (the derived a1, a0 stay those of the
+        continuous, unsaturated, noiseless loop). Refused (ValueError naming the setting and
+        the reason): ``record_every`` (summaries only), an open-loop ``torque``, the
+        benchmark's disturbances and ``trajectory_offset`` (see ``REFUSED``).
+    x0, reference, t_final, dt, metric_after, threads, progress, client : optional
+        Settings of :class:`pendulum.Scenario` given as keywords: each one given (not None)
+        overrides ``scenario``'s.
 
     Returns
     -------
@@ -264,8 +292,25 @@ def robustness_map(
     Raises
     ------
     ValueError
-        An argument that breaks its rule (named in the message).
+        An argument that breaks its rule (named in the message), or a setting the map refuses.
     """
+    s = study_scenario(
+        "robustness_map",
+        scenario,
+        {
+            "x0": x0,
+            "reference": reference,
+            "t_final": t_final,
+            "dt": dt,
+            "metric_after": metric_after,
+            "threads": threads,
+            "progress": progress,
+            "client": client,
+        },
+        REFUSED,
+    )
+    start = (0.0, 0.0) if s.x0 is None else s.x0
+    ref = PAPER_REFERENCE if s.reference is None else s.reference
     x_name, y_name = parameter_name(x, "x"), parameter_name(y, "y")
     if x_name == y_name:
         raise ValueError(f"x and y must be two different parameters, got {x_name!r} twice")
@@ -289,14 +334,12 @@ def robustness_map(
                 f"{axis}: the plant's {name} is 0, so the ratio {name}^/{name} has no meaning; "
                 f"choose another parameter for {axis} or a plant {name} > 0"
             )
-    if not isinstance(reference, Sinusoid):
-        raise ValueError(f"reference must be a Sinusoid, got {type(reference).__name__}")
-    if tolerance is None and reference.amplitude == 0:
+    if not isinstance(ref, Sinusoid):
+        raise ValueError(f"reference must be a Sinusoid, got {type(ref).__name__}")
+    if tolerance is None and ref.amplitude == 0:
         raise ValueError("tolerance: give one for a reference of amplitude 0 (the default is the amplitude)")
-    tol = scalar_with_rule(
-        "tolerance", abs(reference.amplitude) if tolerance is None else tolerance, "positive"
-    )
-    grid = _engine.time_grid(t_final, dt, None, None, metric_after)
+    tol = scalar_with_rule("tolerance", abs(ref.amplitude) if tolerance is None else tolerance, "positive")
+    grid = _engine.time_grid(s.t_final, s.dt, s.control_period, None, s.metric_after)
     _engine.check_size(xs.size * ys.size, grid, False)  # the batch's bounds, before any allocation
     after = grid.metric_from_step * grid.dt
 
@@ -306,22 +349,15 @@ def robustness_map(
     controller[:, NAMES.index(y_name)] *= ry.ravel()
     (coefficients,) = evaluate(get_backend("c", MODEL), "mismatch_coefficients", gains, p, controller)
     batch = mechanism(MODEL).simulate_batch(
-        x0,
+        s.with_(x0=start, reference=ref.as_array().reshape(1, 4)),
         K=np.reshape(gains, (1, 2)),
         plant=dict(zip(NAMES, p)),
         controller={name: controller[:, i] for i, name in enumerate(NAMES)},
-        reference=reference.as_array().reshape(1, 4),
-        t_final=t_final,
-        dt=dt,
-        metric_after=metric_after,
-        threads=threads,
-        progress=progress,
-        client=client,
     )
     shape = rx.shape
     diverged = batch.diverged.reshape(shape)
     after_max = batch.max_abs_error_after.reshape(shape)
-    start = finite_array("x0", x0, 2)
+    start = finite_array("x0", start, 2)
     return RobustnessMap(
         x_name,
         y_name,
@@ -338,12 +374,13 @@ def robustness_map(
         {
             "x0": [float(v) for v in start],
             "reference": dict(
-                zip(("amplitude", "angular_frequency", "phase", "offset"), reference.as_array().tolist())
+                zip(("amplitude", "angular_frequency", "phase", "offset"), ref.as_array().tolist())
             ),
-            "t_final": float(t_final),
-            "dt": float(dt),
+            "t_final": float(s.t_final),
+            "dt": float(s.dt),
             "metric_after": float(after),
             "tolerance": tol,
+            **recorded(s, RECORDED),
         },
     )
 

@@ -73,8 +73,10 @@ from pendulum.core import _engine, casadi_functions
 from pendulum.core._cache import cache_root
 from pendulum.core._checks import finite_array, finite_scalar, positive_int
 from pendulum.core.mechanism import mechanism
+from pendulum.core.scenario import Scenario as RunScenario
 from pendulum.studies._parameters import SECTION_IV_WEIGHTS
 from pendulum.studies._repr import compact_repr
+from pendulum.studies._settings import study_scenario
 
 Array = NDArray[np.float64]
 #: K2 dt is kept <= this: |lambda| dt <= 1 for every error eigenvalue, inside RK4's region (2.78).
@@ -92,6 +94,31 @@ MAX_FRONT_POINTS = 200
 #: The Pareto sweep of ``pendulum reproduce``: 17 log-spaced w in [1e-1, 1e3] (4 a decade, so that
 #: 1, 10 and 100 are on it).
 FRONT_WEIGHTS: tuple[float, ...] = tuple(float(10.0 ** (k / 4 - 1)) for k in range(17))
+_NOT_MODELLED = "the CasADi cost J (the rollout IPOPT differentiates) does not model it"
+_IN_PROCESS = "IPOPT evaluates the CasADi rollout in this process and thread, not on the batch engine"
+#: The :class:`pendulum.Scenario` settings tuning cannot honour, and why: J is the CasADi rollout
+#: of the continuous, unsaturated, noiseless loop from x0 over [0, t_final] (x0, reference, t_final
+#: and dt are honoured).
+REFUSED = {
+    "control_period": f"{_NOT_MODELLED}: the controller acts at every RK4 stage (continuous)",
+    "record_every": "J is integrated inside the rollout: nothing is recorded",
+    "metric_after": "J integrates over the whole horizon, from t = 0",
+    "divergence_bound": f"{_NOT_MODELLED}: a diverging run is a large J, not a flag",
+    "tau_max": f"{_NOT_MODELLED}: no torque saturation",
+    "noise_std": f"{_NOT_MODELLED}: J is deterministic, with no measurement noise",
+    "seed": "J is deterministic: there is no noise to seed",
+    "torque": "it tunes the gains of the closed loop: an open-loop torque has none",
+    "torque_noise_std": f"{_NOT_MODELLED}: none of the benchmark's disturbances",
+    "torque_factor": f"{_NOT_MODELLED}: none of the benchmark's disturbances",
+    "delay": f"{_NOT_MODELLED}: none of the benchmark's disturbances",
+    "pulses": f"{_NOT_MODELLED}: none of the benchmark's disturbances",
+    "progress": "tuning reports IPOPT iterations, not trajectory-steps: give tune_weights(progress=) "
+    "a callable of the iteration count",
+    "threads": _IN_PROCESS,
+    "client": _IN_PROCESS,
+    "chunk_size": _IN_PROCESS,
+    "trajectory_offset": "J has no noise keyed by trajectory",
+}
 #: IPOPT's return statuses that are an optimum; any other is a failure (:class:`TuningFailed`).
 CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _R = 1.0  # fixed: K depends on Q1/R and Q2/R only
@@ -264,19 +291,51 @@ def torque_weight_value(value: Any) -> float:
 def scenario(
     model: str = DEFAULT_MODEL,
     *,
+    scenario: RunScenario | None = None,
     x0: ArrayLike | None = None,
     reference: ArrayLike | None = None,
-    t_final: float = 10.0,
-    dt: float = 1e-3,
+    t_final: float | None = None,
+    dt: float | None = None,
     plant: Mapping[str, Any] | None = None,
     plants: Sequence[Mapping[str, Any]] | None = None,
     controller: Mapping[str, Any] | None = None,
 ) -> Scenario:
-    """A checked scenario; defaults are the paper's (x0 = 0, 10 s, 1 ms, its reference, nominal).
+    """The checked run J is measured on; the defaults are the paper's (x0 = 0, 10 s, 1 ms, its
+    reference, the nominal plant and controller's model).
 
-    ``plant``: the one plant (a mapping of parameter names to values, missing names nominal);
-    ``plants``: instead, a set of 1 .. MAX_PLANTS plants for the robust variant (mean J).
+    Parameters
+    ----------
+    model : str
+        Any of :func:`pendulum.mechanisms` with the computed-torque LQ law.
+    scenario : pendulum.Scenario, optional
+        The run settings, documented in :class:`pendulum.Scenario`: tuning honours ``x0`` (one
+        state), ``reference`` (one set of sinusoids), ``t_final`` and ``dt`` (T / dt <=
+        ``MAX_TUNING_STEPS``) and refuses every other setting given, with the reason
+        (``REFUSED``: J is the CasADi rollout of the continuous, unsaturated, noiseless loop).
+    x0, reference, t_final, dt : optional
+        Settings of :class:`pendulum.Scenario` given as keywords: each one given (not None)
+        overrides ``scenario``'s.
+    plant : mapping, optional
+        The one plant (parameter names to values, missing names nominal).
+    plants : sequence of mappings, optional
+        Instead, a set of 1 .. MAX_PLANTS plants for the robust variant (mean J).
+    controller : mapping, optional
+        The controller's model (missing names nominal).
+
+    Returns
+    -------
+    Scenario
+        The tuning scenario (this module's :class:`Scenario`, the rows J is computed on).
+
+    Raises
+    ------
+    ValueError
+        An argument that breaks its rule, or a setting tuning cannot honour (naming it).
     """
+    run = study_scenario(
+        "tuning", scenario, {"x0": x0, "reference": reference, "t_final": t_final, "dt": dt}, REFUSED
+    )
+    x0, reference, t_final, dt = run.x0, run.reference, run.t_final, run.dt
     mech = mechanism(model)
     n = mech.dof
     grid = _engine.time_grid(t_final, dt, None, 1, 0.0)
@@ -314,6 +373,10 @@ def scenario(
         plants=tuple(tuple(float(v) for v in row) for row in rows),
         controller=tuple(float(v) for v in mech.params(controller, "controller")),
     )
+
+
+#: :func:`scenario` under a name that the ``scenario=`` parameter of the studies does not hide.
+_checked_scenario = scenario
 
 
 # ----------------------------------------------------------------------------- the rollouts
@@ -1101,10 +1164,11 @@ def tune_weights(
     torque_weight: float,
     *,
     model: str = DEFAULT_MODEL,
+    scenario: RunScenario | None = None,
     x0: ArrayLike | None = None,
     reference: ArrayLike | None = None,
-    t_final: float = 10.0,
-    dt: float = 1e-3,
+    t_final: float | None = None,
+    dt: float | None = None,
     plant: Mapping[str, Any] | None = None,
     plants: Sequence[Mapping[str, Any]] | None = None,
     controller: Mapping[str, Any] | None = None,
@@ -1113,46 +1177,48 @@ def tune_weights(
 ) -> TuningResult:
     """The weights Q1/R, Q2/R per joint (R = 1) minimising J(w) on the scenario, by IPOPT.
 
-    Args:
-        torque_weight: w > 0 in J = (1/T) int e^2 dt + w (1/T) int tau^2 dt.
-        model, x0, reference, t_final, dt, plant, controller: the scenario (see :func:`scenario`);
-            the default is the paper's.
-        plants: the robust variant: minimise the mean J over these plants (mappings of parameter
-            names to values, missing names nominal), the controller's model staying ``controller``.
-        start: (Q1/R, Q2/R) on every joint, or a weight set (a result's ``optimum``), to start
-            from; default the paper's first set (20, 20).
-        progress: called with the number of IPOPT iterations done, after each (a retry from
-            the grid counts on).
+    Parameters
+    ----------
+    torque_weight : float
+        w > 0 in J = (1/T) int e^2 dt + w (1/T) int tau^2 dt.
+    model : str
+        Any of :func:`pendulum.mechanisms` with the computed-torque LQ law.
+    scenario : pendulum.Scenario, optional
+        The run settings (:class:`pendulum.Scenario`); tuning honours x0, reference, t_final and
+        dt and refuses the others with the reason (see :func:`scenario`). Default the paper's.
+    x0, reference, t_final, dt : optional
+        Settings of :class:`pendulum.Scenario` as keywords, over ``scenario``'s.
+    plant, controller : mapping, optional
+        The plant and the controller's model (parameter names to values, missing names nominal).
+    plants : sequence of mappings, optional
+        The robust variant: minimise the mean J over these plants, the controller's model
+        staying ``controller``.
+    start : (float, float) or WeightCost, optional
+        (Q1/R, Q2/R) on every joint, or a weight set (a result's ``optimum``), to start from;
+        default the paper's first set (20, 20).
+    progress : callable, optional
+        Called with the number of IPOPT iterations done, after each (a retry from the grid
+        counts on). Not the Scenario's ``progress`` (trajectory-steps), which is refused.
 
-    Raises:
-        ValueError: a bad argument (w must be finite and > 0; T / dt <= MAX_TUNING_STEPS).
-        TuningFailed: IPOPT stopped on a status not in CONVERGED_STATUSES (its last iterate is
-            the exception's ``result``): a non-optimum is never returned as the optimum.
+    Returns
+    -------
+    TuningResult
+        The optimum, its gains and J, beside the paper's sets on the same scenario.
+
+    Raises
+    ------
+    ValueError
+        A bad argument (w must be finite and > 0; T / dt <= MAX_TUNING_STEPS), or a setting
+        tuning cannot honour (naming it and why).
+    TuningFailed
+        IPOPT stopped on a status not in CONVERGED_STATUSES (its last iterate is the
+        exception's ``result``): a non-optimum is never returned as the optimum.
     """
     begin = time.perf_counter()
     w = torque_weight_value(torque_weight)
-    with _interruptible():
-        return _tune_weights(
-            w, model, x0, reference, t_final, dt, plant, plants, controller, start, begin, progress
-        )
-
-
-def _tune_weights(
-    w: float,
-    model: str,
-    x0: ArrayLike | None,
-    reference: ArrayLike | None,
-    t_final: float,
-    dt: float,
-    plant: Mapping[str, Any] | None,
-    plants: Sequence[Mapping[str, Any]] | None,
-    controller: Mapping[str, Any] | None,
-    start: tuple[float, float] | WeightCost | None,
-    begin: float,
-    progress: Callable[[int], None] | None,
-) -> TuningResult:
-    s = scenario(
+    s = _checked_scenario(
         model,
+        scenario=scenario,
         x0=x0,
         reference=reference,
         t_final=t_final,
@@ -1161,6 +1227,17 @@ def _tune_weights(
         plants=plants,
         controller=controller,
     )
+    with _interruptible():
+        return _tune_weights(w, s, start, begin, progress)
+
+
+def _tune_weights(
+    w: float,
+    s: Scenario,
+    start: tuple[float, float] | WeightCost | None,
+    begin: float,
+    progress: Callable[[int], None] | None,
+) -> TuningResult:
     problem = _problem(s)
     done = 0
 
@@ -1184,26 +1261,28 @@ def pareto_front(
     torque_weights: Sequence[float] = FRONT_WEIGHTS,
     *,
     model: str = DEFAULT_MODEL,
+    scenario: RunScenario | None = None,
     x0: ArrayLike | None = None,
     reference: ArrayLike | None = None,
-    t_final: float = 10.0,
-    dt: float = 1e-3,
+    t_final: float | None = None,
+    dt: float | None = None,
     plant: Mapping[str, Any] | None = None,
     plants: Sequence[Mapping[str, Any]] | None = None,
     controller: Mapping[str, Any] | None = None,
     progress: Callable[[int, int, TuningResult], None] | None = None,
 ) -> tuple[TuningResult, ...]:
-    """The optimum of J(w) for each w of an increasing sweep, on one scenario (see
-    :func:`tune_weights`): the trade-off of tracking against torque. Each tuning starts from the
-    previous optimum; ``progress(done, total, result)`` is called after each."""
+    """The optimum of J(w) for each w of an increasing sweep, on one scenario (the arguments as
+    for :func:`tune_weights`): the trade-off of tracking against torque. Each tuning starts from
+    the previous optimum; ``progress(done, total, result)`` is called after each."""
     if isinstance(torque_weights, (str, bytes)) or not isinstance(torque_weights, Sequence):
         raise ValueError("torque_weights must be a sequence of w > 0")
     weights = [torque_weight_value(w) for w in torque_weights]
     positive_int("the number of torque_weights", len(weights), MAX_FRONT_POINTS)
     if any(b <= a for a, b in zip(weights, weights[1:])):
         raise ValueError("torque_weights must be strictly increasing")
-    s = scenario(
+    s = _checked_scenario(
         model,
+        scenario=scenario,
         x0=x0,
         reference=reference,
         t_final=t_final,
