@@ -5,6 +5,7 @@ file or stdout."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.util
 import re
 import sys
@@ -17,6 +18,8 @@ import numpy as np
 from pendulum._generated.metadata import PARAMETERS
 from pendulum.core._outputs import write_text
 from pendulum.core.mechanism import Mechanism, mechanisms
+from pendulum.core.reference import Sinusoid
+from pendulum.core.scenario import Scenario
 from pendulum.paper import section4 as paper
 from pendulum.paper.control import DEFAULT_WEIGHTS, Controller  # section IV's first gain set
 from pendulum.paper.params import PendulumParams
@@ -181,8 +184,33 @@ class Progress:
         self._width = max(self._width, len(text))
 
 
+#: The run options read into a Scenario under their field's name (an option whose dest is a field
+#: name: --t-final is t_final, ...); x0 (per joint) and the reference (--ref-*) are read apart.
+SCENARIO_OPTIONS = tuple(
+    f.name for f in dataclasses.fields(Scenario) if f.name not in ("x0", "reference", "progress", "client")
+)
+
+
+def scenario_from_args(args: argparse.Namespace, dof: int = 1) -> Scenario:
+    """The one :class:`pendulum.Scenario` of a command's run options: every option whose dest is a
+    Scenario field and that the command has (--t-final, --dt, --control-period, --record-every,
+    --metric-after, --tau-max, --noise-std, --seed, --threads, ...), --x0 (2 values per joint of a
+    model of ``dof`` joints) and the reference of the --ref-* options. Progress and the cluster's
+    client are the caller's (:func:`run_simulation`). A new run setting is one option here whose
+    dest is the new field."""
+    options = vars(args)
+    settings: dict[str, Any] = {name: options[name] for name in SCENARIO_OPTIONS if name in options}
+    if options.get("x0") is not None:
+        settings["x0"] = initial_state(args.x0, dof)
+    if "ref_amplitude" in options:
+        settings["reference"] = Sinusoid(
+            args.ref_amplitude, args.ref_frequency, args.ref_phase, args.ref_offset
+        )
+    return Scenario(**settings)
+
+
 def effects_options(args: argparse.Namespace) -> dict[str, Any]:
-    """simulate's tau_max, noise_std and seed from --tau-max, --noise-std and --seed."""
+    """simulate's tau_max, noise_std and seed as its --json "settings" record them."""
     return {"tau_max": args.tau_max, "noise_std": args.noise_std, "seed": args.seed}
 
 
@@ -389,21 +417,8 @@ def mechanism_run(
     plant = param_values(args, model)
     ctrl = param_values(args, model, controller=True)
     K = mechanism_gains(args, model)
-    reference = [[args.ref_amplitude, args.ref_frequency, args.ref_phase, args.ref_offset]] * model.dof
     run = run_simulation(
-        args,
-        model.simulate,
-        None if args.x0 is None else initial_state(args.x0, model.dof),
-        K=K,
-        plant=plant,
-        controller=ctrl,
-        reference=reference,
-        t_final=args.t_final,
-        dt=args.dt,
-        control_period=args.control_period,
-        record_every=args.record_every,
-        metric_after=args.metric_after,
-        **effects_options(args),
+        args, model.simulate, scenario_from_args(args, model.dof), K=K, plant=plant, controller=ctrl
     )
     return run, K, plant, ctrl
 

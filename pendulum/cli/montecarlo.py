@@ -17,9 +17,9 @@ from pendulum.cli._shared import (
     figures,
     file_values,
     gain_options,
-    initial_state,
     name_values,
     param_values,
+    scenario_from_args,
 )
 from pendulum.core._outputs import write_text
 from pendulum.core.mechanism import mechanism, mechanisms
@@ -68,16 +68,11 @@ def run(args: argparse.Namespace) -> int:
         result = monte_carlo(
             args.n,
             dists,
-            seed=args.seed,
             model=model.name,
             controller=ctrl,
             plant=file_values(args, model.name, controller=False),
-            x0=None if args.x0 is None else initial_state(args.x0, model.dof),
-            t_final=args.t_final,
-            dt=args.dt,
-            metric_after=args.metric_after,
             tolerance=args.tolerance,
-            threads=args.threads,
+            scenario=scenario_from_args(args, model.dof),
             progress=Progress(sys.stderr, "monte carlo"),
             client=client,
             **gains,

@@ -17,6 +17,7 @@ from pendulum.cli._shared import (
     paper_controller,
     pendulum_params,
     refuse_model,
+    scenario_from_args,
 )
 from pendulum.core._engine import METRIC_AFTER
 from pendulum.paper import section4 as paper
@@ -55,11 +56,8 @@ def run(args: argparse.Namespace) -> int:
             x_ratios=xs,
             y_ratios=ys,
             plant=plant,
-            t_final=args.t_final,
-            dt=args.dt,
-            metric_after=args.metric_after,
             tolerance=args.tolerance,
-            threads=args.threads,
+            scenario=scenario_from_args(args),
             progress=Progress(sys.stderr, f"robustness map ({nx} x {ny})"),
             client=client,
         )

@@ -20,19 +20,18 @@ from pendulum.cli._shared import (
     effects_options,
     figures,
     gains_json,
-    initial_state,
     mechanism_run,
     paper_controller,
     pendulum_params,
     refuse_generic_params,
     refuse_pendulum_options,
     run_simulation,
+    scenario_from_args,
     weights_json,
     write_output,
 )
 from pendulum.core._engine import METRIC_AFTER
 from pendulum.core.mechanism import Mechanism, mechanism
-from pendulum.core.reference import Sinusoid
 from pendulum.paper.analysis import (
     eigen_class,
     eigenvalues_text,
@@ -209,23 +208,9 @@ def run(args: argparse.Namespace) -> int:
     plant = pendulum_params(args, "", "plant")
     model = pendulum_params(args, "ctrl_", "controller model")
     controller = paper_controller(args, model) or Controller.lq(*DEFAULT_WEIGHTS, model)
-    reference = Sinusoid(args.ref_amplitude, args.ref_frequency, args.ref_phase, args.ref_offset)
     if args.plot is not None:
         figures.figure_format(args.plot)  # before the run, not after it
-    result = run_simulation(
-        args,
-        simulate,
-        controller,
-        reference,
-        plant=plant,
-        x0=(0.0, 0.0) if args.x0 is None else initial_state(args.x0, 1),
-        t_final=args.t_final,
-        dt=args.dt,
-        control_period=args.control_period,
-        record_every=args.record_every,
-        metric_after=args.metric_after,
-        **effects_options(args),
-    )
+    result = run_simulation(args, simulate, controller, plant=plant, scenario=scenario_from_args(args))
     written = []
     if args.csv is not None:
         if args.csv == "-":

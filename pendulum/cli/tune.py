@@ -12,6 +12,7 @@ from pendulum.cli._shared import (
     PAPER,
     PROG,
     assignments,
+    scenario_from_args,
     write_output,
 )
 from pendulum.core.mechanism import mechanism, mechanisms
@@ -57,8 +58,7 @@ def run(args: argparse.Namespace) -> int:
         result = tune_weights(
             w,
             model=args.model,
-            t_final=args.t_final,
-            dt=args.dt,
+            scenario=scenario_from_args(args),
             plants=plants,
             progress=progress if shown else None,
         )
