@@ -165,7 +165,7 @@ class Scenario:
 _FIELDS = frozenset(f.name for f in dataclasses.fields(Scenario))
 
 
-def _same(value: object, default: object) -> bool:
+def _same(value: Any, default: Any) -> bool:
     return value is default or (np.ndim(value) == 0 and type(value) is type(default) and value == default)
 
 
