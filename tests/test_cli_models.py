@@ -135,6 +135,18 @@ def test_the_pendulum_json_keeps_its_theta_keys(capsys: Captured) -> None:
     assert data["rms_error"] == data["metrics"]["rms_error"]
 
 
+def test_every_key_another_model_writes_the_pendulum_writes_too(capsys: Captured) -> None:
+    keys = {}
+    for model in ("pendulum", "arm2"):
+        argv = ["simulate", "--model", model, "--t-final", "0.1", "--dt", "0.01", "--tau-max", "5"]
+        assert main([*argv, "--json", "-"]) == 0
+        keys[model] = json.loads(capsys.readouterr().out)
+    # before, the pendulum had no final_state, tau_max, noise_std or seed at the top
+    assert set(keys["arm2"]) <= set(keys["pendulum"])
+    assert keys["pendulum"]["final_state"] == keys["pendulum"]["metrics"]["final_state"]
+    assert keys["pendulum"]["tau_max"] == keys["arm2"]["tau_max"] == 5.0
+
+
 @pytest.mark.parametrize("model", ["pendulum", "arm2", "double_pendulum"])
 def test_analyze_json_has_one_shape_for_every_model(capsys: Captured, model: str) -> None:
     assert main(["analyze", "--model", model, "--Q1", "20", "--json"]) == 0

@@ -135,6 +135,10 @@ def _simulation_json(
         data["mismatched_loop_class"] = loop.kind
         data["mismatched_loop_stable"] = loop.stable
     settled = _settled(result)
+    # the top-level keys every model writes (see _simulate_mechanism), the pendulum's scalar
+    # final_error kept as the paper's JSON had it
+    data["final_state"] = [float(result.theta[-1]), float(result.dtheta[-1])]
+    data.update(effects_options(args))
     data["final_error"] = float(result.error[-1])
     data["settled"] = settled
     data["overshoot"] = result.overshoot() if settled else None  # not a figure of a run that did not track
