@@ -233,3 +233,83 @@ def test_the_figures_are_the_presentations_and_written_with_the_set(tmp_path: Pa
     assert [p.name for p in written] == list(identification.OUTPUT_FILES)
     with pytest.raises(ValueError, match=r"files: \['notes.txt'\] are not figures of the set"):
         identification.write_identification(result, tmp_path / "x", files={"notes.txt": lambda path: None})
+
+
+def _loop_eigenvalues(model: str, K: np.ndarray, plant: np.ndarray, controller: np.ndarray) -> np.ndarray:
+    """The computed-torque loop linearised at rest, straight from the generated Jacobian."""
+    n = K.shape[0]
+    zeros = (np.zeros(2 * n), np.zeros(2 * n), np.zeros(n))
+    (A,) = evaluate(get_backend("c", model), "closed_loop_jacobian", *zeros, K.ravel(), plant, controller)
+    return np.asarray(np.linalg.eigvals(A.reshape(2 * n, 2 * n)))
+
+
+@pytest.mark.skipif("double_pendulum" not in MODELS_WITH_REGRESSOR, reason="no double_pendulum model")
+def test_the_margin_verdict_agrees_with_the_loops_eigenvalues_at_the_interval_ends() -> None:
+    from pendulum.studies.identification import CONFIDENCE_Z, physical_covariance
+
+    model = "double_pendulum"
+    mech = pendulum.mechanism(model)
+    good = identify([_synthetic(model, mech.defaults, 1, duration=4.0, noise=0.002)], model=model)
+    poor = identify([_synthetic(model, mech.defaults, 1, duration=2.0, noise=1.0)], model=model)
+    assert good.margin_verdict is not None and poor.margin_verdict is not None
+    assert good.margin_verdict["verdict"] == "inside" and not good.margin_verdict["outside"]
+    assert poor.margin_verdict["verdict"] == "outside" and len(poor.margin_verdict["outside"]) >= 3
+    K = mech.lq_gains(20.0, 20.0, 1.0)
+    np.testing.assert_allclose(good.margin_verdict["K"], K)
+    for result in (good, poor):
+        names, cov = physical_covariance(result)
+        ctrl = np.array([result.parameters[n] for n in mech.parameter_names])
+        for name, row in result.margin_verdict["parameters"].items():
+            j = mech.parameter_names.index(name)
+            est, sigma = result.parameters[name], float(np.sqrt(cov[names.index(name), names.index(name)]))
+            assert row["sigma"] == pytest.approx(sigma)
+            low, high = est - CONFIDENCE_Z * sigma, est + CONFIDENCE_Z * sigma
+            assert row["ratio_range"][0] == pytest.approx(est / high)
+            assert row["ratio_range"][1] == (None if low <= 0 else pytest.approx(est / low))
+            # the independent route: the plant at each end of the interval, the controller at the estimate
+            stable = []
+            for edge in (max(low, 0.0), high):
+                if edge <= 0 and mech.rules[name] == "positive":
+                    stable.append(False)  # a mass the data do not bound away from 0
+                    continue
+                plant = ctrl.copy()
+                plant[j] = edge
+                lam = _loop_eigenvalues(model, K, plant, ctrl)
+                stable.append(bool(np.all(np.isfinite(lam)) and lam.real.max() < 0))
+            assert (row["verdict"] == "inside") == all(stable), (name, row)
+    worst = good.margin_verdict["worst"]
+    assert 0 < worst["margin_use"] < 1
+
+
+@pytest.mark.slow  # the CLI draws the figures
+def test_the_margin_verdict_takes_the_design_and_says_which(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    model = "double_pendulum"
+    if model not in MODELS_WITH_REGRESSOR:
+        pytest.skip("no double_pendulum model")
+    run = _synthetic(model, pendulum.mechanism(model).defaults, 2, duration=2.0, noise=0.002)
+    result = identify([run], model=model, design_weights=(5.0, 5.0, 10.0))
+    verdict = result.margin_verdict
+    assert verdict is not None and verdict["design"]["weights"] == {"Q1": 5.0, "Q2": 5.0, "R": 10.0}
+    with pytest.raises(ValueError, match="not both"):
+        identify([run], model=model, design_K=[[1, 2], [1, 2]], design_weights=(1, 1, 1))
+    with pytest.raises(ValueError, match="design_K must have shape"):
+        identify([run], model=model, design_K=[1, 2])
+    # a model without a motor at every joint has no design, and says so when one is asked for
+    if "acrobot" in MODELS_WITH_REGRESSOR:
+        arun = _synthetic("acrobot", pendulum.mechanism("acrobot").defaults, 2, duration=2.0)
+        assert identify([arun], model="acrobot").margin_verdict is None
+        with pytest.raises(ValueError, match="no motor at every joint"):
+            identify([arun], model="acrobot", design_weights=(1, 1, 1))
+    path = _write(tmp_path / "run.csv", run, "generic")
+    argv = ["identify", str(path), "--model", model, "--out", str(tmp_path / "o")]
+    argv += ["--design-K", "4", "5", "4", "5"]
+    assert main(argv) == 0
+    line = [text for text in capsys.readouterr().out.splitlines() if "margins (" in text]
+    assert len(line) == 1 and "K=[[4.0, 5.0], [4.0, 5.0]]" in line[0] and "stability margins" in line[0]
+    report = json.loads((tmp_path / "o" / "identification.json").read_text())
+    assert report["margin_verdict"]["K"] == [[4.0, 5.0], [4.0, 5.0]]
+    assert report["margin_verdict"]["verdict"] in ("inside", "outside")
+    assert main([*argv[:-5], "--design-K", "4", "5", "4"]) == 2
+    assert "two gains per joint" in capsys.readouterr().err

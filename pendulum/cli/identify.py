@@ -2,7 +2,9 @@
 
 Writes ``DIR/identification.json``, ``DIR/parameters.yaml`` (which ``pendulum simulate --params``
 and :func:`pendulum.load_parameters` read) and the figures, and prints the estimates, the
-validation table and the condition number.
+validation table, the condition number and, for a model with a motor at every joint, whether the
+estimates' 95 % confidence intervals lie inside the stability margins of a computed-torque LQ design
+(``--design-weights Q1 Q2 R`` or ``--design-K``; default section IV's weights 20, 20, 1).
 """
 
 from __future__ import annotations
@@ -85,7 +87,45 @@ def add_parser(subparsers: Any) -> None:
     ident.add_argument(
         "--no-bounds", action="store_true", help="no physical-consistency bounds (plain least squares)"
     )
+    design = ident.add_mutually_exclusive_group()
+    design.add_argument(
+        "--design-weights",
+        nargs=3,
+        type=float,
+        metavar=("Q1", "Q2", "R"),
+        help="the LQ design whose stability margins the estimates are judged against (eq. (16) on "
+        "every joint; default section IV's 20 20 1)",
+    )
+    design.add_argument(
+        "--design-K",
+        nargs="+",
+        type=float,
+        metavar="K",
+        help="that design's gains instead, row by row: K1_1 K2_1 K1_2 K2_2 ...",
+    )
     ident.set_defaults(run=run, parser=ident)
+
+
+def verdict_line(verdict: dict[str, Any]) -> str:
+    """One line: the margin verdict, the worst parameter's margin use and its ratio range."""
+    design = verdict["design"]
+    if "weights" in design:
+        w = design["weights"]
+        what = f"LQ Q1={w['Q1']} Q2={w['Q2']} R={w['R']}"
+    else:
+        what = f"K={verdict['K']}"
+    level = f"{100 * verdict['confidence']['level']:g} %"
+    text = f"margins ({what}): {level} intervals {verdict['verdict']} the stability margins"
+    worst = verdict["worst"]
+    if worst is not None:
+        row = verdict["parameters"][worst["parameter"]]
+        use = "inf" if worst["margin_use"] is None else f"{100 * worst['margin_use']:.0f} %"
+        lo, hi = row["ratio_range"]
+        ratios = f"[{lo:.4g}, {'inf' if hi is None else format(hi, '.4g')}]"
+        text += f"; worst {worst['parameter']}: ratios {ratios} use {use} of its margin"
+    if verdict["outside"]:
+        text += f"; outside: {', '.join(verdict['outside'])}"
+    return text
 
 
 def run(args: argparse.Namespace) -> int:
@@ -95,6 +135,11 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--fixed: {name} is given twice")
         fixed[name] = value
     filtering = Filtering(cutoff=args.cutoff, order=args.order, window=args.window, trim=args.trim)
+    design_K = None
+    if args.design_K is not None:
+        if len(args.design_K) % 2:
+            raise ValueError(f"--design-K takes two gains per joint (K1_i K2_i), got {len(args.design_K)}")
+        design_K = [args.design_K[i : i + 2] for i in range(0, len(args.design_K), 2)]
     result = identify(
         args.files,
         model=args.model,
@@ -102,6 +147,8 @@ def run(args: argparse.Namespace) -> int:
         validate=args.validate,
         filtering=filtering,
         bounds=not args.no_bounds,
+        design_K=design_K,
+        design_weights=args.design_weights,
     )
     from pendulum.paper.figures import identification_files  # matplotlib: only when figures are drawn
 
@@ -119,5 +166,7 @@ def run(args: argparse.Namespace) -> int:
         rms = ", ".join(f"{v:.4f}" for v in row["torque_rms"])
         q = ", ".join(f"{v:.4f}" for v in row["replay"]["q_rms_median"])
         print(f"  validate {row['file']}: torque RMS [{rms}] N m; replay q RMS median [{q}] rad")
+    if result.margin_verdict is not None:
+        print(f"  {verdict_line(result.margin_verdict)}")
     print(f"wrote {args.out}/identification.json, parameters.yaml and figures")
     return 0

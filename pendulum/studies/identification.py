@@ -30,6 +30,20 @@ A full set of physical parameters is then chosen that reproduces the base parame
 parameters identified alone are set from them; the split of a combination (m2 inside
 I1 + l1^2 m2 and m1 r1 + l1 m2, r2 inside m2 r2) is one consistent choice, the nearest to the
 model's defaults (in log scale) that keeps every inertia about its joint at least m r^2.
+
+Is the identified model good enough for a controller? :func:`margin_verdict` (run by
+:func:`identify` for every model with a motor at each joint) takes a computed-torque LQ design (its
+gains K; default eq. (16) of section IV's first weights) and asks, per identified physical parameter,
+whether its 95 % confidence interval lies inside the design's stability margins
+(:func:`pendulum.studies.margins.stability_margins` at the identified parameters): the controller's
+model is the estimate p^, the true plant anywhere in p^ +- 1.96 sigma, so the loop must tolerate the
+ratios p^/p in [p^/(p^ + 1.96 sigma), p^/(p^ - 1.96 sigma)] (up to infinity when the interval
+reaches 0). The margins depend on the plant as well as on the ratio (a friction enters as the
+difference b^ - b, a ratio of 3 at b = 0.01 is harmless where one of 1.5 at b = 1 is not), so each end
+of the interval is judged by the margin with the plant there (the margins' own search,
+:mod:`pendulum.studies.margins`): exact at both ends. sigma of a physical parameter is the base
+parameters' covariance carried through the file's choice: the least change in log scale (the rule
+that chose the split) that moves the base parameters by a given amount, linearised at the estimate.
 """
 
 from __future__ import annotations
@@ -77,6 +91,9 @@ OUTPUT_FILES = (
 REPLAY_WINDOW = 0.5
 #: Relative error within which the chosen physical parameters must reproduce the base parameters.
 RECONSTRUCTION_TOLERANCE = 1e-6
+#: The confidence level of :func:`margin_verdict` and its two-sided normal quantile.
+CONFIDENCE_LEVEL = 0.95
+CONFIDENCE_Z = 1.959963984540054
 
 
 @dataclass(frozen=True)
@@ -213,6 +230,8 @@ class Identification:
     files: list[dict[str, Any]]
     validation: list[dict[str, Any]] = field(default_factory=list)
     samples: int = 0
+    # margin_verdict(): None for a model without a motor at every joint
+    margin_verdict: dict[str, Any] | None = None
     fit_runs: list[tuple[PreparedRun, Array]] = field(default_factory=list, repr=False)
     validation_runs: list[tuple[PreparedRun, Array, Array, list[tuple[Array, Array]]]] = field(
         default_factory=list, repr=False
@@ -258,7 +277,13 @@ class Identification:
             "validation": self.validation,
             "parameters": self.parameters,
             "reconstruction": self.reconstruction,
+            "margin_verdict": self.margin_verdict,
         }
+
+    @property
+    def covariance(self) -> Array:
+        """The base parameters' covariance, from the standard errors and the correlation."""
+        return np.asarray(self.correlation * np.outer(self.standard_error, self.standard_error))
 
 
 def _as_runs(files: Any, dof: int, what: str) -> list[MeasuredRun]:
@@ -331,6 +356,8 @@ def identify(
     bounds: bool = True,
     backend: str = "c",
     validation_filtering: Filtering | None = None,
+    design_K: Any = None,
+    design_weights: Sequence[Any] | None = None,
 ) -> Identification:
     """Identify the base parameters of ``model`` from measured runs.
 
@@ -358,6 +385,10 @@ def identify(
         Bound the base parameters that are physically nonnegative below by 0 (default).
     backend
         "c" (default) or "casadi": which generated regressor evaluates.
+    design_K, design_weights
+        The computed-torque LQ design :func:`margin_verdict` judges the estimates against: its gains
+        (n, 2), or its weights (Q1, Q2, R) for eq. (16) (default: section IV's first set, 20, 20, 1).
+        Ignored, and no verdict, for a model without a motor at every joint.
 
     Returns
     -------
@@ -489,7 +520,224 @@ def identify(
         raise ValueError(f"validation_filtering must be a Filtering or None, got {shown(checking)}")
     for check in checks:
         result.validation.append(_validate(result, st, engine, check, p_fixed, checking))
+    if _has_computed_torque(model):
+        result.margin_verdict = margin_verdict(result, K=design_K, weights=design_weights)
+    elif design_K is not None or design_weights is not None:
+        raise ValueError(f"design_K, design_weights: {model} has no motor at every joint, no LQ design")
     return result
+
+
+def _has_computed_torque(model: str) -> bool:
+    meta = metadata(model)
+    return not getattr(meta, "UNACTUATED_JOINTS", ()) and "closed_loop_jacobian" in meta.SIGNATURES
+
+
+def physical_covariance(result: Identification) -> tuple[tuple[str, ...], Array]:
+    """The covariance of the identified physical parameters (the model's free ones) of
+    ``result.parameters``: the base parameters' covariance carried through the file's choice.
+
+    The choice moves the split of a combination as little as it can in log scale; linearised at
+    the estimate, a change d pi of the base parameters becomes d theta = D (J D)^+ d pi, with J =
+    d pi / d theta and D = diag(theta) (a parameter at 0 scaled by its default instead, so that a
+    parameter identified alone, such as a friction at its bound, keeps its base parameter's
+    sigma). The inertia rule I >= m r^2, where active, is not part of the linearisation.
+
+    Returns
+    -------
+    names : tuple of str
+        The free parameters, in the model's order.
+    covariance : numpy.ndarray
+        (F, F).
+    """
+    st = structure(result.model)
+    engine = get_backend("c", result.model)
+    coefficients = evaluate(engine, "base_coefficients", np.array([result.fixed[n] for n in st.fixed]))[0]
+    names, table = _exponents(st)
+    free = tuple(n for n, *_ in st.parameters if n in st.free)
+    theta = np.array([result.parameters[n] for n in names])
+    # d mu_k / d theta_i = e_ki theta_i^(e_ki - 1) prod_{l != i} theta_l^e_kl, exact at theta_i = 0
+    dmu = np.zeros((len(st.monomials), len(names)))
+    for i in range(len(names)):
+        others = np.prod(np.delete(theta, i)[None, :] ** np.delete(table, i, axis=1), axis=1)
+        e = table[:, i]
+        dmu[:, i] = np.where(e > 0, e * theta[i] ** np.maximum(e - 1, 0) * others, 0.0)
+    J = coefficients @ dmu
+    defaults = st.defaults
+    D = np.array([v if v > 0 else max(defaults[n], 1.0e-12) for n, v in zip(names, theta)])
+    P = D[:, None] * np.linalg.pinv(J * D[None, :])
+    cov = P @ result.covariance @ P.T
+    order = [names.index(n) for n in free]
+    return free, np.asarray(cov[np.ix_(order, order)])
+
+
+def _design_gains(model: str, K: Any, weights: Sequence[Any] | None) -> tuple[Array, dict[str, Any]]:
+    """The design's gains (n, 2) and how they were chosen."""
+    from pendulum.core._checks import gains_rows
+    from pendulum.core.mechanism import Mechanism
+    from pendulum.studies._parameters import SECTION_IV_WEIGHTS
+
+    mech = Mechanism(model)
+    if K is not None and weights is not None:
+        raise ValueError("design: give the gains K or the weights (Q1, Q2, R), not both")
+    if K is not None:
+        return gains_rows(K, mech.dof, "design_K"), {"source": "given K"}
+    chosen = SECTION_IV_WEIGHTS[0] if weights is None else weights
+    if isinstance(chosen, (str, bytes)) or not isinstance(chosen, Sequence) or len(chosen) != 3:
+        raise ValueError(f"design_weights must be the three weights (Q1, Q2, R), got {shown(chosen)}")
+    gains = mech.lq_gains(*chosen)
+    shown_weights = {k: np.asarray(v, dtype=float).tolist() for k, v in zip(("Q1", "Q2", "R"), chosen)}
+    source = "section IV weights (default)" if weights is None else "given weights"
+    return gains, {"source": f"eq. (16) of the {source}", "weights": shown_weights}
+
+
+def _loop_stable(backend: Any, K: Array, plant: Array, controller: Array) -> bool:
+    """The computed-torque loop linearised at rest, controller's model ``controller`` on
+    ``plant``: asymptotically stable, by the margins' own rule (STABILITY_RTOL)."""
+    from pendulum.studies.margins import STABILITY_RTOL
+
+    n = K.shape[0]
+    zeros = (np.zeros(2 * n), np.zeros(2 * n), np.zeros(n))
+    (A,) = evaluate(backend, "closed_loop_jacobian", *zeros, K.ravel(), plant, controller)
+    if not np.all(np.isfinite(A)):
+        return False
+    eigenvalues = np.linalg.eigvals(A.reshape(2 * n, 2 * n))
+    return bool(eigenvalues.real.max() <= STABILITY_RTOL * np.abs(eigenvalues).max())
+
+
+def _log_use(ratio: float, end: float | None) -> float:
+    """How much of the margin's side toward ``end`` a ratio uses, in log scale: 1 at the end."""
+    if ratio == 1.0:
+        return 0.0
+    if end is None or end == 0.0:
+        return 0.0  # that side has no end (beyond a ratio of 0 there is nothing)
+    if math.isinf(ratio):
+        return math.inf
+    return math.log(ratio) / math.log(end)
+
+
+def margin_verdict(
+    result: Identification,
+    *,
+    K: Any = None,
+    weights: Sequence[Any] | None = None,
+) -> dict[str, Any]:
+    """Whether the identified model is accurate enough for a computed-torque LQ design.
+
+    For each identified physical parameter p: the 95 % confidence interval p^ +- 1.96 sigma
+    (:func:`physical_covariance`) as the ratios controller/plant p^/p the loop must tolerate (the
+    controller's model is the estimate, every other parameter exact). At each end of the interval
+    the design's margin of p with the plant there (the search of
+    :func:`pendulum.studies.margins.stability_margins`) must contain that end's ratio; the margin
+    use is the log ratio over the margin's end on its side (1: at the end), the larger of the two
+    ends: "inside" below 1. An interval reaching 0: a parameter that may be 0 (a friction) is
+    checked with the plant at 0 directly (the loop's eigenvalues); one that must be > 0 (a mass)
+    is outside. A ratio outside the margins' search range (1e-3 .. 1e3) is checked directly too.
+
+    Parameters
+    ----------
+    result : Identification
+        From :func:`identify`, of a model with a motor at every joint.
+    K : array_like, optional
+        The design's gains (n, 2), a row [K1_i, K2_i] per joint.
+    weights : (Q1, Q2, R), optional
+        The design's LQ weights for eq. (16) instead (scalars or per joint). Default (neither
+        given): section IV's first set (20, 20, 1).
+
+    Returns
+    -------
+    dict
+        ``verdict`` ("inside" when every parameter is), ``worst`` (parameter and margin use),
+        ``K``, ``design``, ``confidence`` and per parameter its estimate, sigma, interval, ratio
+        range (None: unbounded), at each end of the interval the plant, ratio and margin end, the
+        margin use (None: infinite) and verdict (JSON-ready).
+
+    Raises
+    ------
+    ValueError
+        Both K and weights, gains or weights that break their rules, a model without a motor at
+        every joint.
+    """
+    from pendulum.core.mechanism import Mechanism
+
+    # the margins' own search (stability_margins(method="numeric")), of the identified parameters only
+    from pendulum.studies.margins import RATIO_RANGE, _RestLoop
+
+    model = result.model
+    if not _has_computed_torque(model):
+        raise ValueError(f"result: {model} has no motor at every joint, so no computed-torque design")
+    gains, design = _design_gains(model, K, weights)
+    st = structure(model)
+    mech = Mechanism(model)
+    names, cov = physical_covariance(result)
+    sigma = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    order = list(mech.parameter_names)
+    estimate_vector = np.array([result.parameters[n] for n in order])
+    backend = get_backend("c", model)
+    z = CONFIDENCE_Z
+    rows: dict[str, dict[str, Any]] = {}
+    for name, s in zip(names, sigma):
+        est = float(result.parameters[name])
+        j = order.index(name)
+        low, high = est - z * float(s), est + z * float(s)
+        row: dict[str, Any] = {
+            "estimate": est,
+            "sigma": float(s),
+            "interval": [low, high],
+            "ratio_range": [est / high if high > 0 else 0.0, est / low if low > 0 else None],
+        }
+        uses: list[float] = []
+        ends: list[dict[str, Any]] = []
+        notes: list[str] = []
+        for edge in (low, high):
+            plant = estimate_vector.copy()
+            if edge <= 0:
+                if st.rules[name] == "positive":
+                    notes.append(f"the interval reaches {name} <= 0: the data do not bound it away from 0")
+                    uses.append(math.inf)
+                    continue
+                plant[j] = 0.0  # a plant without it: no ratio, the loop checked directly
+                stable = _loop_stable(backend, gains, plant, estimate_vector)
+                notes.append(f"{name} = 0 in the plant: the loop is {'stable' if stable else 'unstable'}")
+                uses.append(0.0 if stable else math.inf)
+                continue
+            ratio = est / edge
+            plant[j] = edge
+            lo, hi = RATIO_RANGE
+            if not lo <= ratio <= hi:  # 0 (estimated 0, at its bound) or beyond the search: directly
+                stable = _loop_stable(backend, gains, plant, estimate_vector)
+                notes.append(
+                    f"{name} = {est:.4g} in the controller, {edge:.4g} in the plant: the loop is checked "
+                    f"directly, {'stable' if stable else 'unstable'}"
+                )
+                uses.append(0.0 if stable else math.inf)
+                continue
+            # the design's margin end on this ratio's side, the plant at the interval's end
+            end, limited = _RestLoop(mech, gains, plant)._end(j, hi if ratio >= 1 else lo)
+            ends.append({"plant": edge, "ratio": ratio, "margin_end": end, "search_limit": limited})
+            inside = (ratio < end) if ratio >= 1 else (ratio > end)
+            use = _log_use(ratio, end)
+            uses.append(use if inside or limited else max(use, 1.0))
+        use = max(uses)
+        row["interval_ends"] = ends
+        row["margin_use"] = None if math.isinf(use) else use
+        row["verdict"] = "inside" if use < 1.0 else "outside"
+        if notes:
+            row["notes"] = notes
+        rows[name] = row
+    uses_of = {n: (math.inf if r["margin_use"] is None else r["margin_use"]) for n, r in rows.items()}
+    worst = max(uses_of, key=lambda n: uses_of[n]) if uses_of else None
+    outside = [n for n, r in rows.items() if r["verdict"] == "outside"]
+    return {
+        "verdict": "outside" if outside else "inside",
+        "outside": outside,
+        "worst": None if worst is None else {"parameter": worst, "margin_use": rows[worst]["margin_use"]},
+        "K": gains.tolist(),
+        "design": design,
+        "confidence": {"level": CONFIDENCE_LEVEL, "z": z},
+        "margins": "at each end of the interval, the design's margin end on that ratio's side with the plant "
+        "there, the controller at the estimate (the search of stability_margins, method 'numeric')",
+        "parameters": rows,
+    }
 
 
 def _validate(
