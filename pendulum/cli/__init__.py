@@ -2,7 +2,8 @@
 ``phase-portrait``, ``tune`` the LQ weights, map the ``robustness`` to model error, run a
 Monte Carlo over plant parameters (``montecarlo``), ``derive`` a model file of your own, write a
 model's C model and controller as a self-contained folder (``export-c``), ``animate`` a mechanism
-as a GIF and ``identify`` a model's parameters from measured runs.
+as a GIF, ``identify`` a model's parameters from measured runs and design an excitation trajectory
+for that (``excite``).
 
 Bad input (a rule broken, a bad number, an unknown name, an unknown extension, a diverging run, an
 unwritable path, a command line argparse refuses) prints one line ``pendulum: error: ...`` on stderr and
@@ -31,6 +32,7 @@ from pendulum.cli import (
     analyze,
     animate,
     derive,
+    excite,
     export_c,
     identify,
     montecarlo,
@@ -62,6 +64,7 @@ COMMANDS: tuple[ModuleType, ...] = (
     robustness,
     montecarlo,
     identify,
+    excite,
     derive,
     export_c,
     animate,
@@ -73,7 +76,7 @@ Command = Callable[[argparse.Namespace], int]
 def build_parser() -> argparse.ArgumentParser:
     """The ``pendulum`` argument parser with its subcommands ``reproduce``, ``simulate``,
     ``analyze``, ``phase-portrait``, ``tune``, ``robustness``, ``montecarlo``, ``derive``,
-    ``export-c``, ``animate`` and ``identify``."""
+    ``export-c``, ``animate``, ``identify`` and ``excite``."""
     parser = Parser(
         prog=PROG,
         description="LQ computed-torque control of an actuated pendulum with friction: reproduce the "

@@ -554,16 +554,16 @@ def physical_covariance(result: Identification) -> tuple[tuple[str, ...], Array]
     coefficients = evaluate(engine, "base_coefficients", np.array([result.fixed[n] for n in st.fixed]))[0]
     names, table = _exponents(st)
     free = tuple(n for n, *_ in st.parameters if n in st.free)
-    theta = np.array([result.parameters[n] for n in names])
+    values = np.array([result.parameters[n] for n in names])
     # d mu_k / d theta_i = e_ki theta_i^(e_ki - 1) prod_{l != i} theta_l^e_kl, exact at theta_i = 0
     dmu = np.zeros((len(st.monomials), len(names)))
     for i in range(len(names)):
-        others = np.prod(np.delete(theta, i)[None, :] ** np.delete(table, i, axis=1), axis=1)
+        others = np.prod(np.delete(values, i)[None, :] ** np.delete(table, i, axis=1), axis=1)
         e = table[:, i]
-        dmu[:, i] = np.where(e > 0, e * theta[i] ** np.maximum(e - 1, 0) * others, 0.0)
+        dmu[:, i] = np.where(e > 0, e * values[i] ** np.maximum(e - 1, 0) * others, 0.0)
     J = coefficients @ dmu
     defaults = st.defaults
-    D = np.array([v if v > 0 else max(defaults[n], 1.0e-12) for n, v in zip(names, theta)])
+    D = np.array([v if v > 0 else max(defaults[n], 1.0e-12) for n, v in zip(names, values)])
     P = D[:, None] * np.linalg.pinv(J * D[None, :])
     cov = P @ result.covariance @ P.T
     order = [names.index(n) for n in free]
