@@ -3,6 +3,8 @@ identification along it than along a random trajectory, the CSV read back by ide
 
 from __future__ import annotations
 
+import os
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -139,3 +141,40 @@ def test_cli_writes_the_csv(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert read_run(out, 2).time.shape == (1000,)
     assert main([*argv, "--limit-margin", "0.9"]) == 2
     assert "limit_margin must be in [0, 0.5)" in capsys.readouterr().err
+
+
+def test_ctrl_c_stops_the_design_and_the_cli_writes_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # CasADi catches the KeyboardInterrupt raised inside IPOPT's callbacks: without the flag the
+    # design would go on (or end with some other status) instead of stopping
+    calls = []
+
+    def interrupt(done: int, total: int) -> None:
+        calls.append(done)
+        if len(calls) == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        design_excitation(MODEL, harmonics=2, samples=30, starts=3, progress=interrupt)
+    assert len(calls) < 20  # it stopped at once, not after the three starts
+    monkeypatch.setattr(
+        "pendulum.cli._shared.Progress.__call__", lambda self, done, total: interrupt(done, total)
+    )
+    calls.clear()
+    out = tmp_path / "e.csv"
+    assert main(["excite", "--out", str(out), "--harmonics", "2", "--samples", "30"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_limits_that_admit_no_excitation_are_one_line_and_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    from pendulum.studies.excitation import ExcitationDesignFailed
+
+    small = {"harmonics": 2, "samples": 30, "starts": 1, "max_iterations": 40}
+    with pytest.raises(ExcitationDesignFailed, match="no excitation of double_pendulum within the limits"):
+        design_excitation(MODEL, torque_limit=1e-3, **small)
+    argv = ["excite", "--out", "x.csv", "--harmonics", "2", "--samples", "30", "--starts", "1"]
+    assert main([*argv, "--max-iterations", "40", "--torque-limit", "0.001"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "within the limits" in err

@@ -69,8 +69,9 @@ VELOCITY_LIMIT = 6.0
 PRECISION_WEIGHT = 3.0
 
 
-class ExcitationDesignFailed(RuntimeError):
-    """IPOPT found no feasible excitation from any start (the message says what it returned)."""
+class ExcitationDesignFailed(ValueError):
+    """IPOPT found no feasible excitation from any start (the message says what it returned): the
+    limits admit none it could find; a ValueError, so the CLI reports it as one line, exit 2."""
 
 
 @dataclass(frozen=True)
@@ -331,6 +332,9 @@ def design_excitation(
         if progress is not None:
             progress(min(done[0], total - 1), total)
 
+    def start_done(trial: int) -> None:  # a start that converged early: its iterations are done too
+        done[0] = max(done[0], (trial + 1) * iterations)
+
     opti.callback(tick)
     opti.solver(
         "ipopt",
@@ -354,6 +358,7 @@ def design_excitation(
             np.random.default_rng(int(seed)),
             (n, H, kw, velocity, start),
             lambda a, b, q0: condition_number(_regressor_on(model, a, b, q0, f, t, p_fixed)),
+            start_done,
         )
     if progress is not None:
         progress(total, total)
@@ -422,6 +427,7 @@ def _solve_starts(
     rng: np.random.Generator,
     shape: tuple[int, int, Array, Array, Array],
     kappa_of: Callable[[Array, Array, Array], float],
+    start_done: Callable[[int], None],
 ) -> tuple[list[dict[str, Any]], tuple[float, Array, Array, Array, float] | None]:
     """IPOPT from each random start; the rows of every start and the best (kappa, a, b, q0, kappa0)."""
     A, B, Q0 = variables
@@ -442,6 +448,7 @@ def _solve_starts(
             status, ok = str(opti.debug.stats().get("return_status", error)), False
         if interrupted[0] or status == "User_Requested_Stop":
             raise KeyboardInterrupt
+        start_done(trial)
         row: dict[str, Any] = {
             "start": trial,
             "status": status,
