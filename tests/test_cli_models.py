@@ -30,6 +30,7 @@ def test_every_command_takes_model() -> None:
         name = command.__name__.rpartition(".")[2].replace("_", "-")
         args = {
             "identify": ["f.csv", "--out", "o"],
+            "excite": ["--out", "e.csv"],
             "derive": ["m.py", "--out", "o"],
             "export-c": ["dir"],
             "animate": ["--out", "a.gif"],
