@@ -55,7 +55,6 @@ from numpy.typing import ArrayLike, NDArray
 from pendulum.core._checks import finite_array, finite_scalar, positive_int, shown
 from pendulum.core.backends import evaluate, get_backend
 from pendulum.core.mechanism import Mechanism, ParamsMapping
-from pendulum.studies._repr import compact_repr
 
 Array = NDArray[np.float64]
 
@@ -103,7 +102,7 @@ class Excitation:
             f"condition_number={self.condition_number:.4g}",
             f"start_condition_number={self.start_condition_number:.4g}",
         ]
-        return compact_repr(type(self).__name__, parts)
+        return f"{type(self).__name__}({', '.join(parts)})"  # five short fields: always compact
 
     def evaluate(self, t: ArrayLike) -> tuple[Array, Array, Array]:
         """q, qd, qdd (M, n) of the series at times ``t`` (M,)."""
