@@ -23,23 +23,6 @@ from pendulum.paper import figures
 
 PACKAGE = Path(pendulum.__file__).parent
 
-#: Public names whose docstrings are still being converted in files other sessions are editing
-#: (studies/tuning.py, studies/montecarlo.py, studies/robustness.py, studies/identification.py).
-#: Each is checked for a docstring, issue numbers and paths like every other name, only not yet for
-#: its Parameters section; the merge of those files empties this set.
-PENDING_PARAMETERS = {
-    "pendulum.Identification",
-    "pendulum.MonteCarloResult",
-    "pendulum.RobustnessMap",
-    "pendulum.TuningFailed",
-    "pendulum.TuningResult",
-    "pendulum.tune_weights",
-}
-
-#: Source files whose docstrings still name a checkout-only path without saying so, owned by the
-#: sessions editing them now (see PENDING_PARAMETERS).
-PENDING_PATH_FILES = {"studies/identification.py"}
-
 SECTION = re.compile(r"^(?P<title>[A-Z][A-Za-z ]+)\n-{3,}$", re.MULTILINE)
 ENTRY = re.compile(r"^(?P<names>\*{0,2}\w+(?:\s*,\s*\*{0,2}\w+)*)\s*(?::.*)?$")
 ISSUE = re.compile(r"\bissue \d+", re.IGNORECASE)
@@ -115,7 +98,7 @@ API = public_api()
 def test_public_name_has_a_numpydoc_docstring(name, obj):
     doc = inspect.getdoc(obj)
     assert doc and doc.strip(), f"{name} has no docstring"
-    if isinstance(obj, property) or name in PENDING_PARAMETERS:
+    if isinstance(obj, property):
         return
     wanted = signature_names(obj)
     if not wanted:
@@ -159,6 +142,6 @@ def test_checkout_only_paths_are_said_to_be_in_the_source_checkout():
     found = [
         f"{file}:{line}: {CHECKOUT_PATH.search(doc)[0]!r}"  # type: ignore[index]
         for file, line, doc in module_docstrings()
-        if CHECKOUT_PATH.search(doc) and not SAYS_CHECKOUT.search(doc) and file not in PENDING_PATH_FILES
+        if CHECKOUT_PATH.search(doc) and not SAYS_CHECKOUT.search(doc)
     ]
     assert not found, f"a wheel has no derive/, generated/, tests/: say so (source checkout): {found}"

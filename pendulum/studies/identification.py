@@ -1,9 +1,10 @@
 """Identification of a model's parameters from measured runs: ``tau = Y(q, qd, qdd) pi``.
 
-The generated ``regressor`` (derive/regressor.py) gives the generalised forces as linear in the
-model's base parameters ``pi`` once the fixed parameters (lengths, gear ratio, gravity) are
-given. :func:`identify` filters the runs (:mod:`pendulum.studies.measured_data`), stacks every sample of
-every file, and solves one bounded least-squares problem:
+The generated ``regressor`` (derived by ``derive/regressor.py`` in the source checkout) gives
+the generalised forces as linear in the model's base parameters ``pi`` once the fixed parameters
+(lengths, gear ratio, gravity) are given. :func:`identify` filters the runs
+(:mod:`pendulum.studies.measured_data`), stacks every sample of every file, and solves one bounded
+least-squares problem:
 
 - the regressor is evaluated at the low-passed states and then low-passed itself, by the same
   filter as the torque (see :func:`_filtered_regressor`);
@@ -210,7 +211,44 @@ class ReplayWindow:
 
 @dataclass
 class Identification:
-    """The result of :func:`identify`; :meth:`as_dict` is ``identification.json``."""
+    """The result of :func:`identify`; :meth:`as_dict` is ``identification.json``.
+
+    Attributes
+    ----------
+    model : str
+        The identified model.
+    base_names : tuple of str
+        The base parameters, the combinations the data can tell apart.
+    estimate, standard_error : ndarray
+        Their estimates and standard errors (sandwich, batch means), in ``base_names``' order.
+    correlation : ndarray
+        The estimates' correlation matrix.
+    lower_bounds : ndarray
+        The physical-consistency bounds of the fit; ``active`` says which the estimate is on.
+    active : tuple of bool
+        Whether each estimate is on its bound.
+    condition_number, condition_number_scaled : float
+        The weighted regressor's condition number, before and after column scaling.
+    joint_weights : ndarray
+        The inverse residual RMS each joint's rows were weighted by.
+    fixed, fixed_sources : dict
+        The fixed parameters' values and where each came from.
+    parameters : dict
+        A full physical parameter set (the one written to ``parameters.yaml``).
+    reconstruction : dict
+        Which physical values were chosen within an identifiable combination.
+    filtering : dict
+        The filter and differentiation settings used.
+    files, validation : list of dict
+        Per fitted file (residual RMS per joint) and per validation file (torque RMS, replay).
+    samples : int
+        The number of samples fitted.
+    margin_verdict : dict or None
+        The estimates' 95 % intervals against a design's stability margins (:func:`margin_verdict`);
+        None for a model without a motor at every joint.
+    fit_runs, validation_runs : list
+        The prepared runs behind the figures (not in :meth:`as_dict`).
+    """
 
     model: str
     base_names: tuple[str, ...]

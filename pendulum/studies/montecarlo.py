@@ -298,7 +298,36 @@ def statistics(values: Array) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class MonteCarloResult:
-    """N samples of the plant under one controller: what was drawn, and each sample's summaries."""
+    """N samples of the plant under one controller: what was drawn, and each sample's summaries.
+
+    Attributes
+    ----------
+    model : str
+        The model simulated.
+    seed : int
+        The seed of the draws (and of any measurement noise).
+    distributions : dict of str to Distribution
+        The varied parameters' distributions; the others are nominal.
+    nominal, controller : dict of str to float
+        The plant's nominal parameters and the controller's model of the plant.
+    K : ndarray (n, 2)
+        The gains, a row [K1_i, K2_i] per joint.
+    weights : dict or None
+        Q1, Q2, R when K came from eq. (16).
+    samples : dict of str to ndarray (N,)
+        The drawn values of each varied parameter.
+    rms_error, max_abs_torque, max_abs_error_after : ndarray (N,)
+        Each sample's summaries [rad, N m, rad]; NaN where it diverged.
+    diverged, unstable_step, lost : ndarray of bool (N,)
+        Diverged (including unstable_step), dt outside RK4's region, and diverged or
+        max_abs_error_after above ``tolerance``.
+    scenario : dict
+        The run settings (x0, reference, t_final, dt, and any other given).
+    metric_after : float
+        The time [s] from which max_abs_error_after counts.
+    tolerance : float
+        The tracking tolerance [rad] of ``lost``.
+    """
 
     model: str
     seed: int

@@ -82,7 +82,27 @@ BOUNDARY_POINTS = 512
 
 @dataclass(frozen=True)
 class RobustnessMap:
-    """A simulated map over (x ratio, y ratio); every 2-D array is (len(y_ratios), len(x_ratios))."""
+    """A simulated map over (x ratio, y ratio); every 2-D array is (len(y_ratios), len(x_ratios)).
+
+    Attributes
+    ----------
+    x_parameter, y_parameter : str
+        The parameters on the axes; the controller's value is ratio x the plant's.
+    x_ratios, y_ratios : ndarray
+        The ratios controller / plant on each axis.
+    K : ndarray (2,)
+        The gains [K1, K2].
+    plant : dict of str to float
+        The plant's parameters.
+    rms_error, max_abs_error_after : ndarray
+        sqrt((1/T) int e^2 dt) and max |e| after metric_after [rad]; NaN where diverged.
+    diverged, lost_tracking : ndarray of bool
+        Diverged; not diverged but max |e| after metric_after above the tolerance.
+    a1, a0 : ndarray
+        The derived coefficients of the loop linearised at rest: stable iff a1 > 0 and a0 > 0.
+    scenario : dict
+        x0, reference, t_final, dt, metric_after, tolerance.
+    """
 
     x_parameter: str
     y_parameter: str

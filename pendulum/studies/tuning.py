@@ -186,6 +186,25 @@ class TuningResult:
     """The optimum of J(w) over Q1/R, Q2/R (R = 1), and the paper's sets on the same scenario.
 
     ``Q1``, ``Q2``, ``R``, ``K``, ``J``, ``tracking_cost``, ``torque_cost`` are the optimum's.
+
+    Attributes
+    ----------
+    optimum : WeightCost
+        The optimal weights, their gains and costs.
+    torque_weight : float
+        The w of J(w) = tracking cost + w x torque cost.
+    paper : tuple of WeightCost
+        The paper's two gain sets on the same scenario, scaled to R = 1 (same K).
+    iterations : int
+        IPOPT's iterations.
+    seconds : float
+        The wall time of the call, building the problem included.
+    scenario : Scenario
+        The tuning's scenario (model, horizon, grid, reference, plants).
+    status : str
+        IPOPT's return status.
+    active_bounds : tuple of str
+        The bounds the optimum is on (e.g. "joint 1: K2 dt <= 1").
     """
 
     optimum: WeightCost
@@ -264,7 +283,13 @@ class TuningResult:
 
 
 class TuningFailed(RuntimeError):
-    """IPOPT stopped without an optimum; ``result`` holds its last iterate (``converged`` False)."""
+    """IPOPT stopped without an optimum; ``result`` holds its last iterate (``converged`` False).
+
+    Parameters
+    ----------
+    result : TuningResult
+        The last iterate, kept as the ``result`` attribute.
+    """
 
     def __init__(self, result: TuningResult) -> None:
         self.result = result
