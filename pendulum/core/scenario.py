@@ -173,7 +173,7 @@ def _setting_text(value: object) -> str:
     """A setting as the repr shows it: a number or name as it is, an array by its shape."""
     if isinstance(value, (bool, int, float, str)) or value is None:
         return repr(value)
-    if callable(value) and not isinstance(value, np.ndarray):
+    if callable(value):
         return getattr(value, "__name__", type(value).__name__)
     if isinstance(value, (list, tuple, np.ndarray)):
         return repr(np.asarray(value).tolist()) if np.size(value) <= 4 else f"array{shape_text(value)}"

@@ -23,7 +23,7 @@ from pendulum.core.batch import BatchResult, as_rows
 from pendulum.core.mechanism import Mechanism, mechanism
 from pendulum.core.reference import PAPER_REFERENCE, Reference, Sinusoid, sinusoid_rows
 from pendulum.core.results import SimulationDiverged, Trajectory
-from pendulum.core.scenario import Scenario, scenario_of
+from pendulum.core.scenario import Scenario, positional_start, scenario_of
 from pendulum.paper.control import DEFAULT_WEIGHTS, Controller
 from pendulum.paper.model import ParamsLike, gains_array, params_array
 from pendulum.paper.params import PendulumParams
@@ -183,15 +183,14 @@ def _pendulum() -> Mechanism:
 def _paper_scenario(
     first: object, scenario: Scenario | None, settings: dict[str, Any]
 ) -> tuple[Scenario, Any]:
-    """The Scenario of a call and its x0: the first argument is x0 or a Scenario (None there is
-    refused, as an x0 of None always was: the default start is the scenario's, else rest)."""
-    if not isinstance(first, Scenario):
+    """The Scenario of a call and its x0: the first argument is x0 or a Scenario, as for the
+    mechanism (:func:`pendulum.core.scenario.positional_start`), except that None there is x0 and
+    refused, as an x0 of None always was (the default start is the scenario's, else rest)."""
+    if first is None:
         if "x0" in settings:
             raise TypeError("x0 given twice: positionally and as a keyword")
-        return scenario_of(scenario, settings), first
-    if first is not DEFAULT_SCENARIO and scenario is not None:
-        raise TypeError("scenario given twice: positionally and as scenario=")
-    s = scenario_of(scenario if first is DEFAULT_SCENARIO else first, settings)
+        return scenario_of(scenario, settings), None
+    s = scenario_of(*positional_start(None if first is DEFAULT_SCENARIO else first, scenario, settings))
     return s, (0.0, 0.0) if s.x0 is None else s.x0
 
 
