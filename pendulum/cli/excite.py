@@ -12,6 +12,7 @@ import argparse
 import sys
 from typing import Any
 
+from pendulum.cli._shared import Progress
 from pendulum.studies.excitation import (
     ANGLE_LIMIT,
     PRECISION_WEIGHT,
@@ -105,7 +106,6 @@ def _one_or_all(values: list[float] | None) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pendulum.cli._shared import Progress
     from pendulum.cli.identify import _assignment
 
     params: dict[str, float] = {}
