@@ -72,13 +72,20 @@ typedef struct {
  *   max_delay >= every delay sizes the per-call ring buffer (sim_control.work);
  * - pulses: n_pulses rows of (t_center, width sigma > 0, amplitude, joint index 0 .. NQ-1) per
  *   trajectory: the generalised force amplitude exp(-(t - t_center)^2 / (2 sigma^2)) on that joint
- *   at every RK stage time, any joint (actuated or not), entering as M(q)^-1 f. */
+ *   at every RK stage time, any joint (actuated or not), entering as M(q)^-1 f;
+ * - first_order (nonzero): torque_factor is the double-pendulum benchmark's motor response r instead
+ *   of a scale: the applied torque is clip(u_last + r (u - u_last) + std z, +-tau_max), u_last the
+ *   applied torque of the previous step (its first stage; 0 before the first step);
+ * - pulses_held (nonzero): each pulse's force is evaluated at the step's start t_k and held over its
+ *   stages (the benchmark's per-step perturbation array) instead of at each stage time. */
 typedef struct {
     const double *torque_noise_std; long torque_noise_std_stride;
     const double *torque_factor; long torque_factor_stride;
     const long *delay; long delay_stride;
     long max_delay;
     const double *pulses; long pulses_stride; long n_pulses;
+    long first_order;
+    long pulses_held;
 } sim_disturbances;
 
 /* Scratch doubles a call of sim_run_batch needs (the ring buffer of delayed measurements). */

@@ -113,19 +113,25 @@ typedef struct {
     double std[NX * LANES];
     double torque_std[NU * LANES];
     double factor[NU * LANES];
+    double last[NU * LANES]; /* first_order: the previous step's applied torque */
     uint64_t key[LANES], torque_key[LANES];
     long noisy[LANES], torque_noisy[LANES], delay[LANES];
     const double *pulses[LANES];
     const double *p[LANES]; /* the plant's parameters, for M(q) */
-    long saturate, any_noisy, any_torque_noisy, any_delay, scaled;
+    long saturate, any_noisy, any_torque_noisy, any_delay, scaled, first_order;
 } general_effects;
 
-/* The applied torque u (lane-minor) of the commanded one: clip(factor cmd + std z). */
+/* The applied torque u (lane-minor) of the commanded one: clip(factor cmd + std z), or with
+ * first_order clip(last + factor (cmd - last) + std z). */
 static void applied_torque(const general_effects *g, const double *cmd, const double *z, double *u) {
     int i;
     for (i = 0; i < NU * LANES; ++i) {
         double v = cmd[i];
-        if (g->scaled) v = g->factor[i] * v;
+        if (g->first_order) {
+            v = g->last[i] + g->factor[i] * (v - g->last[i]);
+        } else if (g->scaled) {
+            v = g->factor[i] * v;
+        }
         if (g->torque_noisy[i % LANES]) v = v + z[i];
         if (g->saturate) {
             const double limit = g->tau_max[i];
@@ -209,8 +215,8 @@ static void general_measure(const general_effects *g, const double *x, const dou
  * torque u, and dx/dt in k with the pulses. */
 static void general_stage(const sim_feedback *fb, feedback_lanes *f, const general_effects *g,
                           const sim_disturbances *ds, int continuous, const double *plant, const double *xs,
-                          const double *noise, double *y, double t, const double *held, const double *z,
-                          double *k, double *u) {
+                          const double *noise, double *y, double t, double t_step, const double *held,
+                          const double *z, double *k, double *u) {
     double command[NU * LANES];
     int i, j;
     if (continuous) {
@@ -227,7 +233,7 @@ static void general_stage(const sim_feedback *fb, feedback_lanes *f, const gener
     }
     applied_torque(g, command, z, u);
     SIM_MODEL(xdot_prepared_lanes)(LANES, xs, u, plant, k);
-    if (ds != NULL && ds->pulses != NULL && ds->n_pulses > 0) add_pulses(ds, g, t, xs, k);
+    if (ds != NULL && ds->pulses != NULL && ds->n_pulses > 0) add_pulses(ds, g, ds->pulses_held ? t_step : t, xs, k);
 }
 
 /* Trajectories first .. first + count - 1 (1 <= count <= LANES); see simulate_block.h. */
@@ -270,6 +276,7 @@ static long run_block_general(const sim_config *cfg, const sim_inputs *in, long 
 #endif
     g.saturate = in->tau_max != NULL;
     g.scaled = ds != NULL && ds->torque_factor != NULL;
+    g.first_order = g.scaled && ds->first_order;
     g.any_noisy = g.any_torque_noisy = g.any_delay = 0;
     for (j = 0; j < LANES; ++j) {
         /* padding lanes repeat the block's last trajectory; their results are dropped */
@@ -336,7 +343,7 @@ static long run_block_general(const sim_config *cfg, const sim_inputs *in, long 
     }
     book_open(&b, count);
     for (i = 0; i < NX * LANES; ++i) noise[i] = 0.0;
-    for (i = 0; i < NU * LANES; ++i) z[i] = cmd[i] = 0.0;
+    for (i = 0; i < NU * LANES; ++i) z[i] = cmd[i] = g.last[i] = 0.0;
     for (i = 0; i < NX * LANES; ++i) x_ref[i] = 0.0;
     for (i = 0; i < NQ * LANES; ++i) a_ref[i] = 0.0;
 
@@ -399,18 +406,20 @@ static long run_block_general(const sim_config *cfg, const sim_inputs *in, long 
         }
 #endif
         /* 4. the first stage, whose torque is recorded */
-        general_stage(fb, &f, &g, ds, continuous, plant, x, noise, y, t0, cmd, z, k1, tau);
+        general_stage(fb, &f, &g, ds, continuous, plant, x, noise, y, t0, t0, cmd, z, k1, tau);
 
         book_step(&b, cfg, k, weight, x, x_ref, tau);
         book_record(&b, cfg, k, samples, records, &recorded, x, tau, x_ref, a_ref);
         if (k == n || b.live == 0) break;
 
         axpy(xs, x, 0.5 * h, k1);
-        general_stage(fb, &f, &g, ds, continuous, plant, xs, noise, y, th, cmd, z, k2, unused);
+        general_stage(fb, &f, &g, ds, continuous, plant, xs, noise, y, th, t0, cmd, z, k2, unused);
         axpy(xs, x, 0.5 * h, k2);
-        general_stage(fb, &f, &g, ds, continuous, plant, xs, noise, y, th, cmd, z, k3, unused);
+        general_stage(fb, &f, &g, ds, continuous, plant, xs, noise, y, th, t0, cmd, z, k3, unused);
         axpy(xs, x, h, k3);
-        general_stage(fb, &f, &g, ds, continuous, plant, xs, noise, y, t1, cmd, z, k4, unused);
+        general_stage(fb, &f, &g, ds, continuous, plant, xs, noise, y, t1, t0, cmd, z, k4, unused);
+        /* the motor's response state: the step's applied torque (the same at every stage when held) */
+        if (g.first_order) for (i = 0; i < NU * LANES; ++i) g.last[i] = tau[i];
         for (j = 0; j < NX * LANES; ++j) x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
         if (book_retire(&b, x, k, h, cfg->bound) == 0) break;
         book_park(&b, x);

@@ -152,10 +152,12 @@ def execute(
         shape,
         open_loop=spec.torque is not None or spec.feedback is not None,
     )
-    if refuse_unstable and steps.unstable.all():
+    # the benchmark's model set integrates what the check refuses, as its makers do
+    checked = not spec.effects.rk4_unchecked
+    if checked and refuse_unstable and steps.unstable.all():
         raise ValueError(steps.message(grid.dt))
     held = check_period(grid, spec.K, shape, open_loop=spec.torque is not None)
-    if refuse_unstable and held is not None and (held.unstable | steps.unstable).all():
+    if checked and refuse_unstable and held is not None and (held.unstable | steps.unstable).all():
         raise ValueError(held.message())
     torque = None if spec.torque is None else spec.torque.table(grid, shape.inputs)
     table = None if spec.reference is None else half_step_table(spec.reference, grid.dt, grid.n_steps)
@@ -165,6 +167,8 @@ def execute(
     unstable = np.broadcast_to(steps.unstable, (spec.count,)).copy()
     if held is not None:
         unstable |= np.broadcast_to(held.unstable, (spec.count,))
+    if not checked:
+        unstable[:] = False
     if unstable.any():
         # never a result: NaN metrics and trajectory; diverged_time says if it also left the bound
         diverged = shape.summary_columns.index("diverged")
@@ -348,6 +352,8 @@ def _disturbance_struct(
     struct.torque_factor, struct.torque_factor_stride = column(fx.torque_factor, nu)
     struct.pulses, struct.pulses_stride = column(fx.pulses, 4 * pulses)
     struct.n_pulses = pulses
+    struct.first_order = int(fx.first_order)
+    struct.pulses_held = int(fx.pulses_held)
     if fx.delay_steps is not None:
         delay = np.ascontiguousarray(fx.delay_steps, dtype=np.int64)
         buffers.append(delay)

@@ -40,6 +40,10 @@ class Effects:
     torque_factor: Array | None = None  # (R, NU) applied = factor x commanded
     delay_steps: NDArray[np.int64] | None = None  # (R, 1) measurement delay in steps
     pulses: Array | None = None  # (R, 4 P) pulses (t_center, width, amplitude, joint index)
+    first_order: bool = False  # torque_factor is a MotorResponse: the first-order response
+    pulses_held: bool = False  # pulses are HeldPulses: evaluated at each step's start
+    #: run the trajectories RK4's check at rest would refuse (Mechanism._benchmark_plants only)
+    rk4_unchecked: bool = False
 
     @property
     def none(self) -> bool:
@@ -63,14 +67,14 @@ class Effects:
         def cut(array: Any) -> Any:
             return array if array is None or len(array) == 1 else array[piece]
 
-        return Effects(
-            cut(self.tau_max),
-            cut(self.noise_std),
-            self.seed,
-            cut(self.torque_noise_std),
-            cut(self.torque_factor),
-            cut(self.delay_steps),
-            cut(self.pulses),
+        return replace(
+            self,
+            tau_max=cut(self.tau_max),
+            noise_std=cut(self.noise_std),
+            torque_noise_std=cut(self.torque_noise_std),
+            torque_factor=cut(self.torque_factor),
+            delay_steps=cut(self.delay_steps),
+            pulses=cut(self.pulses),
         )
 
     def one_rows(self) -> Effects:
@@ -79,18 +83,43 @@ class Effects:
         def first(array: Any) -> Any:
             return None if array is None else one_row(array)
 
-        return Effects(
-            first(self.tau_max),
-            first(self.noise_std),
-            self.seed,
-            first(self.torque_noise_std),
-            first(self.torque_factor),
-            first(self.delay_steps),
-            first(self.pulses),
+        return replace(
+            self,
+            tau_max=first(self.tau_max),
+            noise_std=first(self.noise_std),
+            torque_noise_std=first(self.torque_noise_std),
+            torque_factor=first(self.torque_factor),
+            delay_steps=first(self.delay_steps),
+            pulses=first(self.pulses),
         )
 
 
 NO_EFFECTS = Effects()  # no saturation, no noise: the plain loop
+
+
+@dataclass(frozen=True)
+class MotorResponse:
+    """``torque_factor=MotorResponse(r)``: the double-pendulum benchmark's motor response.
+
+    The makers' simulator (``Simulator.get_real_applied_u`` of dfki-ric-underactuated-lab/
+    double_pendulum) applies u_k = u_(k-1) + r (c_k - u_(k-1)) + noise, clipped, with c_k the
+    commanded torque and u_(k-1) the previous step's applied torque (0 before the first): a
+    first-order response, not the plain scale r c_k a bare ``torque_factor`` is. r as
+    ``torque_factor`` (> 0, a scalar, per input or per trajectory); r = 1 is off.
+    """
+
+    factor: ArrayLike
+
+
+@dataclass(frozen=True)
+class HeldPulses:
+    """``pulses=HeldPulses(rows)``: torque pulses evaluated at each step's start and held over it.
+
+    The benchmark's simulator samples its Gaussian perturbations at t_k = k dt and adds them to the
+    torque of step k; bare ``pulses`` are evaluated at every RK4 stage time. ``rows`` as ``pulses``.
+    """
+
+    rows: ArrayLike
 
 
 def _limits_array(value: object) -> Array:
@@ -307,6 +336,12 @@ def check_disturbances(
     scalar or (N,), in steps round(delay / dt) (at most 10^6); pulses (P, 4) shared or (N, P, 4)
     per trajectory, rows (t_center [s], width sigma [s] > 0, amplitude [N m], joint 0 .. NQ-1).
     """
+    first_order = isinstance(torque_factor, MotorResponse)
+    if isinstance(torque_factor, MotorResponse):
+        torque_factor = torque_factor.factor
+    pulses_held = isinstance(pulses, HeldPulses)
+    if isinstance(pulses, HeldPulses):
+        pulses = pulses.rows
     noise = (
         None
         if torque_noise_std is None
@@ -348,4 +383,12 @@ def check_disturbances(
             if not bool(np.all((joints == np.round(joints)) & (joints >= 0) & (joints < dof))):
                 raise ValueError(f"pulses: every joint must be an index 0 .. {dof - 1}")
             rows = np.ascontiguousarray(table.reshape(len(table), -1))
-    return replace(effects, torque_noise_std=noise, torque_factor=factor, delay_steps=steps, pulses=rows)
+    return replace(
+        effects,
+        torque_noise_std=noise,
+        torque_factor=factor,
+        delay_steps=steps,
+        pulses=rows,
+        first_order=first_order and factor is not None,
+        pulses_held=pulses_held and rows is not None,
+    )

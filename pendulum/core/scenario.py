@@ -75,7 +75,9 @@ class Scenario:
         The benchmark's disturbances (with a state-feedback law or an open-loop torque): Gaussian
         noise [N m] on the applied torque, applied = factor x commanded, measurements ``delay``
         [s] late (round(delay / dt) steps), and Gaussian torque pulses, (P, 4) or (N, P, 4) rows
-        of (t_center, sigma, amplitude, joint index).
+        of (t_center, sigma, amplitude, joint index). The double-pendulum benchmark's meanings:
+        ``torque_factor=MotorResponse(r)`` (a first-order motor response) and
+        ``pulses=HeldPulses(rows)`` (pulses held over each step), of ``pendulum.core._saturation_noise``.
     progress : callable, optional
         Called as ``progress(done, total)`` in trajectory-steps from the calling thread, at most
         four times a second and once at the end with done == total.
