@@ -7,6 +7,8 @@ leading dimensions like :class:`pendulum.Model`. Nothing here knows a model by n
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 import warnings
 from collections.abc import Mapping
@@ -39,6 +41,8 @@ if TYPE_CHECKING:  # casadi is imported when .casadi is first asked for, not wit
 
 Array = NDArray[np.float64]
 ParamsMapping = Mapping[str, ArrayLike] | None
+#: the rule of a parameter any finite value passes (Mechanism._benchmark_plants only)
+_ANY_SIGN = "any"
 #: |xdot| above this [rad/s, rad/s^2] means a state (and input) is not an equilibrium.
 EQUILIBRIUM_TOLERANCE = 1e-9
 #: The state-feedback laws of :mod:`pendulum.core.state_feedback`, given as ``control=``.
@@ -222,6 +226,7 @@ class Mechanism:
         self.units: dict[str, str] = {row[0]: row[1] for row in meta.PARAMETERS}
         self.defaults: dict[str, float] = {row[0]: row[2] for row in meta.PARAMETERS}
         self._rules: dict[str, str] = {row[0]: row[3] for row in meta.PARAMETERS}
+        self._rk4_checked = True  # False only in a copy of _benchmark_plants
         self.state_names: tuple[str, ...] = meta.SLOTS["x"]
         self.input_names: tuple[str, ...] = meta.SLOTS["u"]
         # joints no input drives (underactuated: no computed torque), and each input's limit
@@ -243,6 +248,26 @@ class Mechanism:
         from pendulum.core.casadi_functions import casadi_model
 
         return casadi_model(self.name)
+
+    def _benchmark_plants(self, names: tuple[str, ...]) -> Mechanism:
+        """A copy of this mechanism for the double-pendulum benchmark's model set: its parameters
+        ``names`` take any finite value, and its runs are not refused by RK4's check at rest.
+
+        Private to pendulum/studies/benchmark.py. The benchmark defines plants with negative
+        friction (b over -0.1 .. 0.1, cf over -0.2 .. 0.2), which the model's rules (>= 0, physical
+        friction) refuse; and with cf2 near 0.2 the smoothed Coulomb term cf atan(100 qd) is stiff
+        at rest (an eigenvalue of -1835 1/s), beyond RK4's region at the benchmark's 2 ms, where
+        the makers' simulator still integrates it (the velocity chatters near zero, bounded by the
+        atan). These runs are integrated as theirs are; one that leaves the divergence bound is
+        still flagged diverged. Every other Mechanism keeps its rules and its check.
+        """
+        unknown = sorted(set(names) - set(self.parameter_names))
+        if unknown:
+            raise ValueError(f"names: {self.name} has no parameters {unknown}")
+        twin = copy.copy(self)
+        twin._rules = {**self._rules, **{n: _ANY_SIGN for n in names}}
+        twin._rk4_checked = False
+        return twin
 
     def require_computed_torque(self) -> None:
         """Refuse the paper's computed-torque controller on a model that cannot use it.
@@ -326,7 +351,8 @@ class Mechanism:
             finite_array(f"{name}: {p}", params.get(p, self.defaults[p])) for p in self.parameter_names
         ]
         for p, column in zip(self.parameter_names, columns):
-            check_rule(f"{name}: {p}", column, self._rules[p])
+            if self._rules[p] != _ANY_SIGN:
+                check_rule(f"{name}: {p}", column, self._rules[p])
         try:
             return _Joined.of([c[..., np.newaxis] for c in columns])
         except ValueError:
@@ -726,6 +752,8 @@ class Mechanism:
             s.delay,
             s.pulses,
         )
+        if not self._rk4_checked:
+            fx = dataclasses.replace(fx, rk4_unchecked=True)
         if fx.disturbed and feedback is None and source is None:
             raise ValueError(
                 "torque_noise_std, torque_factor, delay and pulses act with a state-feedback controller "
