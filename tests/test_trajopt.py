@@ -128,11 +128,12 @@ def test_the_controller_swings_up_and_balances(
     """The benchmark's loop: RK4 at 2 ms, the torque held, 10 s from hanging down."""
     controller.reset()
     run = simulate_controller(swingup.model, controller, t_final=10.0, dt=0.002, params=MODEL_1_1)
-    score = bs.performance(run.t, run.x, joint_torques(swingup.model, run.u), 0.2, 0.3)
+    x = np.concatenate([run.q, run.dq], axis=1)
+    score = bs.performance(run.t, x, joint_torques(swingup.model, run.tau), 0.2, 0.3)
     assert score.success and score.swingup_time < 2.5
     assert controller.mode == "lqr" and controller.switched_at is not None
-    assert np.max(np.abs(state_difference(run.x[-1], GOAL, 2))) <= 1e-6
-    assert np.all(np.abs(run.u) <= 6.0)
+    assert np.max(np.abs(state_difference(x[-1], GOAL, 2))) <= 1e-6
+    assert np.all(np.abs(run.tau) <= 6.0)
     # above the best published entries in this simulation of the nominal model (their TVLQR
     # entries: 0.504, 0.536); the swing-up time is the trajectory's, the smoothness the switch's
     assert score.score == pytest.approx(MEASURED[swingup.model], abs=1e-3)

@@ -12,6 +12,10 @@ controllers, so a run in another simulator can be compared with the batch engine
   ``rho_exit`` (default: never), angles wrapped (:func:`pendulum.core.linear_design.state_difference`);
 - sat: clipped to |u_j| <= the torque limit.
 
+:meth:`SwingUpController.as_state_feedback` gives the same law as the C driver's
+:class:`pendulum.SwitchedController` (run with ``control_period = dt`` and ``tau_max`` the
+controller's ``torque_limit``), which the batch engine runs with every effect.
+
 :func:`simulate_controller` is the benchmark's sampled-data loop in Python: RK4 on the generated
 forward dynamics at dt, the controller's torque held over each step.
 """
@@ -20,7 +24,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -29,6 +32,8 @@ from numpy.typing import ArrayLike, NDArray
 from pendulum.core._checks import finite_array, finite_scalar
 from pendulum.core.linear_design import state_difference, weight_matrix
 from pendulum.core.mechanism import Mechanism, ParamsMapping, mechanism
+from pendulum.core.results import Trajectory
+from pendulum.core.state_feedback import LQRController, SwitchedController, TVLQRController
 
 if TYPE_CHECKING:  # casadi is imported when a trajectory is optimised, not with pendulum
     from pendulum.studies.trajopt import SwingUpCost, SwingUpTrajectory
@@ -93,6 +98,28 @@ class SwingUpController:
         self.torque_limit = torque_limit
         self.reset()
 
+    def as_state_feedback(self) -> SwitchedController:
+        """The same law as the C driver's controller, for ``control=`` of ``Mechanism.simulate``.
+
+        Run it with ``control_period = dt`` (decided and held once per step, as this object is
+        called) and ``tau_max = self.torque_limit`` (the clip; the SwitchedController has none of
+        its own): the trajectory is then this object's under :func:`simulate_controller` to
+        rounding (measured 1e-13 on the rigs' 10 s swing-ups).
+
+        Returns
+        -------
+        SwitchedController
+            The TVLQR tables, the LQR at the goal, S_eq, rho and rho_exit (None when infinite:
+            the switch latches).
+        """
+        return SwitchedController(
+            swing_up=TVLQRController(t=self.t, x_ref=self.x_ref, u_ref=self.u_ref, K=self.K),
+            stabilise=LQRController(K=self.K_eq, x_eq=self.x_eq, u_eq=self.u_eq),
+            S=self.S_eq,
+            rho=self.rho,
+            rho_out=None if math.isinf(self.rho_exit) else self.rho_exit,
+        )
+
     def reset(self) -> None:
         """Back to the TVLQR, as at the start of a run."""
         self.mode = "tvlqr"
@@ -125,8 +152,16 @@ class SwingUpController:
         -------
         float
         """
-        e = state_difference(x, self.x_eq, self.dof)
-        return float(e @ self.S_eq @ e)
+        e = state_difference(x, self.x_eq, self.dof).tolist()
+        S = self.S_eq.tolist()
+        # summed in the C driver's order (choose_law of simulate_general.h): the same bits
+        level = 0.0
+        for i, row in enumerate(S):
+            s = 0.0
+            for a, b in zip(row, e):
+                s += a * b
+            level += e[i] * s
+        return level
 
     def __call__(self, t: float, x: ArrayLike) -> Array:
         state = np.asarray(x, dtype=np.float64)
@@ -138,11 +173,24 @@ class SwingUpController:
         elif self.mode == "lqr" and level > self.rho_exit:
             self.mode = "tvlqr"
         if self.mode == "lqr":
-            u = self.u_eq - self.K_eq @ state_difference(state, self.x_eq, self.dof)
+            u = _feedback(self.u_eq, self.K_eq, state_difference(state, self.x_eq, self.dof))
         else:
             x_ref, u_ref, K = self._table(float(t))
-            u = u_ref - K @ state_difference(state, x_ref, self.dof)
+            u = _feedback(u_ref, K, state_difference(state, x_ref, self.dof))
         return np.clip(u, -self.torque_limit, self.torque_limit)
+
+
+def _feedback(u_ref: Array, K: Array, e: Array) -> Array:
+    """u_ref - K e, each row's sum in the C driver's order (feedback_torque of simulate_general.h),
+    so that this controller and the driver's agree to the last bit, not only to rounding."""
+    error = e.tolist()
+    out = np.empty(len(u_ref))
+    for m, row in enumerate(np.asarray(K).tolist()):
+        s = 0.0
+        for a, b in zip(row, error):
+            s += a * b
+        out[m] = u_ref[m] - s
+    return out
 
 
 def swingup_controller(
@@ -239,25 +287,6 @@ def swingup_controller(
     )
 
 
-@dataclass(frozen=True)
-class ControllerRun:
-    """A sampled-data run: the samples at the controller's steps t_k = k dt, k = 0 .. steps.
-
-    Attributes
-    ----------
-    t : ndarray (S,)
-        The step times [s].
-    x : ndarray (S, 2n)
-        The states.
-    u : ndarray (S, m)
-        The commanded inputs, the last computed at the final state.
-    """
-
-    t: Array  # (S,)
-    x: Array  # (S, 2n)
-    u: Array  # (S, m) the commanded inputs, the last computed at the final state
-
-
 def simulate_controller(
     model: str | Mechanism,
     controller: Callable[[float, Array], ArrayLike],
@@ -266,7 +295,7 @@ def simulate_controller(
     t_final: float = 10.0,
     dt: float = 0.002,
     params: ParamsMapping = None,
-) -> ControllerRun:
+) -> Trajectory:
     """RK4 at ``dt`` with u = controller(t_k, x_k) held over each step, on the generated dynamics.
 
     The benchmark's simulation loop, in Python (about 0.1 ms per step): the reference a run of
@@ -289,7 +318,11 @@ def simulate_controller(
 
     Returns
     -------
-    ControllerRun
+    Trajectory
+        Every step k = 0 .. steps at t_k = k dt: ``q``, ``dq`` and ``tau`` the controller's
+        input there (the last computed at the final state), as the C driver records a
+        state-feedback run; no reference (``q_d`` and its derivatives zero, so the error metrics
+        are of q itself).
 
     Raises
     ------
@@ -304,13 +337,18 @@ def simulate_controller(
         raise ValueError(f"dt and t_final must be > 0, got {dt}, {t_final}")
     steps = int(round(horizon / step))
     state = np.zeros(2 * n) if x0 is None else finite_array("x0", x0, 2 * n).copy()
+    start = state.copy()
     p = mech.params(params)  # checked once, not at each of the 4 evaluations per step
     if p.ndim != 1:
         raise ValueError("params: one plant parameter set (a mapping of scalars)")
 
+    # the generated x' = f(x, u) from its parameter constants, prepared once, as the C driver
+    # evaluates it: on the C backend a step is then bitwise the driver's (xdot from p directly
+    # rounds differently, ~1e-16 a step, grown to ~1e-12 over a swing-up)
+    consts = mech._eval("xdot_prepare", p)[0]
+
     def f(z: Array, u: Array) -> Array:
-        # the generated x' = f(x, u) on the mechanism's backend, the inputs already checked
-        return mech._eval("xdot", z, u, p)[0]
+        return mech._eval("xdot_prepared", z, u, consts)[0]
 
     t = np.arange(steps + 1, dtype=np.float64) * step  # k dt, as the C driver's times
     xs = np.empty((steps + 1, 2 * n))
@@ -327,7 +365,29 @@ def simulate_controller(
         state = state + (step / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         if not np.all(np.isfinite(state)):
             raise ValueError(f"the simulation diverged at t = {t[k + 1]:.6g} s")
-    return ControllerRun(t=t, x=xs, u=us)
+    q, dq = xs[:, :n], xs[:, n:]
+    zero = np.zeros_like(q)
+    # the driver's metrics with no reference: e = -q, the trapezoid rule over the steps
+    weights = np.full(steps + 1, step)
+    weights[[0, -1]] *= 0.5
+    rms = math.sqrt(float(np.sum(weights * np.sum(q**2, axis=1))) / horizon)
+    after = min(5.0, horizon)
+    late = t >= after - 1e-9 * step
+    return Trajectory(
+        t=t,
+        q=q,
+        dq=dq,
+        tau=us,
+        q_d=zero,
+        dq_d=zero.copy(),
+        ddq_d=zero.copy(),
+        rms_error=rms,
+        max_abs_error_after=float(np.max(np.abs(q[late]))) if late.any() else math.nan,
+        max_abs_torque=float(np.max(np.abs(us))),
+        metric_after=after,
+        model=mech.name,
+        info={"dt": step, "t_final": horizon, "x0": start.tolist(), "simulator": "simulate_controller"},
+    )
 
 
 def joint_torques(model: str | Mechanism, u: ArrayLike) -> Array:
