@@ -34,6 +34,7 @@ from pendulum.paper.control import Controller, lq_gains
 from pendulum.paper.model import Model, model
 from pendulum.paper.params import PendulumParams
 from pendulum.paper.simulate import SampledTorque, SimulationResult, simulate, simulate_batch
+from pendulum.studies.benchmark import BenchmarkResult, RobustnessResult, run_benchmark
 from pendulum.studies.identification import Identification, identify
 from pendulum.studies.margins import RatioInterval, StabilityMargins, stability_margins
 from pendulum.studies.montecarlo import MonteCarloResult, monte_carlo
@@ -61,6 +62,7 @@ __all__ = [
     "__version__",
     "PAPER_REFERENCE",
     "BatchResult",
+    "BenchmarkResult",
     "CallableReference",
     "CompilerNotFound",
     "Controller",
@@ -75,6 +77,7 @@ __all__ = [
     "RatioInterval",
     "RestConfiguration",
     "RobustnessMap",
+    "RobustnessResult",
     "SampledReference",
     "SampledTorque",
     "Scenario",
@@ -104,6 +107,7 @@ __all__ = [
     "monte_carlo",
     "phase_portrait",
     "robustness_map",
+    "run_benchmark",
     "save_parameters",
     "simulate",
     "simulate_batch",

@@ -69,7 +69,7 @@ def test_unknown_command(capsys: Captured) -> None:
 def test_the_docstrings_name_every_command() -> None:
     parser = cli.build_parser()
     (commands,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    assert len(commands.choices) == 12
+    assert len(commands.choices) == 13
     for name in commands.choices:
         assert f"``{name}``" in (cli.__doc__ or "") and f"``{name}``" in (cli.build_parser.__doc__ or "")
 

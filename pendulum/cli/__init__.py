@@ -3,7 +3,7 @@
 Monte Carlo over plant parameters (``montecarlo``), ``derive`` a model file of your own, write a
 model's C model and controller as a self-contained folder (``export-c``), ``animate`` a mechanism
 as a GIF, ``identify`` a model's parameters from measured runs and design an excitation trajectory
-for that (``excite``).
+for that (``excite``), and run the double-pendulum rig's ``benchmark`` of the swing-up controller.
 
 Bad input (a rule broken, a bad number, an unknown name, an unknown extension, a diverging run, an
 unwritable path, a command line argparse refuses) prints one line ``pendulum: error: ...`` on stderr and
@@ -31,6 +31,7 @@ from pendulum._version import __version__
 from pendulum.cli import (
     analyze,
     animate,
+    benchmark,
     derive,
     excite,
     export_c,
@@ -68,6 +69,7 @@ COMMANDS: tuple[ModuleType, ...] = (
     derive,
     export_c,
     animate,
+    benchmark,
 )
 
 Command = Callable[[argparse.Namespace], int]
@@ -76,7 +78,7 @@ Command = Callable[[argparse.Namespace], int]
 def build_parser() -> argparse.ArgumentParser:
     """The ``pendulum`` argument parser with its subcommands ``reproduce``, ``simulate``,
     ``analyze``, ``phase-portrait``, ``tune``, ``robustness``, ``montecarlo``, ``derive``,
-    ``export-c``, ``animate``, ``identify`` and ``excite``."""
+    ``export-c``, ``animate``, ``identify``, ``excite`` and ``benchmark``."""
     parser = Parser(
         prog=PROG,
         description="LQ computed-torque control of an actuated pendulum with friction: reproduce the "
