@@ -5,6 +5,7 @@ batch against its runs one by one, and the ``pendulum benchmark`` command."""
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 from pathlib import Path
@@ -22,9 +23,26 @@ from pendulum.studies.swing_up import SwingUpController, simulate_controller
 Captured = pytest.CaptureFixture[str]
 
 
+@functools.cache
+def _default(model: str) -> SwingUpController:
+    return bm.default_controller(model)  # a trajectory optimisation, 5-9 s: once per model
+
+
+# the pendubot's default controller is a second optimisation: slow (its CI swing-up is below)
 @pytest.fixture(scope="module", params=["acrobot", pytest.param("pendubot", marks=pytest.mark.slow)])
 def rig(request: pytest.FixtureRequest) -> tuple[str, SwingUpController]:
-    return request.param, bm.default_controller(request.param)
+    return request.param, _default(request.param)
+
+
+def test_the_pendubots_nominal_swing_up_succeeds() -> None:
+    """A coarse trajectory (50 intervals, 2 RK4 sub-steps) for CI: still above the leaderboard."""
+    from pendulum.studies.trajopt import SwingUpCost, optimise_swingup
+
+    cost = SwingUpCost(torque=1.0, velocity=0.3, smoothness=10.0)
+    up = optimise_swingup("pendubot", duration=2.0, intervals=50, substeps=2, params=bs.MODEL_1_1, cost=cost)
+    controller = pendulum.swingup_controller("pendubot", trajectory=up, params=bs.MODEL_1_1)
+    score = bm.performance_of("pendubot", bm.nominal_run("pendubot", controller))
+    assert score.success and score.swingup_time < 2.0 and score.score > 0.67  # measured 0.682
 
 
 def test_the_python_controller_and_the_c_driver_give_the_same_swing_up(
@@ -155,7 +173,7 @@ def test_negative_friction_only_through_the_benchmarks_private_rules() -> None:
 
 @pytest.fixture(scope="module")
 def acrobot_controller() -> SwingUpController:
-    return bm.default_controller("acrobot")
+    return _default("acrobot")
 
 
 @pytest.mark.parametrize("criterion", bm.CRITERIA)
@@ -223,6 +241,7 @@ def test_the_command_writes_the_rigs_files(
     capsys: Captured, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setattr(bm, "_robustness", _fake_robustness)  # the sets are tested above
+    monkeypatch.setattr(bm, "default_controller", lambda mech: _default(mech.name))  # optimised once
     out = tmp_path / "bench"
     assert main(["benchmark", "--model", "acrobot", "--out", str(out)]) == 0
     assert "acrobot: performance" in capsys.readouterr().out

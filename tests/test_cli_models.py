@@ -37,6 +37,7 @@ def test_every_command_takes_model() -> None:
             "phase-portrait": ["--out", "p.png"],
             "tune": ["--torque-weight", "1"],
             "montecarlo": ["--n", "1"],
+            "benchmark": ["--out", "o"],
         }.get(name, [])
         assert parser.parse_args([name, *args, "--model", "pendulum"]).model in ("pendulum", ["pendulum"])
 
