@@ -17,6 +17,11 @@ def _arguments(args: tuple[Argument, ...]) -> str:
     return "(" + "".join(f'("{a.name}", ({a.shape[0]}, {a.shape[1]})), ' for a in args).rstrip(", ") + ",)"
 
 
+def _slot_width(slot: tuple[str, int] | None) -> str:
+    """A design's (argument, width) as Python source; None for a design without one."""
+    return "None" if slot is None else f"({slot[0]!r}, {slot[1]})"
+
+
 def emit_metadata(
     model: LagrangianModel,
     functions: list[Lowered],
@@ -71,8 +76,8 @@ def emit_metadata(
             '        "functions": (',
             *(f"            {name!r}," for name in d.functions),
             "        ),",
-            f'        "gains": ({d.gains[0]!r}, {d.gains[1]}),',
-            f'        "reference": ({d.reference[0]!r}, {d.reference[1]}),',
+            f'        "gains": {_slot_width(d.gains)},',
+            f'        "reference": {_slot_width(d.reference)},',
             "    },",
         ]
     out += [

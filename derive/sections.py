@@ -11,6 +11,8 @@ from __future__ import annotations
 import sympy as sp
 
 from derive import analysis
+from derive.designs import collocated_pfl
+from derive.designs.collocated_pfl import COLLOCATED_PFL, CollocatedPFLStage
 from derive.document import Entry, Section
 from derive.dynamics import equal_expressions
 from derive.model import LagrangianModel
@@ -235,6 +237,9 @@ def sections(d: Derivation) -> list[Section]:
                 "u = alpha(x) + beta(x) v cannot impose qdd = v; this model's controller is not the paper's.",
             )
         )
+        pfl = d.stages.get(COLLOCATED_PFL.name)
+        if isinstance(pfl, CollocatedPFLStage):
+            section_list.append(collocated_pfl.section(d, pfl))
         return section_list + _misprint_sections(model)
     section_list += [
         Section(

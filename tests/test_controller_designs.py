@@ -65,17 +65,19 @@ def test_malformed_unit_is_a_value_error_naming_it(text):
 
 
 def test_models_declare_their_designs():
-    """Fully actuated models declare the paper's design, underactuated ones none; a model written
-    before designs existed (designs=None) gets the default for its actuation."""
+    """Fully actuated models declare the paper's design, the rig's underactuated ones its collocated
+    counterpart; a model written before designs existed (designs=None) gets the default for its
+    actuation (none without a motor at every joint)."""
     assert PENDULUM.controller_designs == ("computed_torque",)
     assert planar_arm(2).controller_designs == ("computed_torque",)
-    assert rig_model("acrobot", (2,)).controller_designs == ()
+    assert rig_model("acrobot", (2,)).controller_designs == ("collocated_pfl",)
     assert dataclasses.replace(PENDULUM, designs=None).controller_designs == ("computed_torque",)
     assert dataclasses.replace(rig_model("pendubot", (1,)), designs=None).controller_designs == ()
 
 
 def test_unknown_design_is_refused_with_the_known_ones():
-    with pytest.raises(ValueError, match="'nope' is not registered; designs: computed_torque"):
+    known = "computed_torque, collocated_pfl"
+    with pytest.raises(ValueError, match=f"'nope' is not registered; designs: {known}"):
         designs.design("nope")
 
 

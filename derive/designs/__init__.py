@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
 from derive.codegen import Function
+from derive.designs.collocated_pfl import COLLOCATED_PFL
 from derive.designs.computed_torque import COMPUTED_TORQUE
 
 if TYPE_CHECKING:
@@ -38,7 +39,8 @@ class ControllerDesign(Protocol):
         Its name, as models declare it and the metadata prints it.
     gains, reference
         The input arguments of its functions that carry the gains and the reference: the
-        runtime layout (their widths are read from the functions, see :func:`layout`).
+        runtime layout (their widths are read from the functions, see :func:`layout`); None:
+        the design has none (a linearisation whose outer law is the runtime's).
     inner_loop
         The functions a simulation evaluates at every stage, and their inputs fixed over a
         run; ``reference_loop`` likewise, for its reference generator (printed after the plant's).
@@ -47,9 +49,9 @@ class ControllerDesign(Protocol):
     @property
     def name(self) -> str: ...
     @property
-    def gains(self) -> str: ...
+    def gains(self) -> str | None: ...
     @property
-    def reference(self) -> str: ...
+    def reference(self) -> str | None: ...
     @property
     def inner_loop(self) -> InnerLoop: ...
     @property
@@ -71,6 +73,7 @@ class ControllerDesign(Protocol):
 #: Every controller design by name: the one place a design is registered.
 REGISTRY: dict[str, ControllerDesign] = {
     COMPUTED_TORQUE.name: COMPUTED_TORQUE,
+    COLLOCATED_PFL.name: COLLOCATED_PFL,
 }
 
 
@@ -87,25 +90,25 @@ class Layout:
 
     name: str
     functions: tuple[str, ...]
-    gains: tuple[str, int]  # argument name, width
-    reference: tuple[str, int]
+    gains: tuple[str, int] | None  # argument name, width; None: the design has none
+    reference: tuple[str, int] | None
 
 
 def layout(chosen: ControllerDesign, functions: Sequence[Function]) -> Layout:
     """The layout of ``chosen`` from its generated ``functions``: the widths of its gain and
     reference arguments as the functions take them (so the two cannot disagree)."""
+    named = [a for a in (chosen.gains, chosen.reference) if a is not None]
     widths: dict[str, int] = {}
     for fn in functions:
         for arg in fn.inputs:
-            wanted = arg.name in (chosen.gains, chosen.reference)
-            if wanted and widths.setdefault(arg.name, arg.size) != arg.size:
+            if arg.name in named and widths.setdefault(arg.name, arg.size) != arg.size:
                 raise ValueError(f"design {chosen.name}: argument {arg.name!r} has two widths")
-    missing = [a for a in (chosen.gains, chosen.reference) if a not in widths]
+    missing = [a for a in named if a not in widths]
     if missing:
         raise ValueError(f"design {chosen.name}: no function of it takes {missing}")
     return Layout(
         chosen.name,
         tuple(fn.name for fn in functions),
-        (chosen.gains, widths[chosen.gains]),
-        (chosen.reference, widths[chosen.reference]),
+        None if chosen.gains is None else (chosen.gains, widths[chosen.gains]),
+        None if chosen.reference is None else (chosen.reference, widths[chosen.reference]),
     )

@@ -148,8 +148,8 @@ def rig_model(name: str, actuated: tuple[int, ...]) -> LagrangianModel:
         inputs=tuple(taus[j - 1] for j in actuated),
         input_units=("N*m",) * len(actuated),
         input_map=input_map,
-        # the paper's computed torque needs both motors; the acrobot and pendubot have no design yet
-        designs=("computed_torque",) if len(actuated) == 2 else (),
+        # the paper's computed torque needs both motors; with one, its collocated counterpart
+        designs=("computed_torque",) if len(actuated) == 2 else ("collocated_pfl",),
         parameters=parameters,
         rotors=rotors,
         torque_limits=tuple(limits[j - 1] for j in actuated),

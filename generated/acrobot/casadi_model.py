@@ -321,6 +321,83 @@ def _build_equilibrium() -> ca.Function:
     return ca.Function("equilibrium", [index], [x_out], ["index"], ["x"])
 
 
+def _build_pfl_torque() -> ca.Function:
+    """collocated PFL torque: makes d2q2/dt2 = v exactly, eq. (12)-(13), collocated."""
+    x = ca.SX.sym("x", 4)
+    v_pfl = ca.SX.sym("v_pfl", 1)
+    p = ca.SX.sym("p", 17)
+    q1 = x[0]
+    q2 = x[1]
+    dq1 = x[2]
+    dq2 = x[3]
+    v_q2 = v_pfl[0]
+    m1 = p[0]
+    m2 = p[1]
+    l1 = p[2]
+    r1 = p[4]
+    r2 = p[5]
+    I1 = p[6]
+    I2 = p[7]
+    b1 = p[8]
+    b2 = p[9]
+    cf1 = p[10]
+    cf2 = p[11]
+    Ir = p[12]
+    gr = p[13]
+    g = p[14]
+    t0 = r2*ca.sin(q1 + q2)
+    t1 = l1*m2*r2
+    t2 = t1*ca.sin(q2)
+    t3 = t1*ca.cos(q2)
+    t4 = I2 - Ir*gr + t3
+    t5 = I2 + Ir*gr**2
+    t6 = 1/(I1 + Ir + l1**2*m2 + 2*t3 + t5)
+    t7 = ca.sin(q1)
+    u_out = ca.vertcat(b2*dq2 + cf2*ca.atan(100*dq2) + dq1**2*t2 + g*m2*t0 - t4*t6*(b1*dq1 + cf1*ca.atan(100*dq1) - dq2*t2*(2*dq1 + dq2) + g*(m1*r1*t7 + m2*(l1*t7 + t0))) + v_q2*(-t4**2*t6 + t5))
+    return ca.Function("pfl_torque", [x, v_pfl, p], [u_out], ["x", "v_pfl", "p"], ["u"])
+
+
+def _build_pfl_acceleration() -> ca.Function:
+    """accelerations under the collocated PFL torque: v at the actuated joint, -(M_ua v + h_u) / M_uu at the free one, eq. (13), collocated."""
+    x = ca.SX.sym("x", 4)
+    v_pfl = ca.SX.sym("v_pfl", 1)
+    p = ca.SX.sym("p", 17)
+    q1 = x[0]
+    q2 = x[1]
+    dq1 = x[2]
+    dq2 = x[3]
+    v_q2 = v_pfl[0]
+    m1 = p[0]
+    m2 = p[1]
+    l1 = p[2]
+    r1 = p[4]
+    r2 = p[5]
+    I1 = p[6]
+    I2 = p[7]
+    b1 = p[8]
+    cf1 = p[10]
+    Ir = p[12]
+    gr = p[13]
+    g = p[14]
+    t0 = l1*m2*r2*ca.cos(q2)
+    t1 = ca.sin(q1)
+    qdd_out = ca.vertcat((-b1*dq1 - cf1*ca.atan(100*dq1) + dq2*l1*m2*r2*(2*dq1 + dq2)*ca.sin(q2) - g*(m1*r1*t1 + m2*(l1*t1 + r2*ca.sin(q1 + q2))) - v_q2*(I2 - Ir*gr + t0))/(I1 + I2 + Ir*gr**2 + Ir + l1**2*m2 + 2*t0), v_q2)
+    return ca.Function("pfl_acceleration", [x, v_pfl, p], [qdd_out], ["x", "v_pfl", "p"], ["qdd"])
+
+
+def _build_goal_energy() -> ca.Function:
+    """total energy at the upright goal q = (pi, 0), at rest, eq. (3)-(4)."""
+    p = ca.SX.sym("p", 17)
+    m1 = p[0]
+    m2 = p[1]
+    l1 = p[2]
+    r1 = p[4]
+    r2 = p[5]
+    g = p[14]
+    E_goal_out = ca.vertcat(2*g*(m1*r1 + m2*(l1 + r2)))
+    return ca.Function("goal_energy", [p], [E_goal_out], ["p"], ["E_goal"])
+
+
 def _build_xdot_prepare() -> ca.Function:
     """the constants of xdot: the parts that depend on p only, eq. (6)-(7)."""
     p = ca.SX.sym("p", 17)
@@ -433,6 +510,9 @@ FUNCTIONS = {
     "bias_forces": _build_bias_forces(),
     "energy": _build_energy(),
     "equilibrium": _build_equilibrium(),
+    "pfl_torque": _build_pfl_torque(),
+    "pfl_acceleration": _build_pfl_acceleration(),
+    "goal_energy": _build_goal_energy(),
     "xdot_prepare": _build_xdot_prepare(),
     "xdot_prepared": _build_xdot_prepared(),
     "regressor": _build_regressor(),

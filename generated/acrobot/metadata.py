@@ -9,7 +9,7 @@ UNACTUATED_JOINTS = (1,)
 # the parameter bounding each input, |u_j| <= limit_j: the default torque saturation
 TORQUE_LIMITS = ('tl2',)
 # equal to <PREFIX>_MODEL_ID in model.h: the compiled C and this file come from one derive
-MODEL_ID = 83743978
+MODEL_ID = 49797879
 
 # name, unit, default, rule, description; the order of the parameter vector p
 PARAMETERS = (
@@ -40,12 +40,22 @@ SLOTS = {
     "q": ('q1', 'q2',),
     "qdd": ('ddq1', 'ddq2',),
     "u": ('tau2',),
+    "v_pfl": ('v_q2',),
     "x": ('q1', 'q2', 'dq1', 'dq2',),
 }
 
 # the controller designs derived for the model (derive/designs): their functions, and the
 # argument of SLOTS that carries their gains and their reference, with its width
 CONTROLLER_DESIGNS = {
+    "collocated_pfl": {
+        "functions": (
+            'pfl_torque',
+            'pfl_acceleration',
+            'goal_energy',
+        ),
+        "gains": None,
+        "reference": None,
+    },
 }
 
 # function name -> argument names and (rows, cols); matrices are row-major
@@ -85,6 +95,18 @@ SIGNATURES: dict[str, dict[str, tuple[tuple[str, tuple[int, int]], ...]]] = {
     "equilibrium": {
         "inputs": (("index", (2, 1)),),
         "outputs": (("x", (4, 1)),),
+    },
+    "pfl_torque": {
+        "inputs": (("x", (4, 1)), ("v_pfl", (1, 1)), ("p", (17, 1)),),
+        "outputs": (("u", (1, 1)),),
+    },
+    "pfl_acceleration": {
+        "inputs": (("x", (4, 1)), ("v_pfl", (1, 1)), ("p", (17, 1)),),
+        "outputs": (("qdd", (2, 1)),),
+    },
+    "goal_energy": {
+        "inputs": (("p", (17, 1)),),
+        "outputs": (("E_goal", (1, 1)),),
     },
     "xdot_prepare": {
         "inputs": (("p", (17, 1)),),

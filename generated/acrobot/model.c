@@ -682,6 +682,151 @@ void acrobot_equilibrium_points(long points, const acrobot_real *restrict index,
     }
 }
 
+/* eq. (12)-(13), collocated: collocated PFL torque: makes d2q2/dt2 = v exactly */
+void acrobot_pfl_torque(const acrobot_real *x, const acrobot_real *v_pfl, const acrobot_real *p, acrobot_real *u) {
+    const acrobot_real q1 = x[0];
+    const acrobot_real q2 = x[1];
+    const acrobot_real dq1 = x[2];
+    const acrobot_real dq2 = x[3];
+    const acrobot_real v_q2 = v_pfl[0];
+    const acrobot_real m1 = p[0];
+    const acrobot_real m2 = p[1];
+    const acrobot_real l1 = p[2];
+    const acrobot_real r1 = p[4];
+    const acrobot_real r2 = p[5];
+    const acrobot_real I1 = p[6];
+    const acrobot_real I2 = p[7];
+    const acrobot_real b1 = p[8];
+    const acrobot_real b2 = p[9];
+    const acrobot_real cf1 = p[10];
+    const acrobot_real cf2 = p[11];
+    const acrobot_real Ir = p[12];
+    const acrobot_real gr = p[13];
+    const acrobot_real g = p[14];
+    const acrobot_real t0 = r2*ACROBOT_SIN(q1 + q2);
+    const acrobot_real t1 = l1*m2*r2;
+    const acrobot_real t2 = t1*ACROBOT_SIN(q2);
+    const acrobot_real t3 = t1*ACROBOT_COS(q2);
+    const acrobot_real t4 = I2 - Ir*gr + t3;
+    const acrobot_real t5 = I2 + Ir*(gr*gr);
+    const acrobot_real t6 = (1/(I1 + Ir + (l1*l1)*m2 + 2*t3 + t5));
+    const acrobot_real t7 = ACROBOT_SIN(q1);
+    u[0] = b2*dq2 + cf2*ACROBOT_ATAN(100*dq2) + (dq1*dq1)*t2 + g*m2*t0 - t4*t6*(b1*dq1 + cf1*ACROBOT_ATAN(100*dq1) - dq2*t2*(2*dq1 + dq2) + g*(m1*r1*t7 + m2*(l1*t7 + t0))) + v_q2*(-(t4*t4)*t6 + t5);
+}
+
+/* eq. (12)-(13), collocated: collocated PFL torque: makes d2q2/dt2 = v exactly, at each of points points */
+void acrobot_pfl_torque_points(long points, const acrobot_real *restrict x, long x_stride, const acrobot_real *restrict v_pfl, long v_pfl_stride, const acrobot_real *restrict p, long p_stride, acrobot_real *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const acrobot_real q1 = x[point*x_stride];
+        const acrobot_real q2 = x[point*x_stride + 1];
+        const acrobot_real dq1 = x[point*x_stride + 2];
+        const acrobot_real dq2 = x[point*x_stride + 3];
+        const acrobot_real v_q2 = v_pfl[point*v_pfl_stride];
+        const acrobot_real m1 = p[point*p_stride];
+        const acrobot_real m2 = p[point*p_stride + 1];
+        const acrobot_real l1 = p[point*p_stride + 2];
+        const acrobot_real r1 = p[point*p_stride + 4];
+        const acrobot_real r2 = p[point*p_stride + 5];
+        const acrobot_real I1 = p[point*p_stride + 6];
+        const acrobot_real I2 = p[point*p_stride + 7];
+        const acrobot_real b1 = p[point*p_stride + 8];
+        const acrobot_real b2 = p[point*p_stride + 9];
+        const acrobot_real cf1 = p[point*p_stride + 10];
+        const acrobot_real cf2 = p[point*p_stride + 11];
+        const acrobot_real Ir = p[point*p_stride + 12];
+        const acrobot_real gr = p[point*p_stride + 13];
+        const acrobot_real g = p[point*p_stride + 14];
+        const acrobot_real t0 = r2*ACROBOT_SIN(q1 + q2);
+        const acrobot_real t1 = l1*m2*r2;
+        const acrobot_real t2 = t1*ACROBOT_SIN(q2);
+        const acrobot_real t3 = t1*ACROBOT_COS(q2);
+        const acrobot_real t4 = I2 - Ir*gr + t3;
+        const acrobot_real t5 = I2 + Ir*(gr*gr);
+        const acrobot_real t6 = (1/(I1 + Ir + (l1*l1)*m2 + 2*t3 + t5));
+        const acrobot_real t7 = ACROBOT_SIN(q1);
+        u[point*1] = b2*dq2 + cf2*ACROBOT_ATAN(100*dq2) + (dq1*dq1)*t2 + g*m2*t0 - t4*t6*(b1*dq1 + cf1*ACROBOT_ATAN(100*dq1) - dq2*t2*(2*dq1 + dq2) + g*(m1*r1*t7 + m2*(l1*t7 + t0))) + v_q2*(-(t4*t4)*t6 + t5);
+    }
+}
+
+/* eq. (13), collocated: accelerations under the collocated PFL torque: v at the actuated joint, -(M_ua v + h_u) / M_uu at the free one */
+void acrobot_pfl_acceleration(const acrobot_real *x, const acrobot_real *v_pfl, const acrobot_real *p, acrobot_real *qdd) {
+    const acrobot_real q1 = x[0];
+    const acrobot_real q2 = x[1];
+    const acrobot_real dq1 = x[2];
+    const acrobot_real dq2 = x[3];
+    const acrobot_real v_q2 = v_pfl[0];
+    const acrobot_real m1 = p[0];
+    const acrobot_real m2 = p[1];
+    const acrobot_real l1 = p[2];
+    const acrobot_real r1 = p[4];
+    const acrobot_real r2 = p[5];
+    const acrobot_real I1 = p[6];
+    const acrobot_real I2 = p[7];
+    const acrobot_real b1 = p[8];
+    const acrobot_real cf1 = p[10];
+    const acrobot_real Ir = p[12];
+    const acrobot_real gr = p[13];
+    const acrobot_real g = p[14];
+    const acrobot_real t0 = l1*m2*r2*ACROBOT_COS(q2);
+    const acrobot_real t1 = ACROBOT_SIN(q1);
+    qdd[0] = (-b1*dq1 - cf1*ACROBOT_ATAN(100*dq1) + dq2*l1*m2*r2*(2*dq1 + dq2)*ACROBOT_SIN(q2) - g*(m1*r1*t1 + m2*(l1*t1 + r2*ACROBOT_SIN(q1 + q2))) - v_q2*(I2 - Ir*gr + t0))/(I1 + I2 + Ir*(gr*gr) + Ir + (l1*l1)*m2 + 2*t0);
+    qdd[1] = v_q2;
+}
+
+/* eq. (13), collocated: accelerations under the collocated PFL torque: v at the actuated joint, -(M_ua v + h_u) / M_uu at the free one, at each of points points */
+void acrobot_pfl_acceleration_points(long points, const acrobot_real *restrict x, long x_stride, const acrobot_real *restrict v_pfl, long v_pfl_stride, const acrobot_real *restrict p, long p_stride, acrobot_real *restrict qdd) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const acrobot_real q1 = x[point*x_stride];
+        const acrobot_real q2 = x[point*x_stride + 1];
+        const acrobot_real dq1 = x[point*x_stride + 2];
+        const acrobot_real dq2 = x[point*x_stride + 3];
+        const acrobot_real v_q2 = v_pfl[point*v_pfl_stride];
+        const acrobot_real m1 = p[point*p_stride];
+        const acrobot_real m2 = p[point*p_stride + 1];
+        const acrobot_real l1 = p[point*p_stride + 2];
+        const acrobot_real r1 = p[point*p_stride + 4];
+        const acrobot_real r2 = p[point*p_stride + 5];
+        const acrobot_real I1 = p[point*p_stride + 6];
+        const acrobot_real I2 = p[point*p_stride + 7];
+        const acrobot_real b1 = p[point*p_stride + 8];
+        const acrobot_real cf1 = p[point*p_stride + 10];
+        const acrobot_real Ir = p[point*p_stride + 12];
+        const acrobot_real gr = p[point*p_stride + 13];
+        const acrobot_real g = p[point*p_stride + 14];
+        const acrobot_real t0 = l1*m2*r2*ACROBOT_COS(q2);
+        const acrobot_real t1 = ACROBOT_SIN(q1);
+        qdd[point*2] = (-b1*dq1 - cf1*ACROBOT_ATAN(100*dq1) + dq2*l1*m2*r2*(2*dq1 + dq2)*ACROBOT_SIN(q2) - g*(m1*r1*t1 + m2*(l1*t1 + r2*ACROBOT_SIN(q1 + q2))) - v_q2*(I2 - Ir*gr + t0))/(I1 + I2 + Ir*(gr*gr) + Ir + (l1*l1)*m2 + 2*t0);
+        qdd[point*2 + 1] = v_q2;
+    }
+}
+
+/* eq. (3)-(4): total energy at the upright goal q = (pi, 0), at rest */
+void acrobot_goal_energy(const acrobot_real *p, acrobot_real *E_goal) {
+    const acrobot_real m1 = p[0];
+    const acrobot_real m2 = p[1];
+    const acrobot_real l1 = p[2];
+    const acrobot_real r1 = p[4];
+    const acrobot_real r2 = p[5];
+    const acrobot_real g = p[14];
+    E_goal[0] = 2*g*(m1*r1 + m2*(l1 + r2));
+}
+
+/* eq. (3)-(4): total energy at the upright goal q = (pi, 0), at rest, at each of points points */
+void acrobot_goal_energy_points(long points, const acrobot_real *restrict p, long p_stride, acrobot_real *restrict E_goal) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const acrobot_real m1 = p[point*p_stride];
+        const acrobot_real m2 = p[point*p_stride + 1];
+        const acrobot_real l1 = p[point*p_stride + 2];
+        const acrobot_real r1 = p[point*p_stride + 4];
+        const acrobot_real r2 = p[point*p_stride + 5];
+        const acrobot_real g = p[point*p_stride + 14];
+        E_goal[point*1] = 2*g*(m1*r1 + m2*(l1 + r2));
+    }
+}
+
 /* eq. (6)-(7): the constants of xdot: the parts that depend on p only */
 void acrobot_xdot_prepare(const acrobot_real *p, acrobot_real *consts) {
     const acrobot_real m1 = p[0];

@@ -7,7 +7,7 @@ extern "C" {
 #endif
 
 /* Identifies this generated code; the runtime checks it against its metadata. */
-enum { ACROBOT_MODEL_ID = 83743978 };
+enum { ACROBOT_MODEL_ID = 49797879 };
 
 /* acrobot_real: the type of every argument and of all arithmetic below. double by default;
  * float when compiled with -DMODEL_SINGLE_PRECISION (model.c then calls sinf, cosf, ...
@@ -334,6 +334,102 @@ void acrobot_energy_points(long points, const acrobot_real *x, long x_stride, co
 void acrobot_equilibrium(const acrobot_real *index, acrobot_real *x);
 /* acrobot_equilibrium_points: acrobot_equilibrium at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
 void acrobot_equilibrium_points(long points, const acrobot_real *index, long index_stride, acrobot_real *x);
+
+/* acrobot_pfl_torque: collocated PFL torque: makes d2q2/dt2 = v exactly, eq. (12)-(13), collocated.
+ * in  x[4]: state [q, dq/dt]
+ *     [0] q1 [rad]
+ *     [1] q2 [rad]
+ *     [2] dq1 [rad/s]
+ *     [3] dq2 [rad/s]
+ * in  v_pfl[1]: commanded acceleration of the actuated joint q2
+ *     [0] v_q2 [rad/s^2]
+ * in  p[17]: model parameters
+ *     [0] m1 [kg]
+ *     [1] m2 [kg]
+ *     [2] l1 [m]
+ *     [3] l2 [m]
+ *     [4] r1 [m]
+ *     [5] r2 [m]
+ *     [6] I1 [kg*m^2]
+ *     [7] I2 [kg*m^2]
+ *     [8] b1 [N*m*s/rad]
+ *     [9] b2 [N*m*s/rad]
+ *     [10] cf1 [N*m]
+ *     [11] cf2 [N*m]
+ *     [12] Ir [kg*m^2]
+ *     [13] gr [1]
+ *     [14] g [m/s^2]
+ *     [15] tl1 [N*m]
+ *     [16] tl2 [N*m]
+ * out u[1]: input torque
+ *     [0] tau2 [N*m]
+ * 61 operations after common-subexpression elimination.
+ */
+void acrobot_pfl_torque(const acrobot_real *x, const acrobot_real *v_pfl, const acrobot_real *p, acrobot_real *u);
+/* acrobot_pfl_torque_points: acrobot_pfl_torque at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void acrobot_pfl_torque_points(long points, const acrobot_real *x, long x_stride, const acrobot_real *v_pfl, long v_pfl_stride, const acrobot_real *p, long p_stride, acrobot_real *u);
+
+/* acrobot_pfl_acceleration: accelerations under the collocated PFL torque: v at the actuated joint, -(M_ua v + h_u) / M_uu at the free one, eq. (13), collocated.
+ * in  x[4]: state [q, dq/dt]
+ *     [0] q1 [rad]
+ *     [1] q2 [rad]
+ *     [2] dq1 [rad/s]
+ *     [3] dq2 [rad/s]
+ * in  v_pfl[1]: commanded acceleration of the actuated joint q2
+ *     [0] v_q2 [rad/s^2]
+ * in  p[17]: model parameters
+ *     [0] m1 [kg]
+ *     [1] m2 [kg]
+ *     [2] l1 [m]
+ *     [3] l2 [m]
+ *     [4] r1 [m]
+ *     [5] r2 [m]
+ *     [6] I1 [kg*m^2]
+ *     [7] I2 [kg*m^2]
+ *     [8] b1 [N*m*s/rad]
+ *     [9] b2 [N*m*s/rad]
+ *     [10] cf1 [N*m]
+ *     [11] cf2 [N*m]
+ *     [12] Ir [kg*m^2]
+ *     [13] gr [1]
+ *     [14] g [m/s^2]
+ *     [15] tl1 [N*m]
+ *     [16] tl2 [N*m]
+ * out qdd[2]: d2q/dt2
+ *     [0] qdd[0] [rad/s^2]
+ *     [1] qdd[1] [rad/s^2]
+ * 46 operations after common-subexpression elimination.
+ */
+void acrobot_pfl_acceleration(const acrobot_real *x, const acrobot_real *v_pfl, const acrobot_real *p, acrobot_real *qdd);
+/* acrobot_pfl_acceleration_points: acrobot_pfl_acceleration at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void acrobot_pfl_acceleration_points(long points, const acrobot_real *x, long x_stride, const acrobot_real *v_pfl, long v_pfl_stride, const acrobot_real *p, long p_stride, acrobot_real *qdd);
+
+/* acrobot_goal_energy: total energy at the upright goal q = (pi, 0), at rest, eq. (3)-(4).
+ * in  p[17]: model parameters
+ *     [0] m1 [kg]
+ *     [1] m2 [kg]
+ *     [2] l1 [m]
+ *     [3] l2 [m]
+ *     [4] r1 [m]
+ *     [5] r2 [m]
+ *     [6] I1 [kg*m^2]
+ *     [7] I2 [kg*m^2]
+ *     [8] b1 [N*m*s/rad]
+ *     [9] b2 [N*m*s/rad]
+ *     [10] cf1 [N*m]
+ *     [11] cf2 [N*m]
+ *     [12] Ir [kg*m^2]
+ *     [13] gr [1]
+ *     [14] g [m/s^2]
+ *     [15] tl1 [N*m]
+ *     [16] tl2 [N*m]
+ * out E_goal[1]: E at the goal
+ *     [0] E_goal[0] [J]
+ * 6 operations after common-subexpression elimination.
+ */
+void acrobot_goal_energy(const acrobot_real *p, acrobot_real *E_goal);
+/* acrobot_goal_energy_points: acrobot_goal_energy at points j = 0 .. points-1, reading each input a at row a + j*a_stride (stride 0: one row for all points); outputs (points, size), row after row, not overlapping the inputs. */
+void acrobot_goal_energy_points(long points, const acrobot_real *p, long p_stride, acrobot_real *E_goal);
 
 /* acrobot_xdot_prepare: the constants of xdot: the parts that depend on p only, eq. (6)-(7).
  * in  p[17]: model parameters

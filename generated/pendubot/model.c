@@ -682,6 +682,145 @@ void pendubot_equilibrium_points(long points, const pendubot_real *restrict inde
     }
 }
 
+/* eq. (12)-(13), collocated: collocated PFL torque: makes d2q1/dt2 = v exactly */
+void pendubot_pfl_torque(const pendubot_real *x, const pendubot_real *v_pfl, const pendubot_real *p, pendubot_real *u) {
+    const pendubot_real q1 = x[0];
+    const pendubot_real q2 = x[1];
+    const pendubot_real dq1 = x[2];
+    const pendubot_real dq2 = x[3];
+    const pendubot_real v_q1 = v_pfl[0];
+    const pendubot_real m1 = p[0];
+    const pendubot_real m2 = p[1];
+    const pendubot_real l1 = p[2];
+    const pendubot_real r1 = p[4];
+    const pendubot_real r2 = p[5];
+    const pendubot_real I1 = p[6];
+    const pendubot_real I2 = p[7];
+    const pendubot_real b1 = p[8];
+    const pendubot_real b2 = p[9];
+    const pendubot_real cf1 = p[10];
+    const pendubot_real cf2 = p[11];
+    const pendubot_real Ir = p[12];
+    const pendubot_real gr = p[13];
+    const pendubot_real g = p[14];
+    const pendubot_real t0 = l1*m2*r2;
+    const pendubot_real t1 = t0*PENDUBOT_SIN(q2);
+    const pendubot_real t2 = PENDUBOT_SIN(q1);
+    const pendubot_real t3 = r2*PENDUBOT_SIN(q1 + q2);
+    const pendubot_real t4 = I2 + Ir*(gr*gr);
+    const pendubot_real t5 = (1/t4);
+    const pendubot_real t6 = t0*PENDUBOT_COS(q2);
+    const pendubot_real t7 = I2 - Ir*gr + t6;
+    u[0] = b1*dq1 + cf1*PENDUBOT_ATAN(100*dq1) - dq2*t1*(2*dq1 + dq2) + g*(m1*r1*t2 + m2*(l1*t2 + t3)) - t5*t7*(b2*dq2 + cf2*PENDUBOT_ATAN(100*dq2) + (dq1*dq1)*t1 + g*m2*t3) + v_q1*(I1 + Ir + (l1*l1)*m2 + t4 - t5*(t7*t7) + 2*t6);
+}
+
+/* eq. (12)-(13), collocated: collocated PFL torque: makes d2q1/dt2 = v exactly, at each of points points */
+void pendubot_pfl_torque_points(long points, const pendubot_real *restrict x, long x_stride, const pendubot_real *restrict v_pfl, long v_pfl_stride, const pendubot_real *restrict p, long p_stride, pendubot_real *restrict u) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const pendubot_real q1 = x[point*x_stride];
+        const pendubot_real q2 = x[point*x_stride + 1];
+        const pendubot_real dq1 = x[point*x_stride + 2];
+        const pendubot_real dq2 = x[point*x_stride + 3];
+        const pendubot_real v_q1 = v_pfl[point*v_pfl_stride];
+        const pendubot_real m1 = p[point*p_stride];
+        const pendubot_real m2 = p[point*p_stride + 1];
+        const pendubot_real l1 = p[point*p_stride + 2];
+        const pendubot_real r1 = p[point*p_stride + 4];
+        const pendubot_real r2 = p[point*p_stride + 5];
+        const pendubot_real I1 = p[point*p_stride + 6];
+        const pendubot_real I2 = p[point*p_stride + 7];
+        const pendubot_real b1 = p[point*p_stride + 8];
+        const pendubot_real b2 = p[point*p_stride + 9];
+        const pendubot_real cf1 = p[point*p_stride + 10];
+        const pendubot_real cf2 = p[point*p_stride + 11];
+        const pendubot_real Ir = p[point*p_stride + 12];
+        const pendubot_real gr = p[point*p_stride + 13];
+        const pendubot_real g = p[point*p_stride + 14];
+        const pendubot_real t0 = l1*m2*r2;
+        const pendubot_real t1 = t0*PENDUBOT_SIN(q2);
+        const pendubot_real t2 = PENDUBOT_SIN(q1);
+        const pendubot_real t3 = r2*PENDUBOT_SIN(q1 + q2);
+        const pendubot_real t4 = I2 + Ir*(gr*gr);
+        const pendubot_real t5 = (1/t4);
+        const pendubot_real t6 = t0*PENDUBOT_COS(q2);
+        const pendubot_real t7 = I2 - Ir*gr + t6;
+        u[point*1] = b1*dq1 + cf1*PENDUBOT_ATAN(100*dq1) - dq2*t1*(2*dq1 + dq2) + g*(m1*r1*t2 + m2*(l1*t2 + t3)) - t5*t7*(b2*dq2 + cf2*PENDUBOT_ATAN(100*dq2) + (dq1*dq1)*t1 + g*m2*t3) + v_q1*(I1 + Ir + (l1*l1)*m2 + t4 - t5*(t7*t7) + 2*t6);
+    }
+}
+
+/* eq. (13), collocated: accelerations under the collocated PFL torque: v at the actuated joint, -(M_ua v + h_u) / M_uu at the free one */
+void pendubot_pfl_acceleration(const pendubot_real *x, const pendubot_real *v_pfl, const pendubot_real *p, pendubot_real *qdd) {
+    const pendubot_real q1 = x[0];
+    const pendubot_real q2 = x[1];
+    const pendubot_real dq1 = x[2];
+    const pendubot_real dq2 = x[3];
+    const pendubot_real v_q1 = v_pfl[0];
+    const pendubot_real m2 = p[1];
+    const pendubot_real l1 = p[2];
+    const pendubot_real r2 = p[5];
+    const pendubot_real I2 = p[7];
+    const pendubot_real b2 = p[9];
+    const pendubot_real cf2 = p[11];
+    const pendubot_real Ir = p[12];
+    const pendubot_real gr = p[13];
+    const pendubot_real g = p[14];
+    const pendubot_real t0 = m2*r2;
+    const pendubot_real t1 = l1*t0;
+    qdd[0] = v_q1;
+    qdd[1] = (-b2*dq2 - cf2*PENDUBOT_ATAN(100*dq2) - (dq1*dq1)*t1*PENDUBOT_SIN(q2) - g*t0*PENDUBOT_SIN(q1 + q2) - v_q1*(I2 - Ir*gr + t1*PENDUBOT_COS(q2)))/(I2 + Ir*(gr*gr));
+}
+
+/* eq. (13), collocated: accelerations under the collocated PFL torque: v at the actuated joint, -(M_ua v + h_u) / M_uu at the free one, at each of points points */
+void pendubot_pfl_acceleration_points(long points, const pendubot_real *restrict x, long x_stride, const pendubot_real *restrict v_pfl, long v_pfl_stride, const pendubot_real *restrict p, long p_stride, pendubot_real *restrict qdd) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const pendubot_real q1 = x[point*x_stride];
+        const pendubot_real q2 = x[point*x_stride + 1];
+        const pendubot_real dq1 = x[point*x_stride + 2];
+        const pendubot_real dq2 = x[point*x_stride + 3];
+        const pendubot_real v_q1 = v_pfl[point*v_pfl_stride];
+        const pendubot_real m2 = p[point*p_stride + 1];
+        const pendubot_real l1 = p[point*p_stride + 2];
+        const pendubot_real r2 = p[point*p_stride + 5];
+        const pendubot_real I2 = p[point*p_stride + 7];
+        const pendubot_real b2 = p[point*p_stride + 9];
+        const pendubot_real cf2 = p[point*p_stride + 11];
+        const pendubot_real Ir = p[point*p_stride + 12];
+        const pendubot_real gr = p[point*p_stride + 13];
+        const pendubot_real g = p[point*p_stride + 14];
+        const pendubot_real t0 = m2*r2;
+        const pendubot_real t1 = l1*t0;
+        qdd[point*2] = v_q1;
+        qdd[point*2 + 1] = (-b2*dq2 - cf2*PENDUBOT_ATAN(100*dq2) - (dq1*dq1)*t1*PENDUBOT_SIN(q2) - g*t0*PENDUBOT_SIN(q1 + q2) - v_q1*(I2 - Ir*gr + t1*PENDUBOT_COS(q2)))/(I2 + Ir*(gr*gr));
+    }
+}
+
+/* eq. (3)-(4): total energy at the upright goal q = (pi, 0), at rest */
+void pendubot_goal_energy(const pendubot_real *p, pendubot_real *E_goal) {
+    const pendubot_real m1 = p[0];
+    const pendubot_real m2 = p[1];
+    const pendubot_real l1 = p[2];
+    const pendubot_real r1 = p[4];
+    const pendubot_real r2 = p[5];
+    const pendubot_real g = p[14];
+    E_goal[0] = 2*g*(m1*r1 + m2*(l1 + r2));
+}
+
+/* eq. (3)-(4): total energy at the upright goal q = (pi, 0), at rest, at each of points points */
+void pendubot_goal_energy_points(long points, const pendubot_real *restrict p, long p_stride, pendubot_real *restrict E_goal) {
+    long point;
+    for (point = 0; point < points; ++point) {
+        const pendubot_real m1 = p[point*p_stride];
+        const pendubot_real m2 = p[point*p_stride + 1];
+        const pendubot_real l1 = p[point*p_stride + 2];
+        const pendubot_real r1 = p[point*p_stride + 4];
+        const pendubot_real r2 = p[point*p_stride + 5];
+        const pendubot_real g = p[point*p_stride + 14];
+        E_goal[point*1] = 2*g*(m1*r1 + m2*(l1 + r2));
+    }
+}
+
 /* eq. (6)-(7): the constants of xdot: the parts that depend on p only */
 void pendubot_xdot_prepare(const pendubot_real *p, pendubot_real *consts) {
     const pendubot_real m1 = p[0];
