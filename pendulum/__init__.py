@@ -34,6 +34,7 @@ from pendulum.paper.control import Controller, lq_gains
 from pendulum.paper.model import Model, model
 from pendulum.paper.params import PendulumParams
 from pendulum.paper.simulate import SampledTorque, SimulationResult, simulate, simulate_batch
+from pendulum.studies.energy_swingup import EnergySwingUpController, energy_swingup_controller
 from pendulum.studies.identification import Identification, identify
 from pendulum.studies.margins import RatioInterval, StabilityMargins, stability_margins
 from pendulum.studies.montecarlo import MonteCarloResult, monte_carlo
@@ -64,6 +65,7 @@ __all__ = [
     "CallableReference",
     "CompilerNotFound",
     "Controller",
+    "EnergySwingUpController",
     "Equilibrium",
     "Identification",
     "LQRController",
@@ -92,6 +94,7 @@ __all__ = [
     "closed_loop_eigenvalues",
     "eigen_class",
     "eigenvalues_text",
+    "energy_swingup_controller",
     "equilibria",
     "identify",
     "load_mechanism",
