@@ -35,6 +35,7 @@ from pendulum.paper.model import Model, model
 from pendulum.paper.params import PendulumParams
 from pendulum.paper.simulate import SampledTorque, SimulationResult, simulate, simulate_batch
 from pendulum.studies.benchmark import BenchmarkResult, RobustnessResult, run_benchmark
+from pendulum.studies.energy_swingup import EnergySwingUpController, energy_swingup_controller
 from pendulum.studies.identification import Identification, identify
 from pendulum.studies.margins import RatioInterval, StabilityMargins, stability_margins
 from pendulum.studies.montecarlo import MonteCarloResult, monte_carlo
@@ -66,6 +67,7 @@ __all__ = [
     "CallableReference",
     "CompilerNotFound",
     "Controller",
+    "EnergySwingUpController",
     "Equilibrium",
     "Identification",
     "LQRController",
@@ -95,6 +97,7 @@ __all__ = [
     "closed_loop_eigenvalues",
     "eigen_class",
     "eigenvalues_text",
+    "energy_swingup_controller",
     "equilibria",
     "identify",
     "load_mechanism",
