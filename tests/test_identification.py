@@ -4,6 +4,7 @@ the file layouts, bad input, and the rig's two measured runs."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -13,11 +14,24 @@ import pendulum
 from pendulum import _generated
 from pendulum.cli import main
 from pendulum.core.backends import evaluate, get_backend, metadata
-from pendulum.studies.identification import identify, structure
-from pendulum.studies.measured_data import MeasuredRun, checked_run, read_run
+from pendulum.studies.identification import _filtered_regressor, identify, structure
+from pendulum.studies.measured_data import (
+    Filtering,
+    MeasuredRun,
+    checked_run,
+    lowpass_rows,
+    prepare,
+    read_run,
+)
 
-# the rig's measured runs: in the project's shared folder beside the checkout (CI lays it there too)
-MEASURED = Path(__file__).resolve().parents[2] / "shared" / "rigs" / "double_pendulum" / "measured"
+# the rig's measured runs: in the project's shared folder beside the checkout (CI lays it there too);
+# PENDULUM_RIG_DATA names another folder (a worktree's checkout lies deeper than the shared folder)
+MEASURED = Path(
+    os.environ.get(
+        "PENDULUM_RIG_DATA",
+        Path(__file__).resolve().parents[2] / "shared" / "rigs" / "double_pendulum" / "measured",
+    )
+)
 RUNS = sorted(MEASURED.glob("sysid_a0_*.csv")) if MEASURED.is_dir() else []
 RIG_FIXED = {"l1": 0.3, "l2": 0.2, "gr": 6.0, "g": 9.81}
 MODELS_WITH_REGRESSOR = [m for m in _generated.models() if hasattr(metadata(m), "REGRESSOR")]
@@ -96,6 +110,68 @@ def test_synthetic_base_parameters_are_recovered_within_calibrated_errors(model:
     precise = true > 20 * result.standard_error
     assert precise.sum() >= len(true) // 2
     np.testing.assert_allclose(result.estimate[precise], true[precise], rtol=0.1)
+
+
+def test_lowpass_rows_is_scipys_zero_phase_filter_and_contiguous() -> None:
+    # sosfiltfilt returns a reversed view; a regressor held in one is no BLAS operand and made every
+    # product over it a slow loop (0.4 s of the 10^6-sample benchmark): the rows come back contiguous
+    from scipy.signal import butter, sosfiltfilt
+
+    rng = np.random.default_rng(1)
+    rows = rng.standard_normal((3, 2000))
+    filtering = Filtering(cutoff=8.0, order=4)
+    out = lowpass_rows(rows, 0.002, filtering)
+    assert out.flags["C_CONTIGUOUS"] and out.strides[-1] == 8
+    sos = butter(4, 8.0 / 250.0, output="sos")
+    np.testing.assert_allclose(out, sosfiltfilt(sos, rows, axis=-1, padlen=15), rtol=0, atol=1e-13)
+    assert lowpass_rows(rows, 0.002, Filtering(cutoff=None)) is rows
+    with pytest.raises(ValueError, match="Nyquist"):
+        lowpass_rows(rows, 0.002, Filtering(cutoff=300.0))
+
+
+@pytest.mark.parametrize("model", MODELS_WITH_REGRESSOR)
+def test_the_filtered_regressor_rows_are_the_filtered_dense_regressor(model: str) -> None:
+    # the fit's products over the nonzero entries held as rows equal those of the filtered
+    # (samples, joints, base) regressor the fit used to build: normal equations, predictions,
+    # batch-means scores
+    from scipy.signal import butter, sosfiltfilt
+
+    params = pendulum.mechanism(model).defaults
+    st = structure(model)
+    run = _synthetic(model, params, 5, duration=3.0)
+    filtering = Filtering()
+    engine = get_backend("c", model)
+    p_fixed = np.array([params[n] for n in st.fixed])
+    prep, reg = _filtered_regressor(engine, run, p_fixed, filtering)
+    whole = prepare(run, filtering, trim=False)
+    raw = evaluate(engine, "regressor", whole.state, whole.ddq, p_fixed)[0]
+    sos = butter(filtering.order, filtering.cutoff / 250.0, output="sos")
+    cut = int(round(filtering.trim / 0.002))
+    dense = sosfiltfilt(sos, raw, axis=0, padlen=15)[cut:-cut]
+    np.testing.assert_allclose(reg.dense(), dense, rtol=0, atol=1e-12 * max(1.0, np.abs(dense).max()))
+    np.testing.assert_array_equal(prep.tau, prepare(run, filtering).tau)
+    grams, rhss = reg.normal_equations(prep.tau)
+    scale = max(1.0, np.abs(dense).max()) ** 2 * dense.shape[0]
+    np.testing.assert_allclose(grams, np.einsum("tjk,tjl->jkl", dense, dense), rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(rhss, np.einsum("tjk,tj->jk", dense, prep.tau), rtol=1e-10, atol=1e-9)
+    estimate = np.random.default_rng(2).uniform(0.5, 1.5, len(st.base))
+    np.testing.assert_allclose(reg.predict(estimate), dense @ estimate, rtol=1e-12, atol=1e-12)
+    error = np.random.default_rng(3).standard_normal(prep.tau.shape)
+    blocks = np.add.reduceat(np.einsum("tjk,tj->tk", dense, error), np.arange(0, dense.shape[0], 100), axis=0)
+    np.testing.assert_allclose(reg.block_scores(error, 100), blocks, rtol=1e-10, atol=1e-10)
+
+
+def test_prepare_filters_every_signal_as_a_column_filter_would() -> None:
+    from scipy.signal import butter, savgol_filter, sosfiltfilt
+
+    run = _synthetic("arm2", pendulum.mechanism("arm2").defaults, 4, duration=2.0)
+    prep = prepare(run, Filtering(), trim=False)
+    sos = butter(4, 8.0 / 250.0, output="sos")
+    for got, raw in ((prep.q, run.q), (prep.dq, run.dq), (prep.tau, run.tau)):
+        assert got.flags["C_CONTIGUOUS"]
+        np.testing.assert_allclose(got, sosfiltfilt(sos, raw, axis=0, padlen=15), rtol=0, atol=1e-12)
+    expected = savgol_filter(prep.dq, 25, 3, deriv=1, delta=0.002, axis=0)
+    np.testing.assert_allclose(prep.ddq, expected, rtol=0, atol=1e-9)
 
 
 def test_bounds_keep_a_friction_nonnegative_and_say_so() -> None:

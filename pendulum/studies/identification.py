@@ -70,7 +70,7 @@ from pendulum.studies.measured_data import (
     MeasuredRun,
     PreparedRun,
     check_same_rig,
-    lowpass,
+    lowpass_rows,
     prepare,
     read_run,
     trim_samples,
@@ -183,9 +183,76 @@ def _regressor(backend: Any, run: PreparedRun, p_fixed: Array) -> Array:
     return evaluate(backend, "regressor", run.state, run.ddq, p_fixed)[0]
 
 
+@cache
+def _structural_entries(model: str, backend_name: str, p_fixed: tuple[float, ...]) -> NDArray[np.intp]:
+    """The entries (joint * base + column) of the regressor that are not identically zero: nonzero
+    at some of a few random points (a function of the states that is not 0 is almost surely not 0
+    at all of them). Seeded, so the same entries every call."""
+    backend = get_backend(backend_name, model)
+    st = structure(model)
+    rng = np.random.default_rng(0)
+    probes = 8
+    x = rng.uniform(-3.0, 3.0, (probes, 2 * st.dof))
+    qdd = rng.uniform(-3.0, 3.0, (probes, st.dof))
+    Y = evaluate(backend, "regressor", x, qdd, np.array(p_fixed))[0].reshape(probes, -1)
+    return np.flatnonzero(np.any(Y != 0.0, axis=0))
+
+
+@dataclass(frozen=True)
+class FilteredRegressor:
+    """A run's regressor, low-passed and trimmed, held as its nonzero entries only: ``rows[r]`` is
+    the time series of entry (``joint[r]``, ``column[r]``) of Y; every other entry is 0. The
+    products the fit needs (normal equations, predictions, the covariance's scores) are matrix
+    products over these rows: no (samples, joints, base) array is built."""
+
+    rows: Array  # (K, N), each row contiguous
+    joint: NDArray[np.intp]
+    column: NDArray[np.intp]
+    dof: int
+    base: int
+
+    @property
+    def samples(self) -> int:
+        return int(self.rows.shape[1])
+
+    def dense(self) -> Array:
+        """Y as (N, joints, base)."""
+        Y = np.zeros((self.samples, self.dof, self.base))
+        Y[:, self.joint, self.column] = self.rows.T
+        return Y
+
+    def predict(self, estimate: Array) -> Array:
+        """Y pi, (N, joints)."""
+        A = np.zeros((self.dof, self.rows.shape[0]))
+        A[self.joint, np.arange(self.rows.shape[0])] = estimate[self.column]
+        return np.ascontiguousarray((A @ self.rows).T)
+
+    def normal_equations(self, tau: Array) -> tuple[Array, Array]:
+        """Per joint j, Y_j^T Y_j (joints, base, base) and Y_j^T tau_j (joints, base)."""
+        products = self.rows @ self.rows.T  # (K, K): one product for every joint's Gram matrix
+        against = self.rows @ tau  # (K, joints)
+        grams = np.zeros((self.dof, self.base, self.base))
+        rhss = np.zeros((self.dof, self.base))
+        for j in range(self.dof):
+            mine = np.flatnonzero(self.joint == j)
+            grams[j][np.ix_(self.column[mine], self.column[mine])] = products[np.ix_(mine, mine)]
+            rhss[j, self.column[mine]] = against[mine, j]
+        return grams, rhss
+
+    def block_scores(self, weighted_error: Array, length: int) -> Array:
+        """The scores sum_j e_tj Y_tj summed over consecutive blocks of ``length`` samples,
+        (blocks, base): the batch means of the sandwich covariance."""
+        starts = np.arange(0, self.samples, length)
+        sums = np.zeros((starts.size, self.base))
+        for r in range(self.rows.shape[0]):
+            products = self.rows[r] * weighted_error[:, self.joint[r]]
+            sums[:, self.column[r]] += np.add.reduceat(products, starts)
+        return sums
+
+
 def _filtered_regressor(
     backend: Any, run: MeasuredRun, p_fixed: Array, filtering: Filtering
-) -> tuple[PreparedRun, Array]:
+) -> tuple[PreparedRun, FilteredRegressor]:
     """The run prepared and its regressor, evaluated at the low-passed states and then low-passed
     itself by the same filter before both are trimmed, so that the torque the model predicts is
     smoothed as the measured one is: Y of filtered states is not a filtered Y, cf atan(100 qd)
@@ -194,12 +261,15 @@ def _filtered_regressor(
     than Y of the filtered states alone, or Y of states filtered at a higher cut-off.)"""
     whole = prepare(run, filtering, trim=False)
     raw = _regressor(backend, whole, p_fixed)
-    count = int(raw.shape[0])
-    flat = raw.reshape(count, -1)
-    used = np.flatnonzero(np.any(flat != 0.0, axis=0))  # a joint's zero columns stay zero
-    flat[:, used] = lowpass(flat[:, used], float(whole.time[1] - whole.time[0]), filtering)
+    count, dof, base = (int(n) for n in raw.shape)
+    used = _structural_entries(backend.model, backend.name, tuple(float(v) for v in p_fixed))
+    # the nonzero entries as contiguous rows (one gather), filtered along them: no transposes back
+    rows = np.ascontiguousarray(raw.reshape(count, -1)[:, used].T)
+    del raw
+    rows = lowpass_rows(rows, float(whole.time[1] - whole.time[0]), filtering)
     cut = trim_samples(whole, filtering)
-    return trimmed(whole, cut), np.ascontiguousarray(raw[cut : count - cut])
+    kept = rows[:, cut : count - cut]  # a view: each row stays contiguous
+    return trimmed(whole, cut), FilteredRegressor(kept, used // base, used % base, dof, base)
 
 
 @dataclass(frozen=True)
@@ -462,8 +532,12 @@ def identify(
     nb = len(st.base)
     # per joint, the normal equations of every run together: any weighting of the joints is then
     # a sum of small matrices, and no weighted copy of the (samples, joints, base) regressor is made
-    grams = sum(np.einsum("tjk,tjl->jkl", Y, Y, optimize=True) for Y in regressors)
-    rhss = sum(np.einsum("tjk,tj->jk", Y, run.tau, optimize=True) for Y, run in zip(regressors, prepared))
+    grams = np.zeros((st.dof, nb, nb))
+    rhss = np.zeros((st.dof, nb))
+    for Y, run in zip(regressors, prepared):
+        gram_run, rhs_run = Y.normal_equations(run.tau)
+        grams += gram_run
+        rhss += rhs_run
     taus = sum((run.tau**2).sum(axis=0) for run in prepared)
     samples = sum(run.time.shape[0] for run in prepared)
     scale = np.sqrt(np.einsum("jkk->k", grams) / (samples * st.dof))
@@ -500,11 +574,9 @@ def identify(
     count = 0
     predictions = []
     for Y, run in zip(regressors, prepared):
-        predicted = Y @ estimate
+        predicted = Y.predict(estimate)
         predictions.append(predicted)
-        weighted_error = (run.tau - predicted) * weights**2
-        scores = np.einsum("tjk,tj->tk", Y, weighted_error, optimize=True) / scale
-        sums = np.add.reduceat(scores, np.arange(0, scores.shape[0], length), axis=0)
+        sums = Y.block_scores((run.tau - predicted) * weights**2, length) / scale
         meat += sums.T @ sums
         count += sums.shape[0]
     bread = np.linalg.inv(gram)
@@ -783,7 +855,7 @@ def _validate(
 ) -> dict[str, Any]:
     """Torque RMS and the open-loop replay of one run not used for fitting."""
     prep, Y = _filtered_regressor(engine, run, p_fixed, filtering)
-    predicted = Y @ result.estimate
+    predicted = Y.predict(result.estimate)
     rms = np.sqrt(((prep.tau - predicted) ** 2).mean(axis=0))
     windows, traces = replay(st.model, result.parameters, prep)
     result.validation_runs.append((prep, predicted, prep.tau - predicted, traces))

@@ -229,22 +229,37 @@ def check_same_rig(runs: list[MeasuredRun]) -> None:
             )
 
 
-def lowpass(values: Array, step: float, filtering: Filtering) -> Array:
-    """Zero-phase Butterworth low-pass of each column (unchanged when ``cutoff`` is None)."""
-    from scipy.signal import butter, sosfiltfilt
+def _sos(step: float, filtering: Filtering) -> Array:
+    """The Butterworth low-pass of ``filtering`` at sampling step ``step``, in second-order sections."""
+    from scipy.signal import butter
 
-    if filtering.cutoff is None:
-        return values
     nyquist = 0.5 / step
-    if filtering.cutoff >= nyquist:
+    if filtering.cutoff is None or filtering.cutoff >= nyquist:
         raise ValueError(
             f"cutoff must be below the Nyquist frequency {nyquist:.6g} Hz, got {filtering.cutoff}"
         )
-    sos = butter(filtering.order, filtering.cutoff / nyquist, output="sos")
-    padlen = min(values.shape[0] - 1, 3 * (2 * len(sos) + 1))
-    # along the last axis of a contiguous transpose: scipy's filter loops run along contiguous rows
+    return np.asarray(butter(filtering.order, filtering.cutoff / nyquist, output="sos"))
+
+
+def lowpass_rows(rows: Array, step: float, filtering: Filtering) -> Array:
+    """Zero-phase Butterworth low-pass of each row of ``rows`` (K, N), along the rows: the layout
+    scipy's filter loops run fastest on (unchanged when ``cutoff`` is None)."""
+    from scipy.signal import sosfiltfilt
+
+    if filtering.cutoff is None:
+        return rows
+    sos = _sos(step, filtering)
+    padlen = min(rows.shape[-1] - 1, 3 * (2 * len(sos) + 1))
+    # sosfiltfilt returns a reversed view (negative strides), which BLAS cannot take: one copy
+    return np.ascontiguousarray(sosfiltfilt(sos, rows, axis=-1, padlen=padlen))
+
+
+def lowpass(values: Array, step: float, filtering: Filtering) -> Array:
+    """Zero-phase Butterworth low-pass of each column (unchanged when ``cutoff`` is None)."""
+    if filtering.cutoff is None:
+        return values
     rows = np.ascontiguousarray(values.reshape(values.shape[0], -1).T)
-    return np.ascontiguousarray(sosfiltfilt(sos, rows, axis=-1, padlen=padlen).T).reshape(values.shape)
+    return np.ascontiguousarray(lowpass_rows(rows, step, filtering).T).reshape(values.shape)
 
 
 def prepare(run: MeasuredRun, filtering: Filtering, *, trim: bool = True) -> PreparedRun:
@@ -261,9 +276,13 @@ def prepare(run: MeasuredRun, filtering: Filtering, *, trim: bool = True) -> Pre
             f"{window} and {cut} trimmed at each end (at least {MIN_SAMPLES} must remain)"
         )
     n = run.dof
-    together = lowpass(np.hstack([run.q, run.dq, run.tau]), step, filtering)  # one filter call
-    q, dq, tau = (np.ascontiguousarray(together[:, k * n : (k + 1) * n]) for k in range(3))
-    ddq = np.asarray(savgol_filter(dq, window, filtering.polyorder, deriv=1, delta=step, axis=0))
+    # one filter call on the signals as rows (q, dq, tau of each joint), then back to columns
+    together = lowpass_rows(np.vstack([run.q.T, run.dq.T, run.tau.T]), step, filtering)
+    dq_rows = together[n : 2 * n]
+    ddq_rows = savgol_filter(dq_rows, window, filtering.polyorder, deriv=1, delta=step, axis=-1)
+    q, dq, tau, ddq = (
+        np.ascontiguousarray(a.T) for a in (together[:n], dq_rows, together[2 * n :], ddq_rows)
+    )
     whole = PreparedRun(run.name, run.time, q, dq, ddq, tau)
     return trimmed(whole, cut) if trim else whole
 
