@@ -262,8 +262,10 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.Cap
 @pytest.mark.skipif(len(RUNS) < 2 or "double_pendulum" not in MODELS_WITH_REGRESSOR, reason="no rig data")
 def test_the_rig_runs_predict_each_other(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # trained on run 01, run 00's torques within the targets (0.15 and 0.06 N m RMS); trained on
-    # run 00, whose shoulder swings only +-0.4 rad, run 01's are not yet (0.25, 0.11): still well
-    # under what plain least squares gives (0.37, 0.12)
+    # run 00, whose shoulder swings only +-0.4 rad, run 01's are not (0.25, 0.11): still well under
+    # what plain least squares gives (0.37, 0.12). The two runs' friction and torque offset differ by
+    # more than their errors allow (the README's identification section): no setting chosen on run 00
+    # alone reaches the targets, so this is the guard that nothing got worse
     limits = {(RUNS[1], RUNS[0]): (0.15, 0.06), (RUNS[0], RUNS[1]): (0.26, 0.12)}
     for (train, check), (limit1, limit2) in limits.items():
         result = identify([train], model="double_pendulum", fixed=RIG_FIXED, validate=[check])
