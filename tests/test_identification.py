@@ -14,7 +14,7 @@ import pendulum
 from pendulum import _generated
 from pendulum.cli import main
 from pendulum.core.backends import evaluate, get_backend, metadata
-from pendulum.studies.identification import _filtered_regressor, identify, structure
+from pendulum.studies.identification import _filtered_regressor, _structure_of_entries, identify, structure
 from pendulum.studies.measured_data import (
     Filtering,
     MeasuredRun,
@@ -159,6 +159,24 @@ def test_the_filtered_regressor_rows_are_the_filtered_dense_regressor(model: str
     error = np.random.default_rng(3).standard_normal(prep.tau.shape)
     blocks = np.add.reduceat(np.einsum("tjk,tj->tk", dense, error), np.arange(0, dense.shape[0], 100), axis=0)
     np.testing.assert_allclose(reg.block_scores(error, 100), blocks, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("model", MODELS_WITH_REGRESSOR)
+def test_only_the_regressor_entries_others_are_not_combinations_of_are_filtered(model: str) -> None:
+    # the combinations found at the seeded probes hold at states they were not found at
+    st = structure(model)
+    params = pendulum.mechanism(model).defaults
+    p_fixed = tuple(float(params[n]) for n in st.fixed)
+    used, kept, mix = _structure_of_entries(model, "c", p_fixed)
+    rng = np.random.default_rng(11)
+    x, qdd = rng.uniform(-4, 4, (200, 2 * st.dof)), rng.uniform(-4, 4, (200, st.dof))
+    values = evaluate(get_backend("c", model), "regressor", x, qdd, np.array(p_fixed))[0].reshape(200, -1)
+    assert not np.any(np.delete(values, used, axis=1))
+    np.testing.assert_allclose(values[:, used[kept]] @ mix.T, values[:, used], rtol=1e-12, atol=1e-12)
+    if model == "double_pendulum":
+        # I2's entries (qdd1 + qdd2 at both joints) and the shoulder's Ir entry are combinations of
+        # the shoulder's I1 + l1^2 m2 entry (qdd1) and the elbow's Ir entry (gr^2 qdd2 - gr qdd1)
+        assert (used.size, kept.size) == (12, 9)
 
 
 def test_prepare_filters_every_signal_as_a_column_filter_would() -> None:

@@ -183,37 +183,72 @@ def _regressor(backend: Any, run: PreparedRun, p_fixed: Array) -> Array:
     return evaluate(backend, "regressor", run.state, run.ddq, p_fixed)[0]
 
 
+#: Relative residual below which a regressor entry counts as a combination of others (at the probes).
+COMBINATION_TOLERANCE = 1e-10
+
+
 @cache
-def _structural_entries(model: str, backend_name: str, p_fixed: tuple[float, ...]) -> NDArray[np.intp]:
-    """The entries (joint * base + column) of the regressor that are not identically zero: nonzero
-    at some of a few random points (a function of the states that is not 0 is almost surely not 0
-    at all of them). Seeded, so the same entries every call."""
+def _structure_of_entries(
+    model: str, backend_name: str, p_fixed: tuple[float, ...]
+) -> tuple[NDArray[np.intp], NDArray[np.intp], Array]:
+    """Which entries (joint * base + column) of the regressor are not identically zero, and which
+    few of them every other is a fixed linear combination of: filtering is linear, so only those
+    few are filtered and the rest are combined from them (the rig: 9 of 12; its I2 and shoulder Ir
+    entries are combinations of qdd1 and qdd2). Found at random states (a function that is not 0,
+    or not a combination, is almost surely not so at all of them), seeded; a combination is
+    accepted only when it reproduces its entry at every probe to ``COMBINATION_TOLERANCE``.
+
+    Returns the nonzero entries, the positions of the filtered ones among them, and the mixing
+    matrix (entries, filtered) with entry = mix @ filtered.
+    """
+    from scipy.linalg import qr
+
     backend = get_backend(backend_name, model)
     st = structure(model)
     rng = np.random.default_rng(0)
-    probes = 8
+    width = st.dof * len(st.base)
+    probes = 4 * width + 8
     x = rng.uniform(-3.0, 3.0, (probes, 2 * st.dof))
     qdd = rng.uniform(-3.0, 3.0, (probes, st.dof))
-    Y = evaluate(backend, "regressor", x, qdd, np.array(p_fixed))[0].reshape(probes, -1)
-    return np.flatnonzero(np.any(Y != 0.0, axis=0))
+    values = evaluate(backend, "regressor", x, qdd, np.array(p_fixed))[0].reshape(probes, -1)
+    used = np.flatnonzero(np.any(values != 0.0, axis=0))
+    P = values[:, used] / np.linalg.norm(values[:, used], axis=0)
+    _, R, pivots = qr(P, mode="economic", pivoting=True)
+    diagonal = np.abs(np.diag(R))
+    rank = int(np.sum(diagonal > COMBINATION_TOLERANCE * diagonal[0]))
+    kept = np.sort(pivots[:rank])
+    coefficients = np.linalg.lstsq(values[:, used][:, kept], values[:, used], rcond=None)[0]
+    misfit = np.abs(values[:, used][:, kept] @ coefficients - values[:, used]).max(axis=0)
+    if np.any(misfit > COMBINATION_TOLERANCE * np.abs(values[:, used]).max(axis=0)):
+        kept, coefficients = np.arange(used.size), np.eye(used.size)  # filter every entry
+    mix = np.asarray(coefficients.T, dtype=np.float64)
+    mix[kept] = np.eye(kept.size)  # the filtered entries are themselves, exactly
+    return used, kept, mix
 
 
 @dataclass(frozen=True)
 class FilteredRegressor:
-    """A run's regressor, low-passed and trimmed, held as its nonzero entries only: ``rows[r]`` is
-    the time series of entry (``joint[r]``, ``column[r]``) of Y; every other entry is 0. The
-    products the fit needs (normal equations, predictions, the covariance's scores) are matrix
-    products over these rows: no (samples, joints, base) array is built."""
+    """A run's regressor, low-passed and trimmed, held as its nonzero entries only: entry r is
+    (``joint[r]``, ``column[r]``) of Y with time series ``mix[r] @ signals`` (every other entry is
+    0; ``signals`` are the few entries every other is a fixed combination of). The products the
+    fit needs (normal equations, predictions, the covariance's scores) are matrix products over
+    these rows: no (samples, joints, base) array is built."""
 
-    rows: Array  # (K, N), each row contiguous
-    joint: NDArray[np.intp]
-    column: NDArray[np.intp]
+    signals: Array  # (S, N), each row contiguous
+    mix: Array  # (K, S)
+    joint: NDArray[np.intp]  # (K,)
+    column: NDArray[np.intp]  # (K,)
     dof: int
     base: int
 
     @property
     def samples(self) -> int:
-        return int(self.rows.shape[1])
+        return int(self.signals.shape[1])
+
+    @property
+    def rows(self) -> Array:
+        """Every nonzero entry's time series, (K, N)."""
+        return np.asarray(self.mix @ self.signals)
 
     def dense(self) -> Array:
         """Y as (N, joints, base)."""
@@ -223,14 +258,15 @@ class FilteredRegressor:
 
     def predict(self, estimate: Array) -> Array:
         """Y pi, (N, joints)."""
-        A = np.zeros((self.dof, self.rows.shape[0]))
-        A[self.joint, np.arange(self.rows.shape[0])] = estimate[self.column]
-        return np.ascontiguousarray((A @ self.rows).T)
+        A = np.zeros((self.dof, self.mix.shape[0]))
+        A[self.joint, np.arange(self.mix.shape[0])] = estimate[self.column]
+        return np.ascontiguousarray(((A @ self.mix) @ self.signals).T)
 
     def normal_equations(self, tau: Array) -> tuple[Array, Array]:
         """Per joint j, Y_j^T Y_j (joints, base, base) and Y_j^T tau_j (joints, base)."""
-        products = self.rows @ self.rows.T  # (K, K): one product for every joint's Gram matrix
-        against = self.rows @ tau  # (K, joints)
+        # (K, K) and (K, joints): one product of the signals for every joint's Gram matrix
+        products = self.mix @ (self.signals @ self.signals.T) @ self.mix.T
+        against = self.mix @ (self.signals @ tau)
         grams = np.zeros((self.dof, self.base, self.base))
         rhss = np.zeros((self.dof, self.base))
         for j in range(self.dof):
@@ -244,9 +280,13 @@ class FilteredRegressor:
         (blocks, base): the batch means of the sandwich covariance."""
         starts = np.arange(0, self.samples, length)
         sums = np.zeros((starts.size, self.base))
-        for r in range(self.rows.shape[0]):
-            products = self.rows[r] * weighted_error[:, self.joint[r]]
-            sums[:, self.column[r]] += np.add.reduceat(products, starts)
+        blocks: dict[tuple[int, int], Array] = {}  # (signal, joint): its block sums against e_j
+        for r in range(self.mix.shape[0]):
+            j = int(self.joint[r])
+            for s in (int(v) for v in np.flatnonzero(self.mix[r])):
+                if (s, j) not in blocks:
+                    blocks[s, j] = np.add.reduceat(self.signals[s] * weighted_error[:, j], starts)
+                sums[:, self.column[r]] += self.mix[r, s] * blocks[s, j]
         return sums
 
 
@@ -262,14 +302,14 @@ def _filtered_regressor(
     whole = prepare(run, filtering, trim=False)
     raw = _regressor(backend, whole, p_fixed)
     count, dof, base = (int(n) for n in raw.shape)
-    used = _structural_entries(backend.model, backend.name, tuple(float(v) for v in p_fixed))
-    # the nonzero entries as contiguous rows (one gather), filtered along them: no transposes back
-    rows = np.ascontiguousarray(raw.reshape(count, -1)[:, used].T)
+    used, kept, mix = _structure_of_entries(backend.model, backend.name, tuple(float(v) for v in p_fixed))
+    # the entries filtered as contiguous rows (one gather), along them: no transposes back
+    signals = np.ascontiguousarray(raw.reshape(count, -1)[:, used[kept]].T)
     del raw
-    rows = lowpass_rows(rows, float(whole.time[1] - whole.time[0]), filtering)
+    signals = lowpass_rows(signals, float(whole.time[1] - whole.time[0]), filtering)
     cut = trim_samples(whole, filtering)
-    kept = rows[:, cut : count - cut]  # a view: each row stays contiguous
-    return trimmed(whole, cut), FilteredRegressor(kept, used // base, used % base, dof, base)
+    view = signals[:, cut : count - cut]  # each row stays contiguous
+    return trimmed(whole, cut), FilteredRegressor(view, mix, used // base, used % base, dof, base)
 
 
 @dataclass(frozen=True)
