@@ -4,6 +4,7 @@ the file layouts, bad input, and the rig's two measured runs."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -13,11 +14,24 @@ import pendulum
 from pendulum import _generated
 from pendulum.cli import main
 from pendulum.core.backends import evaluate, get_backend, metadata
-from pendulum.studies.identification import identify, structure
-from pendulum.studies.measured_data import MeasuredRun, checked_run, read_run
+from pendulum.studies.identification import _filtered_regressor, _structure_of_entries, identify, structure
+from pendulum.studies.measured_data import (
+    Filtering,
+    MeasuredRun,
+    checked_run,
+    lowpass_rows,
+    prepare,
+    read_run,
+)
 
-# the rig's measured runs: in the project's shared folder beside the checkout (CI lays it there too)
-MEASURED = Path(__file__).resolve().parents[2] / "shared" / "rigs" / "double_pendulum" / "measured"
+# the rig's measured runs: in the project's shared folder beside the checkout (CI lays it there too);
+# PENDULUM_RIG_DATA names another folder (a worktree's checkout lies deeper than the shared folder)
+MEASURED = Path(
+    os.environ.get(
+        "PENDULUM_RIG_DATA",
+        Path(__file__).resolve().parents[2] / "shared" / "rigs" / "double_pendulum" / "measured",
+    )
+)
 RUNS = sorted(MEASURED.glob("sysid_a0_*.csv")) if MEASURED.is_dir() else []
 RIG_FIXED = {"l1": 0.3, "l2": 0.2, "gr": 6.0, "g": 9.81}
 MODELS_WITH_REGRESSOR = [m for m in _generated.models() if hasattr(metadata(m), "REGRESSOR")]
@@ -96,6 +110,86 @@ def test_synthetic_base_parameters_are_recovered_within_calibrated_errors(model:
     precise = true > 20 * result.standard_error
     assert precise.sum() >= len(true) // 2
     np.testing.assert_allclose(result.estimate[precise], true[precise], rtol=0.1)
+
+
+def test_lowpass_rows_is_scipys_zero_phase_filter_and_contiguous() -> None:
+    # sosfiltfilt returns a reversed view; a regressor held in one is no BLAS operand and made every
+    # product over it a slow loop (0.4 s of the 10^6-sample benchmark): the rows come back contiguous
+    from scipy.signal import butter, sosfiltfilt
+
+    rng = np.random.default_rng(1)
+    rows = rng.standard_normal((3, 2000))
+    filtering = Filtering(cutoff=8.0, order=4)
+    out = lowpass_rows(rows, 0.002, filtering)
+    assert out.flags["C_CONTIGUOUS"] and out.strides[-1] == 8
+    sos = butter(4, 8.0 / 250.0, output="sos")
+    np.testing.assert_allclose(out, sosfiltfilt(sos, rows, axis=-1, padlen=15), rtol=0, atol=1e-13)
+    assert lowpass_rows(rows, 0.002, Filtering(cutoff=None)) is rows
+    with pytest.raises(ValueError, match="Nyquist"):
+        lowpass_rows(rows, 0.002, Filtering(cutoff=300.0))
+
+
+@pytest.mark.parametrize("model", MODELS_WITH_REGRESSOR)
+def test_the_filtered_regressor_rows_are_the_filtered_dense_regressor(model: str) -> None:
+    # the fit's products over the nonzero entries held as rows equal those of the filtered
+    # (samples, joints, base) regressor the fit used to build: normal equations, predictions,
+    # batch-means scores
+    from scipy.signal import butter, sosfiltfilt
+
+    params = pendulum.mechanism(model).defaults
+    st = structure(model)
+    run = _synthetic(model, params, 5, duration=3.0)
+    filtering = Filtering()
+    engine = get_backend("c", model)
+    p_fixed = np.array([params[n] for n in st.fixed])
+    prep, reg = _filtered_regressor(engine, run, p_fixed, filtering)
+    whole = prepare(run, filtering, trim=False)
+    raw = evaluate(engine, "regressor", whole.state, whole.ddq, p_fixed)[0]
+    sos = butter(filtering.order, filtering.cutoff / 250.0, output="sos")
+    cut = int(round(filtering.trim / 0.002))
+    dense = sosfiltfilt(sos, raw, axis=0, padlen=15)[cut:-cut]
+    np.testing.assert_allclose(reg.dense(), dense, rtol=0, atol=1e-12 * max(1.0, np.abs(dense).max()))
+    np.testing.assert_array_equal(prep.tau, prepare(run, filtering).tau)
+    grams, rhss = reg.normal_equations(prep.tau)
+    scale = max(1.0, np.abs(dense).max()) ** 2 * dense.shape[0]
+    np.testing.assert_allclose(grams, np.einsum("tjk,tjl->jkl", dense, dense), rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(rhss, np.einsum("tjk,tj->jk", dense, prep.tau), rtol=1e-10, atol=1e-9)
+    estimate = np.random.default_rng(2).uniform(0.5, 1.5, len(st.base))
+    np.testing.assert_allclose(reg.predict(estimate), dense @ estimate, rtol=1e-12, atol=1e-12)
+    error = np.random.default_rng(3).standard_normal(prep.tau.shape)
+    blocks = np.add.reduceat(np.einsum("tjk,tj->tk", dense, error), np.arange(0, dense.shape[0], 100), axis=0)
+    np.testing.assert_allclose(reg.block_scores(error, 100), blocks, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("model", MODELS_WITH_REGRESSOR)
+def test_only_the_regressor_entries_others_are_not_combinations_of_are_filtered(model: str) -> None:
+    # the combinations found at the seeded probes hold at states they were not found at
+    st = structure(model)
+    params = pendulum.mechanism(model).defaults
+    p_fixed = tuple(float(params[n]) for n in st.fixed)
+    used, kept, mix = _structure_of_entries(model, "c", p_fixed)
+    rng = np.random.default_rng(11)
+    x, qdd = rng.uniform(-4, 4, (200, 2 * st.dof)), rng.uniform(-4, 4, (200, st.dof))
+    values = evaluate(get_backend("c", model), "regressor", x, qdd, np.array(p_fixed))[0].reshape(200, -1)
+    assert not np.any(np.delete(values, used, axis=1))
+    np.testing.assert_allclose(values[:, used[kept]] @ mix.T, values[:, used], rtol=1e-12, atol=1e-12)
+    if model == "double_pendulum":
+        # I2's entries (qdd1 + qdd2 at both joints) and the shoulder's Ir entry are combinations of
+        # the shoulder's I1 + l1^2 m2 entry (qdd1) and the elbow's Ir entry (gr^2 qdd2 - gr qdd1)
+        assert (used.size, kept.size) == (12, 9)
+
+
+def test_prepare_filters_every_signal_as_a_column_filter_would() -> None:
+    from scipy.signal import butter, savgol_filter, sosfiltfilt
+
+    run = _synthetic("arm2", pendulum.mechanism("arm2").defaults, 4, duration=2.0)
+    prep = prepare(run, Filtering(), trim=False)
+    sos = butter(4, 8.0 / 250.0, output="sos")
+    for got, raw in ((prep.q, run.q), (prep.dq, run.dq), (prep.tau, run.tau)):
+        assert got.flags["C_CONTIGUOUS"]
+        np.testing.assert_allclose(got, sosfiltfilt(sos, raw, axis=0, padlen=15), rtol=0, atol=1e-12)
+    expected = savgol_filter(prep.dq, 25, 3, deriv=1, delta=0.002, axis=0)
+    np.testing.assert_allclose(prep.ddq, expected, rtol=0, atol=1e-9)
 
 
 def test_bounds_keep_a_friction_nonnegative_and_say_so() -> None:
@@ -186,8 +280,10 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest.Cap
 @pytest.mark.skipif(len(RUNS) < 2 or "double_pendulum" not in MODELS_WITH_REGRESSOR, reason="no rig data")
 def test_the_rig_runs_predict_each_other(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     # trained on run 01, run 00's torques within the targets (0.15 and 0.06 N m RMS); trained on
-    # run 00, whose shoulder swings only +-0.4 rad, run 01's are not yet (0.25, 0.11): still well
-    # under what plain least squares gives (0.37, 0.12)
+    # run 00, whose shoulder swings only +-0.4 rad, run 01's are not (0.25, 0.11): still well under
+    # what plain least squares gives (0.37, 0.12). The two runs' friction and torque offset differ by
+    # more than their errors allow (the README's identification section): no setting chosen on run 00
+    # alone reaches the targets, so this is the guard that nothing got worse
     limits = {(RUNS[1], RUNS[0]): (0.15, 0.06), (RUNS[0], RUNS[1]): (0.26, 0.12)}
     for (train, check), (limit1, limit2) in limits.items():
         result = identify([train], model="double_pendulum", fixed=RIG_FIXED, validate=[check])
