@@ -37,6 +37,12 @@ from pendulum.paper.simulate import SampledTorque, SimulationResult, simulate, s
 from pendulum.studies.identification import Identification, identify
 from pendulum.studies.margins import RatioInterval, StabilityMargins, stability_margins
 from pendulum.studies.montecarlo import MonteCarloResult, monte_carlo
+from pendulum.studies.region_of_attraction import (
+    BasinSlice,
+    RegionOfAttraction,
+    basin_slice,
+    region_of_attraction,
+)
 from pendulum.studies.robustness import RobustnessMap, robustness_map
 from pendulum.studies.swing_up import SwingUpController, simulate_controller, swingup_controller
 from pendulum.studies.tuning import TuningFailed, TuningResult, tune_weights
@@ -60,6 +66,7 @@ def __getattr__(name: str) -> Any:
 __all__ = [
     "__version__",
     "PAPER_REFERENCE",
+    "BasinSlice",
     "BatchResult",
     "CallableReference",
     "CompilerNotFound",
@@ -73,6 +80,7 @@ __all__ = [
     "PendulumParams",
     "PhasePortrait",
     "RatioInterval",
+    "RegionOfAttraction",
     "RestConfiguration",
     "RobustnessMap",
     "SampledReference",
@@ -88,6 +96,7 @@ __all__ = [
     "Trajectory",
     "TuningFailed",
     "TuningResult",
+    "basin_slice",
     "classify",
     "closed_loop_eigenvalues",
     "eigen_class",
@@ -103,6 +112,7 @@ __all__ = [
     "model",
     "monte_carlo",
     "phase_portrait",
+    "region_of_attraction",
     "robustness_map",
     "save_parameters",
     "simulate",

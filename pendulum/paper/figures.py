@@ -44,6 +44,7 @@ from pendulum.core._outputs import atomic_write
 from pendulum.paper.analysis import MAX_EQUILIBRIUM_INDEX, equilibria, phase_portrait
 from pendulum.paper.animation import animate, animation, joint_positions, link_lengths_of
 from pendulum.paper.model import ParamsLike
+from pendulum.paper.roa_figures import roa_figure
 from pendulum.paper.simulate import SimulationResult
 from pendulum.studies.identification import REPLAY_WINDOW
 from pendulum.studies.robustness import COLOUR_CAP, boundary_coefficients
@@ -69,6 +70,7 @@ __all__ = [
     "montecarlo_figure",
     "phase_portrait_figure",
     "position_tracking_figure",
+    "roa_figure",
     "robustness_figure",
     "save",
     "simulation_figure",
