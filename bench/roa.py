@@ -8,8 +8,8 @@ Designs: the acrobot and the pendubot, on the model defaults (identified model 1
 friction, rotor inertia) and on the leaderboards' model 1.1, each with the swing-up's weights
 (swing_up.DEFAULT_Q, DEFAULT_R) and with the hardware weights of the rig's published LQR
 (pendubot design A.0, also on its own parameters). Torque limit 6 N m (the models' tl1 / tl2),
-continuous LQR, 10 s per trajectory; dt = 2 ms, 1 ms for the hardware weights (their fastest
-closed-loop pole, -1000 to -2600 1/s, is outside RK4's region at 2 ms). One JSON line per design.
+continuous LQR, 10 s per trajectory; dt = 2 ms, 1 ms for the acrobot's hardware weights (see
+``step``). One JSON line per design; ``seconds`` is the search's 10^5 and the 10^4 validation runs.
 """
 
 from __future__ import annotations
@@ -44,7 +44,15 @@ A_0 = {
     "Ir": 0.0,
 }
 PARAMS = {"defaults": None, "model 1.1": dict(MODEL_1_1), "A.0": A_0}
-WEIGHTS = {"swing-up": (DEFAULT_Q, DEFAULT_R, 2e-3), "hardware": (HARDWARE_Q, HARDWARE_R, 1e-3)}
+WEIGHTS = {"swing-up": (DEFAULT_Q, DEFAULT_R), "hardware": (HARDWARE_Q, HARDWARE_R)}
+
+
+def step(model: str, weights: str) -> float:
+    """2 ms, the benchmark's; 1 ms for the acrobot's hardware weights, whose fastest closed-loop
+    pole (about -1900 1/s) is outside RK4's region at 2 ms (the pendubot's, -790 .. -1360, is not)."""
+    return 1e-3 if (model, weights) == ("acrobot", "hardware") else 2e-3
+
+
 DESIGNS = [
     (model, params, weights)
     for model in ("pendubot", "acrobot")
@@ -54,16 +62,23 @@ DESIGNS = [
 
 
 def measure(model: str, params: str, weights: str, samples: int) -> pendulum.RegionOfAttraction:
-    Q, R, dt = WEIGHTS[weights]
+    Q, R = WEIGHTS[weights]
     return pendulum.region_of_attraction(
-        model, Q=np.diag(Q), R=R, params=PARAMS[params], samples=samples, dt=dt, t_final=10.0
+        model,
+        Q=np.diag(Q),
+        R=R,
+        params=PARAMS[params],
+        samples=samples,
+        dt=step(model, weights),
+        t_final=10.0,
     )
 
 
 def figure(path: str, samples: int) -> None:
     from pendulum.paper.figures import roa_figure, save
 
-    Q, R, dt = WEIGHTS["swing-up"]
+    Q, R = WEIGHTS["swing-up"]
+    dt = step("pendubot", "swing-up")
     roa = measure("pendubot", "model 1.1", "swing-up", samples)
     # the slice's span: 2.5 times the ellipse's cut on (q1, q2)
     extent = 2.5 * np.abs(slice_ellipse(roa.S, (0, 1), roa.rho)).max(axis=0)
@@ -89,11 +104,12 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=100_000)
     parser.add_argument("--figure", help="write the pendubot's figure (model 1.1, swing-up weights) here")
     parser.add_argument("--only", help="one model (pendubot or acrobot)")
+    parser.add_argument("--start", type=int, default=0, help="skip the first designs of the list")
     args = parser.parse_args()
     if args.figure:
         figure(args.figure, args.samples)
         return
-    for model, params, weights in DESIGNS:
+    for model, params, weights in DESIGNS[args.start :]:
         if args.only and model != args.only:
             continue
         roa = measure(model, params, weights, args.samples)
