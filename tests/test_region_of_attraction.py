@@ -268,3 +268,16 @@ def test_a_bad_model_is_refused() -> None:
 def test_bad_slices_are_refused(change: dict[str, Any], message: str) -> None:
     with pytest.raises(ValueError, match=message):
         pendulum.basin_slice("pendulum", **{**SETTINGS, "grid": (3, 3), **change})  # type: ignore[arg-type]
+
+
+def test_the_default_range_extends_down_when_its_lowest_level_fails() -> None:
+    """A horizon too short for the tolerance: the lowest levels fail until the states start
+    within the tolerance; the ladder is rerun 10^3 lower each time, and its runs are counted."""
+    settings = {**SETTINGS, "t_final": 0.005, "tolerance": 1e-6}
+    first = pendulum.region_of_attraction("pendulum", **settings, samples=96, levels=6, validation_samples=20)
+    default_low = pendulum.region_of_attraction(
+        "pendulum", **SETTINGS, samples=96, levels=6, validation_samples=20
+    ).rho_range[0]
+    assert first.rho_range[0] == pytest.approx(default_low * 1e-6, rel=1e-12)
+    assert first.samples == 96 + 2 * 8 * 6  # two more explore ladders of 8 directions x 6 levels
+    assert first.rho < first.rho_fail <= default_low * 1e-3
