@@ -182,7 +182,7 @@ def test_the_swing_up_reaches_the_top_of_model_1_1(name):
     c = pendulum.energy_swingup_controller(name, params=params)
     run = simulate_controller(name, c, t_final=4.0, params=params)
     assert c.mode == "lqr" and c.switched_at is not None and c.switched_at < 3.0
-    assert np.max(np.abs(run.u)) <= 6.0
+    assert np.max(np.abs(run.tau)) <= 6.0
     error = run.x[-1] - np.array([math.pi, 0.0, 0.0, 0.0])
     error[:2] = (error[:2] + math.pi) % (2 * math.pi) - math.pi
     assert np.max(np.abs(error)) < 1e-2
@@ -201,7 +201,7 @@ def test_the_benchmark_run_succeeds_and_scores(name):
     params = {**pendulum.mechanism(name).defaults, **MODEL_1_1}
     c = pendulum.energy_swingup_controller(name, params=params)
     run = simulate_controller(name, c, t_final=10.0, params=params)
-    score = performance(run.t, run.x, joint_torques(name, run.u), params["l1"], params["l2"])
+    score = performance(run.t, run.x, joint_torques(name, run.tau), params["l1"], params["l2"])
     assert score.success and score.swingup_time < 3.0
     # measured: acrobot t_s 1.69 s, score 0.454; pendubot t_s 0.72 s, score 0.527 (the torque's
     # smoothness and the velocity cost take most of it)

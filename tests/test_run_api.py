@@ -244,3 +244,12 @@ def test_arm2_and_pendulum_round_trip_through_csv_and_dict(tmp_path: Path) -> No
     batch = arm.simulate_batch(K=arm.lq_gains(20, 20, 1), n=3, record_every=100, **SHORT)
     data = json.loads(json.dumps(batch.to_dict(records=True)))
     assert np.array_equal(data["final_state"], batch.final_state) and len(data["trajectories"]) == 3
+
+
+def test_a_trajectory_gives_its_state_as_one_array() -> None:
+    # the state-feedback laws and the benchmark read x = [q, dq]; a wrong column order would pass q twice
+    run = pendulum.mechanism("arm2").simulate(np.array([0.1, -0.2, 0.3, 0.4]), K=[[20.0, 9.0]] * 2, t_final=0.01)
+    assert run.x.shape == (len(run.t), 4)
+    np.testing.assert_array_equal(run.x[:, :2], run.q)
+    np.testing.assert_array_equal(run.x[:, 2:], run.dq)
+    np.testing.assert_array_equal(run.x[0], [0.1, -0.2, 0.3, 0.4])

@@ -103,6 +103,11 @@ class Trajectory:
         return self.ddq_d
 
     @property
+    def x(self) -> Array:
+        """The state [q, dq] at each sample, (S, 2n): what a state-feedback law reads."""
+        return np.hstack((self.q, self.dq))
+
+    @property
     def error(self) -> Array:
         """e = q_d - q [rad]."""
         return self.q_d - self.q
