@@ -285,6 +285,13 @@ def _has_driver_functions(header: Path, prefix: str) -> bool:
     return f"{prefix}_closed_loop_prepared_lanes(" in header.read_text(encoding="utf-8")
 
 
+def _has_energy_functions(header: Path, prefix: str) -> bool:
+    """Whether the model generated what the driver's energy law calls: the collocated PFL torque,
+    the total energy and the goal's energy (an acrobot or a pendubot)."""
+    text = header.read_text(encoding="utf-8")
+    return all(f"{prefix}_{name}(" in text for name in ("pfl_torque", "energy", "goal_energy"))
+
+
 def builder(folder: Path, module: str, work: Path, options: BuildOptions | None = None) -> FFI:
     """The extension ``module`` of the generated files in ``folder`` (model.c, model.h,
     metadata.py): its functions and the RK4 driver compiled for it, sized by the model's
@@ -323,7 +330,9 @@ def builder(folder: Path, module: str, work: Path, options: BuildOptions | None 
         ]
         # the computed-torque loop where the model generated it (simulate.c); the open loop and
         # the state feedback of every model otherwise
-        + ([("SIM_COMPUTED_TORQUE", "1")] if computed_torque else []),
+        + ([("SIM_COMPUTED_TORQUE", "1")] if computed_torque else [])
+        # the state feedback's energy law where the model generated its functions
+        + ([("SIM_ENERGY_SWINGUP", "1")] if _has_energy_functions(folder / "model.h", prefix) else []),
         extra_compile_args=BASE_FLAGS + (VECTOR_FLAGS if opts.vector_math else []) + ISA_FLAGS,
         libraries=["mvec", "m"] if opts.vector_math else ["m"],
     )

@@ -299,6 +299,14 @@ int sim_has_computed_torque(void) {
 #endif
 }
 
+int sim_has_energy_swingup(void) {
+#ifdef SIM_ENERGY_SWINGUP
+    return 1;
+#else
+    return 0;
+#endif
+}
+
 long sim_work_size(long max_delay) { return max_delay > 0 ? (long)LANES * (max_delay + 1) * NX : 0; }
 
 int sim_build_features(void) {

@@ -50,7 +50,18 @@ typedef struct {
  * starts on the table and moves to the LQR when V = dx' S dx < rho (dx about x_eq; S NULL: never
  * on V), back to the table when V > rho_out (inf: latched), and, with lqr_after_table, to the LQR
  * for good from the first update at t >= t_last. The law is chosen at each control update (the
- * step start in continuous control, each sample in sampled-data control) and kept to the next. */
+ * step start in continuous control, each sample in sampled-data control) and kept to the next.
+ *
+ * With energy (nonzero; lqr and S given, the table optional), a third law: the energy-based
+ * swing-up through the generated collocated PFL, which recovers a run the LQR has lost. It acts
+ * from the start without a table; it takes over from the LQR when V > rho_out (instead of the
+ * table), and from the table once t >= t_last with V still >= rho; the LQR again when V < rho.
+ * Its torque is the generated pfl_torque(y, v, p) of the acceleration of the driven coordinate a
+ *     v = -kp e_a - kd y[NQ + a] + ke sat((E(y) - E_goal) y[pump_rate]),
+ * e_a = y[a] - x_eq[a] (wrapped with energy_wrap), sat the clip to +-pump_limit, E the generated
+ * total energy and E_goal the generated goal_energy, all of the law's parameters energy_p (the
+ * controller's model). Only a build with those functions has it (sim_has_energy_swingup()); the
+ * runtime refuses it elsewhere (the driver would return every trajectory as diverged). */
 typedef struct {
     const double *lqr; long lqr_stride;     /* or NULL */
     const double *table; long table_stride; /* or NULL */
@@ -59,6 +70,12 @@ typedef struct {
     double rho, rho_out;                    /* 0 < rho <= rho_out (inf: latch) */
     long lqr_after_table;
     const long *wrap;                       /* [NQ] nonzero: an angle; NULL: none wrapped */
+    long energy;                            /* nonzero: the energy law; 0: off, the fields below unused */
+    const double *energy_p; long energy_p_stride; /* [NP] the energy law's model parameters */
+    double kp, kd, ke, pump_limit;          /* its gains; pump_limit > 0 */
+    long driven;                            /* a: the driven coordinate, 0 .. NQ - 1 */
+    long pump_rate;                         /* the state entry pumped with, 0 .. NX - 1 */
+    long energy_wrap;                       /* nonzero: e_a wrapped into (-pi, pi] */
 } sim_feedback;
 
 /* What the benchmark's robustness runs add to the loop of a feedback controller or an open-loop
@@ -145,6 +162,9 @@ void sim_noise(unsigned long long seed, long long trajectory, long long step, do
 void sim_torque_noise(unsigned long long seed, long long trajectory, long long step, double *out);
 /* Whether this build has the computed-torque loop (a model with a motor at every joint). */
 int sim_has_computed_torque(void);
+/* Whether this build has sim_feedback's energy law (the model generated pfl_torque, energy and
+ * goal_energy: the collocated PFL of an acrobot or pendubot). */
+int sim_has_energy_swingup(void);
 
 /* Number of recorded samples for a config. */
 long sim_record_count(const sim_config *cfg);

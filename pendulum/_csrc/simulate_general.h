@@ -9,13 +9,14 @@
  * 1. the measurement y_k = x_k + n_k (n_k the noise of step k), pushed into the lane's ring when
  *    it is delayed by d > 0 steps; the controller then sees y_{max(k - d, 0)};
  * 2. at a control update (every step in continuous control, every hold_steps in sampled-data
- *    control) the law is chosen (the switch of sim_feedback) and, sampled, evaluated and held;
+ *    control) the law is chosen (the switch of sim_feedback: table, LQR or energy law) and,
+ *    sampled, evaluated and held;
  * 3. z_k, the torque noise of step k, drawn once and held over the step;
  * 4. each RK4 stage s at its time t_s (t_k, t_k + dt/2 twice, t_k + dt) and state x_s: the
  *    continuous law at x_s + n_k (or the delayed y, held over the step), the applied torque
  *    clip(factor u + std z_k), and dx/dt = xdot(x_s, u) + [0, M(q_s)^-1 f(t_s)] with the pulses f.
  * The recorded torque is the applied one of the first stage; the recorded reference x_ref is the
- * acting law's x_r(t_k) (x_eq or the interpolated table; a_ref 0), or the open loop's reference
+ * acting law's x_r(t_k) (x_eq, also under the energy law, or the interpolated table; a_ref 0), or the open loop's reference
  * (a computed-torque model's sinusoid or table; zero without one), against which the error
  * metrics are taken (e = x_ref - q, no wrapping). */
 
@@ -30,11 +31,14 @@ typedef struct {
     const double *lqr[LANES];
     const double *table[LANES];
     const double *S[LANES];
-    long mode[LANES];   /* 1: the LQR acts, 0: the table */
+    const double *energy_p[LANES]; /* the energy law's parameters, or NULL */
+    double goal[LANES];            /* E_goal of energy_p */
+    long mode[LANES];   /* 0: the table acts, 1: the LQR, 2: the energy law */
     long cursor[LANES]; /* the table's segment at the last time looked up */
 } feedback_lanes;
 
-/* The law of lane j at time t: x_r, u_r, K into law [LQR_ROW]. */
+/* The law of lane j at time t: x_r, u_r, K into law [LQR_ROW] (the LQR's under the energy law:
+ * its x_eq is the recorded reference and the PD's goal). */
 static void law_at(const sim_feedback *fb, feedback_lanes *f, int j, double t, double *law) {
     const double *rows = f->table[j];
     const long knots = fb->knots;
@@ -82,12 +86,41 @@ static void feedback_torque(const sim_feedback *fb, const double *law, const dou
     }
 }
 
+#ifdef SIM_ENERGY_SWINGUP
+/* The energy law's torque (sim_feedback) of lane j at the measurement y: u [NU]. */
+static void energy_torque(const sim_feedback *fb, const feedback_lanes *f, int j, const double *y, double *u) {
+    const long a = fb->driven;
+    double E[3], pump, e, v;
+    SIM_MODEL(energy)(y, f->energy_p[j], E);
+    pump = (E[2] - f->goal[j]) * y[fb->pump_rate];
+    if (pump < -fb->pump_limit) pump = -fb->pump_limit;
+    if (pump > fb->pump_limit) pump = fb->pump_limit;
+    e = y[a] - f->lqr[j][a];
+    if (fb->energy_wrap) e = wrap_angle(e);
+    v = -fb->kp * e - fb->kd * y[NQ + a] + fb->ke * pump;
+    SIM_MODEL(pfl_torque)(y, &v, f->energy_p[j], u);
+}
+#endif
+
+/* The torque of lane j's acting law at time t and the measurement y: u [NU]. */
+static void lane_torque(const sim_feedback *fb, feedback_lanes *f, int j, double t, const double *y, double *u) {
+    double law[LQR_ROW];
+#ifdef SIM_ENERGY_SWINGUP
+    if (f->mode[j] == 2) {
+        energy_torque(fb, f, j, y, u);
+        return;
+    }
+#endif
+    law_at(fb, f, j, t, law);
+    feedback_torque(fb, law, y, u);
+}
+
 /* The switch of lane j at a control update at time t with the measurement y [NX]. */
 static void choose_law(const sim_feedback *fb, feedback_lanes *f, int j, double t, const double *y) {
-    if (f->table[j] == NULL) {
-        f->mode[j] = 1;
-    } else if (f->lqr[j] == NULL) {
+    if (f->lqr[j] == NULL) {
         f->mode[j] = 0;
+    } else if (f->table[j] == NULL && !fb->energy) {
+        f->mode[j] = 1;
     } else if (fb->lqr_after_table && t >= f->table[j][(fb->knots - 1) * KNOT_ROW]) {
         f->mode[j] = 1;
     } else if (f->S[j] != NULL) {
@@ -99,10 +132,13 @@ static void choose_law(const sim_feedback *fb, feedback_lanes *f, int j, double 
             for (l = 0; l < NX; ++l) s += f->S[j][i * NX + l] * dx[l];
             V += dx[i] * s;
         }
-        if (!f->mode[j] && V < fb->rho) {
+        /* without the energy law the mode is 0 or 1: the two-law switch as it always was */
+        if (f->mode[j] != 1 && V < fb->rho) {
             f->mode[j] = 1;
-        } else if (f->mode[j] && V > fb->rho_out) {
-            f->mode[j] = 0;
+        } else if (f->mode[j] == 1 && V > fb->rho_out) {
+            f->mode[j] = fb->energy ? 2 : 0;
+        } else if (f->mode[j] == 0 && fb->energy && t >= f->table[j][(fb->knots - 1) * KNOT_ROW]) {
+            f->mode[j] = 2; /* the table has ended outside the ellipsoid */
         }
     }
 }
@@ -222,10 +258,9 @@ static void general_stage(const sim_feedback *fb, feedback_lanes *f, const gener
     if (continuous) {
         general_measure(g, xs, noise, y);
         for (j = 0; j < LANES; ++j) {
-            double yj[NX], law[LQR_ROW], uj[NU];
+            double yj[NX], uj[NU];
             for (i = 0; i < NX; ++i) yj[i] = y[i * LANES + j];
-            law_at(fb, f, j, t, law);
-            feedback_torque(fb, law, yj, uj);
+            lane_torque(fb, f, j, t, yj, uj);
             for (i = 0; i < NU; ++i) command[i * LANES + j] = uj[i];
         }
     } else {
@@ -265,8 +300,14 @@ static long run_block_general(const sim_config *cfg, const sim_inputs *in, long 
     const int referenced = open_loop && (in->ref != NULL || in->table != NULL);
 #endif
 
+#ifdef SIM_ENERGY_SWINGUP
+    const int refused = fb == NULL && !open_loop;
+#else
+    const int refused = (fb == NULL && !open_loop) || (fb != NULL && fb->energy);
+#endif
+
     if (count < 1 || count > LANES) return 0;
-    if (fb == NULL && !open_loop) { /* no controller here: the runtime never asks for it */
+    if (refused) { /* no controller here (or no energy law): the runtime never asks for it */
         for (j = 0; j < count * SUMMARY_SIZE; ++j) summaries[j] = NAN;
         for (j = 0; j < count; ++j) summaries[(long)j * SUMMARY_SIZE + NX + 3] = 1.0;
         return count;
@@ -337,7 +378,13 @@ static long run_block_general(const sim_config *cfg, const sim_inputs *in, long 
             f.lqr[j] = fb->lqr != NULL ? fb->lqr + t * fb->lqr_stride : NULL;
             f.table[j] = fb->table != NULL ? fb->table + t * fb->table_stride : NULL;
             f.S[j] = fb->S != NULL ? fb->S + t * fb->S_stride : NULL;
-            f.mode[j] = f.table[j] == NULL;
+            f.energy_p[j] = fb->energy ? fb->energy_p + t * fb->energy_p_stride : NULL;
+            f.goal[j] = 0.0;
+#ifdef SIM_ENERGY_SWINGUP
+            if (f.energy_p[j] != NULL) SIM_MODEL(goal_energy)(f.energy_p[j], &f.goal[j]);
+#endif
+            /* the table from the start; without one the energy law, or the LQR */
+            f.mode[j] = f.table[j] != NULL ? 0 : (fb->energy ? 2 : 1);
             f.cursor[j] = 0;
         }
     }
@@ -373,12 +420,11 @@ static long run_block_general(const sim_config *cfg, const sim_inputs *in, long 
         if (update) {
             general_measure(&g, x, noise, y);
             for (j = 0; j < LANES; ++j) {
-                double yj[NX], law[LQR_ROW], uj[NU];
+                double yj[NX], uj[NU];
                 for (i = 0; i < NX; ++i) yj[i] = y[i * LANES + j];
                 choose_law(fb, &f, j, t0, yj);
                 if (continuous) continue;
-                law_at(fb, &f, j, t0, law);
-                feedback_torque(fb, law, yj, uj);
+                lane_torque(fb, &f, j, t0, yj, uj);
                 for (i = 0; i < NU; ++i) cmd[i * LANES + j] = uj[i];
             }
         } else if (open_loop) {

@@ -112,6 +112,21 @@ def divergence_bound(value: float) -> float:
     return bound
 
 
+def check_energy_law(model: str, params: Array, shape: Layout) -> None:
+    """Refuse the state feedback's energy law where the driver has none (the model generated no
+    collocated PFL), or with parameter rows not of the model's width, before any C runs."""
+    if not native(model)[1].sim_has_energy_swingup():
+        raise ValueError(
+            f"SwitchedController.recover: the energy law needs the generated pfl_torque, energy and "
+            f"goal_energy (the collocated PFL of an acrobot or a pendubot); {model} has not them"
+        )
+    if params.shape[1] != shape.width["p"]:
+        raise ValueError(
+            f"SwitchedController.recover.params must have {shape.width['p']} entries (the parameters of "
+            f"{model}, in order), got {params.shape[1]}"
+        )
+
+
 def execute(
     spec: RunSpec,
     grid: TimeGrid,
@@ -132,6 +147,8 @@ def execute(
     if spec.feedback is None and spec.torque is None and spec.sinusoids is None and spec.reference is None:
         raise ValueError("computed torque needs a reference: a sinusoid or a tabulated one")
     shape = layout(spec.model)
+    if spec.feedback is not None and spec.feedback.energy is not None:
+        check_energy_law(spec.model, spec.feedback.energy.p, shape)
     if spec.reference is not None and shape.dof != 1:
         raise ValueError("a tabulated reference is for one coordinate; give sinusoid rows of each joint")
     check_size(
@@ -309,7 +326,12 @@ def _feedback_struct(
 ) -> Any:
     """The sim_feedback of validated rows, every array held in ``buffers``."""
     nx, nu = 2 * shape.dof, shape.inputs
-    widths = {"lqr": nx + nu + nu * nx, "table": fb.knots * (1 + nx + nu + nu * nx), "S": nx * nx}
+    widths = {
+        "lqr": nx + nu + nu * nx,
+        "table": fb.knots * (1 + nx + nu + nu * nx),
+        "S": nx * nx,
+        "energy_p": shape.width["p"],
+    }
     for name, rows in fb.arrays().items():
         if rows.shape[1:] != (widths[name],) or len(rows) not in (1, count):
             raise RuntimeError(f"the feedback's {name} rows are not sized as the C driver reads them")
@@ -320,6 +342,15 @@ def _feedback_struct(
     struct.S, struct.S_stride = column(fb.S, widths["S"])
     struct.rho, struct.rho_out = fb.rho, fb.rho_out
     struct.lqr_after_table = int(fb.lqr_after_table)
+    energy = fb.energy
+    struct.energy = int(energy is not None)
+    if energy is not None:
+        struct.energy_p, struct.energy_p_stride = column(energy.p, widths["energy_p"])
+        struct.kp, struct.kd, struct.ke, struct.pump_limit = energy.kp, energy.kd, energy.ke, energy.pump_limit
+        struct.driven, struct.pump_rate = energy.driven, energy.pump_rate
+        struct.energy_wrap = int(energy.wrap)
+    else:
+        struct.energy_p, struct.energy_p_stride = ffi.NULL, 0
     wrap = np.ascontiguousarray(fb.wrap, dtype=np.int64)
     if wrap.shape != (shape.dof,):
         raise RuntimeError("the feedback's wrap mask is not one entry per coordinate")

@@ -9,7 +9,10 @@ the measured state minus the reference, each angle's difference wrapped into (-p
 - :class:`TVLQRController`: u = sat(u_ref(t) - K(t) dx) along tables linearly interpolated in t
   (the first knot held before it, the last after it, or the ``final`` LQR after it);
 - :class:`SwitchedController`: a TVLQR swing-up that hands over to an LQR when
-  dx' S dx < rho about x_eq (back when it exceeds ``rho_out``; latched by default).
+  dx' S dx < rho about x_eq (back when it exceeds ``rho_out``; latched by default), optionally
+  with a third law, :class:`EnergySwingUpLaw` (``recover``): the energy-based swing-up through the
+  generated collocated PFL, taken when the state leaves the LQR's ellipsoid (V > ``rho_out``) or
+  the table ends outside it, so that a run knocked out of the LQR's basin swings up again.
 
 The law is chosen at each control update (each step start in continuous control, each sample
 with ``control_period``) and kept to the next.
@@ -18,12 +21,12 @@ with ``control_period``) and kept to the next.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pendulum.core._checks import finite_array, one_row, strictly_increasing
+from pendulum.core._checks import finite_array, finite_scalar, one_row, strictly_increasing
 
 Array = NDArray[np.float64]
 
@@ -94,6 +97,48 @@ class TVLQRController:
 
 
 @dataclass(frozen=True)
+class EnergySwingUpLaw:
+    """The energy-based swing-up through collocated PFL, as a law of the C driver.
+
+    The torque is the generated ``pfl_torque(x, v, p)`` (an acrobot's or a pendubot's: the models
+    with the collocated PFL derived) that makes the driven coordinate a accelerate at
+
+        v = -kp e_a - kd qd_a + ke sat((E(x) - E_goal) x[pump_rate]),
+
+    e_a = q_a - x_eq[a] (wrapped into (-pi, pi] with ``wrap``), x_eq the LQR's goal, sat the clip
+    to +-``pump_limit``, E the generated total energy and E_goal the goal's
+    (``goal_energy``), all on the parameters ``params`` (:mod:`pendulum.studies.energy_swingup`).
+
+    Parameters
+    ----------
+    params : array_like (NP,) or (N, NP)
+        The law's model parameters in the model's order (``Mechanism.params``), or one row per
+        trajectory: the controller's model, whatever the plant.
+    driven : int
+        a, the driven coordinate (0-based).
+    kp, kd : float
+        The driven joint's PD gains [1/s^2], [1/s], >= 0.
+    ke : float
+        The pumping gain [rad/s^2].
+    pump_rate : int
+        The state entry w the energy error is multiplied by (0-based, of x = [q, qd]).
+    pump_limit : float, optional
+        The saturation of (E - E_goal) w [J rad/s], > 0.
+    wrap : bool, optional
+        Whether e_a is wrapped.
+    """
+
+    params: ArrayLike
+    driven: int
+    kp: float
+    kd: float
+    ke: float
+    pump_rate: int
+    pump_limit: float = 1.0
+    wrap: bool = True
+
+
+@dataclass(frozen=True)
 class SwitchedController:
     """A swing-up that hands over to a stabilising LQR inside its region of attraction.
 
@@ -102,8 +147,8 @@ class SwitchedController:
 
     Parameters
     ----------
-    swing_up : TVLQRController
-        The law away from the equilibrium.
+    swing_up : TVLQRController or None
+        The law away from the equilibrium (None: ``recover`` from the start).
     stabilise : LQRController
         The law near it.
     S : array_like (2 NQ, 2 NQ) or (N, 2 NQ, 2 NQ)
@@ -111,18 +156,37 @@ class SwitchedController:
     rho : float
         The level of V below which ``stabilise`` takes over.
     rho_out : float, optional
-        The level (>= rho) above which the swing-up takes over again; None: never (the switch
-        latches).
+        The level (>= rho) above which the swing-up (or ``recover``) takes over again; None:
+        never (the switch latches).
+    recover : EnergySwingUpLaw, optional
+        The third law: taken instead of the table when V > ``rho_out``, and from the table once
+        its last knot has passed with V >= rho; the LQR again when V < rho. Only for models whose
+        generated code has the collocated PFL (refused elsewhere). None: two laws, as without it.
     """
 
-    swing_up: TVLQRController
+    swing_up: TVLQRController | None
     stabilise: LQRController
     S: ArrayLike
     rho: float
     rho_out: float | None = None
+    recover: EnergySwingUpLaw | None = None
 
 
 StateFeedback = LQRController | TVLQRController | SwitchedController
+
+
+@dataclass(frozen=True)
+class EnergyRows:
+    """An :class:`EnergySwingUpLaw` as the driver reads it (``sim_feedback``'s energy fields)."""
+
+    p: Array  # (R, NP)
+    driven: int
+    kp: float
+    kd: float
+    ke: float
+    pump_rate: int
+    pump_limit: float
+    wrap: bool
 
 
 @dataclass(frozen=True)
@@ -137,11 +201,12 @@ class Feedback:
     rho_out: float = math.inf
     lqr_after_table: bool = False
     wrap: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    energy: EnergyRows | None = None  # the third law, or None (off)
 
     def arrays(self) -> dict[str, Array]:
-        return {
-            name: a for name, a in (("lqr", self.lqr), ("table", self.table), ("S", self.S)) if a is not None
-        }
+        energy_p = None if self.energy is None else self.energy.p
+        named = (("lqr", self.lqr), ("table", self.table), ("S", self.S), ("energy_p", energy_p))
+        return {name: a for name, a in named if a is not None}
 
     def rows(self, piece: slice) -> Feedback:
         """The rows of trajectories ``piece`` (one row stays one row)."""
@@ -149,6 +214,7 @@ class Feedback:
         def cut(a: Array | None) -> Array | None:
             return a if a is None or len(a) == 1 else a[piece]
 
+        energy = None if self.energy is None else replace(self.energy, p=cut(self.energy.p))
         return Feedback(
             cut(self.lqr),
             cut(self.table),
@@ -158,12 +224,14 @@ class Feedback:
             self.rho_out,
             self.lqr_after_table,
             self.wrap,
+            energy,
         )
 
     def one_rows(self) -> Feedback:
         def first(a: Array | None) -> Array | None:
             return None if a is None else one_row(a)
 
+        energy = None if self.energy is None else replace(self.energy, p=one_row(self.energy.p))
         return Feedback(
             first(self.lqr),
             first(self.table),
@@ -173,6 +241,7 @@ class Feedback:
             self.rho_out,
             self.lqr_after_table,
             self.wrap,
+            energy,
         )
 
 
@@ -227,6 +296,36 @@ def _table_rows(c: TVLQRController, nq: int, nu: int, name: str) -> tuple[Array,
     return np.ascontiguousarray(table.reshape(1, -1)), knots
 
 
+def _index(name: str, value: object, size: int) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not 0 <= value < size:
+        raise ValueError(f"{name} must be an integer index 0 .. {size - 1}, got {value!r}")
+    return int(value)
+
+
+def _energy_rows(law: object, nq: int, name: str) -> EnergyRows:
+    if not isinstance(law, EnergySwingUpLaw):
+        raise ValueError(f"{name} must be an EnergySwingUpLaw or None, got {type(law).__name__}")
+    p = finite_array(f"{name}.params", law.params)
+    if p.ndim not in (1, 2) or p.shape[-1] == 0 or (p.ndim == 2 and len(p) == 0):
+        raise ValueError(f"{name}.params must be a parameter vector (NP,) or rows (N, NP), got {p.shape}")
+    gains = {g: finite_scalar(f"{name}.{g}", getattr(law, g)) for g in ("kp", "kd", "ke", "pump_limit")}
+    for g in ("kp", "kd"):
+        if not gains[g] >= 0:
+            raise ValueError(f"{name}.{g} must be >= 0, got {gains[g]}")
+    if not gains["pump_limit"] > 0:
+        raise ValueError(f"{name}.pump_limit must be > 0, got {gains['pump_limit']}")
+    return EnergyRows(
+        np.ascontiguousarray(p.reshape(-1, p.shape[-1])),
+        _index(f"{name}.driven", law.driven, nq),
+        gains["kp"],
+        gains["kd"],
+        gains["ke"],
+        _index(f"{name}.pump_rate", law.pump_rate, 2 * nq),
+        gains["pump_limit"],
+        bool(law.wrap),
+    )
+
+
 def feedback_rows(controller: StateFeedback, nq: int, nu: int) -> Feedback:
     """The validated driver rows of a controller for a model of ``nq`` coordinates, ``nu`` inputs."""
     nx = 2 * nq
@@ -247,13 +346,21 @@ def feedback_rows(controller: StateFeedback, nq: int, nu: int) -> Feedback:
             lqr, table, knots, None, lqr_after_table=lqr is not None, wrap=_wrap_mask(controller.wrap, nq)
         )
     if isinstance(controller, SwitchedController):
-        if not isinstance(controller.swing_up, TVLQRController) or not isinstance(
-            controller.stabilise, LQRController
+        recover = controller.recover
+        if not isinstance(controller.stabilise, LQRController) or not (
+            isinstance(controller.swing_up, TVLQRController)
+            or (controller.swing_up is None and recover is not None)
         ):
             raise ValueError(
-                "SwitchedController: swing_up must be a TVLQRController, stabilise an LQRController"
+                "SwitchedController: swing_up must be a TVLQRController (or None with recover), "
+                "stabilise an LQRController"
             )
-        table, knots = _table_rows(controller.swing_up, nq, nu, "SwitchedController.swing_up")
+        energy = None if recover is None else _energy_rows(recover, nq, "SwitchedController.recover")
+        table, knots = (
+            (None, 0)
+            if controller.swing_up is None
+            else _table_rows(controller.swing_up, nq, nu, "SwitchedController.swing_up")
+        )
         lqr = _lqr_rows(controller.stabilise, nq, nu, "SwitchedController.stabilise")
         S = _per_trajectory("SwitchedController.S", controller.S, (nx, nx))
         rho = float(finite_array("SwitchedController.rho", controller.rho))
@@ -266,10 +373,11 @@ def feedback_rows(controller: StateFeedback, nq: int, nu: int) -> Feedback:
         )
         if not rho_out >= rho:
             raise ValueError(f"SwitchedController.rho_out must be >= rho = {rho:g}, got {rho_out:g}")
-        if controller.swing_up.final is not None:
+        if controller.swing_up is not None and controller.swing_up.final is not None:
             raise ValueError(
                 "SwitchedController: the swing-up's final LQR is the stabilise one: give final=None"
             )
+        wrap = controller.stabilise.wrap if controller.swing_up is None else controller.swing_up.wrap
         return Feedback(
             lqr,
             table,
@@ -277,7 +385,8 @@ def feedback_rows(controller: StateFeedback, nq: int, nu: int) -> Feedback:
             np.ascontiguousarray(S),
             rho,
             rho_out,
-            wrap=_wrap_mask(controller.swing_up.wrap, nq),
+            wrap=_wrap_mask(wrap, nq),
+            energy=energy,
         )
     raise ValueError(
         "controller must be a mapping of the controller model's parameters, or an LQRController, "

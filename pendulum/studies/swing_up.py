@@ -10,6 +10,13 @@ controllers, so a run in another simulator can be compared with the batch engine
 - LQR: u = sat(u_eq - K (x ⊖ x_eq));
 - the switch: to the LQR when (x ⊖ x_eq)' S (x ⊖ x_eq) < rho, back to the TVLQR only above
   ``rho_exit`` (default: never), angles wrapped (:func:`pendulum.core.linear_design.state_difference`);
+- the recovery (``recover=True``, acrobot and pendubot): a third law, the energy-based swing-up
+  through the generated collocated PFL (:class:`PFLEnergyLaw`, the law of
+  :mod:`pendulum.studies.energy_swingup` without its start kick), taken when the state leaves the
+  LQR's ellipsoid, (x ⊖ x_eq)' S (x ⊖ x_eq) > ``rho_exit``, or when the TVLQR table has ended
+  outside it (V >= rho); back to the LQR when V < rho. A run knocked out of the LQR's basin (a
+  torque pulse), or one the table misses (a heavier link, noisy velocities), swings up again
+  instead of tracking a table whose time has passed;
 - sat: clipped to |u_j| <= the torque limit.
 
 :meth:`SwingUpController.as_state_feedback` gives the same law as the C driver's
@@ -24,7 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,7 +40,7 @@ from pendulum.core._checks import finite_array, finite_scalar
 from pendulum.core.linear_design import state_difference, weight_matrix
 from pendulum.core.mechanism import Mechanism, ParamsMapping, mechanism
 from pendulum.core.results import Trajectory
-from pendulum.core.state_feedback import LQRController, SwitchedController, TVLQRController
+from pendulum.core.state_feedback import EnergySwingUpLaw, LQRController, SwitchedController, TVLQRController
 
 if TYPE_CHECKING:  # casadi is imported when a trajectory is optimised, not with pendulum
     from pendulum.studies.trajopt import SwingUpCost, SwingUpTrajectory
@@ -46,14 +53,166 @@ Array = NDArray[np.float64]
 DEFAULT_Q = (10.0, 10.0, 1.0, 1.0)
 DEFAULT_R = 100.0
 
+#: the recovery's defaults per rig (:func:`swingup_controller` with ``recover=True``): the energy
+#: law's gains kp, kd, ke, the state entry pumped with, the pumping's saturation, whether the PD's
+#: error is wrapped, and rho_exit, the level of the LQR's cost-to-go above which it takes over
+RECOVERY_DEFAULTS: dict[str, dict[str, Any]] = {
+    "acrobot": {
+        "energy_kp": 7.172,
+        "energy_kd": 9.076,
+        "energy_ke": 90.31,
+        "energy_pump": "free",
+        "energy_pump_limit": 1.0,
+        "energy_wrap": True,
+        "rho_exit": 50.0,
+    },
+    "pendubot": {
+        "energy_kp": 37.64,
+        "energy_kd": 4.488,
+        "energy_ke": -5.75,
+        "energy_pump": "driven",
+        "energy_pump_limit": 1.0,
+        "energy_wrap": False,
+        "rho_exit": 50.0,
+    },
+}
+
+
+class PFLEnergyLaw:
+    """The energy-based swing-up through collocated PFL: the C driver's third law, in Python.
+
+    u = pfl_torque(x, v, p) with v = -kp e_a - kd qd_a + ke sat((E(x) - E_goal) x[pump_rate]),
+    sat the clip to +-pump_limit, e_a the driven joint's angle less the goal's (wrapped or not),
+    each step in the order of ``energy_torque`` in simulate_general.h
+    (:class:`pendulum.core.state_feedback.EnergySwingUpLaw`).
+
+    Parameters
+    ----------
+    mech : Mechanism
+        The controller's model, one with the generated collocated PFL (acrobot, pendubot).
+    params : ndarray (NP,)
+        Its parameter vector.
+    x_eq : ndarray (2n,)
+        The goal (the PD pulls the driven joint to ``x_eq[a]``).
+    kp, kd, ke : float
+        The gains.
+    pump_rate : int
+        The state entry the energy error is multiplied by.
+    pump_limit : float
+        The saturation of the pumping term.
+    wrap : bool
+        Whether the PD's angle error is wrapped to (-pi, pi].
+
+    Raises
+    ------
+    ValueError
+        A model without one free and one driven joint, or without the generated collocated PFL.
+    """
+
+    def __init__(
+        self,
+        *,
+        mech: Mechanism,
+        params: Array,
+        x_eq: Array,
+        kp: float,
+        kd: float,
+        ke: float,
+        pump_rate: int,
+        pump_limit: float,
+        wrap: bool,
+    ) -> None:
+        if len(mech.unactuated_joints) != 1 or mech.dof != 2 or len(mech.input_names) != 1:
+            raise ValueError(
+                f"model: the energy law needs two joints, one of them free; {mech.name} has "
+                f"{mech.dof} joints, free joints {list(mech.unactuated_joints)}"
+            )
+        try:
+            goal = mech._eval("goal_energy", params)[0]
+        except (KeyError, ValueError, AttributeError) as error:
+            raise ValueError(f"model: {mech.name} has no generated collocated PFL ({error})") from None
+        (free,) = mech.unactuated_joints
+        self.mech, self.p, self.x_eq = mech, params, x_eq
+        self.dof, self.driven, self.free = mech.dof, 2 - free, free - 1  # 0-based
+        self.kp, self.kd, self.ke = kp, kd, ke
+        self.pump_rate, self.pump_limit, self.wrap = pump_rate, pump_limit, wrap
+        self.goal_energy = float(goal[0])
+
+    def energy_error(self, x: ArrayLike) -> float:
+        """E(x) - E_goal [J] on the law's model.
+
+        Parameters
+        ----------
+        x : array_like (2n,)
+            The state.
+
+        Returns
+        -------
+        float
+        """
+        state = np.asarray(x, dtype=np.float64)
+        return float(self.mech._eval("energy", state, self.p)[0][2]) - self.goal_energy
+
+    def acceleration(self, x: Array) -> float:
+        """v [rad/s^2], the driven joint's commanded acceleration at x.
+
+        Parameters
+        ----------
+        x : ndarray (2n,)
+            The state.
+
+        Returns
+        -------
+        float
+        """
+        a, n = self.driven, self.dof
+        pumping = min(max(self.energy_error(x) * x[self.pump_rate], -self.pump_limit), self.pump_limit)
+        error = state_difference(x, self.x_eq, n)[a] if self.wrap else x[a] - self.x_eq[a]
+        return -self.kp * error - self.kd * x[n + a] + self.ke * pumping
+
+    def torque(self, x: Array, v: float | None = None) -> Array:
+        """The PFL torque (m,) that gives the driven joint the acceleration v (default the law's).
+
+        Parameters
+        ----------
+        x : ndarray (2n,)
+            The state.
+        v : float, optional
+            The acceleration [rad/s^2].
+
+        Returns
+        -------
+        ndarray (m,)
+        """
+        accel = self.acceleration(x) if v is None else v
+        return self.mech._eval("pfl_torque", x, np.array([accel]), self.p)[0].reshape(-1)
+
+    def as_law(self) -> EnergySwingUpLaw:
+        """The same law for the C driver (``SwitchedController.recover``).
+
+        Returns
+        -------
+        EnergySwingUpLaw
+        """
+        return EnergySwingUpLaw(
+            params=self.p,
+            driven=self.driven,
+            kp=self.kp,
+            kd=self.kd,
+            ke=self.ke,
+            pump_rate=self.pump_rate,
+            pump_limit=self.pump_limit,
+            wrap=self.wrap,
+        )
+
 
 class SwingUpController:
     """The controller u = c(t, x): TVLQR along tables, then the LQR at the goal.
 
     Built by :func:`swingup_controller` (see the module :mod:`pendulum.studies.swing_up` for the
     laws); call it as ``controller(t, x)`` and ``reset()`` it before each run. After a call,
-    ``mode`` is ``"tvlqr"`` or ``"lqr"`` and ``switched_at`` the time of the first switch (None
-    before).
+    ``mode`` is ``"tvlqr"``, ``"lqr"`` or ``"energy"`` (the recovery) and ``switched_at`` the time
+    of the first switch to the LQR (None before).
 
     Parameters
     ----------
@@ -70,9 +229,12 @@ class SwingUpController:
     rho : float
         Switch to the LQR when (x - x_eq)' S_eq (x - x_eq) < rho (angles wrapped).
     rho_exit : float
-        And back to the TVLQR above this (>= rho; inf: never).
+        And back to the TVLQR (the recovery, with one) above this (>= rho; inf: never).
     torque_limit : ndarray (m,)
         |u_j| bounds [N m].
+    recover : PFLEnergyLaw, optional
+        The recovery: the law above ``rho_exit``, and once the table has ended outside the
+        ellipsoid; None: none.
     """
 
     def __init__(
@@ -90,8 +252,10 @@ class SwingUpController:
         rho: float,
         rho_exit: float,
         torque_limit: Array,
+        recover: PFLEnergyLaw | None = None,
     ) -> None:
         self.dof = dof
+        self.recover = recover
         self.t, self.x_ref, self.u_ref, self.K = t, x_ref, u_ref, K
         self.x_eq, self.u_eq, self.K_eq, self.S_eq = x_eq, u_eq, K_eq, S_eq
         self.rho, self.rho_exit = rho, rho_exit
@@ -110,7 +274,7 @@ class SwingUpController:
         -------
         SwitchedController
             The TVLQR tables, the LQR at the goal, S_eq, rho and rho_exit (None when infinite:
-            the switch latches).
+            the switch latches), and the recovery's energy law (``recover``) if there is one.
         """
         return SwitchedController(
             swing_up=TVLQRController(t=self.t, x_ref=self.x_ref, u_ref=self.u_ref, K=self.K),
@@ -118,6 +282,7 @@ class SwingUpController:
             S=self.S_eq,
             rho=self.rho,
             rho_out=None if math.isinf(self.rho_exit) else self.rho_exit,
+            recover=None if self.recover is None else self.recover.as_law(),
         )
 
     def reset(self) -> None:
@@ -166,13 +331,19 @@ class SwingUpController:
     def __call__(self, t: float, x: ArrayLike) -> Array:
         state = np.asarray(x, dtype=np.float64)
         level = self.level(state)
-        if self.mode == "tvlqr" and level < self.rho:
+        # the order of choose_law in simulate_general.h
+        if self.mode != "lqr" and level < self.rho:
             self.mode = "lqr"
             if self.switched_at is None:
                 self.switched_at = float(t)
         elif self.mode == "lqr" and level > self.rho_exit:
-            self.mode = "tvlqr"
-        if self.mode == "lqr":
+            self.mode = "tvlqr" if self.recover is None else "energy"
+        elif self.mode == "tvlqr" and self.recover is not None and t >= self.t[-1]:
+            self.mode = "energy"  # the table has ended outside the ellipsoid
+        if self.mode == "energy":
+            assert self.recover is not None
+            u = self.recover.torque(state)
+        elif self.mode == "lqr":
             u = _feedback(self.u_eq, self.K_eq, state_difference(state, self.x_eq, self.dof))
         else:
             x_ref, u_ref, K = self._table(float(t))
@@ -202,11 +373,18 @@ def swingup_controller(
     Q_eq: ArrayLike | None = None,
     R_eq: ArrayLike | None = None,
     rho: float = 1.0,
-    rho_exit: float = math.inf,
+    rho_exit: float | None = None,
     params: ParamsMapping = None,
     cost: SwingUpCost | None = None,
     torque_limit: ArrayLike | None = None,
     table_dt: float | None = None,
+    recover: bool = False,
+    energy_kp: float | None = None,
+    energy_kd: float | None = None,
+    energy_ke: float | None = None,
+    energy_pump: str | None = None,
+    energy_pump_limit: float | None = None,
+    energy_wrap: bool | None = None,
 ) -> SwingUpController:
     """The TVLQR swing-up with the switch to the LQR at the top, as a stateful ``u = c(t, x)``.
 
@@ -224,7 +402,8 @@ def swingup_controller(
     rho : float, optional
         Switch to the LQR when (x - x_eq)' S (x - x_eq) < rho.
     rho_exit : float, optional
-        And back to the TVLQR above this (>= rho; default never).
+        And back to the TVLQR (with ``recover``, to the energy law) above this (>= rho; default
+        never without the recovery, :data:`RECOVERY_DEFAULTS` with it).
     params : mapping, optional
         The controller's model parameters (the trajectory's when it is given).
     cost : SwingUpCost, optional
@@ -233,6 +412,20 @@ def swingup_controller(
         |u_j| bounds [N m]; default the model's torque-limit parameters.
     table_dt : float, optional
         The TVLQR tables' spacing [s]; default the trajectory's nodes.
+    recover : bool, optional
+        Add the recovery: the energy law through the collocated PFL above ``rho_exit`` and once
+        the table has ended outside the ellipsoid (a model with the collocated PFL derived).
+    energy_kp, energy_kd : float, optional
+        The recovery's PD gains on the driven joint [1/s^2], [1/s], >= 0.
+    energy_ke : float, optional
+        Its pumping gain [rad/s^2].
+    energy_pump : {"free", "driven"}, optional
+        Which joint's rate the energy error is multiplied by.
+    energy_pump_limit : float, optional
+        The saturation of that product [J rad/s], > 0.
+    energy_wrap : bool, optional
+        Whether the PD's angle error is wrapped. Each ``energy_*`` left None takes the model's
+        :data:`RECOVERY_DEFAULTS`; without ``recover`` they must stay None.
 
     Returns
     -------
@@ -243,7 +436,8 @@ def swingup_controller(
     ------
     ValueError
         A trajectory of another model, rho not > 0 or rho_exit < rho, invalid weights or
-        table_dt.
+        table_dt; ``recover`` on a model without the collocated PFL, energy gains without
+        ``recover`` or invalid ones.
     """
     from pendulum.studies import trajopt
 
@@ -256,6 +450,20 @@ def swingup_controller(
     values = {k: float(v) for k, v in zip(mech.parameter_names, trajectory.params)}
     limit = trajopt._torque_limit(mech, torque_limit, trajectory.params)
     threshold = finite_scalar("rho", rho)
+    energy = {
+        "energy_kp": energy_kp,
+        "energy_kd": energy_kd,
+        "energy_ke": energy_ke,
+        "energy_pump": energy_pump,
+        "energy_pump_limit": energy_pump_limit,
+        "energy_wrap": energy_wrap,
+    }
+    if not recover and any(value is not None for value in energy.values()):
+        given = [name for name, value in energy.items() if value is not None]
+        raise ValueError(f"{given}: the energy law's gains are the recovery's: give recover=True")
+    defaults = RECOVERY_DEFAULTS.get(mech.name, {}) if recover else {}
+    if rho_exit is None:
+        rho_exit = defaults.get("rho_exit", math.inf)
     exit_level = float(rho_exit)
     if not threshold > 0 or not exit_level >= threshold:
         raise ValueError(f"rho must be > 0 and rho_exit >= rho, got {rho}, {rho_exit}")
@@ -271,6 +479,7 @@ def swingup_controller(
         count = max(int(round(trajectory.duration / spacing)), 1)
         times = np.linspace(trajectory.t[0], trajectory.t[-1], count + 1)
     gains = trajopt.tvlqr(trajectory, Q, R, S_final=S_eq, t=times)
+    law = _recovery(mech, trajectory.params, x_eq, energy, defaults) if recover else None
     return SwingUpController(
         dof=mech.dof,
         t=gains.t,
@@ -284,6 +493,44 @@ def swingup_controller(
         rho=threshold,
         rho_exit=exit_level,
         torque_limit=limit,
+        recover=law,
+    )
+
+
+def _recovery(
+    mech: Mechanism, params: Array, x_eq: Array, given: dict[str, Any], defaults: dict[str, Any]
+) -> PFLEnergyLaw:
+    """The recovery's energy law of ``swingup_controller``'s ``energy_*`` arguments."""
+    missing = [name for name, value in given.items() if value is None and name not in defaults]
+    if missing:
+        raise ValueError(f"{missing}: {mech.name} has no recovery defaults, give every one")
+    chosen = {name: defaults[name] if value is None else value for name, value in given.items()}
+    gains = {name: finite_scalar(name, chosen[name]) for name in ("energy_kp", "energy_kd", "energy_ke")}
+    for name in ("energy_kp", "energy_kd"):
+        if not gains[name] >= 0:
+            raise ValueError(f"{name} must be >= 0, got {gains[name]}")
+    limit = finite_scalar("energy_pump_limit", chosen["energy_pump_limit"])
+    if not limit > 0:
+        raise ValueError(f"energy_pump_limit must be > 0, got {limit}")
+    pump = chosen["energy_pump"]
+    if pump not in ("driven", "free"):
+        raise ValueError(f"energy_pump must be 'driven' or 'free', got {pump!r}")
+    if not isinstance(chosen["energy_wrap"], (bool, np.bool_)):
+        raise ValueError(f"energy_wrap must be True or False, got {chosen['energy_wrap']!r}")
+    if len(mech.unactuated_joints) != 1 or mech.dof != 2:
+        raise ValueError(f"recover: the energy law needs two joints, one of them free; {mech.name} has not")
+    (free,) = mech.unactuated_joints
+    joint = (2 - free) if pump == "driven" else free - 1  # 0-based
+    return PFLEnergyLaw(
+        mech=mech,
+        params=np.asarray(params, dtype=np.float64),
+        x_eq=x_eq,
+        kp=gains["energy_kp"],
+        kd=gains["energy_kd"],
+        ke=gains["energy_ke"],
+        pump_rate=mech.dof + joint,
+        pump_limit=limit,
+        wrap=bool(chosen["energy_wrap"]),
     )
 
 
