@@ -30,6 +30,11 @@ RIGS = ("acrobot", "pendubot")
 DRIVEN = {"acrobot": 1, "pendubot": 0}  # the index of the joint the motor drives
 
 
+def _states(run: pendulum.Trajectory) -> np.ndarray:
+    """The run's states [q, qd] per sample (simulate_controller records q and dq)."""
+    return np.concatenate([run.q, run.dq], axis=1)
+
+
 def _random_points(seed: int, count: int = 50) -> tuple[np.ndarray, np.ndarray, list[dict[str, float]]]:
     """States over every angle and brisk rates, commanded accelerations, and parameter sets around
     the identified ones (each scaled by 0.7 .. 1.3)."""
@@ -164,7 +169,7 @@ def test_the_energy_law_drives_the_energy_error_to_zero(name):
     run = simulate_controller(name, c, t_final=1.6, params=params)
     assert c.switched_at is not None
     active = run.t <= c.switched_at
-    error = np.abs([c.energy_error(x) for x in run.x[active]])
+    error = np.abs([c.energy_error(x) for x in _states(run)[active]])
     t = run.t[active]
     assert error[0] == pytest.approx(c.goal_energy, rel=1e-12)
     thirds = [
@@ -182,8 +187,8 @@ def test_the_swing_up_reaches_the_top_of_model_1_1(name):
     c = pendulum.energy_swingup_controller(name, params=params)
     run = simulate_controller(name, c, t_final=4.0, params=params)
     assert c.mode == "lqr" and c.switched_at is not None and c.switched_at < 3.0
-    assert np.max(np.abs(run.u)) <= 6.0
-    error = run.x[-1] - np.array([math.pi, 0.0, 0.0, 0.0])
+    assert np.max(np.abs(run.tau)) <= 6.0
+    error = _states(run)[-1] - np.array([math.pi, 0.0, 0.0, 0.0])
     error[:2] = (error[:2] + math.pi) % (2 * math.pi) - math.pi
     assert np.max(np.abs(error)) < 1e-2
     c.reset()
@@ -192,7 +197,7 @@ def test_the_swing_up_reaches_the_top_of_model_1_1(name):
         np.zeros(4), control=c, plant=params, control_period=0.002, dt=0.002, t_final=4.0
     )
     final = np.concatenate([traj.q[-1], traj.dq[-1]])
-    assert np.max(np.abs(final - run.x[-1])) < 1e-6
+    assert np.max(np.abs(final - _states(run)[-1])) < 1e-6
 
 
 @pytest.mark.parametrize("name", RIGS)
@@ -201,7 +206,7 @@ def test_the_benchmark_run_succeeds_and_scores(name):
     params = {**pendulum.mechanism(name).defaults, **MODEL_1_1}
     c = pendulum.energy_swingup_controller(name, params=params)
     run = simulate_controller(name, c, t_final=10.0, params=params)
-    score = performance(run.t, run.x, joint_torques(name, run.u), params["l1"], params["l2"])
+    score = performance(run.t, _states(run), joint_torques(name, run.tau), params["l1"], params["l2"])
     assert score.success and score.swingup_time < 3.0
     # measured: acrobot t_s 1.69 s, score 0.454; pendubot t_s 0.72 s, score 0.527 (the torque's
     # smoothness and the velocity cost take most of it)

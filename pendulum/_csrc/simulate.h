@@ -55,7 +55,7 @@ typedef struct {
  * With energy (nonzero; lqr and S given, the table optional), a third law: the energy-based
  * swing-up through the generated collocated PFL, which recovers a run the LQR has lost. It acts
  * from the start without a table; it takes over from the LQR when V > rho_out (instead of the
- * table), and from the table once t >= t_last with V still >= rho; the LQR again when V < rho.
+ * table), and from the table once t >= t_last with V still >= rho; the LQR again when V < rho_energy (<= rho_out).
  * Its torque is the generated pfl_torque(y, v, p) of the acceleration of the driven coordinate a
  *     v = -kp e_a - kd y[NQ + a] + ke sat((E(y) - E_goal) y[pump_rate]),
  * e_a = y[a] - x_eq[a] (wrapped with energy_wrap), sat the clip to +-pump_limit, E the generated
@@ -73,6 +73,7 @@ typedef struct {
     long energy;                            /* nonzero: the energy law; 0: off, the fields below unused */
     const double *energy_p; long energy_p_stride; /* [NP] the energy law's model parameters */
     double kp, kd, ke, pump_limit;          /* its gains; pump_limit > 0 */
+    double rho_energy;                      /* the level of V that ends it */
     long driven;                            /* a: the driven coordinate, 0 .. NQ - 1 */
     long pump_rate;                         /* the state entry pumped with, 0 .. NX - 1 */
     long energy_wrap;                       /* nonzero: e_a wrapped into (-pi, pi] */

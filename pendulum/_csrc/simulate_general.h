@@ -133,7 +133,9 @@ static void choose_law(const sim_feedback *fb, feedback_lanes *f, int j, double 
             V += dx[i] * s;
         }
         /* without the energy law the mode is 0 or 1: the two-law switch as it always was */
-        if (f->mode[j] != 1 && V < fb->rho) {
+        if (f->mode[j] == 0 && V < fb->rho) {
+            f->mode[j] = 1;
+        } else if (f->mode[j] == 2 && V < fb->rho_energy) {
             f->mode[j] = 1;
         } else if (f->mode[j] == 1 && V > fb->rho_out) {
             f->mode[j] = fb->energy ? 2 : 0;

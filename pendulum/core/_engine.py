@@ -346,8 +346,10 @@ def _feedback_struct(
     struct.energy = int(energy is not None)
     if energy is not None:
         struct.energy_p, struct.energy_p_stride = column(energy.p, widths["energy_p"])
-        struct.kp, struct.kd, struct.ke, struct.pump_limit = energy.kp, energy.kd, energy.ke, energy.pump_limit
+        struct.kp, struct.kd, struct.ke = energy.kp, energy.kd, energy.ke
+        struct.pump_limit = energy.pump_limit
         struct.driven, struct.pump_rate = energy.driven, energy.pump_rate
+        struct.rho_energy = energy.rho
         struct.energy_wrap = int(energy.wrap)
     else:
         struct.energy_p, struct.energy_p_stride = ffi.NULL, 0

@@ -126,6 +126,9 @@ class EnergySwingUpLaw:
         The saturation of (E - E_goal) w [J rad/s], > 0.
     wrap : bool, optional
         Whether e_a is wrapped.
+    rho : float, optional
+        The level of V below which the LQR takes over from this law (> 0, <= the controller's
+        ``rho_out``); None: the controller's ``rho``.
     """
 
     params: ArrayLike
@@ -136,6 +139,7 @@ class EnergySwingUpLaw:
     pump_rate: int
     pump_limit: float = 1.0
     wrap: bool = True
+    rho: float | None = None
 
 
 @dataclass(frozen=True)
@@ -160,7 +164,7 @@ class SwitchedController:
         never (the switch latches).
     recover : EnergySwingUpLaw, optional
         The third law: taken instead of the table when V > ``rho_out``, and from the table once
-        its last knot has passed with V >= rho; the LQR again when V < rho. Only for models whose
+        its last knot has passed with V >= rho; the LQR again when V < its ``rho``. Only for models whose
         generated code has the collocated PFL (refused elsewhere). None: two laws, as without it.
     """
 
@@ -187,6 +191,7 @@ class EnergyRows:
     pump_rate: int
     pump_limit: float
     wrap: bool
+    rho: float  # the level that hands over to the LQR
 
 
 @dataclass(frozen=True)
@@ -214,7 +219,13 @@ class Feedback:
         def cut(a: Array | None) -> Array | None:
             return a if a is None or len(a) == 1 else a[piece]
 
-        energy = None if self.energy is None else replace(self.energy, p=cut(self.energy.p))
+        energy = (
+            None
+            if self.energy is None
+            else replace(
+                self.energy, p=self.energy.p[:1] if len(self.energy.p) == 1 else self.energy.p[piece]
+            )
+        )
         return Feedback(
             cut(self.lqr),
             cut(self.table),
@@ -297,12 +308,16 @@ def _table_rows(c: TVLQRController, nq: int, nu: int, name: str) -> tuple[Array,
 
 
 def _index(name: str, value: object, size: int) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not 0 <= value < size:
+    if (
+        isinstance(value, (bool, np.bool_))
+        or not isinstance(value, (int, np.integer))
+        or not 0 <= value < size
+    ):
         raise ValueError(f"{name} must be an integer index 0 .. {size - 1}, got {value!r}")
     return int(value)
 
 
-def _energy_rows(law: object, nq: int, name: str) -> EnergyRows:
+def _energy_rows(law: object, nq: int, name: str, rho: float, rho_out: float) -> EnergyRows:
     if not isinstance(law, EnergySwingUpLaw):
         raise ValueError(f"{name} must be an EnergySwingUpLaw or None, got {type(law).__name__}")
     p = finite_array(f"{name}.params", law.params)
@@ -314,6 +329,9 @@ def _energy_rows(law: object, nq: int, name: str) -> EnergyRows:
             raise ValueError(f"{name}.{g} must be >= 0, got {gains[g]}")
     if not gains["pump_limit"] > 0:
         raise ValueError(f"{name}.pump_limit must be > 0, got {gains['pump_limit']}")
+    level = rho if law.rho is None else finite_scalar(f"{name}.rho", law.rho)
+    if not 0 < level <= rho_out:
+        raise ValueError(f"{name}.rho must be > 0 and <= rho_out = {rho_out:g}, got {level:g}")
     return EnergyRows(
         np.ascontiguousarray(p.reshape(-1, p.shape[-1])),
         _index(f"{name}.driven", law.driven, nq),
@@ -323,6 +341,7 @@ def _energy_rows(law: object, nq: int, name: str) -> EnergyRows:
         _index(f"{name}.pump_rate", law.pump_rate, 2 * nq),
         gains["pump_limit"],
         bool(law.wrap),
+        level,
     )
 
 
@@ -355,12 +374,10 @@ def feedback_rows(controller: StateFeedback, nq: int, nu: int) -> Feedback:
                 "SwitchedController: swing_up must be a TVLQRController (or None with recover), "
                 "stabilise an LQRController"
             )
-        energy = None if recover is None else _energy_rows(recover, nq, "SwitchedController.recover")
-        table, knots = (
-            (None, 0)
-            if controller.swing_up is None
-            else _table_rows(controller.swing_up, nq, nu, "SwitchedController.swing_up")
-        )
+        swing_table: Array | None = None
+        knots = 0
+        if controller.swing_up is not None:
+            swing_table, knots = _table_rows(controller.swing_up, nq, nu, "SwitchedController.swing_up")
         lqr = _lqr_rows(controller.stabilise, nq, nu, "SwitchedController.stabilise")
         S = _per_trajectory("SwitchedController.S", controller.S, (nx, nx))
         rho = float(finite_array("SwitchedController.rho", controller.rho))
@@ -373,6 +390,9 @@ def feedback_rows(controller: StateFeedback, nq: int, nu: int) -> Feedback:
         )
         if not rho_out >= rho:
             raise ValueError(f"SwitchedController.rho_out must be >= rho = {rho:g}, got {rho_out:g}")
+        energy = (
+            None if recover is None else _energy_rows(recover, nq, "SwitchedController.recover", rho, rho_out)
+        )
         if controller.swing_up is not None and controller.swing_up.final is not None:
             raise ValueError(
                 "SwitchedController: the swing-up's final LQR is the stabilise one: give final=None"
@@ -380,7 +400,7 @@ def feedback_rows(controller: StateFeedback, nq: int, nu: int) -> Feedback:
         wrap = controller.stabilise.wrap if controller.swing_up is None else controller.swing_up.wrap
         return Feedback(
             lqr,
-            table,
+            swing_table,
             knots,
             np.ascontiguousarray(S),
             rho,

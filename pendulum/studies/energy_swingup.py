@@ -43,7 +43,8 @@ from numpy.typing import ArrayLike, NDArray
 from pendulum.core._checks import finite_array, finite_scalar
 from pendulum.core.linear_design import state_difference, weight_matrix
 from pendulum.core.mechanism import Mechanism, ParamsMapping, mechanism
-from pendulum.studies.swing_up import DEFAULT_Q, DEFAULT_R
+from pendulum.core.state_feedback import LQRController, SwitchedController
+from pendulum.studies.swing_up import DEFAULT_Q, DEFAULT_R, PFLEnergyLaw
 
 Array = NDArray[np.float64]
 
@@ -147,8 +148,42 @@ class EnergySwingUpController:
         self.free, self.driven = free - 1, 2 - free  # 0-based
         self.x_eq, self.u_eq, self.K_eq, self.S_eq = x_eq, u_eq, K_eq, S_eq
         self.torque_limit = torque_limit
-        self.goal_energy = float(mech._eval("goal_energy", params)[0][0])
+        # the outer law without its kick: the C driver's energy law (swing_up.PFLEnergyLaw)
+        self.law = PFLEnergyLaw(
+            mech=mech,
+            params=params,
+            x_eq=x_eq,
+            kp=gains.kp,
+            kd=gains.kd,
+            ke=gains.ke,
+            pump_rate=self.dof + (self.driven if gains.pump == "driven" else self.free),
+            pump_limit=1.0,
+            wrap=gains.wrap,
+            rho=gains.rho,
+        )
+        self.goal_energy = self.law.goal_energy
         self.reset()
+
+    def as_state_feedback(self) -> SwitchedController:
+        """The energy law then the LQR, for the C driver (``control=`` of ``Mechanism.simulate``).
+
+        Without the start kick and the blend: the same run as this object's under
+        :func:`pendulum.studies.swing_up.simulate_controller` when ``kick_time`` and ``blend``
+        are 0 (run it with ``control_period = dt`` and ``tau_max = self.torque_limit``); from rest
+        the acrobot's law, at an equilibrium, then stays at rest.
+
+        Returns
+        -------
+        SwitchedController
+            No table: the energy law (``recover``) from the start, the LQR once V < rho, latched.
+        """
+        return SwitchedController(
+            swing_up=None,
+            stabilise=LQRController(K=self.K_eq, x_eq=self.x_eq, u_eq=self.u_eq),
+            S=self.S_eq,
+            rho=self.gains.rho,
+            recover=self.law.as_law(),
+        )
 
     def reset(self) -> None:
         """Back to the energy law, as at the start of a run."""
@@ -168,8 +203,7 @@ class EnergySwingUpController:
         -------
         float
         """
-        state = np.asarray(x, dtype=np.float64)
-        return float(self.mech._eval("energy", state, self.p)[0][2]) - self.goal_energy
+        return self.law.energy_error(x)
 
     def level(self, x: ArrayLike) -> float:
         """The LQR's cost-to-go (x ⊖ x_eq)' S (x ⊖ x_eq), angles wrapped.
@@ -200,20 +234,16 @@ class EnergySwingUpController:
         -------
         float
         """
-        g, a, n = self.gains, self.driven, self.dof
+        g = self.gains
         if t < g.kick_time:
             return g.kick * math.sin(math.pi * t / g.kick_time)
-        w = x[n + (a if g.pump == "driven" else self.free)]
-        pumping = min(max(self.energy_error(x) * w, -1.0), 1.0)
-        error = state_difference(x, self.x_eq, n)[a] if g.wrap else x[a] - self.x_eq[a]
-        return -g.kp * error - g.kd * x[n + a] + g.ke * pumping
+        return self.law.acceleration(x)
 
     def _limited(self, u: Array) -> Array:
         return np.clip(u, -self.torque_limit, self.torque_limit)
 
     def _swing(self, t: float, x: Array) -> Array:
-        v = np.array([self.acceleration(t, x)])
-        return self._limited(self.mech._eval("pfl_torque", x, v, self.p)[0].reshape(-1))
+        return self._limited(self.law.torque(x, self.acceleration(t, x)))
 
     def _lqr(self, x: Array) -> Array:
         return self._limited(self.u_eq - self.K_eq @ state_difference(x, self.x_eq, self.dof))

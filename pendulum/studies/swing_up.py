@@ -58,22 +58,24 @@ DEFAULT_R = 100.0
 #: error is wrapped, and rho_exit, the level of the LQR's cost-to-go above which it takes over
 RECOVERY_DEFAULTS: dict[str, dict[str, Any]] = {
     "acrobot": {
-        "energy_kp": 7.172,
-        "energy_kd": 9.076,
-        "energy_ke": 90.31,
+        "energy_kp": 14.49,
+        "energy_kd": 8.0,
+        "energy_ke": 172.3,
         "energy_pump": "free",
-        "energy_pump_limit": 1.0,
+        "energy_pump_limit": 0.879,
         "energy_wrap": True,
-        "rho_exit": 50.0,
+        "energy_rho": 517.5,
+        "rho_exit": 2498.0,
     },
     "pendubot": {
-        "energy_kp": 37.64,
-        "energy_kd": 4.488,
-        "energy_ke": -5.75,
+        "energy_kp": 36.3196,
+        "energy_kd": 6.85074,
+        "energy_ke": -37.825,
         "energy_pump": "driven",
-        "energy_pump_limit": 1.0,
+        "energy_pump_limit": 1.87036,
         "energy_wrap": False,
-        "rho_exit": 50.0,
+        "energy_rho": 367.715,
+        "rho_exit": 367.715,
     },
 }
 
@@ -102,6 +104,8 @@ class PFLEnergyLaw:
         The saturation of the pumping term.
     wrap : bool
         Whether the PD's angle error is wrapped to (-pi, pi].
+    rho : float
+        The level of the LQR's cost-to-go below which the LQR takes over from this law.
 
     Raises
     ------
@@ -121,6 +125,7 @@ class PFLEnergyLaw:
         pump_rate: int,
         pump_limit: float,
         wrap: bool,
+        rho: float,
     ) -> None:
         if len(mech.unactuated_joints) != 1 or mech.dof != 2 or len(mech.input_names) != 1:
             raise ValueError(
@@ -136,6 +141,7 @@ class PFLEnergyLaw:
         self.dof, self.driven, self.free = mech.dof, 2 - free, free - 1  # 0-based
         self.kp, self.kd, self.ke = kp, kd, ke
         self.pump_rate, self.pump_limit, self.wrap = pump_rate, pump_limit, wrap
+        self.rho = rho
         self.goal_energy = float(goal[0])
 
     def energy_error(self, x: ArrayLike) -> float:
@@ -203,6 +209,7 @@ class PFLEnergyLaw:
             pump_rate=self.pump_rate,
             pump_limit=self.pump_limit,
             wrap=self.wrap,
+            rho=self.rho,
         )
 
 
@@ -332,7 +339,9 @@ class SwingUpController:
         state = np.asarray(x, dtype=np.float64)
         level = self.level(state)
         # the order of choose_law in simulate_general.h
-        if self.mode != "lqr" and level < self.rho:
+        if (self.mode == "tvlqr" and level < self.rho) or (
+            self.mode == "energy" and self.recover is not None and level < self.recover.rho
+        ):
             self.mode = "lqr"
             if self.switched_at is None:
                 self.switched_at = float(t)
@@ -378,13 +387,14 @@ def swingup_controller(
     cost: SwingUpCost | None = None,
     torque_limit: ArrayLike | None = None,
     table_dt: float | None = None,
-    recover: bool = False,
+    recover: bool | None = None,
     energy_kp: float | None = None,
     energy_kd: float | None = None,
     energy_ke: float | None = None,
     energy_pump: str | None = None,
     energy_pump_limit: float | None = None,
     energy_wrap: bool | None = None,
+    energy_rho: float | None = None,
 ) -> SwingUpController:
     """The TVLQR swing-up with the switch to the LQR at the top, as a stateful ``u = c(t, x)``.
 
@@ -415,6 +425,8 @@ def swingup_controller(
     recover : bool, optional
         Add the recovery: the energy law through the collocated PFL above ``rho_exit`` and once
         the table has ended outside the ellipsoid (a model with the collocated PFL derived).
+        Default: on for the models of :data:`RECOVERY_DEFAULTS` (the acrobot and the pendubot,
+        where it lifts the benchmark's robustness score), off for the others.
     energy_kp, energy_kd : float, optional
         The recovery's PD gains on the driven joint [1/s^2], [1/s], >= 0.
     energy_ke : float, optional
@@ -424,8 +436,11 @@ def swingup_controller(
     energy_pump_limit : float, optional
         The saturation of that product [J rad/s], > 0.
     energy_wrap : bool, optional
-        Whether the PD's angle error is wrapped. Each ``energy_*`` left None takes the model's
-        :data:`RECOVERY_DEFAULTS`; without ``recover`` they must stay None.
+        Whether the PD's angle error is wrapped.
+    energy_rho : float, optional
+        The level of V below which the LQR takes over from the energy law (> 0, <= rho_exit).
+        Each ``energy_*`` left None takes the model's
+        :data:`RECOVERY_DEFAULTS`; without the recovery they must stay None.
 
     Returns
     -------
@@ -457,7 +472,10 @@ def swingup_controller(
         "energy_pump": energy_pump,
         "energy_pump_limit": energy_pump_limit,
         "energy_wrap": energy_wrap,
+        "energy_rho": energy_rho,
     }
+    if recover is None:
+        recover = mech.name in RECOVERY_DEFAULTS
     if not recover and any(value is not None for value in energy.values()):
         given = [name for name, value in energy.items() if value is not None]
         raise ValueError(f"{given}: the energy law's gains are the recovery's: give recover=True")
@@ -479,7 +497,7 @@ def swingup_controller(
         count = max(int(round(trajectory.duration / spacing)), 1)
         times = np.linspace(trajectory.t[0], trajectory.t[-1], count + 1)
     gains = trajopt.tvlqr(trajectory, Q, R, S_final=S_eq, t=times)
-    law = _recovery(mech, trajectory.params, x_eq, energy, defaults) if recover else None
+    law = _recovery(mech, trajectory.params, x_eq, energy, defaults, exit_level) if recover else None
     return SwingUpController(
         dof=mech.dof,
         t=gains.t,
@@ -498,7 +516,12 @@ def swingup_controller(
 
 
 def _recovery(
-    mech: Mechanism, params: Array, x_eq: Array, given: dict[str, Any], defaults: dict[str, Any]
+    mech: Mechanism,
+    params: Array,
+    x_eq: Array,
+    given: dict[str, Any],
+    defaults: dict[str, Any],
+    rho_exit: float,
 ) -> PFLEnergyLaw:
     """The recovery's energy law of ``swingup_controller``'s ``energy_*`` arguments."""
     missing = [name for name, value in given.items() if value is None and name not in defaults]
@@ -512,6 +535,9 @@ def _recovery(
     limit = finite_scalar("energy_pump_limit", chosen["energy_pump_limit"])
     if not limit > 0:
         raise ValueError(f"energy_pump_limit must be > 0, got {limit}")
+    level = finite_scalar("energy_rho", chosen["energy_rho"])
+    if not 0 < level <= rho_exit:
+        raise ValueError(f"energy_rho must be > 0 and <= rho_exit = {rho_exit:g}, got {level:g}")
     pump = chosen["energy_pump"]
     if pump not in ("driven", "free"):
         raise ValueError(f"energy_pump must be 'driven' or 'free', got {pump!r}")
@@ -531,6 +557,7 @@ def _recovery(
         pump_rate=mech.dof + joint,
         pump_limit=limit,
         wrap=bool(chosen["energy_wrap"]),
+        rho=level,
     )
 
 
