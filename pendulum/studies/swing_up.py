@@ -11,13 +11,13 @@ controllers, so a run in another simulator can be compared with the batch engine
 - the switch: to the LQR when (x ⊖ x_eq)' S (x ⊖ x_eq) < rho, back to the TVLQR only above
   ``rho_exit`` (without the recovery; default: never), angles wrapped
   (:func:`pendulum.core.linear_design.state_difference`);
-- the recovery (``recover``, on by default for the acrobot and the pendubot): a third law, the energy-based swing-up
-  through the generated collocated PFL (:class:`PFLEnergyLaw`, the law of
+- the recovery (``recover``, on by default for the acrobot and the pendubot): a third law, the
+  energy-based swing-up through the generated collocated PFL (:class:`PFLEnergyLaw`, the law of
   :mod:`pendulum.studies.energy_swingup` without its start kick), taken when the state leaves the
   LQR's ellipsoid, (x ⊖ x_eq)' S (x ⊖ x_eq) > ``rho_exit``, or when the TVLQR table has ended
-  outside it (V >= rho); back to the LQR when V < ``energy_rho``. A run knocked out of the LQR's basin (a
-  torque pulse), or one the table misses (a heavier link, noisy velocities), swings up again
-  instead of tracking a table whose time has passed;
+  outside it (V >= rho); back to the LQR when V < ``energy_rho``. A run knocked out of the LQR's
+  basin (a torque pulse), or one the table misses (a heavier link), swings up again instead of
+  tracking a table whose time has passed;
 - sat: clipped to |u_j| <= the torque limit.
 
 :meth:`SwingUpController.as_state_feedback` gives the same law as the C driver's
