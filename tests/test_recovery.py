@@ -220,6 +220,7 @@ def test_swingup_controllers_recovery_arguments() -> None:
         _controller("acrobot", recover=False, energy_kp=1.0)
     with pytest.raises(ValueError, match="energy_rho must be > 0 and <= rho_exit"):
         _controller("acrobot", recover=True, rho_exit=10.0, energy_rho=20.0)
+    assert _controller("acrobot", rho_exit=10.0).recover.rho == 10.0  # type: ignore[union-attr]
     with pytest.raises(ValueError, match="energy_pump must be"):
         _controller("acrobot", recover=True, energy_pump="both")
     controller = _controller("pendubot", recover=True, energy_kp=3.0, rho_exit=400.0)

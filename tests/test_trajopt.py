@@ -143,7 +143,9 @@ def test_the_controller_swings_up_and_balances(
 def test_the_controllers_arithmetic(swingup: SwingUpTrajectory, controller: SwingUpController) -> None:
     gains = tvlqr(swingup, Q, R, S_final=controller.S_eq)
     assert np.max(np.abs(controller.K - gains.K)) == 0.0  # the controller's table is the TVLQR's
-    controller = swingup_controller(swingup.model, trajectory=swingup, Q=Q, R=R, rho=0.5, rho_exit=2.0)
+    controller = swingup_controller(
+        swingup.model, trajectory=swingup, Q=Q, R=R, rho=0.5, rho_exit=2.0, recover=False
+    )
     mech = pendulum.mechanism(swingup.model)
     K_eq, S_eq, _ = mech.lqr(Q, R, x_eq=GOAL, params=MODEL_1_1)
     t = 0.537

@@ -439,7 +439,8 @@ def swingup_controller(
     energy_wrap : bool, optional
         Whether the PD's angle error is wrapped.
     energy_rho : float, optional
-        The level of V below which the LQR takes over from the energy law (> 0, <= rho_exit).
+        The level of V below which the LQR takes over from the energy law (> 0, <= rho_exit;
+        the default is lowered to rho_exit when that is below it).
         Each ``energy_*`` left None takes the model's
         :data:`RECOVERY_DEFAULTS`; without the recovery they must stay None.
 
@@ -536,7 +537,12 @@ def _recovery(
     limit = finite_scalar("energy_pump_limit", chosen["energy_pump_limit"])
     if not limit > 0:
         raise ValueError(f"energy_pump_limit must be > 0, got {limit}")
-    level = finite_scalar("energy_rho", chosen["energy_rho"])
+    # a default level never above a rho_exit the caller chose: the hysteresis stays
+    level = (
+        min(float(defaults["energy_rho"]), rho_exit)
+        if given["energy_rho"] is None and "energy_rho" in defaults
+        else finite_scalar("energy_rho", chosen["energy_rho"])
+    )
     if not 0 < level <= rho_exit:
         raise ValueError(f"energy_rho must be > 0 and <= rho_exit = {rho_exit:g}, got {level:g}")
     pump = chosen["energy_pump"]
