@@ -35,6 +35,7 @@ from pendulum.paper.model import Model, model
 from pendulum.paper.params import PendulumParams
 from pendulum.paper.simulate import SampledTorque, SimulationResult, simulate, simulate_batch
 from pendulum.studies.benchmark import BenchmarkResult, RobustnessResult, run_benchmark
+from pendulum.studies.benchmark_tuning import BenchmarkTuning, load_benchmark_tuning, tune_benchmark
 from pendulum.studies.energy_swingup import EnergySwingUpController, energy_swingup_controller
 from pendulum.studies.identification import Identification, identify
 from pendulum.studies.margins import RatioInterval, StabilityMargins, stability_margins
@@ -64,6 +65,7 @@ __all__ = [
     "PAPER_REFERENCE",
     "BatchResult",
     "BenchmarkResult",
+    "BenchmarkTuning",
     "CallableReference",
     "CompilerNotFound",
     "Controller",
@@ -100,6 +102,7 @@ __all__ = [
     "energy_swingup_controller",
     "equilibria",
     "identify",
+    "load_benchmark_tuning",
     "load_mechanism",
     "load_parameters",
     "lq_gains",
@@ -117,5 +120,6 @@ __all__ = [
     "simulate_controller",
     "stability_margins",
     "swingup_controller",
+    "tune_benchmark",
     "tune_weights",
 ]

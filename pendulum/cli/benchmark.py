@@ -3,6 +3,11 @@
 Writes into --out: ``benchmark.json`` (performance, robustness, what was run), the nominal run as
 ``sim_swingup.csv`` with the rig's column names, ``timeseries.png``, ``swingup.gif`` and, with the
 robustness sets, ``robustness.png``.
+
+With ``--tune`` the controller's knobs are first tuned for the scores
+(:func:`pendulum.tune_benchmark`), the tuning written as ``tuning.json`` beside the benchmark of
+the tuned controller; ``--tuned FILE`` benchmarks a saved tuning's controller. Ctrl-C during a
+tuning writes the best so far to ``tuning.json`` (marked interrupted), no benchmark, exit 130.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ import argparse
 import csv
 import io
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -94,6 +100,61 @@ def report(result: Any) -> dict[str, Any]:
     return data
 
 
+def objective_value(text: str) -> str | float:
+    """``--objective``: robustness, performance or a weight w in [0, 1] of the mix."""
+    if text in ("robustness", "performance"):
+        return text
+    try:
+        weight = float(text)
+    except ValueError:
+        weight = math.nan
+    if not 0 <= weight <= 1:
+        raise ValueError(f"--objective must be robustness, performance or a weight in [0, 1], got {text!r}")
+    return weight
+
+
+class _TuningProgress(_StageProgress):
+    """``progress(evaluation, budget, best)`` of a tuning as the stage line."""
+
+    def evaluation(self, done: int, total: int, best: float) -> None:
+        self(f"tuning {done}/{total}, best {best:.4f}", done, total)
+
+
+def _tuned(args: argparse.Namespace, out: Path) -> Any:
+    """The tuning of --tune (written to out/tuning.json) or of --tuned FILE, else None."""
+    from pendulum.studies import benchmark_tuning as bt
+
+    if args.tuned is not None:
+        tuning = bt.load_benchmark_tuning(args.tuned)
+        if tuning.model != args.model:
+            raise ValueError(f"--tuned: {args.tuned!r} is a tuning of {tuning.model}, not of {args.model}")
+        return tuning
+    if not args.tune:
+        return None
+    progress = _TuningProgress()
+    try:
+        tuning = bt.tune_benchmark(
+            args.model,
+            objective=objective_value(args.objective),
+            performance_floor=args.performance_floor,
+            budget=args.budget,
+            seed=args.seed,
+            progress=progress.evaluation,
+        )
+    finally:
+        progress.close()
+    out.mkdir(parents=True, exist_ok=True)
+    tuning.save(out / "tuning.json")
+    if tuning.interrupted:
+        print(
+            f"interrupted after {len(tuning.history)} evaluations: wrote the best so far to "
+            f"{out / 'tuning.json'}, no benchmark",
+            file=sys.stderr,
+        )
+        raise KeyboardInterrupt
+    return tuning
+
+
 def run(args: argparse.Namespace) -> int:
     from pendulum.core._outputs import check_file
     from pendulum.studies.benchmark import MODELS, run_benchmark
@@ -102,19 +163,42 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--model must be one of {', '.join(MODELS)}, got {args.model!r}")
     if args.seed < 0:
         raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
+    if args.tune and args.tuned is not None:
+        raise ValueError("--tune and --tuned exclude each other: tune anew, or benchmark a saved tuning")
+    if not args.tune and (
+        args.budget is not None or args.objective is not None or args.performance_floor is not None
+    ):
+        raise ValueError("--budget, --objective and --performance-floor need --tune")
+    if args.tune:
+        args.budget = 60 if args.budget is None else args.budget
+        args.objective = "robustness" if args.objective is None else args.objective
+        objective_value(args.objective)
+        if args.budget < 1:
+            raise ValueError(f"--budget must be an integer >= 1, got {args.budget}")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out must be a directory, got the file {args.out!r}")
     names = ["benchmark.json", "sim_swingup.csv", "timeseries.png", "swingup.gif", "robustness.png"]
-    for name in names:
+    for name in names + (["tuning.json"] if args.tune else []):
         check_file("--out", str(out / name))
+    tuning = _tuned(args, out)
     progress = _StageProgress()
     try:
         result = run_benchmark(
-            args.model, seed=args.seed, robustness=not args.no_robustness, progress=progress
+            args.model,
+            controller=None if tuning is None else tuning.controller(),
+            seed=args.seed,
+            robustness=not args.no_robustness,
+            progress=progress,
         )
     finally:
         progress.close()
+    if tuning is not None:
+        result.settings["tuning"] = {
+            "file": str(out / "tuning.json") if args.tune else str(args.tuned),
+            "knobs": tuning.knobs,
+            "objective": tuning.objective,
+        }
     from pendulum.paper import benchmark_figures as figures
 
     out.mkdir(parents=True, exist_ok=True)
@@ -132,6 +216,8 @@ def run(args: argparse.Namespace) -> int:
     if result.robustness is not None:
         rob = result.robustness
         line += f", robustness {rob.score:.3f} ({rob.seconds:.1f} s)"
+    if tuning is not None:
+        line += f" [tuned: {tuning.objective}, {len(tuning.history)} evaluations]"
     print(f"{line}; wrote {out}")
     return 0
 
@@ -153,5 +239,35 @@ def add_parser(subparsers: Any) -> None:
     )
     bench.add_argument(
         "--no-robustness", action="store_true", help="only the nominal run (no robustness sets)"
+    )
+    bench.add_argument(
+        "--tune",
+        action="store_true",
+        help="first tune the controller's knobs for the scores; writes tuning.json beside the benchmark",
+    )
+    bench.add_argument(
+        "--budget",
+        type=int,
+        default=None,
+        metavar="N",
+        help="--tune: the evaluations (default 60, ~1-5 s each)",
+    )
+    bench.add_argument(
+        "--objective",
+        default=None,
+        metavar="OBJ",
+        help="--tune: robustness (default; with the performance floor), performance, or a weight w in "
+        "[0, 1] of w*performance + (1-w)*robustness",
+    )
+    bench.add_argument(
+        "--performance-floor",
+        type=float,
+        default=None,
+        metavar="P",
+        help="--tune --objective robustness: the nominal performance score to keep (default the "
+        "leaderboard's best: acrobot 0.655, pendubot 0.682)",
+    )
+    bench.add_argument(
+        "--tuned", default=None, metavar="FILE", help="benchmark the controller of a saved tuning.json"
     )
     bench.set_defaults(run=run, parser=bench)
