@@ -417,7 +417,7 @@ class BenchmarkTuning:
     seconds : float
         The wall time of the tuning [s].
     versions : dict
-        The versions of pendulum, numpy and casadi it ran with.
+        The versions of the package (``package``), numpy and casadi it ran with.
     """
 
     model: str
@@ -984,7 +984,7 @@ def tune_benchmark(
         interrupted=interrupted,
         seconds=time.perf_counter() - began,
         versions={
-            "pendulum": __version__,
+            "package": __version__,
             "numpy": np.__version__,
             "casadi": importlib.metadata.version("casadi"),
         },
