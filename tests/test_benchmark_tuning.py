@@ -373,3 +373,27 @@ def test_the_shipped_acrobot_tuning_rebuilds_its_scores() -> None:
     assert score.score == tuning.scores["tuning"].performance
     result = bm.robustness("acrobot", controller, seed=tuning.held_out_seed)
     assert result.score == tuning.scores["held_out"].robustness
+
+
+def test_the_controller_samples_keep_the_starts_trajectory(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The start's units map back to its exact values (0.3 by its logarithm is 0.30000000000000004):
+    one trajectory optimisation for the start and the controller knobs' samples, not two."""
+    optimised = []
+    real = bt._optimised
+
+    def counting(model: str, settings: Any) -> Any:
+        optimised.append(dict(settings))
+        return real(model, settings)
+
+    monkeypatch.setattr(bt, "_optimised", counting)
+    space = {**SPACE, "trajectory.velocity": bt.Knob(0.03, 3.0, start=0.3)}
+    assert space["trajectory.velocity"].value(space["trajectory.velocity"].unit(0.3)) != 0.3
+    tuning = bt.tune_benchmark("acrobot", **{**SETTINGS, "space": space, "budget": 4})
+    assert [h["stage"] for h in tuning.history] == [
+        "start",
+        "controller sample",
+        "pattern 0.25",
+        "pattern 0.25",
+    ]
+    assert all(h["knobs"]["trajectory.velocity"] == 0.3 for h in tuning.history[:3])
+    assert len(optimised) == 1 + (tuning.history[3]["knobs"]["trajectory.velocity"] != 0.3)

@@ -729,7 +729,14 @@ class _Evaluator:
         self.seen: dict[tuple[float, ...], Scores] = {}
 
     def knobs(self, unit: Sequence[float] | np.ndarray) -> dict[str, float]:
-        return {name: self.space[name].value(u) for name, u in zip(self.names, unit)}
+        """The knobs at ``unit``; a coordinate at the start's is the start's value itself, not
+        value(unit(start)), which may differ in the last bit: a sample of the controller knobs
+        then keeps the start's trajectory (cached) instead of re-optimising a copy of it."""
+        out = {}
+        for name, u in zip(self.names, unit):
+            knob = self.space[name]
+            out[name] = knob.initial if u == knob.unit(knob.initial) else knob.value(u)
+        return out
 
     def value(self, performance: float, success: bool, robustness: float) -> float:
         kind, weight, floor = self.objective
