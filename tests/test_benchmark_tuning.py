@@ -386,8 +386,9 @@ def test_the_controller_samples_keep_the_starts_trajectory(monkeypatch: pytest.M
         return real(model, settings)
 
     monkeypatch.setattr(bt, "_optimised", counting)
-    space = {**SPACE, "trajectory.velocity": bt.Knob(0.03, 3.0, start=0.3)}
-    assert space["trajectory.velocity"].value(space["trajectory.velocity"].unit(0.3)) != 0.3
+    velocity = bt.Knob(0.03, 3.0, start=0.3)
+    assert velocity.value(velocity.unit(0.3)) != 0.3
+    space = {**SPACE, "trajectory.velocity": velocity}
     tuning = bt.tune_benchmark("acrobot", **{**SETTINGS, "space": space, "budget": 4})
     assert [h["stage"] for h in tuning.history] == [
         "start",
