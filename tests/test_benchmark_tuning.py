@@ -117,6 +117,8 @@ def _edited(tmp_path: Path, edit: Any) -> Path:
         ),
         (lambda d: d.pop("history"), "it has no 'history'"),
         (lambda d: d.update(params={"Ir": 1.0}), "params must be the benchmark's model 1.1"),
+        (lambda d: d.update(fixed={"wind": 1.0}), "fixed: 'wind' is not a keyword of swingup_controller"),
+        (lambda d: d.update(fixed={"rho": 1.0}), "fixed: 'rho' is a knob of the space too"),
     ],
 )
 def test_bad_files_are_refused(tmp_path: Path, edit: Any, message: str) -> None:
@@ -202,6 +204,33 @@ def test_the_knobs_set_the_controllers_arguments() -> None:
     assert bt.controller_arguments({"rho_exit_ratio": bt.NEVER_EXIT})[1]["rho_exit"] == math.inf
 
 
+def test_fixed_keywords_are_held_stored_and_rebuilt(tmp_path: Path) -> None:
+    """A keyword held fixed (here the TVLQR tables' spacing) in every evaluation and in the rebuild."""
+    tuning = bt.tune_benchmark("acrobot", fixed={"table_dt": 0.1}, **{**SETTINGS, "budget": 1})
+    assert tuning.fixed == {"table_dt": 0.1}
+    loaded = bt.load_benchmark_tuning(tuning.save(tmp_path / "t.json"))
+    assert loaded.fixed == {"table_dt": 0.1}
+    controller = loaded.controller()
+    assert len(controller.t) == 26  # 2.5 s by 0.1 s, not the coarse trajectory's 51 nodes
+    score = bm.performance_of("acrobot", bm.nominal_run("acrobot", controller))
+    assert score.score == tuning.scores["tuning"].performance
+
+
+def test_fixed_keywords_are_checked() -> None:
+    _, kwargs = bt.controller_arguments({"rho_exit_ratio": 4.0, "R_eq_scale": 2.0}, {"rho": 2.0, "R": 30.0})
+    assert kwargs["rho_exit"] == 8.0 and kwargs["R_eq"] == 60.0  # scaled by the fixed rho and R
+    with pytest.raises(ValueError, match="fixed: 'wind' is not a keyword of swingup_controller"):
+        bt.check_fixed({"wind": 1})
+    with pytest.raises(ValueError, match="fixed: 'params' is not a keyword"):
+        bt.check_fixed({"params": None})  # the tuning fixes the benchmark's model 1.1 itself
+    with pytest.raises(ValueError, match="fixed: 'R' is a knob of the space too"):
+        bt.check_fixed({"R": 1.0}, ["R"])
+    with pytest.raises(ValueError, match="must be a number, a string, a boolean or None"):
+        bt.check_fixed({"rho": [1.0]})
+    with pytest.raises(ValueError, match="fixed: 'rho' is a knob of the space too"):
+        bt.tune_benchmark("acrobot", fixed={"rho": 1.0}, **SETTINGS)
+
+
 def test_a_new_keyword_of_the_controller_is_a_knob(monkeypatch: pytest.MonkeyPatch) -> None:
     """The knobs are data: a keyword swingup_controller gains (a recovery mode's) is tunable as is."""
 
@@ -212,6 +241,7 @@ def test_a_new_keyword_of_the_controller_is_a_knob(monkeypatch: pytest.MonkeyPat
 
     monkeypatch.setattr(bt, "swingup_controller", swingup_controller)
     assert bt.check_knob_name("recovery_gain") == "recovery_gain"
+    assert bt.check_fixed({"recovery_gain": 0.5}) == {"recovery_gain": 0.5}
     assert bt.controller_arguments({"recovery_gain": 2.5})[1]["recovery_gain"] == 2.5
     with pytest.raises(ValueError, match="unknown knob 'R'"):
         bt.check_knob_name("R")  # not a keyword of this controller

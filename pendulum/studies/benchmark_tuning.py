@@ -230,6 +230,36 @@ def _space(space: Mapping[str, Any] | None, model: str) -> dict[str, Knob]:
     return {k: Knob(v.low, v.high, log=v.log, start=v.initial) for k, v in out.items()}
 
 
+def check_fixed(fixed: Mapping[str, Any] | None, knobs: Sequence[str] = ()) -> dict[str, Any]:
+    """``fixed`` as a dict if each name is a keyword of :func:`pendulum.swingup_controller` (one
+    a knob may be, not one of the knobs) with a JSON scalar value, else ValueError.
+
+    Parameters
+    ----------
+    fixed : mapping or None
+        Keyword -> value, held fixed in every evaluation (e.g. a recovery mode switched off).
+    knobs : sequence of str, optional
+        The tuned knobs' names.
+
+    Returns
+    -------
+    dict
+    """
+    out: dict[str, Any] = {}
+    keywords = _controller_keywords()
+    for name, value in (fixed or {}).items():
+        if name not in keywords:
+            raise ValueError(f"fixed: {name!r} is not a keyword of swingup_controller a tuning may set")
+        if name in knobs:
+            raise ValueError(f"fixed: {name!r} is a knob of the space too")
+        if value is not None and not isinstance(value, (bool, int, float, str)):
+            raise ValueError(f"fixed: {name!r} must be a number, a string, a boolean or None, got {value!r}")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"fixed: {name!r} must be finite, got {value!r}")
+        out[str(name)] = value
+    return out
+
+
 def _trajectory_settings(model: str, trajectory: Mapping[str, float] | None) -> dict[str, float]:
     """The trajectory's settings no knob overrides: the default's, TRAJECTORY_FIXED, ``trajectory``."""
     settings = {**{k: float(v) for k, v in bm.DEFAULT_TRAJECTORY[model].items()}, **TRAJECTORY_FIXED}
@@ -242,13 +272,17 @@ def _trajectory_settings(model: str, trajectory: Mapping[str, float] | None) -> 
     return {k: float(v) for k, v in settings.items()}
 
 
-def controller_arguments(knobs: Mapping[str, float]) -> tuple[dict[str, float], dict[str, Any]]:
+def controller_arguments(
+    knobs: Mapping[str, float], fixed: Mapping[str, Any] | None = None
+) -> tuple[dict[str, float], dict[str, Any]]:
     """The trajectory's settings and :func:`pendulum.swingup_controller`'s keywords that knobs set.
 
     Parameters
     ----------
     knobs : mapping
         Knob name -> value (see the module for the names).
+    fixed : mapping, optional
+        Keywords held fixed (``R`` and ``rho`` among them scale ``R_eq_scale`` and ``rho_exit_ratio``).
 
     Returns
     -------
@@ -258,7 +292,7 @@ def controller_arguments(knobs: Mapping[str, float]) -> tuple[dict[str, float], 
     """
     trajectory: dict[str, float] = {}
     Q = [float(v) for v in DEFAULT_Q]
-    kwargs: dict[str, Any] = {}
+    kwargs: dict[str, Any] = dict(fixed or {})
     for name, value in knobs.items():
         check_knob_name(name)
         v = float(value)
@@ -301,6 +335,7 @@ def build_controller(
     knobs: Mapping[str, float],
     trajectory: Mapping[str, float],
     cache: dict[Any, Any] | None = None,
+    fixed: Mapping[str, Any] | None = None,
 ) -> SwingUpController:
     """The controller of ``knobs``: the trajectory of ``trajectory`` with the knobs' overrides
     (optimised on model 1.1, or taken from ``cache``), then :func:`pendulum.swingup_controller`.
@@ -315,12 +350,14 @@ def build_controller(
         The trajectory's settings (duration, intervals, substeps, SwingUpCost fields).
     cache : dict, optional
         Trajectories by their settings, filled here.
+    fixed : mapping, optional
+        Further keywords of :func:`pendulum.swingup_controller`, held fixed.
 
     Returns
     -------
     SwingUpController
     """
-    overrides, kwargs = controller_arguments(knobs)
+    overrides, kwargs = controller_arguments(knobs, fixed)
     settings = {**trajectory, **overrides}
     key = tuple(sorted(settings.items()))
     if cache is not None and key in cache:
@@ -394,6 +431,8 @@ class BenchmarkTuning:
     trajectory : dict
         The trajectory's settings no knob set (duration, intervals, substeps, SwingUpCost fields);
         with the knobs they rebuild the controller (:meth:`controller`).
+    fixed : dict
+        The other keywords of :func:`pendulum.swingup_controller` the tuning held fixed.
     objective : str
         ``"robustness"``, ``"performance"`` or ``"mix"``.
     weight : float or None
@@ -424,6 +463,7 @@ class BenchmarkTuning:
     knobs: dict[str, float]
     space: dict[str, Knob]
     trajectory: dict[str, float]
+    fixed: dict[str, Any]
     objective: str
     weight: float | None
     performance_floor: float | None
@@ -459,7 +499,7 @@ class BenchmarkTuning:
         -------
         SwingUpController
         """
-        return build_controller(self.model, self.knobs, self.trajectory)
+        return build_controller(self.model, self.knobs, self.trajectory, fixed=self.fixed)
 
     def as_dict(self) -> dict[str, Any]:
         """The JSON content of :meth:`save`."""
@@ -470,6 +510,7 @@ class BenchmarkTuning:
             "knobs": dict(self.knobs),
             "space": {k: v.as_dict() for k, v in self.space.items()},
             "trajectory": dict(self.trajectory),
+            "fixed": dict(self.fixed),
             "params": dict(bs.MODEL_1_1),
             "objective": self.objective,
             "weight": self.weight,
@@ -644,6 +685,12 @@ def load_benchmark_tuning(path: str | Path) -> BenchmarkTuning:
                 )
         except ValueError as error:
             raise _fail(path, str(error)) from None
+        if not isinstance(data["fixed"], dict):
+            raise _fail(path, "fixed must be an object")
+        try:
+            held = check_fixed(data["fixed"], list(space))
+        except ValueError as error:
+            raise _fail(path, str(error)) from None
         objective = data["objective"]
         if objective not in ("robustness", "performance", "mix"):
             raise _fail(path, f"objective must be robustness, performance or mix, got {objective!r}")
@@ -685,6 +732,7 @@ def load_benchmark_tuning(path: str | Path) -> BenchmarkTuning:
             knobs=chosen,
             space=space,
             trajectory=trajectory,
+            fixed=held,
             objective=objective,
             weight=weight,
             performance_floor=floor,
@@ -720,8 +768,9 @@ class _Evaluator:
         criteria: tuple[str, ...],
         seed: int,
         threads: int | None,
+        fixed: dict[str, Any],
     ) -> None:
-        self.model, self.space, self.trajectory = model, space, trajectory
+        self.model, self.space, self.trajectory, self.fixed = model, space, trajectory, fixed
         self.objective, self.criteria, self.seed, self.threads = objective, criteria, seed, threads
         self.names = list(space)
         self.trajectories: dict[Any, Any] = {}
@@ -767,7 +816,7 @@ class _Evaluator:
         began = time.perf_counter()
         error = None
         try:
-            controller = build_controller(self.model, knobs, self.trajectory, self.trajectories)
+            controller = build_controller(self.model, knobs, self.trajectory, self.trajectories, self.fixed)
             scores = self.scores(controller, self.seed)
         except KeyboardInterrupt:
             raise
@@ -831,6 +880,7 @@ def tune_benchmark(
     held_out_seed: int | None = None,
     criteria: Sequence[str] = bm.CRITERIA,
     trajectory: Mapping[str, float] | None = None,
+    fixed: Mapping[str, Any] | None = None,
     start: Mapping[str, float] | None = None,
     progress: Progress | None = None,
     threads: int | None = None,
@@ -861,6 +911,9 @@ def tune_benchmark(
     trajectory : mapping, optional
         The trajectory's settings no knob sets (``duration``, ``intervals``, ``substeps``,
         SwingUpCost fields); default the benchmark's default controller's.
+    fixed : mapping, optional
+        Other keywords of :func:`pendulum.swingup_controller`, held fixed (not knobs), e.g. a
+        mode switched off; stored, so that :meth:`BenchmarkTuning.controller` rebuilds the same.
     start : mapping, optional
         Knob name -> start value, overriding the space's starts.
     progress : callable, optional
@@ -903,8 +956,9 @@ def tune_benchmark(
     sets = tuple(criteria)
     if not sets or set(sets) - set(bm.CRITERIA) or len(set(sets)) != len(sets):
         raise ValueError(f"criteria must be some of {list(bm.CRITERIA)}, each once, got {list(criteria)}")
-    fixed = _trajectory_settings(name, trajectory)
-    evaluate = _Evaluator(name, knobs_space, fixed, kind, sets, seed, threads)
+    settings = _trajectory_settings(name, trajectory)
+    held = check_fixed(fixed, list(knobs_space))
+    evaluate = _Evaluator(name, knobs_space, settings, kind, sets, seed, threads, held)
     began = time.perf_counter()
     names = evaluate.names
     x0 = np.array([knobs_space[n].unit(knobs_space[n].initial) for n in names])
@@ -965,7 +1019,7 @@ def tune_benchmark(
         try:
             # the choice and the start on the held-out draws (their trajectories are cached)
             for knobs, into in ((best["knobs"], scores), (start_knobs, before)):
-                controller = build_controller(name, knobs, fixed, evaluate.trajectories)
+                controller = build_controller(name, knobs, settings, evaluate.trajectories, held)
                 into["held_out"] = evaluate.scores(controller, other)
         except KeyboardInterrupt:
             interrupted = True
@@ -977,7 +1031,8 @@ def tune_benchmark(
         model=name,
         knobs=dict(best["knobs"]),
         space=knobs_space,
-        trajectory=fixed,
+        trajectory=settings,
+        fixed=held,
         objective=kind[0],
         weight=kind[1],
         performance_floor=kind[2],
