@@ -35,6 +35,7 @@ from pendulum.paper.model import Model, model
 from pendulum.paper.params import PendulumParams
 from pendulum.paper.simulate import SampledTorque, SimulationResult, simulate, simulate_batch
 from pendulum.studies.benchmark import BenchmarkResult, RobustnessResult, run_benchmark
+from pendulum.studies.benchmark_tuning import BenchmarkTuning, load_benchmark_tuning, tune_benchmark
 from pendulum.studies.energy_swingup import EnergySwingUpController, energy_swingup_controller
 from pendulum.studies.identification import Identification, identify
 from pendulum.studies.margins import RatioInterval, StabilityMargins, stability_margins
@@ -71,6 +72,7 @@ __all__ = [
     "BasinSlice",
     "BatchResult",
     "BenchmarkResult",
+    "BenchmarkTuning",
     "CallableReference",
     "CompilerNotFound",
     "Controller",
@@ -109,6 +111,7 @@ __all__ = [
     "energy_swingup_controller",
     "equilibria",
     "identify",
+    "load_benchmark_tuning",
     "load_mechanism",
     "load_parameters",
     "lq_gains",
@@ -127,5 +130,6 @@ __all__ = [
     "simulate_controller",
     "stability_margins",
     "swingup_controller",
+    "tune_benchmark",
     "tune_weights",
 ]
