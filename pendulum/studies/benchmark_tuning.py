@@ -56,7 +56,13 @@ from pendulum.core._repr import compact_repr
 from pendulum.core.mechanism import Mechanism
 from pendulum.studies import benchmark as bm
 from pendulum.studies import benchmark_scores as bs
-from pendulum.studies.swing_up import DEFAULT_Q, DEFAULT_R, SwingUpController, swingup_controller
+from pendulum.studies.swing_up import (
+    DEFAULT_Q,
+    DEFAULT_R,
+    RECOVERY_DEFAULTS,
+    SwingUpController,
+    swingup_controller,
+)
 
 #: the saved file's kind and version (:meth:`BenchmarkTuning.save`)
 FORMAT = "pendulum.benchmark_tuning"
@@ -154,18 +160,29 @@ def default_space(model: str) -> dict[str, Knob]:
     name = bm._mechanism(model).name
     settings = bm.DEFAULT_TRAJECTORY[name]
     duration = float(settings["duration"])
-    return {
+    space = {
         "Q_angles": Knob(1.0, 100.0, start=DEFAULT_Q[0]),
         "Q_velocities": Knob(0.1, 10.0, start=DEFAULT_Q[2]),
         "R": Knob(10.0, 1000.0, start=DEFAULT_R),
         "Q_eq_scale": Knob(0.1, 10.0, start=1.0),
         "R_eq_scale": Knob(0.1, 10.0, start=1.0),
         "rho": Knob(0.05, 50.0, start=1.0),
-        "rho_exit_ratio": Knob(1.5, NEVER_EXIT, start=NEVER_EXIT),
         "trajectory.duration": Knob(duration - 0.5, duration + 1.0, log=False, start=duration),
         "trajectory.velocity": Knob(0.03, 3.0, start=float(settings["velocity"])),
         "trajectory.smoothness": Knob(1.0, 100.0, start=float(settings["smoothness"])),
     }
+    recovery = RECOVERY_DEFAULTS.get(name)
+    if recovery is None:
+        space["rho_exit_ratio"] = Knob(1.5, NEVER_EXIT, start=NEVER_EXIT)
+        return space
+    # the default controller recovers: start at its gains and exit level, each within a factor 3
+    # (the pumping gain keeps its sign: the pendubot's pumps with a negative one); the return level
+    # energy_rho follows as min(its default, rho_exit), so no point breaks energy_rho <= rho_exit
+    for knob in ("energy_kp", "energy_kd", "energy_ke", "energy_pump_limit", "rho_exit"):
+        start = float(recovery[knob])
+        low, high = sorted((start / 3.0, start * 3.0))
+        space[knob] = Knob(low, high, log=start > 0, start=start)
+    return space
 
 
 #: the documented default space of the acrobot (the pendubot's differs in its duration, 2.0 s)
