@@ -68,7 +68,7 @@ from pendulum.studies.swing_up import (
 FORMAT = "pendulum.benchmark_tuning"
 VERSION = 1
 #: rho_exit_ratio at or above this: never back to the TVLQR (rho_exit = inf)
-NEVER_EXIT = 1000.0
+NEVER_EXIT = 1e4
 #: the leaderboards' best published performance scores (the default floor of "robustness")
 LEADERBOARD_PERFORMANCE: Mapping[str, float] = {"acrobot": 0.655, "pendubot": 0.682}
 #: the trajectory's settings no knob sets by default: the torque weight and the transcription
@@ -178,10 +178,12 @@ def default_space(model: str) -> dict[str, Knob]:
     # the default controller recovers: start at its gains and exit level, each within a factor 3
     # (the pumping gain keeps its sign: the pendubot's pumps with a negative one); the return level
     # energy_rho follows as min(its default, rho_exit), so no point breaks energy_rho <= rho_exit
-    for knob in ("energy_kp", "energy_kd", "energy_ke", "energy_pump_limit", "rho_exit"):
+    for knob in ("energy_kp", "energy_kd", "energy_ke", "energy_pump_limit"):
         start = float(recovery[knob])
         low, high = sorted((start / 3.0, start * 3.0))
         space[knob] = Knob(low, high, log=start > 0, start=start)
+    ratio = float(recovery["rho_exit"]) / space["rho"].initial
+    space["rho_exit_ratio"] = Knob(ratio / 3.0, ratio * 3.0, start=ratio)
     return space
 
 
