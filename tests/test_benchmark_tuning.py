@@ -253,8 +253,12 @@ def test_the_default_space_starts_at_the_default_controller() -> None:
     trajectory, kwargs = bt.controller_arguments(start)
     assert trajectory == {"duration": 2.0, "velocity": 0.3, "smoothness": 10.0}
     assert kwargs["Q"] == pendulum.studies.swing_up.DEFAULT_Q and kwargs["R"] == 100.0
-    assert kwargs["rho"] == 1.0 and kwargs["rho_exit"] == math.inf
     assert kwargs["Q_eq"] == kwargs["Q"] and kwargs["R_eq"] == kwargs["R"]
+    # the default controller recovers: the start is its recovery, gains and exit level
+    recovery = pendulum.studies.swing_up.RECOVERY_DEFAULTS["pendubot"]
+    assert kwargs["rho"] == 1.0 and kwargs["rho_exit"] == pytest.approx(recovery["rho_exit"], rel=1e-12)
+    for name in ("energy_kp", "energy_kd", "energy_ke", "energy_pump_limit"):
+        assert kwargs[name] == pytest.approx(recovery[name], rel=1e-12)
     for knob in space.values():
         assert knob.value(knob.unit(knob.initial)) == pytest.approx(knob.initial, rel=1e-12)
 
