@@ -382,33 +382,6 @@ def test_a_tuning_of_the_other_rig_is_refused(capsys: pytest.CaptureFixture[str]
     assert code == 2 and "is a tuning of acrobot, not of pendubot" in err and err.count("\n") == 1
 
 
-# ----------------------------------------------------------------------------- the shipped tunings
-
-
-@pytest.mark.parametrize("model", bm.MODELS)
-def test_the_shipped_tunings_beat_the_default_on_both_seeds(model: str) -> None:
-    """pendulum/studies/tuned/<model>.json: a full tuning (``pendulum benchmark --tune``), its choice
-    above the default controller (its start) in robustness on the tuning and the held-out seed, its
-    performance above the leaderboard's best."""
-    tuning = bt.shipped_tuning(model)
-    assert tuning.model == model and not tuning.interrupted and tuning.criteria == bm.CRITERIA
-    assert tuning.space == bt.default_space(model) and tuning.objective == "robustness"
-    for seed in ("tuning", "held_out"):
-        after, before = tuning.scores[seed], tuning.start_scores[seed]
-        assert after.robustness > before.robustness
-        assert after.success and after.performance >= bt.LEADERBOARD_PERFORMANCE[model]
-
-
-@pytest.mark.slow
-def test_the_shipped_acrobot_tuning_rebuilds_its_scores() -> None:
-    tuning = bt.shipped_tuning("acrobot")
-    controller = tuning.controller()  # the full trajectory, re-optimised: ~5 s
-    score = bm.performance_of("acrobot", bm.nominal_run("acrobot", controller))
-    assert score.score == tuning.scores["tuning"].performance
-    result = bm.robustness("acrobot", controller, seed=tuning.held_out_seed)
-    assert result.score == tuning.scores["held_out"].robustness
-
-
 def test_the_controller_samples_keep_the_starts_trajectory(monkeypatch: pytest.MonkeyPatch) -> None:
     """The start's units map back to its exact values (0.3 by its logarithm is 0.30000000000000004):
     one trajectory optimisation for the start and the controller knobs' samples, not two."""

@@ -111,8 +111,6 @@ def test_sdist_ships_what_it_builds_from_and_the_wheel_works(built, tmp_path):
         "derive/model_file.py",
         "derive/models/__init__.py",
         "derive/designs/computed_torque.py",  # the controller designs a user's model declares
-        "pendulum/studies/tuned/acrobot.json",  # the benchmark's tuned controllers
-        "pendulum/studies/tuned/pendubot.json",
     ):
         assert needed in shipped
     assert not any(n.startswith("generated/") for n in shipped)

@@ -92,7 +92,8 @@ def default_controller(model: str | Mechanism) -> SwingUpController:
     """The default swing-up: :data:`DEFAULT_TRAJECTORY` optimised on the nominal plant, its TVLQR
     and the LQR at the top with :func:`pendulum.swingup_controller`'s defaults (needs casadi),
     the energy-based recovery included (:data:`pendulum.studies.swing_up.RECOVERY_DEFAULTS`:
-    the robustness score 0.625 -> 0.76 on the acrobot, 0.772 -> 0.94 on the pendubot).
+    the robustness score on seed 0 0.625 -> 0.77 on the acrobot, 0.772 -> 0.94 on the pendubot;
+    over seeds 0-4, 0.614 -> 0.727 and 0.775 -> 0.922 on average).
 
     Parameters
     ----------

@@ -569,27 +569,6 @@ class BenchmarkTuning:
 
 # ----------------------------------------------------------------------------- loading
 
-#: the tunings shipped with the package, ``<model>.json`` (see :func:`shipped_tuning`)
-TUNED = Path(__file__).with_name("tuned")
-
-
-def shipped_tuning(model: str) -> BenchmarkTuning:
-    """The tuning of a rig shipped with the package (``pendulum benchmark --tune`` with the
-    budget its file records; its ``controller()`` re-optimises the trajectory, a few seconds).
-
-    Parameters
-    ----------
-    model : str
-        ``"acrobot"`` or ``"pendubot"``.
-
-    Returns
-    -------
-    BenchmarkTuning
-    """
-    name = bm._mechanism(model).name
-    return load_benchmark_tuning(TUNED / f"{name}.json")
-
-
 def _fail(path: str | Path, rule: str) -> ValueError:
     return ValueError(f"{str(path)!r} is not a benchmark tuning: {rule}")
 
