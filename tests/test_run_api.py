@@ -248,7 +248,9 @@ def test_arm2_and_pendulum_round_trip_through_csv_and_dict(tmp_path: Path) -> No
 
 def test_a_trajectory_gives_its_state_as_one_array() -> None:
     # the state-feedback laws and the benchmark read x = [q, dq]; a wrong column order would pass q twice
-    run = pendulum.mechanism("arm2").simulate(np.array([0.1, -0.2, 0.3, 0.4]), K=[[20.0, 9.0]] * 2, t_final=0.01)
+    run = pendulum.mechanism("arm2").simulate(
+        np.array([0.1, -0.2, 0.3, 0.4]), K=[[20.0, 9.0]] * 2, t_final=0.01
+    )
     assert run.x.shape == (len(run.t), 4)
     np.testing.assert_array_equal(run.x[:, :2], run.q)
     np.testing.assert_array_equal(run.x[:, 2:], run.dq)
