@@ -569,6 +569,7 @@ class BenchmarkTuning:
 
 # ----------------------------------------------------------------------------- loading
 
+
 def _fail(path: str | Path, rule: str) -> ValueError:
     return ValueError(f"{str(path)!r} is not a benchmark tuning: {rule}")
 
