@@ -23,9 +23,12 @@ from pendulum.studies.swing_up import SwingUpController, simulate_controller
 Captured = pytest.CaptureFixture[str]
 
 
+_DEFAULT_CONTROLLER = bm.default_controller  # the real one, also where a test patches bm's
+
+
 @functools.cache
 def _default(model: str) -> SwingUpController:
-    return bm.default_controller(model)  # a trajectory optimisation, 5-9 s: once per model
+    return _DEFAULT_CONTROLLER(model)  # a trajectory optimisation, 5-9 s: once per model
 
 
 # the pendubot's default controller is a second optimisation: slow (its CI swing-up is below)
@@ -263,6 +266,10 @@ def test_the_command_writes_the_rigs_files(
     for name in ("timeseries.png", "swingup.gif", "robustness.png"):
         assert (out / name).stat().st_size > 1000
     assert (out / "swingup.gif").stat().st_size < 3_000_000
+    # the files are one set: a run without the robustness sets leaves no robustness.png of the last
+    assert main(["benchmark", "--model", "acrobot", "--out", str(out), "--no-robustness"]) == 0
+    assert json.loads((out / "benchmark.json").read_text())["robustness"] is None
+    assert not (out / "robustness.png").exists() and (out / "timeseries.png").exists()
 
 
 @pytest.mark.parametrize(

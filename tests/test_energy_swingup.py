@@ -197,7 +197,7 @@ def test_the_swing_up_reaches_the_top_of_model_1_1(name):
         np.zeros(4), control=c, plant=params, control_period=0.002, dt=0.002, t_final=4.0
     )
     final = np.concatenate([traj.q[-1], traj.dq[-1]])
-    assert np.max(np.abs(final - _states(run)[-1])) < 1e-6
+    assert np.max(np.abs(final - _states(run)[-1])) < 1e-11  # measured 6e-14
 
 
 @pytest.mark.parametrize("name", RIGS)

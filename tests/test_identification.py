@@ -189,7 +189,7 @@ def test_prepare_filters_every_signal_as_a_column_filter_would() -> None:
         assert got.flags["C_CONTIGUOUS"]
         np.testing.assert_allclose(got, sosfiltfilt(sos, raw, axis=0, padlen=15), rtol=0, atol=1e-12)
     expected = savgol_filter(prep.dq, 25, 3, deriv=1, delta=0.002, axis=0)
-    np.testing.assert_allclose(prep.ddq, expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(prep.ddq, expected, rtol=0, atol=1e-12)  # measured 5.6e-14, |ddq| ~ 6
 
 
 def test_bounds_keep_a_friction_nonnegative_and_say_so() -> None:

@@ -24,10 +24,12 @@ from typing import Any
 import numpy as np
 
 from pendulum._version import __version__
-from pendulum.core._outputs import atomic_write
+from pendulum.core._outputs import atomic_write, replaced_set
 
 #: the columns of the rig's own simulation CSV
 CSV_COLUMNS = ("time", "pos_meas1", "pos_meas2", "vel_meas1", "vel_meas2", "tau_con1", "tau_con2")
+#: the files of one benchmark in --out, written as one set
+BENCHMARK_FILES = ("benchmark.json", "sim_swingup.csv", "timeseries.png", "swingup.gif", "robustness.png")
 
 
 class _StageProgress:
@@ -178,8 +180,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out must be a directory, got the file {args.out!r}")
-    names = ["benchmark.json", "sim_swingup.csv", "timeseries.png", "swingup.gif", "robustness.png"]
-    for name in names + (["tuning.json"] if args.tune else []):
+    for name in BENCHMARK_FILES + (("tuning.json",) if args.tune else ()):
         check_file("--out", str(out / name))
     tuning = _tuned(args, out)
     progress = _StageProgress()
@@ -201,16 +202,18 @@ def run(args: argparse.Namespace) -> int:
         }
     from pendulum.paper import benchmark_figures as figures
 
-    out.mkdir(parents=True, exist_ok=True)
-    with atomic_write(out / "benchmark.json") as handle:
-        json.dump(report(result), handle, indent=2, allow_nan=True)
-        handle.write("\n")
-    with atomic_write(out / "sim_swingup.csv", newline="") as handle:
-        handle.write(csv_text(result.nominal, result.model))
-    figures.swingup_figure(result, out / "timeseries.png")
-    figures.swingup_animation(result, out / "swingup.gif")
-    if result.robustness is not None:
-        figures.robustness_figure(result.robustness, result.model, out / "robustness.png")
+    # one set, swapped in whole: a robustness.png of an earlier run never stands beside a benchmark
+    # run without the robustness sets (tuning.json, written first so that Ctrl-C keeps it, is apart)
+    with replaced_set(out, BENCHMARK_FILES) as staging:
+        with atomic_write(staging / "benchmark.json") as handle:
+            json.dump(report(result), handle, indent=2, allow_nan=False)
+            handle.write("\n")
+        with atomic_write(staging / "sim_swingup.csv", newline="") as handle:
+            handle.write(csv_text(result.nominal, result.model))
+        figures.swingup_figure(result, staging / "timeseries.png")
+        figures.swingup_animation(result, staging / "swingup.gif")
+        if result.robustness is not None:
+            figures.robustness_figure(result.robustness, result.model, staging / "robustness.png")
     perf = result.performance
     line = f"{result.model}: performance {perf.score:.3f} (swing-up {perf.swingup_time:.3f} s)"
     if result.robustness is not None:

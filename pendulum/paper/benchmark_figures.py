@@ -48,7 +48,9 @@ def swingup_figure(result: BenchmarkResult, path: str | Path) -> Path:
         axes[2].plot(run.t, torques[:, j], label=f"tau{j + 1}")
     height = bs.end_effector_height(run.q, l1, l2)
     axes[3].plot(run.t, height, label="y_ee")
-    axes[3].axhline(bs.HEIGHT_FRACTION * (l1 + l2), color="k", ls="--", lw=0.8, label="0.9 (l1 + l2)")
+    axes[3].axhline(
+        bs.HEIGHT_FRACTION * (l1 + l2), color="k", ls="--", lw=0.8, label=f"{bs.HEIGHT_FRACTION:g} (l1 + l2)"
+    )
     perf = result.performance
     if perf.success:
         for ax in axes:

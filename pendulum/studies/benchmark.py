@@ -28,6 +28,7 @@ simulation/simulation.py at d9084c654a30 and analysis/benchmark.py at 03b4df758b
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -50,7 +51,7 @@ MODELS = ("acrobot", "pendubot")
 DT = 0.002  # s
 T_FINAL = 10.0  # s
 #: the six robustness criteria, in the order of the leaderboard
-CRITERIA = ("model", "velocity_noise", "torque_noise", "torque_step_response", "time_delay", "perturbations")
+CRITERIA = bs.CRITERIA
 #: the default controller's trajectory: short, velocity and torque steps penalised (the settings
 #: under which swingup_controller scored 0.687 / 0.691 on the nominal run)
 DEFAULT_TRAJECTORY: Mapping[str, Mapping[str, Any]] = {
@@ -324,7 +325,7 @@ def robustness(
     for criterion in criteria:
         runs = sets[criterion]
         runner, settings = set_settings(mech, criterion, runs)
-        report = None if progress is None else _reporter(progress, criterion)
+        report = None if progress is None else functools.partial(progress, criterion)
         batch = runner.simulate_batch(
             control=law,
             t_final=T_FINAL,
@@ -349,13 +350,6 @@ def robustness(
     return RobustnessResult(
         fractions, score, {c: sets[c] for c in criteria}, successes, finals, diverged, seconds
     )
-
-
-def _reporter(progress: Progress, criterion: str) -> Callable[[int, int], None]:
-    def report(done: int, total: int) -> None:
-        progress(criterion, done, total)
-
-    return report
 
 
 @dataclass(frozen=True)

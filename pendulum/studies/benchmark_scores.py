@@ -331,10 +331,13 @@ def robustness_fraction(runs: Sequence[RobustnessRun], successes: Sequence[bool]
     return sum(bool(s) for s in successes) / len(runs)
 
 
+#: the six robustness sets, in the leaderboard's order
+CRITERIA = ("model", "velocity_noise", "torque_noise", "torque_step_response", "time_delay", "perturbations")
+
+
 def robustness_score(fractions: Mapping[str, float]) -> float:
     """The mean of the six sets' success fractions."""
-    names = ("model", "velocity_noise", "torque_noise", "torque_step_response", "time_delay", "perturbations")
-    missing = sorted(set(names) - set(fractions))
+    missing = sorted(set(CRITERIA) - set(fractions))
     if missing:
         raise ValueError(f"fractions: missing {missing}")
-    return float(np.mean([finite_scalar(k, fractions[k]) for k in names]))
+    return float(np.mean([finite_scalar(k, fractions[k]) for k in CRITERIA]))

@@ -14,7 +14,7 @@ its start). A knob's name says what it sets (:func:`controller_arguments`):
 - any other name: a scalar keyword of :func:`pendulum.swingup_controller` given as is (``R``,
   ``rho``, and whatever keyword it gains, such as a recovery mode's gains).
 
-:data:`DEFAULT_SPACE` is the documented default, started from the default controller
+:func:`default_space` is the default, started from the default controller
 (:func:`pendulum.studies.benchmark.default_controller`).
 
 The objective (:func:`tune_benchmark`), each evaluation one nominal run and one batch call of the
@@ -39,6 +39,7 @@ seed's draws shows.
 
 from __future__ import annotations
 
+import functools
 import inspect
 import json
 import math
@@ -145,7 +146,7 @@ class Knob:
 
 
 def default_space(model: str) -> dict[str, Knob]:
-    """:data:`DEFAULT_SPACE` of a rig: the default controller's settings as the start.
+    """The default space of a rig: the default controller's settings as the start.
 
     Parameters
     ----------
@@ -187,16 +188,18 @@ def default_space(model: str) -> dict[str, Knob]:
     return space
 
 
-#: the documented default space of the acrobot (the pendubot's differs in its duration, 2.0 s)
-DEFAULT_SPACE: Mapping[str, Knob] = default_space("acrobot")
+def _controller_keywords() -> frozenset[str]:
+    return _keywords_of(swingup_controller)
 
 
-def _controller_keywords() -> set[str]:
-    return {
+@functools.cache
+def _keywords_of(function: Callable[..., Any]) -> frozenset[str]:
+    # read once per function (inspect.signature costs ~60 us, and every evaluation checks its knobs)
+    return frozenset(
         name
-        for name, p in inspect.signature(swingup_controller).parameters.items()
+        for name, p in inspect.signature(function).parameters.items()
         if p.kind is inspect.Parameter.KEYWORD_ONLY and name not in _NOT_KNOBS
-    }
+    )
 
 
 def check_knob_name(name: object) -> str:
@@ -970,11 +973,12 @@ def tune_benchmark(
         if len(evaluate.history) >= budget:
             raise _Stop
         point = evaluate.knobs(unit) if knobs is None else knobs
+        evaluated = len(evaluate.history)
         scores = evaluate(point, stage)
         improved = best["scores"] is None or scores.objective > best["scores"].objective
         if improved:
             best.update(unit=np.array(unit, dtype=np.float64), knobs=point, scores=scores)
-        if progress is not None and evaluate.history and evaluate.history[-1]["knobs"] == point:
+        if progress is not None and len(evaluate.history) > evaluated:
             progress(len(evaluate.history), budget, float(best["scores"].objective))
         return improved
 

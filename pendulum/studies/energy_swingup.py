@@ -44,11 +44,10 @@ from pendulum.core._checks import finite_array, finite_scalar
 from pendulum.core.linear_design import state_difference, weight_matrix
 from pendulum.core.mechanism import Mechanism, ParamsMapping, mechanism
 from pendulum.core.state_feedback import LQRController, SwitchedController
-from pendulum.studies.swing_up import DEFAULT_Q, DEFAULT_R, PFLEnergyLaw
+from pendulum.studies.benchmark_scores import GOAL
+from pendulum.studies.swing_up import DEFAULT_Q, DEFAULT_R, PFLEnergyLaw, _feedback, _ordered_dot
 
 Array = NDArray[np.float64]
-
-GOAL = (math.pi, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -217,8 +216,9 @@ class EnergySwingUpController:
         -------
         float
         """
-        e = state_difference(x, self.x_eq, self.dof)
-        return float(e @ self.S_eq @ e)
+        e = state_difference(x, self.x_eq, self.dof).tolist()
+        # summed in the C driver's order (choose_law of simulate_general.h), as SwingUpController's
+        return _ordered_dot(e, [_ordered_dot(row, e) for row in self.S_eq.tolist()])
 
     def acceleration(self, t: float, x: Array) -> float:
         """The outer law's v [rad/s^2] at (t, x).
@@ -246,7 +246,7 @@ class EnergySwingUpController:
         return self._limited(self.law.torque(x, self.acceleration(t, x)))
 
     def _lqr(self, x: Array) -> Array:
-        return self._limited(self.u_eq - self.K_eq @ state_difference(x, self.x_eq, self.dof))
+        return self._limited(_feedback(self.u_eq, self.K_eq, state_difference(x, self.x_eq, self.dof)))
 
     def __call__(self, t: float, x: ArrayLike, *reference: ArrayLike) -> Array:
         # reference: the x_ref, a_ref Mechanism.simulate passes a callable, unused by a swing-up
@@ -376,10 +376,6 @@ def energy_swingup_controller(
         u_eq=u_eq,
         params=values_p,
     )
-    try:
-        mech._eval("pfl_torque", x_eq, np.zeros(1), p)
-    except (KeyError, ValueError, AttributeError) as error:
-        raise ValueError(f"model: {mech.name} has no generated collocated PFL ({error})") from None
     return EnergySwingUpController(
         mech=mech, params=p, gains=gains, x_eq=x_eq, u_eq=u_eq, K_eq=K_eq, S_eq=S_eq, torque_limit=limit
     )

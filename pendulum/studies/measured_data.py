@@ -254,14 +254,6 @@ def lowpass_rows(rows: Array, step: float, filtering: Filtering) -> Array:
     return np.ascontiguousarray(sosfiltfilt(sos, rows, axis=-1, padlen=padlen))
 
 
-def lowpass(values: Array, step: float, filtering: Filtering) -> Array:
-    """Zero-phase Butterworth low-pass of each column (unchanged when ``cutoff`` is None)."""
-    if filtering.cutoff is None:
-        return values
-    rows = np.ascontiguousarray(values.reshape(values.shape[0], -1).T)
-    return np.ascontiguousarray(lowpass_rows(rows, step, filtering).T).reshape(values.shape)
-
-
 def prepare(run: MeasuredRun, filtering: Filtering, *, trim: bool = True) -> PreparedRun:
     """Filter ``run`` (the module docstring), differentiate the velocity, trim both ends (unless
     ``trim`` is False: then :func:`trimmed` cuts them later)."""

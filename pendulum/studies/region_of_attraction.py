@@ -49,6 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 from pendulum.core import _engine
 from pendulum.core._checks import finite_array, low_high, positive_int, scalar_with_rule
 from pendulum.core._repr import compact_repr
+from pendulum.core._saturation_noise import seed_value
 from pendulum.core.batch import BatchResult
 from pendulum.core.linear_design import state_difference
 from pendulum.core.mechanism import Mechanism, ParamsMapping, mechanism
@@ -78,7 +79,6 @@ EXTENSIONS = 3
 #: The spread of the jittered copies of the first-failing directions (on the unit sphere).
 JITTER = 0.1
 MAX_SAMPLES = 10**7
-MAX_SEED = 2**64 - 1
 DEFAULT_GRID = (101, 101)
 MAX_GRID = 2048
 
@@ -429,14 +429,6 @@ def _limits(tau_max: ArrayLike, m: int) -> Array:
     return limits
 
 
-def _seed(seed: object) -> int:
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
-        raise ValueError(f"seed must be an integer in 0 .. 2**64 - 1, got {seed!r}")
-    if not 0 <= int(seed) <= MAX_SEED:
-        raise ValueError(f"seed must be in 0 .. 2**64 - 1, got {seed}")
-    return int(seed)
-
-
 def _stream(seed: int, key: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(key,))))
 
@@ -587,7 +579,7 @@ def region_of_attraction(
         raise ValueError(f"levels must be >= 2, got {ladder}")
     if count < 2 * ladder:
         raise ValueError(f"samples must be >= 2 levels = {2 * ladder} (a direction per ladder), got {count}")
-    key = _seed(seed)
+    key = seed_value(seed)
     report = _engine.progress_callback(progress)
     top = d.angle_level()
     if rho_range is None:

@@ -326,15 +326,8 @@ class SwingUpController:
         float
         """
         e = state_difference(x, self.x_eq, self.dof).tolist()
-        S = self.S_eq.tolist()
         # summed in the C driver's order (choose_law of simulate_general.h): the same bits
-        level = 0.0
-        for i, row in enumerate(S):
-            s = 0.0
-            for a, b in zip(row, e):
-                s += a * b
-            level += e[i] * s
-        return level
+        return _ordered_dot(e, [_ordered_dot(row, e) for row in self.S_eq.tolist()])
 
     def __call__(self, t: float, x: ArrayLike) -> Array:
         state = np.asarray(x, dtype=np.float64)
@@ -365,13 +358,15 @@ def _feedback(u_ref: Array, K: Array, e: Array) -> Array:
     """u_ref - K e, each row's sum in the C driver's order (feedback_torque of simulate_general.h),
     so that this controller and the driver's agree to the last bit, not only to rounding."""
     error = e.tolist()
-    out = np.empty(len(u_ref))
-    for m, row in enumerate(np.asarray(K).tolist()):
-        s = 0.0
-        for a, b in zip(row, error):
-            s += a * b
-        out[m] = u_ref[m] - s
-    return out
+    return np.array([u_ref[m] - _ordered_dot(row, error) for m, row in enumerate(np.asarray(K).tolist())])
+
+
+def _ordered_dot(a: list[float], b: list[float]) -> float:
+    """sum_i a_i b_i accumulated from i = 0 on, as the C driver's loops do (np.dot may pair terms)."""
+    s = 0.0
+    for x, y in zip(a, b):
+        s += x * y
+    return s
 
 
 def swingup_controller(
