@@ -6,12 +6,18 @@ import numpy as np
 import pytest
 
 import pendulum
+from pendulum import _generated
 
 MODELS = ["pendulum", "arm2", "arm3"]
 
 
 def test_mechanisms_lists_every_generated_model() -> None:
-    assert pendulum.mechanisms() == ["acrobot", "arm2", "arm3", "double_pendulum", "pendubot", "pendulum"]
+    # the installed models, and beside them only what load_mechanism registered in this process (a
+    # user-model test may have run first in this worker)
+    installed = ["acrobot", "arm2", "arm3", "double_pendulum", "pendubot", "pendulum"]
+    assert _generated.installed() == installed
+    listed = pendulum.mechanisms()
+    assert listed == sorted({*installed, *(m for m in listed if _generated.loaded(m) is not None)})
     arm = pendulum.mechanism("arm2")
     assert arm.parameter_names == ("m1", "m2", "L1", "L2", "b1", "b2", "g")
     assert arm.defaults == {"m1": 0.1, "m2": 0.1, "L1": 0.15, "L2": 0.15, "b1": 5e-3, "b2": 5e-3, "g": 9.81}
